@@ -1,0 +1,1 @@
+"""Tuning service: FastAPI app, job queue, storage, workers."""

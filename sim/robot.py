@@ -1,0 +1,160 @@
+"""Robot models from example-robot-data and the single-joint plant of the paper.
+
+The paper's own setup moves one joint and holds the others ("the coupling effect of
+other joints is reflected in the applied disturbance torque", section 4). For a serial
+arm the joint's own inertia D_jj does not depend on its own angle, so it is a constant,
+and gravity G_j(q_j) is a function of one angle, tabulated here with pinocchio.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import pinocchio as pin
+
+# Paper, section 4: rated torques and identified friction of the six joints, eq. (27).
+PAPER_TORQUE_LIMITS_NM = (85.0, 85.0, 30.0, 30.0, 10.0, 10.0)
+PAPER_COULOMB_NM = (5.6665, 2.951, 2.7750, 2.9656, 1.4458, 1.5185)
+PAPER_VISCOUS_NM_S = (10.4242, 13.1298, 9.6565, 3.5454, 2.4864, 2.0506)
+
+GRAVITY_TABLE_POINTS = 4096
+
+
+class RobotError(ValueError):
+    """An unknown robot, joint or frame, or a configuration of the wrong size."""
+
+
+def available_robots() -> list[str]:
+    """Names that `example_robot_data.load` accepts."""
+    from example_robot_data.robots_loader import ROBOTS
+
+    return sorted(ROBOTS)
+
+
+@lru_cache(maxsize=8)
+def load_model(robot: str) -> tuple[pin.Model, np.ndarray]:
+    """The pinocchio model of an example-robot-data robot and its reference configuration."""
+    names = available_robots()
+    if robot not in names:
+        raise RobotError(f"robot: unknown robot {robot!r}; valid robots: {', '.join(names)}")
+    import example_robot_data
+
+    wrapper = example_robot_data.load(robot)
+    return wrapper.model, np.asarray(wrapper.q0, dtype=float).copy()
+
+
+def joint_id(model: pin.Model, joint: str | int) -> int:
+    """Pinocchio joint id from a joint name or a 0-based index among the actuated joints."""
+    if isinstance(joint, int):
+        if not 0 <= joint < model.njoints - 1:
+            raise RobotError(f"joint: index {joint} out of range 0..{model.njoints - 2}")
+        jid = joint + 1
+    else:
+        if not model.existJointName(joint):
+            valid = ", ".join(list(model.names)[1:])
+            raise RobotError(f"joint: unknown joint {joint!r}; valid joints: {valid}")
+        jid = int(model.getJointId(joint))
+    if model.joints[jid].nq != 1 or model.joints[jid].nv != 1:
+        raise RobotError(f"joint: {model.names[jid]!r} is not a single-axis joint (nq = nv = 1)")
+    return jid
+
+
+def with_payload(model: pin.Model, mass_kg: float, frame: str) -> pin.Model:
+    """A copy of the model with a point mass rigidly attached at a frame."""
+    if not model.existFrame(frame):
+        raise RobotError(f"payload.frame: unknown frame {frame!r}")
+    loaded = model.copy()
+    f = loaded.frames[loaded.getFrameId(frame)]
+    point_mass = pin.Inertia(mass_kg, f.placement.translation, np.zeros((3, 3)))
+    loaded.inertias[f.parentJoint] = loaded.inertias[f.parentJoint] + point_mass
+    return loaded
+
+
+@dataclass(frozen=True)
+class JointDynamics:
+    """Rigid-body terms of one joint with the others held: D_jj q'' + G_j(q_j) = tau.
+
+    Gravity is tabulated on one period [q_start, q_start + 2 pi) for revolute joints
+    (periodic interpolation); C_jj q' vanishes because dD_jj/dq_j = 0 for a serial arm.
+    """
+
+    inertia_kgm2: float
+    gravity_nm: np.ndarray  # (GRAVITY_TABLE_POINTS,)
+    q_start_rad: float
+    dq_rad: float
+
+    def gravity(self, q_rad: np.ndarray | float) -> np.ndarray:
+        """Interpolated G_j(q_j), the same rule the compiled kernel uses."""
+        x = (np.asarray(q_rad, dtype=float) - self.q_start_rad) / self.dq_rad
+        i0 = np.floor(x)
+        frac = x - i0
+        n = self.gravity_nm.size
+        i = i0.astype(np.int64) % n
+        return (1.0 - frac) * self.gravity_nm[i] + frac * self.gravity_nm[(i + 1) % n]
+
+
+def joint_dynamics(model: pin.Model, jid: int, home: np.ndarray) -> JointDynamics:
+    """D_jj from pin.crba and a gravity table from pin.computeGeneralizedGravity."""
+    data = model.createData()
+    iq, iv = model.joints[jid].idx_q, model.joints[jid].idx_v
+    inertia = float(pin.crba(model, data, home)[iv, iv])
+    q_start = float(home[iq]) - np.pi
+    dq = 2.0 * np.pi / GRAVITY_TABLE_POINTS
+    gravity = np.empty(GRAVITY_TABLE_POINTS)
+    q = home.copy()
+    for i in range(GRAVITY_TABLE_POINTS):
+        q[iq] = q_start + i * dq
+        gravity[i] = pin.computeGeneralizedGravity(model, data, q)[iv]
+    return JointDynamics(inertia, gravity, q_start, dq)
+
+
+@lru_cache(maxsize=32)
+def cached_joint_dynamics(
+    robot: str, joint: str | int, home: tuple[float, ...], payload_kg: float, payload_frame: str
+) -> JointDynamics:
+    """Joint dynamics of a robot, with or without payload, cached per process."""
+    model, _ = load_model(robot)
+    jid = joint_id(model, joint)
+    if payload_kg > 0.0:
+        model = with_payload(model, payload_kg, payload_frame)
+    return joint_dynamics(model, jid, np.asarray(home, dtype=float))
+
+
+def home_configuration(robot: str, home: list[float] | None) -> np.ndarray:
+    """The scenario's home configuration, or the robot's reference configuration."""
+    model, q0 = load_model(robot)
+    if home is None:
+        return q0
+    q = np.asarray(home, dtype=float)
+    if q.shape != (model.nq,):
+        raise RobotError(f"home: expected {model.nq} joint values for {robot}, got {q.size}")
+    return q
+
+
+def joint_index(robot: str, joint: str | int) -> int:
+    """0-based index of the joint among the actuated joints (for per-joint tables)."""
+    model, _ = load_model(robot)
+    return joint_id(model, joint) - 1
+
+
+def joint_name(robot: str, joint: str | int) -> str:
+    model, _ = load_model(robot)
+    return str(model.names[joint_id(model, joint)])
+
+
+def default_torque_limit(robot: str, index: int) -> float:
+    """The paper's rated torque for six-joint arms, else the URDF effort limit."""
+    model, _ = load_model(robot)
+    if model.nv == 6:
+        return PAPER_TORQUE_LIMITS_NM[index]
+    return float(model.effortLimit[model.joints[index + 1].idx_v])
+
+
+def default_friction(robot: str, index: int) -> tuple[float, float]:
+    """The paper's identified friction (Coulomb Nm, viscous Nm s/rad) for six-joint arms."""
+    model, _ = load_model(robot)
+    if model.nv == 6:
+        return PAPER_COULOMB_NM[index], PAPER_VISCOUS_NM_S[index]
+    return 0.0, 0.0

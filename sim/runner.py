@@ -1,0 +1,234 @@
+"""Batched closed-loop simulation: `simulate(scenario, controller, gains)`.
+
+`gains` holds B gain sets; the B closed loops run at once in the controller's compiled
+kernel and come back as one `SimResult` (python-control style: a result object, and a
+failed run is data, `success=False`, not an exception).
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+
+from sim import robot, signals
+from sim.actuators import actuator
+from sim.controllers import ControllerSpec, get_controller
+from sim.kernel import make_joint_kernel
+from sim.metrics import MetricsOptions, tracking_metrics
+from sim.objective import ObjectiveWeights, scenario_objective
+from sim.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class Plant:
+    """Everything the kernel needs about one scenario, shared by all samples of a batch."""
+
+    time_s: np.ndarray
+    reference: signals.Reference  # absolute joint angle, rad
+    noise_q: np.ndarray
+    noise_v: np.ndarray
+    external_nm: np.ndarray  # on the physics grid
+    home_rad: float
+    plant_inertia: np.ndarray  # (2,): before, after the payload
+    plant_gravity: np.ndarray  # (2, table)
+    nominal_gravity: np.ndarray
+    gravity_start_rad: float
+    gravity_step_rad: float
+    payload_step: int
+    inertia0: float
+    ff_coulomb: float
+    ff_viscous: float
+    coulomb: float
+    viscous: float
+    tau_max: float
+    actuator: np.ndarray
+
+    @property
+    def has_steps(self) -> bool:
+        return bool(self.reference.edges)
+
+
+@lru_cache(maxsize=64)
+def _plant_from_json(scenario_json: str) -> Plant:
+    return build_plant(Scenario.model_validate_json(scenario_json))
+
+
+def plant_of(scenario: Scenario) -> Plant:
+    """The plant of a scenario, cached per process by the scenario's content."""
+    return _plant_from_json(scenario.model_dump_json())
+
+
+def build_plant(sc: Scenario) -> Plant:
+    h = sc.step_s
+    n = sc.n_steps
+    t = np.arange(n) * h
+    index = robot.joint_index(sc.robot, sc.joint)
+    home = robot.home_configuration(sc.robot, sc.home)
+    home_j = float(home[index])
+    home_key = tuple(float(x) for x in home)
+    nominal = robot.cached_joint_dynamics(sc.robot, sc.joint, home_key, 0.0, "")
+    if sc.payload is not None:
+        loaded = robot.cached_joint_dynamics(sc.robot, sc.joint, home_key, sc.payload.mass_kg,
+                                             sc.payload.frame)
+        payload_step = int(np.ceil(sc.payload.t_s / h * sc.physics_substeps - 1e-9))
+    else:
+        loaded, payload_step = nominal, np.iinfo(np.int64).max
+    ref = _reference(sc, t)
+    reference = signals.Reference(ref.position + home_j, ref.velocity, ref.acceleration,
+                                  ref.edges and [(a, b, lo + home_j, hi + home_j)
+                                                 for a, b, lo, hi in ref.edges])
+    noise_q, noise_v = _noise(sc, ref.position, n)
+    t_phys = np.arange(n * sc.physics_substeps) * (h / sc.physics_substeps)
+    external = np.zeros_like(t_phys)
+    if sc.external_disturbance is not None:
+        d = sc.external_disturbance
+        external = signals.external_disturbance(t_phys, d.sine_nm, d.triangle_nm, d.offset_nm,
+                                                d.t0_s, d.t1_s)
+    coulomb0, viscous0 = robot.default_friction(sc.robot, index)
+    coulomb = sc.friction.coulomb_nm if sc.friction.coulomb_nm is not None else coulomb0
+    viscous = sc.friction.viscous_nm_s if sc.friction.viscous_nm_s is not None else viscous0
+    fraction = sc.friction.feedforward_fraction
+    tau_max = sc.torque_limit_nm or robot.default_torque_limit(sc.robot, index)
+    act = actuator(sc.actuator, h / sc.physics_substeps).packed()
+    return Plant(
+        time_s=t, reference=reference, noise_q=noise_q, noise_v=noise_v, external_nm=external,
+        home_rad=home_j,
+        plant_inertia=np.array([nominal.inertia_kgm2, loaded.inertia_kgm2]),
+        plant_gravity=np.stack([nominal.gravity_nm, loaded.gravity_nm]),
+        nominal_gravity=nominal.gravity_nm, gravity_start_rad=nominal.q_start_rad,
+        gravity_step_rad=nominal.dq_rad, payload_step=payload_step,
+        inertia0=nominal.inertia_kgm2 / sc.inertia_mismatch,
+        ff_coulomb=fraction * coulomb, ff_viscous=fraction * viscous,
+        coulomb=coulomb, viscous=viscous, tau_max=float(tau_max), actuator=act,
+    )
+
+
+def _reference(sc: Scenario, t: np.ndarray) -> signals.Reference:
+    spec = sc.reference
+    if spec.kind == "step":
+        return signals.step_reference(t, spec.amplitude_rad, spec.start_s, spec.offset_rad)
+    if spec.kind == "square":
+        return signals.square_reference(t, spec.amplitude_rad, spec.period_s, spec.start_s,
+                                        spec.offset_rad)
+    return signals.sine_reference(t, spec.amplitude_rad, spec.period_s, spec.start_s,
+                                  spec.offset_rad)
+
+
+def _noise(sc: Scenario, reference: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    if sc.noise is None:
+        return np.zeros(n), np.zeros(n)
+    rng = np.random.default_rng(sc.noise.seed)
+    sigma_q = signals.noise_sigma(reference, sc.noise.position_snr_db)
+    sigma_v = signals.noise_sigma(reference, sc.noise.velocity_snr_db)
+    return (signals.band_limited_noise(rng, n, sigma_q),
+            signals.band_limited_noise(rng, n, sigma_v))
+
+
+@lru_cache(maxsize=None)
+def kernel_for(controller: str) -> Any:
+    spec = get_controller(controller)
+    return make_joint_kernel(spec.init, spec.step)
+
+
+@dataclass
+class SimResult:
+    """B closed-loop runs of one scenario. Arrays are (B, N) with the batch axis first."""
+
+    controller: str
+    scenario: Scenario
+    gains: np.ndarray
+    time_s: np.ndarray
+    reference_rad: np.ndarray
+    error_rad: np.ndarray
+    torque_nm: np.ndarray | None
+    metrics: dict[str, np.ndarray]
+    success: np.ndarray
+    fail_time_s: np.ndarray
+    objective: np.ndarray
+    message: list[str] = field(default_factory=list)
+
+    @property
+    def position_rad(self) -> np.ndarray:
+        return self.reference_rad[None, :] - self.error_rad
+
+    def sample(self, i: int = 0) -> dict[str, Any]:
+        """Metrics of sample i under the stable JSON key names (NaN becomes None)."""
+        out: dict[str, Any] = {}
+        for key, values in self.metrics.items():
+            value = float(values[i])
+            out[key] = value if np.isfinite(value) else None
+        out["objective"] = float(self.objective[i])
+        out["success"] = bool(self.success[i])
+        return out
+
+    def to_json(self, i: int = 0) -> str:
+        return json.dumps(self.sample(i), indent=2)
+
+
+def simulate(
+    scenario: Scenario,
+    controller: str | ControllerSpec,
+    gains: Mapping[str, Any] | np.ndarray | None = None,
+    *,
+    record_torque: bool = False,
+    weights: ObjectiveWeights = ObjectiveWeights(),
+) -> SimResult:
+    """Run B closed loops of `controller` on `scenario`, B = number of gain sets.
+
+    Args:
+        scenario: the validated scenario.
+        controller: a registered name ("pid", "smc", "ladrc", "dosmc") or its spec.
+        gains: (B, n_gains) in the controller's gain order, or a mapping name -> scalar or
+            (B,) array; missing names take their defaults.
+        record_torque: keep the commanded torque (B, N) for plots.
+        weights: objective weights for `result.objective`.
+
+    Example:
+        >>> from sim.scenario import Scenario
+        >>> r = simulate(Scenario(duration_s=1.0), "pid", {"kp": [200.0, 400.0]})
+        >>> r.metrics["rise_time_s"].shape
+        (2,)
+    """
+    spec = get_controller(controller) if isinstance(controller, str) else controller
+    matrix = spec.gain_matrix(gains)
+    plant = plant_of(scenario)
+    h = scenario.step_s
+    params = np.ascontiguousarray(spec.prepare(spec.columns(matrix), h))
+    batch, n = matrix.shape[0], plant.time_s.size
+    state = np.zeros((batch, spec.state_size(params)))
+    error = np.empty((batch, n), dtype=np.float32)
+    torque = np.empty((batch, n if record_torque else 0), dtype=np.float32)
+    tv = np.empty(batch)
+    saturated = np.empty(batch, dtype=np.int64)
+    fail_step = np.empty(batch, dtype=np.int64)
+    cfg = scenario.metrics
+    kernel_for(spec.name)(
+        params, state, h, scenario.physics_substeps, plant.reference.position,
+        plant.reference.velocity, plant.reference.acceleration, plant.noise_q, plant.noise_v,
+        plant.external_nm, plant.home_rad, plant.plant_inertia, plant.plant_gravity,
+        plant.nominal_gravity, plant.gravity_start_rad, plant.gravity_step_rad,
+        plant.payload_step, plant.inertia0, plant.ff_coulomb, plant.ff_viscous, plant.coulomb,
+        plant.viscous, plant.tau_max, plant.actuator, cfg.divergence_error_rad,
+        cfg.divergence_velocity_rad_s, error, torque, tv, saturated, fail_step,
+    )
+    options = MetricsOptions(cfg.rise_limits, cfg.settling_band, cfg.steady_fraction,
+                             cfg.steady_after_s)
+    metrics = tracking_metrics(plant.time_s, plant.reference.position, error,
+                               plant.reference.edges, options)
+    metrics["chattering_nm"] = tv
+    metrics["saturated_fraction"] = saturated / n
+    success = fail_step < 0
+    fail_time = np.where(success, scenario.duration_s, fail_step * h)
+    for key in metrics:
+        metrics[key] = np.where(success, metrics[key], np.nan)
+    objective = scenario_objective(metrics, success, fail_time, scenario.duration_s,
+                                   plant.has_steps, weights)
+    messages = ["ok" if ok else f"diverged at t = {ft:.3f} s" for ok, ft in zip(success, fail_time)]
+    return SimResult(spec.name, scenario, matrix, plant.time_s, plant.reference.position, error,
+                     torque if record_torque else None, metrics, success, fail_time, objective,
+                     messages)

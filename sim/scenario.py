@@ -1,0 +1,174 @@
+"""Scenario description: robot, joint, reference, disturbances, actuator, noise, duration.
+
+A scenario is data (pydantic, loadable from YAML); validation errors name the field.
+Reference angles are relative to the joint's home angle.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
+NonNegativeFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+
+
+class ScenarioError(ValueError):
+    """A scenario file or mapping that does not validate; the message names the field."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class StepReference(_Strict):
+    kind: Literal["step"] = "step"
+    amplitude_rad: FiniteFloat = 1.0
+    start_s: NonNegativeFloat = 0.0
+    offset_rad: FiniteFloat = 0.0
+
+
+class SquareReference(_Strict):
+    kind: Literal["square"] = "square"
+    amplitude_rad: FiniteFloat = 1.0
+    period_s: PositiveFloat = 2.0
+    start_s: NonNegativeFloat = 0.0
+    offset_rad: FiniteFloat = 0.0
+
+
+class SineReference(_Strict):
+    kind: Literal["sine"] = "sine"
+    amplitude_rad: FiniteFloat = 1.0
+    period_s: PositiveFloat = 2.0
+    start_s: NonNegativeFloat = 0.0
+    offset_rad: FiniteFloat = 0.0
+
+
+ReferenceSpec = Annotated[
+    StepReference | SquareReference | SineReference, Field(discriminator="kind")
+]
+
+
+class Friction(_Strict):
+    """Friction of eq. (27); None takes the paper's identified values for the joint."""
+
+    coulomb_nm: NonNegativeFloat | None = None
+    viscous_nm_s: NonNegativeFloat | None = None
+    feedforward_fraction: Annotated[float, Field(ge=0.0, le=1.0)] = 0.9
+
+
+class ExternalDisturbance(_Strict):
+    """d1 of eq. (28); defaults are the paper's (peak 15 Nm)."""
+
+    sine_nm: FiniteFloat = 5.0
+    triangle_nm: FiniteFloat = 5.0
+    offset_nm: FiniteFloat = 5.0
+    t0_s: NonNegativeFloat = 1.0
+    t1_s: NonNegativeFloat = 1.0
+
+
+class Payload(_Strict):
+    """d2: a point mass at a frame from t_s on, unknown to the controllers."""
+
+    mass_kg: PositiveFloat = 2.0
+    t_s: NonNegativeFloat = 2.0
+    frame: str = "tool0"
+
+
+class Noise(_Strict):
+    """Band-limited white noise; SNR relative to the reference signal's power (dB)."""
+
+    position_snr_db: FiniteFloat | None = 124.0
+    velocity_snr_db: FiniteFloat | None = 74.0
+    seed: Annotated[int, Field(ge=0)] = 0
+
+
+class MetricsConfig(_Strict):
+    rise_limits: tuple[float, float] = (0.0, 0.9)
+    settling_band: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.01
+    steady_fraction: Annotated[float, Field(gt=0.0, le=1.0)] = 0.25
+    steady_after_s: NonNegativeFloat | None = None
+    divergence_error_rad: PositiveFloat = 3.0
+    divergence_velocity_rad_s: PositiveFloat = 100.0
+
+    @model_validator(mode="after")
+    def _ordered_limits(self) -> MetricsConfig:
+        lo, hi = self.rise_limits
+        if not 0.0 <= lo < hi <= 1.0:
+            raise ValueError("rise_limits must satisfy 0 <= low < high <= 1")
+        return self
+
+
+class Scenario(_Strict):
+    name: str = "scenario"
+    robot: str = "ur5"
+    joint: str | int = "elbow_joint"
+    home: list[FiniteFloat] | None = None
+    mode: Literal["joint"] = "joint"
+    duration_s: PositiveFloat = 4.0
+    control_rate_hz: Annotated[float, Field(gt=0.0, le=100_000.0)] = 1000.0
+    physics_substeps: Annotated[int, Field(ge=1, le=100)] = 1
+    reference: ReferenceSpec = Field(default_factory=SquareReference)
+    actuator: Literal["ideal", "two_mass"] = "two_mass"
+    torque_limit_nm: PositiveFloat | None = None
+    friction: Friction = Field(default_factory=Friction)
+    external_disturbance: ExternalDisturbance | None = None
+    payload: Payload | None = None
+    inertia_mismatch: Annotated[float, Field(gt=0.0, allow_inf_nan=False)] = 1.0
+    noise: Noise | None = Field(default_factory=Noise)
+    metrics: MetricsConfig = Field(default_factory=MetricsConfig)
+
+    @model_validator(mode="after")
+    def _bounded_length(self) -> Scenario:
+        steps = self.duration_s * self.control_rate_hz
+        if steps > 2_000_000:
+            raise ValueError(f"duration_s x control_rate_hz = {steps:.0f} steps, above 2e6")
+        if steps < 2:
+            raise ValueError("duration_s: the scenario must last at least two control steps")
+        return self
+
+    @property
+    def step_s(self) -> float:
+        return 1.0 / self.control_rate_hz
+
+    @property
+    def n_steps(self) -> int:
+        return int(math.floor(self.duration_s * self.control_rate_hz + 1e-9))
+
+
+def format_validation_error(error: ValidationError, source: str) -> str:
+    """One line per problem, naming the dotted field path and the source."""
+    lines = []
+    for item in error.errors():
+        path = ".".join(str(p) for p in item["loc"] if not str(p).endswith("Reference"))
+        lines.append(f"{source}: {path or '(root)'}: {item['msg']}")
+    return "\n".join(lines)
+
+
+def scenario_from_mapping(data: Any, source: str = "scenario") -> Scenario:
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{source}: expected a mapping of scenario fields")
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as e:
+        raise ScenarioError(format_validation_error(e, source)) from None
+
+
+def load_yaml(path: Path) -> Any:
+    try:
+        return yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise ScenarioError(f"{path}: no such file") from None
+    except yaml.YAMLError as e:
+        raise ScenarioError(f"{path}: not valid YAML: {e}") from None
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario YAML file."""
+    path = Path(path)
+    return scenario_from_mapping(load_yaml(path), str(path))

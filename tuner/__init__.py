@@ -1,0 +1,1 @@
+"""Tuning engine: search spaces, optimisers, checkpoints, best-gain YAML."""
