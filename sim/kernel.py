@@ -33,8 +33,9 @@ def interpolate_periodic(table: np.ndarray, q_start: float, dq: float, q: float)
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def friction_step(v: float, tau_net: float, inertia: float, h: float, coulomb: float,
-                  viscous: float) -> float:
+def friction_step(
+    v: float, tau_net: float, inertia: float, h: float, coulomb: float, viscous: float
+) -> float:
     """Velocity after one implicit step of D v' = tau_net - coulomb sgn(v') - viscous v'."""
     impulse = inertia * v / h + tau_net
     if abs(impulse) <= coulomb:
@@ -42,20 +43,43 @@ def friction_step(v: float, tau_net: float, inertia: float, h: float, coulomb: f
     return (impulse - coulomb * sign(impulse)) / (inertia / h + viscous)
 
 
-def make_joint_kernel(init: Any, step: Any) -> Callable[..., None]:
+def make_joint_kernel(init: Any, step: Any, cache: bool = True) -> Callable[..., None]:
     """Compile the closed loop around one controller's `init` and `step`."""
 
-    @nb.njit(cache=True, parallel=True, nogil=True)
-    def joint_kernel(params: np.ndarray, state: np.ndarray, h: float, substeps: int,
-                     r: np.ndarray, rd: np.ndarray, rdd: np.ndarray,
-                     noise_q: np.ndarray, noise_v: np.ndarray, d_ext: np.ndarray,
-                     q_home: float, plant_inertia: np.ndarray, plant_gravity: np.ndarray,
-                     nominal_gravity: np.ndarray, g_start: float, g_dq: float,
-                     payload_step: int, inertia0: float, ff_c1: float, ff_c2: float,
-                     coulomb: float, viscous: float, tau_max: float, act: np.ndarray,
-                     err_limit: float, v_limit: float,
-                     err_out: np.ndarray, tau_out: np.ndarray, tv_out: np.ndarray,
-                     sat_out: np.ndarray, fail_out: np.ndarray) -> None:
+    @nb.njit(cache=cache, parallel=True, nogil=True)
+    def joint_kernel(
+        params: np.ndarray,
+        state: np.ndarray,
+        h: float,
+        substeps: int,
+        r: np.ndarray,
+        rd: np.ndarray,
+        rdd: np.ndarray,
+        noise_q: np.ndarray,
+        noise_v: np.ndarray,
+        d_ext: np.ndarray,
+        q_initial: float,
+        plant_inertia: np.ndarray,
+        plant_gravity: np.ndarray,
+        nominal_gravity: np.ndarray,
+        g_start: float,
+        g_dq: float,
+        payload_step: int,
+        inertia0: float,
+        ff_c1: float,
+        ff_c2: float,
+        coulomb: float,
+        viscous: float,
+        tau_max: float,
+        act: np.ndarray,
+        err_limit: float,
+        v_limit: float,
+        err_out: np.ndarray,
+        tau_out: np.ndarray,
+        tv_out: np.ndarray,
+        sat_out: np.ndarray,
+        fail_out: np.ndarray,
+    ) -> None:
         batch = params.shape[0]
         n_steps = r.size
         h_p = h / substeps
@@ -63,7 +87,7 @@ def make_joint_kernel(init: Any, step: Any) -> Callable[..., None]:
         for b in nb.prange(batch):
             p = params[b]
             s = state[b]
-            q = q_home
+            q = q_initial
             v = 0.0
             x1 = 0.0
             x2 = 0.0
@@ -76,8 +100,22 @@ def make_joint_kernel(init: Any, step: Any) -> Callable[..., None]:
                 t = k * h
                 y = q + noise_q[k]
                 tau_model = interpolate_periodic(nominal_gravity, g_start, g_dq, y)
-                tau = step(p, s, t, h, y, v + noise_v[k], r[k], rd[k], rdd[k], inertia0,
-                           tau_model, ff_c1, ff_c2, tau_max)
+                tau = step(
+                    p,
+                    s,
+                    t,
+                    h,
+                    y,
+                    v + noise_v[k],
+                    r[k],
+                    rd[k],
+                    rdd[k],
+                    inertia0,
+                    tau_model,
+                    ff_c1,
+                    ff_c2,
+                    tau_max,
+                )
                 if k > 0:
                     tv += abs(tau - tau_prev)
                 tau_prev = tau
@@ -90,12 +128,20 @@ def make_joint_kernel(init: Any, step: Any) -> Callable[..., None]:
                     i = k * substeps + j
                     # actuator: step-averaged output, then its state (eq. (26))
                     link_tau = act[6] * x1 + act[7] * x2 + act[8] * tau
-                    x1, x2 = (act[0] * x1 + act[1] * x2 + act[4] * tau,
-                              act[2] * x1 + act[3] * x2 + act[5] * tau)
+                    x1, x2 = (
+                        act[0] * x1 + act[1] * x2 + act[4] * tau,
+                        act[2] * x1 + act[3] * x2 + act[5] * tau,
+                    )
                     loaded = 1 if i >= payload_step else 0
                     gravity = interpolate_periodic(plant_gravity[loaded], g_start, g_dq, q)
-                    v = friction_step(v, link_tau - gravity - d_ext[i], plant_inertia[loaded],
-                                      h_p, coulomb, viscous)
+                    v = friction_step(
+                        v,
+                        link_tau - gravity - d_ext[i],
+                        plant_inertia[loaded],
+                        h_p,
+                        coulomb,
+                        viscous,
+                    )
                     q += h_p * v
                 if not (abs(r[k] - q) <= err_limit and abs(v) <= v_limit):
                     fail_out[b] = k
@@ -105,4 +151,4 @@ def make_joint_kernel(init: Any, step: Any) -> Callable[..., None]:
             tv_out[b] = tv
             sat_out[b] = saturated
 
-    return joint_kernel  # type: ignore[no-any-return]
+    return joint_kernel

@@ -33,9 +33,19 @@ class MetricsOptions:
 
 
 @nb.njit(cache=True, parallel=True, nogil=True)
-def _edge_metrics(t: np.ndarray, reference: np.ndarray, error: np.ndarray, edges: np.ndarray,
-                  windows: np.ndarray, with_steps: bool, lo: float, hi: float, band: float,
-                  out: np.ndarray, rms: np.ndarray) -> None:
+def _edge_metrics(
+    t: np.ndarray,
+    reference: np.ndarray,
+    error: np.ndarray,
+    edges: np.ndarray,
+    windows: np.ndarray,
+    with_steps: bool,
+    lo: float,
+    hi: float,
+    band: float,
+    out: np.ndarray,
+    rms: np.ndarray,
+) -> None:
     """out[b, e] = (rise, overshoot, settling, mean |e| and max |e| in the steady window)."""
     nan = np.nan
     for b in nb.prange(error.shape[0]):
@@ -89,13 +99,16 @@ def _steady_window(t: np.ndarray, start: int, end: int, options: MetricsOptions)
         first = max(start, int(np.searchsorted(t, options.steady_after_s - 1e-12)))
         if first < end:
             return first, end
-    length = max(1, int(round((end - start) * options.steady_fraction)))
+    length = max(1, round((end - start) * options.steady_fraction))
     return end - length, end
 
 
 def tracking_metrics(
-    t: np.ndarray, reference: np.ndarray, error: np.ndarray,
-    edges: list[tuple[int, int, float, float]], options: MetricsOptions = MetricsOptions(),
+    t: np.ndarray,
+    reference: np.ndarray,
+    error: np.ndarray,
+    edges: list[tuple[int, int, float, float]],
+    options: MetricsOptions = MetricsOptions(),
 ) -> dict[str, np.ndarray]:
     """All step and error metrics of responses with error (B, N) = reference - y.
 
@@ -112,8 +125,19 @@ def tracking_metrics(
     out = np.empty((error.shape[0], len(holds), 5))
     rms = np.empty(error.shape[0])
     lo, hi = options.rise_limits
-    _edge_metrics(np.asarray(t, float), np.asarray(reference, float), np.ascontiguousarray(error),
-                  edge_table, windows, bool(edges), lo, hi, options.settling_band, out, rms)
+    _edge_metrics(
+        np.asarray(t, float),
+        np.asarray(reference, float),
+        np.ascontiguousarray(error),
+        edge_table,
+        windows,
+        bool(edges),
+        lo,
+        hi,
+        options.settling_band,
+        out,
+        rms,
+    )
     return {
         "rise_time_s": out[:, :, 0].mean(axis=1),
         "overshoot_pct": out[:, :, 1].mean(axis=1),
@@ -125,14 +149,18 @@ def tracking_metrics(
 
 
 def step_edge_metrics(
-    t: np.ndarray, y: np.ndarray, level_before: float, level_after: float,
+    t: np.ndarray,
+    y: np.ndarray,
+    level_before: float,
+    level_after: float,
     options: MetricsOptions = MetricsOptions(),
 ) -> dict[str, np.ndarray]:
     """Rise, overshoot and settling of responses y (B, n) to one edge at t[0]."""
     y = np.atleast_2d(np.asarray(y, dtype=float))
     reference = np.full(t.size, float(level_after))
-    metrics = tracking_metrics(t, reference, reference - y,
-                               [(0, t.size, level_before, level_after)], options)
+    metrics = tracking_metrics(
+        t, reference, reference - y, [(0, t.size, level_before, level_after)], options
+    )
     return {key: metrics[key] for key in STEP_KEYS}
 
 
@@ -151,7 +179,10 @@ def edges_of_recording(reference: np.ndarray, y: np.ndarray) -> list[tuple[int, 
         starts.insert(0, 0)
         levels.insert(0, float(y[0]))
     ends = [*starts[1:], reference.size]
-    return [(a, b, before, float(reference[a])) for a, b, before in zip(starts, ends, levels)]
+    return [
+        (a, b, before, float(reference[a]))
+        for a, b, before in zip(starts, ends, levels, strict=True)
+    ]
 
 
 def metrics_of_recording(

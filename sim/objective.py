@@ -38,13 +38,18 @@ class ObjectiveWeights:
 
 
 def scenario_objective(
-    metrics: dict[str, np.ndarray], success: np.ndarray, fail_time_s: np.ndarray,
-    duration_s: float, has_steps: bool, weights: ObjectiveWeights = ObjectiveWeights(),
+    metrics: dict[str, np.ndarray],
+    success: np.ndarray,
+    fail_time_s: np.ndarray,
+    duration_s: float,
+    has_steps: bool,
+    weights: ObjectiveWeights = ObjectiveWeights(),
 ) -> np.ndarray:
     """J_s per sample (B,). A step that never rises or settles counts as 2 x duration."""
     late = 2.0 * duration_s
     j = weights.steady_state_error * np.nan_to_num(
-        metrics["steady_state_error_deg"] / weights.steady_state_error_scale_deg, nan=np.inf)
+        metrics["steady_state_error_deg"] / weights.steady_state_error_scale_deg, nan=np.inf
+    )
     if has_steps:
         rise = np.where(np.isnan(metrics["rise_time_s"]), late, metrics["rise_time_s"])
         settle = np.where(np.isnan(metrics["settling_time_s"]), late, metrics["settling_time_s"])

@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from functools import lru_cache
+from functools import cache, lru_cache
 from typing import Any
 
 import numpy as np
@@ -23,6 +23,8 @@ from sim.metrics import MetricsOptions, tracking_metrics
 from sim.objective import ObjectiveWeights, scenario_objective
 from sim.scenario import Scenario
 
+DEFAULT_WEIGHTS = ObjectiveWeights()
+
 
 @dataclass(frozen=True)
 class Plant:
@@ -33,7 +35,7 @@ class Plant:
     noise_q: np.ndarray
     noise_v: np.ndarray
     external_nm: np.ndarray  # on the physics grid
-    home_rad: float
+    initial_rad: float  # home angle + the reference level before its start
     plant_inertia: np.ndarray  # (2,): before, after the payload
     plant_gravity: np.ndarray  # (2, table)
     nominal_gravity: np.ndarray
@@ -73,22 +75,27 @@ def build_plant(sc: Scenario) -> Plant:
     home_key = tuple(float(x) for x in home)
     nominal = robot.cached_joint_dynamics(sc.robot, sc.joint, home_key, 0.0, "")
     if sc.payload is not None:
-        loaded = robot.cached_joint_dynamics(sc.robot, sc.joint, home_key, sc.payload.mass_kg,
-                                             sc.payload.frame)
+        loaded = robot.cached_joint_dynamics(
+            sc.robot, sc.joint, home_key, sc.payload.mass_kg, sc.payload.frame
+        )
         payload_step = int(np.ceil(sc.payload.t_s / h * sc.physics_substeps - 1e-9))
     else:
         loaded, payload_step = nominal, np.iinfo(np.int64).max
     ref = _reference(sc, t)
-    reference = signals.Reference(ref.position + home_j, ref.velocity, ref.acceleration,
-                                  ref.edges and [(a, b, lo + home_j, hi + home_j)
-                                                 for a, b, lo, hi in ref.edges])
+    reference = signals.Reference(
+        ref.position + home_j,
+        ref.velocity,
+        ref.acceleration,
+        ref.edges and [(a, b, lo + home_j, hi + home_j) for a, b, lo, hi in ref.edges],
+    )
     noise_q, noise_v = _noise(sc, ref.position, n)
     t_phys = np.arange(n * sc.physics_substeps) * (h / sc.physics_substeps)
     external = np.zeros_like(t_phys)
     if sc.external_disturbance is not None:
         d = sc.external_disturbance
-        external = signals.external_disturbance(t_phys, d.sine_nm, d.triangle_nm, d.offset_nm,
-                                                d.t0_s, d.t1_s)
+        external = signals.external_disturbance(
+            t_phys, d.sine_nm, d.triangle_nm, d.offset_nm, d.t0_s, d.t1_s
+        )
     coulomb0, viscous0 = robot.default_friction(sc.robot, index)
     coulomb = sc.friction.coulomb_nm if sc.friction.coulomb_nm is not None else coulomb0
     viscous = sc.friction.viscous_nm_s if sc.friction.viscous_nm_s is not None else viscous0
@@ -96,15 +103,25 @@ def build_plant(sc: Scenario) -> Plant:
     tau_max = sc.torque_limit_nm or robot.default_torque_limit(sc.robot, index)
     act = actuator(sc.actuator, h / sc.physics_substeps).packed()
     return Plant(
-        time_s=t, reference=reference, noise_q=noise_q, noise_v=noise_v, external_nm=external,
-        home_rad=home_j,
+        time_s=t,
+        reference=reference,
+        noise_q=noise_q,
+        noise_v=noise_v,
+        external_nm=external,
+        initial_rad=home_j + sc.reference.offset_rad,
         plant_inertia=np.array([nominal.inertia_kgm2, loaded.inertia_kgm2]),
         plant_gravity=np.stack([nominal.gravity_nm, loaded.gravity_nm]),
-        nominal_gravity=nominal.gravity_nm, gravity_start_rad=nominal.q_start_rad,
-        gravity_step_rad=nominal.dq_rad, payload_step=payload_step,
+        nominal_gravity=nominal.gravity_nm,
+        gravity_start_rad=nominal.q_start_rad,
+        gravity_step_rad=nominal.dq_rad,
+        payload_step=payload_step,
         inertia0=nominal.inertia_kgm2 / sc.inertia_mismatch,
-        ff_coulomb=fraction * coulomb, ff_viscous=fraction * viscous,
-        coulomb=coulomb, viscous=viscous, tau_max=float(tau_max), actuator=act,
+        ff_coulomb=fraction * coulomb,
+        ff_viscous=fraction * viscous,
+        coulomb=coulomb,
+        viscous=viscous,
+        tau_max=float(tau_max),
+        actuator=act,
     )
 
 
@@ -113,10 +130,12 @@ def _reference(sc: Scenario, t: np.ndarray) -> signals.Reference:
     if spec.kind == "step":
         return signals.step_reference(t, spec.amplitude_rad, spec.start_s, spec.offset_rad)
     if spec.kind == "square":
-        return signals.square_reference(t, spec.amplitude_rad, spec.period_s, spec.start_s,
-                                        spec.offset_rad)
-    return signals.sine_reference(t, spec.amplitude_rad, spec.period_s, spec.start_s,
-                                  spec.offset_rad)
+        return signals.square_reference(
+            t, spec.amplitude_rad, spec.period_s, spec.start_s, spec.offset_rad
+        )
+    return signals.sine_reference(
+        t, spec.amplitude_rad, spec.period_s, spec.start_s, spec.offset_rad
+    )
 
 
 def _noise(sc: Scenario, reference: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -125,14 +144,79 @@ def _noise(sc: Scenario, reference: np.ndarray, n: int) -> tuple[np.ndarray, np.
     rng = np.random.default_rng(sc.noise.seed)
     sigma_q = signals.noise_sigma(reference, sc.noise.position_snr_db)
     sigma_v = signals.noise_sigma(reference, sc.noise.velocity_snr_db)
-    return (signals.band_limited_noise(rng, n, sigma_q),
-            signals.band_limited_noise(rng, n, sigma_v))
+    return (
+        signals.band_limited_noise(rng, n, sigma_q),
+        signals.band_limited_noise(rng, n, sigma_v),
+    )
 
 
-@lru_cache(maxsize=None)
+@cache
 def kernel_for(controller: str) -> Any:
     spec = get_controller(controller)
     return make_joint_kernel(spec.init, spec.step)
+
+
+@dataclass(frozen=True)
+class RawRun:
+    """What the kernel wrote: errors (B, N), torques (B, N) if recorded, per-sample totals."""
+
+    error_rad: np.ndarray
+    torque_nm: np.ndarray | None
+    torque_variation_nm: np.ndarray
+    saturated_steps: np.ndarray
+    fail_step: np.ndarray  # -1 where the run did not fail
+
+
+def run_kernel(
+    kernel: Any,
+    params: np.ndarray,
+    state: np.ndarray,
+    scenario: Scenario,
+    plant: Plant,
+    record_torque: bool = False,
+) -> RawRun:
+    """Call a compiled joint kernel (see `sim.kernel`) on a plant; state is (B, S) scratch."""
+    batch, n = params.shape[0], plant.time_s.size
+    error = np.empty((batch, n), dtype=np.float32)
+    torque = np.empty((batch, n if record_torque else 0), dtype=np.float32)
+    tv = np.empty(batch)
+    saturated = np.empty(batch, dtype=np.int64)
+    fail_step = np.empty(batch, dtype=np.int64)
+    cfg = scenario.metrics
+    kernel(
+        params,
+        state,
+        scenario.step_s,
+        scenario.physics_substeps,
+        plant.reference.position,
+        plant.reference.velocity,
+        plant.reference.acceleration,
+        plant.noise_q,
+        plant.noise_v,
+        plant.external_nm,
+        plant.initial_rad,
+        plant.plant_inertia,
+        plant.plant_gravity,
+        plant.nominal_gravity,
+        plant.gravity_start_rad,
+        plant.gravity_step_rad,
+        plant.payload_step,
+        plant.inertia0,
+        plant.ff_coulomb,
+        plant.ff_viscous,
+        plant.coulomb,
+        plant.viscous,
+        plant.tau_max,
+        plant.actuator,
+        cfg.divergence_error_rad,
+        cfg.divergence_velocity_rad_s,
+        error,
+        torque,
+        tv,
+        saturated,
+        fail_step,
+    )
+    return RawRun(error, torque if record_torque else None, tv, saturated, fail_step)
 
 
 @dataclass
@@ -176,7 +260,7 @@ def simulate(
     gains: Mapping[str, Any] | np.ndarray | None = None,
     *,
     record_torque: bool = False,
-    weights: ObjectiveWeights = ObjectiveWeights(),
+    weights: ObjectiveWeights = DEFAULT_WEIGHTS,
 ) -> SimResult:
     """Run B closed loops of `controller` on `scenario`, B = number of gain sets.
 
@@ -199,36 +283,40 @@ def simulate(
     plant = plant_of(scenario)
     h = scenario.step_s
     params = np.ascontiguousarray(spec.prepare(spec.columns(matrix), h))
-    batch, n = matrix.shape[0], plant.time_s.size
-    state = np.zeros((batch, spec.state_size(params)))
-    error = np.empty((batch, n), dtype=np.float32)
-    torque = np.empty((batch, n if record_torque else 0), dtype=np.float32)
-    tv = np.empty(batch)
-    saturated = np.empty(batch, dtype=np.int64)
-    fail_step = np.empty(batch, dtype=np.int64)
+    state = np.zeros((matrix.shape[0], spec.state_size(params)))
+    raw = run_kernel(kernel_for(spec.name), params, state, scenario, plant, record_torque)
+    n = plant.time_s.size
     cfg = scenario.metrics
-    kernel_for(spec.name)(
-        params, state, h, scenario.physics_substeps, plant.reference.position,
-        plant.reference.velocity, plant.reference.acceleration, plant.noise_q, plant.noise_v,
-        plant.external_nm, plant.home_rad, plant.plant_inertia, plant.plant_gravity,
-        plant.nominal_gravity, plant.gravity_start_rad, plant.gravity_step_rad,
-        plant.payload_step, plant.inertia0, plant.ff_coulomb, plant.ff_viscous, plant.coulomb,
-        plant.viscous, plant.tau_max, plant.actuator, cfg.divergence_error_rad,
-        cfg.divergence_velocity_rad_s, error, torque, tv, saturated, fail_step,
+    options = MetricsOptions(
+        cfg.rise_limits, cfg.settling_band, cfg.steady_fraction, cfg.steady_after_s
     )
-    options = MetricsOptions(cfg.rise_limits, cfg.settling_band, cfg.steady_fraction,
-                             cfg.steady_after_s)
-    metrics = tracking_metrics(plant.time_s, plant.reference.position, error,
-                               plant.reference.edges, options)
-    metrics["chattering_nm"] = tv
-    metrics["saturated_fraction"] = saturated / n
-    success = fail_step < 0
-    fail_time = np.where(success, scenario.duration_s, fail_step * h)
+    metrics = tracking_metrics(
+        plant.time_s, plant.reference.position, raw.error_rad, plant.reference.edges, options
+    )
+    metrics["chattering_nm"] = raw.torque_variation_nm
+    metrics["saturated_fraction"] = raw.saturated_steps / n
+    success = raw.fail_step < 0
+    fail_time = np.where(success, scenario.duration_s, raw.fail_step * h)
     for key in metrics:
         metrics[key] = np.where(success, metrics[key], np.nan)
-    objective = scenario_objective(metrics, success, fail_time, scenario.duration_s,
-                                   plant.has_steps, weights)
-    messages = ["ok" if ok else f"diverged at t = {ft:.3f} s" for ok, ft in zip(success, fail_time)]
-    return SimResult(spec.name, scenario, matrix, plant.time_s, plant.reference.position, error,
-                     torque if record_torque else None, metrics, success, fail_time, objective,
-                     messages)
+    objective = scenario_objective(
+        metrics, success, fail_time, scenario.duration_s, plant.has_steps, weights
+    )
+    messages = [
+        "ok" if ok else f"diverged at t = {ft:.3f} s"
+        for ok, ft in zip(success, fail_time, strict=True)
+    ]
+    return SimResult(
+        spec.name,
+        scenario,
+        matrix,
+        plant.time_s,
+        plant.reference.position,
+        raw.error_rad,
+        raw.torque_nm,
+        metrics,
+        success,
+        fail_time,
+        objective,
+        messages,
+    )

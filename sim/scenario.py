@@ -1,7 +1,8 @@
 """Scenario description: robot, joint, reference, disturbances, actuator, noise, duration.
 
 A scenario is data (pydantic, loadable from YAML); validation errors name the field.
-Reference angles are relative to the joint's home angle.
+Reference angles are relative to the joint's home angle; the joint starts at rest at the
+reference's level before its start (home + offset), the other joints stay at home.
 """
 
 from __future__ import annotations
@@ -52,6 +53,9 @@ class SineReference(_Strict):
 ReferenceSpec = Annotated[
     StepReference | SquareReference | SineReference, Field(discriminator="kind")
 ]
+
+
+REFERENCE_KINDS = ("step", "square", "sine")
 
 
 class Friction(_Strict):
@@ -132,20 +136,31 @@ class Scenario(_Strict):
             raise ValueError("duration_s: the scenario must last at least two control steps")
         return self
 
+    def replace(self, **changes: Any) -> Scenario:
+        """A validated copy with some fields changed (nested fields as mappings)."""
+        return scenario_from_mapping({**self.model_dump(), **changes}, self.name)
+
     @property
     def step_s(self) -> float:
         return 1.0 / self.control_rate_hz
 
     @property
     def n_steps(self) -> int:
-        return int(math.floor(self.duration_s * self.control_rate_hz + 1e-9))
+        return math.floor(self.duration_s * self.control_rate_hz + 1e-9)
 
 
 def format_validation_error(error: ValidationError, source: str) -> str:
     """One line per problem, naming the dotted field path and the source."""
     lines = []
     for item in error.errors():
-        path = ".".join(str(p) for p in item["loc"] if not str(p).endswith("Reference"))
+        loc = [str(p) for p in item["loc"]]
+        # drop the tag that pydantic puts after a discriminated union (reference.sine.x)
+        loc = [
+            p
+            for i, p in enumerate(loc)
+            if not (i and loc[i - 1] == "reference" and p in REFERENCE_KINDS)
+        ]
+        path = ".".join(loc)
         lines.append(f"{source}: {path or '(root)'}: {item['msg']}")
     return "\n".join(lines)
 

@@ -52,8 +52,11 @@ def _piecewise_constant(position: np.ndarray, initial_level: float) -> Reference
     """Derivatives are zero away from edges; the edges are listed for the step metrics."""
     previous = np.concatenate([[initial_level], position[:-1]])
     starts = np.flatnonzero(position != previous)
-    ends = np.concatenate([starts[1:], [position.size]])
-    edges = [(int(a), int(b), float(previous[a]), float(position[a])) for a, b in zip(starts, ends)]
+    ends = np.concatenate([starts[1:], [position.size]])[: starts.size]
+    edges = [
+        (int(a), int(b), float(previous[a]), float(position[a]))
+        for a, b in zip(starts, ends, strict=True)
+    ]
     zeros = np.zeros_like(position)
     return Reference(position, zeros, zeros.copy(), edges)
 

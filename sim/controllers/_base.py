@@ -84,8 +84,9 @@ class ControllerSpec:
                     f"{self.name}: unknown gain(s) {', '.join(unknown)}; "
                     f"gains: {', '.join(self.gain_names)}"
                 )
-            columns = [np.atleast_1d(np.asarray(gains.get(g.name, g.default), float))
-                       for g in self.gains]
+            columns = [
+                np.atleast_1d(np.asarray(gains.get(g.name, g.default), float)) for g in self.gains
+            ]
             batch = max(c.size for c in columns)
             if any(c.size not in (1, batch) for c in columns):
                 raise GainError(f"{self.name}: gain arrays must share one batch size")

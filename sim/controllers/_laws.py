@@ -8,10 +8,10 @@ from math import comb
 import numba as nb
 import numpy as np
 
-JIT = {"cache": True, "nogil": True, "inline": "always", "fastmath": False}
+jit_inline = nb.njit(cache=True, nogil=True, inline="always")
 
 
-@nb.njit(**JIT)
+@jit_inline
 def sign(x: float) -> float:
     if x > 0.0:
         return 1.0
@@ -20,7 +20,7 @@ def sign(x: float) -> float:
     return 0.0
 
 
-@nb.njit(**JIT)
+@jit_inline
 def switching(s: float, boundary_layer: float) -> float:
     """sgn(s), or the saturation s/phi inside a boundary layer phi > 0 (less chattering)."""
     if boundary_layer > 0.0:
@@ -28,18 +28,18 @@ def switching(s: float, boundary_layer: float) -> float:
     return sign(s)
 
 
-@nb.njit(**JIT)
+@jit_inline
 def saturate(x: float, limit: float) -> float:
     return min(limit, max(-limit, x))
 
 
-@nb.njit(**JIT)
+@jit_inline
 def friction_feedforward(velocity: float, coulomb: float, viscous: float) -> float:
     """Feedforward of eq. (27), f_c1 sgn(q') + f_c2 q', at the controller's velocity."""
     return coulomb * sign(velocity) + viscous * velocity
 
 
-@nb.njit(**JIT)
+@jit_inline
 def fhan(x1: float, x2: float, r0: float, h0: float) -> float:
     """Han's time-optimal synthesis function, eq. (4); x2 is already scaled by c."""
     d = max(r0 * h0 * h0, 1e-300)  # guard d = r0 h0^2 > 0
@@ -53,22 +53,33 @@ def fhan(x1: float, x2: float, r0: float, h0: float) -> float:
     return -r0 * (a / d - sign(a)) * s2 - r0 * sign(a)
 
 
-@nb.njit(**JIT)
+@jit_inline
 def eso3_update(z: np.ndarray, p: np.ndarray, o: int, u: float, y: float) -> None:
     """z <- Phi z + Gu u + Gy y for 3 states; Phi (9), Gu (3), Gy (3) packed in p from o."""
     z0, z1, z2 = z[0], z[1], z[2]
     for i in range(3):
-        z[i] = (p[o + 3 * i] * z0 + p[o + 3 * i + 1] * z1 + p[o + 3 * i + 2] * z2
-                + p[o + 9 + i] * u + p[o + 12 + i] * y)
+        z[i] = (
+            p[o + 3 * i] * z0
+            + p[o + 3 * i + 1] * z1
+            + p[o + 3 * i + 2] * z2
+            + p[o + 9 + i] * u
+            + p[o + 12 + i] * y
+        )
 
 
-@nb.njit(**JIT)
+@jit_inline
 def gpio4_update(z: np.ndarray, p: np.ndarray, o: int, u: float, y: float) -> None:
     """z <- Phi z + Gu u + Gy y for 4 states; Phi (16), Gu (4), Gy (4) packed in p from o."""
     z0, z1, z2, z3 = z[0], z[1], z[2], z[3]
     for i in range(4):
-        z[i] = (p[o + 4 * i] * z0 + p[o + 4 * i + 1] * z1 + p[o + 4 * i + 2] * z2
-                + p[o + 4 * i + 3] * z3 + p[o + 16 + i] * u + p[o + 20 + i] * y)
+        z[i] = (
+            p[o + 4 * i] * z0
+            + p[o + 4 * i + 1] * z1
+            + p[o + 4 * i + 2] * z2
+            + p[o + 4 * i + 3] * z3
+            + p[o + 16 + i] * u
+            + p[o + 20 + i] * y
+        )
 
 
 def observer_gains(bandwidth: np.ndarray, n_states: int) -> np.ndarray:

@@ -20,15 +20,14 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
-import numba as nb
 import numpy as np
 
 from sim.controllers._base import ControllerSpec, Gain
 from sim.controllers._laws import (
-    JIT,
     fhan,
     friction_feedforward,
     gpio4_update,
+    jit_inline,
     observer_coefficients,
     saturate,
     switching,
@@ -38,27 +37,64 @@ GAINS = (
     Gain("c1", 0.1, 2000.0, 30.0, "1/s", "log", doc="sliding surface slope, eq. (13)"),
     Gain("xi", 0.001, 1e4, 1.0, "rad/s^2", "log", doc="switching gain, eq. (14)"),
     Gain("k", 0.1, 2000.0, 30.0, "1/s", "log", doc="proportional reaching gain, eq. (14)"),
-    Gain("wo", 5.0, 3000.0, 200.0, "rad/s", "log",
-         doc="GPIO bandwidth; the paper's first GPIO gain 800 = 4 wo"),
+    Gain(
+        "wo",
+        5.0,
+        3000.0,
+        200.0,
+        "rad/s",
+        "log",
+        doc="GPIO bandwidth; the paper's first GPIO gain 800 = 4 wo",
+    ),
     Gain("td_r0", 1.0, 1e5, 100.0, "rad/s^2", "log", doc="TD speed factor r0, eq. (3)"),
     Gain("td_h0_s", 1e-4, 0.1, 0.005, "s", "log", tune=False, doc="TD filter factor h0"),
     Gain("td_damping", 0.05, 10.0, 1.0, "", tune=False, doc="TD damping factor c"),
-    Gain("sigma_z4", 1e-3, 1e9, 1e4, "rad/s^3", "log", tune=False,
-         doc="compensation variance sigma, eq. (18)"),
-    Gain("rate_a", 0.01, 1e4, 100.0, "1/s", "log", tune=False,
-         doc="disturbance evolution rate a, eq. (19)"),
-    Gain("window_s", 1e-3, 1.0, 0.05, "s", "log", tune=False,
-         doc="weighting time length t_f, eq. (19)-(20)"),
-    Gain("boundary_layer", 0.0, 100.0, 0.0, "rad/s", tune=False,
-         doc="0: sign function; > 0: saturation within this band"),
+    Gain(
+        "sigma_z4",
+        1e-3,
+        1e9,
+        1e4,
+        "rad/s^3",
+        "log",
+        tune=False,
+        doc="compensation variance sigma, eq. (18)",
+    ),
+    Gain(
+        "rate_a",
+        0.01,
+        1e4,
+        100.0,
+        "1/s",
+        "log",
+        tune=False,
+        doc="disturbance evolution rate a, eq. (19)",
+    ),
+    Gain(
+        "window_s",
+        1e-3,
+        1.0,
+        0.05,
+        "s",
+        "log",
+        tune=False,
+        doc="weighting time length t_f, eq. (19)-(20)",
+    ),
+    Gain(
+        "boundary_layer",
+        0.0,
+        100.0,
+        0.0,
+        "rad/s",
+        tune=False,
+        doc="0: sign function; > 0: saturation within this band",
+    ),
     Gain("bound_sigma3", 0.0, 1e4, 0.0, "rad/s^2", tune=False, doc="sigma3, eq. (16)"),
     Gain("bound_fu", 0.0, 1e4, 0.0, "rad/s^2", tune=False, doc="f_u, eq. (16)"),
     Gain("bound_fl", -1e4, 1e4, 0.0, "rad/s^2", tune=False, doc="f_l, eq. (16)"),
     Gain("bound_decay_s", 1e-4, 1e3, 1.0, "s", "log", tune=False, doc="tau_z of zeta1"),
     Gain("bound_until_s", 0.0, 1e3, 0.0, "s", tune=False, doc="t_zeta of zeta2, zeta3"),
 )
-(C1, XI, K, R0, H0, TDC, SIGMA, RATE, TF, BL, SIGMA3, FU, FL, TAUZ, TZETA, WINDOW,
- OBS) = range(17)
+(C1, XI, K, R0, H0, TDC, SIGMA, RATE, TF, BL, SIGMA3, FU, FL, TAUZ, TZETA, WINDOW, OBS) = range(17)
 # state: GPIO z1..z4, TD position and velocity, window sum and index, window buffer
 Z3, Z4, TD_POS, TD_VEL, WSUM, WIDX, WBUF = 2, 3, 4, 5, 6, 7, 8
 
@@ -68,10 +104,26 @@ def window_steps(window_s: np.ndarray, step_s: float) -> np.ndarray:
 
 
 def prepare(gains: Mapping[str, np.ndarray], step_s: float) -> np.ndarray:
-    columns = [gains[name] for name in (
-        "c1", "xi", "k", "td_r0", "td_h0_s", "td_damping", "sigma_z4", "rate_a", "window_s",
-        "boundary_layer", "bound_sigma3", "bound_fu", "bound_fl", "bound_decay_s",
-        "bound_until_s")]
+    columns = [
+        gains[name]
+        for name in (
+            "c1",
+            "xi",
+            "k",
+            "td_r0",
+            "td_h0_s",
+            "td_damping",
+            "sigma_z4",
+            "rate_a",
+            "window_s",
+            "boundary_layer",
+            "bound_sigma3",
+            "bound_fu",
+            "bound_fl",
+            "bound_decay_s",
+            "bound_until_s",
+        )
+    ]
     columns.append(window_steps(gains["window_s"], step_s))
     observer = observer_coefficients(gains["wo"], 4, step_s)
     return np.column_stack([*columns, observer])
@@ -81,14 +133,14 @@ def state_size(params: np.ndarray) -> int:
     return WBUF + int(params[:, WINDOW].max())
 
 
-@nb.njit(**JIT)
+@jit_inline
 def init(p: np.ndarray, s: np.ndarray, y0: float) -> None:
     s[:] = 0.0
     s[0] = y0
     s[TD_POS] = y0
 
 
-@nb.njit(**JIT)
+@jit_inline
 def regularisation(p: np.ndarray, s: np.ndarray, t: float) -> float:
     """f(z4) of eq. (18)-(20): running mean of gamma(t - t_f) phi(z4) over t_f seconds."""
     phi = math.exp(-(s[Z4] * s[Z4]) / (p[SIGMA] * p[SIGMA]))
@@ -101,10 +153,23 @@ def regularisation(p: np.ndarray, s: np.ndarray, t: float) -> float:
     return min(1.0, max(0.0, s[WSUM] / p[WINDOW]))
 
 
-@nb.njit(**JIT)
-def step(p: np.ndarray, s: np.ndarray, t: float, h: float, y: float, v: float, r: float,
-         rd: float, rdd: float, inertia0: float, tau_model: float, ff_c1: float,
-         ff_c2: float, tau_max: float) -> float:
+@jit_inline
+def step(
+    p: np.ndarray,
+    s: np.ndarray,
+    t: float,
+    h: float,
+    y: float,
+    v: float,
+    r: float,
+    rd: float,
+    rdd: float,
+    inertia0: float,
+    tau_model: float,
+    ff_c1: float,
+    ff_c2: float,
+    tau_max: float,
+) -> float:
     # TD, eq. (3)-(4): smoothed reference, its rate and acceleration
     qd, qd_dot = s[TD_POS], s[TD_VEL]
     qdd = fhan(qd - r, p[TDC] * qd_dot, p[R0], p[H0])
@@ -127,5 +192,6 @@ def step(p: np.ndarray, s: np.ndarray, t: float, h: float, y: float, v: float, r
     return tau
 
 
-SPEC = ControllerSpec("dosmc", "DOSMC", GAINS, prepare, state_size, init, step,
-                      uses_observer_velocity=True)
+SPEC = ControllerSpec(
+    "dosmc", "DOSMC", GAINS, prepare, state_size, init, step, uses_observer_velocity=True
+)

@@ -10,22 +10,28 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-import numba as nb
 import numpy as np
 
 from sim.controllers._base import ControllerSpec, Gain
 from sim.controllers._laws import (
-    JIT,
     eso3_update,
     friction_feedforward,
+    jit_inline,
     observer_coefficients,
     saturate,
 )
 
 GAINS = (
     Gain("wc", 0.5, 1000.0, 20.0, "rad/s", "log", doc="controller bandwidth"),
-    Gain("wo", 5.0, 5000.0, 800.0 / 3.0, "rad/s", "log",
-         doc="observer bandwidth; the paper's first ESO gain 800 = 3 wo"),
+    Gain(
+        "wo",
+        5.0,
+        5000.0,
+        800.0 / 3.0,
+        "rad/s",
+        "log",
+        doc="observer bandwidth; the paper's first ESO gain 800 = 3 wo",
+    ),
     Gain("b0_scale", 0.05, 20.0, 1.0, "", "log", doc="b0 in units of the nominal 1/D0"),
 )
 WC, B0SCALE, OBS = 0, 1, 2
@@ -40,17 +46,30 @@ def state_size(params: np.ndarray) -> int:
     return 3
 
 
-@nb.njit(**JIT)
+@jit_inline
 def init(p: np.ndarray, s: np.ndarray, y0: float) -> None:
     s[0] = y0
     s[1] = 0.0
     s[2] = 0.0
 
 
-@nb.njit(**JIT)
-def step(p: np.ndarray, s: np.ndarray, t: float, h: float, y: float, v: float, r: float,
-         rd: float, rdd: float, inertia0: float, tau_model: float, ff_c1: float,
-         ff_c2: float, tau_max: float) -> float:
+@jit_inline
+def step(
+    p: np.ndarray,
+    s: np.ndarray,
+    t: float,
+    h: float,
+    y: float,
+    v: float,
+    r: float,
+    rd: float,
+    rdd: float,
+    inertia0: float,
+    tau_model: float,
+    ff_c1: float,
+    ff_c2: float,
+    tau_max: float,
+) -> float:
     b0 = p[B0SCALE] / inertia0
     wc = p[WC]
     u0 = wc * wc * (r - s[0]) + 2.0 * wc * (rd - s[1]) + rdd
@@ -60,5 +79,6 @@ def step(p: np.ndarray, s: np.ndarray, t: float, h: float, y: float, v: float, r
     return tau
 
 
-SPEC = ControllerSpec("ladrc", "LADRC", GAINS, prepare, state_size, init, step,
-                      uses_observer_velocity=True)
+SPEC = ControllerSpec(
+    "ladrc", "LADRC", GAINS, prepare, state_size, init, step, uses_observer_velocity=True
+)

@@ -8,18 +8,24 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-import numba as nb
 import numpy as np
 
 from sim.controllers._base import ControllerSpec, Gain
-from sim.controllers._laws import JIT, friction_feedforward, saturate, switching
+from sim.controllers._laws import friction_feedforward, jit_inline, saturate, switching
 
 GAINS = (
     Gain("c", 0.1, 2000.0, 30.0, "1/s", "log", doc="sliding surface slope"),
     Gain("xi", 0.001, 1e4, 1.0, "rad/s^2", "log", doc="switching gain"),
     Gain("k", 0.1, 2000.0, 30.0, "1/s", "log", doc="proportional reaching gain"),
-    Gain("boundary_layer", 0.0, 100.0, 0.0, "rad/s", tune=False,
-         doc="0: sign function; > 0: saturation within this band"),
+    Gain(
+        "boundary_layer",
+        0.0,
+        100.0,
+        0.0,
+        "rad/s",
+        tune=False,
+        doc="0: sign function; > 0: saturation within this band",
+    ),
 )
 C, XI, K, BL = range(4)
 
@@ -32,15 +38,28 @@ def state_size(params: np.ndarray) -> int:
     return 1
 
 
-@nb.njit(**JIT)
+@jit_inline
 def init(p: np.ndarray, s: np.ndarray, y0: float) -> None:
     s[0] = 0.0
 
 
-@nb.njit(**JIT)
-def step(p: np.ndarray, s: np.ndarray, t: float, h: float, y: float, v: float, r: float,
-         rd: float, rdd: float, inertia0: float, tau_model: float, ff_c1: float,
-         ff_c2: float, tau_max: float) -> float:
+@jit_inline
+def step(
+    p: np.ndarray,
+    s: np.ndarray,
+    t: float,
+    h: float,
+    y: float,
+    v: float,
+    r: float,
+    rd: float,
+    rdd: float,
+    inertia0: float,
+    tau_model: float,
+    ff_c1: float,
+    ff_c2: float,
+    tau_max: float,
+) -> float:
     e1 = r - y
     e2 = rd - v
     sliding = p[C] * e1 + e2
@@ -49,5 +68,6 @@ def step(p: np.ndarray, s: np.ndarray, t: float, h: float, y: float, v: float, r
     return saturate(tau, tau_max)
 
 
-SPEC = ControllerSpec("smc", "SMC", GAINS, prepare, state_size, init, step,
-                      uses_observer_velocity=False)
+SPEC = ControllerSpec(
+    "smc", "SMC", GAINS, prepare, state_size, init, step, uses_observer_velocity=False
+)

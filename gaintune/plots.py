@@ -1,0 +1,41 @@
+"""Figures of simulated responses (matplotlib, no display needed)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from sim.runner import SimResult
+
+
+def plot_responses(results: Sequence[SimResult], path: str | Path, sample: int = 0) -> Path:
+    """Reference and response, tracking error and torque of one sample per result."""
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    first = results[0]
+    axes[0].plot(first.time_s, np.degrees(first.reference_rad), "k--", lw=1.2, label="reference")
+    for result in results:
+        label = result.controller.upper()
+        axes[0].plot(result.time_s, np.degrees(result.position_rad[sample]), lw=1.0, label=label)
+        axes[1].plot(result.time_s, np.degrees(result.error_rad[sample]), lw=1.0, label=label)
+        if result.torque_nm is not None:
+            axes[2].plot(result.time_s, result.torque_nm[sample], lw=0.8, label=label)
+    axes[0].set_ylabel("joint angle (deg)")
+    axes[1].set_ylabel("error (deg)")
+    axes[2].set_ylabel("torque command (Nm)")
+    axes[2].set_xlabel("time (s)")
+    axes[0].set_title(f"{first.scenario.name}: {first.scenario.robot} {first.scenario.joint}")
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out

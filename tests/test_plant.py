@@ -1,0 +1,177 @@
+"""The joint plant against pinocchio's own algorithms and an independent ODE integration."""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+import pinocchio as pin
+import pytest
+from scipy.integrate import solve_ivp
+from scipy.signal import cont2discrete, lsim
+
+from sim import actuators, robot
+from sim.kernel import make_joint_kernel
+from sim.runner import plant_of, run_kernel
+from sim.scenario import Scenario
+
+HOME = np.array([0.3, -1.2, 0.4, -0.8, 1.1, 0.2])
+
+
+@pytest.fixture(scope="module")
+def ur5() -> pin.Model:
+    return robot.load_model("ur5")[0]
+
+
+def test_unknown_robot_names_the_valid_ones() -> None:
+    with pytest.raises(robot.RobotError, match="valid robots: .*ur5"):
+        robot.load_model("ur55")
+
+
+def test_unknown_joint_names_the_valid_ones(ur5: pin.Model) -> None:
+    with pytest.raises(robot.RobotError, match="valid joints: .*elbow_joint"):
+        robot.joint_id(ur5, "knee")
+
+
+@pytest.mark.parametrize("joint", ["shoulder_lift_joint", "elbow_joint", "wrist_1_joint"])
+def test_inertia_and_gravity_agree_with_pinocchio(ur5: pin.Model, joint: str) -> None:
+    jid = robot.joint_id(ur5, joint)
+    dyn = robot.joint_dynamics(ur5, jid, HOME)
+    data = ur5.createData()
+    rng = np.random.default_rng(1)
+    for angle in rng.uniform(-4.0, 4.0, 20):
+        q = HOME.copy()
+        q[jid - 1] = angle
+        # D_jj does not depend on the joint's own angle for a serial arm
+        assert dyn.inertia_kgm2 == pytest.approx(
+            pin.crba(ur5, data, q)[jid - 1, jid - 1], rel=1e-12
+        )
+        g = pin.computeGeneralizedGravity(ur5, data, q)[jid - 1]
+        assert dyn.gravity(angle) == pytest.approx(g, abs=2e-5 * max(1.0, abs(g)))
+
+
+def test_payload_is_a_point_mass_at_the_tool(ur5: pin.Model) -> None:
+    """D_jj grows by m |J_v|^2 and G_j by m g J_v,z, J_v the tool point's Jacobian column."""
+    jid = robot.joint_id(ur5, "elbow_joint")
+    loaded = robot.with_payload(ur5, 2.0, "tool0")
+    data = ur5.createData()
+    jacobian = pin.computeFrameJacobian(
+        ur5, data, HOME, ur5.getFrameId("tool0"), pin.LOCAL_WORLD_ALIGNED
+    )
+    j_v = jacobian[:3, jid - 1]
+    d0 = robot.joint_dynamics(ur5, jid, HOME).inertia_kgm2
+    d1 = robot.joint_dynamics(loaded, jid, HOME).inertia_kgm2
+    assert d1 - d0 == pytest.approx(2.0 * j_v @ j_v, rel=1e-9)
+    g0 = pin.computeGeneralizedGravity(ur5, ur5.createData(), HOME)[jid - 1]
+    g1 = pin.computeGeneralizedGravity(loaded, loaded.createData(), HOME)[jid - 1]
+    assert g1 - g0 == pytest.approx(2.0 * 9.81 * j_v[2], rel=1e-3)
+
+
+# An open-loop "controller": tau = A sin(w t) + offset, to drive the plant alone.
+@nb.njit
+def open_loop_init(p: np.ndarray, s: np.ndarray, y0: float) -> None:
+    pass
+
+
+@nb.njit
+def open_loop_step(
+    p: np.ndarray,
+    s: np.ndarray,
+    t: float,
+    h: float,
+    y: float,
+    v: float,
+    r: float,
+    rd: float,
+    rdd: float,
+    inertia0: float,
+    tau_model: float,
+    ff_c1: float,
+    ff_c2: float,
+    tau_max: float,
+) -> float:
+    return min(tau_max, max(-tau_max, p[0] * math.sin(p[1] * t) + p[2]))
+
+
+OPEN_LOOP = make_joint_kernel(open_loop_init, open_loop_step, cache=False)
+
+
+def run_open_loop(scenario: Scenario, amplitude: float, omega: float, offset: float) -> np.ndarray:
+    plant = plant_of(scenario)
+    params = np.array([[amplitude, omega, offset]])
+    raw = run_kernel(OPEN_LOOP, params, np.zeros((1, 1)), scenario, plant)
+    return np.asarray(plant.reference.position - raw.error_rad[0], dtype=float)
+
+
+def test_joint_plant_matches_solve_ivp_with_pinocchio_gravity(ur5: pin.Model) -> None:
+    sc = Scenario(
+        home=HOME.tolist(),
+        duration_s=1.5,
+        actuator="ideal",
+        noise=None,
+        physics_substeps=20,
+        reference={"kind": "step", "amplitude_rad": 0.0},
+        friction={"coulomb_nm": 0.0, "viscous_nm_s": 2.0},
+    )
+    amplitude, omega, offset = 12.0, 2 * np.pi * 1.3, -8.0
+    q = run_open_loop(sc, amplitude, omega, offset)
+    jid = robot.joint_id(ur5, "elbow_joint")
+    inertia = robot.joint_dynamics(ur5, jid, HOME).inertia_kgm2
+    data = ur5.createData()
+    h = sc.step_s
+
+    def rhs(t: float, x: np.ndarray) -> list[float]:
+        config = HOME.copy()
+        config[jid - 1] = x[0]
+        tau = amplitude * np.sin(omega * np.floor(t / h + 1e-9) * h) + offset  # ZOH torque
+        gravity = pin.computeGeneralizedGravity(ur5, data, config)[jid - 1]
+        return [x[1], (tau - gravity - 2.0 * x[1]) / inertia]
+
+    t = np.arange(q.size) * h
+    ref = solve_ivp(
+        rhs, (0.0, t[-1]), [HOME[jid - 1], 0.0], t_eval=t, max_step=h / 4, rtol=1e-10, atol=1e-12
+    )
+    assert np.ptp(ref.y[0]) > 0.3  # the joint really moved
+    assert np.max(np.abs(q - ref.y[0])) < 2e-3
+
+
+def test_coulomb_friction_holds_a_joint_at_rest_without_creep_or_chatter() -> None:
+    sc = Scenario(
+        home=HOME.tolist(),
+        duration_s=2.0,
+        actuator="ideal",
+        noise=None,
+        reference={"kind": "step", "amplitude_rad": 0.0},
+    )
+    plant = plant_of(sc)
+    gravity = float(
+        robot.cached_joint_dynamics("ur5", "elbow_joint", tuple(HOME), 0.0, "").gravity(HOME[2])
+    )
+    below = 0.8 * plant.coulomb
+    q = run_open_loop(sc, 0.0, 0.0, gravity + below)
+    assert np.all(q == HOME[2])  # exactly at rest: no creep, no chatter
+    q_moving = run_open_loop(sc, 0.0, 0.0, gravity + 1.5 * plant.coulomb)
+    assert q_moving[-1] - HOME[2] > 1e-3  # above breakaway it does move
+
+
+def test_two_mass_actuator_dc_gain_boundedness_and_step_average() -> None:
+    h = 1e-3
+    coeff = actuators.two_mass(h)
+    x = np.zeros(2)
+    outputs = []
+    for _ in range(10_000):  # 10 s of a unit step
+        outputs.append(coeff.C @ x + coeff.D)
+        x = coeff.A @ x + coeff.B
+    outputs_arr = np.array(outputs)
+    assert np.all(np.isfinite(outputs_arr)) and np.max(np.abs(outputs_arr)) < 2.0
+    assert outputs_arr[-2000:].mean() == pytest.approx(3.13 / (3.13 + 1.88), rel=1e-3)
+    # the step average equals the mean of the continuous output over the first step
+    A, B, C = actuators.two_mass_state_space()
+    fine = np.linspace(0.0, h, 200_001)
+    _, y, _ = lsim((A, B[:, None], C[None, :], np.zeros((1, 1))), np.ones_like(fine), fine)
+    assert coeff.D == pytest.approx(np.trapezoid(y, fine) / h, rel=1e-4)
+    # and the state update is scipy's exact ZOH discretisation
+    Ad, Bd, *_ = cont2discrete((A, B[:, None], C[None, :], np.zeros((1, 1))), h, method="zoh")
+    np.testing.assert_allclose(coeff.A, Ad, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(coeff.B, Bd[:, 0], rtol=1e-8)
