@@ -153,7 +153,7 @@ def _noise(sc: Scenario, reference: np.ndarray, n: int) -> tuple[np.ndarray, np.
 @cache
 def kernel_for(controller: str) -> Any:
     spec = get_controller(controller)
-    return make_joint_kernel(spec.init, spec.step)
+    return make_joint_kernel(spec.name, spec.init, spec.step)
 
 
 @dataclass(frozen=True)
@@ -234,6 +234,7 @@ class SimResult:
     success: np.ndarray
     fail_time_s: np.ndarray
     objective: np.ndarray
+    has_steps: bool = True  # the reference has step edges (step metrics are defined)
     message: list[str] = field(default_factory=list)
 
     @property
@@ -318,5 +319,6 @@ def simulate(
         success,
         fail_time,
         objective,
+        plant.has_steps,
         messages,
     )

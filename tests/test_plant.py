@@ -94,7 +94,7 @@ def open_loop_step(
     return min(tau_max, max(-tau_max, p[0] * math.sin(p[1] * t) + p[2]))
 
 
-OPEN_LOOP = make_joint_kernel(open_loop_init, open_loop_step, cache=False)
+OPEN_LOOP = make_joint_kernel("open_loop", open_loop_init, open_loop_step, cache=False)
 
 
 def run_open_loop(scenario: Scenario, amplitude: float, omega: float, offset: float) -> np.ndarray:

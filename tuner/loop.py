@@ -1,0 +1,223 @@
+"""The tuning loop: ask, simulate the batch across scenarios, tell, checkpoint, repeat.
+
+Every iteration ends with a checkpoint of the optimiser's state, the history and the best
+point so far; `run_tuning(..., resume=True)` continues from it and gives exactly the
+result of a run that was never interrupted.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from sim.controllers import get_controller
+from sim.objective import FAILURE_PENALTY, ObjectiveWeights
+from sim.scenario import Scenario
+from tuner.checkpoint import CheckpointError, CheckpointStore
+from tuner.evaluate import Aggregate, Evaluator
+from tuner.optimizers import get_optimizer
+from tuner.space import GainOverride, SearchSpace, search_space
+
+
+@dataclass(frozen=True)
+class TuneSpec:
+    """What to tune, on what, with which engine and budget."""
+
+    controller: str
+    scenarios: tuple[Scenario, ...]
+    optimizer: str = "pso"
+    options: Mapping[str, Any] = field(default_factory=dict)
+    particles: int = 16
+    iterations: int = 10
+    seed: int = 0
+    weights: ObjectiveWeights = field(default_factory=ObjectiveWeights)
+    aggregate: Aggregate = "mean"
+    search_space: Mapping[str, GainOverride] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.particles < 1:
+            raise ValueError("particles: must be at least 1")
+        if self.iterations < 1:
+            raise ValueError("iterations: must be at least 1")
+        if self.aggregate not in ("mean", "worst"):
+            raise ValueError(f"objective.aggregate: {self.aggregate!r}; use mean or worst")
+
+    def scenario_hash(self) -> str:
+        """sha256 of the scenarios' full content, in order."""
+        payload = json.dumps([sc.model_dump(mode="json") for sc in self.scenarios], sort_keys=True)
+        return hashlib.sha256(payload.encode()).hexdigest()
+
+    def fingerprint(self) -> str:
+        """Identifies a run for resuming; the iteration budget may grow on resume."""
+        payload = {
+            "controller": self.controller,
+            "optimizer": self.optimizer,
+            "options": {k: repr(v) for k, v in sorted(self.options.items())},
+            "particles": self.particles,
+            "seed": self.seed,
+            "weights": self.weights.__dict__,
+            "aggregate": self.aggregate,
+            "space": {k: v.model_dump() for k, v in sorted(self.search_space.items())},
+            "scenarios": self.scenario_hash(),
+        }
+        return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
+
+
+@dataclass(frozen=True)
+class IterationRecord:
+    iteration: int  # 1-based
+    best_objective: float  # best so far
+    iteration_best: float
+    mean_objective: float
+    failed: int  # candidates of this iteration that diverged or failed
+    elapsed_s: float
+
+
+@dataclass
+class TuneResult:
+    spec: TuneSpec
+    space: SearchSpace
+    best_gains: dict[str, float]
+    best_objective: float
+    scenario_metrics: dict[str, dict[str, Any]]
+    history: list[IterationRecord]
+    pareto: list[dict[str, Any]]
+    iterations_done: int
+    stopped_early: bool
+    sim_seconds: float
+    wall_seconds: float
+
+
+ProgressCallback = Callable[[IterationRecord], None]
+StopCallback = Callable[[], bool]
+
+
+def run_tuning(
+    spec: TuneSpec,
+    checkpoint: CheckpointStore | None = None,
+    *,
+    resume: bool = False,
+    on_iteration: ProgressCallback | None = None,
+    should_stop: StopCallback | None = None,
+) -> TuneResult:
+    """Tune `spec.controller` and return the best gains with their metrics.
+
+    `should_stop` is polled after each iteration (and its checkpoint): a True answer ends
+    the run cleanly with the best so far, `stopped_early=True`.
+    """
+    started = time.perf_counter()
+    space = search_space(get_controller(spec.controller), spec.search_space)
+    evaluator = Evaluator(space, spec.scenarios, spec.weights, spec.aggregate)
+    optimizer = get_optimizer(spec.optimizer)(space.names, spec.particles, spec.seed, spec.options)
+    history: list[IterationRecord] = []
+    best_unit = np.full(space.dims, np.nan)
+    best_objective = np.inf
+    done, sim_seconds, elapsed_before = 0, 0.0, 0.0
+    state = checkpoint.load() if (checkpoint is not None and resume) else None
+    if state is not None:
+        if state["fingerprint"] != spec.fingerprint():
+            raise CheckpointError(
+                "checkpoint: it belongs to another run (study, controller, "
+                "optimizer, particles or seed differ)"
+            )
+        optimizer.restore(state["optimizer"])
+        history = list(state["history"])
+        best_unit, best_objective = state["best_unit"], state["best_objective"]
+        done, elapsed_before = state["iteration"], state["elapsed_s"]
+    stopped = False
+    for iteration in range(done, spec.iterations):
+        points = optimizer.ask()
+        evaluation = evaluator.evaluate(points)
+        optimizer.tell(points, evaluation.objective, evaluation.components)
+        sim_seconds += evaluation.sim_seconds
+        i = int(np.argmin(evaluation.objective))
+        if evaluation.objective[i] < best_objective:
+            best_objective, best_unit = float(evaluation.objective[i]), points[i].copy()
+        record = IterationRecord(
+            iteration + 1,
+            best_objective,
+            float(evaluation.objective[i]),
+            float(np.mean(evaluation.objective)),
+            int(np.sum(evaluation.objective >= FAILURE_PENALTY)),
+            elapsed_before + time.perf_counter() - started,
+        )
+        history.append(record)
+        done = iteration + 1
+        if checkpoint is not None:
+            checkpoint.save(
+                {
+                    "fingerprint": spec.fingerprint(),
+                    "iteration": done,
+                    "optimizer": optimizer.state(),
+                    "history": history,
+                    "best_unit": best_unit,
+                    "best_objective": best_objective,
+                    "elapsed_s": record.elapsed_s,
+                }
+            )
+        if on_iteration is not None:
+            on_iteration(record)
+        if should_stop is not None and should_stop() and done < spec.iterations:
+            stopped = True
+            break
+    return _result(
+        spec,
+        space,
+        evaluator,
+        optimizer.pareto(),
+        best_unit,
+        best_objective,
+        history,
+        done,
+        stopped,
+        sim_seconds,
+        time.perf_counter() - started,
+    )
+
+
+def _result(
+    spec: TuneSpec,
+    space: SearchSpace,
+    evaluator: Evaluator,
+    pareto_points: list[tuple[np.ndarray, np.ndarray]],
+    best_unit: np.ndarray,
+    best_objective: float,
+    history: list[IterationRecord],
+    done: int,
+    stopped: bool,
+    sim_seconds: float,
+    wall_seconds: float,
+) -> TuneResult:
+    best_row = space.to_gains(best_unit[None, :])[0]
+    results = evaluator.simulate_all(best_row[None, :])
+    scenario_metrics = {sc.name: r.sample(0) for sc, r in zip(spec.scenarios, results, strict=True)}
+    w = spec.weights
+    pareto = []
+    for unit, values in pareto_points:
+        pareto.append(
+            {
+                "gains": space.gains_dict(space.to_gains(unit[None, :])[0]),
+                "rise_time_s": float(values[0] * w.rise_time_scale_s),
+                "overshoot_pct": float(values[1] * w.overshoot_scale_pct),
+                "steady_state_error_deg": float(values[2] * w.steady_state_error_scale_deg),
+            }
+        )
+    return TuneResult(
+        spec,
+        space,
+        space.gains_dict(best_row),
+        best_objective,
+        scenario_metrics,
+        history,
+        pareto,
+        done,
+        stopped,
+        sim_seconds,
+        wall_seconds,
+    )

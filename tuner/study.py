@@ -1,0 +1,234 @@
+"""Study files: robot, joint, scenarios, controllers, optimiser, budget, objective, seed.
+
+    name: quick
+    robot: ur5                  # optional: applied to every scenario
+    joint: elbow_joint          # optional: applied to every scenario
+    scenarios:
+      - ../scenarios/paper_nominal_square.yaml       # a file, relative to this one
+      - file: ../scenarios/paper_nominal_sine.yaml   # a file with changes
+        set: {duration_s: 4.0}
+      - {name: short-step, reference: {kind: step}}  # inline
+    controllers: [pid, smc, ladrc, dosmc]
+    optimizer: {name: pso, particles: 16, iterations: 10, options: {c1: 0.5}}
+    objective: {weights: {rise_time: 1.0}, aggregate: mean}
+    seed: 1
+    search_space: {dosmc: {wo: {fixed: 200.0}}}
+
+Validation errors name the file and the field.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from sim.controllers import CONTROLLERS
+from sim.objective import ObjectiveWeights
+from sim.scenario import (
+    Scenario,
+    ScenarioError,
+    format_validation_error,
+    load_yaml,
+    scenario_from_mapping,
+)
+from tuner.loop import TuneSpec
+from tuner.optimizers import OPTIMIZERS
+from tuner.space import GainOverride
+
+NonNegative = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+
+
+class StudyError(ValueError):
+    """A study file that does not validate; the message names the file and the field."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class ScenarioFile(_Strict):
+    file: str
+    set: dict[str, Any] = Field(default_factory=dict)
+
+
+class OptimizerSpec(_Strict):
+    name: str = "pso"
+    particles: Annotated[int, Field(ge=1, le=10_000)] = 16
+    iterations: Annotated[int, Field(ge=1, le=100_000)] = 10
+    options: dict[str, Any] = Field(default_factory=dict)
+
+    @field_validator("name")
+    @classmethod
+    def _registered(cls, name: str) -> str:
+        if name not in OPTIMIZERS:
+            raise ValueError(f"{name!r} is not registered; optimizers: {', '.join(OPTIMIZERS)}")
+        return name
+
+
+class Weights(_Strict):
+    rise_time: NonNegative = 1.0
+    overshoot: NonNegative = 1.0
+    steady_state_error: NonNegative = 1.0
+    settling_time: NonNegative = 0.0
+    saturation: NonNegative = 0.0
+    rise_time_scale_s: Positive = 0.1
+    overshoot_scale_pct: Positive = 1.0
+    steady_state_error_scale_deg: Positive = 0.01
+    settling_time_scale_s: Positive = 0.1
+
+
+class ObjectiveSpec(_Strict):
+    weights: Weights = Field(default_factory=Weights)
+    aggregate: Literal["mean", "worst"] = "mean"
+
+
+class StudyFile(_Strict):
+    name: str | None = None
+    robot: str | None = None
+    joint: str | int | None = None
+    scenarios: list[str | ScenarioFile | dict[str, Any]] = Field(min_length=1)
+    controllers: list[str] = Field(default_factory=lambda: list(CONTROLLERS), min_length=1)
+    optimizer: OptimizerSpec = Field(default_factory=OptimizerSpec)
+    objective: ObjectiveSpec = Field(default_factory=ObjectiveSpec)
+    seed: Annotated[int, Field(ge=0)] = 0
+    search_space: dict[str, dict[str, GainOverride]] = Field(default_factory=dict)
+
+    @field_validator("controllers")
+    @classmethod
+    def _known_controllers(cls, names: list[str]) -> list[str]:
+        for name in names:
+            if name not in CONTROLLERS:
+                raise ValueError(
+                    f"{name!r} is not registered; controllers: {', '.join(CONTROLLERS)}"
+                )
+        return names
+
+
+class Study:
+    """A validated study with its scenarios loaded."""
+
+    def __init__(self, spec: StudyFile, scenarios: list[Scenario], path: Path | None) -> None:
+        self.spec = spec
+        self.scenarios = tuple(scenarios)
+        self.path = path
+        self.name = spec.name or (path.stem if path else "study")
+
+    def tune_spec(
+        self,
+        controller: str,
+        *,
+        optimizer: str | None = None,
+        iterations: int | None = None,
+        particles: int | None = None,
+        seed: int | None = None,
+    ) -> TuneSpec:
+        """The run of one controller, with command-line overrides of the budget."""
+        if controller not in CONTROLLERS:
+            raise StudyError(
+                f"controller: {controller!r} is not registered; controllers: "
+                f"{', '.join(CONTROLLERS)}"
+            )
+        o = self.spec.optimizer
+        name = optimizer or o.name
+        if name not in OPTIMIZERS:
+            raise StudyError(
+                f"optimizer: {name!r} is not registered; optimizers: {', '.join(OPTIMIZERS)}"
+            )
+        options = o.options if name == o.name else {}
+        if iterations is not None and iterations < 1:
+            raise StudyError("iterations: must be at least 1")
+        if particles is not None and particles < 1:
+            raise StudyError("particles: must be at least 1")
+        return TuneSpec(
+            controller=controller,
+            scenarios=self.scenarios,
+            optimizer=name,
+            options=options,
+            particles=particles or o.particles,
+            iterations=iterations or o.iterations,
+            seed=self.spec.seed if seed is None else seed,
+            weights=ObjectiveWeights(**self.spec.objective.weights.model_dump()),
+            aggregate=self.spec.objective.aggregate,
+            search_space=self.spec.search_space.get(controller, {}),
+        )
+
+
+def study_from_mapping(data: Any, source: str, base_dir: Path) -> Study:
+    if not isinstance(data, dict):
+        raise StudyError(f"{source}: expected a mapping of study fields")
+    try:
+        spec = StudyFile.model_validate(data)
+    except ValidationError as e:
+        raise StudyError(format_validation_error(e, source)) from None
+    scenarios = [
+        _scenario(entry, i, spec, source, base_dir) for i, entry in enumerate(spec.scenarios)
+    ]
+    names = [sc.name for sc in scenarios]
+    duplicates = sorted({n for n in names if names.count(n) > 1})
+    if duplicates:
+        raise StudyError(f"{source}: scenarios: names must be unique ({', '.join(duplicates)})")
+    _check_search_space(spec, source)
+    return Study(spec, scenarios, None)
+
+
+def _scenario(
+    entry: str | ScenarioFile | dict[str, Any],
+    index: int,
+    spec: StudyFile,
+    source: str,
+    base_dir: Path,
+) -> Scenario:
+    where = f"{source}: scenarios.{index}"
+    if isinstance(entry, str):
+        entry = ScenarioFile(file=entry)
+    if isinstance(entry, ScenarioFile):
+        path = (base_dir / entry.file).resolve()
+        try:
+            data = load_yaml(path)
+        except ScenarioError as e:
+            raise StudyError(f"{where}: {e}") from None
+        if not isinstance(data, dict):
+            raise StudyError(f"{where}: {path}: expected a mapping of scenario fields")
+        data = {**data, **entry.set}
+        label = f"{where} ({entry.file})"
+    else:
+        data, label = dict(entry), where
+    data.setdefault("name", f"scenario-{index}")
+    if spec.robot is not None:
+        data["robot"] = spec.robot
+    if spec.joint is not None:
+        data["joint"] = spec.joint
+    try:
+        return scenario_from_mapping(data, label)
+    except ScenarioError as e:
+        raise StudyError(str(e)) from None
+
+
+def _check_search_space(spec: StudyFile, source: str) -> None:
+    from sim.controllers import GainError
+    from tuner.space import search_space
+
+    for controller, overrides in spec.search_space.items():
+        if controller not in CONTROLLERS:
+            raise StudyError(
+                f"{source}: search_space.{controller}: unknown controller; "
+                f"controllers: {', '.join(CONTROLLERS)}"
+            )
+        try:
+            search_space(CONTROLLERS[controller], overrides)
+        except GainError as e:
+            raise StudyError(f"{source}: {e}") from None
+
+
+def load_study(path: str | Path) -> Study:
+    """Read and validate a study file and the scenario files it names."""
+    path = Path(path)
+    try:
+        data = load_yaml(path)
+    except ScenarioError as e:
+        raise StudyError(str(e)) from None
+    study = study_from_mapping(data, str(path), path.parent)
+    return Study(study.spec, list(study.scenarios), path)
