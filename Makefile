@@ -19,10 +19,7 @@ $(VENV)/.stamp-dev: pyproject.toml | $(BIN)/python
 	touch $@ $(VENV)/.stamp-run
 
 demo: $(VENV)/.stamp-run
-	$(BIN)/gaintune simulate --scenario studies/scenarios/paper_nominal_square.yaml \
-		--controller all --plot $(RESULTS)/demo_nominal_square.png
-	$(BIN)/gaintune simulate --scenario studies/scenarios/paper_disturbance_step.yaml \
-		--controller all --plot $(RESULTS)/demo_disturbance_step.png
+	$(BIN)/gaintune batch studies/examples/quick.yaml --out $(RESULTS)
 
 lint: $(VENV)/.stamp-dev
 	$(BIN)/ruff check .
@@ -37,6 +34,7 @@ test-fast: $(VENV)/.stamp-dev
 
 bench: $(VENV)/.stamp-run
 	$(BIN)/python benchmarks/sim_throughput.py
+	$(BIN)/python benchmarks/time_to_tune.py
 
 clean:
 	rm -rf $(VENV) $(RESULTS) .pytest_cache .mypy_cache .ruff_cache

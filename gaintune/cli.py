@@ -10,70 +10,23 @@ import csv
 import json
 import math
 import sys
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 import numpy as np
 import typer
-from rich.console import Console
-from rich.table import Table
+
+from gaintune import tune_commands
+from gaintune.console import console, err_console, metrics_table, user_errors
+from sim.errors import InputError
+from sim.objective import ObjectiveWeights
+from sim.scenario import Scenario, load_yaml
 
 app = typer.Typer(
     add_completion=False,
     no_args_is_help=True,
     help="Controller-gain tuning for robot manipulators.",
 )
-err_console = Console(stderr=True)
-console = Console()
-console.width = max(console.width, 120)  # the metrics table needs about 115 columns
-
-USER_ERROR_EXIT = 2
-
-TABLE_COLUMNS = (
-    ("rise_time_s", "t_r (s)", "{:.4f}"),
-    ("overshoot_pct", "M_p (%)", "{:.3f}"),
-    ("settling_time_s", "t_s (s)", "{:.4f}"),
-    ("steady_state_error_deg", "e_ss (deg)", "{:.5f}"),
-    ("max_steady_error_deg", "max e (deg)", "{:.5f}"),
-    ("rms_error_deg", "rms e (deg)", "{:.4f}"),
-    ("chattering_nm", "TV(tau) (Nm)", "{:.1f}"),
-    ("objective", "J", "{:.3f}"),
-)
-
-
-@contextmanager
-def user_errors() -> Iterator[None]:
-    """Turn the library's validation errors into one message and exit code 2."""
-    try:
-        yield
-    except (ValueError, KeyError) as e:
-        err_console.print(f"[bold red]error:[/] {e}", markup=True, highlight=False)
-        raise typer.Exit(USER_ERROR_EXIT) from None
-
-
-def _fmt(value: Any, pattern: str) -> str:
-    if value is None or (isinstance(value, float) and not math.isfinite(value)):
-        return "-"
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    return pattern.format(value)
-
-
-def metrics_table(title: str, rows: dict[str, dict[str, Any]]) -> Table:
-    table = Table(title=title)
-    table.add_column("controller")
-    for _, header, _ in TABLE_COLUMNS:
-        table.add_column(header, justify="right")
-    table.add_column("ok")
-    for name, metrics in rows.items():
-        table.add_row(
-            name,
-            *(_fmt(metrics.get(k), p) for k, _, p in TABLE_COLUMNS),
-            _fmt(metrics.get("success"), ""),
-        )
-    return table
 
 
 def parse_assignments(assignments: list[str]) -> dict[str, float]:
@@ -81,21 +34,47 @@ def parse_assignments(assignments: list[str]) -> dict[str, float]:
     for item in assignments:
         name, sep, value = item.partition("=")
         if not sep or not name:
-            raise ValueError(f"--set: expected name=value, got {item!r}")
+            raise InputError(f"--set: expected name=value, got {item!r}")
         try:
             gains[name.strip()] = float(value)
         except ValueError:
-            raise ValueError(f"--set {name}: {value!r} is not a number") from None
+            raise InputError(f"--set {name}: {value!r} is not a number") from None
     return gains
+
+
+def load_gains_file(
+    path: Path, joint: str | None
+) -> tuple[str | None, dict[str, float], list[Scenario], ObjectiveWeights]:
+    """(controller, gains, embedded scenarios, weights) of a best-gain or a plain gains file."""
+    from tuner.export import read_best_gains
+    from tuner.gains_file import read_gains
+
+    document = load_yaml(path)
+    if isinstance(document, dict) and "format_version" in document:
+        best = read_best_gains(path)
+        return (
+            best.controller,
+            best.joint_gains(joint),
+            list(best.scenarios.values()),
+            best.weights,
+        )
+    controller, gains = read_gains(path, joint)
+    return controller, gains, [], ObjectiveWeights()
 
 
 @app.command()
 def simulate(
-    scenario: Annotated[Path, typer.Option(help="scenario YAML file")],
+    scenario: Annotated[
+        Path | None,
+        typer.Option(help="scenario YAML file (default: the scenarios a best-gain file holds)"),
+    ] = None,
     controller: Annotated[
-        list[str],
-        typer.Option(help="controller name (pid, smc, ladrc, dosmc) or 'all'; may be repeated"),
-    ],
+        list[str] | None,
+        typer.Option(
+            help="controller (pid, smc, ladrc, dosmc) or 'all'; repeatable; "
+            "default: the gains file's"
+        ),
+    ] = None,
     gains: Annotated[Path | None, typer.Option(help="gains YAML (e.g. a best-gain file)")] = None,
     set_: Annotated[
         list[str] | None, typer.Option("--set", help="override one gain: name=value (repeatable)")
@@ -103,40 +82,74 @@ def simulate(
     as_json: Annotated[bool, typer.Option("--json", help="print metrics as JSON")] = False,
     plot: Annotated[Path | None, typer.Option(help="save a PNG of the responses")] = None,
 ) -> None:
-    """Simulate controllers on a scenario and print their metrics."""
+    """Simulate controllers on a scenario and print their metrics.
+
+    With a best-gain file and no --scenario, re-simulates every scenario the file was
+    scored on: the metrics reproduce those written in the file.
+    """
     from sim.controllers import CONTROLLERS
     from sim.runner import simulate as run
     from sim.scenario import load_scenario
-    from tuner.gains_file import read_gains
 
     with user_errors():
-        sc = load_scenario(scenario)
-        names = list(CONTROLLERS) if controller == ["all"] else controller
+        scenarios = [load_scenario(scenario)] if scenario is not None else []
+        joint = str(scenarios[0].joint) if scenarios else None
         overrides = parse_assignments(set_ or [])
         file_controller: str | None = None
         file_gains: dict[str, float] = {}
+        embedded: list[Scenario] = []
+        weights = ObjectiveWeights()
         if gains is not None:
-            file_controller, file_gains = read_gains(gains, str(sc.joint))
+            file_controller, file_gains, embedded, weights = load_gains_file(gains, joint)
+        scenarios = scenarios or embedded
+        if not scenarios:
+            raise InputError("--scenario: give a scenario file (or a best-gain file with --gains)")
+        names = controller or ([file_controller] if file_controller else [])
+        names = list(CONTROLLERS) if names == ["all"] else names
+        if not names:
+            raise InputError("--controller: give a controller name or 'all'")
         if (gains is not None or overrides) and len(names) != 1:
-            raise ValueError("--gains/--set: give exactly one --controller")
+            raise InputError("--gains/--set: give exactly one --controller")
         if file_controller is not None and file_controller != names[0]:
-            raise ValueError(
+            raise InputError(
                 f"--gains: the file holds {file_controller} gains, not {names[0]} gains"
             )
-        results = [
-            run(sc, name, {**file_gains, **overrides}, record_torque=plot is not None)
-            for name in names
-        ]
-    rows = {r.controller: r.sample() for r in results}
+        runs = {
+            sc.name: [
+                run(
+                    sc,
+                    name,
+                    {**file_gains, **overrides},
+                    record_torque=plot is not None,
+                    weights=weights,
+                )
+                for name in names
+            ]
+            for sc in scenarios
+        }
+    by_scenario = {sc: {r.controller: r.sample() for r in results} for sc, results in runs.items()}
     if as_json:
-        print(json.dumps(rows[names[0]] if len(names) == 1 else rows, indent=2))
+        if scenario is not None:
+            rows = by_scenario[scenarios[0].name]
+            print(json.dumps(rows[names[0]] if len(names) == 1 else rows, indent=2))
+        else:
+            single = len(names) == 1
+            print(
+                json.dumps(
+                    {sc: (rows[names[0]] if single else rows) for sc, rows in by_scenario.items()},
+                    indent=2,
+                )
+            )
     else:
-        console.print(metrics_table(f"{sc.name} ({sc.duration_s:g} s)", rows))
+        for sc in scenarios:
+            console.print(metrics_table(f"{sc.name} ({sc.duration_s:g} s)", by_scenario[sc.name]))
     if plot is not None:
         from gaintune.plots import plot_responses
 
-        out = plot_responses(results, plot)
-        (err_console if as_json else console).print(f"plot written to {out}")
+        for i, (name, results) in enumerate(runs.items()):
+            target = plot if i == 0 else plot.with_name(f"{plot.stem}_{name}{plot.suffix}")
+            out = plot_responses(results, target)
+            (err_console if as_json else console).print(f"plot written to {out}")
 
 
 def read_recording(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -146,24 +159,24 @@ def read_recording(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             reader = csv.DictReader(f)
             missing = {"t", "ref", "y"} - set(reader.fieldnames or [])
             if missing:
-                raise ValueError(
+                raise InputError(
                     f"{path}: missing column(s) {', '.join(sorted(missing))}; "
                     "expected a header t,ref,y"
                 )
             rows = [(float(r["t"]), float(r["ref"]), float(r["y"])) for r in reader]
     except FileNotFoundError:
-        raise ValueError(f"{path}: no such file") from None
+        raise InputError(f"{path}: no such file") from None
     except (TypeError, ValueError) as e:
-        if str(e).startswith(str(path)):
+        if isinstance(e, InputError):
             raise
-        raise ValueError(f"{path}: every t, ref, y value must be a number ({e})") from None
+        raise InputError(f"{path}: every t, ref, y value must be a number ({e})") from None
     if len(rows) < 2:
-        raise ValueError(f"{path}: needs at least two rows of data")
+        raise InputError(f"{path}: needs at least two rows of data")
     data = np.array(rows)
     if not np.all(np.isfinite(data)):
-        raise ValueError(f"{path}: t, ref and y must be finite numbers")
+        raise InputError(f"{path}: t, ref and y must be finite numbers")
     if np.any(np.diff(data[:, 0]) <= 0):
-        raise ValueError(f"{path}: column t must be strictly increasing")
+        raise InputError(f"{path}: column t must be strictly increasing")
     return data[:, 0], data[:, 1], data[:, 2]
 
 
@@ -179,7 +192,7 @@ def metrics(
 
     with user_errors():
         if not 0.0 < rise_high <= 1.0 or not 0.0 < settling_band < 1.0:
-            raise ValueError("--rise-high must be in (0, 1] and --settling-band in (0, 1)")
+            raise InputError("--rise-high must be in (0, 1] and --settling-band in (0, 1)")
         t, ref, y = read_recording(csv_path)
         values = metrics_of_recording(t, ref, y, MetricsOptions((0.0, rise_high), settling_band))
     clean = {k: (v if math.isfinite(v) else None) for k, v in values.items()}
@@ -187,6 +200,11 @@ def metrics(
         print(json.dumps(clean, indent=2))
     else:
         console.print(metrics_table(str(csv_path), {"recording": clean}))
+
+
+app.command()(tune_commands.tune)
+app.command()(tune_commands.batch)
+app.command()(tune_commands.export)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -39,3 +39,25 @@ def plot_responses(results: Sequence[SimResult], path: str | Path, sample: int =
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def plot_convergence(
+    histories: dict[str, list[tuple[int, float]]], path: str | Path, title: str = ""
+) -> Path:
+    """Best objective so far against iteration, one line per controller (log scale)."""
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for name, points in histories.items():
+        iterations, best = zip(*points, strict=True)
+        ax.plot(iterations, best, marker=".", lw=1.2, label=name.upper())
+    ax.set_yscale("log")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("best objective J")
+    ax.set_title(title or "convergence")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out

@@ -13,6 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import expm
 
+from sim.errors import InputError
+
 # Paper, section 4: motor and load inertia (kg m^2), transmission damping and stiffness.
 J_MOTOR_KGM2 = 1.88e-3
 J_LOAD_KGM2 = 3.13e-3
@@ -77,5 +79,5 @@ ACTUATORS = {"ideal": lambda step_s: ideal(), "two_mass": two_mass}
 
 def actuator(name: str, step_s: float) -> ActuatorCoefficients:
     if name not in ACTUATORS:
-        raise ValueError(f"actuator: unknown actuator {name!r}; valid: {', '.join(ACTUATORS)}")
+        raise InputError(f"actuator: unknown actuator {name!r}; valid: {', '.join(ACTUATORS)}")
     return ACTUATORS[name](step_s)

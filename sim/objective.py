@@ -1,5 +1,8 @@
 """The tuning objective: J = w_r t_r + w_o M_p + w_e e_ss per scenario, each term normalised.
 
+Optional terms: settling time, the fraction of time at the torque limit, and chattering
+(total variation of the torque command per second), all off by default.
+
 The paper's "balanced performance on response rapidity and steady-state error while keeping
 the system stable" (section 4.2). A failed run (diverged, NaN, left the error band) scores
 FAILURE_PENALTY * (2 - t_fail / duration): larger than any run that did not fail, and a
@@ -11,6 +14,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from sim.errors import InputError
 
 FAILURE_PENALTY = 1e6
 
@@ -24,17 +29,19 @@ class ObjectiveWeights:
     steady_state_error: float = 1.0
     settling_time: float = 0.0
     saturation: float = 0.0
+    chattering: float = 0.0
     rise_time_scale_s: float = 0.1
     overshoot_scale_pct: float = 1.0
     steady_state_error_scale_deg: float = 0.01
     settling_time_scale_s: float = 0.1
+    chattering_scale_nm_per_s: float = 1000.0
 
     def __post_init__(self) -> None:
         for name, value in self.__dict__.items():
             if not np.isfinite(value) or value < 0.0:
-                raise ValueError(f"weights.{name}: must be a finite number >= 0, got {value}")
-            if name.endswith(("_s", "_pct", "_deg")) and value == 0.0:
-                raise ValueError(f"weights.{name}: a scale must be positive")
+                raise InputError(f"weights.{name}: must be a finite number >= 0, got {value}")
+            if "_scale" in name and value == 0.0:
+                raise InputError(f"weights.{name}: a scale must be positive")
 
 
 def scenario_objective(
@@ -59,6 +66,9 @@ def scenario_objective(
             j = j + weights.settling_time * settle / weights.settling_time_scale_s
     if weights.saturation:
         j = j + weights.saturation * metrics["saturated_fraction"]
+    if weights.chattering:  # total variation of the torque command per second
+        rate = metrics["chattering_nm"] / duration_s / weights.chattering_scale_nm_per_s
+        j = j + weights.chattering * rate
     failed = ~success | ~np.isfinite(j)
     penalty = FAILURE_PENALTY * (2.0 - np.clip(fail_time_s / duration_s, 0.0, 1.0))
     return np.where(failed, penalty, j)

@@ -14,6 +14,8 @@ from functools import lru_cache
 import numpy as np
 import pinocchio as pin
 
+from sim.errors import InputError
+
 # Paper, section 4: rated torques and identified friction of the six joints, eq. (27).
 PAPER_TORQUE_LIMITS_NM = (85.0, 85.0, 30.0, 30.0, 10.0, 10.0)
 PAPER_COULOMB_NM = (5.6665, 2.951, 2.7750, 2.9656, 1.4458, 1.5185)
@@ -22,7 +24,7 @@ PAPER_VISCOUS_NM_S = (10.4242, 13.1298, 9.6565, 3.5454, 2.4864, 2.0506)
 GRAVITY_TABLE_POINTS = 4096
 
 
-class RobotError(ValueError):
+class RobotError(InputError):
     """An unknown robot, joint or frame, or a configuration of the wrong size."""
 
 

@@ -14,12 +14,14 @@ from typing import Annotated, Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from sim.errors import InputError
+
 PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 NonNegativeFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 
 
-class ScenarioError(ValueError):
+class ScenarioError(InputError):
     """A scenario file or mapping that does not validate; the message names the field."""
 
 
@@ -161,7 +163,8 @@ def format_validation_error(error: ValidationError, source: str) -> str:
             if not (i and loc[i - 1] == "reference" and p in REFERENCE_KINDS)
         ]
         path = ".".join(loc)
-        lines.append(f"{source}: {path or '(root)'}: {item['msg']}")
+        message = item["msg"].removeprefix("Value error, ")
+        lines.append(f"{source}: {path or '(root)'}: {message}")
     return "\n".join(lines)
 
 

@@ -13,6 +13,8 @@ import tempfile
 from pathlib import Path
 from typing import Any, Protocol
 
+from sim.errors import InputError
+
 
 class CheckpointStore(Protocol):
     def save(self, state: dict[str, Any]) -> None: ...
@@ -20,7 +22,7 @@ class CheckpointStore(Protocol):
     def load(self) -> dict[str, Any] | None: ...
 
 
-class CheckpointError(ValueError):
+class CheckpointError(InputError):
     """A checkpoint that cannot be read, or that belongs to another run."""
 
 

@@ -14,6 +14,7 @@ from typing import Literal
 
 import numpy as np
 
+from sim.errors import InputError
 from sim.objective import FAILURE_PENALTY, ObjectiveWeights
 from sim.runner import SimResult, simulate
 from sim.scenario import Scenario
@@ -41,7 +42,7 @@ class Evaluator:
 
     def __post_init__(self) -> None:
         if not self.scenarios:
-            raise ValueError("scenarios: at least one scenario is needed")
+            raise InputError("scenarios: at least one scenario is needed")
 
     def simulate_all(self, gains: np.ndarray, record_torque: bool = False) -> list[SimResult]:
         return [

@@ -7,8 +7,10 @@ from typing import Any
 
 import yaml
 
+from sim.errors import InputError
 
-class GainsFileError(ValueError):
+
+class GainsFileError(InputError):
     """A gains file that cannot be read; the message names the file and the field."""
 
 

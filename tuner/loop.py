@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from sim.controllers import get_controller
+from sim.errors import InputError
 from sim.objective import FAILURE_PENALTY, ObjectiveWeights
 from sim.scenario import Scenario
 from tuner.checkpoint import CheckpointError, CheckpointStore
@@ -42,11 +43,11 @@ class TuneSpec:
 
     def __post_init__(self) -> None:
         if self.particles < 1:
-            raise ValueError("particles: must be at least 1")
+            raise InputError("particles: must be at least 1")
         if self.iterations < 1:
-            raise ValueError("iterations: must be at least 1")
+            raise InputError("iterations: must be at least 1")
         if self.aggregate not in ("mean", "worst"):
-            raise ValueError(f"objective.aggregate: {self.aggregate!r}; use mean or worst")
+            raise InputError(f"objective.aggregate: {self.aggregate!r}; use mean or worst")
 
     def scenario_hash(self) -> str:
         """sha256 of the scenarios' full content, in order."""

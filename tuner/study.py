@@ -25,6 +25,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from sim.controllers import CONTROLLERS
+from sim.errors import InputError
 from sim.objective import ObjectiveWeights
 from sim.scenario import (
     Scenario,
@@ -41,7 +42,7 @@ NonNegative = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 
 
-class StudyError(ValueError):
+class StudyError(InputError):
     """A study file that does not validate; the message names the file and the field."""
 
 
@@ -74,10 +75,12 @@ class Weights(_Strict):
     steady_state_error: NonNegative = 1.0
     settling_time: NonNegative = 0.0
     saturation: NonNegative = 0.0
+    chattering: NonNegative = 0.0
     rise_time_scale_s: Positive = 0.1
     overshoot_scale_pct: Positive = 1.0
     steady_state_error_scale_deg: Positive = 0.01
     settling_time_scale_s: Positive = 0.1
+    chattering_scale_nm_per_s: Positive = 1000.0
 
 
 class ObjectiveSpec(_Strict):

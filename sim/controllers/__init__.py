@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from sim.controllers import dosmc, ladrc, pid, smc
 from sim.controllers._base import ControllerSpec, Gain, GainError
+from sim.errors import InputError
 
 CONTROLLERS: dict[str, ControllerSpec] = {
     spec.name: spec for spec in (pid.SPEC, smc.SPEC, ladrc.SPEC, dosmc.SPEC)
@@ -15,7 +16,7 @@ def get_controller(name: str) -> ControllerSpec:
     try:
         return CONTROLLERS[name]
     except KeyError:
-        raise ValueError(
+        raise InputError(
             f"controller: {name!r} is not registered; controllers: {', '.join(CONTROLLERS)}"
         ) from None
 

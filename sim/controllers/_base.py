@@ -20,6 +20,8 @@ from typing import Any, Literal
 
 import numpy as np
 
+from sim.errors import InputError
+
 
 @dataclass(frozen=True)
 class Gain:
@@ -41,7 +43,7 @@ class Gain:
             raise ValueError(f"gain {self.name}: a log-scale gain needs a positive lower bound")
 
 
-class GainError(ValueError):
+class GainError(InputError):
     """Gains of the wrong name, shape, value or outside their declared bounds."""
 
 

@@ -1,5 +1,7 @@
 # A quick study for the README and `make demo`: the paper's nominal step and its
 # disturbance step, a small swarm. All four controllers tune in well under a minute.
+# A light chattering weight (torque total variation per second) keeps the gains
+# deployable: without it PSO drives SMC and DOSMC to a +-30 Nm bang-bang at 1 kHz.
 name: quick
 scenarios:
   - file: ../scenarios/paper_nominal_square.yaml
@@ -12,7 +14,7 @@ optimizer:
   iterations: 20
   options: {c1: 0.5, c2: 0.3, w: 0.9, topology: star}
 objective:
-  weights: {rise_time: 1.0, overshoot: 1.0, steady_state_error: 1.0}
+  weights: {rise_time: 1.0, overshoot: 1.0, steady_state_error: 1.0, chattering: 0.1}
   aggregate: mean
 seed: 1
 search_space:

@@ -12,7 +12,7 @@ optimizer:
   iterations: 50
   options: {c1: 0.5, c2: 0.3, w: 0.9, topology: star}
 objective:
-  weights: {rise_time: 1.0, overshoot: 1.0, steady_state_error: 1.0}
+  weights: {rise_time: 1.0, overshoot: 1.0, steady_state_error: 1.0, chattering: 0.1}
   aggregate: mean
 seed: 1
 search_space:

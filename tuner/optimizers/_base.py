@@ -12,8 +12,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from sim.errors import InputError
 
-class OptimizerError(ValueError):
+
+class OptimizerError(InputError):
     """An unknown optimiser, or an option it does not take; the message names it."""
 
 

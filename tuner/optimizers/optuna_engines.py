@@ -10,6 +10,7 @@ open. Optuna's heartbeat does not cover ask/tell: the service's lease does.
 from __future__ import annotations
 
 import pickle
+import threading
 from collections.abc import Mapping
 from typing import Any, ClassVar, Literal
 
@@ -19,6 +20,26 @@ import optuna
 from tuner.optimizers._base import Optimizer, OptimizerError
 
 optuna.logging.set_verbosity(optuna.logging.WARNING)
+
+_LOCK = type(threading.Lock())
+
+
+def dump_sampler(sampler: optuna.samplers.BaseSampler) -> bytes:
+    """Pickle a sampler with its RNG state; its thread locks (NSGA-II has one) are remade."""
+    fields = dict(vars(sampler))
+    locks = [name for name, value in fields.items() if isinstance(value, _LOCK)]
+    for name in locks:
+        fields[name] = None
+    return pickle.dumps((type(sampler), fields, locks))
+
+
+def load_sampler(blob: bytes) -> optuna.samplers.BaseSampler:
+    cls, fields, locks = pickle.loads(blob)
+    sampler: optuna.samplers.BaseSampler = cls.__new__(cls)
+    sampler.__dict__.update(fields)
+    for name in locks:
+        setattr(sampler, name, threading.Lock())
+    return sampler
 
 
 class OptunaOptimizer(Optimizer):
@@ -80,12 +101,12 @@ class OptunaOptimizer(Optimizer):
 
     def state(self) -> dict[str, Any]:
         return {
-            "sampler": pickle.dumps(self.sampler),
+            "sampler": dump_sampler(self.sampler),
             "trials": self.study.get_trials(deepcopy=True),
         }
 
     def restore(self, state: Mapping[str, Any]) -> None:
-        self.sampler = pickle.loads(state["sampler"])
+        self.sampler = load_sampler(state["sampler"])
         self.study = self._new_study(self.sampler)
         self.study.add_trials(state["trials"])
         self._sync_mirror()
@@ -118,14 +139,14 @@ class TPE(OptunaOptimizer):
 
 class CmaEs(OptunaOptimizer):
     name = "cmaes"
-    OPTIONS: ClassVar[Mapping[str, Any]] = {**OptunaOptimizer.OPTIONS, "sigma0": 0.3}
+    OPTIONS: ClassVar[Mapping[str, Any]] = {**OptunaOptimizer.OPTIONS}
 
     def make_sampler(self) -> optuna.samplers.BaseSampler:
+        # CMA-ES starts at the centre of the box with sigma 1/6 of its width (optuna's
+        # defaults; x0 and sigma0 are deprecated since optuna 4.9).
         return optuna.samplers.CmaEsSampler(
             seed=self.seed,
-            sigma0=float(self.options["sigma0"]),
             popsize=max(self.batch, 2),
-            x0={n: 0.5 for n in self.names},
         )
 
 

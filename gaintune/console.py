@@ -1,0 +1,67 @@
+"""Terminal output shared by the commands: consoles, the metrics table, user errors."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from sim.errors import InputError
+
+err_console = Console(stderr=True)
+console = Console()
+console.width = max(console.width, 120)  # the metrics table needs about 115 columns
+
+USER_ERROR_EXIT = 2
+
+TABLE_COLUMNS = (
+    ("rise_time_s", "t_r (s)", "{:.4f}"),
+    ("overshoot_pct", "M_p (%)", "{:.3f}"),
+    ("settling_time_s", "t_s (s)", "{:.4f}"),
+    ("steady_state_error_deg", "e_ss (deg)", "{:.5f}"),
+    ("max_steady_error_deg", "max e (deg)", "{:.5f}"),
+    ("rms_error_deg", "rms e (deg)", "{:.4f}"),
+    ("chattering_nm", "TV(tau) (Nm)", "{:.1f}"),
+    ("objective", "J", "{:.3f}"),
+)
+
+
+@contextmanager
+def user_errors() -> Iterator[None]:
+    """Turn the library's validation errors into one message and exit code 2."""
+    try:
+        yield
+    except InputError as e:
+        err_console.print(f"[bold red]error:[/] {e}", markup=True, highlight=False)
+        raise typer.Exit(USER_ERROR_EXIT) from None
+
+
+def _fmt(value: Any, pattern: str) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "-"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    return pattern.format(value)
+
+
+def metrics_table(
+    title: str, rows: dict[str, dict[str, Any]], first_column: str = "controller"
+) -> Table:
+    """One row per controller (or scenario) with the paper's Table 1 columns and more."""
+    table = Table(title=title)
+    table.add_column(first_column)
+    for _, header, _ in TABLE_COLUMNS:
+        table.add_column(header, justify="right")
+    table.add_column("ok")
+    for name, metrics in rows.items():
+        table.add_row(
+            name,
+            *(_fmt(metrics.get(k), p) for k, _, p in TABLE_COLUMNS),
+            _fmt(metrics.get("success"), ""),
+        )
+    return table

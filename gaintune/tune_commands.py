@@ -1,0 +1,255 @@
+"""`gaintune tune`, `gaintune batch` and `gaintune export`.
+
+A first Ctrl-C stops a run cleanly after the current iteration: the checkpoint is kept,
+the best gains so far are written, and `--resume` continues exactly where it stopped.
+A second Ctrl-C aborts at once.
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from types import FrameType
+from typing import Annotated, Any
+
+import typer
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
+from rich.table import Table
+
+from gaintune.console import console, err_console, metrics_table, user_errors
+from sim.errors import InputError
+
+INTERRUPTED_EXIT = 130
+
+
+class StopFlag:
+    """Set by the first Ctrl-C; polled by the tuning loop after each iteration."""
+
+    def __init__(self) -> None:
+        self.requested = False
+
+    def __call__(self) -> bool:
+        return self.requested
+
+
+@contextmanager
+def stop_on_interrupt() -> Iterator[StopFlag]:
+    flag = StopFlag()
+    previous = signal.getsignal(signal.SIGINT)
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        if flag.requested:  # second Ctrl-C: abort now
+            signal.signal(signal.SIGINT, previous)
+            raise KeyboardInterrupt
+        flag.requested = True
+        err_console.print("[yellow]stopping after this iteration (Ctrl-C again to abort)[/]")
+
+    signal.signal(signal.SIGINT, handler)
+    try:
+        yield flag
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def run_with_progress(spec: Any, checkpoint: Any, resume: bool, label: str, stop: StopFlag) -> Any:
+    """run_tuning with a progress bar: iteration, best objective, ETA."""
+    from tuner.loop import IterationRecord, run_tuning
+
+    columns = (
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("best J {task.fields[best]}"),
+        TimeElapsedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
+    )
+    with Progress(*columns, console=err_console, transient=False) as progress:
+        task = progress.add_task(label, total=spec.iterations, best="-")
+
+        def on_iteration(record: IterationRecord) -> None:
+            progress.update(task, completed=record.iteration, best=f"{record.best_objective:.4g}")
+
+        return run_tuning(
+            spec, checkpoint, resume=resume, on_iteration=on_iteration, should_stop=stop
+        )
+
+
+def default_checkpoint(out: Path) -> Path:
+    return out.with_name(out.name + ".checkpoint")
+
+
+def tune(
+    study: Annotated[Path, typer.Argument(help="study YAML file")],
+    controller: Annotated[str, typer.Option(help="pid, smc, ladrc or dosmc")],
+    out: Annotated[Path, typer.Option(help="where to write the best-gain YAML")],
+    optimizer: Annotated[str | None, typer.Option(help="pso, tpe, cmaes, gp or nsga2")] = None,
+    iters: Annotated[int | None, typer.Option(help="iterations (default: the study's)")] = None,
+    particles: Annotated[
+        int | None, typer.Option(help="particles / trials per iteration (default: the study's)")
+    ] = None,
+    seed: Annotated[int | None, typer.Option(help="seed (default: the study's)")] = None,
+    checkpoint: Annotated[
+        Path | None, typer.Option(help="checkpoint file (default: OUT.checkpoint)")
+    ] = None,
+    resume: Annotated[bool, typer.Option(help="continue from the checkpoint")] = False,
+) -> None:
+    """Tune one controller's gains on a study and write the best-gain YAML."""
+    from tuner.checkpoint import FileCheckpoint
+    from tuner.export import write_best_gains
+    from tuner.study import load_study
+
+    with user_errors():
+        st = load_study(study)
+        spec = st.tune_spec(
+            controller, optimizer=optimizer, iterations=iters, particles=particles, seed=seed
+        )
+        store = FileCheckpoint(checkpoint or default_checkpoint(out))
+        if resume and not store.path.exists():
+            raise InputError(f"--resume: no checkpoint at {store.path}")
+        with stop_on_interrupt() as stop:
+            result = run_with_progress(spec, store, resume, f"{controller} {spec.optimizer}", stop)
+        written = write_best_gains(result, out, st.name)
+    console.print(
+        metrics_table(
+            f"{controller}: best gains on {st.name}",
+            {name: m for name, m in result.scenario_metrics.items()},
+            first_column="scenario",
+        )
+    )
+    console.print(f"best objective {result.best_objective:.6g}; gains written to {written}")
+    if result.stopped_early:
+        console.print(
+            f"stopped after iteration {result.iterations_done}/{spec.iterations}; "
+            f"continue with --resume (checkpoint {store.path})"
+        )
+        raise typer.Exit(INTERRUPTED_EXIT)
+
+
+def study_files(target: Path) -> list[Path]:
+    if target.is_dir():
+        files = sorted(target.rglob("*.yaml"))
+        if not files:
+            raise InputError(f"{target}: no study files (*.yaml) in this folder")
+        return files
+    if not target.exists():
+        raise InputError(f"{target}: no such file or folder")
+    return [target]
+
+
+def batch(
+    target: Annotated[Path, typer.Argument(help="a study YAML file or a folder of them")],
+    out: Annotated[Path, typer.Option(help="results folder")],
+    optimizer: Annotated[str | None, typer.Option(help="override the studies' optimiser")] = None,
+    iters: Annotated[int | None, typer.Option(help="override iterations")] = None,
+    particles: Annotated[int | None, typer.Option(help="override particles")] = None,
+    seed: Annotated[int | None, typer.Option(help="override the seed")] = None,
+) -> None:
+    """Tune every controller of every study; write YAMLs, plots and summary.json."""
+    from gaintune.plots import plot_convergence, plot_responses
+    from sim.runner import simulate as run
+    from tuner.checkpoint import FileCheckpoint
+    from tuner.export import write_best_gains
+    from tuner.study import load_study
+
+    summary: dict[str, Any] = {}
+    with user_errors():
+        studies = [load_study(path) for path in study_files(target)]
+        for st in studies:
+            folder = out / st.name
+            specs = {
+                c: st.tune_spec(
+                    c, optimizer=optimizer, iterations=iters, particles=particles, seed=seed
+                )
+                for c in st.spec.controllers
+            }
+            results = {}
+            with stop_on_interrupt() as stop:
+                for name, spec in specs.items():
+                    store = FileCheckpoint(folder / f"{name}.yaml.checkpoint")
+                    results[name] = run_with_progress(
+                        spec, store, False, f"{st.name}: {name}", stop
+                    )
+                    write_best_gains(results[name], folder / f"{name}.yaml", st.name)
+                    if stop.requested:
+                        break
+            engines = sorted({r.spec.optimizer.upper() for r in results.values()})
+            plot_convergence(
+                {
+                    n: [(h.iteration, h.best_objective) for h in r.history]
+                    for n, r in results.items()
+                },
+                folder / "convergence.png",
+                f"{st.name}: {', '.join(engines)} convergence",
+            )
+            for sc in st.scenarios:
+                runs = [run(sc, n, r.best_gains, record_torque=True) for n, r in results.items()]
+                plot_responses(runs, folder / f"responses_{sc.name}.png")
+            summary[st.name] = {
+                name: {
+                    "objective": r.best_objective,
+                    "gains": r.best_gains,
+                    "scenarios": r.scenario_metrics,
+                    "iterations": r.iterations_done,
+                    "optimizer": r.spec.optimizer,
+                    "seed": r.spec.seed,
+                }
+                for name, r in results.items()
+            }
+            print_summary(st.name, results)
+            if stop.requested:
+                break
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "summary.json").write_text(json.dumps(summary, indent=2))
+    console.print(f"results in {out}/ (summary.json, one YAML per controller, PNG plots)")
+
+
+def print_summary(study: str, results: dict[str, Any]) -> None:
+    for name in next(iter(results.values())).scenario_metrics:
+        rows = {c: r.scenario_metrics[name] for c, r in results.items()}
+        console.print(metrics_table(f"{study} / {name}: tuned gains", rows))
+    table = Table(title=f"{study}: objective (aggregate over scenarios)")
+    table.add_column("controller")
+    table.add_column("J", justify="right")
+    table.add_column("gains")
+    for c, r in results.items():
+        tuned = ", ".join(f"{k}={r.best_gains[k]:.4g}" for k in r.space.names)
+        table.add_row(c, f"{r.best_objective:.4f}", tuned)
+    console.print(table)
+
+
+def export(
+    gains: Annotated[Path, typer.Argument(help="a best-gain YAML written by gaintune")],
+    format_: Annotated[str, typer.Option("--format", help="ros2_control or native")] = "native",
+    out: Annotated[Path | None, typer.Option(help="write here instead of stdout")] = None,
+    node: Annotated[str, typer.Option(help="ros2 controller name")] = "joint_trajectory_controller",
+) -> None:
+    """Convert a best-gain YAML: ros2_control parameters (PID), or the native form."""
+    from tuner.export import ExportError, dump_yaml, read_best_gains, ros2_control_document
+
+    with user_errors():
+        if format_ not in ("ros2_control", "native"):
+            raise InputError(f"--format: {format_!r}; use ros2_control or native")
+        best = read_best_gains(gains)
+        document = best.document
+        if format_ == "ros2_control":
+            try:
+                document = ros2_control_document(best, node)
+            except ExportError as e:
+                err_console.print(f"[yellow]note:[/] {e}; writing the native YAML")
+    text = dump_yaml(document)
+    if out is None:
+        print(text, end="")
+    else:
+        out.write_text(text)
+        err_console.print(f"written to {out}")

@@ -1,0 +1,165 @@
+"""`gaintune tune`, `batch` and `export` as a user runs them."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from gaintune.cli import main
+from tests.conftest import ROOT
+from tests.tuner.test_tuning import STUDY
+from tuner.loop import run_tuning
+from tuner.study import load_study
+
+
+@pytest.fixture
+def study_file(tmp_path: Path) -> Path:
+    path = tmp_path / "tiny.yaml"
+    path.write_text(yaml.safe_dump(STUDY))
+    return path
+
+
+def test_tune_writes_a_yaml_that_simulate_reproduces(
+    study_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "smc.yaml"
+    assert (
+        main(["tune", str(study_file), "--controller", "smc", "--iters", "3", "--out", str(out)])
+        == 0
+    )
+    document = yaml.safe_load(out.read_text())
+    assert document["controller"] == "smc"
+    assert document["provenance"]["iterations_done"] == 3
+    capsys.readouterr()
+    assert main(["simulate", "--gains", str(out), "--json"]) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert again == {name: entry["metrics"] for name, entry in document["scenarios"].items()}
+
+
+def test_export_to_ros2_control(
+    study_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    pid, smc = tmp_path / "pid.yaml", tmp_path / "smc.yaml"
+    for name, path in (("pid", pid), ("smc", smc)):
+        assert (
+            main(
+                ["tune", str(study_file), "--controller", name, "--iters", "1", "--out", str(path)]
+            )
+            == 0
+        )
+    capsys.readouterr()
+    assert main(["export", str(pid), "--format", "ros2_control"]) == 0
+    ros = yaml.safe_load(capsys.readouterr().out)
+    params = ros["joint_trajectory_controller"]["ros__parameters"]
+    assert params["joints"] == ["elbow_joint"]
+    assert set(params["gains"]["elbow_joint"]) == {"p", "i", "d", "i_clamp_max", "i_clamp_min"}
+    assert main(["export", str(smc), "--format", "ros2_control"]) == 0
+    captured = capsys.readouterr()
+    assert "no standard parameters for SMC" in captured.err
+    assert yaml.safe_load(captured.out)["controller"] == "smc"
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--controller", "lqr"], "not registered"),
+        (["--controller", "pid", "--optimizer", "annealing"], "optimizers: pso"),
+        (["--controller", "pid", "--iters", "0"], "iterations"),
+        (["--controller", "pid", "--resume"], "no checkpoint"),
+    ],
+)
+def test_tune_user_errors_exit_2(
+    args: list[str],
+    message: str,
+    study_file: Path,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    assert main(["tune", str(study_file), *args, "--out", str(tmp_path / "x.yaml")]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_bad_study_file_exits_2_naming_file_and_field(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(yaml.safe_dump({**STUDY, "optimizer": {"particles": -4}}))
+    assert main(["tune", str(bad), "--controller", "pid", "--out", str(tmp_path / "o.yaml")]) == 2
+    err = capsys.readouterr().err
+    assert "bad.yaml" in err and "optimizer.particles" in err
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_cleanly_and_resume_equals_an_uninterrupted_run(
+    study_file: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "dosmc.yaml"
+    checkpoint = tmp_path / "dosmc.yaml.checkpoint"
+    args = [
+        sys.executable,
+        "-m",
+        "gaintune.cli",
+        "tune",
+        str(study_file),
+        "--controller",
+        "dosmc",
+        "--iters",
+        "150",
+        "--particles",
+        "48",
+        "--out",
+        str(out),
+    ]
+    proc = subprocess.Popen(
+        args,
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "COLUMNS": "200"},
+    )
+    deadline = time.monotonic() + 120
+    while not checkpoint.exists() and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    assert "stopped after iteration" in stdout and "--resume" in stdout
+    stopped = yaml.safe_load(out.read_text())
+    assert stopped["provenance"]["stopped_early"] is True
+    assert stopped["provenance"]["iterations_done"] < 150
+    resumed = subprocess.run(
+        [*args, "--resume"], cwd=ROOT, capture_output=True, text=True, timeout=300
+    )
+    assert resumed.returncode == 0, resumed.stderr
+    final = yaml.safe_load(out.read_text())
+    whole = run_tuning(load_study(study_file).tune_spec("dosmc", iterations=150, particles=48))
+    assert final["gains"]["elbow_joint"] == whole.best_gains
+    assert final["objective"] == whole.best_objective
+    assert [h["best_objective"] for h in final["history"]] == [
+        h.best_objective for h in whole.history
+    ]
+
+
+@pytest.mark.slow
+def test_batch_writes_yamls_plots_and_summary(study_file: Path, tmp_path: Path) -> None:
+    out = tmp_path / "results"
+    assert main(["batch", str(study_file), "--out", str(out), "--iters", "2"]) == 0
+    folder = out / "tiny"
+    for controller in ("pid", "smc", "ladrc", "dosmc"):
+        assert (
+            yaml.safe_load((folder / f"{controller}.yaml").read_text())["controller"] == controller
+        )
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["tiny"]) == {"pid", "smc", "ladrc", "dosmc"}
+    assert set(summary["tiny"]["dosmc"]["scenarios"]) == {"step", "disturbed"}
+    for png in ("convergence.png", "responses_step.png", "responses_disturbed.png"):
+        assert (folder / png).read_bytes()[:4] == b"\x89PNG"

@@ -1,0 +1,164 @@
+"""The tuning loop on real scenarios: improvement, exact resume, study files, YAML."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from sim.runner import simulate
+from tests.conftest import ROOT
+from tuner.checkpoint import CheckpointError, FileCheckpoint
+from tuner.export import read_best_gains, ros2_control_document, write_best_gains
+from tuner.loop import IterationRecord, TuneSpec, run_tuning
+from tuner.study import Study, StudyError, load_study, study_from_mapping
+
+STUDY = {
+    "name": "tiny",
+    "scenarios": [
+        {
+            "name": "step",
+            "home": [0.0, -1.5708, 0.0, 0.0, 0.0, 0.0],
+            "duration_s": 1.5,
+            "reference": {"kind": "step", "amplitude_rad": 0.3},
+            "noise": {"position_snr_db": 124, "velocity_snr_db": 74, "seed": 2},
+        },
+        {
+            "name": "disturbed",
+            "home": [0.0, -1.5708, 0.0, 0.0, 0.0, 0.0],
+            "duration_s": 2.0,
+            "reference": {"kind": "step", "amplitude_rad": 0.1},
+            "friction": {"feedforward_fraction": 0.0},
+            "external_disturbance": {"t0_s": 0.8, "t1_s": 0.8},
+        },
+    ],
+    "optimizer": {"name": "pso", "particles": 12, "iterations": 8},
+    "objective": {"weights": {"chattering": 0.1}},
+    "seed": 5,
+}
+
+
+def tiny(**changes: object) -> Study:
+    return study_from_mapping({**STUDY, **changes}, "tiny.yaml", ROOT)
+
+
+class KilledError(Exception):
+    """Stands for a process killed right after a checkpoint was written."""
+
+
+def history_without_time(records: list[IterationRecord]) -> list[tuple[float, ...]]:
+    return [
+        (r.iteration, r.best_objective, r.iteration_best, r.mean_objective, r.failed)
+        for r in records
+    ]
+
+
+@pytest.mark.parametrize("optimizer", ["pso", "cmaes"])
+def test_a_killed_run_resumes_to_exactly_the_uninterrupted_result(
+    optimizer: str, tmp_path: Path
+) -> None:
+    spec = tiny().tune_spec("dosmc", optimizer=optimizer)
+    whole = run_tuning(spec)
+
+    def crash_after_three(record: IterationRecord) -> None:
+        if record.iteration == 3:
+            raise KilledError
+
+    store = FileCheckpoint(tmp_path / "run.checkpoint")
+    with pytest.raises(KilledError):
+        run_tuning(spec, store, on_iteration=crash_after_three)
+    resumed = run_tuning(spec, FileCheckpoint(tmp_path / "run.checkpoint"), resume=True)
+    assert resumed.best_gains == whole.best_gains
+    assert resumed.best_objective == whole.best_objective
+    assert history_without_time(resumed.history) == history_without_time(whole.history)
+
+
+def test_a_checkpoint_of_another_run_is_refused(tmp_path: Path) -> None:
+    store = FileCheckpoint(tmp_path / "run.checkpoint")
+    run_tuning(tiny().tune_spec("pid", iterations=2), store)
+    with pytest.raises(CheckpointError, match="another run"):
+        run_tuning(tiny().tune_spec("pid", iterations=4, seed=99), store, resume=True)
+    # the same run with a larger budget continues
+    longer = run_tuning(tiny().tune_spec("pid", iterations=4), store, resume=True)
+    assert [h.iteration for h in longer.history] == [1, 2, 3, 4]
+
+
+def test_stop_request_ends_after_the_current_iteration() -> None:
+    result = run_tuning(tiny().tune_spec("smc"), should_stop=lambda: True)
+    assert result.stopped_early and result.iterations_done == 1
+
+
+def test_same_seed_same_result_other_seed_other_result() -> None:
+    a = run_tuning(tiny().tune_spec("ladrc", iterations=3))
+    b = run_tuning(tiny().tune_spec("ladrc", iterations=3))
+    c = run_tuning(tiny().tune_spec("ladrc", iterations=3, seed=6))
+    assert a.best_gains == b.best_gains
+    assert a.best_gains != c.best_gains
+
+
+@pytest.mark.parametrize("controller", ["pid", "smc", "ladrc", "dosmc"])
+def test_tuned_gains_beat_the_defaults_on_the_nominal_study(controller: str) -> None:
+    study = load_study(ROOT / "studies" / "examples" / "quick.yaml")
+    spec = study.tune_spec(controller, iterations=6, particles=12)
+    result = run_tuning(spec)
+    defaults = np.mean(
+        [simulate(sc, controller, weights=spec.weights).objective[0] for sc in spec.scenarios]
+    )
+    assert result.best_objective < defaults
+    assert result.history[-1].best_objective <= result.history[0].best_objective
+
+
+def test_nsga2_reports_a_pareto_front_in_physical_units() -> None:
+    result = run_tuning(tiny().tune_spec("pid", optimizer="nsga2", iterations=4))
+    assert result.pareto
+    for member in result.pareto:
+        assert set(member) == {"gains", "rise_time_s", "overshoot_pct", "steady_state_error_deg"}
+        assert member["rise_time_s"] > 0.0
+
+
+def test_yaml_round_trip_reproduces_the_metrics(tmp_path: Path) -> None:
+    spec = tiny().tune_spec("pid", iterations=3)
+    result = run_tuning(spec)
+    path = write_best_gains(result, tmp_path / "pid.yaml", "tiny")
+    best = read_best_gains(path)
+    assert best.controller == "pid"
+    document = yaml.safe_load(path.read_text())
+    assert document["provenance"]["scenario_hash"] == spec.scenario_hash()
+    assert document["provenance"]["seed"] == 5
+    for name, scenario in best.scenarios.items():
+        again = simulate(
+            scenario, "pid", best.joint_gains(str(scenario.joint)), weights=spec.weights
+        ).sample()
+        assert again == best.metrics[name]
+    ros = ros2_control_document(best)
+    gains = ros["joint_trajectory_controller"]["ros__parameters"]["gains"]["elbow_joint"]
+    assert gains["p"] == best.joint_gains()["kp"]
+    assert gains["i_clamp_min"] == -gains["i_clamp_max"]
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"controllers": ["lqr"]}, "controllers: 'lqr' is not registered"),
+        ({"optimizer": {"name": "annealing"}}, "optimizer.name: .*not registered"),
+        ({"optimizer": {"iterations": 0}}, "optimizer.iterations"),
+        ({"scenarios": []}, "scenarios"),
+        ({"search_space": {"pid": {"kp": {"low": 50.0, "high": 5.0}}}}, "low"),
+        ({"search_space": {"pid": {"kq": {"fixed": 1.0}}}}, "unknown gain"),
+        ({"scenarios": [{"duration_s": -1}]}, r"scenarios.0: duration_s"),
+        ({"scenarios": ["missing.yaml"]}, "no such file"),
+        ({"objective": {"aggregate": "median"}}, "objective.aggregate"),
+        ({"seeed": 3}, "seeed"),
+    ],
+)
+def test_bad_studies_name_the_file_and_field(changes: dict[str, object], message: str) -> None:
+    with pytest.raises(StudyError, match=message) as info:
+        tiny(**changes)
+    assert "tiny.yaml" in str(info.value)
+
+
+def test_spec_refuses_a_zero_budget() -> None:
+    with pytest.raises(ValueError, match="iterations"):
+        TuneSpec("pid", tiny().scenarios, iterations=0)
