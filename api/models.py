@@ -1,0 +1,55 @@
+"""ORM tables. Kept apart from the HTTP schemas (`api.schemas`)."""
+
+from __future__ import annotations
+
+import datetime as dt
+import enum
+from typing import Any
+
+from sqlalchemy import JSON, DateTime, Float, Integer, LargeBinary, String, Text
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
+
+
+class Base(DeclarativeBase):
+    pass
+
+
+class JobState(enum.StrEnum):
+    QUEUED = "queued"
+    RUNNING = "running"
+    SUCCEEDED = "succeeded"
+    FAILED = "failed"
+    CANCELLED = "cancelled"
+
+    def is_finished(self) -> bool:
+        return self in (JobState.SUCCEEDED, JobState.FAILED, JobState.CANCELLED)
+
+
+def utcnow() -> dt.datetime:
+    """Naive UTC: stored the same way by SQLite and PostgreSQL, compared in SQL."""
+    return dt.datetime.now(dt.UTC).replace(tzinfo=None)
+
+
+class Job(Base):
+    __tablename__ = "jobs"
+
+    id: Mapped[str] = mapped_column(String(36), primary_key=True)
+    state: Mapped[str] = mapped_column(String(16), index=True, default=JobState.QUEUED)
+    controller: Mapped[str] = mapped_column(String(32))
+    optimizer: Mapped[str] = mapped_column(String(32))
+    request: Mapped[dict[str, Any]] = mapped_column(JSON)
+    created_at: Mapped[dt.datetime] = mapped_column(DateTime(), default=utcnow, index=True)
+    started_at: Mapped[dt.datetime | None] = mapped_column(DateTime())
+    finished_at: Mapped[dt.datetime | None] = mapped_column(DateTime())
+    attempts: Mapped[int] = mapped_column(Integer, default=0)
+    lease_owner: Mapped[str | None] = mapped_column(String(128))
+    lease_expires_at: Mapped[dt.datetime | None] = mapped_column(DateTime(), index=True)
+    cancel_requested: Mapped[bool] = mapped_column(default=False)
+    iteration: Mapped[int] = mapped_column(Integer, default=0)
+    total_iterations: Mapped[int] = mapped_column(Integer)
+    best_objective: Mapped[float | None] = mapped_column(Float)
+    history: Mapped[list[dict[str, Any]]] = mapped_column(JSON, default=list)
+    checkpoint: Mapped[bytes | None] = mapped_column(LargeBinary)
+    result: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+    gains_yaml: Mapped[str | None] = mapped_column(Text)
+    error: Mapped[str | None] = mapped_column(Text)

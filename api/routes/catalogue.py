@@ -1,0 +1,60 @@
+"""What can be tuned: controllers with their gains, scenarios and studies with schemas."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter
+
+from api.deps import Reader, SettingsDep
+from api.schemas import ControllerPublic, GainPublic
+from sim.controllers import CONTROLLERS
+from sim.scenario import Scenario, load_yaml
+from tuner.optimizers import OPTIMIZERS, get_optimizer
+
+router = APIRouter(tags=["catalogue"])
+
+
+@router.get("/controllers", dependencies=[Reader])
+def list_controllers() -> list[ControllerPublic]:
+    """Every controller with its gain declarations (the default search space)."""
+    return [
+        ControllerPublic(
+            name=spec.name,
+            title=spec.title,
+            gains=[
+                GainPublic(
+                    name=g.name,
+                    low=g.low,
+                    high=g.high,
+                    default=g.default,
+                    unit=g.unit,
+                    scale=g.scale,
+                    tune=g.tune,
+                    doc=g.doc,
+                )
+                for g in spec.gains
+            ],
+        )
+        for spec in CONTROLLERS.values()
+    ]
+
+
+@router.get("/scenarios", dependencies=[Reader])
+def list_scenarios(settings: SettingsDep) -> dict[str, Any]:
+    """Scenario files, study names for POST /jobs, the scenario schema, the optimisers."""
+    root = settings.studies_dir
+    scenarios = {}
+    for path in sorted((root / "scenarios").glob("*.yaml")):
+        scenarios[path.stem] = load_yaml(path)
+    studies = sorted(
+        str(p.relative_to(root).with_suffix(""))
+        for p in root.rglob("*.yaml")
+        if p.parent.name != "scenarios"
+    )
+    return {
+        "scenarios": scenarios,
+        "studies": studies,
+        "scenario_schema": Scenario.model_json_schema(),
+        "optimizers": {name: dict(get_optimizer(name).OPTIONS) for name in OPTIMIZERS},
+    }

@@ -1,0 +1,158 @@
+"""HTTP schemas, per resource: JobCreate, JobPublic, JobsPublic, ... (apart from the ORM)."""
+
+from __future__ import annotations
+
+import datetime as dt
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from api.models import Job, JobState
+from sim.controllers import CONTROLLERS
+from tuner.optimizers import OPTIMIZERS
+from tuner.space import GainOverride
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+
+
+class JobCreate(BaseModel):
+    """A tuning job: a controller on a study (by name) or on inline scenarios."""
+
+    model_config = ConfigDict(
+        extra="forbid",
+        json_schema_extra={
+            "examples": [
+                {
+                    "controller": "pid",
+                    "study": "examples/quick",
+                    "optimizer": "pso",
+                    "iterations": 4,
+                    "particles": 8,
+                    "seed": 1,
+                }
+            ]
+        },
+    )
+
+    controller: str = Field(description="pid, smc, ladrc or dosmc")
+    study: str | None = Field(default=None, description="a study under studies/, no .yaml")
+    scenarios: list[dict[str, Any]] | None = Field(
+        default=None, min_length=1, max_length=32, description="inline scenario mappings"
+    )
+    optimizer: str | None = Field(default=None, description="pso, tpe, cmaes, gp or nsga2")
+    iterations: Annotated[int, Field(ge=1, le=100_000)] | None = None
+    particles: Annotated[int, Field(ge=1, le=10_000)] | None = None
+    seed: Annotated[int, Field(ge=0, le=2**32 - 1)] | None = None
+    weights: dict[str, Finite] | None = None
+    aggregate: Literal["mean", "worst"] | None = None
+    options: dict[str, Any] | None = None
+    search_space: dict[str, GainOverride] | None = None
+
+    @field_validator("controller")
+    @classmethod
+    def _known_controller(cls, name: str) -> str:
+        if name not in CONTROLLERS:
+            raise ValueError(f"{name!r} is not registered; controllers: {', '.join(CONTROLLERS)}")
+        return name
+
+    @field_validator("optimizer")
+    @classmethod
+    def _known_optimizer(cls, name: str | None) -> str | None:
+        if name is not None and name not in OPTIMIZERS:
+            raise ValueError(f"{name!r} is not registered; optimizers: {', '.join(OPTIMIZERS)}")
+        return name
+
+    @model_validator(mode="after")
+    def _one_source(self) -> JobCreate:
+        if (self.study is None) == (self.scenarios is None):
+            raise ValueError("give exactly one of study or scenarios")
+        return self
+
+
+class Progress(BaseModel):
+    iteration: int
+    total: int
+
+
+class JobPublic(BaseModel):
+    id: str
+    state: JobState
+    controller: str
+    optimizer: str
+    progress: Progress
+    best_objective: float | None
+    attempts: int
+    worker: str | None
+    cancel_requested: bool
+    created_at: dt.datetime
+    started_at: dt.datetime | None
+    finished_at: dt.datetime | None
+    error: str | None
+    request: dict[str, Any]
+
+    @classmethod
+    def of(cls, job: Job) -> JobPublic:
+        def utc(t: dt.datetime | None) -> dt.datetime | None:
+            return None if t is None else t.replace(tzinfo=dt.UTC)  # stored as naive UTC
+
+        return cls(
+            id=job.id,
+            state=JobState(job.state),
+            controller=job.controller,
+            optimizer=job.optimizer,
+            progress=Progress(iteration=job.iteration, total=job.total_iterations),
+            best_objective=job.best_objective,
+            attempts=job.attempts,
+            worker=job.lease_owner,
+            cancel_requested=job.cancel_requested,
+            created_at=job.created_at.replace(tzinfo=dt.UTC),
+            started_at=utc(job.started_at),
+            finished_at=utc(job.finished_at),
+            error=job.error,
+            request=job.request,
+        )
+
+
+class JobsPublic(BaseModel):
+    data: list[JobPublic]
+    count: int
+
+
+class ResultPublic(BaseModel):
+    id: str
+    state: JobState
+    controller: str
+    best_gains: dict[str, float]
+    best_objective: float
+    scenarios: dict[str, dict[str, Any]]
+    pareto_front: list[dict[str, Any]]
+    iterations_done: int
+    stopped_early: bool
+
+
+class HistoryPublic(BaseModel):
+    data: list[dict[str, Any]]
+    count: int
+
+
+class GainPublic(BaseModel):
+    name: str
+    low: float
+    high: float
+    default: float
+    unit: str
+    scale: str
+    tune: bool
+    doc: str
+
+
+class ControllerPublic(BaseModel):
+    name: str
+    title: str
+    gains: list[GainPublic]
+
+
+class Health(BaseModel):
+    status: Literal["ok"]
+    database: str
+    jobs: dict[str, int]

@@ -1,0 +1,37 @@
+"""Service settings, read from the environment (GAINTUNE_*) by pydantic-settings."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="GAINTUNE_", extra="ignore")
+
+    data_dir: Path = Field(default=Path("data"), description="where the SQLite file lives")
+    db_url: str | None = Field(default=None, description="SQLAlchemy URL; default SQLite")
+    api_token: str | None = Field(default=None, description="Bearer token for mutations")
+    protect_reads: bool = Field(default=False, description="require the token for reads too")
+    studies_dir: Path = Field(default=ROOT / "studies", description="studies named by jobs")
+    max_budget: float = Field(
+        default=2.0e6,
+        gt=0,
+        description="max particles x iterations x simulated seconds summed over scenarios",
+    )
+    max_body_bytes: int = Field(default=256 * 1024, gt=0)
+    lease_seconds: float = Field(default=30.0, gt=0)
+    heartbeat_seconds: float = Field(default=5.0, gt=0)
+    poll_seconds: float = Field(default=0.5, gt=0)
+    max_attempts: int = Field(default=3, ge=1, description="claims before a job fails")
+    worker_nice: int = Field(default=10, ge=0, le=19)
+
+    @property
+    def database_url(self) -> str:
+        if self.db_url:
+            return self.db_url
+        return f"sqlite:///{(self.data_dir / 'gaintune.sqlite').resolve()}"

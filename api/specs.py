@@ -1,0 +1,97 @@
+"""From a job request to the tuner's TuneSpec: validation, study lookup, budget limit."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from api.schemas import JobCreate
+from sim.errors import InputError
+from sim.scenario import load_yaml
+from tuner.loop import TuneSpec
+from tuner.optimizers import get_optimizer
+from tuner.study import study_from_mapping
+
+
+class BudgetError(InputError):
+    """The job would simulate more than the configured maximum."""
+
+
+def study_path(name: str, studies_dir: Path) -> Path:
+    """studies/<name>.yaml, refusing anything that leaves the studies folder."""
+    root = studies_dir.resolve()
+    path = (root / f"{name}.yaml").resolve()
+    if not path.is_relative_to(root) or not path.is_file():
+        raise InputError(f"study: unknown study {name!r}; see GET /scenarios for the list")
+    return path
+
+
+def build_spec(request: JobCreate, studies_dir: Path) -> TuneSpec:
+    """The TuneSpec a request describes; InputError naming the field if it is invalid."""
+    if request.options:
+        engine = get_optimizer(request.optimizer or "pso")
+        unknown = sorted(set(request.options) - set(engine.OPTIONS))
+        if unknown:
+            raise InputError(
+                f"options: {engine.name} has no option(s) {', '.join(unknown)}; "
+                f"options: {', '.join(engine.OPTIONS)}"
+            )
+    if request.options and "storage" in request.options:
+        raise InputError(
+            "options.storage: not allowed through the API (the service stores every job itself)"
+        )
+    if request.study is not None:
+        path = study_path(request.study, studies_dir)
+        data: dict[str, Any] = dict(load_yaml(path))
+        source, base = f"study {request.study}", path.parent
+    else:
+        for i, scenario in enumerate(request.scenarios or []):
+            if "file" in scenario:
+                raise InputError(f"scenarios.{i}.file: inline scenarios cannot name files")
+        data, source, base = {"scenarios": request.scenarios}, "request", studies_dir
+    data["controllers"] = [request.controller]
+    if request.weights is not None or request.aggregate is not None:
+        objective = dict(data.get("objective") or {})
+        if request.weights is not None:
+            objective["weights"] = {**(objective.get("weights") or {}), **request.weights}
+        if request.aggregate is not None:
+            objective["aggregate"] = request.aggregate
+        data["objective"] = objective
+    if request.search_space is not None:
+        data["search_space"] = {
+            request.controller: {
+                k: v.model_dump(exclude_none=True) for k, v in request.search_space.items()
+            }
+        }
+    if request.optimizer is not None and request.options is not None:
+        data["optimizer"] = {
+            **(data.get("optimizer") or {}),
+            "name": request.optimizer,
+            "options": request.options,
+        }
+    study = study_from_mapping(data, source, base)
+    spec = study.tune_spec(
+        request.controller,
+        optimizer=request.optimizer,
+        iterations=request.iterations,
+        particles=request.particles,
+        seed=request.seed,
+    )
+    if request.options is not None and request.optimizer is None:
+        spec = TuneSpec(**{**spec.__dict__, "options": request.options})
+    return spec
+
+
+def budget(spec: TuneSpec) -> float:
+    """particles x iterations x simulated seconds over all scenarios."""
+    return spec.particles * spec.iterations * sum(sc.duration_s for sc in spec.scenarios)
+
+
+def check_budget(spec: TuneSpec, max_budget: float) -> None:
+    used = budget(spec)
+    if used > max_budget:
+        raise BudgetError(
+            f"budget: particles x iterations x simulated seconds = {used:.4g} is above the "
+            f"limit GAINTUNE_MAX_BUDGET = {max_budget:.4g}; use fewer particles, iterations "
+            "or shorter scenarios"
+        )

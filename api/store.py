@@ -1,0 +1,226 @@
+"""The job queue in the database: submit, claim with a lease, heartbeat, checkpoint, finish.
+
+Every write a worker makes is guarded by its lease (`lease_owner = me AND state =
+running`): a worker whose lease was taken over can no longer touch the job, so a job is
+never finished twice or by a worker that was presumed dead. Claims are atomic: a
+candidate is picked (PostgreSQL: `FOR UPDATE SKIP LOCKED`) and taken by a conditional
+UPDATE whose row count says whether this worker won it.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import uuid
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from sqlalchemy import and_, func, or_, select, update
+from sqlalchemy.sql.elements import ColumnElement
+
+from api.db import Database
+from api.models import Job, JobState, utcnow
+
+
+class JobNotFoundError(LookupError):
+    """No job with that id (HTTP 404)."""
+
+
+class JobStateError(RuntimeError):
+    """The job is not in a state that allows the operation (HTTP 409)."""
+
+
+class LeaseLostError(RuntimeError):
+    """Another worker holds the job now; this worker must stop touching it."""
+
+
+@dataclass(frozen=True)
+class Progress:
+    iteration: int
+    best_objective: float
+    history_entry: dict[str, Any]
+    checkpoint: bytes
+
+
+def _claimable(now: dt.datetime) -> ColumnElement[bool]:
+    return or_(
+        Job.state == JobState.QUEUED,
+        and_(Job.state == JobState.RUNNING, Job.lease_expires_at < now),
+    )
+
+
+class JobStore:
+    def __init__(self, db: Database) -> None:
+        self.db = db
+
+    # -- the API side -------------------------------------------------------------------
+
+    def create(
+        self, request: dict[str, Any], controller: str, optimizer: str, total_iterations: int
+    ) -> Job:
+        job = Job(
+            id=str(uuid.uuid4()),
+            state=JobState.QUEUED,
+            controller=controller,
+            optimizer=optimizer,
+            request=request,
+            created_at=utcnow(),
+            attempts=0,
+            cancel_requested=False,
+            iteration=0,
+            total_iterations=total_iterations,
+            history=[],
+        )
+        with self.db.session() as s:
+            s.add(job)
+        return job
+
+    def get(self, job_id: str) -> Job:
+        with self.db.session() as s:
+            job = s.get(Job, job_id)
+            if job is None:
+                raise JobNotFoundError(f"job {job_id} not found")
+            return job
+
+    def list(
+        self, state: JobState | None = None, offset: int = 0, limit: int = 50
+    ) -> tuple[Sequence[Job], int]:
+        with self.db.session() as s:
+            query = select(Job)
+            counter = select(func.count()).select_from(Job)
+            if state is not None:
+                query = query.where(Job.state == state)
+                counter = counter.where(Job.state == state)
+            jobs = s.scalars(
+                query.order_by(Job.created_at.desc(), Job.id).offset(offset).limit(limit)
+            ).all()
+            return jobs, int(s.scalar(counter) or 0)
+
+    def cancel(self, job_id: str) -> Job:
+        """Queued: cancelled now. Running: the worker stops after its iteration."""
+        with self.db.session() as s:
+            state = s.scalar(select(Job.state).where(Job.id == job_id))
+            if state is None:
+                raise JobNotFoundError(f"job {job_id} not found")
+            if JobState(state).is_finished():
+                raise JobStateError(f"job {job_id} is already {state}")
+            dropped = s.execute(
+                update(Job)
+                .where(Job.id == job_id, Job.state == JobState.QUEUED)
+                .values(state=JobState.CANCELLED, finished_at=utcnow())
+            )
+            if dropped.rowcount == 0:  # type: ignore[attr-defined]  # claimed meanwhile
+                s.execute(update(Job).where(Job.id == job_id).values(cancel_requested=True))
+        return self.get(job_id)
+
+    # -- the worker side ----------------------------------------------------------------
+
+    def claim(self, worker: str, lease_s: float, max_attempts: int) -> Job | None:
+        """Take the oldest queued job, or one whose worker's lease expired."""
+        now = utcnow()
+        self._fail_exhausted(now, max_attempts)
+        with self.db.session() as s:
+            pick = select(Job.id).where(_claimable(now)).order_by(Job.created_at).limit(1)
+            if not self.db.is_sqlite:
+                pick = pick.with_for_update(skip_locked=True)
+            job_id = s.scalar(pick)
+            if job_id is None:
+                return None
+            taken = s.execute(
+                update(Job)
+                .where(Job.id == job_id, _claimable(now))
+                .values(
+                    state=JobState.RUNNING,
+                    lease_owner=worker,
+                    lease_expires_at=now + dt.timedelta(seconds=lease_s),
+                    attempts=Job.attempts + 1,
+                    started_at=func.coalesce(Job.started_at, now),
+                )
+            )
+            if taken.rowcount != 1:  # type: ignore[attr-defined]
+                return None  # another worker won the race
+        return self.get(job_id)
+
+    def _fail_exhausted(self, now: dt.datetime, max_attempts: int) -> None:
+        with self.db.session() as s:
+            s.execute(
+                update(Job)
+                .where(
+                    Job.state == JobState.RUNNING,
+                    Job.lease_expires_at < now,
+                    Job.attempts >= max_attempts,
+                )
+                .values(
+                    state=JobState.FAILED,
+                    finished_at=now,
+                    lease_owner=None,
+                    error=f"the worker running this job was lost {max_attempts} times "
+                    "(killed or out of memory); giving up",
+                )
+            )
+
+    def _owned(self, job_id: str, worker: str) -> ColumnElement[bool]:
+        return and_(Job.id == job_id, Job.lease_owner == worker, Job.state == JobState.RUNNING)
+
+    def heartbeat(self, job_id: str, worker: str, lease_s: float) -> bool:
+        """Renew the lease; True if a cancel was requested. Raises LeaseLostError."""
+        expires = utcnow() + dt.timedelta(seconds=lease_s)
+        with self.db.session() as s:
+            renewed = s.execute(
+                update(Job).where(self._owned(job_id, worker)).values(lease_expires_at=expires)
+            )
+            if renewed.rowcount != 1:  # type: ignore[attr-defined]
+                raise LeaseLostError(job_id)
+            return bool(s.scalar(select(Job.cancel_requested).where(Job.id == job_id)))
+
+    def save_progress(self, job_id: str, worker: str, lease_s: float, progress: Progress) -> None:
+        """Checkpoint and progress of one finished iteration, under the lease."""
+        with self.db.session() as s:
+            job = s.scalar(select(Job).where(self._owned(job_id, worker)))
+            if job is None:
+                raise LeaseLostError(job_id)
+            history = [h for h in job.history if h["iteration"] < progress.iteration]
+            job.history = [*history, progress.history_entry]
+            job.iteration = progress.iteration
+            job.best_objective = progress.best_objective
+            job.checkpoint = progress.checkpoint
+            job.lease_expires_at = utcnow() + dt.timedelta(seconds=lease_s)
+
+    def load_checkpoint(self, job_id: str) -> bytes | None:
+        with self.db.session() as s:
+            return s.scalar(select(Job.checkpoint).where(Job.id == job_id))
+
+    def finish(
+        self,
+        job_id: str,
+        worker: str,
+        state: JobState,
+        result: dict[str, Any] | None = None,
+        gains_yaml: str | None = None,
+        error: str | None = None,
+    ) -> None:
+        with self.db.session() as s:
+            done = s.execute(
+                update(Job)
+                .where(self._owned(job_id, worker))
+                .values(
+                    state=state,
+                    result=result,
+                    gains_yaml=gains_yaml,
+                    error=error,
+                    finished_at=utcnow(),
+                    lease_owner=None,
+                    lease_expires_at=None,
+                )
+            )
+            if done.rowcount != 1:  # type: ignore[attr-defined]
+                raise LeaseLostError(job_id)
+
+    def release(self, job_id: str, worker: str) -> None:
+        """Give a running job back to the queue (worker shutting down); its checkpoint stays."""
+        with self.db.session() as s:
+            s.execute(
+                update(Job)
+                .where(self._owned(job_id, worker))
+                .values(state=JobState.QUEUED, lease_owner=None, lease_expires_at=None)
+            )

@@ -1,0 +1,207 @@
+"""Worker processes: claim a job, run the tuning loop under a lease, checkpoint, finish.
+
+A heartbeat thread renews the lease while the simulation runs (the kernels release the
+GIL); the loop checkpoints into the database after every iteration, so a job whose
+worker died is taken over by another worker and resumed from its last iteration, with
+the same result as if it had never stopped.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import pickle
+import socket
+import threading
+import traceback
+import uuid
+from typing import Any
+
+from api.db import Database
+from api.models import Job, JobState
+from api.schemas import JobCreate
+from api.settings import Settings
+from api.specs import build_spec
+from api.store import JobStore, LeaseLostError, Progress
+from sim.errors import InputError
+from tuner.export import best_gain_document, dump_yaml
+from tuner.loop import TuneResult, run_tuning
+
+log = logging.getLogger("gaintune.worker")
+
+
+class DatabaseCheckpoint:
+    """The tuner's CheckpointStore on the job row, written under the worker's lease."""
+
+    def __init__(self, store: JobStore, job_id: str, worker: str, lease_s: float) -> None:
+        self.store, self.job_id, self.worker, self.lease_s = store, job_id, worker, lease_s
+
+    def save(self, state: dict[str, Any]) -> None:
+        last = state["history"][-1]
+        entry = {
+            "iteration": last.iteration,
+            "best_objective": last.best_objective,
+            "iteration_best": last.iteration_best,
+            "mean_objective": last.mean_objective,
+            "failed": last.failed,
+            "elapsed_s": last.elapsed_s,
+        }
+        self.store.save_progress(
+            self.job_id,
+            self.worker,
+            self.lease_s,
+            Progress(
+                state["iteration"],
+                float(state["best_objective"]),
+                entry,
+                pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL),
+            ),
+        )
+
+    def load(self) -> dict[str, Any] | None:
+        blob = self.store.load_checkpoint(self.job_id)
+        return None if blob is None else dict(pickle.loads(blob))
+
+
+class Lease:
+    """Renews the lease every heartbeat in a thread; records cancel requests and loss."""
+
+    def __init__(self, store: JobStore, job_id: str, worker: str, settings: Settings) -> None:
+        self.store, self.job_id, self.worker, self.settings = store, job_id, worker, settings
+        self.cancel_requested = False
+        self.lost = False
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True, name="lease")
+
+    def __enter__(self) -> Lease:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join()
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.settings.heartbeat_seconds):
+            try:
+                self.cancel_requested = self.store.heartbeat(
+                    self.job_id, self.worker, self.settings.lease_seconds
+                )
+            except LeaseLostError:
+                self.lost = True
+                return
+            except Exception:
+                log.exception("heartbeat failed for job %s", self.job_id)
+
+    def should_stop(self) -> bool:
+        return self.cancel_requested or self.lost
+
+
+def result_payload(result: TuneResult) -> dict[str, Any]:
+    return {
+        "best_gains": result.best_gains,
+        "best_objective": result.best_objective,
+        "scenarios": result.scenario_metrics,
+        "pareto_front": result.pareto,
+        "iterations_done": result.iterations_done,
+        "stopped_early": result.stopped_early,
+    }
+
+
+class Worker:
+    def __init__(self, settings: Settings, worker_id: str | None = None) -> None:
+        self.settings = settings
+        self.db = Database(settings.database_url)
+        self.store = JobStore(self.db)
+        self.id = worker_id or f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
+        self.stopping = threading.Event()
+
+    def run_forever(self, stop: threading.Event) -> None:
+        self.stopping = stop
+        log.info("worker %s polling %s", self.id, self.settings.database_url)
+        while not stop.is_set():
+            try:
+                worked = self.run_one()
+            except Exception:
+                log.exception("worker %s: unexpected error", self.id)
+                worked = False
+            if not worked:
+                stop.wait(self.settings.poll_seconds)
+
+    def run_one(self) -> bool:
+        """Claim and run one job; False if the queue was empty."""
+        job = self.store.claim(self.id, self.settings.lease_seconds, self.settings.max_attempts)
+        if job is None:
+            return False
+        log.info("worker %s: job %s (attempt %d)", self.id, job.id, job.attempts)
+        self.process(job)
+        return True
+
+    def process(self, job: Job) -> None:
+        try:
+            spec = build_spec(JobCreate.model_validate(job.request), self.settings.studies_dir)
+        except InputError as e:  # validated at submit, but the study file may have changed
+            self._finish(job, JobState.FAILED, error=str(e))
+            return
+        checkpoint = DatabaseCheckpoint(self.store, job.id, self.id, self.settings.lease_seconds)
+        try:
+            with Lease(self.store, job.id, self.id, self.settings) as lease:
+                result = run_tuning(
+                    spec,
+                    checkpoint,
+                    resume=True,
+                    should_stop=lambda: lease.should_stop() or self.stopping.is_set(),
+                )
+        except LeaseLostError:
+            log.warning("worker %s: lost the lease of job %s; leaving it", self.id, job.id)
+            return
+        except Exception as e:
+            detail = "".join(traceback.format_exception_only(type(e), e)).strip()
+            self._finish(job, JobState.FAILED, error=f"tuning failed: {detail}")
+            return
+        if lease.lost:
+            return
+        if result.stopped_early and not lease.cancel_requested:  # shutting down
+            self.store.release(job.id, self.id)
+            return
+        state = JobState.CANCELLED if lease.cancel_requested else JobState.SUCCEEDED
+        document = best_gain_document(result, job.request.get("study"))
+        document["provenance"]["job"] = job.id
+        self._finish(job, state, result=result_payload(result), gains_yaml=dump_yaml(document))
+
+    def _finish(self, job: Job, state: JobState, **fields: Any) -> None:
+        try:
+            self.store.finish(job.id, self.id, state, **fields)
+        except LeaseLostError:
+            log.warning("worker %s: job %s was taken over before it finished", self.id, job.id)
+
+
+def watch_supervisor(stop: threading.Event) -> None:
+    """Under `gaintune serve`: stop when the serving process is gone, even if SIGKILLed."""
+    supervisor = os.environ.get("GAINTUNE_SUPERVISOR_PID")
+    if not supervisor:
+        return
+
+    def watch() -> None:
+        while not stop.wait(1.0):
+            if os.getppid() != int(supervisor):
+                log.warning("the serving process %s is gone; stopping", supervisor)
+                stop.set()
+
+    threading.Thread(target=watch, daemon=True, name="supervisor-watch").start()
+
+
+def run_worker(settings: Settings) -> None:
+    """Entry point of `gaintune worker`: poll until SIGTERM or SIGINT."""
+    import signal
+
+    from api.db import upgrade_schema
+
+    if settings.worker_nice:
+        os.nice(settings.worker_nice)  # tuning yields the CPU to the API
+    upgrade_schema(settings.database_url)
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    watch_supervisor(stop)
+    Worker(settings).run_forever(stop)

@@ -1,0 +1,156 @@
+"""Latency of the API while both cores are busy tuning, and small-job throughput.
+
+    python benchmarks/service_load.py [--json] [--reads 400] [--writes 60]
+
+Starts `gaintune serve --workers 2` on a loopback port with a fresh SQLite database.
+Phase 1 (baseline, same run): p50/p95 of GET /jobs/{id} and POST /jobs while the workers
+run only the small jobs the load submits. Phase 2: jobs per minute for small jobs.
+Phase 3: the same bounded load while two long tuning jobs keep both workers (and both
+cores) busy. Reads are the goal: p95 under 50 ms while tuning.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import tempfile
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import httpx
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from api.launch import start_server  # noqa: E402
+
+LONG_JOB = {
+    "controller": "dosmc",
+    "study": "paper/nominal",
+    "iterations": 2000,
+    "particles": 64,
+    "seed": 1,
+}
+SMALL_SCENARIO = {
+    "name": "small",
+    "duration_s": 0.5,
+    "reference": {"kind": "step", "amplitude_rad": 0.1},
+}
+SMALL_JOB = {"controller": "pid", "scenarios": [SMALL_SCENARIO], "iterations": 2, "particles": 8}
+CLIENTS = 4
+
+
+def percentile(values: list[float], q: float) -> float:
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, round(q * (len(ordered) - 1)))]
+
+
+def timed(client: httpx.Client, method: str, path: str, **kwargs: object) -> float:
+    start = time.perf_counter()
+    response = client.request(method, path, **kwargs)  # type: ignore[arg-type]
+    took = (time.perf_counter() - start) * 1000.0
+    response.raise_for_status()
+    return took
+
+
+def load(url: str, job_id: str, reads: int, writes: int) -> dict[str, float]:
+    """Bounded load from CLIENTS threads: `reads` GETs and `writes` POSTs in all."""
+
+    def worker(share: int) -> tuple[list[float], list[float]]:
+        read_ms: list[float] = []
+        write_ms: list[float] = []
+        with httpx.Client(base_url=url, timeout=30) as client:
+            for i in range(reads // CLIENTS):
+                read_ms.append(timed(client, "GET", f"/jobs/{job_id}"))
+                if i % max(1, reads // max(1, writes)) == 0 and len(write_ms) < writes // CLIENTS:
+                    write_ms.append(
+                        timed(
+                            client, "POST", "/jobs", json={**SMALL_JOB, "seed": share * 10_000 + i}
+                        )
+                    )
+        return read_ms, write_ms
+
+    with ThreadPoolExecutor(CLIENTS) as pool:
+        parts = list(pool.map(worker, range(CLIENTS)))
+    read_ms = [x for r, _ in parts for x in r]
+    write_ms = [x for _, w in parts for x in w]
+    return {
+        "read_p50_ms": statistics.median(read_ms),
+        "read_p95_ms": percentile(read_ms, 0.95),
+        "write_p50_ms": statistics.median(write_ms),
+        "write_p95_ms": percentile(write_ms, 0.95),
+        "reads": len(read_ms),
+        "writes": len(write_ms),
+    }
+
+
+def wait_running(client: httpx.Client, ids: list[str], timeout_s: float = 60) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if all(client.get(f"/jobs/{i}").json()["state"] == "running" for i in ids):
+            return
+        time.sleep(0.1)
+    raise RuntimeError("the long jobs did not start")
+
+
+def small_job_throughput(client: httpx.Client, count: int) -> float:
+    start = time.perf_counter()
+    ids = [
+        client.post("/jobs", json={**SMALL_JOB, "seed": 900_000 + i}).json()["id"]
+        for i in range(count)
+    ]
+    for job_id in ids:
+        while client.get(f"/jobs/{job_id}").json()["state"] not in ("succeeded", "failed"):
+            time.sleep(0.05)
+    return count / ((time.perf_counter() - start) / 60.0)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--json", action="store_true")
+    parser.add_argument("--reads", type=int, default=400)
+    parser.add_argument("--writes", type=int, default=60)
+    parser.add_argument("--small-jobs", type=int, default=40)
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as data:
+        server = start_server(Path(data), workers=2)
+        try:
+            with server.client() as client:
+                probe = client.post("/jobs", json=SMALL_JOB).json()["id"]
+                idle = load(server.url, probe, args.reads, args.writes)
+                throughput = small_job_throughput(client, args.small_jobs)
+                long_ids = [
+                    client.post("/jobs", json={**LONG_JOB, "seed": s}).json()["id"] for s in (1, 2)
+                ]
+                wait_running(client, long_ids)
+                busy = load(server.url, probe, args.reads, args.writes)
+                for job_id in long_ids:
+                    client.post(f"/jobs/{job_id}/cancel")
+        finally:
+            server.stop()
+    row = {
+        "idle": idle,
+        "busy": busy,
+        "jobs_per_minute": throughput,
+        "read_p95_ratio_busy_to_idle": busy["read_p95_ms"] / idle["read_p95_ms"],
+    }
+    if args.json:
+        print(json.dumps(row, indent=2))
+        return
+    for name, r in (("baseline", idle), ("both workers tuning", busy)):
+        print(
+            f"{name:20s} GET /jobs/{{id}} p50 {r['read_p50_ms']:.1f} ms p95 "
+            f"{r['read_p95_ms']:.1f} ms | POST /jobs p50 {r['write_p50_ms']:.1f} ms p95 "
+            f"{r['write_p95_ms']:.1f} ms ({r['reads']:.0f} reads, {r['writes']:.0f} writes)"
+        )
+    print(
+        f"read p95 busy/idle: {row['read_p95_ratio_busy_to_idle']:.2f}; small jobs: "
+        f"{throughput:.0f} per minute"
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,124 @@
+"""`gaintune serve` (API + supervised workers) and `gaintune worker`."""
+
+from __future__ import annotations
+
+import logging
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+log = logging.getLogger("gaintune.serve")
+
+
+def settings_env(settings: object) -> dict[str, str]:
+    """The settings as GAINTUNE_* variables, so worker processes share them."""
+    from api.settings import Settings
+
+    assert isinstance(settings, Settings)
+    env = dict(os.environ)
+    for name, value in settings.model_dump().items():
+        if value is not None:
+            env[f"GAINTUNE_{name.upper()}"] = str(value)
+    env["GAINTUNE_DB_URL"] = settings.database_url
+    return env
+
+
+class Supervisor:
+    """Keeps N `gaintune worker` processes alive; one that dies is started again."""
+
+    def __init__(self, count: int, env: dict[str, str]) -> None:
+        self.count, self.env = count, env
+        self.processes: list[subprocess.Popen[bytes]] = []
+        self.restarts = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._watch, daemon=True, name="supervisor")
+
+    def _spawn(self) -> subprocess.Popen[bytes]:
+        env = {**self.env, "GAINTUNE_SUPERVISOR_PID": str(os.getpid())}
+        return subprocess.Popen([sys.executable, "-m", "gaintune.cli", "worker"], env=env)
+
+    def start(self) -> None:
+        self.processes = [self._spawn() for _ in range(self.count)]
+        self._thread.start()
+
+    def _watch(self) -> None:
+        while not self._stop.wait(0.5):
+            for i, proc in enumerate(self.processes):
+                if proc.poll() is not None and not self._stop.is_set():
+                    log.warning(
+                        "worker %d (pid %d) exited with %s; starting a new one",
+                        i,
+                        proc.pid,
+                        proc.returncode,
+                    )
+                    self.processes[i] = self._spawn()
+                    self.restarts += 1
+
+    def stop(self, timeout_s: float = 15.0) -> None:
+        self._stop.set()
+        for proc in self.processes:
+            if proc.poll() is None:
+                proc.terminate()
+        deadline = time.monotonic() + timeout_s
+        for proc in self.processes:
+            try:
+                proc.wait(max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                proc.kill()
+
+
+def serve(
+    host: Annotated[str, typer.Option(help="address to listen on")] = "127.0.0.1",
+    port: Annotated[int, typer.Option(help="port")] = 8000,
+    db: Annotated[str | None, typer.Option(help="SQLAlchemy URL (default: SQLite file)")] = None,
+    workers: Annotated[int, typer.Option(help="worker processes to run")] = 1,
+    data_dir: Annotated[Path | None, typer.Option(help="data directory (SQLite file)")] = None,
+) -> None:
+    """Start the HTTP API and its worker processes (Ctrl-C stops both)."""
+    import uvicorn
+
+    from api.db import upgrade_schema
+    from api.main import create_app
+    from api.settings import Settings
+
+    overrides: dict[str, object] = {}
+    if db:
+        overrides["db_url"] = db
+    if data_dir:
+        overrides["data_dir"] = data_dir
+    settings = Settings(**overrides)  # type: ignore[arg-type]
+    if workers < 0:
+        raise typer.BadParameter("must be >= 0", param_hint="--workers")
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
+    upgrade_schema(settings.database_url)
+    supervisor = Supervisor(workers, settings_env(settings))
+    supervisor.start()
+    log.info(
+        "gaintune on http://%s:%d (docs at /docs), %d worker(s), database %s",
+        host,
+        port,
+        workers,
+        settings.database_url,
+    )
+    try:
+        uvicorn.run(create_app(settings, migrate=False), host=host, port=port, log_level="warning")
+    finally:
+        supervisor.stop()
+
+
+def worker(
+    db: Annotated[str | None, typer.Option(help="SQLAlchemy URL of the job queue")] = None,
+) -> None:
+    """Run one worker: claim jobs from the database until stopped."""
+    from api.settings import Settings
+    from api.worker import run_worker
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
+    settings = Settings(db_url=db) if db else Settings()
+    run_worker(settings)

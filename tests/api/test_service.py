@@ -1,0 +1,261 @@
+"""The service end to end: a real `gaintune serve`, real HTTP, a real database."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import time
+from collections.abc import Iterator
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import httpx
+import pytest
+
+from api.launch import start_server
+from api.schemas import JobCreate
+from api.specs import build_spec
+from sim.runner import simulate
+from tests.api.conftest import Server, wait_for
+from tests.conftest import ROOT
+from tuner.export import read_best_gains
+from tuner.loop import run_tuning
+
+pytestmark = pytest.mark.slow
+
+QUICK_JOB = {
+    "controller": "pid",
+    "study": "examples/quick",
+    "optimizer": "pso",
+    "iterations": 4,
+    "particles": 8,
+    "seed": 1,
+}
+TINY_SCENARIO = {
+    "name": "tiny",
+    "duration_s": 0.3,
+    "reference": {"kind": "step", "amplitude_rad": 0.1},
+}
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
+    s = start_server(tmp_path_factory.mktemp("serve"), workers=2)
+    yield s
+    s.stop()
+
+
+def test_the_documented_request_runs_to_a_yaml_that_reproduces(
+    server: Server, tmp_path: Path
+) -> None:
+    with server.client() as client:
+        created = client.post("/jobs", json=QUICK_JOB)
+        assert created.status_code == 201
+        body = created.json()
+        assert body["state"] == "queued" and body["id"]
+        job = client.get(f"/jobs/{body['id']}").json()
+        assert job["state"] in {"queued", "running", "succeeded"} and "progress" in job
+        job = wait_for(client, body["id"], {"succeeded", "failed"})
+        assert job["state"] == "succeeded", job
+        assert job["progress"] == {"iteration": 4, "total": 4}
+        download = client.get(f"/jobs/{body['id']}/gains.yaml")
+        assert download.status_code == 200
+        assert download.headers["content-disposition"].startswith("attachment;")
+        result = client.get(f"/jobs/{body['id']}/result").json()
+        history = client.get(f"/jobs/{body['id']}/history").json()
+    assert history["count"] == 4
+    path = tmp_path / "pid.yaml"
+    path.write_text(download.text)
+    best = read_best_gains(path)
+    assert best.joint_gains() == result["best_gains"]
+    for name, scenario in best.scenarios.items():
+        again = simulate(scenario, "pid", best.joint_gains(), weights=best.weights).sample()
+        assert again == best.metrics[name] == result["scenarios"][name]
+
+
+@pytest.mark.parametrize(
+    ("request_body", "status", "field"),
+    [
+        ({**QUICK_JOB, "controller": "lqr"}, 422, "controller"),
+        ({**QUICK_JOB, "optimizer": "annealing"}, 422, "optimizer"),
+        ({**QUICK_JOB, "iterations": -3}, 422, "iterations"),
+        ({**QUICK_JOB, "particles": 10_000, "iterations": 100_000}, 422, "budget"),
+        ({**QUICK_JOB, "weights": {"rise_time": float("nan")}}, 422, "weights"),
+        ({**QUICK_JOB, "weights": {"rise_tme": 1.0}}, 422, "rise_tme"),
+        ({**QUICK_JOB, "study": "../../etc/passwd"}, 422, "study"),
+        ({**QUICK_JOB, "options": {"storage": "sqlite:////tmp/x.db"}}, 422, "options"),
+        ({**QUICK_JOB, "options": {"inertia": 1}}, 422, "options"),
+        ({"controller": "pid"}, 422, "study or scenarios"),
+        ({"controller": "pid", "scenarios": [{"duration_s": -1}]}, 422, "duration_s"),
+        ({"controller": "pid", "scenarios": [{"file": "/etc/passwd"}]}, 422, "file"),
+    ],
+)
+def test_bad_input_is_a_4xx_naming_the_field(
+    server: Server, request_body: dict[str, object], status: int, field: str
+) -> None:
+    with server.client() as client:
+        response = client.post(
+            "/jobs", content=json.dumps(request_body), headers={"content-type": "application/json"}
+        )
+    assert response.status_code == status, response.text
+    assert field in json.dumps(response.json()["detail"])
+
+
+def test_malformed_json_unknown_job_and_oversized_bodies(server: Server) -> None:
+    with server.client() as client:
+        bad = client.post(
+            "/jobs", content=b'{"controller": ', headers={"content-type": "application/json"}
+        )
+        assert bad.status_code == 422
+        assert client.get("/jobs/not-a-job").status_code == 404
+        assert client.post("/jobs/not-a-job/cancel").status_code == 404
+        assert client.get("/jobs/not-a-job/gains.yaml").status_code == 404
+        huge = client.post(
+            "/jobs", content=b"x" * (300 * 1024), headers={"content-type": "application/json"}
+        )
+        assert huge.status_code == 413
+        assert client.get("/healthz").json()["status"] == "ok"
+
+
+def test_cancel_a_running_job_keeps_its_best_so_far(server: Server) -> None:
+    long_job = {**QUICK_JOB, "controller": "dosmc", "iterations": 400, "particles": 64}
+    with server.client() as client:
+        job_id = client.post("/jobs", json=long_job).json()["id"]
+        deadline = time.monotonic() + 60
+        while client.get(f"/jobs/{job_id}").json()["progress"]["iteration"] < 2:
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        assert client.post(f"/jobs/{job_id}/cancel").status_code == 200
+        job = wait_for(client, job_id, {"cancelled"})
+        assert 2 <= job["progress"]["iteration"] < 400  # type: ignore[index]
+        result = client.get(f"/jobs/{job_id}/result").json()
+        assert result["stopped_early"] is True and result["best_gains"]
+        assert client.post(f"/jobs/{job_id}/cancel").status_code == 409
+
+
+def test_fifty_concurrent_submissions_are_stored_and_finish(server: Server) -> None:
+    job = {"controller": "pid", "scenarios": [TINY_SCENARIO], "iterations": 1, "particles": 2}
+
+    def submit(i: int) -> int:
+        with httpx.Client(base_url=server.url, timeout=60) as client:
+            response = client.post("/jobs", json={**job, "seed": i})
+            assert response.status_code == 201, response.text
+            return i
+
+    with ThreadPoolExecutor(max_workers=25) as pool:
+        assert sorted(pool.map(submit, range(50))) == list(range(50))
+    with server.client() as client:
+        deadline = time.monotonic() + 180
+        while True:
+            jobs = client.get("/jobs", params={"limit": 500}).json()["data"]
+            mine = [j for j in jobs if j["request"].get("scenarios") == [TINY_SCENARIO]]
+            if len(mine) == 50 and all(j["state"] == "succeeded" for j in mine):
+                break
+            assert time.monotonic() < deadline, [j["state"] for j in mine]
+            time.sleep(0.2)
+    assert sorted(j["request"]["seed"] for j in mine) == list(range(50))
+
+
+def test_catalogue_lists_controllers_scenarios_and_studies(server: Server) -> None:
+    with server.client() as client:
+        controllers = client.get("/controllers").json()
+        catalogue = client.get("/scenarios").json()
+    assert [c["name"] for c in controllers] == ["pid", "smc", "ladrc", "dosmc"]
+    kp = controllers[0]["gains"][0]
+    assert kp["name"] == "kp" and kp["scale"] == "log" and kp["unit"] == "Nm/rad"
+    assert "examples/quick" in catalogue["studies"]
+    assert "paper_nominal_square" in catalogue["scenarios"]
+    assert "duration_s" in catalogue["scenario_schema"]["properties"]
+    assert "c1" in catalogue["optimizers"]["pso"]
+
+
+def test_a_killed_worker_is_replaced_and_its_job_resumed_exactly(tmp_path: Path) -> None:
+    server = start_server(tmp_path, workers=1)
+    request = {**QUICK_JOB, "controller": "dosmc", "iterations": 25, "particles": 96, "seed": 7}
+    try:
+        with server.client() as client:
+            job_id = client.post("/jobs", json=request).json()["id"]
+            deadline = time.monotonic() + 60
+            while (job := client.get(f"/jobs/{job_id}").json())["progress"]["iteration"] < 3:
+                assert time.monotonic() < deadline
+                time.sleep(0.02)
+            worker_pid = int(job["worker"].split(":")[1])
+            os.kill(worker_pid, signal.SIGKILL)
+            job = wait_for(client, job_id, {"succeeded", "failed"}, timeout_s=180)
+            assert job["state"] == "succeeded", job
+            assert job["attempts"] == 2  # claimed again after the lease expired
+            result = client.get(f"/jobs/{job_id}/result").json()
+            history = client.get(f"/jobs/{job_id}/history").json()["data"]
+    finally:
+        server.stop()
+    whole = run_tuning(build_spec(JobCreate.model_validate(request), ROOT / "studies"))
+    assert result["best_gains"] == whole.best_gains
+    assert result["best_objective"] == whole.best_objective
+    assert [h["best_objective"] for h in history] == [h.best_objective for h in whole.history]
+
+
+def test_killing_and_restarting_the_server_loses_nothing(tmp_path: Path) -> None:
+    first = start_server(tmp_path, workers=1)
+    with first.client() as client:
+        done_id = client.post("/jobs", json=QUICK_JOB).json()["id"]
+        wait_for(client, done_id, {"succeeded"})
+    first.kill()
+    idle = start_server(tmp_path, workers=0)  # no workers: a new job stays queued
+    with idle.client() as client:
+        assert client.get(f"/jobs/{done_id}").json()["state"] == "succeeded"
+        queued_id = client.post("/jobs", json=QUICK_JOB).json()["id"]
+        assert client.get(f"/jobs/{queued_id}").json()["state"] == "queued"
+    idle.kill()
+    last = start_server(tmp_path, workers=1)
+    try:
+        with last.client() as client:
+            assert client.get(f"/jobs/{done_id}/result").status_code == 200
+            wait_for(client, queued_id, {"succeeded"})
+            assert client.get("/jobs").json()["count"] == 2
+    finally:
+        last.stop()
+
+
+def test_a_token_guards_mutations_only(tmp_path: Path) -> None:
+    server = start_server(tmp_path, workers=0, GAINTUNE_API_TOKEN="s3cret")
+    try:
+        with (
+            server.client() as anonymous,
+            server.client("wrong") as wrong,
+            server.client("s3cret") as right,
+        ):
+            assert anonymous.post("/jobs", json=QUICK_JOB).status_code == 401
+            assert wrong.post("/jobs", json=QUICK_JOB).status_code == 401
+            created = right.post("/jobs", json=QUICK_JOB)
+            assert created.status_code == 201
+            job_id = created.json()["id"]
+            assert wrong.post(f"/jobs/{job_id}/cancel").status_code == 401
+            assert anonymous.get(f"/jobs/{job_id}").status_code == 200  # reads stay open
+            assert right.post(f"/jobs/{job_id}/cancel").json()["state"] == "cancelled"
+    finally:
+        server.stop()
+
+
+def test_postgresql_two_workers_twenty_jobs_each_run_exactly_once(
+    postgres_url: str, tmp_path: Path
+) -> None:
+    from sqlalchemy import text
+
+    from api.db import Database, upgrade_schema
+
+    upgrade_schema(postgres_url)
+    with Database(postgres_url).session() as s:
+        s.execute(text("DELETE FROM jobs"))
+    server = start_server(tmp_path, workers=2, db=postgres_url)
+    job = {"controller": "smc", "scenarios": [TINY_SCENARIO], "iterations": 3, "particles": 4}
+    try:
+        with server.client() as client:
+            ids = [client.post("/jobs", json={**job, "seed": i}).json()["id"] for i in range(20)]
+            jobs = [wait_for(client, i, {"succeeded", "failed"}, timeout_s=180) for i in ids]
+            histories = [client.get(f"/jobs/{i}/history").json()["data"] for i in ids]
+    finally:
+        server.stop()
+    assert all(j["state"] == "succeeded" for j in jobs)
+    assert all(j["attempts"] == 1 for j in jobs)  # never claimed twice
+    assert all([h["iteration"] for h in history] == [1, 2, 3] for history in histories)

@@ -1,0 +1,122 @@
+"""The job queue's guarantees, one suite run on SQLite and on PostgreSQL."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+
+from api.models import JobState
+from api.store import JobNotFoundError, JobStateError, JobStore, LeaseLostError, Progress
+
+
+def submit(store: JobStore, n: int = 1) -> list[str]:
+    return [
+        store.create({"controller": "pid", "study": "examples/quick"}, "pid", "pso", 4).id
+        for _ in range(n)
+    ]
+
+
+def progress(iteration: int) -> Progress:
+    return Progress(iteration, 1.0 / iteration, {"iteration": iteration}, b"state")
+
+
+def test_jobs_are_claimed_oldest_first_and_only_once(store: JobStore) -> None:
+    first, second = submit(store, 2)
+    a = store.claim("worker-a", 30, 3)
+    b = store.claim("worker-b", 30, 3)
+    assert a is not None and b is not None
+    assert (a.id, b.id) == (first, second)
+    assert a.state == JobState.RUNNING and a.lease_owner == "worker-a" and a.attempts == 1
+    assert store.claim("worker-c", 30, 3) is None
+
+
+def test_concurrent_claims_never_share_a_job(store: JobStore) -> None:
+    ids = set(submit(store, 30))
+    claimed: list[str] = []
+    lock = threading.Lock()
+
+    def claim_all(worker: str) -> None:
+        while (job := store.claim(worker, 30, 3)) is not None or len(claimed) < len(ids):
+            if job is not None:
+                with lock:
+                    claimed.append(job.id)
+            elif len(claimed) >= len(ids):
+                return
+
+    threads = [threading.Thread(target=claim_all, args=(f"w{i}",)) for i in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(60)
+    assert sorted(claimed) == sorted(ids)  # each exactly once
+
+
+def test_an_expired_lease_is_taken_over_and_the_old_worker_locked_out(store: JobStore) -> None:
+    (job_id,) = submit(store)
+    assert store.claim("old", 0.2, 3) is not None
+    store.save_progress(job_id, "old", 0.2, progress(1))
+    time.sleep(0.3)
+    taken = store.claim("new", 30, 3)
+    assert taken is not None and taken.id == job_id and taken.attempts == 2
+    assert store.load_checkpoint(job_id) == b"state"  # the new worker resumes from it
+    with pytest.raises(LeaseLostError):
+        store.heartbeat(job_id, "old", 30)
+    with pytest.raises(LeaseLostError):
+        store.save_progress(job_id, "old", 30, progress(2))
+    with pytest.raises(LeaseLostError):
+        store.finish(job_id, "old", JobState.SUCCEEDED, result={})
+    store.finish(job_id, "new", JobState.SUCCEEDED, result={"ok": True}, gains_yaml="x: 1")
+    done = store.get(job_id)
+    assert done.state == JobState.SUCCEEDED and done.result == {"ok": True}
+
+
+def test_a_job_that_keeps_losing_its_worker_fails_with_the_reason(store: JobStore) -> None:
+    (job_id,) = submit(store)
+    for attempt in range(2):
+        assert store.claim(f"w{attempt}", 0.05, 2) is not None
+        time.sleep(0.1)
+    assert store.claim("w-last", 30, 2) is None
+    job = store.get(job_id)
+    assert job.state == JobState.FAILED and "lost 2 times" in (job.error or "")
+
+
+def test_progress_history_is_idempotent_per_iteration(store: JobStore) -> None:
+    (job_id,) = submit(store)
+    store.claim("w", 30, 3)
+    for i in (1, 2, 2, 3):  # iteration 2 saved twice (retried after a crash)
+        store.save_progress(job_id, "w", 30, progress(i))
+    job = store.get(job_id)
+    assert [h["iteration"] for h in job.history] == [1, 2, 3]
+    assert job.iteration == 3 and job.best_objective == pytest.approx(1 / 3)
+
+
+def test_cancel_queued_running_and_finished(store: JobStore) -> None:
+    queued, running = submit(store, 2)
+    assert store.cancel(queued).state == JobState.CANCELLED
+    store.claim("w", 30, 3)
+    job = store.cancel(running)
+    assert job.state == JobState.RUNNING and job.cancel_requested
+    assert store.heartbeat(running, "w", 30) is True  # the worker sees the request
+    with pytest.raises(JobStateError):
+        store.cancel(queued)
+    with pytest.raises(JobNotFoundError):
+        store.cancel("no-such-job")
+
+
+def test_release_puts_a_job_back_in_the_queue(store: JobStore) -> None:
+    (job_id,) = submit(store)
+    store.claim("w", 30, 3)
+    store.release(job_id, "w")
+    again = store.claim("w2", 30, 3)
+    assert again is not None and again.id == job_id
+
+
+def test_list_filters_and_paginates(store: JobStore) -> None:
+    ids = submit(store, 5)
+    store.cancel(ids[0])
+    jobs, count = store.list(JobState.QUEUED, 0, 2)
+    assert count == 4 and len(jobs) == 2
+    _, total = store.list(None, 0, 50)
+    assert total == 5
