@@ -16,7 +16,7 @@ from typing import Annotated
 import numpy as np
 import typer
 
-from gaintune import service_commands, tune_commands
+from gaintune import report_commands, service_commands, tune_commands
 from gaintune.console import console, err_console, metrics_table, user_errors
 from sim.errors import InputError
 from sim.objective import ObjectiveWeights
@@ -205,6 +205,7 @@ def metrics(
 app.command()(tune_commands.tune)
 app.command()(tune_commands.batch)
 app.command()(tune_commands.export)
+app.command()(report_commands.report)
 app.command()(service_commands.serve)
 app.command()(service_commands.worker)
 

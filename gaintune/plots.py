@@ -61,3 +61,35 @@ def plot_convergence(
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def plot_sweep(
+    values: list[float],
+    series: dict[str, list[float | None]],
+    path: str | Path,
+    xlabel: str,
+    title: str,
+    log_x: bool = False,
+    bound: float | None = None,
+) -> Path:
+    """Max steady-state error against a swept parameter, one line per controller."""
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for name, errors in series.items():
+        ys = [np.nan if e is None else e for e in errors]
+        ax.plot(values, ys, marker="o", lw=1.2, label=name.upper())
+    if bound is not None:
+        ax.axhline(bound, color="k", ls="--", lw=0.8, label="stability bound")
+    if log_x:
+        ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("max steady-state error (deg)")
+    ax.set_title(title)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out

@@ -88,6 +88,13 @@ class ObjectiveSpec(_Strict):
     aggregate: Literal["mean", "worst"] = "mean"
 
 
+class Sweep(_Strict):
+    """Evaluate the scenarios at each value of one field (dotted for nested fields)."""
+
+    field: Literal["inertia_mismatch", "noise.position_snr_db", "noise.velocity_snr_db"]
+    values: list[Annotated[float, Field(allow_inf_nan=False)]] = Field(min_length=1)
+
+
 class StudyFile(_Strict):
     name: str | None = None
     robot: str | None = None
@@ -98,6 +105,11 @@ class StudyFile(_Strict):
     objective: ObjectiveSpec = Field(default_factory=ObjectiveSpec)
     seed: Annotated[int, Field(ge=0)] = 0
     search_space: dict[str, dict[str, GainOverride]] = Field(default_factory=dict)
+    # for `gaintune report`: which of the paper's cases, where its gains come from
+    case: Literal["nominal", "disturbance", "mismatch", "noise"] | None = None
+    gains_from: str | None = None
+    sweep: Sweep | None = None
+    stability_bound_deg: Positive = 1.0
 
     @field_validator("controllers")
     @classmethod

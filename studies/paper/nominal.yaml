@@ -2,6 +2,7 @@
 # the same objective on the nominal square wave and sine; the first observer gain of the
 # ESO and of the GPIO fixed at 800, as in the paper.
 name: paper-nominal
+case: nominal
 scenarios:
   - ../scenarios/paper_nominal_square.yaml
   - ../scenarios/paper_nominal_sine.yaml

@@ -1,0 +1,65 @@
+"""Can the joint follow the reference at all? The torque the plant needs, before any control.
+
+Along the reference, the link needs D q_d'' + G(q_d) + friction(q_d') + d1 (payload from
+t2 on); at steady state the actuator delivers its DC gain times the command, so the
+command needed is that over the DC gain (0.625 for the two-mass model). Where it exceeds
+the torque limit, every controller saturates and no gains can track.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim.runner import Plant, plant_of
+from sim.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class TorqueBudget:
+    peak_link_nm: float
+    peak_command_nm: float
+    torque_limit_nm: float
+    actuator_dc_gain: float
+    time_above_limit_fraction: float
+
+    @property
+    def feasible(self) -> bool:
+        return self.peak_command_nm <= self.torque_limit_nm
+
+
+def actuator_dc_gain(plant: Plant) -> float:
+    a = plant.actuator
+    A = np.array([[a[0], a[1]], [a[2], a[3]]])
+    B = np.array([a[4], a[5]])
+    C = np.array([a[6], a[7]])
+    return float(C @ np.linalg.solve(np.eye(2) - A, B) + a[8])
+
+
+def torque_budget(scenario: Scenario) -> TorqueBudget:
+    plant = plant_of(scenario)
+    ref = plant.reference
+    steps = plant.time_s.size
+    substeps = scenario.physics_substeps
+    loaded = (np.arange(steps) * substeps >= plant.payload_step).astype(int)
+    table_q = plant.gravity_start_rad + plant.gravity_step_rad * np.arange(
+        plant.plant_gravity.shape[1]
+    )
+    gravity = np.where(
+        loaded == 1,
+        np.interp(ref.position, table_q, plant.plant_gravity[1], period=2 * np.pi),
+        np.interp(ref.position, table_q, plant.plant_gravity[0], period=2 * np.pi),
+    )
+    friction = plant.coulomb * np.sign(ref.velocity) + plant.viscous * ref.velocity
+    external = plant.external_nm[::substeps]
+    link = plant.plant_inertia[loaded] * ref.acceleration + gravity + friction + external
+    gain = actuator_dc_gain(plant)
+    command = np.abs(link) / gain
+    return TorqueBudget(
+        float(np.max(np.abs(link))),
+        float(np.max(command)),
+        plant.tau_max,
+        gain,
+        float(np.mean(command > plant.tau_max)),
+    )

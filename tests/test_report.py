@@ -1,0 +1,109 @@
+"""`gaintune report` on the paper's cases with a reduced budget."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from gaintune.cli import main
+from tests.conftest import ROOT
+
+METRIC_KEYS = {
+    "rise_time_s",
+    "overshoot_pct",
+    "settling_time_s",
+    "steady_state_error_deg",
+    "max_steady_error_deg",
+    "rms_error_deg",
+    "objective",
+    "success",
+}
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, object]]:
+    out = tmp_path_factory.mktemp("report")
+    assert (
+        main(
+            [
+                "report",
+                str(ROOT / "studies" / "paper"),
+                "--out",
+                str(out),
+                "--iters",
+                "3",
+                "--particles",
+                "6",
+            ]
+        )
+        == 0
+    )
+    return out, json.loads((out / "report.json").read_text())
+
+
+@pytest.mark.slow
+def test_report_has_every_key_for_every_controller_and_case(
+    report: tuple[Path, dict[str, object]],
+) -> None:
+    out, document = report
+    cases: dict[str, dict[str, dict[str, object]]] = document  # type: ignore[assignment]
+    for controller in ("pid", "smc", "ladrc", "dosmc"):
+        assert METRIC_KEYS <= set(cases["nominal"][controller])
+        assert isinstance(cases["disturbance"][controller]["max_steady_error_deg"], float)
+    for controller in ("ladrc", "dosmc"):
+        assert isinstance(cases["mismatch"][controller]["error_spread_deg"], float)
+    assert "min_stable_snr_db" in cases["noise"]
+    assert set(document["gains"]) == {"pid", "smc", "ladrc", "dosmc"}  # type: ignore[arg-type]
+    text = (out / "report.md").read_text()
+    assert "Table 1" in text and "Fig. 9" in text and "Fig. 10" in text and "Fig. 6" in text
+    for png in (
+        "fig_paper-nominal-square.png",
+        "fig_paper-disturbance-step.png",
+        "fig_mismatch.png",
+        "fig_noise.png",
+    ):
+        assert (out / png).read_bytes()[:4] == b"\x89PNG"
+    # the tuned gains are written and load back for --gains-from
+    assert (out / "gains" / "dosmc.yaml").exists()
+
+
+@pytest.mark.slow
+def test_report_reuses_gains_from_a_folder(
+    report: tuple[Path, dict[str, object]], tmp_path: Path
+) -> None:
+    out, document = report
+    assert (
+        main(
+            [
+                "report",
+                str(ROOT / "studies" / "paper"),
+                "--out",
+                str(tmp_path),
+                "--gains-from",
+                str(out / "gains"),
+            ]
+        )
+        == 0
+    )
+    again = json.loads((tmp_path / "report.json").read_text())
+    assert again["gains"] == document["gains"]
+    assert again["disturbance"] == document["disturbance"]
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason=(
+        "does not reproduce (README, Results): the disturbance sine needs more than the 30 Nm "
+        "rating through the two-mass actuator's DC gain of 0.625, so every controller "
+        "saturates, and the nominal objective lets PSO give PID gains at their bounds"
+    ),
+)
+def test_dosmc_rejects_the_disturbance_better_than_pid(
+    report: tuple[Path, dict[str, object]],
+) -> None:
+    cases: dict[str, dict[str, dict[str, float]]] = report[1]  # type: ignore[assignment]
+    disturbance = cases["disturbance"]
+    assert disturbance["dosmc"]["max_steady_error_deg"] < disturbance["pid"]["max_steady_error_deg"]
