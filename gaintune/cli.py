@@ -11,7 +11,7 @@ import json
 import math
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import numpy as np
 import typer
@@ -60,6 +60,14 @@ def load_gains_file(
         )
     controller, gains = read_gains(path, joint)
     return controller, gains, [], ObjectiveWeights()
+
+
+def sample_with_joints(result: Any) -> dict[str, Any]:
+    """The JSON metrics; in arm mode with every joint's under `joints`."""
+    row: dict[str, Any] = result.sample()
+    if result.joints:
+        row["joints"] = {name: joint.sample() for name, joint in result.joints.items()}
+    return row
 
 
 @app.command()
@@ -127,7 +135,9 @@ def simulate(
             ]
             for sc in scenarios
         }
-    by_scenario = {sc: {r.controller: r.sample() for r in results} for sc, results in runs.items()}
+    by_scenario = {
+        sc: {r.controller: sample_with_joints(r) for r in results} for sc, results in runs.items()
+    }
     if as_json:
         if scenario is not None:
             rows = by_scenario[scenarios[0].name]
@@ -143,12 +153,22 @@ def simulate(
     else:
         for sc in scenarios:
             console.print(metrics_table(f"{sc.name} ({sc.duration_s:g} s)", by_scenario[sc.name]))
+            for result in runs[sc.name]:
+                if result.joints:
+                    rows = {n: j.sample() for n, j in result.joints.items()}
+                    console.print(
+                        metrics_table(
+                            f"{sc.name}: {result.controller}, every joint",
+                            rows,
+                            first_column="joint",
+                        )
+                    )
     if plot is not None:
-        from gaintune.plots import plot_responses
+        from gaintune.plots import plot_arm, plot_responses
 
         for i, (name, results) in enumerate(runs.items()):
             target = plot if i == 0 else plot.with_name(f"{plot.stem}_{name}{plot.suffix}")
-            out = plot_responses(results, target)
+            out = (plot_arm if results[0].joints else plot_responses)(results, target)
             (err_console if as_json else console).print(f"plot written to {out}")
 
 

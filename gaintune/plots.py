@@ -93,3 +93,33 @@ def plot_sweep(
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def plot_arm(results: Sequence[SimResult], path: str | Path, sample: int = 0) -> Path:
+    """Arm mode: reference and response of every moving joint, all controllers overlaid."""
+    joints = list((results[0].joints or {}).keys())
+    fig, axes = plt.subplots(
+        len(joints), 1, figsize=(9, 2.2 * len(joints) + 0.8), sharex=True, squeeze=False
+    )
+    for ax, name in zip(axes[:, 0], joints, strict=True):
+        first = (results[0].joints or {})[name]
+        ax.plot(first.time_s, np.degrees(first.reference_rad), "k--", lw=1.0, label="reference")
+        for result in results:
+            joint = (result.joints or {})[name]
+            ax.plot(
+                joint.time_s,
+                np.degrees(joint.position_rad[sample]),
+                lw=1.0,
+                label=result.controller.upper(),
+            )
+        ax.set_ylabel(f"{name}\n(deg)", fontsize=8)
+        ax.grid(True, alpha=0.3)
+    axes[0, 0].legend(loc="best", fontsize=7)
+    axes[0, 0].set_title(f"{results[0].scenario.name}: all joints ({results[0].scenario.robot})")
+    axes[-1, 0].set_xlabel("time (s)")
+    fig.tight_layout()
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=100)
+    plt.close(fig)
+    return out

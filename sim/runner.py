@@ -236,6 +236,7 @@ class SimResult:
     objective: np.ndarray
     has_steps: bool = True  # the reference has step edges (step metrics are defined)
     message: list[str] = field(default_factory=list)
+    joints: dict[str, SimResult] | None = None  # arm mode: every moving joint
 
     @property
     def position_rad(self) -> np.ndarray:
@@ -281,6 +282,8 @@ def simulate(
     """
     spec = get_controller(controller) if isinstance(controller, str) else controller
     matrix = spec.gain_matrix(gains)
+    if scenario.mode == "arm":
+        return simulate_arm(scenario, spec, matrix, record_torque, weights)
     plant = plant_of(scenario)
     h = scenario.step_s
     params = np.ascontiguousarray(spec.prepare(spec.columns(matrix), h))
@@ -321,4 +324,99 @@ def simulate(
         objective,
         plant.has_steps,
         messages,
+    )
+
+
+def _options(scenario: Scenario) -> MetricsOptions:
+    cfg = scenario.metrics
+    return MetricsOptions(
+        cfg.rise_limits, cfg.settling_band, cfg.steady_fraction, cfg.steady_after_s
+    )
+
+
+def arm_gains(
+    scenario: Scenario, spec: ControllerSpec, matrix: np.ndarray, joints: tuple[str, ...]
+) -> np.ndarray:
+    """(B, J, n_gains): the simulated gains on every joint but those in `fixed_gains`."""
+    gains = np.repeat(matrix[:, None, :], len(joints), axis=1)
+    for name, fixed in scenario.fixed_gains.items():
+        row = spec.gain_matrix({**spec.defaults(), **fixed})[0]
+        gains[:, joints.index(name), :] = row
+    return gains
+
+
+def simulate_arm(
+    scenario: Scenario,
+    spec: ControllerSpec,
+    matrix: np.ndarray,
+    record_torque: bool,
+    weights: ObjectiveWeights,
+) -> SimResult:
+    """Arm mode: every moving joint; the result is the scenario's `joint`, with the others
+    in `joints`, and the objective is the mean J over the joints whose gains are simulated."""
+    from sim.arm import arm_plant_of, run_arm
+
+    plant = arm_plant_of(scenario)
+    gains = arm_gains(scenario, spec, matrix, plant.joints)
+    batch, joints = gains.shape[0], gains.shape[1]
+    params = spec.prepare(spec.columns(gains.reshape(batch * joints, -1)), scenario.step_s)
+    params = np.ascontiguousarray(params.reshape(batch, joints, -1))
+    state = np.zeros((batch, joints, spec.state_size(params.reshape(batch * joints, -1))))
+    raw = run_arm(plant, spec, params, state, scenario, record_torque)
+    n = plant.time_s.size
+    success = raw.fail_step < 0
+    fail_time = np.where(success, scenario.duration_s, raw.fail_step * scenario.step_s)
+    message = [
+        "ok" if ok else f"diverged at t = {ft:.3f} s"
+        for ok, ft in zip(success, fail_time, strict=True)
+    ]
+    per_joint: dict[str, SimResult] = {}
+    for j, name in enumerate(plant.joints):
+        ref = plant.references[j]
+        metrics = tracking_metrics(
+            plant.time_s, ref.position, raw.error_rad[:, j, :], ref.edges, _options(scenario)
+        )
+        metrics["chattering_nm"] = raw.torque_variation_nm[:, j]
+        metrics["saturated_fraction"] = raw.saturated_steps[:, j] / n
+        for key in metrics:
+            metrics[key] = np.where(success, metrics[key], np.nan)
+        objective = scenario_objective(
+            metrics, success, fail_time, scenario.duration_s, bool(ref.edges), weights
+        )
+        torque = None if raw.torque_nm is None else raw.torque_nm[:, j, :]
+        per_joint[name] = SimResult(
+            spec.name,
+            scenario,
+            matrix,
+            plant.time_s,
+            ref.position,
+            raw.error_rad[:, j, :],
+            torque,
+            metrics,
+            success,
+            fail_time,
+            objective,
+            bool(ref.edges),
+            message,
+        )
+    tuned = [name for name in plant.joints if name not in scenario.fixed_gains] or list(
+        plant.joints
+    )
+    overall = np.mean([per_joint[name].objective for name in tuned], axis=0)
+    focus = per_joint[plant.joints[plant.focus]]
+    return SimResult(
+        spec.name,
+        scenario,
+        matrix,
+        plant.time_s,
+        focus.reference_rad,
+        focus.error_rad,
+        focus.torque_nm,
+        focus.metrics,
+        success,
+        fail_time,
+        overall,
+        focus.has_steps,
+        message,
+        joints=per_joint,
     )

@@ -115,7 +115,13 @@ class Scenario(_Strict):
     robot: str = "ur5"
     joint: str | int = "elbow_joint"
     home: list[FiniteFloat] | None = None
-    mode: Literal["joint"] = "joint"
+    mode: Literal["joint", "arm"] = "joint"
+    # arm mode: the joints that move (default: all; the others are locked at home), a
+    # reference per joint (default: `reference` for each), and joints whose controller
+    # keeps given gains while the simulated (tuned) gains drive the rest
+    joints: list[str] | None = None
+    references: dict[str, ReferenceSpec] = Field(default_factory=dict)
+    fixed_gains: dict[str, dict[str, FiniteFloat]] = Field(default_factory=dict)
     duration_s: PositiveFloat = 4.0
     control_rate_hz: Annotated[float, Field(gt=0.0, le=100_000.0)] = 1000.0
     physics_substeps: Annotated[int, Field(ge=1, le=100)] = 1
@@ -128,6 +134,18 @@ class Scenario(_Strict):
     inertia_mismatch: Annotated[float, Field(gt=0.0, allow_inf_nan=False)] = 1.0
     noise: Noise | None = Field(default_factory=Noise)
     metrics: MetricsConfig = Field(default_factory=MetricsConfig)
+
+    @model_validator(mode="after")
+    def _arm_fields(self) -> Scenario:
+        if self.mode == "joint" and (self.joints or self.references or self.fixed_gains):
+            raise ValueError("joints, references and fixed_gains need mode: arm")
+        if self.mode == "arm" and self.joints is not None:
+            if isinstance(self.joint, str) and self.joint not in self.joints:
+                raise ValueError(f"joint: {self.joint!r} must be one of the moving joints")
+            for name in [*self.references, *self.fixed_gains]:
+                if name not in self.joints:
+                    raise ValueError(f"{name!r} is not one of the moving joints")
+        return self
 
     @model_validator(mode="after")
     def _bounded_length(self) -> Scenario:

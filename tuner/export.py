@@ -39,14 +39,15 @@ class ExportError(InputError):
 def best_gain_document(result: TuneResult, study: str | None = None) -> dict[str, Any]:
     spec = result.spec
     controller = get_controller(spec.controller)
-    joints = list(dict.fromkeys(str(sc.joint) for sc in spec.scenarios))
+    per_joint = joint_gains(result)
+    joints = list(per_joint)
     robots = list(dict.fromkeys(sc.robot for sc in spec.scenarios))
     document: dict[str, Any] = {
         "format_version": FORMAT_VERSION,
         "controller": controller.name,
         "robot": robots[0] if len(robots) == 1 else robots,
         "joints": joints,
-        "gains": {joint: dict(result.best_gains) for joint in joints},
+        "gains": per_joint,
         "units": {g.name: g.unit for g in controller.gains},
         "tuned": result.space.names,
         "objective": float(result.best_objective),
@@ -86,6 +87,26 @@ def best_gain_document(result: TuneResult, study: str | None = None) -> dict[str
     if result.pareto:
         document["pareto_front"] = result.pareto
     return document
+
+
+def joint_gains(result: TuneResult) -> dict[str, dict[str, float]]:
+    """Gains per joint: the tuned ones on every joint they drive (in arm mode every moving
+    joint without `fixed_gains`), and the fixed ones where a scenario holds them."""
+    from sim.robot import joint_name, load_model
+
+    controller = get_controller(result.spec.controller)
+    gains: dict[str, dict[str, float]] = {}
+    for sc in result.spec.scenarios:
+        if sc.mode != "arm":
+            gains.setdefault(joint_name(sc.robot, sc.joint), dict(result.best_gains))
+            continue
+        model, _ = load_model(sc.robot)
+        moving = sc.joints or [str(model.names[j]) for j in range(1, model.njoints)]
+        for name in moving:
+            fixed = sc.fixed_gains.get(name)
+            values = {**controller.defaults(), **fixed} if fixed else dict(result.best_gains)
+            gains.setdefault(name, {k: float(v) for k, v in values.items()})
+    return gains
 
 
 def write_best_gains(result: TuneResult, path: str | Path, study: str | None = None) -> Path:

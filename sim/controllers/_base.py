@@ -57,6 +57,7 @@ class ControllerSpec:
     init: Any  # numba dispatcher (params, state, y0) -> None
     step: Any  # numba dispatcher, signature in the module docstring
     uses_observer_velocity: bool
+    uses_model: bool = False  # needs C0 q' + G0 (the arm runner computes it only then)
 
     @property
     def gain_names(self) -> list[str]:

@@ -193,5 +193,13 @@ def step(
 
 
 SPEC = ControllerSpec(
-    "dosmc", "DOSMC", GAINS, prepare, state_size, init, step, uses_observer_velocity=True
+    "dosmc",
+    "DOSMC",
+    GAINS,
+    prepare,
+    state_size,
+    init,
+    step,
+    uses_observer_velocity=True,
+    uses_model=True,
 )

@@ -69,5 +69,13 @@ def step(
 
 
 SPEC = ControllerSpec(
-    "smc", "SMC", GAINS, prepare, state_size, init, step, uses_observer_velocity=False
+    "smc",
+    "SMC",
+    GAINS,
+    prepare,
+    state_size,
+    init,
+    step,
+    uses_observer_velocity=False,
+    uses_model=True,
 )
