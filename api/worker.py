@@ -12,6 +12,7 @@ import logging
 import os
 import pickle
 import socket
+import sys
 import threading
 import traceback
 import uuid
@@ -177,10 +178,20 @@ class Worker:
 
 
 def watch_supervisor(stop: threading.Event) -> None:
-    """Under `gaintune serve`: stop when the serving process is gone, even if SIGKILLed."""
+    """Under `gaintune serve`: stop when the serving process is gone, even if SIGKILLed.
+
+    On Linux the kernel sends SIGTERM the moment the parent dies (PR_SET_PDEATHSIG), so
+    no worker of a dead server goes on claiming jobs; elsewhere a thread polls getppid.
+    """
     supervisor = os.environ.get("GAINTUNE_SUPERVISOR_PID")
     if not supervisor:
         return
+    if sys.platform.startswith("linux"):
+        import ctypes
+        import signal
+
+        pr_set_pdeathsig = 1
+        ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGTERM)
 
     def watch() -> None:
         while not stop.wait(1.0):

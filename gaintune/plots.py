@@ -10,8 +10,17 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 
 from sim.runner import SimResult
+
+
+def _save(fig: Figure, path: str | Path, dpi: int = 110) -> Path:
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=dpi)
+    plt.close(fig)
+    return out
 
 
 def plot_responses(results: Sequence[SimResult], path: str | Path, sample: int = 0) -> Path:
@@ -34,11 +43,7 @@ def plot_responses(results: Sequence[SimResult], path: str | Path, sample: int =
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return _save(fig, path, 110)
 
 
 def plot_convergence(
@@ -56,11 +61,7 @@ def plot_convergence(
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return _save(fig, path, 110)
 
 
 def plot_sweep(
@@ -88,11 +89,7 @@ def plot_sweep(
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return _save(fig, path, 110)
 
 
 def plot_arm(results: Sequence[SimResult], path: str | Path, sample: int = 0) -> Path:
@@ -118,8 +115,4 @@ def plot_arm(results: Sequence[SimResult], path: str | Path, sample: int = 0) ->
     axes[0, 0].set_title(f"{results[0].scenario.name}: all joints ({results[0].scenario.robot})")
     axes[-1, 0].set_xlabel("time (s)")
     fig.tight_layout()
-    out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=100)
-    plt.close(fig)
-    return out
+    return _save(fig, path, 100)

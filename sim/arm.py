@@ -29,7 +29,7 @@ import pinocchio as pin
 from sim import robot, signals
 from sim.actuators import actuator
 from sim.controllers import ControllerSpec
-from sim.scenario import ReferenceSpec, Scenario
+from sim.scenario import Scenario
 
 THREADS = max(1, min(os.cpu_count() or 1, 8))
 
@@ -121,18 +121,6 @@ class ArmPlant:
     focus: int  # index of the scenario's `joint` among the moving ones
 
 
-def _reference(spec: ReferenceSpec, t: np.ndarray) -> signals.Reference:
-    if spec.kind == "step":
-        return signals.step_reference(t, spec.amplitude_rad, spec.start_s, spec.offset_rad)
-    if spec.kind == "square":
-        return signals.square_reference(
-            t, spec.amplitude_rad, spec.period_s, spec.start_s, spec.offset_rad
-        )
-    return signals.sine_reference(
-        t, spec.amplitude_rad, spec.period_s, spec.start_s, spec.offset_rad
-    )
-
-
 def _reduced(model: pin.Model, moving: list[int], home: np.ndarray) -> pin.Model:
     locked = [jid for jid in range(1, model.njoints) if jid not in moving]
     return pin.buildReducedModel(model, locked, home) if locked else model.copy()
@@ -157,7 +145,7 @@ def build_arm_plant(sc: Scenario) -> ArmPlant:
     t = np.arange(n) * h
     indices = [jid - 1 for jid in ids]
     q_home = np.array([home[model.joints[jid].idx_q] for jid in ids])
-    refs = [_reference(sc.references.get(name, sc.reference), t) for name in names]
+    refs = [signals.reference_signal(sc.references.get(name, sc.reference), t) for name in names]
     references = tuple(
         signals.Reference(
             r.position + q_home[j],

@@ -81,7 +81,7 @@ def build_plant(sc: Scenario) -> Plant:
         payload_step = int(np.ceil(sc.payload.t_s / h * sc.physics_substeps - 1e-9))
     else:
         loaded, payload_step = nominal, np.iinfo(np.int64).max
-    ref = _reference(sc, t)
+    ref = signals.reference_signal(sc.reference, t)
     reference = signals.Reference(
         ref.position + home_j,
         ref.velocity,
@@ -122,19 +122,6 @@ def build_plant(sc: Scenario) -> Plant:
         viscous=viscous,
         tau_max=float(tau_max),
         actuator=act,
-    )
-
-
-def _reference(sc: Scenario, t: np.ndarray) -> signals.Reference:
-    spec = sc.reference
-    if spec.kind == "step":
-        return signals.step_reference(t, spec.amplitude_rad, spec.start_s, spec.offset_rad)
-    if spec.kind == "square":
-        return signals.square_reference(
-            t, spec.amplitude_rad, spec.period_s, spec.start_s, spec.offset_rad
-        )
-    return signals.sine_reference(
-        t, spec.amplitude_rad, spec.period_s, spec.start_s, spec.offset_rad
     )
 
 

@@ -8,6 +8,7 @@ scores differ only by their gains (common random numbers).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -59,6 +60,27 @@ def _piecewise_constant(position: np.ndarray, initial_level: float) -> Reference
     ]
     zeros = np.zeros_like(position)
     return Reference(position, zeros, zeros.copy(), edges)
+
+
+class ReferenceParameters(Protocol):
+    @property
+    def kind(self) -> str: ...
+    @property
+    def amplitude_rad(self) -> float: ...
+    @property
+    def start_s(self) -> float: ...
+    @property
+    def offset_rad(self) -> float: ...
+
+
+def reference_signal(spec: ReferenceParameters, t: np.ndarray) -> Reference:
+    """The reference a scenario's `reference` block describes, on the time grid t."""
+    if spec.kind == "step":
+        return step_reference(t, spec.amplitude_rad, spec.start_s, spec.offset_rad)
+    period_s = float(getattr(spec, "period_s", 0.0))  # square and sine have a period
+    if spec.kind == "square":
+        return square_reference(t, spec.amplitude_rad, period_s, spec.start_s, spec.offset_rad)
+    return sine_reference(t, spec.amplitude_rad, period_s, spec.start_s, spec.offset_rad)
 
 
 def triangle_wave(t: np.ndarray, frequency_hz: float) -> np.ndarray:

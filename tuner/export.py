@@ -17,7 +17,7 @@ import yaml
 from sim.controllers import get_controller
 from sim.errors import InputError
 from sim.objective import ObjectiveWeights
-from sim.scenario import Scenario, ScenarioError, scenario_from_mapping
+from sim.scenario import Scenario, ScenarioError, load_yaml, scenario_from_mapping
 from tuner.loop import TuneResult
 
 FORMAT_VERSION = 1
@@ -145,12 +145,7 @@ class BestGains:
 def read_best_gains(path: str | Path) -> BestGains:
     """Load a best-gain YAML written by `write_best_gains`."""
     path = Path(path)
-    try:
-        document = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise ExportError(f"{path}: no such file") from None
-    except yaml.YAMLError as e:
-        raise ExportError(f"{path}: not valid YAML: {e}") from None
+    document = load_yaml(path)  # ScenarioError (an InputError) names the file
     if not isinstance(document, dict) or "controller" not in document:
         raise ExportError(f"{path}: not a best-gain file (no controller)")
     version = document.get("format_version")

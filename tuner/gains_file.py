@@ -5,9 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from sim.errors import InputError
+from sim.scenario import load_yaml
 
 
 class GainsFileError(InputError):
@@ -21,12 +20,7 @@ def read_gains(path: str | Path, joint: str | None = None) -> tuple[str | None, 
     YAML; `joint` picks one, or the only one) or a bare `{name: value}` mapping.
     """
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except FileNotFoundError:
-        raise GainsFileError(f"{path}: no such file") from None
-    except yaml.YAMLError as e:
-        raise GainsFileError(f"{path}: not valid YAML: {e}") from None
+    data = load_yaml(path)  # ScenarioError (an InputError) names the file
     if not isinstance(data, dict):
         raise GainsFileError(f"{path}: expected a mapping")
     controller = data.get("controller")

@@ -34,9 +34,10 @@ def postgres_unavailable() -> str | None:
         return f"PostgreSQL at {POSTGRES_ADMIN} is not reachable: {e}"
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture
 def postgres_url() -> Iterator[str]:
-    """A fresh database on the local PostgreSQL server, dropped afterwards."""
+    """A fresh database on the local PostgreSQL server for one test, dropped afterwards
+    (with FORCE: no connection of a test can leak into the next one)."""
     reason = postgres_unavailable()
     if reason:
         pytest.skip(reason)
@@ -61,11 +62,6 @@ def store(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[JobStore]:
         url = request.getfixturevalue("postgres_url")
     upgrade_schema(url)
     db = Database(url)
-    if request.param == "postgresql":
-        from sqlalchemy import text
-
-        with db.session() as s:
-            s.execute(text("DELETE FROM jobs"))
     yield JobStore(db)
     db.dispose()
 

@@ -240,13 +240,6 @@ def test_a_token_guards_mutations_only(tmp_path: Path) -> None:
 def test_postgresql_two_workers_twenty_jobs_each_run_exactly_once(
     postgres_url: str, tmp_path: Path
 ) -> None:
-    from sqlalchemy import text
-
-    from api.db import Database, upgrade_schema
-
-    upgrade_schema(postgres_url)
-    with Database(postgres_url).session() as s:
-        s.execute(text("DELETE FROM jobs"))
     server = start_server(tmp_path, workers=2, db=postgres_url)
     job = {"controller": "smc", "scenarios": [TINY_SCENARIO], "iterations": 3, "particles": 4}
     try:
