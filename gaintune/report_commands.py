@@ -121,11 +121,12 @@ def markdown(report: Any, folder: str) -> str:
 
 
 def figures(report: Any, out: Path) -> list[Path]:
-    from gaintune.plots import plot_responses, plot_sweep
+    from gaintune.plots import plot_arm, plot_responses, plot_sweep
 
     written = []
     for scenario, runs in report.runs.items():
-        written.append(plot_responses(runs, out / f"fig_{scenario}.png"))
+        plot = plot_arm if runs and runs[0].joints else plot_responses  # arm mode: all joints
+        written.append(plot(runs, out / f"fig_{scenario}.png"))
     if "mismatch" in report.cases:
         entries = report.cases["mismatch"]
         values = next(iter(entries.values()))["values"]

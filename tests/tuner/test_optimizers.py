@@ -115,3 +115,17 @@ def test_unknown_engine_and_option_are_refused_by_name() -> None:
         get_optimizer("pso")(["a"], 4, 0, {"inertia": 0.5})
     with pytest.raises(OptimizerError, match="topology"):
         get_optimizer("pso")(["a"], 4, 0, {"topology": "pyramid"})
+
+
+def test_optuna_trials_are_mirrored_to_a_storage_url(tmp_path: object) -> None:
+    """optuna-dashboard can open the study: every told trial is in the database."""
+    import optuna
+
+    url = f"sqlite:///{tmp_path}/optuna.db"
+    engine = get_optimizer("tpe")(["a", "b", "c"], 4, 0, {"storage": url, "study_name": "mirror"})
+    for _ in range(3):
+        points = engine.ask()
+        engine.tell(points, *sphere(points))
+    study = optuna.load_study(study_name="mirror", storage=url)
+    assert len(study.trials) == 12
+    assert all(t.state == optuna.trial.TrialState.COMPLETE for t in study.trials)
