@@ -7,6 +7,7 @@ from typing import Any
 
 from api.schemas import JobCreate
 from sim.errors import InputError
+from sim.runner import check_scenario
 from sim.scenario import load_yaml
 from tuner.loop import TuneSpec
 from tuner.optimizers import get_optimizer
@@ -70,6 +71,11 @@ def build_spec(request: JobCreate, studies_dir: Path) -> TuneSpec:
             "options": request.options,
         }
     study = study_from_mapping(data, source, base)
+    for i, defined in enumerate(study.scenarios):
+        try:
+            check_scenario(defined)
+        except InputError as e:
+            raise InputError(f"scenarios.{i}: {e}") from None
     spec = study.tune_spec(
         request.controller,
         optimizer=request.optimizer,

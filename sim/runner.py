@@ -407,3 +407,15 @@ def simulate_arm(
         message,
         joints=per_joint,
     )
+
+
+def check_scenario(scenario: Scenario) -> None:
+    """Raise the InputError a simulation of this scenario would raise about its robot:
+    unknown robot, joint or payload frame, a home of the wrong size (cheap; no run)."""
+    model, _ = robot.load_model(scenario.robot)
+    robot.joint_id(model, scenario.joint)
+    robot.home_configuration(scenario.robot, scenario.home)
+    for name in scenario.joints or []:
+        robot.joint_id(model, name)
+    if scenario.payload is not None and not model.existFrame(scenario.payload.frame):
+        raise robot.RobotError(f"payload.frame: unknown frame {scenario.payload.frame!r}")

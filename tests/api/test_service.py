@@ -89,6 +89,14 @@ def test_the_documented_request_runs_to_a_yaml_that_reproduces(
         ({"controller": "pid"}, 422, "study or scenarios"),
         ({"controller": "pid", "scenarios": [{"duration_s": -1}]}, 422, "duration_s"),
         ({"controller": "pid", "scenarios": [{"file": "/etc/passwd"}]}, 422, "file"),
+        ({"controller": "pid", "scenarios": [{"robot": "r2d2"}]}, 422, "scenarios.0: robot"),
+        ({"controller": "pid", "scenarios": [{"joint": "knee"}]}, 422, "scenarios.0: joint"),
+        ({"controller": "pid", "scenarios": [{"home": [0.0, 1.0]}]}, 422, "scenarios.0: home"),
+        (
+            {"controller": "pid", "scenarios": [{"payload": {"frame": "hand"}}]},
+            422,
+            "payload.frame",
+        ),
     ],
 )
 def test_bad_input_is_a_4xx_naming_the_field(
