@@ -277,12 +277,12 @@ def simulate(
     state = np.zeros((matrix.shape[0], spec.state_size(params)))
     raw = run_kernel(kernel_for(spec.name), params, state, scenario, plant, record_torque)
     n = plant.time_s.size
-    cfg = scenario.metrics
-    options = MetricsOptions(
-        cfg.rise_limits, cfg.settling_band, cfg.steady_fraction, cfg.steady_after_s
-    )
     metrics = tracking_metrics(
-        plant.time_s, plant.reference.position, raw.error_rad, plant.reference.edges, options
+        plant.time_s,
+        plant.reference.position,
+        raw.error_rad,
+        plant.reference.edges,
+        _options(scenario),
     )
     metrics["chattering_nm"] = raw.torque_variation_nm
     metrics["saturated_fraction"] = raw.saturated_steps / n

@@ -185,7 +185,7 @@ def _summarise(case: str, per_controller: dict[str, dict[str, Any]]) -> dict[str
     for controller, scenarios in per_controller.items():
         entry: dict[str, Any] = {"scenarios": scenarios}
         first = next(iter(scenarios.values()))
-        entry.update({k: v for k, v in first.items()})  # the case's first scenario's metrics
+        entry.update(first)  # the case's first scenario's metrics, at the top level
         if case == "disturbance":
             entry["max_steady_error_deg"] = max(
                 (
