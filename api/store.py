@@ -96,6 +96,13 @@ class JobStore:
             ).all()
             return jobs, int(s.scalar(counter) or 0)
 
+    def counts(self) -> dict[str, int]:
+        """Jobs per state, every state listed."""
+        with self.db.session() as s:
+            rows = s.execute(select(Job.state, func.count()).group_by(Job.state)).all()
+        found = {str(state): int(count) for state, count in rows}
+        return {state.value: found.get(state.value, 0) for state in JobState}
+
     def cancel(self, job_id: str) -> Job:
         """Queued: cancelled now. Running: the worker stops after its iteration."""
         with self.db.session() as s:

@@ -107,8 +107,9 @@ class ArmPlant:
     noise_q: np.ndarray  # (J, N)
     noise_v: np.ndarray  # (J, N)
     external_nm: np.ndarray  # (J, N * substeps), d1 on the scenario's joint
-    pools: tuple[Any, Any]  # ModelPool without and with the payload
-    nominal_pool: Any
+    pools: tuple[
+        Any, Any
+    ]  # ModelPool without (also the controllers' nominal model) and with the payload
     payload_step: int
     inertia_home: np.ndarray  # (2, J) D_jj at home without and with the payload: friction scale
     inertia0: np.ndarray  # (J,) the controllers' nominal D, mismatch applied
@@ -156,7 +157,15 @@ def build_arm_plant(sc: Scenario) -> ArmPlant:
         for j, r in enumerate(refs)
     )
     offsets = np.array([sc.references.get(name, sc.reference).offset_rad for name in names])
-    noise_q, noise_v = _noise(sc, [r.position for r in refs], n)
+    noise_q, noise_v = np.zeros((len(names), n)), np.zeros((len(names), n))
+    if sc.noise is not None:
+        noise_q, noise_v = signals.measurement_noise(
+            sc.noise.seed,
+            sc.noise.position_snr_db,
+            sc.noise.velocity_snr_db,
+            [r.position for r in refs],
+            n,
+        )
     external = np.zeros((len(names), n * substeps))
     if sc.external_disturbance is not None:
         d = sc.external_disturbance
@@ -196,7 +205,6 @@ def build_arm_plant(sc: Scenario) -> ArmPlant:
         noise_v=noise_v,
         external_nm=external,
         pools=(pin.ModelPool(reduced, THREADS), pin.ModelPool(loaded, THREADS)),
-        nominal_pool=pin.ModelPool(reduced, THREADS),
         payload_step=payload_step,
         inertia_home=inertia_home,
         inertia0=inertia_home[0] / sc.inertia_mismatch,
@@ -208,26 +216,6 @@ def build_arm_plant(sc: Scenario) -> ArmPlant:
         actuator=actuator(sc.actuator, h / substeps).packed(),
         focus=focus,
     )
-
-
-def _noise(sc: Scenario, references: list[np.ndarray], n: int) -> tuple[np.ndarray, np.ndarray]:
-    joints = len(references)
-    if sc.noise is None:
-        return np.zeros((joints, n)), np.zeros((joints, n))
-    rng = np.random.default_rng(sc.noise.seed)
-    noise_q = np.stack(
-        [
-            signals.band_limited_noise(rng, n, signals.noise_sigma(r, sc.noise.position_snr_db))
-            for r in references
-        ]
-    )
-    noise_v = np.stack(
-        [
-            signals.band_limited_noise(rng, n, signals.noise_sigma(r, sc.noise.velocity_snr_db))
-            for r in references
-        ]
-    )
-    return noise_q, noise_v
 
 
 @lru_cache(maxsize=16)
@@ -318,7 +306,7 @@ def run_arm(
         y = q + plant.noise_q[:, k]
         vm = v + plant.noise_v[:, k]
         if spec.uses_model:  # C0 q' + G0 of the nominal model at the measured state
-            nle = pin.rneaInParallel(THREADS, plant.nominal_pool, y.T, vm.T, zeros)
+            nle = pin.rneaInParallel(THREADS, plant.pools[0], y.T, vm.T, zeros)
             tau_model = np.ascontiguousarray(np.reshape(nle, (joints, batch)).T)
         kernel_control(
             params,

@@ -88,7 +88,12 @@ def build_plant(sc: Scenario) -> Plant:
         ref.acceleration,
         ref.edges and [(a, b, lo + home_j, hi + home_j) for a, b, lo, hi in ref.edges],
     )
-    noise_q, noise_v = _noise(sc, ref.position, n)
+    noise_q, noise_v = np.zeros(n), np.zeros(n)
+    if sc.noise is not None:
+        q_rows, v_rows = signals.measurement_noise(
+            sc.noise.seed, sc.noise.position_snr_db, sc.noise.velocity_snr_db, [ref.position], n
+        )
+        noise_q, noise_v = q_rows[0], v_rows[0]
     t_phys = np.arange(n * sc.physics_substeps) * (h / sc.physics_substeps)
     external = np.zeros_like(t_phys)
     if sc.external_disturbance is not None:
@@ -122,18 +127,6 @@ def build_plant(sc: Scenario) -> Plant:
         viscous=viscous,
         tau_max=float(tau_max),
         actuator=act,
-    )
-
-
-def _noise(sc: Scenario, reference: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-    if sc.noise is None:
-        return np.zeros(n), np.zeros(n)
-    rng = np.random.default_rng(sc.noise.seed)
-    sigma_q = signals.noise_sigma(reference, sc.noise.position_snr_db)
-    sigma_v = signals.noise_sigma(reference, sc.noise.velocity_snr_db)
-    return (
-        signals.band_limited_noise(rng, n, sigma_q),
-        signals.band_limited_noise(rng, n, sigma_v),
     )
 
 

@@ -121,3 +121,22 @@ def band_limited_noise(rng: np.random.Generator, n_steps: int, sigma: float) -> 
     if sigma == 0.0:
         return np.zeros(n_steps)
     return rng.normal(0.0, sigma, n_steps)
+
+
+def measurement_noise(
+    seed: int,
+    position_snr_db: float | None,
+    velocity_snr_db: float | None,
+    references: list[np.ndarray],
+    n_steps: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Position and velocity noise (J, N) for J joints' references, from one seeded
+    Generator: all position sequences first, then all velocity sequences."""
+    rng = np.random.default_rng(seed)
+    noise_q = np.stack(
+        [band_limited_noise(rng, n_steps, noise_sigma(r, position_snr_db)) for r in references]
+    )
+    noise_v = np.stack(
+        [band_limited_noise(rng, n_steps, noise_sigma(r, velocity_snr_db)) for r in references]
+    )
+    return noise_q, noise_v

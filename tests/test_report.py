@@ -9,17 +9,7 @@ import pytest
 
 from gaintune.cli import main
 from tests.conftest import ROOT
-
-METRIC_KEYS = {
-    "rise_time_s",
-    "overshoot_pct",
-    "settling_time_s",
-    "steady_state_error_deg",
-    "max_steady_error_deg",
-    "rms_error_deg",
-    "objective",
-    "success",
-}
+from tests.test_cli import JSON_KEYS
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +40,7 @@ def test_report_has_every_key_for_every_controller_and_case(
     out, document = report
     cases: dict[str, dict[str, dict[str, object]]] = document  # type: ignore[assignment]
     for controller in ("pid", "smc", "ladrc", "dosmc"):
-        assert METRIC_KEYS <= set(cases["nominal"][controller])
+        assert JSON_KEYS <= set(cases["nominal"][controller])
         assert isinstance(cases["disturbance"][controller]["max_steady_error_deg"], float)
     for controller in ("ladrc", "dosmc"):
         assert isinstance(cases["mismatch"][controller]["error_spread_deg"], float)

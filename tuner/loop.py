@@ -120,9 +120,10 @@ def run_tuning(
     best_unit = np.full(space.dims, np.nan)
     best_objective = np.inf
     done, sim_seconds, elapsed_before = 0, 0.0, 0.0
+    fingerprint = spec.fingerprint()  # hashes every scenario: once per run, not per save
     state = checkpoint.load() if (checkpoint is not None and resume) else None
     if state is not None:
-        if state["fingerprint"] != spec.fingerprint():
+        if state["fingerprint"] != fingerprint:
             raise CheckpointError(
                 "checkpoint: it belongs to another run (study, controller, "
                 "optimizer, particles or seed differ)"
@@ -153,7 +154,7 @@ def run_tuning(
         if checkpoint is not None:
             checkpoint.save(
                 {
-                    "fingerprint": spec.fingerprint(),
+                    "fingerprint": fingerprint,
                     "iteration": done,
                     "optimizer": optimizer.state(),
                     "history": history,

@@ -23,7 +23,6 @@ from sim.runner import SimResult, simulate
 from sim.scenario import Scenario
 from tuner.export import read_best_gains
 from tuner.loop import TuneResult, run_tuning
-from tuner.space import search_space
 from tuner.study import Study, load_study
 
 CASES = ("nominal", "disturbance", "mismatch", "noise")
@@ -100,12 +99,7 @@ def nominal_gains(
 def _case_gains(study: Study, controller: str, gains: dict[str, float]) -> dict[str, float]:
     """Nominal gains with the case's fixed values (e.g. xi = 0 for GPIO + PD)."""
     overrides = study.spec.search_space.get(controller, {})
-    space = search_space(get_controller(controller), overrides)
-    fixed = {
-        g.name: float(space.base[i])
-        for i, g in enumerate(space.controller.gains)
-        if g.name in overrides and overrides[g.name].fixed is not None
-    }
+    fixed = {name: o.fixed for name, o in overrides.items() if o.fixed is not None}
     return {**gains, **fixed}
 
 
