@@ -45,7 +45,7 @@ def run_dosmc(plant: Plant, params_row: np.ndarray, h: float) -> list[float]:
     p = [float(x) for x in params_row]
     phi_obs = p[dosmc.OBS : dosmc.OBS + 16]
     g_u = p[dosmc.OBS + 16 : dosmc.OBS + 20]
-    g_y = p[dosmc.OBS + 20 : dosmc.OBS + 24]
+    l_obs = p[dosmc.OBS + 20 : dosmc.OBS + 24]
     window = int(p[dosmc.WINDOW])
     buffer = [0.0] * window
     # DOSMC feeds back the GPIO's velocity z2, never the measured velocity channel
@@ -66,8 +66,10 @@ def run_dosmc(plant: Plant, params_row: np.ndarray, h: float) -> list[float]:
         y = q + noise_q[k]
         tau_model = _interp(nominal, start, dq, y)
         qdd = _fhan(td_pos - r[k], p[dosmc.TDC] * td_vel, p[dosmc.R0], p[dosmc.H0])
+        td_pos, td_vel = td_pos + h * td_vel, td_vel + h * qdd
         qd, qd_dot = td_pos, td_vel
-        td_pos, td_vel = qd + h * qd_dot, qd_dot + h * qdd
+        innovation = y - z[0]
+        z = [z[i] + l_obs[i] * innovation for i in range(4)]
         e1, e2 = qd - y, qd_dot - z[1]
         sliding = p[dosmc.C1] * e1 + e2
         sw = _sign(sliding) if p[dosmc.BL] <= 0.0 else max(-1.0, min(1.0, sliding / p[dosmc.BL]))
@@ -85,10 +87,7 @@ def run_dosmc(plant: Plant, params_row: np.ndarray, h: float) -> list[float]:
         tau = d0 * (accel - f * z[2]) + tau_model + bound + ff
         tau = max(-tau_max, min(tau_max, tau))
         u = (tau - tau_model - ff) / d0
-        z = [
-            sum(phi_obs[4 * i + j] * z[j] for j in range(4)) + g_u[i] * u + g_y[i] * y
-            for i in range(4)
-        ]
+        z = [sum(phi_obs[4 * i + j] * z[j] for j in range(4)) + g_u[i] * u for i in range(4)]
         positions.append(q)
         link = a[6] * x1 + a[7] * x2 + a[8] * tau
         x1, x2 = a[0] * x1 + a[1] * x2 + a[4] * tau, a[2] * x1 + a[3] * x2 + a[5] * tau

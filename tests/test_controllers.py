@@ -7,7 +7,13 @@ import pytest
 from scipy.signal import cont2discrete
 
 from sim.controllers import CONTROLLERS, dosmc
-from sim.controllers._laws import fhan, observer_coefficients, observer_gains
+from sim.controllers._laws import (
+    fhan,
+    observer_coefficients,
+    observer_correct,
+    observer_gains,
+    observer_predict,
+)
 from sim.runner import simulate
 from sim.scenario import Scenario
 from tests.conftest import SCENARIOS
@@ -33,22 +39,82 @@ def test_fhan_agrees_with_hans_branch_form() -> None:
         )
 
 
+def unpack_observer(packed: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    return packed[: n * n].reshape(n, n), packed[n * n : n * n + n], packed[n * n + n :]
+
+
 @pytest.mark.parametrize("n_states", [3, 4])
-def test_observer_discretisation_is_scipys_exact_zoh(n_states: int) -> None:
-    wo, h = np.array([50.0, 266.7, 2500.0]), 1e-3
-    packed = observer_coefficients(wo, n_states, h)
-    beta = observer_gains(wo, n_states)
-    n = n_states
-    for i in range(wo.size):
-        A = np.diag(np.ones(n - 1), 1)
-        A[:, 0] = -beta[i]
-        B = np.zeros((n, 2))
-        B[1, 0] = 1.0
-        B[:, 1] = beta[i]
-        Ad, Bd, *_ = cont2discrete((A, B, np.eye(n), np.zeros((n, 2))), h, method="zoh")
-        np.testing.assert_allclose(packed[i, : n * n].reshape(n, n), Ad, rtol=1e-9, atol=1e-12)
-        np.testing.assert_allclose(packed[i, n * n : n * n + n], Bd[:, 0], rtol=1e-7, atol=1e-13)
-        np.testing.assert_allclose(packed[i, n * n + n :], Bd[:, 1], rtol=1e-7, atol=1e-12)
+def test_observer_model_is_scipys_exact_zoh_of_the_integrator_chain(n_states: int) -> None:
+    n, h = n_states, 1e-3
+    A = np.diag(np.ones(n - 1), 1)  # z1' = z2, z2' = z3 + u, z3' = z4 ...
+    B = np.zeros((n, 1))
+    B[1, 0] = 1.0
+    Ad, Bd, *_ = cont2discrete((A, B, np.eye(n), np.zeros((n, 1))), h, method="zoh")
+    for packed in observer_coefficients(np.array([50.0, 266.7, 2500.0]), n, h):
+        phi, gamma, _ = unpack_observer(packed, n)
+        np.testing.assert_allclose(phi, Ad, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(gamma, Bd[:, 0], rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("n_states", [3, 4])
+def test_observer_error_poles_are_the_image_of_the_continuous_design(n_states: int) -> None:
+    """Phi (I - L C) has the characteristic polynomial (z - exp(-wo h))^n."""
+    n, h = n_states, 1e-3
+    wo = np.array([50.0, 200.0, 800.0 / 3.0, 2500.0])
+    for w, packed in zip(wo, observer_coefficients(wo, n, h), strict=True):
+        phi, _, gain = unpack_observer(packed, n)
+        error_dynamics = phi @ (np.eye(n) - np.outer(gain, np.eye(n)[0]))
+        expected = np.poly(np.full(n, np.exp(-w * h)))
+        np.testing.assert_allclose(np.poly(error_dynamics), expected, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize(("n_states", "ramp"), [(3, 0.0), (4, 40.0)])
+def test_observer_is_exact_on_its_own_model(n_states: int, ramp: float) -> None:
+    """A double integrator with a held input and a disturbance f0 + f1 t (constant for the
+    ESO, a ramp for the GPIO): after the transient the corrected estimate is the true
+    position, velocity and disturbance. A continuous observer discretised with the
+    measurement held over the step fails this: its z3 is biased by the velocity."""
+    n, h, wo = n_states, 1e-3, 200.0
+    packed = observer_coefficients(np.array([wo]), n, h)[0]
+    z = np.zeros(n)
+    rng = np.random.default_rng(3)
+    q, v, f0 = 0.3, -0.5, 2.0
+    for k in range(600):
+        t = k * h
+        estimate = _observer_step(z, packed, n, q, None)
+        f_now = f0 + ramp * t
+        if k > 400:  # the transient of poles at exp(-wo h) has died out
+            np.testing.assert_allclose(estimate[:3], [q, v, f_now], rtol=0, atol=1e-6)
+        u = rng.normal(0.0, 5.0)
+        # exact step of q'' = u + f0 + f1 t over [t, t + h] with u held
+        a0 = u + f_now
+        q += h * v + h * h / 2 * a0 + ramp * h**3 / 6
+        v += h * a0 + ramp * h * h / 2
+        _observer_step(z, packed, n, None, u)
+
+
+def _observer_step(
+    z: np.ndarray, packed: np.ndarray, n: int, y: float | None, u: float | None
+) -> np.ndarray:
+    """Plain numpy reference of observer_correct (y given) or observer_predict (u given)."""
+    phi, gamma, gain = unpack_observer(packed, n)
+    if y is not None:
+        z += gain * (y - z[0])
+    if u is not None:
+        z[:] = phi @ z + gamma * u
+    return z.copy()
+
+
+def test_compiled_observer_updates_match_the_matrix_form() -> None:
+    packed = observer_coefficients(np.array([200.0]), 4, 1e-3)[0]
+    rng = np.random.default_rng(5)
+    z_compiled, z_reference = np.zeros(4), np.zeros(4)
+    for _ in range(50):
+        y, u = rng.normal(), rng.normal(0.0, 10.0)
+        observer_correct(z_compiled, packed, 0, 4, y)
+        observer_predict(z_compiled, packed, 0, 4, u)
+        _observer_step(z_reference, packed, 4, y, u)
+        np.testing.assert_allclose(z_compiled, z_reference, rtol=1e-12, atol=1e-9)
 
 
 def test_observer_gains_are_binomial_in_the_bandwidth() -> None:
@@ -118,3 +184,23 @@ def test_ladrc_rejects_a_constant_load() -> None:
     )
     m = simulate(loaded, "ladrc").sample()
     assert m["success"] and m["steady_state_error_deg"] < 0.01
+
+
+def test_dosmc_tracks_a_sine_on_an_exact_model_whatever_its_feedback_gains() -> None:
+    """No disturbance, exact D0 and G0: the GPIO's z3 stays at zero, so the feedforward of
+    the TD alone tracks and the error is the TD's one-step lag A w h for low and high
+    gains alike (a biased observer made it 1.3 deg at c1 = k = 10)."""
+    amplitude, period, h = 0.5, 4.0, 1e-3
+    sc = Scenario(
+        home=[0.0, -1.5708, 0.0, 0.0, 0.0, 0.0],
+        duration_s=8.0,
+        actuator="ideal",
+        noise=None,
+        friction={"coulomb_nm": 0.0, "viscous_nm_s": 0.0},
+        reference={"kind": "sine", "amplitude_rad": amplitude, "period_s": period},
+        metrics={"steady_after_s": 2.0},
+    )
+    gains = {"c1": [10.0, 100.0], "k": [10.0, 100.0], "xi": 0.001, "td_r0": 1000.0}
+    max_error_deg = simulate(sc, "dosmc", gains).metrics["max_steady_error_deg"]
+    one_step_lag_deg = np.degrees(amplitude * 2.0 * np.pi / period * h)
+    assert np.all(max_error_deg < 1.1 * one_step_lag_deg), max_error_deg

@@ -54,32 +54,24 @@ def fhan(x1: float, x2: float, r0: float, h0: float) -> float:
 
 
 @jit_inline
-def eso3_update(z: np.ndarray, p: np.ndarray, o: int, u: float, y: float) -> None:
-    """z <- Phi z + Gu u + Gy y for 3 states; Phi (9), Gu (3), Gy (3) packed in p from o."""
-    z0, z1, z2 = z[0], z[1], z[2]
-    for i in range(3):
-        z[i] = (
-            p[o + 3 * i] * z0
-            + p[o + 3 * i + 1] * z1
-            + p[o + 3 * i + 2] * z2
-            + p[o + 9 + i] * u
-            + p[o + 12 + i] * y
-        )
+def observer_correct(z: np.ndarray, p: np.ndarray, o: int, n: int, y: float) -> None:
+    """Measurement update z <- z + L (y - z1), with L packed in p after Phi and Gamma."""
+    innovation = y - z[0]
+    for i in range(n):
+        z[i] += p[o + n * n + n + i] * innovation
 
 
 @jit_inline
-def gpio4_update(z: np.ndarray, p: np.ndarray, o: int, u: float, y: float) -> None:
-    """z <- Phi z + Gu u + Gy y for 4 states; Phi (16), Gu (4), Gy (4) packed in p from o."""
-    z0, z1, z2, z3 = z[0], z[1], z[2], z[3]
-    for i in range(4):
-        z[i] = (
-            p[o + 4 * i] * z0
-            + p[o + 4 * i + 1] * z1
-            + p[o + 4 * i + 2] * z2
-            + p[o + 4 * i + 3] * z3
-            + p[o + 16 + i] * u
-            + p[o + 20 + i] * y
-        )
+def observer_predict(z: np.ndarray, p: np.ndarray, o: int, n: int, u: float) -> None:
+    """Time update z <- Phi z + Gamma u over one control step, in place.
+
+    Phi is upper triangular, so row i reads only z[i:], which rows 0..i-1 left untouched.
+    """
+    for i in range(n):
+        acc = p[o + n * n + i] * u
+        for j in range(i, n):
+            acc += p[o + n * i + j] * z[j]
+        z[i] = acc
 
 
 def observer_gains(bandwidth: np.ndarray, n_states: int) -> np.ndarray:
@@ -87,29 +79,47 @@ def observer_gains(bandwidth: np.ndarray, n_states: int) -> np.ndarray:
     return np.stack([comb(n_states, i) * bandwidth**i for i in range(1, n_states + 1)], axis=1)
 
 
-def observer_coefficients(bandwidth: np.ndarray, n_states: int, step_s: float) -> np.ndarray:
-    """Exact ZOH discretisation of the linear ESO/GPIO, packed per sample (B, n*n + 2n).
+def integrator_chain(n_states: int, step_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact ZOH model of the observer's plant: z1' = z2, z2' = z3 + u, z3' = z4, ...
 
-    Continuous observer, eq. (8): z' = M z + e_2 u + beta y with M = [-beta | shift].
-    M + wo I is nilpotent (all poles at -wo), so exp(M h) is a finite series; no step-size
-    limit such as wo h < 2 for explicit Euler applies.
+    The chain is nilpotent, so Phi = exp(A h) and Gamma = int_0^h exp(A s) ds e2 are finite
+    series: Phi[i, j] = h^(j-i) / (j-i)!, Gamma[i] = h^(2-i) / (2-i)! for i <= 1.
+    """
+    n, h = n_states, step_s
+    phi = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i, n):
+            phi[i, j] = h ** (j - i) / math.factorial(j - i)
+    gamma = np.array([h ** (2 - i) / math.factorial(2 - i) if i <= 1 else 0.0 for i in range(n)])
+    return phi, gamma
+
+
+def observer_coefficients(bandwidth: np.ndarray, n_states: int, step_s: float) -> np.ndarray:
+    """The ESO/GPIO, eq. (8), as a current discrete observer, packed per sample (B, n*n + 2n).
+
+    Discretising the continuous observer (y held over the step) is not enough: the
+    held measurement then lags the true one by a sawtooth that the high-gain observer
+    turns into a bias of z3 proportional to the velocity, which the law feeds back as
+    phantom damping. Instead (Miklosovic, Radke & Gao 2006, "Discrete implementation and
+    generalization of the extended state observer"): predict with the exact ZOH model
+    of the integrator chain and correct with the measurement of the same instant,
+    z(k|k) = z(k|k-1) + L (y(k) - z1(k|k-1)), z(k+1|k) = Phi z(k|k) + Gamma u(k),
+    with L placing all n poles of the error dynamics Phi (I - L C) at exp(-wo h), the
+    image of the continuous design (s + wo)^n. Exact for a polynomial disturbance of
+    degree n - 3; no step-size limit such as wo h < 2 for explicit Euler applies.
     """
     wo = np.asarray(bandwidth, dtype=float)
     n = n_states
-    beta = observer_gains(wo, n)
+    phi, gamma = integrator_chain(n, step_s)
+    powers = np.stack([np.linalg.matrix_power(phi, k) for k in range(n + 1)])
+    observability = powers[:n, 0, :]  # rows C Phi^k, C = e1
+    last_column = np.linalg.solve(observability, np.eye(n)[:, -1])
+    # Ackermann: L_pred = P(Phi) O^-1 e_n with P(z) = (z - exp(-wo h))^n; L = Phi^-1 L_pred
+    pole = np.exp(-wo * step_s)
+    coefficients = np.stack([comb(n, k) * (-pole) ** (n - k) for k in range(n + 1)], axis=1)
+    characteristic = np.einsum("bk,kij->bij", coefficients, powers)
+    gain = np.linalg.solve(phi, (characteristic @ last_column).T).T
     batch = wo.size
-    M = np.zeros((batch, n, n))
-    M[:, :, 0] = -beta
-    M[:, np.arange(n - 1), np.arange(1, n)] = 1.0
-    N = M + wo[:, None, None] * np.eye(n)
-    term = np.broadcast_to(np.eye(n), (batch, n, n)).copy()
-    series = term.copy()
-    for k in range(1, n):
-        term = term @ N * (step_s / k)
-        series = series + term
-    Phi = np.exp(-wo * step_s)[:, None, None] * series
-    inputs = np.zeros((batch, n, 2))
-    inputs[:, 1, 0] = 1.0
-    inputs[:, :, 1] = beta
-    Gamma = np.linalg.solve(M, (Phi - np.eye(n)) @ inputs)
-    return np.concatenate([Phi.reshape(batch, n * n), Gamma[:, :, 0], Gamma[:, :, 1]], axis=1)
+    return np.concatenate(
+        [np.tile(phi.reshape(1, n * n), (batch, 1)), np.tile(gamma, (batch, 1)), gain], axis=1
+    )

@@ -12,7 +12,9 @@
   integrates from 0 and grows without bound), so 0 <= f <= 1.
 - Bound term, eq. (16)-(17): f_c' = D((zeta1 sigma3 + zeta2 f_u) sgn(s) - zeta3 f_l),
   zeta1 = exp(-t/tau_z), zeta2 = zeta3 = 1 before t_zeta and 0 after (off by default).
-The GPIO sees the saturated torque minus the model and friction feedforward it added.
+The GPIO sees the saturated torque minus the model and friction feedforward it added; it
+is a current discrete observer (see `observer_coefficients`), corrected with y(k) before
+the law uses it.
 """
 
 from __future__ import annotations
@@ -26,9 +28,10 @@ from sim.controllers._base import ControllerSpec, Gain
 from sim.controllers._laws import (
     fhan,
     friction_feedforward,
-    gpio4_update,
     jit_inline,
     observer_coefficients,
+    observer_correct,
+    observer_predict,
     saturate,
     switching,
 )
@@ -47,7 +50,16 @@ GAINS = (
         doc="GPIO bandwidth; the paper's first GPIO gain 800 = 4 wo",
     ),
     Gain("td_r0", 1.0, 1e5, 100.0, "rad/s^2", "log", doc="TD speed factor r0, eq. (3)"),
-    Gain("td_h0_s", 1e-4, 0.1, 0.005, "s", "log", tune=False, doc="TD filter factor h0"),
+    Gain(
+        "td_h0_s",
+        1e-4,
+        0.1,
+        0.001,
+        "s",
+        "log",
+        tune=False,
+        doc="TD filter factor h0; eq. (3) passes the control period h (1 ms at 1 kHz)",
+    ),
     Gain("td_damping", 0.05, 10.0, 1.0, "", tune=False, doc="TD damping factor c"),
     Gain(
         "sigma_z4",
@@ -170,11 +182,13 @@ def step(
     ff_c2: float,
     tau_max: float,
 ) -> float:
-    # TD, eq. (3)-(4): smoothed reference, its rate and acceleration
+    # TD, eq. (3)-(4): smoothed reference, its rate and acceleration. The law uses the
+    # states just updated with r(t), as eq. (3) writes them; the previous ones lag r by h.
+    qdd = fhan(s[TD_POS] - r, p[TDC] * s[TD_VEL], p[R0], p[H0])
+    s[TD_POS] += h * s[TD_VEL]
+    s[TD_VEL] += h * qdd
     qd, qd_dot = s[TD_POS], s[TD_VEL]
-    qdd = fhan(qd - r, p[TDC] * qd_dot, p[R0], p[H0])
-    s[TD_POS] = qd + h * qd_dot
-    s[TD_VEL] = qd_dot + h * qdd
+    observer_correct(s, p, OBS, 4, y)  # z(k|k): the GPIO corrected with y(k)
 
     e1 = qd - y
     e2 = qd_dot - s[1]
@@ -188,7 +202,7 @@ def step(
     accel = p[C1] * e2 + qdd + p[XI] * sw + p[K] * sliding  # eq. (15)
     tau = inertia0 * (accel - f * s[Z3]) + tau_model + bound + feedforward
     tau = saturate(tau, tau_max)
-    gpio4_update(s, p, OBS, (tau - tau_model - feedforward) / inertia0, y)
+    observer_predict(s, p, OBS, 4, (tau - tau_model - feedforward) / inertia0)
     return tau
 
 

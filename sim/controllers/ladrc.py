@@ -3,7 +3,8 @@
 ESO: beta = (3 wo, 3 wo^2, wo^3); u = (wc^2 (r - z1) + 2 wc (r' - z2) + r'' - z3) / b0.
 b0 = b0_scale / D0, with D0 the nominal inertia (so the mismatch study scales it).
 The ESO sees the saturated torque minus the friction feedforward it added; LADRC uses no
-model terms (C0 = G0 = 0), so z3 absorbs gravity too. Discretised exactly (ZOH).
+model terms (C0 = G0 = 0), so z3 absorbs gravity too. The ESO is a current discrete
+observer: the law uses the estimate corrected with this step's measurement.
 """
 
 from __future__ import annotations
@@ -14,10 +15,11 @@ import numpy as np
 
 from sim.controllers._base import ControllerSpec, Gain
 from sim.controllers._laws import (
-    eso3_update,
     friction_feedforward,
     jit_inline,
     observer_coefficients,
+    observer_correct,
+    observer_predict,
     saturate,
 )
 
@@ -70,12 +72,13 @@ def step(
     ff_c2: float,
     tau_max: float,
 ) -> float:
+    observer_correct(s, p, OBS, 3, y)
     b0 = p[B0SCALE] / inertia0
     wc = p[WC]
     u0 = wc * wc * (r - s[0]) + 2.0 * wc * (rd - s[1]) + rdd
     feedforward = friction_feedforward(s[1], ff_c1, ff_c2)
     tau = saturate((u0 - s[2]) / b0 + feedforward, tau_max)
-    eso3_update(s, p, OBS, b0 * (tau - feedforward), y)
+    observer_predict(s, p, OBS, 3, b0 * (tau - feedforward))
     return tau
 
 
