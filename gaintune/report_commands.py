@@ -103,14 +103,19 @@ def markdown(report: Any, folder: str) -> str:
         "## Torque budget along each reference",
         "",
         "The command the joint needs to follow the reference at all (D q_d'' + G + "
-        "friction + d1, over the actuator's DC gain), against its limit.",
+        "friction + d1, over the actuator's DC gain), against its limit. Friction + d1 "
+        "is the part of the link torque that does not depend on the arm; the actuator "
+        "delivers at most limit x DC gain.",
         "",
-        "| scenario | peak command (Nm) | limit (Nm) | time above limit | feasible |",
-        "|---|---|---|---|---|",
+        "| scenario | peak command (Nm) | friction + d1 (Nm) | limit x DC gain (Nm) | "
+        "limit (Nm) | time above limit | feasible |",
+        "|---|---|---|---|---|---|---|",
     ]
     for scenario, b in report.torque_budgets.items():
+        deliverable = b["torque_limit_nm"] * b["actuator_dc_gain"]
         lines.append(
-            f"| {scenario} | {b['peak_command_nm']:.1f} | {b['torque_limit_nm']:.0f} | "
+            f"| {scenario} | {b['peak_command_nm']:.1f} | {b['peak_friction_and_d1_nm']:.1f} "
+            f"| {deliverable:.2f} | {b['torque_limit_nm']:.0f} | "
             f"{100 * b['time_above_limit_fraction']:.1f} % | "
             f"{'yes' if b['feasible'] else 'no'} |"
         )

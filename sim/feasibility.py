@@ -4,6 +4,10 @@ Along the reference, the link needs D q_d'' + G(q_d) + friction(q_d') + d1 (payl
 t2 on); at steady state the actuator delivers its DC gain times the command, so the
 command needed is that over the DC gain (0.625 for the two-mass model). Where it exceeds
 the torque limit, every controller saturates and no gains can track.
+
+The friction and d1 part alone does not depend on the arm (the paper gives the joint's
+friction, eq. (27), and d1, eq. (28)): if it already exceeds the limit times the DC gain,
+the case is infeasible on the authors' arm too.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from sim.scenario import Scenario
 class TorqueBudget:
     peak_link_nm: float
     peak_command_nm: float
+    peak_friction_and_d1_nm: float  # the arm-independent part of the link torque
     torque_limit_nm: float
     actuator_dc_gain: float
     time_above_limit_fraction: float
@@ -59,6 +64,7 @@ def torque_budget(scenario: Scenario) -> TorqueBudget:
     return TorqueBudget(
         float(np.max(np.abs(link))),
         float(np.max(command)),
+        float(np.max(np.abs(friction + external))),
         plant.tau_max,
         gain,
         float(np.mean(command > plant.tau_max)),

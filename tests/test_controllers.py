@@ -204,3 +204,16 @@ def test_dosmc_tracks_a_sine_on_an_exact_model_whatever_its_feedback_gains() -> 
     max_error_deg = simulate(sc, "dosmc", gains).metrics["max_steady_error_deg"]
     one_step_lag_deg = np.degrees(amplitude * 2.0 * np.pi / period * h)
     assert np.all(max_error_deg < 1.1 * one_step_lag_deg), max_error_deg
+
+
+def test_default_gains_keep_the_papers_ordering_on_the_disturbance_step() -> None:
+    """Fig. 9's ordering with moderate gains: the observers beat PID and plain SMC, the
+    GPIO (which also estimates the disturbance's rate) beats the ESO."""
+    from sim.scenario import load_scenario
+
+    sc = load_scenario(SCENARIOS / "paper_disturbance_step.yaml")
+    error_deg = {
+        name: simulate(sc, name).sample()["max_steady_error_deg"]
+        for name in ("dosmc", "ladrc", "smc", "pid")
+    }
+    assert error_deg["dosmc"] < error_deg["ladrc"] < error_deg["smc"] < error_deg["pid"], error_deg

@@ -39,4 +39,9 @@ def test_two_mass_dc_gain_and_a_static_load() -> None:
 def test_the_paper_disturbance_sine_exceeds_the_rating() -> None:
     budget = torque_budget(load_scenario(SCENARIOS / "paper_disturbance_sine.yaml"))
     assert not budget.feasible and budget.time_above_limit_fraction > 0.01
+    # on any arm: joint 3's friction at the sine's peak rate 0.2 pi rad/s, eq. (27), plus
+    # d1's peak, eq. (28), against the 30 Nm rating through the DC gain of 0.625
+    friction_at_peak_rate = 2.775 + 9.6565 * 0.2 * np.pi
+    assert budget.peak_friction_and_d1_nm > 30.0 * budget.actuator_dc_gain
+    assert budget.peak_friction_and_d1_nm == pytest.approx(friction_at_peak_rate + 15.0, abs=2.0)
     assert torque_budget(load_scenario(SCENARIOS / "paper_disturbance_step.yaml")).feasible

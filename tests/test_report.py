@@ -86,9 +86,10 @@ def test_report_reuses_gains_from_a_folder(
 @pytest.mark.xfail(
     strict=True,
     reason=(
-        "does not reproduce (README, Results): the disturbance sine needs more than the 30 Nm "
-        "rating through the two-mass actuator's DC gain of 0.625, so every controller "
-        "saturates, and the nominal objective lets PSO give PID gains at their bounds"
+        "does not reproduce (README, Results): the disturbance sine is infeasible with the "
+        "paper's own friction and d1 through the actuator's DC gain of 0.625, and on the "
+        "step the nominal objective makes PID stiff while DOSMC's J has no slope towards "
+        "stiffness, so its tuned gains stay moderate"
     ),
 )
 def test_dosmc_rejects_the_disturbance_better_than_pid(
