@@ -26,6 +26,11 @@ def _fmt(value: Any, pattern: str = "{:.4g}") -> str:
     return pattern.format(value)
 
 
+def _sweep_values(cases: dict[str, Any]) -> list[float]:
+    values: list[float] = next(iter(cases["delay"].values()))["values"]
+    return values
+
+
 def markdown(report: Any, folder: str) -> str:
     lines = [f"# gaintune report: {folder}", ""]
     cases = report.cases
@@ -99,6 +104,28 @@ def markdown(report: Any, folder: str) -> str:
                 f"deg). {per}"
             )
         lines.append("")
+    if "delay" in cases:
+        lines += [
+            "## Actuation delay (not in the paper)",
+            "",
+            "The same gains with whole control periods between the command and the "
+            "actuator: max steady error (deg) and the torque's total variation (Nm).",
+            "",
+            "| controller | " + " | ".join(f"{v:g} steps" for v in _sweep_values(cases)) + " |",
+            "|---|" + "---|" * len(_sweep_values(cases)),
+        ]
+        for controller, entry in cases["delay"].items():
+            cells = [
+                f"{_fmt(e)} ({_fmt(tv, '{:.0f}')})" if ok else "diverged"
+                for e, tv, ok in zip(
+                    entry["max_steady_error_deg"],
+                    entry["chattering_nm"],
+                    entry["success"],
+                    strict=True,
+                )
+            ]
+            lines.append(f"| {controller} | " + " | ".join(cells) + " |")
+        lines.append("")
     lines += [
         "## Torque budget along each reference",
         "",
@@ -143,6 +170,17 @@ def figures(report: Any, out: Path) -> list[Path]:
                 "b0 factor (estimate / nominal)",
                 "max tracking error against the b0 estimate",
                 log_x=True,
+            )
+        )
+    if "delay" in report.cases:
+        entries = report.cases["delay"]
+        written.append(
+            plot_sweep(
+                next(iter(entries.values()))["values"],
+                {c: e["max_steady_error_deg"] for c, e in entries.items()},
+                out / "fig_delay.png",
+                "delay between command and actuator (control periods)",
+                "max tracking error against actuation delay",
             )
         )
     if "noise" in report.cases:

@@ -285,6 +285,8 @@ def run_arm(
     v = np.zeros((batch, joints))
     x1, x2 = np.zeros((batch, joints)), np.zeros((batch, joints))
     tau = np.zeros((batch, joints))
+    delay = scenario.control_delay_steps
+    pending = np.zeros((delay + 1, batch, joints))  # ring of the commands not yet applied
     previous = np.zeros((batch, joints))
     tau_model = np.zeros((batch, joints))
     zeros = np.zeros((joints, batch), order="F")
@@ -334,10 +336,15 @@ def run_arm(
         if torque is not None:
             torque[:, :, k] = tau
         clock = time.perf_counter()
+        pending[k % (delay + 1)] = tau
+        applied = pending[(k + 1) % (delay + 1)]  # tau(k - delay), 0 before
         for j in range(substeps):
             i = k * substeps + j
-            link = a[6] * x1 + a[7] * x2 + a[8] * tau
-            x1, x2 = a[0] * x1 + a[1] * x2 + a[4] * tau, a[2] * x1 + a[3] * x2 + a[5] * tau
+            link = a[6] * x1 + a[7] * x2 + a[8] * applied
+            x1, x2 = (
+                a[0] * x1 + a[1] * x2 + a[4] * applied,
+                a[2] * x1 + a[3] * x2 + a[5] * applied,
+            )
             q, v = physics_step(plant, q, v, link - plant.external_nm[:, i], i, h_p, accel)
         dynamics_s += time.perf_counter() - clock
         cfg = scenario.metrics

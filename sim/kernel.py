@@ -8,6 +8,7 @@ Plant per physics step h_p (eq. (1) for one joint, eq. (27) friction):
 integrated semi-implicitly: viscous and Coulomb friction are implicit (a time-stepping
 stick-slip treatment: the velocity sticks at 0 while the other torques stay below the
 Coulomb level), so friction neither chatters nor creeps at rest; then q += h_p q'.
+The actuator receives the command of `delay_steps` control periods before (0 before that).
 """
 
 from __future__ import annotations
@@ -77,6 +78,7 @@ def _joint_kernel(
     viscous: float,
     tau_max: float,
     act: np.ndarray,
+    delay_steps: int,
     err_limit: float,
     v_limit: float,
     err_out: np.ndarray,
@@ -99,6 +101,7 @@ def _joint_kernel(
         tau_prev = 0.0
         tv = 0.0
         saturated = 0
+        pending = np.zeros(delay_steps + 1)  # ring of the commands not yet applied
         fail_out[b] = -1
         init(p, s, q + noise_q[0])
         for k in range(n_steps):
@@ -129,13 +132,15 @@ def _joint_kernel(
             if record_tau:
                 tau_out[b, k] = tau
             err_out[b, k] = r[k] - q
+            pending[k % (delay_steps + 1)] = tau
+            applied = pending[(k + 1) % (delay_steps + 1)]  # tau(k - delay), 0 before
             for j in range(substeps):
                 i = k * substeps + j
                 # actuator: step-averaged output, then its state (eq. (26))
-                link_tau = act[6] * x1 + act[7] * x2 + act[8] * tau
+                link_tau = act[6] * x1 + act[7] * x2 + act[8] * applied
                 x1, x2 = (
-                    act[0] * x1 + act[1] * x2 + act[4] * tau,
-                    act[2] * x1 + act[3] * x2 + act[5] * tau,
+                    act[0] * x1 + act[1] * x2 + act[4] * applied,
+                    act[2] * x1 + act[3] * x2 + act[5] * applied,
                 )
                 loaded = 1 if i >= payload_step else 0
                 gravity = interpolate_periodic(plant_gravity[loaded], g_start, g_dq, q)

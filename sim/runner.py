@@ -188,6 +188,7 @@ def run_kernel(
         plant.viscous,
         plant.tau_max,
         plant.actuator,
+        scenario.control_delay_steps,
         cfg.divergence_error_rad,
         cfg.divergence_velocity_rad_s,
         error,

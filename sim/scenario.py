@@ -125,6 +125,10 @@ class Scenario(_Strict):
     duration_s: PositiveFloat = 4.0
     control_rate_hz: Annotated[float, Field(gt=0.0, le=100_000.0)] = 1000.0
     physics_substeps: Annotated[int, Field(ge=1, le=100)] = 1
+    # whole control periods between computing a torque and the actuator receiving it
+    # (computation, bus); the controllers do not know of it and their observers see
+    # the torque they commanded
+    control_delay_steps: Annotated[int, Field(ge=0, le=100)] = 0
     reference: ReferenceSpec = Field(default_factory=SquareReference)
     actuator: Literal["ideal", "two_mass"] = "two_mass"
     torque_limit_nm: PositiveFloat | None = None

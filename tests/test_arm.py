@@ -14,10 +14,18 @@ from sim.scenario import Scenario, load_scenario
 from tests.conftest import SCENARIOS, VERTICAL_HOME
 
 
-@pytest.mark.parametrize("controller", list(CONTROLLERS))
-def test_one_moving_joint_reproduces_the_joint_mode(controller: str) -> None:
-    """Disturbance, payload, two-mass actuator, noise: the same trajectory either way."""
-    joint = load_scenario(SCENARIOS / "paper_disturbance_step.yaml").replace(duration_s=3.0)
+@pytest.mark.parametrize(
+    ("controller", "delay_steps"), [*((c, 0) for c in CONTROLLERS), ("pid", 2), ("ladrc", 2)]
+)
+def test_one_moving_joint_reproduces_the_joint_mode(controller: str, delay_steps: int) -> None:
+    """Disturbance, payload, two-mass actuator, noise, delay: the same trajectory.
+
+    (Delay is checked with the continuous laws: DOSMC's sgn(s) and the stick-slip
+    friction turn the 1e-9 differences of RNEA against the gravity table into 1e-5 rad
+    late in a delayed run, with the same metrics.)"""
+    joint = load_scenario(SCENARIOS / "paper_disturbance_step.yaml").replace(
+        duration_s=3.0, control_delay_steps=delay_steps
+    )
     arm = joint.replace(mode="arm", joints=["elbow_joint"])
     a, j = simulate(arm, controller), simulate(joint, controller)
     np.testing.assert_allclose(a.error_rad, j.error_rad, atol=1e-6)

@@ -104,13 +104,17 @@ def run_open_loop(scenario: Scenario, amplitude: float, omega: float, offset: fl
     return np.asarray(plant.reference.position - raw.error_rad[0], dtype=float)
 
 
-def test_joint_plant_matches_solve_ivp_with_pinocchio_gravity(ur5: pin.Model) -> None:
+@pytest.mark.parametrize("delay_steps", [0, 3])
+def test_joint_plant_matches_solve_ivp_with_pinocchio_gravity(
+    ur5: pin.Model, delay_steps: int
+) -> None:
     sc = Scenario(
         home=HOME.tolist(),
         duration_s=1.5,
         actuator="ideal",
         noise=None,
         physics_substeps=20,
+        control_delay_steps=delay_steps,
         reference={"kind": "step", "amplitude_rad": 0.0},
         friction={"coulomb_nm": 0.0, "viscous_nm_s": 2.0},
     )
@@ -124,7 +128,8 @@ def test_joint_plant_matches_solve_ivp_with_pinocchio_gravity(ur5: pin.Model) ->
     def rhs(t: float, x: np.ndarray) -> list[float]:
         config = HOME.copy()
         config[jid - 1] = x[0]
-        tau = amplitude * np.sin(omega * np.floor(t / h + 1e-9) * h) + offset  # ZOH torque
+        k = np.floor(t / h + 1e-9) - delay_steps  # the command of delay_steps periods ago
+        tau = amplitude * np.sin(omega * k * h) + offset if k >= 0 else 0.0  # held
         gravity = pin.computeGeneralizedGravity(ur5, data, config)[jid - 1]
         return [x[1], (tau - gravity - 2.0 * x[1]) / inertia]
 

@@ -45,14 +45,23 @@ def test_report_has_every_key_for_every_controller_and_case(
     for controller in ("ladrc", "dosmc"):
         assert isinstance(cases["mismatch"][controller]["error_spread_deg"], float)
     assert "min_stable_snr_db" in cases["noise"]
+    for controller in ("pid", "smc", "ladrc", "dosmc"):
+        delay = cases["delay"][controller]
+        assert delay["values"] == [0, 1, 2, 3, 5]
+        assert len(delay["max_steady_error_deg"]) == len(delay["chattering_nm"]) == 5  # type: ignore[arg-type]
+        # no delay is the disturbance case's step itself
+        step = cases["disturbance"][controller]["scenarios"]["paper-disturbance-step"]  # type: ignore[index]
+        assert delay["max_steady_error_deg"][0] == step["max_steady_error_deg"]  # type: ignore[index]
     assert set(document["gains"]) == {"pid", "smc", "ladrc", "dosmc"}  # type: ignore[arg-type]
     text = (out / "report.md").read_text()
     assert "Table 1" in text and "Fig. 9" in text and "Fig. 10" in text and "Fig. 6" in text
+    assert "Actuation delay" in text
     for png in (
         "fig_paper-nominal-square.png",
         "fig_paper-disturbance-step.png",
         "fig_mismatch.png",
         "fig_noise.png",
+        "fig_delay.png",
     ):
         assert (out / png).read_bytes()[:4] == b"\x89PNG"
     # the tuned gains are written and load back for --gains-from

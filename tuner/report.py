@@ -5,6 +5,8 @@
 - disturbance: the same gains under d1 + d2 + d3; the steady-state max tracking error.
 - mismatch: b0 swept from 0.1x to 10x; the spread (max - min) of the max error.
 - noise: the GPIO loop with PD feedback across SNR levels; the lowest stable SNR.
+- delay (not in the paper): the disturbance case with 0, 1, 2 ... control periods between
+  command and actuator; how much margin the tuned gains leave.
 Numbers only; `gaintune report` turns them into report.md, report.json and figures.
 """
 
@@ -25,7 +27,7 @@ from tuner.export import read_best_gains
 from tuner.loop import TuneResult, run_tuning
 from tuner.study import Study, load_study
 
-CASES = ("nominal", "disturbance", "mismatch", "noise")
+CASES = ("nominal", "disturbance", "mismatch", "noise", "delay")
 # Paper, section 4.2: the steady-state max tracking error of joint 3 under d1 + d2 + d3 (deg)
 PAPER_DISTURBANCE_MAX_ERROR_DEG = {"pid": 1.43, "ladrc": 0.65, "smc": 0.054, "dosmc": 0.011}
 # Paper, Fig. 10: how much the max error varies over b0 from 0.1x to 10x (deg)
@@ -116,6 +118,12 @@ def _evaluate(
 def _swept(scenario: Scenario, field_name: str, value: float) -> Scenario:
     if field_name == "inertia_mismatch":
         return scenario.replace(name=f"{scenario.name}@{value:g}", inertia_mismatch=value)
+    if field_name == "control_delay_steps":
+        if value != int(value):
+            raise InputError(f"sweep.values: control_delay_steps takes whole steps, got {value}")
+        return scenario.replace(
+            name=f"{scenario.name}@{value:g}steps", control_delay_steps=int(value)
+        )
     key = field_name.split(".", 1)[1]
     noise = {**(scenario.noise.model_dump() if scenario.noise else {}), key: value}
     return scenario.replace(name=f"{scenario.name}@{value:g}dB", noise=noise)
@@ -203,6 +211,7 @@ def _summarise_sweep(case: str, study: Study, points: list[SweepPoint]) -> dict[
         entry: dict[str, Any] = {
             "values": values,
             "max_steady_error_deg": errors,
+            "chattering_nm": [p.metrics[controller]["chattering_nm"] for p in points],
             "success": successes,
         }
         finite = [e for e in errors if e is not None]

@@ -91,7 +91,12 @@ class ObjectiveSpec(_Strict):
 class Sweep(_Strict):
     """Evaluate the scenarios at each value of one field (dotted for nested fields)."""
 
-    field: Literal["inertia_mismatch", "noise.position_snr_db", "noise.velocity_snr_db"]
+    field: Literal[
+        "inertia_mismatch",
+        "control_delay_steps",
+        "noise.position_snr_db",
+        "noise.velocity_snr_db",
+    ]
     values: list[Annotated[float, Field(allow_inf_nan=False)]] = Field(min_length=1)
 
 
@@ -105,8 +110,9 @@ class StudyFile(_Strict):
     objective: ObjectiveSpec = Field(default_factory=ObjectiveSpec)
     seed: Annotated[int, Field(ge=0)] = 0
     search_space: dict[str, dict[str, GainOverride]] = Field(default_factory=dict)
-    # for `gaintune report`: which of the paper's cases, where its gains come from
-    case: Literal["nominal", "disturbance", "mismatch", "noise"] | None = None
+    # for `gaintune report`: which of the paper's cases (or `delay`, a robustness check
+    # of ours), where its gains come from
+    case: Literal["nominal", "disturbance", "mismatch", "noise", "delay"] | None = None
     gains_from: str | None = None
     sweep: Sweep | None = None
     stability_bound_deg: Positive = 1.0
