@@ -208,6 +208,9 @@ def report(
     ] = None,
     iters: Annotated[int | None, typer.Option(help="override the nominal iterations")] = None,
     particles: Annotated[int | None, typer.Option(help="override the particles")] = None,
+    seed: Annotated[
+        int | None, typer.Option(help="override the nominal study's seed", min=0)
+    ] = None,
     defaults: Annotated[
         bool, typer.Option(help="evaluate the controllers' default gains instead of tuning")
     ] = False,
@@ -226,6 +229,7 @@ def report(
             particles,
             progress=lambda msg: err_console.print(f"[dim]{msg}[/]"),
             defaults=defaults,
+            seed=seed,
         )
     out.mkdir(parents=True, exist_ok=True)
     for controller, tuned in result.tuning.items():

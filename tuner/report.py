@@ -73,6 +73,7 @@ def nominal_gains(
     particles: int | None,
     progress: Progress,
     defaults: bool = False,
+    seed: int | None = None,
 ) -> tuple[dict[str, dict[str, float]], dict[str, TuneResult]]:
     """Each controller's gains: loaded from `gains_from/<controller>.yaml`, or tuned, or
     (with `defaults`) the declared defaults with the study's fixed values."""
@@ -91,7 +92,7 @@ def nominal_gains(
             gains[controller] = best.joint_gains()
             progress(f"{controller}: gains loaded from {gains_from}")
             continue
-        spec = study.tune_spec(controller, iterations=iterations, particles=particles)
+        spec = study.tune_spec(controller, iterations=iterations, particles=particles, seed=seed)
         progress(f"{controller}: tuning, {spec.particles} particles x {spec.iterations} iterations")
         tuning[controller] = run_tuning(spec)
         gains[controller] = tuning[controller].best_gains
@@ -136,11 +137,14 @@ def run_report(
     particles: int | None = None,
     progress: Progress = lambda _: None,
     defaults: bool = False,
+    seed: int | None = None,
 ) -> Report:
     studies = load_cases(folder)
     nominal = studies["nominal"]
     weights = nominal.tune_spec(nominal.spec.controllers[0]).weights
-    gains, tuning = nominal_gains(nominal, gains_from, iterations, particles, progress, defaults)
+    gains, tuning = nominal_gains(
+        nominal, gains_from, iterations, particles, progress, defaults, seed
+    )
     report = Report(gains, tuning)
     for case in CASES:
         study = studies.get(case)

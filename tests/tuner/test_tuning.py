@@ -162,3 +162,19 @@ def test_bad_studies_name_the_file_and_field(changes: dict[str, object], message
 def test_spec_refuses_a_zero_budget() -> None:
     with pytest.raises(ValueError, match="iterations"):
         TuneSpec("pid", tiny().scenarios, iterations=0)
+
+
+@pytest.mark.parametrize(
+    "path",
+    sorted((ROOT / "studies").rglob("*.yaml")),
+    ids=lambda p: str(p.relative_to(ROOT / "studies")),
+)
+def test_every_shipped_study_and_scenario_file_loads(path: Path) -> None:
+    from sim.runner import check_scenario
+    from sim.scenario import load_scenario
+
+    if path.parent.name == "scenarios":
+        check_scenario(load_scenario(path))
+    else:
+        study = load_study(path)
+        assert study.scenarios and study.spec.controllers
