@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -128,3 +130,20 @@ def test_wrong_yaml_is_a_scenario_error(tmp_path: object) -> None:
     path.write_text("- just\n- a list\n")
     with pytest.raises(ScenarioError, match="expected a mapping"):
         load_scenario(path)
+
+
+def test_stale_kernel_caches_are_pruned_and_the_current_one_is_kept(tmp_path: Path) -> None:
+    import os
+    import time
+
+    from sim import prune_stale_caches
+
+    current, fresh, stale = (tmp_path / name for name in ("current", "fresh", "stale"))
+    for folder in (current, fresh, stale):
+        folder.mkdir()
+        (folder / "kernel.nbi").write_text("index")
+    month_ago = time.time() - 31 * 86400.0
+    os.utime(stale, (month_ago, month_ago))
+    os.utime(current, (month_ago, month_ago))  # in use: importing touches it
+    assert prune_stale_caches(current) == [stale]
+    assert current.exists() and fresh.exists() and not stale.exists()
