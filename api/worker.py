@@ -25,6 +25,7 @@ from api.settings import Settings
 from api.specs import build_spec
 from api.store import JobStore, LeaseLostError, Progress
 from sim.errors import InputError
+from tuner.checkpoint import CheckpointError
 from tuner.export import best_gain_document, dump_yaml
 from tuner.loop import TuneResult, run_tuning
 
@@ -61,7 +62,12 @@ class DatabaseCheckpoint:
 
     def load(self) -> dict[str, Any] | None:
         blob = self.store.load_checkpoint(self.job_id)
-        return None if blob is None else dict(pickle.loads(blob))
+        if blob is None:
+            return None
+        try:
+            return dict(pickle.loads(blob))
+        except Exception as e:  # written by another version of the code
+            raise CheckpointError(f"checkpoint: cannot be read ({type(e).__name__})") from e
 
 
 class Lease:
@@ -147,12 +153,17 @@ class Worker:
         checkpoint = DatabaseCheckpoint(self.store, job.id, self.id, self.settings.lease_seconds)
         try:
             with Lease(self.store, job.id, self.id, self.settings) as lease:
-                result = run_tuning(
-                    spec,
-                    checkpoint,
-                    resume=True,
-                    should_stop=lambda: lease.should_stop() or self.stopping.is_set(),
-                )
+
+                def should_stop() -> bool:
+                    return lease.should_stop() or self.stopping.is_set()
+
+                try:
+                    result = run_tuning(spec, checkpoint, resume=True, should_stop=should_stop)
+                except CheckpointError as e:
+                    # e.g. the service was upgraded while the job ran: it cannot continue
+                    # exactly, so it starts again rather than fail (its request is intact)
+                    log.warning("worker %s: job %s starts over: %s", self.id, job.id, e)
+                    result = run_tuning(spec, checkpoint, resume=False, should_stop=should_stop)
         except LeaseLostError:
             log.warning("worker %s: lost the lease of job %s; leaving it", self.id, job.id)
             return

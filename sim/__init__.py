@@ -27,13 +27,16 @@ def _source_hash() -> str:
     return digest.hexdigest()[:16]
 
 
+SOURCE_HASH = _source_hash()  # identifies the simulator's code (cache folder, checkpoints)
+
+
 def _configure_numba_cache() -> None:
     import numba
 
     base = os.environ.get("GAINTUNE_CACHE_DIR") or os.path.join(
         os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "gaintune"
     )
-    folder = Path(base) / "numba" / _source_hash()
+    folder = Path(base) / "numba" / SOURCE_HASH
     numba.config.CACHE_DIR = str(folder)  # type: ignore[attr-defined]
     prune_stale_caches(folder)
 

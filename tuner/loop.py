@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from sim import SOURCE_HASH
 from sim.controllers import get_controller
 from sim.errors import InputError
 from sim.objective import FAILURE_PENALTY, ObjectiveWeights
@@ -66,6 +67,7 @@ class TuneSpec:
             "aggregate": self.aggregate,
             "space": {k: v.model_dump() for k, v in sorted(self.search_space.items())},
             "scenarios": self.scenario_hash(),
+            "simulator": SOURCE_HASH,  # other physics: the history would not continue
         }
         return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 
@@ -126,7 +128,8 @@ def run_tuning(
         if state["fingerprint"] != fingerprint:
             raise CheckpointError(
                 "checkpoint: it belongs to another run (study, controller, "
-                "optimizer, particles or seed differ)"
+                "optimizer, particles or seed differ, or another version of the simulator "
+                "wrote it)"
             )
         optimizer.restore(state["optimizer"])
         history = list(state["history"])

@@ -1,0 +1,67 @@
+"""A worker in-process on a real SQLite database: jobs whose checkpoint it cannot resume."""
+
+from __future__ import annotations
+
+import pickle
+import time
+from pathlib import Path
+
+import pytest
+
+from api.db import Database, upgrade_schema
+from api.models import JobState
+from api.schemas import JobCreate
+from api.settings import Settings
+from api.specs import build_spec
+from api.store import JobStore, Progress
+from api.worker import Worker
+from tuner.loop import run_tuning
+
+REQUEST = {
+    "controller": "pid",
+    "scenarios": [
+        {"name": "tiny", "duration_s": 0.3, "reference": {"kind": "step", "amplitude_rad": 0.1}}
+    ],
+    "iterations": 3,
+    "particles": 4,
+    "seed": 2,
+}
+
+
+@pytest.mark.parametrize(
+    "stale_checkpoint",
+    [
+        pickle.dumps({"fingerprint": "written by an older version", "iteration": 1}),
+        b"not a pickle at all",
+    ],
+    ids=["other-fingerprint", "unreadable"],
+)
+def test_a_job_whose_checkpoint_cannot_be_resumed_starts_over_and_succeeds(
+    tmp_path: Path, stale_checkpoint: bytes
+) -> None:
+    """As after an upgrade while the job ran: the job is not lost, and its result is the
+    one an uninterrupted run of the same request gives."""
+    url = f"sqlite:///{tmp_path / 'jobs.sqlite'}"
+    upgrade_schema(url)
+    db = Database(url)
+    store = JobStore(db)
+    job = store.create(REQUEST, "pid", "pso", 3)
+    assert store.claim("old-worker", 0.2, 3) is not None
+    store.save_progress(
+        job.id, "old-worker", 0.2, Progress(1, 9.0, {"iteration": 1}, stale_checkpoint)
+    )
+    time.sleep(0.3)  # the old worker's lease runs out
+
+    settings = Settings(db_url=url, data_dir=tmp_path)
+    worker = Worker(settings, "new-worker")
+    assert worker.run_one()
+    done = store.get(job.id)
+    assert done.state == JobState.SUCCEEDED, done.error
+    assert done.attempts == 2
+    assert [h["iteration"] for h in done.history] == [1, 2, 3]
+    uninterrupted = run_tuning(build_spec(JobCreate.model_validate(REQUEST), settings.studies_dir))
+    assert done.result is not None
+    assert done.result["best_gains"] == uninterrupted.best_gains
+    assert done.result["best_objective"] == uninterrupted.best_objective
+    worker.db.dispose()
+    db.dispose()
