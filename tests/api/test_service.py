@@ -88,6 +88,11 @@ def test_the_documented_request_runs_to_a_yaml_that_reproduces(
         ({**QUICK_JOB, "options": {"inertia": 1}}, 422, "options"),
         ({"controller": "pid"}, 422, "study or scenarios"),
         ({"controller": "pid", "scenarios": [{"duration_s": -1}]}, 422, "duration_s"),
+        (
+            {"controller": "pid", "scenarios": [{"control_delay_steps": 1.5}]},
+            422,
+            "control_delay_steps",
+        ),
         ({"controller": "pid", "scenarios": [{"file": "/etc/passwd"}]}, 422, "file"),
         ({"controller": "pid", "scenarios": [{"robot": "r2d2"}]}, 422, "scenarios.0: robot"),
         ({"controller": "pid", "scenarios": [{"joint": "knee"}]}, 422, "scenarios.0: joint"),
