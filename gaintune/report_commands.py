@@ -26,11 +26,6 @@ def _fmt(value: Any, pattern: str = "{:.4g}") -> str:
     return pattern.format(value)
 
 
-def _sweep_values(cases: dict[str, Any]) -> list[float]:
-    values: list[float] = next(iter(cases["delay"].values()))["values"]
-    return values
-
-
 def markdown(report: Any, folder: str) -> str:
     lines = [f"# gaintune report: {folder}", ""]
     cases = report.cases
@@ -105,14 +100,15 @@ def markdown(report: Any, folder: str) -> str:
             )
         lines.append("")
     if "delay" in cases:
+        steps = next(iter(cases["delay"].values()))["values"]
         lines += [
             "## Actuation delay (not in the paper)",
             "",
             "The same gains with whole control periods between the command and the "
             "actuator: max steady error (deg) and the torque's total variation (Nm).",
             "",
-            "| controller | " + " | ".join(f"{v:g} steps" for v in _sweep_values(cases)) + " |",
-            "|---|" + "---|" * len(_sweep_values(cases)),
+            "| controller | " + " | ".join(f"{v:g} steps" for v in steps) + " |",
+            "|---|" + "---|" * len(steps),
         ]
         for controller, entry in cases["delay"].items():
             cells = [
