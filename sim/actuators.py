@@ -9,6 +9,7 @@ integral of the output, whose increment over a step divided by the step is that 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.linalg import expm
@@ -72,6 +73,18 @@ def two_mass(step_s: float) -> ActuatorCoefficients:
     Ad, Bd = E[:2, :2], E[:2, 3]
     C_avg, D_avg = E[2, :2] / step_s, float(E[2, 3]) / step_s
     return ActuatorCoefficients(Ad, Bd, C_avg, D_avg)
+
+
+def actuator_step(act: Any, x1: Any, x2: Any, command: Any) -> tuple[Any, Any, Any]:
+    """One physics step of a packed actuator (`ActuatorCoefficients.packed`) under a held
+    command: (step-averaged link torque, x1 after, x2 after). Floats in the compiled joint
+    kernel, arrays of every joint of every sample in arm mode."""
+    link = act[6] * x1 + act[7] * x2 + act[8] * command
+    return (
+        link,
+        act[0] * x1 + act[1] * x2 + act[4] * command,
+        act[2] * x1 + act[3] * x2 + act[5] * command,
+    )
 
 
 ACTUATORS = {"ideal": lambda step_s: ideal(), "two_mass": two_mass}

@@ -27,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from sim import robot, signals
-from sim.actuators import actuator
+from sim.actuators import actuator, actuator_step
 from sim.controllers import ControllerSpec
 from sim.scenario import Scenario
 
@@ -178,24 +178,16 @@ def build_arm_plant(sc: Scenario) -> ArmPlant:
     inertia_home = np.stack(
         [np.diag(pin.crba(m, m.createData(), q_reduced_home)).copy() for m in (reduced, loaded)]
     )
-    friction = np.array([robot.default_friction(sc.robot, i) for i in indices])
-    coulomb = (
-        np.full(len(names), sc.friction.coulomb_nm)
-        if sc.friction.coulomb_nm is not None
-        else friction[:, 0]
+    drives = np.array(
+        [
+            robot.joint_drive(
+                sc.robot, i, sc.friction.coulomb_nm, sc.friction.viscous_nm_s, sc.torque_limit_nm
+            )
+            for i in indices
+        ]
     )
-    viscous = (
-        np.full(len(names), sc.friction.viscous_nm_s)
-        if sc.friction.viscous_nm_s is not None
-        else friction[:, 1]
-    )
-    limits = np.array(
-        [sc.torque_limit_nm or robot.default_torque_limit(sc.robot, i) for i in indices]
-    )
+    coulomb, viscous, limits = drives[:, 0], drives[:, 1], drives[:, 2]
     fraction = sc.friction.feedforward_fraction
-    payload_step = (
-        int(np.ceil(sc.payload.t_s / h * substeps - 1e-9)) if sc.payload else np.iinfo(np.int64).max
-    )
     return ArmPlant(
         joints=tuple(names),
         time_s=t,
@@ -205,7 +197,7 @@ def build_arm_plant(sc: Scenario) -> ArmPlant:
         noise_v=noise_v,
         external_nm=external,
         pools=(pin.ModelPool(reduced, THREADS), pin.ModelPool(loaded, THREADS)),
-        payload_step=payload_step,
+        payload_step=sc.payload_physics_step,
         inertia_home=inertia_home,
         inertia0=inertia_home[0] / sc.inertia_mismatch,
         coulomb=coulomb,
@@ -340,11 +332,7 @@ def run_arm(
         applied = pending[(k + 1) % (delay + 1)]  # tau(k - delay), 0 before
         for j in range(substeps):
             i = k * substeps + j
-            link = a[6] * x1 + a[7] * x2 + a[8] * applied
-            x1, x2 = (
-                a[0] * x1 + a[1] * x2 + a[4] * applied,
-                a[2] * x1 + a[3] * x2 + a[5] * applied,
-            )
+            link, x1, x2 = actuator_step(a, x1, x2, applied)  # eq. (26)
             q, v = physics_step(plant, q, v, link - plant.external_nm[:, i], i, h_p, accel)
         dynamics_s += time.perf_counter() - clock
         cfg = scenario.metrics

@@ -20,7 +20,10 @@ from typing import Any
 import numba as nb
 import numpy as np
 
+from sim.actuators import actuator_step
 from sim.controllers._laws import sign
+
+compiled_actuator_step = nb.njit(cache=True, nogil=True, inline="always")(actuator_step)
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
@@ -136,12 +139,7 @@ def _joint_kernel(
             applied = pending[(k + 1) % (delay_steps + 1)]  # tau(k - delay), 0 before
             for j in range(substeps):
                 i = k * substeps + j
-                # actuator: step-averaged output, then its state (eq. (26))
-                link_tau = act[6] * x1 + act[7] * x2 + act[8] * applied
-                x1, x2 = (
-                    act[0] * x1 + act[1] * x2 + act[4] * applied,
-                    act[2] * x1 + act[3] * x2 + act[5] * applied,
-                )
+                link_tau, x1, x2 = compiled_actuator_step(act, x1, x2, applied)  # eq. (26)
                 loaded = 1 if i >= payload_step else 0
                 gravity = interpolate_periodic(plant_gravity[loaded], g_start, g_dq, q)
                 v = friction_step(

@@ -160,3 +160,20 @@ def default_friction(robot: str, index: int) -> tuple[float, float]:
     if model.nv == 6:
         return PAPER_COULOMB_NM[index], PAPER_VISCOUS_NM_S[index]
     return 0.0, 0.0
+
+
+def joint_drive(
+    robot: str,
+    index: int,
+    coulomb_nm: float | None,
+    viscous_nm_s: float | None,
+    torque_limit_nm: float | None,
+) -> tuple[float, float, float]:
+    """Coulomb friction (Nm), viscous friction (Nm s/rad) and torque limit (Nm) of one
+    joint: the values given, else the robot's defaults."""
+    coulomb0, viscous0 = default_friction(robot, index)
+    return (
+        coulomb0 if coulomb_nm is None else coulomb_nm,
+        viscous0 if viscous_nm_s is None else viscous_nm_s,
+        torque_limit_nm if torque_limit_nm is not None else default_torque_limit(robot, index),
+    )

@@ -74,13 +74,11 @@ def build_plant(sc: Scenario) -> Plant:
     home_j = float(home[index])
     home_key = tuple(float(x) for x in home)
     nominal = robot.cached_joint_dynamics(sc.robot, sc.joint, home_key, 0.0, "")
+    loaded = nominal
     if sc.payload is not None:
         loaded = robot.cached_joint_dynamics(
             sc.robot, sc.joint, home_key, sc.payload.mass_kg, sc.payload.frame
         )
-        payload_step = int(np.ceil(sc.payload.t_s / h * sc.physics_substeps - 1e-9))
-    else:
-        loaded, payload_step = nominal, np.iinfo(np.int64).max
     ref = signals.reference_signal(sc.reference, t)
     reference = signals.Reference(
         ref.position + home_j,
@@ -101,11 +99,10 @@ def build_plant(sc: Scenario) -> Plant:
         external = signals.external_disturbance(
             t_phys, d.sine_nm, d.triangle_nm, d.offset_nm, d.t0_s, d.t1_s
         )
-    coulomb0, viscous0 = robot.default_friction(sc.robot, index)
-    coulomb = sc.friction.coulomb_nm if sc.friction.coulomb_nm is not None else coulomb0
-    viscous = sc.friction.viscous_nm_s if sc.friction.viscous_nm_s is not None else viscous0
+    coulomb, viscous, tau_max = robot.joint_drive(
+        sc.robot, index, sc.friction.coulomb_nm, sc.friction.viscous_nm_s, sc.torque_limit_nm
+    )
     fraction = sc.friction.feedforward_fraction
-    tau_max = sc.torque_limit_nm or robot.default_torque_limit(sc.robot, index)
     act = actuator(sc.actuator, h / sc.physics_substeps).packed()
     return Plant(
         time_s=t,
@@ -119,7 +116,7 @@ def build_plant(sc: Scenario) -> Plant:
         nominal_gravity=nominal.gravity_nm,
         gravity_start_rad=nominal.q_start_rad,
         gravity_step_rad=nominal.dq_rad,
-        payload_step=payload_step,
+        payload_step=sc.payload_physics_step,
         inertia0=nominal.inertia_kgm2 / sc.inertia_mismatch,
         ff_coulomb=fraction * coulomb,
         ff_viscous=fraction * viscous,

@@ -58,6 +58,7 @@ ReferenceSpec = Annotated[
 
 
 REFERENCE_KINDS = ("step", "square", "sine")
+NEVER = 2**63 - 1  # the int64 maximum: a step index no run reaches
 
 
 class Friction(_Strict):
@@ -171,6 +172,13 @@ class Scenario(_Strict):
     @property
     def n_steps(self) -> int:
         return math.floor(self.duration_s * self.control_rate_hz + 1e-9)
+
+    @property
+    def payload_physics_step(self) -> int:
+        """The first physics sub-step that carries the payload (never, without one)."""
+        if self.payload is None:
+            return NEVER
+        return math.ceil(self.payload.t_s / self.step_s * self.physics_substeps - 1e-9)
 
 
 def format_validation_error(error: ValidationError, source: str) -> str:
