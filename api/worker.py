@@ -218,7 +218,9 @@ def run_worker(settings: Settings) -> None:
     import signal
 
     from api.db import upgrade_schema
+    from sim.cache import configure_kernel_cache
 
+    configure_kernel_cache()
     if settings.worker_nice:
         os.nice(settings.worker_nice)  # tuning yields the CPU to the API
     upgrade_schema(settings.database_url)

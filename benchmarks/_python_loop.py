@@ -11,8 +11,7 @@ import math
 
 import numpy as np
 
-from sim.controllers import dosmc
-from sim.runner import Plant
+from sim.plant import JointPlant
 
 
 def _sign(x: float) -> float:
@@ -40,50 +39,54 @@ def _interp(table: list[float], start: float, dq: float, q: float) -> float:
     return (1.0 - frac) * table[i] + frac * table[(i + 1) % n]
 
 
-def run_dosmc(plant: Plant, params_row: np.ndarray, h: float) -> list[float]:
-    """One closed loop (one sample); returns the position trajectory."""
-    p = [float(x) for x in params_row]
-    phi_obs = p[dosmc.OBS : dosmc.OBS + 16]
-    g_u = p[dosmc.OBS + 16 : dosmc.OBS + 20]
-    l_obs = p[dosmc.OBS + 20 : dosmc.OBS + 24]
-    window = int(p[dosmc.WINDOW])
+def run_dosmc(plant: JointPlant, params: dict[str, np.ndarray], h: float) -> list[float]:
+    """One closed loop (one sample, `dosmc.prepare`'s columns); returns the positions."""
+    p = {name: float(np.ravel(value)[0]) for name, value in params.items() if name != "observer"}
+    observer = [float(x) for x in np.ravel(params["observer"])]
+    phi_obs, g_u, l_obs = observer[:16], observer[16:20], observer[20:24]
+    window = int(p["window_steps"])
     buffer = [0.0] * window
+    inputs = plant.inputs
     # DOSMC feeds back the GPIO's velocity z2, never the measured velocity channel
-    r, noise_q = plant.reference.position.tolist(), plant.noise_q.tolist()
-    external = plant.external_nm.tolist()
-    nominal = plant.nominal_gravity.tolist()
-    gravity = [plant.plant_gravity[0].tolist(), plant.plant_gravity[1].tolist()]
-    inertia = plant.plant_inertia.tolist()
-    a = plant.actuator.tolist()
+    r, noise_q = plant.reference.position.tolist(), inputs.noise_q[0].tolist()
+    external = inputs.external_nm[0].tolist()
+    nominal = plant.nominal_gravity_nm.tolist()
+    gravity = [plant.gravity_nm[0].tolist(), plant.gravity_nm[1].tolist()]
+    inertia = plant.inertia_kgm2.tolist()
+    a = inputs.actuator.tolist()
     start, dq = plant.gravity_start_rad, plant.gravity_step_rad
-    d0, tau_max = plant.inertia0, plant.tau_max
-    q, v, x1, x2 = plant.initial_rad, 0.0, 0.0, 0.0
+    d0, tau_max = float(inputs.inertia0_kgm2[0]), float(inputs.tau_max_nm[0])
+    coulomb, viscous = float(inputs.coulomb_nm[0]), float(inputs.viscous_nm_s[0])
+    ff_coulomb, ff_viscous = float(inputs.ff_coulomb_nm[0]), float(inputs.ff_viscous_nm_s[0])
+    q, v, x1, x2 = float(inputs.initial_rad[0]), 0.0, 0.0, 0.0
     z = [q + noise_q[0], 0.0, 0.0, 0.0]
     td_pos, td_vel, w_sum, w_idx = q + noise_q[0], 0.0, 0.0, 0
+    c1, bl, t_f = p["c1"], p["boundary_layer"], p["window_s"]
     positions = []
     for k in range(len(r)):
         t = k * h
         y = q + noise_q[k]
         tau_model = _interp(nominal, start, dq, y)
-        qdd = _fhan(td_pos - r[k], p[dosmc.TDC] * td_vel, p[dosmc.R0], p[dosmc.H0])
+        qdd = _fhan(td_pos - r[k], p["td_damping"] * td_vel, p["td_r0"], p["td_h0_s"])
         td_pos, td_vel = td_pos + h * td_vel, td_vel + h * qdd
         qd, qd_dot = td_pos, td_vel
         innovation = y - z[0]
         z = [z[i] + l_obs[i] * innovation for i in range(4)]
         e1, e2 = qd - y, qd_dot - z[1]
-        sliding = p[dosmc.C1] * e1 + e2
-        sw = _sign(sliding) if p[dosmc.BL] <= 0.0 else max(-1.0, min(1.0, sliding / p[dosmc.BL]))
-        phi = math.exp(-(z[3] * z[3]) / (p[dosmc.SIGMA] ** 2))
-        gamma = 0.0 if t < p[dosmc.TF] else 1.0 - math.exp(-p[dosmc.RATE] * (t - p[dosmc.TF]))
+        sliding = c1 * e1 + e2
+        sw = _sign(sliding) if bl <= 0.0 else max(-1.0, min(1.0, sliding / bl))
+        phi = math.exp(-(z[3] * z[3]) / (p["sigma_z4"] ** 2))
+        gamma = 0.0 if t < t_f else 1.0 - math.exp(-p["rate_a"] * (t - t_f))
         w_sum += gamma * phi - buffer[w_idx]
         buffer[w_idx] = gamma * phi
         w_idx = (w_idx + 1) % window
         f = min(1.0, max(0.0, w_sum / window))
-        zeta1 = math.exp(-t / p[dosmc.TAUZ])
-        zeta23 = 1.0 if t < p[dosmc.TZETA] else 0.0
-        bound = d0 * ((zeta1 * p[dosmc.SIGMA3] + zeta23 * p[dosmc.FU]) * sw - zeta23 * p[dosmc.FL])
-        ff = plant.ff_coulomb * _sign(z[1]) + plant.ff_viscous * z[1]
-        accel = p[dosmc.C1] * e2 + qdd + p[dosmc.XI] * sw + p[dosmc.K] * sliding
+        zeta1 = math.exp(-t / p["bound_decay_s"])
+        zeta23 = 1.0 if t < p["bound_until_s"] else 0.0
+        bound_gain = zeta1 * p["bound_sigma3"] + zeta23 * p["bound_fu"]
+        bound = d0 * (bound_gain * sw - zeta23 * p["bound_fl"])
+        ff = ff_coulomb * _sign(z[1]) + ff_viscous * z[1]
+        accel = c1 * e2 + qdd + p["xi"] * sw + p["k"] * sliding
         tau = d0 * (accel - f * z[2]) + tau_model + bound + ff
         tau = max(-tau_max, min(tau_max, tau))
         u = (tau - tau_model - ff) / d0
@@ -91,12 +94,12 @@ def run_dosmc(plant: Plant, params_row: np.ndarray, h: float) -> list[float]:
         positions.append(q)
         link = a[6] * x1 + a[7] * x2 + a[8] * tau
         x1, x2 = a[0] * x1 + a[1] * x2 + a[4] * tau, a[2] * x1 + a[3] * x2 + a[5] * tau
-        loaded = 1 if k >= plant.payload_step else 0
+        loaded = 1 if k >= inputs.payload_step else 0
         net = link - _interp(gravity[loaded], start, dq, q) - external[k]
         impulse = inertia[loaded] * v / h + net
-        if abs(impulse) <= plant.coulomb:
+        if abs(impulse) <= coulomb:
             v = 0.0
         else:
-            v = (impulse - plant.coulomb * _sign(impulse)) / (inertia[loaded] / h + plant.viscous)
+            v = (impulse - coulomb * _sign(impulse)) / (inertia[loaded] / h + viscous)
         q += h * v
     return positions

@@ -7,7 +7,8 @@ forward-dynamics solve per sample). The runner calls the compiled controllers on
 step for the whole (batch, joint) array and `pin.abaInParallel` once per physics step;
 the baseline, measured in the same run, is a plain Python loop over samples calling
 the same compiled controller step per joint and `pin.aba` per sample. Also reported:
-the share of the runner's time spent in the controllers and in the dynamics.
+the share of the runner's time spent in the controllers and in the dynamics, and the
+previous core's figures (commit --previous, from a temporary git worktree, same run).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -24,8 +26,12 @@ import pinocchio as pin
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from benchmarks._previous import PREVIOUS_REF, previous_tree, run_script  # noqa: E402
 from sim.arm import arm_plant_of, friction_step, run_arm  # noqa: E402
+from sim.blocks import lane_blocks, metric_setup  # noqa: E402
+from sim.cache import configure_kernel_cache  # noqa: E402
 from sim.controllers import get_controller  # noqa: E402
+from sim.controllers._base import Nominal, Sensed  # noqa: E402
 from sim.robot import load_model  # noqa: E402
 from sim.runner import arm_gains  # noqa: E402
 from sim.scenario import Scenario, load_scenario  # noqa: E402
@@ -37,27 +43,23 @@ def scenario(seconds: float) -> Scenario:
     return load_scenario(SCENARIO).replace(duration_s=seconds, actuator="ideal")
 
 
-def prepared(sc: Scenario, controller: str, batch: int) -> tuple[np.ndarray, np.ndarray]:
+def tuned_gains(sc: Scenario, controller: str, batch: int) -> np.ndarray:
+    """(B, J, n_gains): the default gains on every joint."""
     spec = get_controller(controller)
     plant = arm_plant_of(sc)
     gains = arm_gains(sc, spec, spec.gain_matrix(None), plant.joints)
-    gains = np.repeat(gains, batch, axis=0)
-    joints = len(plant.joints)
-    params = spec.prepare(spec.columns(gains.reshape(batch * joints, -1)), sc.step_s)
-    params = np.ascontiguousarray(params.reshape(batch, joints, -1))
-    state = np.zeros((batch, joints, spec.state_size(params.reshape(batch * joints, -1))))
-    return params, state
+    return np.repeat(gains, batch, axis=0)
 
 
 def measure(controller: str, batch: int, seconds: float) -> dict[str, float]:
     sc = scenario(seconds)
     plant = arm_plant_of(sc)
     spec = get_controller(controller)
-    params, state = prepared(sc, controller, batch)
-    run_arm(plant, spec, params, state.copy(), sc.replace(duration_s=0.01))  # warm up
+    gains = tuned_gains(sc, controller, batch)
+    run_arm(plant, spec, gains, sc.replace(duration_s=0.01))  # warm up
     timings: dict[str, float] = {}
     start = time.perf_counter()
-    run_arm(plant, spec, params, state, sc, timings=timings)
+    run_arm(plant, spec, gains, sc, timings=timings)
     took = time.perf_counter() - start
     return {
         "batch": batch,
@@ -68,46 +70,57 @@ def measure(controller: str, batch: int, seconds: float) -> dict[str, float]:
 
 
 def baseline(controller: str, batch: int = 4, seconds: float = 0.1) -> float:
-    """The same closed loop, one sample and one joint at a time, with pin.aba."""
+    """The same closed loop, one sample and one joint at a time, with pin.aba: the
+    compiled controller step called from Python on lane 0 of one chunk per joint."""
     sc = scenario(seconds)
     plant = arm_plant_of(sc)
+    inputs = plant.inputs
     spec = get_controller(controller)
-    params, state = prepared(sc, controller, batch)
     full, _ = load_model(sc.robot)  # every joint moves: the full model is the plant's
     data = full.createData()
     joints = len(plant.joints)
     h = sc.step_s
-    refs = [(r.position, r.velocity, r.acceleration) for r in plant.references]
+    refs = [(r.position, r.velocity, r.acceleration) for r in inputs.references]
+    holds, _ = metric_setup(sc, inputs)
+    gains = tuned_gains(sc, controller, 1)
     start = time.perf_counter()
-    for b in range(batch):
-        q = plant.initial_rad.copy()
+    for _ in range(batch):
+        blocks, _, _ = lane_blocks(spec, gains, h, holds, 0, np.zeros(0, dtype=np.int64))
+        p, s, w = blocks.params, blocks.state, blocks.buffer
+        q = inputs.initial_rad.copy()
         v = np.zeros(joints)
         for j in range(joints):
-            spec.init(params[b, j], state[b, j], q[j])
+            spec.init(p, s, w, j, 0, q[j])
         for k in range(sc.n_steps):
             tau = np.empty(joints)
             for j in range(joints):
                 pos, vel, acc = refs[j]
-                tau[j] = spec.step(
-                    params[b, j],
-                    state[b, j],
-                    k * h,
-                    h,
-                    q[j],
-                    v[j],
-                    pos[k],
-                    vel[k],
-                    acc[k],
-                    plant.inertia0[j],
+                sensed = Sensed(q[j], v[j], pos[k], vel[k], acc[k])
+                nominal = Nominal(
+                    inputs.inertia0_kgm2[j],
                     0.0,
-                    plant.ff_coulomb[j],
-                    plant.ff_viscous[j],
-                    plant.tau_max[j],
+                    inputs.ff_coulomb_nm[j],
+                    inputs.ff_viscous_nm_s[j],
+                    inputs.tau_max_nm[j],
                 )
+                tick = spec.tick(p, j, k)
+                tau[j] = spec.step(p, s, w, j, 0, tick, k * h, h, sensed, nominal)
             accel = pin.aba(full, data, q, v, tau)
-            v = friction_step(v + h * accel, plant.inertia_home[0], h, plant.coulomb, plant.viscous)
+            v = friction_step(
+                v + h * accel, plant.inertia_home[0], h, inputs.coulomb_nm, inputs.viscous_nm_s
+            )
             q = q + h * v
     return batch * sc.n_steps / (time.perf_counter() - start)
+
+
+def previous_rows(ref: str, controller: str, batches: list[int], seconds: float) -> list[Any]:
+    with previous_tree(ref) as tree:
+        if tree is None:
+            return []
+        args = ["--json", "--controller", controller, "--seconds", str(seconds), "--batches"]
+        out = run_script(tree, "benchmarks/arm_throughput.py", *args, *map(str, batches))
+        rows: list[Any] = json.loads(out)
+        return rows
 
 
 def main() -> None:
@@ -116,7 +129,15 @@ def main() -> None:
     parser.add_argument("--controller", default="pid")
     parser.add_argument("--batches", type=int, nargs="+", default=[64, 256, 1024])
     parser.add_argument("--seconds", type=float, default=0.5, help="simulated seconds per run")
+    parser.add_argument("--previous", default=PREVIOUS_REF, help="commit of the old core")
+    parser.add_argument("--no-previous", action="store_true", help="skip the old core")
     args = parser.parse_args()
+    configure_kernel_cache()
+    previous = (
+        []
+        if args.no_previous
+        else previous_rows(args.previous, args.controller, args.batches, args.seconds)
+    )
     baseline(args.controller, batch=1, seconds=0.01)  # compile the Python entry of `step`
     base = baseline(args.controller)
     rows = []
@@ -124,6 +145,10 @@ def main() -> None:
         row = measure(args.controller, batch, args.seconds)
         row["baseline_steps_per_s"] = base
         row["ratio"] = row["steps_per_s"] / base
+        same_batch = [r for r in previous if r["batch"] == batch]
+        if same_batch:
+            row["previous_steps_per_s"] = same_batch[0]["steps_per_s"]
+            row["speedup_over_previous"] = row["steps_per_s"] / same_batch[0]["steps_per_s"]
         rows.append(row)
     if args.json:
         print(json.dumps(rows, indent=2))
@@ -132,11 +157,17 @@ def main() -> None:
         f"{args.controller}, 6 joints; baseline (Python loop, pin.aba per sample): "
         f"{base:,.0f} robot-steps/s"
     )
-    print(f"{'batch':>6} {'robot-steps/s':>14} {'ratio':>7} {'controllers':>12} {'dynamics':>9}")
+    print(
+        f"{'batch':>6} {'robot-steps/s':>14} {'ratio':>7} {'controllers':>12} {'dynamics':>9} "
+        f"{'previous':>12} {'speed-up':>9}"
+    )
     for r in rows:
+        old = r.get("previous_steps_per_s")
+        speedup = r.get("speedup_over_previous")
         print(
             f"{r['batch']:>6} {r['steps_per_s']:>14,.0f} {r['ratio']:>7.1f} "
-            f"{100 * r['control_share']:>11.0f}% {100 * r['dynamics_share']:>8.0f}%"
+            f"{100 * r['control_share']:>11.0f}% {100 * r['dynamics_share']:>8.0f}% "
+            f"{f'{old:,.0f}' if old else '-':>12} {f'{speedup:.2f}x' if speedup else '-':>9}"
         )
 
 

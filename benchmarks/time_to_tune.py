@@ -1,10 +1,14 @@
 """Wall time to PSO-tune all four controllers on the paper's nominal study.
 
     python benchmarks/time_to_tune.py [--json] [--study studies/paper/nominal.yaml]
+        [--previous REF | --no-previous]
 
 Runs in a fresh process, so start-up (imports, robot model, gravity tables) and loading
 or compiling the kernels count. `sim_share` is the share of the wall time spent inside
 the batched simulations (kernels and metrics); the rest is start-up, PSO and bookkeeping.
+The same study is then tuned by the previous core (commit REF, from a temporary git
+worktree, `benchmarks/_previous.py`) in the same run: `previous_seconds`. Both run warm:
+each is run once first to compile or load its kernels.
 """
 
 from __future__ import annotations
@@ -15,15 +19,21 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDY = ROOT / "studies" / "paper" / "nominal.yaml"
+sys.path.insert(0, str(ROOT))
+
+from benchmarks._previous import PREVIOUS_REF, previous_tree, run_script  # noqa: E402
 
 
 def measure(study: Path) -> dict[str, object]:
     start = time.perf_counter()
-    sys.path.insert(0, str(ROOT))
+    from sim.cache import configure_kernel_cache
     from tuner.loop import run_tuning
+
+    configure_kernel_cache()
     from tuner.study import load_study
 
     st = load_study(study)
@@ -46,30 +56,58 @@ def measure(study: Path) -> dict[str, object]:
     }
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--json", action="store_true")
-    parser.add_argument("--study", type=Path, default=STUDY)
-    parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
-    args = parser.parse_args()
-    if args.child:
-        print(json.dumps(measure(args.study)))
-        return
+def timed_child(study: Path) -> dict[str, Any]:
     start = time.perf_counter()
     child = subprocess.run(
-        [sys.executable, __file__, "--child", "--study", str(args.study)],
+        [sys.executable, __file__, "--child", "--study", str(study)],
         check=True,
         capture_output=True,
         text=True,
     )
-    row = json.loads(child.stdout.strip().splitlines()[-1])
+    row: dict[str, Any] = json.loads(child.stdout.strip().splitlines()[-1])
     row["seconds"] = time.perf_counter() - start  # with interpreter start-up
+    return row
+
+
+def previous_seconds(ref: str, study: Path) -> float | None:
+    with previous_tree(ref) as tree:
+        if tree is None:
+            return None
+        args = ["--json", "--study", str(tree / study.relative_to(ROOT))]
+        run_script(tree, "benchmarks/time_to_tune.py", *args)  # warm its kernel cache
+        seconds: float = json.loads(run_script(tree, "benchmarks/time_to_tune.py", *args))[
+            "seconds"
+        ]
+        return seconds
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--json", action="store_true")
+    parser.add_argument("--study", type=Path, default=STUDY)
+    parser.add_argument("--previous", default=PREVIOUS_REF, help="commit of the old core")
+    parser.add_argument("--no-previous", action="store_true", help="skip the old core")
+    parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    study = args.study.resolve()
+    if args.child:
+        print(json.dumps(measure(study)))
+        return
+    timed_child(study)  # compile or load the kernels
+    row = timed_child(study)
+    if not args.no_previous:
+        row["previous_seconds"] = previous_seconds(args.previous, study)
     if args.json:
         print(json.dumps(row, indent=2))
         return
     print(
         f"{row['budget']}, PSO, all four controllers: {row['seconds']:.2f} s "
         f"(simulation {100 * row['sim_share']:.0f} %)"
+        + (
+            f"; previous core: {row['previous_seconds']:.2f} s"
+            if row.get("previous_seconds")
+            else ""
+        )
     )
     for name, c in row["controllers"].items():
         print(f"  {name:6s} J = {c['objective']:.4f} in {c['seconds']:.2f} s")

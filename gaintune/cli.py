@@ -18,6 +18,7 @@ import typer
 
 from gaintune import report_commands, service_commands, tune_commands
 from gaintune.console import console, err_console, metrics_table, user_errors
+from sim.cache import configure_kernel_cache
 from sim.errors import InputError
 from sim.objective import ObjectiveWeights
 from sim.scenario import Scenario, load_yaml
@@ -27,6 +28,12 @@ app = typer.Typer(
     no_args_is_help=True,
     help="Controller-gain tuning for robot manipulators.",
 )
+
+
+@app.callback()
+def start() -> None:
+    """Controller-gain tuning for robot manipulators."""
+    configure_kernel_cache()  # the program starts here: choose and prune the kernel cache
 
 
 def parse_assignments(assignments: list[str]) -> dict[str, float]:
@@ -128,7 +135,7 @@ def simulate(
                     sc,
                     name,
                     {**file_gains, **overrides},
-                    record_torque=plot is not None,
+                    record=plot is not None,
                     weights=weights,
                 )
                 for name in names

@@ -30,10 +30,12 @@ def plot_responses(results: Sequence[SimResult], path: str | Path, sample: int =
     axes[0].plot(first.time_s, np.degrees(first.reference_rad), "k--", lw=1.2, label="reference")
     for result in results:
         label = result.controller.upper()
-        axes[0].plot(result.time_s, np.degrees(result.position_rad[sample]), lw=1.0, label=label)
-        axes[1].plot(result.time_s, np.degrees(result.error_rad[sample]), lw=1.0, label=label)
+        row = result.row(sample)
+        axes[0].plot(result.time_s, np.degrees(result.position_rad[row]), lw=1.0, label=label)
+        error = result.position_rad[row] - result.reference_rad
+        axes[1].plot(result.time_s, np.degrees(-error), lw=1.0, label=label)
         if result.torque_nm is not None:
-            axes[2].plot(result.time_s, result.torque_nm[sample], lw=0.8, label=label)
+            axes[2].plot(result.time_s, result.torque_nm[row], lw=0.8, label=label)
     axes[0].set_ylabel("joint angle (deg)")
     axes[1].set_ylabel("error (deg)")
     axes[2].set_ylabel("torque command (Nm)")
@@ -105,7 +107,7 @@ def plot_arm(results: Sequence[SimResult], path: str | Path, sample: int = 0) ->
             joint = (result.joints or {})[name]
             ax.plot(
                 joint.time_s,
-                np.degrees(joint.position_rad[sample]),
+                np.degrees(joint.position_rad[joint.row(sample)]),
                 lw=1.0,
                 label=result.controller.upper(),
             )

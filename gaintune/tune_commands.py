@@ -193,7 +193,7 @@ def batch(
                 f"{st.name}: {', '.join(engines)} convergence",
             )
             for sc in st.scenarios:
-                runs = [run(sc, n, r.best_gains, record_torque=True) for n, r in results.items()]
+                runs = [run(sc, n, r.best_gains, record=True) for n, r in results.items()]
                 plot_responses(runs, folder / f"responses_{sc.name}.png")
             summary[st.name] = {
                 name: {

@@ -1,10 +1,10 @@
 """Full-arm mode: the moving joints integrated with pinocchio's multibody dynamics.
 
 Each joint runs its own controller instance (decentralised, as in the paper) through
-the very `step` functions of the joint mode, compiled into one kernel over (batch,
-joint). Forward dynamics for the whole batch is one `pin.abaInParallel` call per
-physics step on arrays (nv, batch); the batch axis stays first everywhere else and is
-transposed only at that call. Joints that do not move are locked at home by
+the control stage the joint mode runs (`sim.loop`), compiled over chunks of lanes with
+one joint per chunk. Forward dynamics for the whole batch is one `pin.abaInParallel`
+call per physics step on arrays (nv, batch); the batch axis stays first everywhere else
+and is transposed only at that call. Joints that do not move are locked at home by
 `pin.buildReducedModel`, so with one moving joint this is the joint mode's plant.
 
 Friction, eq. (27), is applied implicitly per joint after the rigid-body step, with the
@@ -16,8 +16,6 @@ from __future__ import annotations
 
 import os
 import time
-import types
-from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache, lru_cache
 from typing import Any
@@ -26,73 +24,84 @@ import numba as nb
 import numpy as np
 import pinocchio as pin
 
-from sim import robot, signals
-from sim.actuators import actuator, actuator_step
-from sim.controllers import ControllerSpec
+from sim import robot
+from sim.actuators import actuator_step
+from sim.blocks import LaneRun, drives_of, lane_blocks, lane_run, metric_setup, signals_of
+from sim.controllers import CONTROLLERS, ControllerSpec
+from sim.lanes import LANES, LanePlan
+from sim.loop import LANE, Drives, Signals, WorkRows, bind, compile_parallel, control_stages
+from sim.metrics import Holds, Limits
+from sim.plant import PlantInputs, plant_inputs
 from sim.scenario import Scenario
 
 THREADS = max(1, min(os.cpu_count() or 1, 8))
 
 # -- the controllers of all joints of all samples, one compiled call per control step ----
 
-init: Any = None
-step: Any = None
+start_chunk: Any = None  # bound per controller (`arm_kernels`)
+control_chunk: Any = None
 
 
-def _arm_init(params: np.ndarray, state: np.ndarray, y0: np.ndarray) -> None:
-    for b in nb.prange(params.shape[0]):
-        for j in range(params.shape[1]):
-            init(params[b, j], state[b, j], y0[j])
+def _arm_start(
+    params: np.ndarray,
+    state: np.ndarray,
+    buffer: np.ndarray,
+    work: np.ndarray,
+    signals: Signals,
+    chunks_per_joint: int,
+) -> None:
+    for c in nb.prange(params.shape[0]):
+        start_chunk(params, state, buffer, work, signals, c, c // chunks_per_joint)
 
 
 def _arm_control(
     params: np.ndarray,
     state: np.ndarray,
-    t: float,
+    buffer: np.ndarray,
+    work: np.ndarray,
+    recorded: np.ndarray,
+    record_row: np.ndarray,
+    signals: Signals,
+    holds: Holds,
+    drives: Drives,
+    limits: Limits,
+    rows: WorkRows,
     h: float,
-    y: np.ndarray,
-    v: np.ndarray,
-    r: np.ndarray,
-    rd: np.ndarray,
-    rdd: np.ndarray,
-    inertia0: np.ndarray,
-    tau_model: np.ndarray,
-    ff_c1: np.ndarray,
-    ff_c2: np.ndarray,
-    tau_max: np.ndarray,
-    out: np.ndarray,
+    k: int,
+    chunks_per_joint: int,
 ) -> None:
-    for b in nb.prange(params.shape[0]):
-        for j in range(params.shape[1]):
-            out[b, j] = step(
-                params[b, j],
-                state[b, j],
-                t,
-                h,
-                y[b, j],
-                v[b, j],
-                r[j],
-                rd[j],
-                rdd[j],
-                inertia0[j],
-                tau_model[b, j],
-                ff_c1[j],
-                ff_c2[j],
-                tau_max[j],
-            )
-
-
-def _bind(template: Callable[..., None], name: str, spec: ControllerSpec) -> Any:
-    namespace = {**template.__globals__, "init": spec.init, "step": spec.step}
-    function = types.FunctionType(template.__code__, namespace, f"{template.__name__}_{name}")
-    function.__qualname__ = function.__name__
-    return nb.njit(cache=True, parallel=True, nogil=True)(function)
+    """Control step k of every chunk; the blocks (`sim.loop.Blocks`) come first, in order."""
+    for c in nb.prange(params.shape[0]):
+        j = c // chunks_per_joint
+        control_chunk(
+            params,
+            state,
+            buffer,
+            work,
+            recorded,
+            record_row,
+            signals,
+            holds,
+            drives,
+            limits,
+            rows,
+            h,
+            c,
+            j,
+            k,
+        )
 
 
 @cache
 def arm_kernels(spec: ControllerSpec) -> tuple[Any, Any]:
-    """(init, control) compiled for one controller, cached on disk like the joint kernel."""
-    return _bind(_arm_init, spec.name, spec), _bind(_arm_control, spec.name, spec)
+    """(start, control) compiled for one controller, cached on disk like the joint kernel."""
+    start, control = control_stages(spec)
+    bound = {"start_chunk": start, "control_chunk": control}
+    cached = CONTROLLERS.get(spec.name) is spec  # see `sim.runner.kernel_for`
+    return (
+        compile_parallel(bind(_arm_start, spec.name, **bound), cache=cached),
+        compile_parallel(bind(_arm_control, spec.name, **bound), cache=cached),
+    )
 
 
 # -- the plant ------------------------------------------------------------------------------
@@ -100,26 +109,17 @@ def arm_kernels(spec: ControllerSpec) -> tuple[Any, Any]:
 
 @dataclass(frozen=True)
 class ArmPlant:
-    joints: tuple[str, ...]
-    time_s: np.ndarray
-    references: tuple[signals.Reference, ...]  # absolute angles, per moving joint
-    initial_rad: np.ndarray  # (J,)
-    noise_q: np.ndarray  # (J, N)
-    noise_v: np.ndarray  # (J, N)
-    external_nm: np.ndarray  # (J, N * substeps), d1 on the scenario's joint
-    pools: tuple[
-        Any, Any
-    ]  # ModelPool without (also the controllers' nominal model) and with the payload
-    payload_step: int
+    inputs: PlantInputs
+    pools: tuple[Any, Any]  # ModelPool without (also the controllers' model) and with payload
     inertia_home: np.ndarray  # (2, J) D_jj at home without and with the payload: friction scale
-    inertia0: np.ndarray  # (J,) the controllers' nominal D, mismatch applied
-    coulomb: np.ndarray
-    viscous: np.ndarray
-    ff_coulomb: np.ndarray
-    ff_viscous: np.ndarray
-    tau_max: np.ndarray
-    actuator: np.ndarray
-    focus: int  # index of the scenario's `joint` among the moving ones
+
+    @property
+    def joints(self) -> tuple[str, ...]:
+        return self.inputs.joints
+
+    @property
+    def initial_rad(self) -> np.ndarray:
+        return self.inputs.initial_rad
 
 
 def _reduced(model: pin.Model, moving: list[int], home: np.ndarray) -> pin.Model:
@@ -135,78 +135,22 @@ def build_arm_plant(sc: Scenario) -> ArmPlant:
     focus_name = robot.joint_name(sc.robot, sc.joint)
     if focus_name not in names:
         raise robot.RobotError(f"joint: {focus_name!r} is not among the moving joints")
-    focus = names.index(focus_name)
     reduced = _reduced(model, ids, home)
     loaded = (
         _reduced(robot.with_payload(model, sc.payload.mass_kg, sc.payload.frame), ids, home)
         if sc.payload is not None
         else reduced
     )
-    h, n, substeps = sc.step_s, sc.n_steps, sc.physics_substeps
-    t = np.arange(n) * h
-    indices = [jid - 1 for jid in ids]
     q_home = np.array([home[model.joints[jid].idx_q] for jid in ids])
-    refs = [signals.reference_signal(sc.references.get(name, sc.reference), t) for name in names]
-    references = tuple(
-        signals.Reference(
-            r.position + q_home[j],
-            r.velocity,
-            r.acceleration,
-            [(a, b, lo + q_home[j], hi + q_home[j]) for a, b, lo, hi in r.edges],
-        )
-        for j, r in enumerate(refs)
-    )
-    offsets = np.array([sc.references.get(name, sc.reference).offset_rad for name in names])
-    noise_q, noise_v = np.zeros((len(names), n)), np.zeros((len(names), n))
-    if sc.noise is not None:
-        noise_q, noise_v = signals.measurement_noise(
-            sc.noise.seed,
-            sc.noise.position_snr_db,
-            sc.noise.velocity_snr_db,
-            [r.position for r in refs],
-            n,
-        )
-    external = np.zeros((len(names), n * substeps))
-    if sc.external_disturbance is not None:
-        d = sc.external_disturbance
-        t_phys = np.arange(n * substeps) * (h / substeps)
-        external[focus] = signals.external_disturbance(
-            t_phys, d.sine_nm, d.triangle_nm, d.offset_nm, d.t0_s, d.t1_s
-        )
     q_reduced_home = pin.neutral(reduced)
     q_reduced_home[:] = q_home
     inertia_home = np.stack(
         [np.diag(pin.crba(m, m.createData(), q_reduced_home)).copy() for m in (reduced, loaded)]
     )
-    drives = np.array(
-        [
-            robot.joint_drive(
-                sc.robot, i, sc.friction.coulomb_nm, sc.friction.viscous_nm_s, sc.torque_limit_nm
-            )
-            for i in indices
-        ]
-    )
-    coulomb, viscous, limits = drives[:, 0], drives[:, 1], drives[:, 2]
-    fraction = sc.friction.feedforward_fraction
     return ArmPlant(
-        joints=tuple(names),
-        time_s=t,
-        references=references,
-        initial_rad=q_home + offsets,
-        noise_q=noise_q,
-        noise_v=noise_v,
-        external_nm=external,
+        inputs=plant_inputs(sc, names, [jid - 1 for jid in ids], q_home, inertia_home[0]),
         pools=(pin.ModelPool(reduced, THREADS), pin.ModelPool(loaded, THREADS)),
-        payload_step=sc.payload_physics_step,
         inertia_home=inertia_home,
-        inertia0=inertia_home[0] / sc.inertia_mismatch,
-        coulomb=coulomb,
-        viscous=viscous,
-        ff_coulomb=fraction * coulomb,
-        ff_viscous=fraction * viscous,
-        tau_max=limits,
-        actuator=actuator(sc.actuator, h / substeps).packed(),
-        focus=focus,
     )
 
 
@@ -220,15 +164,6 @@ def arm_plant_of(scenario: Scenario) -> ArmPlant:
 
 
 # -- the closed loop ------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class ArmRun:
-    error_rad: np.ndarray  # (B, J, N) float32
-    torque_nm: np.ndarray | None  # (B, J, N) float32
-    torque_variation_nm: np.ndarray  # (B, J)
-    saturated_steps: np.ndarray  # (B, J)
-    fail_step: np.ndarray  # (B,), -1 where the run did not fail
 
 
 def friction_step(
@@ -250,101 +185,91 @@ def physics_step(
     accel: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
     """One physics step of (B, J) states: ABA for the batch, implicit friction, then q."""
-    loaded = 1 if i >= plant.payload_step else 0
+    inputs = plant.inputs
+    loaded = 1 if i >= inputs.payload_step else 0
     pin.abaInParallel(THREADS, plant.pools[loaded], q.T, v.T, link_nm.T, accel)  # (nv, batch)
-    v = friction_step(v + h * accel.T, plant.inertia_home[loaded], h, plant.coulomb, plant.viscous)
+    v = friction_step(
+        v + h * accel.T, plant.inertia_home[loaded], h, inputs.coulomb_nm, inputs.viscous_nm_s
+    )
     return q + h * v, v
+
+
+class LaneRows:
+    """(B, J) arrays to and from one row of the joint-major lane block."""
+
+    def __init__(self, lanes: np.ndarray, plan: LanePlan, joints: int) -> None:
+        self.view = lanes.reshape(joints, plan.n_chunks, -1, LANES)
+        self.plan = plan
+
+    def put(self, row: str, values: np.ndarray) -> None:
+        """values (B, J): each lane gets its sample's value."""
+        lanes = values.T[:, self.plan.sample]
+        self.view[:, :, LANE.rows[row], :] = lanes.reshape(self.view.shape[0], -1, LANES)
+
+    def get(self, row: str) -> np.ndarray:
+        lanes = self.view[:, :, LANE.rows[row], :].reshape(self.view.shape[0], -1)
+        return np.ascontiguousarray(lanes[:, self.plan.first_lane].T)
 
 
 def run_arm(
     plant: ArmPlant,
     spec: ControllerSpec,
-    params: np.ndarray,
-    state: np.ndarray,
+    gains: np.ndarray,
     scenario: Scenario,
-    record_torque: bool = False,
+    recorded: np.ndarray | None = None,
     timings: dict[str, float] | None = None,
-) -> ArmRun:
-    """params (B, J, P), state (B, J, S): B closed loops of all moving joints.
+) -> LaneRun:
+    """B closed loops of all moving joints, gains (B, J, n_gains).
 
     `timings`, when given, receives the seconds spent in the controllers (with the
     nominal model terms) and in the dynamics."""
-    batch, joints = params.shape[0], params.shape[1]
-    n, substeps, h = plant.time_s.size, scenario.physics_substeps, scenario.step_s
+    inputs = plant.inputs
+    recorded = np.zeros(0, dtype=np.int64) if recorded is None else recorded
+    batch, joints = gains.shape[0], gains.shape[1]
+    n, substeps, h = inputs.time_s.size, inputs.substeps, inputs.step_s
     h_p = h / substeps
-    kernel_init, kernel_control = arm_kernels(spec)
-    q = np.tile(plant.initial_rad, (batch, 1))
+    holds, limits = metric_setup(scenario, inputs)
+    blocks, plan, work_rows = lane_blocks(spec, gains, h, holds, inputs.delay_steps, recorded)
+    signals, drives = signals_of(inputs), drives_of(inputs)
+    rows = LaneRows(blocks.work, plan, joints)
+    kernel_start, kernel_control = arm_kernels(spec)
+    kernel_start(*blocks[:4], signals, plan.n_chunks)
+    q = np.tile(inputs.initial_rad, (batch, 1))
     v = np.zeros((batch, joints))
     x1, x2 = np.zeros((batch, joints)), np.zeros((batch, joints))
-    tau = np.zeros((batch, joints))
-    delay = scenario.control_delay_steps
-    pending = np.zeros((delay + 1, batch, joints))  # ring of the commands not yet applied
-    previous = np.zeros((batch, joints))
-    tau_model = np.zeros((batch, joints))
     zeros = np.zeros((joints, batch), order="F")
     accel = np.zeros((joints, batch), order="F")
-    error = np.full((batch, joints, n), np.nan, dtype=np.float32)
-    torque = np.zeros((batch, joints, n), dtype=np.float32) if record_torque else None
-    tv = np.zeros((batch, joints))
-    saturated = np.zeros((batch, joints), dtype=np.int64)
     fail = np.full(batch, -1, dtype=np.int64)
     alive = np.ones(batch, dtype=bool)
-    r = np.stack([ref.position for ref in plant.references])
-    rd = np.stack([ref.velocity for ref in plant.references])
-    rdd = np.stack([ref.acceleration for ref in plant.references])
-    a = plant.actuator
-    kernel_init(params, state, plant.initial_rad + plant.noise_q[:, 0])
+    cfg = scenario.metrics
     control_s = dynamics_s = 0.0
     for k in range(n):
         clock = time.perf_counter()
-        y = q + plant.noise_q[:, k]
-        vm = v + plant.noise_v[:, k]
+        rows.put("q", q)
+        rows.put("v", v)
         if spec.uses_model:  # C0 q' + G0 of the nominal model at the measured state
+            y, vm = q + inputs.noise_q[:, k], v + inputs.noise_v[:, k]
             nle = pin.rneaInParallel(THREADS, plant.pools[0], y.T, vm.T, zeros)
-            tau_model = np.ascontiguousarray(np.reshape(nle, (joints, batch)).T)
-        kernel_control(
-            params,
-            state,
-            k * h,
-            h,
-            y,
-            vm,
-            r[:, k],
-            rd[:, k],
-            rdd[:, k],
-            plant.inertia0,
-            tau_model,
-            plant.ff_coulomb,
-            plant.ff_viscous,
-            plant.tau_max,
-            tau,
-        )
+            rows.put("tau_model", np.reshape(nle, (joints, batch)).T)
+        kernel_control(*blocks, signals, holds, drives, limits, work_rows, h, k, plan.n_chunks)
+        applied = rows.get("applied")
         control_s += time.perf_counter() - clock
-        if k > 0:
-            tv += np.abs(tau - previous)
-        previous[:] = tau
-        saturated += np.abs(tau) >= plant.tau_max * (1.0 - 1e-12)
-        error[alive, :, k] = (r[:, k] - q)[alive]
-        if torque is not None:
-            torque[:, :, k] = tau
         clock = time.perf_counter()
-        pending[k % (delay + 1)] = tau
-        applied = pending[(k + 1) % (delay + 1)]  # tau(k - delay), 0 before
         for j in range(substeps):
             i = k * substeps + j
-            link, x1, x2 = actuator_step(a, x1, x2, applied)  # eq. (26)
-            q, v = physics_step(plant, q, v, link - plant.external_nm[:, i], i, h_p, accel)
+            link, x1, x2 = actuator_step(inputs.actuator, x1, x2, applied)  # eq. (26)
+            q, v = physics_step(plant, q, v, link - inputs.external_nm[:, i], i, h_p, accel)
         dynamics_s += time.perf_counter() - clock
-        cfg = scenario.metrics
+        r = signals.r[:, k]
         bad = alive & ~(
-            np.all(np.abs(r[:, k] - q) <= cfg.divergence_error_rad, axis=1)
+            np.all(np.abs(r - q) <= cfg.divergence_error_rad, axis=1)
             & np.all(np.abs(v) <= cfg.divergence_velocity_rad_s, axis=1)
         )
         if bad.any():
             fail[bad] = k
             alive &= ~bad
-            q[bad], v[bad], x1[bad], x2[bad] = plant.initial_rad, 0.0, 0.0, 0.0  # park it
+            q[bad], v[bad], x1[bad], x2[bad] = inputs.initial_rad, 0.0, 0.0, 0.0  # park it
     if timings is not None:
         timings["control_s"] = timings.get("control_s", 0.0) + control_s
         timings["dynamics_s"] = timings.get("dynamics_s", 0.0) + dynamics_s
-    return ArmRun(error, torque, tv, saturated, fail)
+    return lane_run(blocks, plan, work_rows, joints, fail, recorded)

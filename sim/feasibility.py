@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.runner import Plant, plant_of
+from sim.plant import JointPlant, joint_plant_of
 from sim.scenario import Scenario
 
 
@@ -34,8 +34,8 @@ class TorqueBudget:
         return self.peak_command_nm <= self.torque_limit_nm
 
 
-def actuator_dc_gain(plant: Plant) -> float:
-    a = plant.actuator
+def actuator_dc_gain(plant: JointPlant) -> float:
+    a = plant.inputs.actuator
     A = np.array([[a[0], a[1]], [a[2], a[3]]])
     B = np.array([a[4], a[5]])
     C = np.array([a[6], a[7]])
@@ -43,29 +43,31 @@ def actuator_dc_gain(plant: Plant) -> float:
 
 
 def torque_budget(scenario: Scenario) -> TorqueBudget:
-    plant = plant_of(scenario)
+    plant = joint_plant_of(scenario)
+    inputs = plant.inputs
     ref = plant.reference
-    steps = plant.time_s.size
+    steps = inputs.time_s.size
     substeps = scenario.physics_substeps
-    loaded = (np.arange(steps) * substeps >= plant.payload_step).astype(int)
+    loaded = (np.arange(steps) * substeps >= inputs.payload_step).astype(int)
     table_q = plant.gravity_start_rad + plant.gravity_step_rad * np.arange(
-        plant.plant_gravity.shape[1]
+        plant.gravity_nm.shape[1]
     )
     gravity = np.where(
         loaded == 1,
-        np.interp(ref.position, table_q, plant.plant_gravity[1], period=2 * np.pi),
-        np.interp(ref.position, table_q, plant.plant_gravity[0], period=2 * np.pi),
+        np.interp(ref.position, table_q, plant.gravity_nm[1], period=2 * np.pi),
+        np.interp(ref.position, table_q, plant.gravity_nm[0], period=2 * np.pi),
     )
-    friction = plant.coulomb * np.sign(ref.velocity) + plant.viscous * ref.velocity
-    external = plant.external_nm[::substeps]
-    link = plant.plant_inertia[loaded] * ref.acceleration + gravity + friction + external
+    coulomb, viscous = inputs.coulomb_nm[0], inputs.viscous_nm_s[0]
+    friction = coulomb * np.sign(ref.velocity) + viscous * ref.velocity
+    external = inputs.external_nm[0, ::substeps]
+    link = plant.inertia_kgm2[loaded] * ref.acceleration + gravity + friction + external
     gain = actuator_dc_gain(plant)
     command = np.abs(link) / gain
     return TorqueBudget(
         float(np.max(np.abs(link))),
         float(np.max(command)),
         float(np.max(np.abs(friction + external))),
-        plant.tau_max,
+        float(inputs.tau_max_nm[0]),
         gain,
-        float(np.mean(command > plant.tau_max)),
+        float(np.mean(command > inputs.tau_max_nm[0])),
     )

@@ -1,7 +1,9 @@
 """The fused, compiled closed loop of the single-joint plant: one kernel per controller.
 
-Batch axis first; `prange` over the batch, so each thread runs whole closed loops with
-their state in registers and no Python in the inner loop.
+Batch-inner: threads take whole chunks of LANES samples (`prange`); within a chunk time
+is the outer loop and each stage is a loop over the chunk's lanes that LLVM vectorises
+(`sim.lanes`). Per control step: the nominal model, the shared control stage
+(`sim.loop`), the physics sub-steps, the divergence check.
 
 Plant per physics step h_p (eq. (1) for one joint, eq. (27) friction):
     D q'' = T_L - G(q) - d1 - f_c1 sgn(q') - f_c2 q'
@@ -9,167 +11,178 @@ integrated semi-implicitly: viscous and Coulomb friction are implicit (a time-st
 stick-slip treatment: the velocity sticks at 0 while the other torques stay below the
 Coulomb level), so friction neither chatters nor creeps at rest; then q += h_p q'.
 The actuator receives the command of `delay_steps` control periods before (0 before that).
+A run that leaves the error or velocity bound fails at that step; its lanes are parked
+at rest so that they stay finite, and its metrics are discarded.
 """
 
 from __future__ import annotations
 
-import types
-from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import numba as nb
 import numpy as np
 
 from sim.actuators import actuator_step
-from sim.controllers._laws import sign
+from sim.controllers._laws import jit_inline, sign
+from sim.lanes import LANES
+from sim.loop import LANE, Drives, Signals, WorkRows, bind, compile_parallel, control_stages
+from sim.metrics import Holds, Limits
 
-compiled_actuator_step = nb.njit(cache=True, nogil=True, inline="always")(actuator_step)
+compiled_actuator_step = jit_inline(actuator_step)
+L = LANE.at
 
 
-@nb.njit(cache=True, nogil=True, inline="always")
-def interpolate_periodic(table: np.ndarray, q_start: float, dq: float, q: float) -> float:
-    """Linear interpolation in a table over one period starting at q_start."""
-    x = (q - q_start) / dq
+class JointBody(NamedTuple):
+    """The single joint's rigid body and friction, and the physics grid."""
+
+    inertia: np.ndarray  # (2,) D_jj before, after the payload
+    gravity: np.ndarray  # (2 * table,) G_j over one period, before then after the payload
+    nominal_gravity: np.ndarray  # (table,) the controllers' G0
+    gravity_start_rad: float
+    gravity_step_rad: float
+    coulomb_nm: float
+    viscous_nm_s: float
+    external_nm: np.ndarray  # (N * substeps,) d1
+    actuator: np.ndarray  # packed actuator coefficients of one physics step
+    substeps: int
+    payload_step: int
+    error_limit_rad: float  # divergence bounds
+    velocity_limit_rad_s: float
+
+
+@jit_inline
+def interpolate_periodic(
+    table: np.ndarray, base: np.uint64, n: int, start: float, step: float, q: float
+) -> float:
+    """Linear interpolation in table[base : base + n], one period sampled from `start`
+    every `step`.
+
+    The wrap is done in floating point and the indices are unsigned: Python's integer
+    `%` and numba's negative-index handling would keep the lane loop from vectorising.
+    A non-finite angle reads entry 0 instead of memory outside the table.
+    """
+    x = (q - start) / step
     i0 = np.floor(x)
     frac = x - i0
-    n = table.size
-    i = int(i0) % n
-    return (1.0 - frac) * table[i] + frac * table[(i + 1) % n]
+    wrapped = i0 - n * np.floor(i0 / n)
+    wrapped = wrapped if (wrapped >= 0.0 and wrapped < n) else 0.0
+    i = np.uint64(wrapped)
+    following = i + np.uint64(1)
+    following = following if following < n else np.uint64(0)
+    return (1.0 - frac) * table[base + i] + frac * table[base + following]
 
 
-@nb.njit(cache=True, nogil=True, inline="always")
+@jit_inline
 def friction_step(
     v: float, tau_net: float, inertia: float, h: float, coulomb: float, viscous: float
 ) -> float:
     """Velocity after one implicit step of D v' = tau_net - coulomb sgn(v') - viscous v'."""
     impulse = inertia * v / h + tau_net
-    if abs(impulse) <= coulomb:
-        return 0.0  # stick: static friction balances the other torques exactly
-    return (impulse - coulomb * sign(impulse)) / (inertia / h + viscous)
+    slip = (impulse - coulomb * sign(impulse)) / (inertia / h + viscous)
+    return 0.0 if abs(impulse) <= coulomb else slip  # stick: static friction balances
 
 
-# The loop below is a template: `make_joint_kernel` compiles one copy per controller with
-# `init` and `step` bound as globals. Not a closure: numba keys a cached closure on its
-# cell contents, which for a compiled function differ in every process, so a closure
-# kernel would compile again at every start.
-init: Any = None
-step: Any = None
+start_chunk: Any = None  # bound per controller (`make_joint_kernel`)
+control_chunk: Any = None
 
 
 def _joint_kernel(
     params: np.ndarray,
     state: np.ndarray,
+    buffer: np.ndarray,
+    work: np.ndarray,
+    recorded: np.ndarray,
+    record_row: np.ndarray,
+    signals: Signals,
+    holds: Holds,
+    drives: Drives,
+    limits: Limits,
+    rows: WorkRows,
     h: float,
-    substeps: int,
-    r: np.ndarray,
-    rd: np.ndarray,
-    rdd: np.ndarray,
-    noise_q: np.ndarray,
-    noise_v: np.ndarray,
-    d_ext: np.ndarray,
-    q_initial: float,
-    plant_inertia: np.ndarray,
-    plant_gravity: np.ndarray,
-    nominal_gravity: np.ndarray,
-    g_start: float,
-    g_dq: float,
-    payload_step: int,
-    inertia0: float,
-    ff_c1: float,
-    ff_c2: float,
-    coulomb: float,
-    viscous: float,
-    tau_max: float,
-    act: np.ndarray,
-    delay_steps: int,
-    err_limit: float,
-    v_limit: float,
-    err_out: np.ndarray,
-    tau_out: np.ndarray,
-    tv_out: np.ndarray,
-    sat_out: np.ndarray,
-    fail_out: np.ndarray,
+    body: JointBody,
 ) -> None:
-    batch = params.shape[0]
-    n_steps = r.size
-    h_p = h / substeps
-    record_tau = tau_out.shape[1] == n_steps
-    for b in nb.prange(batch):
-        p = params[b]
-        s = state[b]
-        q = q_initial
-        v = 0.0
-        x1 = 0.0
-        x2 = 0.0
-        tau_prev = 0.0
-        tv = 0.0
-        saturated = 0
-        pending = np.zeros(delay_steps + 1)  # ring of the commands not yet applied
-        fail_out[b] = -1
-        init(p, s, q + noise_q[0])
+    """The blocks (`sim.loop.Blocks`, in order), the plant's inputs, the joint's body."""
+    h_p = h / body.substeps
+    n_steps = signals.r.shape[1]
+    # The gravity tables are read at each lane's own angle (a gather). LLVM vectorises a
+    # gather in a loop of its own, whose only store is the result's row; inside the
+    # physics loop it cannot tell the table apart from the rows the loop writes.
+    gravity_table, nominal_table = body.gravity, body.nominal_gravity
+    points = nominal_table.size
+    actuator, external = body.actuator, body.external_nm
+    start_rad, step_rad = body.gravity_start_rad, body.gravity_step_rad
+    for c in nb.prange(params.shape[0]):
+        start_chunk(params, state, buffer, work, signals, c, 0)
         for k in range(n_steps):
-            t = k * h
-            y = q + noise_q[k]
-            tau_model = interpolate_periodic(nominal_gravity, g_start, g_dq, y)
-            tau = step(
-                p,
-                s,
-                t,
-                h,
-                y,
-                v + noise_v[k],
-                r[k],
-                rd[k],
-                rdd[k],
-                inertia0,
-                tau_model,
-                ff_c1,
-                ff_c2,
-                tau_max,
-            )
-            if k > 0:
-                tv += abs(tau - tau_prev)
-            tau_prev = tau
-            if abs(tau) >= tau_max * (1.0 - 1e-12):
-                saturated += 1
-            if record_tau:
-                tau_out[b, k] = tau
-            err_out[b, k] = r[k] - q
-            pending[k % (delay_steps + 1)] = tau
-            applied = pending[(k + 1) % (delay_steps + 1)]  # tau(k - delay), 0 before
-            for j in range(substeps):
-                i = k * substeps + j
-                link_tau, x1, x2 = compiled_actuator_step(act, x1, x2, applied)  # eq. (26)
-                loaded = 1 if i >= payload_step else 0
-                gravity = interpolate_periodic(plant_gravity[loaded], g_start, g_dq, q)
-                v = friction_step(
-                    v,
-                    link_tau - gravity - d_ext[i],
-                    plant_inertia[loaded],
-                    h_p,
-                    coulomb,
-                    viscous,
+            noise = signals.noise_q[0, k]
+            for b in range(LANES):  # the controllers' nominal G0 at the measured angle
+                work[c, L.tau_model + b] = interpolate_periodic(
+                    nominal_table,
+                    np.uint64(0),
+                    points,
+                    start_rad,
+                    step_rad,
+                    work[c, L.q + b] + noise,
                 )
-                q += h_p * v
-            if not (abs(r[k] - q) <= err_limit and abs(v) <= v_limit):
-                fail_out[b] = k
-                for kk in range(k + 1, n_steps):
-                    err_out[b, kk] = np.nan
-                break
-        tv_out[b] = tv
-        sat_out[b] = saturated
+            control_chunk(
+                params,
+                state,
+                buffer,
+                work,
+                recorded,
+                record_row,
+                signals,
+                holds,
+                drives,
+                limits,
+                rows,
+                h,
+                c,
+                0,
+                k,
+            )
+            for sub in range(body.substeps):
+                i = k * body.substeps + sub
+                loaded = 1 if i >= body.payload_step else 0
+                inertia, d_ext = body.inertia[loaded], external[i]
+                table = np.uint64(loaded * points)
+                for b in range(LANES):  # G_j at the joint angle
+                    work[c, L.gravity + b] = interpolate_periodic(
+                        gravity_table, table, points, start_rad, step_rad, work[c, L.q + b]
+                    )
+                for b in range(LANES):
+                    link, x1, x2 = compiled_actuator_step(  # eq. (26)
+                        actuator,
+                        work[c, L.x1 + b],
+                        work[c, L.x2 + b],
+                        work[c, L.applied + b],
+                    )
+                    q = work[c, L.q + b]
+                    v = friction_step(
+                        work[c, L.v + b],
+                        link - work[c, L.gravity + b] - d_ext,
+                        inertia,
+                        h_p,
+                        body.coulomb_nm,
+                        body.viscous_nm_s,
+                    )
+                    work[c, L.x1 + b], work[c, L.x2 + b] = x1, x2
+                    work[c, L.v + b] = v
+                    work[c, L.q + b] = q + h_p * v
+            r = signals.r[0, k]
+            for b in range(LANES):
+                q, v = work[c, L.q + b], work[c, L.v + b]
+                ok = (abs(r - q) <= body.error_limit_rad) & (abs(v) <= body.velocity_limit_rad_s)
+                fail = work[c, L.fail + b]
+                work[c, L.fail + b] = float(k) if (fail < 0.0 and not ok) else fail
+                work[c, L.q + b] = q if ok else signals.initial[0]  # park a failed run
+                work[c, L.v + b] = v if ok else 0.0
+                work[c, L.x1 + b] = work[c, L.x1 + b] if ok else 0.0
+                work[c, L.x2 + b] = work[c, L.x2 + b] if ok else 0.0
 
 
-def make_joint_kernel(name: str, init: Any, step: Any, cache: bool = True) -> Callable[..., None]:
-    """Compile the closed loop around one controller's `init` and `step`.
-
-    Each controller gets its own copy of `_joint_kernel` (own name, so its own cache file)
-    whose globals `init` and `step` are that controller's.
-    """
-    template = _joint_kernel
-    namespace = {**template.__globals__, "init": init, "step": step}
-    function = types.FunctionType(template.__code__, namespace, f"joint_kernel_{name}")
-    function.__qualname__ = f"joint_kernel_{name}"
-    function.__doc__ = template.__doc__
-    compiled: Callable[..., None] = nb.njit(cache=cache, parallel=True, nogil=True)(function)
-    return compiled
+def make_joint_kernel(spec: Any, cache: bool = True) -> Any:
+    """Compile the single-joint closed loop around one controller (its own cache entry)."""
+    start, control = control_stages(spec)
+    kernel = bind(_joint_kernel, spec.name, start_chunk=start, control_chunk=control)
+    return compile_parallel(kernel, cache=cache)

@@ -27,7 +27,7 @@ def test_one_moving_joint_reproduces_the_joint_mode(controller: str, delay_steps
         duration_s=3.0, control_delay_steps=delay_steps
     )
     arm = joint.replace(mode="arm", joints=["elbow_joint"])
-    a, j = simulate(arm, controller), simulate(joint, controller)
+    a, j = simulate(arm, controller, record=True), simulate(joint, controller, record=True)
     np.testing.assert_allclose(a.error_rad, j.error_rad, atol=1e-6)
     for key, value in j.sample().items():
         other = a.sample()[key]
@@ -103,9 +103,9 @@ def test_batched_arm_runs_equal_unbatched() -> None:
         reference={"kind": "step", "amplitude_rad": 0.2},
     )
     gains = {"kp": np.array([200.0, 400.0, 800.0]), "kd": np.array([20.0, 30.0, 40.0])}
-    batch = simulate(sc, "pid", gains)
+    batch = simulate(sc, "pid", gains, record=True)
     for i in range(3):
-        single = simulate(sc, "pid", {k: v[i : i + 1] for k, v in gains.items()})
+        single = simulate(sc, "pid", {k: v[i : i + 1] for k, v in gains.items()}, record=True)
         assert batch.joints is not None and single.joints is not None
         for name in ("shoulder_lift_joint", "elbow_joint"):
             np.testing.assert_array_equal(
@@ -125,16 +125,16 @@ def test_fixed_gains_drive_their_joint_and_the_objective_counts_the_others() -> 
     fixed = Scenario.model_validate({**moving, "fixed_gains": {"shoulder_lift_joint": shoulder}})
     shared = Scenario.model_validate(moving)
     # simulated gains equal to the fixed ones: bit-identical to one shared gain set
-    same = simulate(fixed, "pid", shoulder)
-    reference = simulate(shared, "pid", shoulder)
+    same = simulate(fixed, "pid", shoulder, record=True)
+    reference = simulate(shared, "pid", shoulder, record=True)
     assert same.joints is not None and reference.joints is not None
     np.testing.assert_array_equal(
         same.joints["shoulder_lift_joint"].error_rad,
         reference.joints["shoulder_lift_joint"].error_rad,
     )
     # other simulated gains: the shoulder still runs its fixed ones, the elbow does not
-    other = simulate(fixed, "pid", {"kp": 300.0})
-    changed = simulate(shared, "pid", {"kp": 300.0})
+    other = simulate(fixed, "pid", {"kp": 300.0}, record=True)
+    changed = simulate(shared, "pid", {"kp": 300.0}, record=True)
     assert other.joints is not None and changed.joints is not None
     assert not np.array_equal(
         other.joints["elbow_joint"].error_rad, same.joints["elbow_joint"].error_rad

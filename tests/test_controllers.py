@@ -14,6 +14,7 @@ from sim.controllers._laws import (
     observer_gains,
     observer_predict,
 )
+from sim.lanes import LANES, lane_plan
 from sim.runner import simulate
 from sim.scenario import Scenario
 from tests.conftest import SCENARIOS
@@ -107,13 +108,19 @@ def _observer_step(
 
 def test_compiled_observer_updates_match_the_matrix_form() -> None:
     packed = observer_coefficients(np.array([200.0]), 4, 1e-3)[0]
+    # lane 0 of one chunk: the coefficients and the states are rows of LANES values
+    params = np.zeros((1, packed.size, LANES))
+    params[0, :, 0] = packed
+    params = params.reshape(1, -1)
+    state = np.zeros((1, 4 * LANES))
     rng = np.random.default_rng(5)
-    z_compiled, z_reference = np.zeros(4), np.zeros(4)
+    z_reference = np.zeros(4)
     for _ in range(50):
         y, u = rng.normal(), rng.normal(0.0, 10.0)
-        observer_correct(z_compiled, packed, 0, 4, y)
-        observer_predict(z_compiled, packed, 0, 4, u)
+        observer_correct(state, 0, params, 0, 4, y, 0, 0)
+        observer_predict(state, 0, params, 0, 4, u, 0, 0)
         _observer_step(z_reference, packed, 4, y, u)
+        z_compiled = state[0, ::LANES]
         np.testing.assert_allclose(z_compiled, z_reference, rtol=1e-12, atol=1e-9)
 
 
@@ -132,12 +139,16 @@ def test_dosmc_regularisation_stays_within_zero_and_one() -> None:
         gains["sigma_z4"] = np.array([10.0 ** rng.uniform(-1, 4)])
         gains["rate_a"] = np.array([10.0 ** rng.uniform(-1, 3)])
         gains["window_s"] = np.array([10.0 ** rng.uniform(-3, -0.5)])
-        params = dosmc.prepare(gains, h)[0]
-        state = np.zeros(dosmc.state_size(params[None, :]))
+        columns = dosmc.prepare(gains, h)
+        plan = lane_plan(1)
+        params = dosmc.PARAMS.pack(columns, plan)
+        state = np.zeros((1, dosmc.STATE.size * LANES))
+        window = np.zeros((1, dosmc.buffer_rows(columns) * LANES))
         values = []
         for k in range(2000):
-            state[dosmc.Z4] = rng.normal(0.0, 10.0 ** rng.uniform(-2, 4))
-            values.append(dosmc.regularisation(params, state, k * h))
+            state[0, dosmc.S.z4] = rng.normal(0.0, 10.0 ** rng.uniform(-2, 4))
+            slot = dosmc.tick(params, 0, k)
+            values.append(dosmc.regularisation(params, state, window, 0, 0, slot, k * h))
         values_arr = np.array(values)
         assert np.all(values_arr >= 0.0) and np.all(values_arr <= 1.0)
         assert values_arr[0] == 0.0  # no compensation before t_f, eq. (19)

@@ -12,8 +12,11 @@ from scipy.integrate import solve_ivp
 from scipy.signal import cont2discrete, lsim
 
 from sim import actuators, robot
-from sim.kernel import make_joint_kernel
-from sim.runner import plant_of, run_kernel
+from sim.controllers import ControllerSpec, Gain
+from sim.controllers._base import Nominal, Sensed
+from sim.lanes import Layout
+from sim.plant import joint_plant_of
+from sim.runner import simulate
 from sim.scenario import Scenario
 
 HOME = np.array([0.3, -1.2, 0.4, -0.8, 1.1, 0.2])
@@ -69,39 +72,53 @@ def test_payload_is_a_point_mass_at_the_tool(ur5: pin.Model) -> None:
 
 
 # An open-loop "controller": tau = A sin(w t) + offset, to drive the plant alone.
-@nb.njit
-def open_loop_init(p: np.ndarray, s: np.ndarray, y0: float) -> None:
+OPEN_PARAMS = Layout("open loop params", ["amplitude", "omega", "offset"])
+OPEN = OPEN_PARAMS.at
+
+
+@nb.njit(inline="always")
+def open_loop_init(p: np.ndarray, s: np.ndarray, w: np.ndarray, c: int, b: int, y0: float) -> None:
     pass
 
 
-@nb.njit
+@nb.njit(inline="always")
 def open_loop_step(
     p: np.ndarray,
     s: np.ndarray,
+    w: np.ndarray,
+    c: int,
+    b: int,
+    tick: int,
     t: float,
     h: float,
-    y: float,
-    v: float,
-    r: float,
-    rd: float,
-    rdd: float,
-    inertia0: float,
-    tau_model: float,
-    ff_c1: float,
-    ff_c2: float,
-    tau_max: float,
+    x: Sensed,
+    m: Nominal,
 ) -> float:
-    return min(tau_max, max(-tau_max, p[0] * math.sin(p[1] * t) + p[2]))
+    tau = p[c, OPEN.amplitude + b] * math.sin(p[c, OPEN.omega + b] * t) + p[c, OPEN.offset + b]
+    return min(m.tau_max_nm, max(-m.tau_max_nm, tau))
 
 
-OPEN_LOOP = make_joint_kernel("open_loop", open_loop_init, open_loop_step, cache=False)
+OPEN_LOOP = ControllerSpec(
+    "open_loop",
+    "open loop",
+    (
+        Gain("amplitude", -1e3, 1e3, 0.0, "Nm"),
+        Gain("omega", 0.0, 1e3, 0.0, "rad/s"),
+        Gain("offset", -1e3, 1e3, 0.0, "Nm"),
+    ),
+    OPEN_PARAMS,
+    Layout("open loop state", []),
+    lambda gains, step_s: dict(gains),
+    open_loop_init,
+    open_loop_step,
+    uses_observer_velocity=False,
+)
 
 
 def run_open_loop(scenario: Scenario, amplitude: float, omega: float, offset: float) -> np.ndarray:
-    plant = plant_of(scenario)
-    params = np.array([[amplitude, omega, offset]])
-    raw = run_kernel(OPEN_LOOP, params, np.zeros((1, 1)), scenario, plant)
-    return np.asarray(plant.reference.position - raw.error_rad[0], dtype=float)
+    gains = {"amplitude": amplitude, "omega": omega, "offset": offset}
+    result = simulate(scenario, OPEN_LOOP, gains, record=True)
+    return np.asarray(result.position_rad[0], dtype=float)
 
 
 @pytest.mark.parametrize("delay_steps", [0, 3])
@@ -149,14 +166,14 @@ def test_coulomb_friction_holds_a_joint_at_rest_without_creep_or_chatter() -> No
         noise=None,
         reference={"kind": "step", "amplitude_rad": 0.0},
     )
-    plant = plant_of(sc)
+    coulomb = float(joint_plant_of(sc).inputs.coulomb_nm[0])
     gravity = float(
         robot.cached_joint_dynamics("ur5", "elbow_joint", tuple(HOME), 0.0, "").gravity(HOME[2])
     )
-    below = 0.8 * plant.coulomb
+    below = 0.8 * coulomb
     q = run_open_loop(sc, 0.0, 0.0, gravity + below)
     assert np.all(q == HOME[2])  # exactly at rest: no creep, no chatter
-    q_moving = run_open_loop(sc, 0.0, 0.0, gravity + 1.5 * plant.coulomb)
+    q_moving = run_open_loop(sc, 0.0, 0.0, gravity + 1.5 * coulomb)
     assert q_moving[-1] - HOME[2] > 1e-3  # above breakaway it does move
 
 

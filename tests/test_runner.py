@@ -24,30 +24,30 @@ def test_batched_results_equal_unbatched_sample_by_sample(
     gains = np.tile(defaults, (5, 1))
     tuned = [j for j, g in enumerate(spec.gains) if g.tune]
     gains[:, tuned] *= rng.uniform(0.7, 1.3, (5, len(tuned)))
-    batch = simulate(nominal_step, name, gains)
+    batch = simulate(nominal_step, name, gains, record=True)
     for i in range(5):
-        single = simulate(nominal_step, name, gains[i : i + 1])
+        single = simulate(nominal_step, name, gains[i : i + 1], record=True)
         np.testing.assert_array_equal(single.error_rad[0], batch.error_rad[i])
         assert single.objective[0] == batch.objective[i]
 
 
 def test_same_seed_same_result_and_other_seed_other_noise(nominal_step: Scenario) -> None:
-    a = simulate(nominal_step, "ladrc")
-    b = simulate(nominal_step, "ladrc")
+    a = simulate(nominal_step, "ladrc", record=True)
+    b = simulate(nominal_step, "ladrc", record=True)
     np.testing.assert_array_equal(a.error_rad, b.error_rad)
     other = nominal_step.replace(noise={"position_snr_db": 124, "velocity_snr_db": 74, "seed": 5})
-    c = simulate(other, "ladrc")
+    c = simulate(other, "ladrc", record=True)
     assert not np.array_equal(a.error_rad, c.error_rad)
 
 
 def test_noise_level_follows_the_snr(nominal_step: Scenario) -> None:
     """SNR relative to the power of the reference (relative to home, as scenarios state it)."""
-    from sim.runner import plant_of
+    from sim.plant import joint_plant_of
 
     sc = nominal_step.replace(noise={"position_snr_db": 40.0, "velocity_snr_db": 20.0, "seed": 1})
-    plant = plant_of(sc)
+    plant = joint_plant_of(sc).inputs
     home = sc.home[2]  # type: ignore[index]
-    power = np.mean((plant.reference.position - home) ** 2)
+    power = np.mean((plant.references[0].position - home) ** 2)
     assert power == pytest.approx(0.25)  # a square wave between -0.5 and +0.5 rad
     assert 10 * np.log10(power / np.mean(plant.noise_q**2)) == pytest.approx(40.0, abs=0.2)
     assert 10 * np.log10(power / np.mean(plant.noise_v**2)) == pytest.approx(20.0, abs=0.2)
@@ -136,7 +136,7 @@ def test_stale_kernel_caches_are_pruned_and_the_current_one_is_kept(tmp_path: Pa
     import os
     import time
 
-    from sim import prune_stale_caches
+    from sim.cache import prune_stale_caches
 
     current, fresh, stale = (tmp_path / name for name in ("current", "fresh", "stale"))
     for folder in (current, fresh, stale):

@@ -14,6 +14,7 @@ from typing import Literal
 
 import numpy as np
 
+from sim.blocks import Record
 from sim.errors import InputError
 from sim.objective import FAILURE_PENALTY, ObjectiveWeights
 from sim.runner import SimResult, simulate
@@ -44,11 +45,9 @@ class Evaluator:
         if not self.scenarios:
             raise InputError("scenarios: at least one scenario is needed")
 
-    def simulate_all(self, gains: np.ndarray, record_torque: bool = False) -> list[SimResult]:
+    def simulate_all(self, gains: np.ndarray, record: Record = False) -> list[SimResult]:
         return [
-            simulate(
-                sc, self.space.controller, gains, weights=self.weights, record_torque=record_torque
-            )
+            simulate(sc, self.space.controller, gains, weights=self.weights, record=record)
             for sc in self.scenarios
         ]
 

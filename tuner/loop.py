@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from sim import SOURCE_HASH
+from sim.cache import source_hash
 from sim.controllers import get_controller
 from sim.errors import InputError
 from sim.objective import FAILURE_PENALTY, ObjectiveWeights
@@ -67,7 +67,7 @@ class TuneSpec:
             "aggregate": self.aggregate,
             "space": {k: v.model_dump() for k, v in sorted(self.search_space.items())},
             "scenarios": self.scenario_hash(),
-            "simulator": SOURCE_HASH,  # other physics: the history would not continue
+            "simulator": source_hash(),  # other physics: the history would not continue
         }
         return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 

@@ -110,7 +110,7 @@ def _evaluate(
     study: Study, scenario: Scenario, gains: dict[str, dict[str, float]], weights: ObjectiveWeights
 ) -> list[SimResult]:
     return [
-        simulate(scenario, c, _case_gains(study, c, gains[c]), weights=weights, record_torque=True)
+        simulate(scenario, c, _case_gains(study, c, gains[c]), weights=weights, record=True)
         for c in study.spec.controllers
         if c in gains
     ]

@@ -1,26 +1,60 @@
-"""What a controller declares: its gains (the default search space) and its step function.
+"""What a controller declares: its gains (the default search space), the rows of its
+parameter and state blocks, and its compiled `init` and `step`.
 
-A step function is compiled (numba) and acts on one sample and one joint:
+The step acts on lane b of chunk c (see `sim.lanes`) and is the same for the joint
+kernel and the full-arm runner:
 
-    tau = step(params, state, t_s, h_s, y_rad, v_meas_rad_s, r_rad, rd_rad_s, rdd_rad_s2,
-               inertia0_kgm2, tau_model_nm, ff_coulomb_nm, ff_viscous_nm_s, tau_max_nm)
+    tau = step(p, s, w, c, b, tick, t_s, h_s, x: Sensed, m: Nominal)
 
-`params` is one row of `prepare(gains, h_s)`, `state` one row of the controller's state
-(initialised by `init(params, state, y_rad)`). `inertia0` is the nominal D (mismatch
-applied), `tau_model` the nominal C0 q' + G0 at the measured state; the step returns the
-saturated torque it applied and has already fed that torque to its observer. The same
-step serves the single-joint kernel and the full-arm runner.
+`p` is the parameter block (rows `params.at`, filled from `prepare(gains, h_s)` by name),
+`s` the state block (rows `state.at`), `w` the controller's buffer block (rows of its own,
+e.g. DOSMC's window), `tick` a counter that is the same for every lane of the chunk
+(`tick(p, c, k)`: DOSMC's window slot), `x` what the controller senses and `m` the nominal
+model it may use. The step returns the saturated torque it applied and has already fed
+that torque to its observer. `init(p, s, w, c, b, y0_rad)` sets the lane's state before
+the first step.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
+import numba as nb
 import numpy as np
 
 from sim.errors import InputError
+from sim.lanes import Layout
+
+
+class Sensed(NamedTuple):
+    """What one lane's controller reads at one control step."""
+
+    y_rad: float  # measured position
+    v_rad_s: float  # measured velocity
+    r_rad: float  # reference position, velocity, acceleration
+    rd_rad_s: float
+    rdd_rad_s2: float
+
+
+class Nominal(NamedTuple):
+    """The controller's knowledge of the plant at one control step."""
+
+    inertia_kgm2: float  # nominal D, mismatch applied
+    tau_model_nm: float  # nominal C0 q' + G0 at the measured state
+    ff_coulomb_nm: float  # friction feedforward coefficients, eq. (27)
+    ff_viscous_nm_s: float
+    tau_max_nm: float
+
+
+@nb.njit(cache=True, nogil=True, inline="always")
+def no_tick(p: np.ndarray, c: int, k: int) -> int:
+    return 0
+
+
+def no_buffer(params: Mapping[str, np.ndarray]) -> int:
+    return 0
 
 
 @dataclass(frozen=True)
@@ -52,12 +86,16 @@ class ControllerSpec:
     name: str
     title: str
     gains: tuple[Gain, ...]
-    prepare: Callable[[Mapping[str, np.ndarray], float], np.ndarray]
-    state_size: Callable[[np.ndarray], int]
-    init: Any  # numba dispatcher (params, state, y0) -> None
+    params: Layout
+    state: Layout
+    prepare: Callable[[Mapping[str, np.ndarray], float], dict[str, np.ndarray]]
+    init: Any  # numba dispatcher (p, s, w, c, b, y0) -> None
     step: Any  # numba dispatcher, signature in the module docstring
     uses_observer_velocity: bool
     uses_model: bool = False  # needs C0 q' + G0 (the arm runner computes it only then)
+    buffer_rows: Callable[[Mapping[str, np.ndarray]], int] = no_buffer
+    tick: Any = no_tick  # numba dispatcher (p, c, k) -> int, the same for a chunk's lanes
+    chunk_uniform: str | None = None  # a parameter that must not vary within a chunk
 
     @property
     def gain_names(self) -> list[str]:

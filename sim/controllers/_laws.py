@@ -8,29 +8,37 @@ from math import comb
 import numba as nb
 import numpy as np
 
-jit_inline = nb.njit(cache=True, nogil=True, inline="always")
+from sim.lanes import LANES
+
+# error_model="numpy": a division by zero gives inf or NaN (the run then fails as data)
+# instead of a Python exception, whose check on every division stops LLVM vectorising.
+jit_inline = nb.njit(cache=True, nogil=True, inline="always", error_model="numpy")
+
+# The laws below are written with selects (`a if cond else b`) rather than Python's
+# min/max or integer `%`, which numba lowers to calls and branches that keep the loop
+# over a chunk's lanes from vectorising.
 
 
 @jit_inline
 def sign(x: float) -> float:
-    if x > 0.0:
-        return 1.0
-    if x < 0.0:
-        return -1.0
-    return 0.0
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+
+
+@jit_inline
+def clip(x: float, low: float, high: float) -> float:
+    above = x if x > low else low
+    return above if above < high else high
 
 
 @jit_inline
 def switching(s: float, boundary_layer: float) -> float:
     """sgn(s), or the saturation s/phi inside a boundary layer phi > 0 (less chattering)."""
-    if boundary_layer > 0.0:
-        return min(1.0, max(-1.0, s / boundary_layer))
-    return sign(s)
+    return clip(s / boundary_layer, -1.0, 1.0) if boundary_layer > 0.0 else sign(s)
 
 
 @jit_inline
 def saturate(x: float, limit: float) -> float:
-    return min(limit, max(-limit, x))
+    return clip(x, -limit, limit)
 
 
 @jit_inline
@@ -42,7 +50,8 @@ def friction_feedforward(velocity: float, coulomb: float, viscous: float) -> flo
 @jit_inline
 def fhan(x1: float, x2: float, r0: float, h0: float) -> float:
     """Han's time-optimal synthesis function, eq. (4); x2 is already scaled by c."""
-    d = max(r0 * h0 * h0, 1e-300)  # guard d = r0 h0^2 > 0
+    d = r0 * h0 * h0
+    d = d if d > 1e-300 else 1e-300  # guard d = r0 h0^2 > 0
     a0 = h0 * x2
     y = x1 + a0
     a1 = math.sqrt(d * (d + 8.0 * abs(y)))
@@ -54,24 +63,32 @@ def fhan(x1: float, x2: float, r0: float, h0: float) -> float:
 
 
 @jit_inline
-def observer_correct(z: np.ndarray, p: np.ndarray, o: int, n: int, y: float) -> None:
-    """Measurement update z <- z + L (y - z1), with L packed in p after Phi and Gamma."""
-    innovation = y - z[0]
+def observer_correct(
+    s: np.ndarray, z: int, p: np.ndarray, o: int, n: int, y: float, c: int, b: int
+) -> None:
+    """Measurement update z <- z + L (y - z1) of lane b of chunk c.
+
+    The n states are the rows from offset z of the state block; Phi, Gamma and L are
+    packed in the n * n + 2 n rows from offset o of the parameter block, L last.
+    """
+    innovation = y - s[c, z + b]
     for i in range(n):
-        z[i] += p[o + n * n + n + i] * innovation
+        s[c, z + i * LANES + b] += p[c, o + (n * n + n + i) * LANES + b] * innovation
 
 
 @jit_inline
-def observer_predict(z: np.ndarray, p: np.ndarray, o: int, n: int, u: float) -> None:
+def observer_predict(
+    s: np.ndarray, z: int, p: np.ndarray, o: int, n: int, u: float, c: int, b: int
+) -> None:
     """Time update z <- Phi z + Gamma u over one control step, in place.
 
     Phi is upper triangular, so row i reads only z[i:], which rows 0..i-1 left untouched.
     """
     for i in range(n):
-        acc = p[o + n * n + i] * u
+        acc = p[c, o + (n * n + i) * LANES + b] * u
         for j in range(i, n):
-            acc += p[o + n * i + j] * z[j]
-        z[i] = acc
+            acc += p[c, o + (n * i + j) * LANES + b] * s[c, z + j * LANES + b]
+        s[c, z + i * LANES + b] = acc
 
 
 def observer_gains(bandwidth: np.ndarray, n_states: int) -> np.ndarray:

@@ -24,8 +24,9 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from sim.controllers._base import ControllerSpec, Gain
+from sim.controllers._base import ControllerSpec, Gain, Nominal, Sensed
 from sim.controllers._laws import (
+    clip,
     fhan,
     friction_feedforward,
     jit_inline,
@@ -35,6 +36,7 @@ from sim.controllers._laws import (
     saturate,
     switching,
 )
+from sim.lanes import LANES, Layout
 
 GAINS = (
     Gain("c1", 0.1, 2000.0, 30.0, "1/s", "log", doc="sliding surface slope, eq. (13)"),
@@ -106,103 +108,122 @@ GAINS = (
     Gain("bound_decay_s", 1e-4, 1e3, 1.0, "s", "log", tune=False, doc="tau_z of zeta1"),
     Gain("bound_until_s", 0.0, 1e3, 0.0, "s", tune=False, doc="t_zeta of zeta2, zeta3"),
 )
-(C1, XI, K, R0, H0, TDC, SIGMA, RATE, TF, BL, SIGMA3, FU, FL, TAUZ, TZETA, WINDOW, OBS) = range(17)
-# state: GPIO z1..z4, TD position and velocity, window sum and index, window buffer
-Z3, Z4, TD_POS, TD_VEL, WSUM, WIDX, WBUF = 2, 3, 4, 5, 6, 7, 8
+PARAMS = Layout(
+    "dosmc params",
+    [
+        "c1",
+        "xi",
+        "k",
+        "td_r0",
+        "td_h0_s",
+        "td_damping",
+        "sigma_z4",
+        "rate_a",
+        "window_s",
+        "boundary_layer",
+        "bound_sigma3",
+        "bound_fu",
+        "bound_fl",
+        "bound_decay_s",
+        "bound_until_s",
+        "window_steps",
+        ("observer", 4 * 4 + 2 * 4),
+    ],
+)
+# GPIO z1..z4, TD position and velocity, the running sum of the window of eq. (20)
+STATE = Layout("dosmc state", ["z1", "z2", "z3", "z4", "td_pos", "td_vel", "window_sum"])
+P, S = PARAMS.at, STATE.at
+STATE_ROWS = STATE.size
 
 
 def window_steps(window_s: np.ndarray, step_s: float) -> np.ndarray:
     return np.maximum(1, np.rint(np.asarray(window_s) / step_s)).astype(float)
 
 
-def prepare(gains: Mapping[str, np.ndarray], step_s: float) -> np.ndarray:
-    columns = [
-        gains[name]
-        for name in (
-            "c1",
-            "xi",
-            "k",
-            "td_r0",
-            "td_h0_s",
-            "td_damping",
-            "sigma_z4",
-            "rate_a",
-            "window_s",
-            "boundary_layer",
-            "bound_sigma3",
-            "bound_fu",
-            "bound_fl",
-            "bound_decay_s",
-            "bound_until_s",
-        )
-    ]
-    columns.append(window_steps(gains["window_s"], step_s))
-    observer = observer_coefficients(gains["wo"], 4, step_s)
-    return np.column_stack([*columns, observer])
+def prepare(gains: Mapping[str, np.ndarray], step_s: float) -> dict[str, np.ndarray]:
+    columns = {name: gains[name] for name in PARAMS.names if name in gains}
+    columns["window_steps"] = window_steps(gains["window_s"], step_s)
+    columns["observer"] = observer_coefficients(gains["wo"], 4, step_s)
+    return columns
 
 
-def state_size(params: np.ndarray) -> int:
-    return WBUF + int(params[:, WINDOW].max())
+def buffer_rows(params: Mapping[str, np.ndarray]) -> int:
+    """The window of eq. (20): one row per control step of the longest t_f."""
+    return int(np.max(params["window_steps"]))
 
 
 @jit_inline
-def init(p: np.ndarray, s: np.ndarray, y0: float) -> None:
-    s[:] = 0.0
-    s[0] = y0
-    s[TD_POS] = y0
+def tick(p: np.ndarray, c: int, k: int) -> int:
+    """The window slot of step k; every lane of a chunk has the same window length."""
+    return k % int(p[c, P.window_steps])
 
 
 @jit_inline
-def regularisation(p: np.ndarray, s: np.ndarray, t: float) -> float:
+def init(p: np.ndarray, s: np.ndarray, w: np.ndarray, c: int, b: int, y0: float) -> None:
+    for row in range(STATE_ROWS):
+        s[c, row * LANES + b] = 0.0
+    s[c, S.z1 + b] = y0
+    s[c, S.td_pos + b] = y0
+
+
+@jit_inline
+def regularisation(
+    p: np.ndarray, s: np.ndarray, w: np.ndarray, c: int, b: int, slot: int, t: float
+) -> float:
     """f(z4) of eq. (18)-(20): running mean of gamma(t - t_f) phi(z4) over t_f seconds."""
-    phi = math.exp(-(s[Z4] * s[Z4]) / (p[SIGMA] * p[SIGMA]))
-    gamma = 0.0 if t < p[TF] else 1.0 - math.exp(-p[RATE] * (t - p[TF]))
-    slot = WBUF + int(s[WIDX])
+    sigma, t_f = p[c, P.sigma_z4 + b], p[c, P.window_s + b]
+    z4 = s[c, S.z4 + b]
+    phi = math.exp(-(z4 * z4) / (sigma * sigma))
+    gamma = 0.0 if t < t_f else 1.0 - math.exp(-p[c, P.rate_a + b] * (t - t_f))
     sample = gamma * phi
-    s[WSUM] += sample - s[slot]
-    s[slot] = sample
-    s[WIDX] = (s[WIDX] + 1.0) % p[WINDOW]
-    return min(1.0, max(0.0, s[WSUM] / p[WINDOW]))
+    # unsigned: numba then emits no negative-index wrap, which LLVM could not vectorise
+    at = np.uint64(slot * LANES + b)
+    s[c, S.window_sum + b] += sample - w[c, at]
+    w[c, at] = sample
+    return clip(s[c, S.window_sum + b] / p[c, P.window_steps + b], 0.0, 1.0)
 
 
 @jit_inline
 def step(
     p: np.ndarray,
     s: np.ndarray,
+    w: np.ndarray,
+    c: int,
+    b: int,
+    tick: int,
     t: float,
     h: float,
-    y: float,
-    v: float,
-    r: float,
-    rd: float,
-    rdd: float,
-    inertia0: float,
-    tau_model: float,
-    ff_c1: float,
-    ff_c2: float,
-    tau_max: float,
+    x: Sensed,
+    m: Nominal,
 ) -> float:
+    c1, inertia = p[c, P.c1 + b], m.inertia_kgm2
     # TD, eq. (3)-(4): smoothed reference, its rate and acceleration. The law uses the
     # states just updated with r(t), as eq. (3) writes them; the previous ones lag r by h.
-    qdd = fhan(s[TD_POS] - r, p[TDC] * s[TD_VEL], p[R0], p[H0])
-    s[TD_POS] += h * s[TD_VEL]
-    s[TD_VEL] += h * qdd
-    qd, qd_dot = s[TD_POS], s[TD_VEL]
-    observer_correct(s, p, OBS, 4, y)  # z(k|k): the GPIO corrected with y(k)
+    td_pos, td_vel = s[c, S.td_pos + b], s[c, S.td_vel + b]
+    qdd = fhan(
+        td_pos - x.r_rad, p[c, P.td_damping + b] * td_vel, p[c, P.td_r0 + b], p[c, P.td_h0_s + b]
+    )
+    qd = td_pos + h * td_vel
+    qd_dot = td_vel + h * qdd
+    s[c, S.td_pos + b], s[c, S.td_vel + b] = qd, qd_dot
+    observer_correct(s, S.z1, p, P.observer, 4, x.y_rad, c, b)  # z(k|k), corrected with y(k)
 
-    e1 = qd - y
-    e2 = qd_dot - s[1]
-    sliding = p[C1] * e1 + e2  # eq. (13)
-    sw = switching(sliding, p[BL])
-    f = regularisation(p, s, t)
-    zeta1 = math.exp(-t / p[TAUZ])
-    zeta23 = 1.0 if t < p[TZETA] else 0.0
-    bound = inertia0 * ((zeta1 * p[SIGMA3] + zeta23 * p[FU]) * sw - zeta23 * p[FL])  # (17)
-    feedforward = friction_feedforward(s[1], ff_c1, ff_c2)
-    accel = p[C1] * e2 + qdd + p[XI] * sw + p[K] * sliding  # eq. (15)
-    tau = inertia0 * (accel - f * s[Z3]) + tau_model + bound + feedforward
-    tau = saturate(tau, tau_max)
-    observer_predict(s, p, OBS, 4, (tau - tau_model - feedforward) / inertia0)
+    z2 = s[c, S.z2 + b]
+    e1 = qd - x.y_rad
+    e2 = qd_dot - z2
+    sliding = c1 * e1 + e2  # eq. (13)
+    sw = switching(sliding, p[c, P.boundary_layer + b])
+    f = regularisation(p, s, w, c, b, tick, t)
+    zeta1 = math.exp(-t / p[c, P.bound_decay_s + b])
+    zeta23 = 1.0 if t < p[c, P.bound_until_s + b] else 0.0
+    bound_gain = zeta1 * p[c, P.bound_sigma3 + b] + zeta23 * p[c, P.bound_fu + b]
+    bound = inertia * (bound_gain * sw - zeta23 * p[c, P.bound_fl + b])  # eq. (17)
+    feedforward = friction_feedforward(z2, m.ff_coulomb_nm, m.ff_viscous_nm_s)
+    accel = c1 * e2 + qdd + p[c, P.xi + b] * sw + p[c, P.k + b] * sliding  # eq. (15)
+    tau = inertia * (accel - f * s[c, S.z3 + b]) + m.tau_model_nm + bound + feedforward
+    tau = saturate(tau, m.tau_max_nm)
+    u = (tau - m.tau_model_nm - feedforward) / inertia
+    observer_predict(s, S.z1, p, P.observer, 4, u, c, b)
     return tau
 
 
@@ -210,10 +231,14 @@ SPEC = ControllerSpec(
     "dosmc",
     "DOSMC",
     GAINS,
+    PARAMS,
+    STATE,
     prepare,
-    state_size,
     init,
     step,
     uses_observer_velocity=True,
     uses_model=True,
+    buffer_rows=buffer_rows,
+    tick=tick,
+    chunk_uniform="window_steps",
 )

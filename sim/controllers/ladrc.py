@@ -13,7 +13,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from sim.controllers._base import ControllerSpec, Gain
+from sim.controllers._base import ControllerSpec, Gain, Nominal, Sensed
 from sim.controllers._laws import (
     friction_feedforward,
     jit_inline,
@@ -22,6 +22,7 @@ from sim.controllers._laws import (
     observer_predict,
     saturate,
 )
+from sim.lanes import Layout
 
 GAINS = (
     Gain("wc", 0.5, 1000.0, 20.0, "rad/s", "log", doc="controller bandwidth"),
@@ -36,52 +37,50 @@ GAINS = (
     ),
     Gain("b0_scale", 0.05, 20.0, 1.0, "", "log", doc="b0 in units of the nominal 1/D0"),
 )
-WC, B0SCALE, OBS = 0, 1, 2
+PARAMS = Layout("ladrc params", ["wc", "b0_scale", ("observer", 3 * 3 + 2 * 3)])
+STATE = Layout("ladrc state", ["z1", "z2", "z3"])  # ESO: position, velocity, disturbance
+P, S = PARAMS.at, STATE.at
 
 
-def prepare(gains: Mapping[str, np.ndarray], step_s: float) -> np.ndarray:
-    observer = observer_coefficients(gains["wo"], 3, step_s)
-    return np.column_stack([gains["wc"], gains["b0_scale"], observer])
-
-
-def state_size(params: np.ndarray) -> int:
-    return 3
+def prepare(gains: Mapping[str, np.ndarray], step_s: float) -> dict[str, np.ndarray]:
+    return {
+        "wc": gains["wc"],
+        "b0_scale": gains["b0_scale"],
+        "observer": observer_coefficients(gains["wo"], 3, step_s),
+    }
 
 
 @jit_inline
-def init(p: np.ndarray, s: np.ndarray, y0: float) -> None:
-    s[0] = y0
-    s[1] = 0.0
-    s[2] = 0.0
+def init(p: np.ndarray, s: np.ndarray, w: np.ndarray, c: int, b: int, y0: float) -> None:
+    s[c, S.z1 + b] = y0
+    s[c, S.z2 + b] = 0.0
+    s[c, S.z3 + b] = 0.0
 
 
 @jit_inline
 def step(
     p: np.ndarray,
     s: np.ndarray,
+    w: np.ndarray,
+    c: int,
+    b: int,
+    tick: int,
     t: float,
     h: float,
-    y: float,
-    v: float,
-    r: float,
-    rd: float,
-    rdd: float,
-    inertia0: float,
-    tau_model: float,
-    ff_c1: float,
-    ff_c2: float,
-    tau_max: float,
+    x: Sensed,
+    m: Nominal,
 ) -> float:
-    observer_correct(s, p, OBS, 3, y)
-    b0 = p[B0SCALE] / inertia0
-    wc = p[WC]
-    u0 = wc * wc * (r - s[0]) + 2.0 * wc * (rd - s[1]) + rdd
-    feedforward = friction_feedforward(s[1], ff_c1, ff_c2)
-    tau = saturate((u0 - s[2]) / b0 + feedforward, tau_max)
-    observer_predict(s, p, OBS, 3, b0 * (tau - feedforward))
+    observer_correct(s, S.z1, p, P.observer, 3, x.y_rad, c, b)
+    b0 = p[c, P.b0_scale + b] / m.inertia_kgm2
+    wc = p[c, P.wc + b]
+    z1, z2, z3 = s[c, S.z1 + b], s[c, S.z2 + b], s[c, S.z3 + b]
+    u0 = wc * wc * (x.r_rad - z1) + 2.0 * wc * (x.rd_rad_s - z2) + x.rdd_rad_s2
+    feedforward = friction_feedforward(z2, m.ff_coulomb_nm, m.ff_viscous_nm_s)
+    tau = saturate((u0 - z3) / b0 + feedforward, m.tau_max_nm)
+    observer_predict(s, S.z1, p, P.observer, 3, b0 * (tau - feedforward), c, b)
     return tau
 
 
 SPEC = ControllerSpec(
-    "ladrc", "LADRC", GAINS, prepare, state_size, init, step, uses_observer_velocity=True
+    "ladrc", "LADRC", GAINS, PARAMS, STATE, prepare, init, step, uses_observer_velocity=True
 )

@@ -12,8 +12,9 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from sim.controllers._base import ControllerSpec, Gain
+from sim.controllers._base import ControllerSpec, Gain, Nominal, Sensed
 from sim.controllers._laws import friction_feedforward, jit_inline, saturate, sign
+from sim.lanes import Layout
 
 GAINS = (
     Gain("kp", 1.0, 1e5, 300.0, "Nm/rad", "log", doc="proportional gain"),
@@ -30,54 +31,56 @@ GAINS = (
     ),
     Gain("i_clamp_nm", 0.0, 1e4, 30.0, "Nm", tune=False, doc="integral term bound"),
 )
-KP, KI, KD, ALPHA, ICLAMP = range(5)
-INTEGRAL, DFILT = range(2)
+PARAMS = Layout("pid params", ["kp", "ki", "kd", "alpha", "i_clamp_nm"])
+STATE = Layout("pid state", ["integral", "derivative"])
+P, S = PARAMS.at, STATE.at
 
 
-def prepare(gains: Mapping[str, np.ndarray], step_s: float) -> np.ndarray:
-    alpha = step_s / (gains["derivative_filter_s"] + step_s)
-    return np.stack([gains["kp"], gains["ki"], gains["kd"], alpha, gains["i_clamp_nm"]], axis=1)
-
-
-def state_size(params: np.ndarray) -> int:
-    return 2
+def prepare(gains: Mapping[str, np.ndarray], step_s: float) -> dict[str, np.ndarray]:
+    return {
+        "kp": gains["kp"],
+        "ki": gains["ki"],
+        "kd": gains["kd"],
+        "alpha": step_s / (gains["derivative_filter_s"] + step_s),  # backward-Euler low-pass
+        "i_clamp_nm": gains["i_clamp_nm"],
+    }
 
 
 @jit_inline
-def init(p: np.ndarray, s: np.ndarray, y0: float) -> None:
-    s[INTEGRAL] = 0.0
-    s[DFILT] = 0.0
+def init(p: np.ndarray, s: np.ndarray, w: np.ndarray, c: int, b: int, y0: float) -> None:
+    s[c, S.integral + b] = 0.0
+    s[c, S.derivative + b] = 0.0
 
 
 @jit_inline
 def step(
     p: np.ndarray,
     s: np.ndarray,
+    w: np.ndarray,
+    c: int,
+    b: int,
+    tick: int,
     t: float,
     h: float,
-    y: float,
-    v: float,
-    r: float,
-    rd: float,
-    rdd: float,
-    inertia0: float,
-    tau_model: float,
-    ff_c1: float,
-    ff_c2: float,
-    tau_max: float,
+    x: Sensed,
+    m: Nominal,
 ) -> float:
-    e1 = r - y
-    s[DFILT] += p[ALPHA] * ((rd - v) - s[DFILT])
-    feedforward = friction_feedforward(v, ff_c1, ff_c2)
-    held = s[INTEGRAL]
-    integral = saturate(held + p[KI] * e1 * h, p[ICLAMP])
-    unsaturated = p[KP] * e1 + integral + p[KD] * s[DFILT] + feedforward
-    if abs(unsaturated) > tau_max and sign(unsaturated) == sign(e1):
-        integral = held  # anti-windup: do not integrate further into saturation
-    s[INTEGRAL] = integral
-    return saturate(p[KP] * e1 + integral + p[KD] * s[DFILT] + feedforward, tau_max)
+    kp, kd = p[c, P.kp + b], p[c, P.kd + b]
+    e1 = x.r_rad - x.y_rad
+    derivative = s[c, S.derivative + b]
+    derivative += p[c, P.alpha + b] * ((x.rd_rad_s - x.v_rad_s) - derivative)
+    s[c, S.derivative + b] = derivative
+    feedforward = friction_feedforward(x.v_rad_s, m.ff_coulomb_nm, m.ff_viscous_nm_s)
+    held = s[c, S.integral + b]
+    integral = saturate(held + p[c, P.ki + b] * e1 * h, p[c, P.i_clamp_nm + b])
+    unsaturated = kp * e1 + integral + kd * derivative + feedforward
+    # anti-windup: do not integrate further into saturation
+    winding = abs(unsaturated) > m.tau_max_nm and sign(unsaturated) == sign(e1)
+    integral = held if winding else integral
+    s[c, S.integral + b] = integral
+    return saturate(kp * e1 + integral + kd * derivative + feedforward, m.tau_max_nm)
 
 
 SPEC = ControllerSpec(
-    "pid", "PID", GAINS, prepare, state_size, init, step, uses_observer_velocity=False
+    "pid", "PID", GAINS, PARAMS, STATE, prepare, init, step, uses_observer_velocity=False
 )

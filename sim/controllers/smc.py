@@ -10,8 +10,9 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from sim.controllers._base import ControllerSpec, Gain
+from sim.controllers._base import ControllerSpec, Gain, Nominal, Sensed
 from sim.controllers._laws import friction_feedforward, jit_inline, saturate, switching
+from sim.lanes import Layout
 
 GAINS = (
     Gain("c", 0.1, 2000.0, 30.0, "1/s", "log", doc="sliding surface slope"),
@@ -27,53 +28,51 @@ GAINS = (
         doc="0: sign function; > 0: saturation within this band",
     ),
 )
-C, XI, K, BL = range(4)
+PARAMS = Layout("smc params", ["c", "xi", "k", "boundary_layer"])
+STATE = Layout("smc state", [])
+P = PARAMS.at
 
 
-def prepare(gains: Mapping[str, np.ndarray], step_s: float) -> np.ndarray:
-    return np.stack([gains["c"], gains["xi"], gains["k"], gains["boundary_layer"]], axis=1)
-
-
-def state_size(params: np.ndarray) -> int:
-    return 1
+def prepare(gains: Mapping[str, np.ndarray], step_s: float) -> dict[str, np.ndarray]:
+    return {name: gains[name] for name in PARAMS.names}
 
 
 @jit_inline
-def init(p: np.ndarray, s: np.ndarray, y0: float) -> None:
-    s[0] = 0.0
+def init(p: np.ndarray, s: np.ndarray, w: np.ndarray, c: int, b: int, y0: float) -> None:
+    pass
 
 
 @jit_inline
 def step(
     p: np.ndarray,
     s: np.ndarray,
+    w: np.ndarray,
+    c: int,
+    b: int,
+    tick: int,
     t: float,
     h: float,
-    y: float,
-    v: float,
-    r: float,
-    rd: float,
-    rdd: float,
-    inertia0: float,
-    tau_model: float,
-    ff_c1: float,
-    ff_c2: float,
-    tau_max: float,
+    x: Sensed,
+    m: Nominal,
 ) -> float:
-    e1 = r - y
-    e2 = rd - v
-    sliding = p[C] * e1 + e2
-    accel = p[C] * e2 + rdd + p[XI] * switching(sliding, p[BL]) + p[K] * sliding
-    tau = inertia0 * accel + tau_model + friction_feedforward(v, ff_c1, ff_c2)
-    return saturate(tau, tau_max)
+    slope = p[c, P.c + b]
+    e1 = x.r_rad - x.y_rad
+    e2 = x.rd_rad_s - x.v_rad_s
+    sliding = slope * e1 + e2
+    reaching = p[c, P.xi + b] * switching(sliding, p[c, P.boundary_layer + b])
+    accel = slope * e2 + x.rdd_rad_s2 + reaching + p[c, P.k + b] * sliding
+    feedforward = friction_feedforward(x.v_rad_s, m.ff_coulomb_nm, m.ff_viscous_nm_s)
+    tau = m.inertia_kgm2 * accel + m.tau_model_nm + feedforward
+    return saturate(tau, m.tau_max_nm)
 
 
 SPEC = ControllerSpec(
     "smc",
     "SMC",
     GAINS,
+    PARAMS,
+    STATE,
     prepare,
-    state_size,
     init,
     step,
     uses_observer_velocity=False,

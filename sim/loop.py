@@ -1,0 +1,213 @@
+"""The control stage that joint mode and arm mode share, compiled once per controller.
+
+Per control step k and chunk c of LANES lanes: sense (the joint angle and velocity plus
+the measurement noise), run the controller's step, account the torque (total variation,
+time at the limit), fold the tracking error into the on-the-fly metrics (closing a hold
+at its last step), record the lanes that were asked for, and pass the command through
+the delay ring to the actuator. What follows, the physics, is the mode's own: the
+compiled single-joint plant of `sim.kernel`, or pinocchio's multibody dynamics in
+`sim.arm`. A measurement or command effect added here therefore acts in both modes.
+
+Every array a chunk touches is a block of rows (`sim.lanes`); `LANE` names the rows of
+the plant's own per-lane state.
+"""
+
+from __future__ import annotations
+
+import types
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import numba as nb
+import numpy as np
+
+from sim.cache import kernel_cache_dir
+from sim.controllers import ControllerSpec
+from sim.controllers._base import Nominal, Sensed
+from sim.controllers._laws import jit_inline
+from sim.lanes import LANES, Layout
+from sim.metrics import (
+    ACCUMULATORS,
+    Holds,
+    Limits,
+    account_torque,
+    close_hold,
+    open_run,
+    track,
+)
+
+# The work block of a run, per chunk: the metric accumulators, then the plant's state per
+# lane (joint angle and velocity, the actuator's two states, the nominal model torque
+# C0 q' + G0, the plant's gravity torque, the command, the command reaching the actuator,
+# the control step at which
+# the run failed or -1), then the delay ring (delay_steps + 1 rows: the commands not yet
+# applied), then the figures of every hold (5 rows each, `sim.metrics.close_hold`).
+LANE = Layout(
+    "plant lanes",
+    ["q", "v", "x1", "x2", "tau_model", "gravity", "tau", "applied", "fail"],
+    start=ACCUMULATORS.end,
+)
+L = LANE.at
+RING_ROW = LANE.end
+
+
+class Blocks(NamedTuple):
+    """The blocks of one run; (n_chunks, rows * LANES) each unless noted.
+
+    The compiled loops take them as separate arguments, in this order: numba loses the
+    writes made inside a `prange` through a tuple of arrays (reads are fine).
+    """
+
+    params: np.ndarray  # the controller's parameters (`spec.params`)
+    state: np.ndarray  # the controller's state (`spec.state`)
+    buffer: np.ndarray  # the controller's buffer rows (DOSMC's window)
+    work: np.ndarray  # accumulators, `LANE`, delay ring, hold figures
+    recorded: np.ndarray  # (2, R, N) float32: error and torque of recorded lanes
+    record_row: np.ndarray  # (n_chunks, LANES) int64: row of the recording, -1 for none
+
+
+class WorkRows(NamedTuple):
+    """Where the rows of a run's work block that depend on the scenario start."""
+
+    ring: int  # offset of the delay ring
+    depth: int  # its rows: delay_steps + 1
+    holds: int  # offset of the hold figures
+
+
+class Signals(NamedTuple):
+    """Per moving joint (J) and control step (N): reference and measurement noise."""
+
+    r: np.ndarray  # (J, N) rad
+    rd: np.ndarray  # (J, N) rad/s
+    rdd: np.ndarray  # (J, N) rad/s^2
+    noise_q: np.ndarray  # (J, N) rad
+    noise_v: np.ndarray  # (J, N) rad/s
+    initial: np.ndarray  # (J,) rad
+
+
+class Drives(NamedTuple):
+    """Per moving joint (J): what the controllers know of it and its torque limit."""
+
+    inertia0: np.ndarray  # nominal D, mismatch applied
+    ff_coulomb: np.ndarray
+    ff_viscous: np.ndarray
+    tau_max: np.ndarray
+
+
+# Templates: `bind` compiles one copy per controller with `init`, `step` and `tick` bound
+# as globals (not closures: numba keys a cached closure on its cell contents, which for
+# a compiled function differ in every process, so a closure would compile at every start).
+init: Any = None
+step: Any = None
+tick: Any = None
+
+
+def _start_chunk(
+    params: np.ndarray,
+    state: np.ndarray,
+    buffer: np.ndarray,
+    work: np.ndarray,
+    signals: Signals,
+    c: int,
+    j: int,
+) -> None:
+    """Lanes at rest at the initial angle, the controller initialised, metrics opened."""
+    y0 = signals.initial[j] + signals.noise_q[j, 0]
+    for b in range(LANES):
+        work[c, L.q + b] = signals.initial[j]
+        work[c, L.v + b] = 0.0
+        work[c, L.x1 + b] = 0.0
+        work[c, L.x2 + b] = 0.0
+        work[c, L.fail + b] = -1.0
+        init(params, state, buffer, c, b, y0)
+        open_run(work, c, b)
+
+
+def _control_chunk(
+    params: np.ndarray,
+    state: np.ndarray,
+    buffer: np.ndarray,
+    work: np.ndarray,
+    recorded: np.ndarray,
+    record_row: np.ndarray,
+    signals: Signals,
+    holds: Holds,
+    drives: Drives,
+    limits: Limits,
+    rows: WorkRows,
+    h: float,
+    c: int,
+    j: int,
+    k: int,
+) -> None:
+    """Control step k of chunk c, whose lanes all drive moving joint j.
+
+    The blocks come one by one and the read-only inputs as groups of arrays: inside a
+    `prange` numba loses writes made through a tuple of arrays, rejects a tuple of such
+    tuples as a parameter, and fails to lower one rebuilt in the loop's body."""
+    t = k * h
+    r, rd, rdd = signals.r[j, k], signals.rd[j, k], signals.rdd[j, k]
+    noise_q, noise_v = signals.noise_q[j, k], signals.noise_v[j, k]
+    inertia0, tau_max = drives.inertia0[j], drives.tau_max[j]
+    ff_coulomb, ff_viscous = drives.ff_coulomb[j], drives.ff_viscous[j]
+    hold = holds.of_step[j, k]
+    stepping = holds.with_steps[j] > 0 and hold >= 0
+    windowed = holds.windowed[j, k] > 0
+    before = holds.before[j, hold] if hold >= 0 else 0.0
+    span = holds.after[j, hold] - before if hold >= 0 else 1.0
+    slot = tick(params, c, k)
+    for b in range(LANES):
+        q = work[c, L.q + b]
+        sensed = Sensed(q + noise_q, work[c, L.v + b] + noise_v, r, rd, rdd)
+        nominal = Nominal(inertia0, work[c, L.tau_model + b], ff_coulomb, ff_viscous, tau_max)
+        tau = step(params, state, buffer, c, b, slot, t, h, sensed, nominal)
+        work[c, L.tau + b] = tau
+        account_torque(work, c, b, k, tau, tau_max)
+        error = float(np.float32(r - q))  # the error as a recording stores it
+        track(work, c, b, k, error, (r - error - before) / span, stepping, windowed, limits)
+    if holds.closing[j, k] > 0:
+        close_hold(work, rows.holds, c, j, hold, holds)
+    if recorded.shape[1] > 0:
+        for b in range(LANES):
+            row = record_row[c, b]
+            if row >= 0:
+                recorded[0, row, k] = np.float32(r - work[c, L.q + b])
+                recorded[1, row, k] = np.float32(work[c, L.tau + b])
+    # the command delay: tau(k) goes into the ring, tau(k - delay) (0 before) comes out
+    slot_in = rows.ring + (k % rows.depth) * LANES
+    slot_out = rows.ring + ((k + 1) % rows.depth) * LANES
+    for b in range(LANES):
+        work[c, slot_in + b] = work[c, L.tau + b]
+        work[c, L.applied + b] = work[c, slot_out + b]
+
+
+def bind(template: Callable[..., Any], name: str, **bound: Any) -> types.FunctionType:
+    """A copy of `template` named for `name` whose globals include `bound`."""
+    namespace = {**template.__globals__, **bound}
+    function = types.FunctionType(template.__code__, namespace, f"{template.__name__}_{name}")
+    function.__qualname__ = function.__name__
+    function.__doc__ = template.__doc__
+    return function
+
+
+def control_stages(spec: ControllerSpec) -> tuple[Any, Any]:
+    """(start_chunk, control_chunk) of one controller, compiled inline into its callers."""
+    bound = {"init": spec.init, "step": spec.step, "tick": spec.tick}
+    return (
+        jit_inline(bind(_start_chunk, spec.name, **bound)),
+        jit_inline(bind(_control_chunk, spec.name, **bound)),
+    )
+
+
+def compile_parallel(function: types.FunctionType, cache: bool = True) -> Any:
+    """A parallel kernel whose machine code is cached in `kernel_cache_dir()`.
+
+    Numba reads its cache folder when a function is decorated, so the folder chosen at
+    the program's start applies to every kernel: they are all built on first use.
+    """
+    previous = nb.config.CACHE_DIR  # type: ignore[attr-defined]
+    nb.config.CACHE_DIR = str(kernel_cache_dir())  # type: ignore[attr-defined]
+    try:
+        return nb.njit(cache=cache, parallel=True, nogil=True, error_model="numpy")(function)
+    finally:
+        nb.config.CACHE_DIR = previous  # type: ignore[attr-defined]
