@@ -39,6 +39,7 @@ from sim.scenario import Scenario, load_scenario  # noqa: E402
 
 SCENARIO = ROOT / "studies" / "scenarios" / "paper_nominal_square.yaml"
 MEMORY_BATCH = 4096
+MAX_DIFFERENCE_RAD = 1e-6  # the two computations must agree to this
 
 
 def scenario(seconds: float = 4.0) -> Scenario:
@@ -85,8 +86,9 @@ def measure_baseline(seconds_of_sim: float = 1.0) -> tuple[float, float]:
     spec = get_controller("dosmc")
     gains = default_gains(1)
     params = spec.prepare(spec.columns(gains), sc.step_s)
+    plant = joint_plant_of(sc)  # built before the clock starts, as the kernel's is
     start = time.perf_counter()
-    positions = run_dosmc(joint_plant_of(sc), params, sc.step_s)
+    positions = run_dosmc(plant, params, sc.step_s)
     took = time.perf_counter() - start
     compiled = simulate(sc, "dosmc", gains, record=True).position_rad[0]
     difference = float(np.max(np.abs(np.asarray(positions) - compiled)))
@@ -128,6 +130,8 @@ def main() -> None:
         print(json.dumps(measure_batch(args.one, args.seconds)))
         return
     baseline, difference = measure_baseline()
+    if difference > MAX_DIFFERENCE_RAD:
+        sys.exit(f"the kernel and the Python loop differ by {difference:.3g} rad (> 1e-6)")
     previous = {} if args.no_previous else previous_rows(args.previous, args.batches)
     rows = []
     for batch in args.batches:
