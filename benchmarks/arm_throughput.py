@@ -103,8 +103,8 @@ def baseline(controller: str, batch: int = 4, seconds: float = 0.1) -> float:
                     inputs.ff_viscous_nm_s[j],
                     inputs.tau_max_nm[j],
                 )
-                tick = spec.tick(p, j, k)
-                tau[j] = spec.step(p, s, w, j, 0, tick, k * h, h, sensed, nominal)
+                shared = spec.tick(p, j, k, k * h)
+                tau[j] = spec.step(p, s, w, j, 0, shared, False, k * h, h, sensed, nominal)
             accel = pin.aba(full, data, q, v, tau)
             v = friction_step(
                 v + h * accel, plant.inertia_home[0], h, inputs.coulomb_nm, inputs.viscous_nm_s

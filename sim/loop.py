@@ -123,6 +123,51 @@ def _start_chunk(
         open_run(work, c, b)
 
 
+class StepScalars(NamedTuple):
+    """What every lane of a chunk reads at one control step of its joint."""
+
+    k: int
+    t: float
+    h: float
+    r: float  # reference position, velocity, acceleration
+    rd: float
+    rdd: float
+    noise_q: float
+    noise_v: float
+    inertia0: float
+    tau_max: float
+    ff_coulomb: float
+    ff_viscous: float
+    before: float  # the hold's level before its edge, and the edge's size
+    span: float
+    stepping: bool  # in a hold with an edge: the step metrics run
+    windowed: bool  # in the hold's steady window
+
+
+def _control_lanes(
+    params: np.ndarray,
+    state: np.ndarray,
+    buffer: np.ndarray,
+    work: np.ndarray,
+    c: int,
+    u: StepScalars,
+    limits: Limits,
+    shared: Any,
+    shared_by_lanes: bool,
+) -> None:
+    for b in range(LANES):
+        q = work[c, L.q + b]
+        sensed = Sensed(q + u.noise_q, work[c, L.v + b] + u.noise_v, u.r, u.rd, u.rdd)
+        model = work[c, L.tau_model + b]
+        nominal = Nominal(u.inertia0, model, u.ff_coulomb, u.ff_viscous, u.tau_max)
+        tau = step(params, state, buffer, c, b, shared, shared_by_lanes, u.t, u.h, sensed, nominal)
+        work[c, L.tau + b] = tau
+        account_torque(work, c, b, u.k, tau, u.tau_max)
+        error = float(np.float32(u.r - q))  # the error as a recording stores it
+        x = (u.r - error - u.before) / u.span
+        track(work, c, b, u.k, error, x, u.stepping, u.windowed, limits)
+
+
 def _control_chunk(
     params: np.ndarray,
     state: np.ndarray,
@@ -145,33 +190,41 @@ def _control_chunk(
     The blocks come one by one and the read-only inputs as groups of arrays: inside a
     `prange` numba loses writes made through a tuple of arrays, rejects a tuple of such
     tuples as a parameter, and fails to lower one rebuilt in the loop's body."""
-    t = k * h
-    r, rd, rdd = signals.r[j, k], signals.rd[j, k], signals.rdd[j, k]
-    noise_q, noise_v = signals.noise_q[j, k], signals.noise_v[j, k]
-    inertia0, tau_max = drives.inertia0[j], drives.tau_max[j]
-    ff_coulomb, ff_viscous = drives.ff_coulomb[j], drives.ff_viscous[j]
     hold = holds.of_step[j, k]
-    stepping = holds.with_steps[j] > 0 and hold >= 0
-    windowed = holds.windowed[j, k] > 0
     before = holds.before[j, hold] if hold >= 0 else 0.0
-    span = holds.after[j, hold] - before if hold >= 0 else 1.0
-    slot = tick(params, c, k)
-    for b in range(LANES):
-        q = work[c, L.q + b]
-        sensed = Sensed(q + noise_q, work[c, L.v + b] + noise_v, r, rd, rdd)
-        nominal = Nominal(inertia0, work[c, L.tau_model + b], ff_coulomb, ff_viscous, tau_max)
-        tau = step(params, state, buffer, c, b, slot, t, h, sensed, nominal)
-        work[c, L.tau + b] = tau
-        account_torque(work, c, b, k, tau, tau_max)
-        error = float(np.float32(r - q))  # the error as a recording stores it
-        track(work, c, b, k, error, (r - error - before) / span, stepping, windowed, limits)
+    u = StepScalars(
+        k,
+        k * h,
+        h,
+        signals.r[j, k],
+        signals.rd[j, k],
+        signals.rdd[j, k],
+        signals.noise_q[j, k],
+        signals.noise_v[j, k],
+        drives.inertia0[j],
+        drives.tau_max[j],
+        drives.ff_coulomb[j],
+        drives.ff_viscous[j],
+        before,
+        holds.after[j, hold] - before if hold >= 0 else 1.0,
+        holds.with_steps[j] > 0 and hold >= 0,
+        holds.windowed[j, k] > 0,
+    )
+    shared = tick(params, c, k, u.t)  # first item: whether the lanes may share the rest
+    # two copies of the lane loop, each with a constant flag, rather than one loop
+    # branching on it: LLVM then drops the path a copy does not take instead of
+    # computing both and selecting
+    if shared[0]:
+        _control_lanes(params, state, buffer, work, c, u, limits, shared, True)
+    else:
+        _control_lanes(params, state, buffer, work, c, u, limits, shared, False)
     if holds.closing[j, k] > 0:
         close_hold(work, rows.holds, c, j, hold, holds)
     if recorded.shape[1] > 0:
         for b in range(LANES):
             row = record_row[c, b]
             if row >= 0:
-                recorded[0, row, k] = np.float32(r - work[c, L.q + b])
+                recorded[0, row, k] = np.float32(u.r - work[c, L.q + b])
                 recorded[1, row, k] = np.float32(work[c, L.tau + b])
     # the command delay: tau(k) goes into the ring, tau(k - delay) (0 before) comes out
     slot_in = rows.ring + (k % rows.depth) * LANES
@@ -193,9 +246,10 @@ def bind(template: Callable[..., Any], name: str, **bound: Any) -> types.Functio
 def control_stages(spec: ControllerSpec) -> tuple[Any, Any]:
     """(start_chunk, control_chunk) of one controller, compiled inline into its callers."""
     bound = {"init": spec.init, "step": spec.step, "tick": spec.tick}
+    lanes = jit_inline(bind(_control_lanes, spec.name, **bound))
     return (
         jit_inline(bind(_start_chunk, spec.name, **bound)),
-        jit_inline(bind(_control_chunk, spec.name, **bound)),
+        jit_inline(bind(_control_chunk, spec.name, _control_lanes=lanes, **bound)),
     )
 
 

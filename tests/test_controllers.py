@@ -147,11 +147,15 @@ def test_dosmc_regularisation_stays_within_zero_and_one() -> None:
         values = []
         for k in range(2000):
             state[0, dosmc.S.z4] = rng.normal(0.0, 10.0 ** rng.uniform(-2, 4))
-            slot = dosmc.tick(params, 0, k)
-            values.append(dosmc.regularisation(params, state, window, 0, 0, slot, k * h))
+            _, slot, gamma, _ = dosmc.tick(params, 0, k, k * h)
+            for shared_by_lanes in (True, False):  # gamma once per chunk, or per lane
+                f = dosmc.regularisation(
+                    params, state, window, 0, 0, slot, gamma, shared_by_lanes, k * h
+                )
+                values.append(f)
         values_arr = np.array(values)
         assert np.all(values_arr >= 0.0) and np.all(values_arr <= 1.0)
-        assert values_arr[0] == 0.0  # no compensation before t_f, eq. (19)
+        assert values_arr[0] == values_arr[1] == 0.0  # no compensation before t_f, eq. (19)
 
 
 @pytest.mark.parametrize("name", list(CONTROLLERS))

@@ -69,6 +69,18 @@ def test_dosmc_windows_of_other_lengths_in_one_batch_run_as_they_do_alone() -> N
         assert alone.objective[0] == batch.objective[i]
 
 
+def test_dosmc_lanes_that_share_no_rate_compute_gamma_per_lane_to_the_same_bits() -> None:
+    """Alone (padding lanes repeat the sample) a chunk shares gamma and zeta1 of eq.
+    (17)-(19) across its lanes; with another rate a beside it, each lane computes them."""
+    sc = load_scenario(SCENARIOS / "paper_disturbance_step.yaml").replace(duration_s=1.5)
+    gains = {"rate_a": np.array([100.0, 5.0, 40.0]), "bound_sigma3": np.array([0.0, 2.0, 5.0])}
+    batch = simulate(sc, "dosmc", gains, record=True)
+    for i in range(3):
+        alone = simulate(sc, "dosmc", {k: v[i : i + 1] for k, v in gains.items()}, record=True)
+        np.testing.assert_array_equal(alone.error_rad[0], batch.error_rad[i])
+        assert alone.sample() == batch.sample(i)
+
+
 def test_samples_beyond_one_chunk_are_independent_of_their_neighbours() -> None:
     sc = load_scenario(SCENARIOS / "paper_nominal_square.yaml").replace(duration_s=2.0)
     rng = np.random.default_rng(1)

@@ -1,18 +1,21 @@
 """What a controller declares: its gains (the default search space), the rows of its
-parameter and state blocks, and its compiled `init` and `step`.
+parameter and state blocks, and its compiled `init`, `step` and `tick`.
 
 The step acts on lane b of chunk c (see `sim.lanes`) and is the same for the joint
 kernel and the full-arm runner:
 
-    tau = step(p, s, w, c, b, tick, t_s, h_s, x: Sensed, m: Nominal)
+    tau = step(p, s, w, c, b, shared, shared_by_lanes, t_s, h_s, x: Sensed, m: Nominal)
 
 `p` is the parameter block (rows `params.at`, filled from `prepare(gains, h_s)` by name),
 `s` the state block (rows `state.at`), `w` the controller's buffer block (rows of its own,
-e.g. DOSMC's window), `tick` a counter that is the same for every lane of the chunk
-(`tick(p, c, k)`: DOSMC's window slot), `x` what the controller senses and `m` the nominal
-model it may use. The step returns the saturated torque it applied and has already fed
-that torque to its observer. `init(p, s, w, c, b, y0_rad)` sets the lane's state before
-the first step.
+e.g. DOSMC's window), `x` what the controller senses and `m` the nominal model it may
+use. `shared = tick(p, c, k, t_s)` is computed once per chunk and control step: a tuple
+whose first item says whether its other items hold for every lane of the chunk (DOSMC:
+the window slot, and gamma and zeta1 where the lanes share their parameters); the step
+gets that first item again as `shared_by_lanes`, a constant in each of the two copies
+of the lane loop the control stage compiles, so a copy keeps only the path it takes.
+The step returns the saturated torque it applied and has already fed that torque to its
+observer. `init(p, s, w, c, b, y0_rad)` sets the lane's state before the first step.
 """
 
 from __future__ import annotations
@@ -49,8 +52,9 @@ class Nominal(NamedTuple):
 
 
 @nb.njit(cache=True, nogil=True, inline="always")
-def no_tick(p: np.ndarray, c: int, k: int) -> int:
-    return 0
+def no_tick(p: np.ndarray, c: int, k: int, t: float) -> tuple[bool]:
+    """Nothing shared by a chunk's lanes."""
+    return (False,)
 
 
 def no_buffer(params: Mapping[str, np.ndarray]) -> int:
@@ -94,7 +98,7 @@ class ControllerSpec:
     uses_observer_velocity: bool
     uses_model: bool = False  # needs C0 q' + G0 (the arm runner computes it only then)
     buffer_rows: Callable[[Mapping[str, np.ndarray]], int] = no_buffer
-    tick: Any = no_tick  # numba dispatcher (p, c, k) -> int, the same for a chunk's lanes
+    tick: Any = no_tick  # numba dispatcher (p, c, k, t) -> (shared_by_lanes, ...)
     chunk_uniform: str | None = None  # a parameter that must not vary within a chunk
 
     @property

@@ -153,9 +153,18 @@ def buffer_rows(params: Mapping[str, np.ndarray]) -> int:
 
 
 @jit_inline
-def tick(p: np.ndarray, c: int, k: int) -> int:
-    """The window slot of step k; every lane of a chunk has the same window length."""
-    return k % int(p[c, P.window_steps])
+def tick(p: np.ndarray, c: int, k: int, t: float) -> tuple[bool, int, float, float]:
+    """Per chunk and step: the window slot (every lane of a chunk has the same window
+    length), and gamma of eq. (19) and zeta1 of eq. (17), computed once when every lane
+    of the chunk has the same rate a, t_f and tau_z (they are not tuned by default)."""
+    rate, t_f, decay = p[c, P.rate_a], p[c, P.window_s], p[c, P.bound_decay_s]
+    same = True
+    for b in range(1, LANES):
+        same = same and p[c, P.rate_a + b] == rate and p[c, P.window_s + b] == t_f
+        same = same and p[c, P.bound_decay_s + b] == decay
+    gamma = 0.0 if t < t_f else 1.0 - math.exp(-rate * (t - t_f))
+    zeta1 = math.exp(-t / decay)
+    return same, k % int(p[c, P.window_steps]), gamma, zeta1
 
 
 @jit_inline
@@ -168,13 +177,24 @@ def init(p: np.ndarray, s: np.ndarray, w: np.ndarray, c: int, b: int, y0: float)
 
 @jit_inline
 def regularisation(
-    p: np.ndarray, s: np.ndarray, w: np.ndarray, c: int, b: int, slot: int, t: float
+    p: np.ndarray,
+    s: np.ndarray,
+    w: np.ndarray,
+    c: int,
+    b: int,
+    slot: int,
+    shared_gamma: float,
+    shared_by_lanes: bool,
+    t: float,
 ) -> float:
     """f(z4) of eq. (18)-(20): running mean of gamma(t - t_f) phi(z4) over t_f seconds."""
     sigma, t_f = p[c, P.sigma_z4 + b], p[c, P.window_s + b]
     z4 = s[c, S.z4 + b]
     phi = math.exp(-(z4 * z4) / (sigma * sigma))
-    gamma = 0.0 if t < t_f else 1.0 - math.exp(-p[c, P.rate_a + b] * (t - t_f))
+    if shared_by_lanes:  # computed once for the chunk by `tick`, from the same parameters
+        gamma = shared_gamma
+    else:
+        gamma = 0.0 if t < t_f else 1.0 - math.exp(-p[c, P.rate_a + b] * (t - t_f))
     sample = gamma * phi
     # unsigned: numba then emits no negative-index wrap, which LLVM could not vectorise
     at = np.uint64(slot * LANES + b)
@@ -190,7 +210,8 @@ def step(
     w: np.ndarray,
     c: int,
     b: int,
-    tick: int,
+    shared: tuple[bool, int, float, float],
+    shared_by_lanes: bool,
     t: float,
     h: float,
     x: Sensed,
@@ -213,8 +234,10 @@ def step(
     e2 = qd_dot - z2
     sliding = c1 * e1 + e2  # eq. (13)
     sw = switching(sliding, p[c, P.boundary_layer + b])
-    f = regularisation(p, s, w, c, b, tick, t)
-    zeta1 = math.exp(-t / p[c, P.bound_decay_s + b])
+    slot, shared_gamma, shared_zeta1 = shared[1], shared[2], shared[3]
+    f = regularisation(p, s, w, c, b, slot, shared_gamma, shared_by_lanes, t)
+    # shared: computed once for the chunk by `tick`, from the same parameters
+    zeta1 = shared_zeta1 if shared_by_lanes else math.exp(-t / p[c, P.bound_decay_s + b])
     zeta23 = 1.0 if t < p[c, P.bound_until_s + b] else 0.0
     bound_gain = zeta1 * p[c, P.bound_sigma3 + b] + zeta23 * p[c, P.bound_fu + b]
     bound = inertia * (bound_gain * sw - zeta23 * p[c, P.bound_fl + b])  # eq. (17)
