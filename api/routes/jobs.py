@@ -13,6 +13,7 @@ from api.specs import build_spec, check_budget
 from api.store import JobNotFoundError, JobStateError
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
+MAX_OFFSET = 2**31 - 1
 
 
 @router.post("", status_code=status.HTTP_201_CREATED, dependencies=[Writer])
@@ -29,7 +30,8 @@ def submit_job(job: JobCreate, store: StoreDep, settings: SettingsDep) -> JobPub
 def list_jobs(
     store: StoreDep,
     state: JobState | None = None,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    # bounded: an integer beyond 64 bits would otherwise reach the database (a 500)
+    offset: Annotated[int, Query(ge=0, le=MAX_OFFSET)] = 0,
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
 ) -> JobsPublic:
     jobs, count = store.list(state, offset, limit)

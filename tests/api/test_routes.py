@@ -1,0 +1,153 @@
+"""Every route in-process: FastAPI's TestClient on a temporary SQLite database.
+
+Fast (not marked slow), so `make test-fast` covers the API; a job is finished by running
+the worker's `run_one` in the test. The real-server tests (`test_service.py`) keep the
+workers, crashes, restarts and PostgreSQL.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+import yaml
+from fastapi.testclient import TestClient
+
+from api.main import create_app
+from api.routes.jobs import MAX_OFFSET
+from api.settings import Settings
+from api.worker import Worker
+
+TINY_JOB = {
+    "controller": "pid",
+    "scenarios": [{"name": "tiny", "duration_s": 0.3, "reference": {"kind": "step"}}],
+    "optimizer": "pso",
+    "iterations": 2,
+    "particles": 4,
+    "seed": 3,
+}
+
+
+@pytest.fixture
+def settings(tmp_path: Path) -> Settings:
+    return Settings(data_dir=tmp_path, db_url=f"sqlite:///{tmp_path / 'jobs.sqlite'}")
+
+
+@pytest.fixture
+def client(settings: Settings) -> Iterator[TestClient]:
+    with TestClient(create_app(settings), raise_server_exceptions=False) as c:
+        yield c
+
+
+def test_a_submitted_job_is_queued_listed_run_and_its_results_served(
+    client: TestClient, settings: Settings
+) -> None:
+    created = client.post("/jobs", json=TINY_JOB)
+    assert created.status_code == 201 and created.json()["state"] == "queued"
+    job_id = created.json()["id"]
+    listed = client.get("/jobs", params={"state": "queued"}).json()
+    assert listed["count"] == 1 and listed["data"][0]["id"] == job_id
+    assert client.get(f"/jobs/{job_id}/result").status_code == 409  # no result yet
+    assert Worker(settings, "test-worker").run_one()
+    job = client.get(f"/jobs/{job_id}").json()
+    assert job["state"] == "succeeded" and job["progress"]["iteration"] == 2
+    result = client.get(f"/jobs/{job_id}/result").json()
+    assert set(result["best_gains"]) >= {"kp", "ki", "kd"}
+    history = client.get(f"/jobs/{job_id}/history").json()
+    assert history["count"] == 2
+    download = client.get(f"/jobs/{job_id}/gains.yaml")
+    assert download.headers["content-type"].startswith("application/yaml")
+    assert "attachment" in download.headers["content-disposition"]
+    assert yaml.safe_load(download.text)["controller"] == "pid"
+    assert client.post(f"/jobs/{job_id}/cancel").status_code == 409  # already finished
+
+
+def test_a_queued_job_is_cancelled_at_once(client: TestClient) -> None:
+    job_id = client.post("/jobs", json=TINY_JOB).json()["id"]
+    assert client.post(f"/jobs/{job_id}/cancel").json()["state"] == "cancelled"
+    assert client.get("/jobs", params={"state": "cancelled"}).json()["count"] == 1
+
+
+@pytest.mark.parametrize(
+    ("params", "field"),
+    [
+        ({"offset": MAX_OFFSET + 1}, "offset"),
+        ({"offset": 140556240354472469669567528960, "limit": 242}, "offset"),
+        ({"limit": 0}, "limit"),
+        ({"limit": 501}, "limit"),
+        ({"state": "dancing"}, "state"),
+    ],
+)
+def test_bad_list_parameters_are_a_422_naming_the_parameter(
+    client: TestClient, params: dict[str, object], field: str
+) -> None:
+    response = client.get("/jobs", params=params)
+    assert response.status_code == 422, response.text
+    assert any(field in item["field"] for item in response.json()["detail"])
+
+
+@pytest.mark.parametrize(
+    ("body", "status", "field"),
+    [
+        ({**TINY_JOB, "controller": "lqr"}, 422, "controller"),
+        ({**TINY_JOB, "optimizer": "annealing"}, 422, "optimizer"),
+        ({**TINY_JOB, "iterations": 0}, 422, "iterations"),
+        ({**TINY_JOB, "particles": 10_000, "iterations": 10_000}, 422, "budget"),
+        ({**TINY_JOB, "particles": 10**6}, 422, "particles"),
+        ({**TINY_JOB, "weights": {"rise_time": float("nan")}}, 422, "weights"),
+        ({"controller": "pid", "study": "no/such/study"}, 422, "study"),
+        ({**TINY_JOB, "scenarios": [{"control_delay_steps": 1.5}]}, 422, "control_delay_steps"),
+    ],
+)
+def test_bad_submissions_are_a_4xx_naming_the_field(
+    client: TestClient, body: dict[str, object], status: int, field: str
+) -> None:
+    response = client.post(
+        "/jobs",
+        content=json.dumps(body, allow_nan=True),
+        headers={"content-type": "application/json"},
+    )
+    assert response.status_code == status, response.text
+    assert field in json.dumps(response.json()["detail"])
+
+
+def test_unknown_jobs_malformed_json_and_oversized_bodies(client: TestClient) -> None:
+    for path in ("/jobs/not-a-job", "/jobs/not-a-job/result", "/jobs/not-a-job/history"):
+        assert client.get(path).status_code == 404, path
+    assert client.post("/jobs/not-a-job/cancel").status_code == 404
+    malformed = client.post(
+        "/jobs", content=b'{"controller": ', headers={"content-type": "application/json"}
+    )
+    assert malformed.status_code == 422
+    huge = client.post(
+        "/jobs", content=b"x" * (300 * 1024), headers={"content-type": "application/json"}
+    )
+    assert huge.status_code == 413 and "body" in huge.json()["detail"]
+
+
+def test_a_token_guards_mutations_and_optionally_reads(tmp_path: Path) -> None:
+    url = f"sqlite:///{tmp_path / 'jobs.sqlite'}"
+    settings = Settings(data_dir=tmp_path, db_url=url, api_token="s3cret")
+    with TestClient(create_app(settings)) as c:
+        assert c.post("/jobs", json=TINY_JOB).status_code == 401
+        wrong = {"Authorization": "Bearer wrong"}
+        assert c.post("/jobs", json=TINY_JOB, headers=wrong).status_code == 401
+        right = {"Authorization": "Bearer s3cret"}
+        job_id = c.post("/jobs", json=TINY_JOB, headers=right).json()["id"]
+        assert c.get(f"/jobs/{job_id}").status_code == 200  # reads open by default
+    guarded = Settings(data_dir=tmp_path, db_url=url, api_token="s3cret", protect_reads=True)
+    with TestClient(create_app(guarded)) as c:
+        assert c.get(f"/jobs/{job_id}").status_code == 401
+        assert c.get(f"/jobs/{job_id}", headers=right).status_code == 200
+
+
+def test_catalogue_and_health(client: TestClient) -> None:
+    controllers = client.get("/controllers").json()
+    assert [c["name"] for c in controllers] == ["pid", "smc", "ladrc", "dosmc"]
+    catalogue = client.get("/scenarios").json()
+    assert "examples/quick" in catalogue["studies"]
+    assert "duration_s" in catalogue["scenario_schema"]["properties"]
+    health = client.get("/healthz").json()
+    assert health["status"] == "ok"
