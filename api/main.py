@@ -17,7 +17,7 @@ from fastapi.responses import JSONResponse
 from api.db import Database, StorageError, upgrade_schema
 from api.routes import catalogue, health, jobs
 from api.settings import Settings
-from api.store import JobStore
+from api.store import IdempotencyConflictError, JobNotFoundError, JobStateError, JobStore
 from sim.errors import InputError
 
 Scope = MutableMapping[str, Any]
@@ -104,6 +104,19 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
     @app.exception_handler(InputError)
     async def input_error(request: Request, exc: InputError) -> JSONResponse:
         return JSONResponse({"detail": str(exc)}, status_code=status.HTTP_422_UNPROCESSABLE_CONTENT)
+
+    # the store's refusals, translated here once for every route
+    @app.exception_handler(JobNotFoundError)
+    async def not_found(request: Request, exc: JobNotFoundError) -> JSONResponse:
+        return JSONResponse({"detail": f"job_id: {exc}"}, status_code=status.HTTP_404_NOT_FOUND)
+
+    @app.exception_handler(JobStateError)
+    async def wrong_state(request: Request, exc: JobStateError) -> JSONResponse:
+        return JSONResponse({"detail": str(exc)}, status_code=status.HTTP_409_CONFLICT)
+
+    @app.exception_handler(IdempotencyConflictError)
+    async def key_reused(request: Request, exc: IdempotencyConflictError) -> JSONResponse:
+        return JSONResponse({"detail": str(exc)}, status_code=status.HTTP_409_CONFLICT)
 
     @app.exception_handler(StorageError)
     async def storage_error(request: Request, exc: StorageError) -> JSONResponse:

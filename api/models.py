@@ -53,3 +53,6 @@ class Job(Base):
     result: Mapped[dict[str, Any] | None] = mapped_column(JSON)
     gains_yaml: Mapped[str | None] = mapped_column(Text)
     error: Mapped[str | None] = mapped_column(Text)
+    # the client's Idempotency-Key (unique) and the sha256 of the request it came with
+    idempotency_key: Mapped[str | None] = mapped_column(String(200), unique=True, index=True)
+    request_sha256: Mapped[str | None] = mapped_column(String(64))

@@ -10,15 +10,18 @@ UPDATE whose row count says whether this worker won it.
 from __future__ import annotations
 
 import datetime as dt
+import hashlib
+import json
 import uuid
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 from sqlalchemy import and_, func, or_, select, update
+from sqlalchemy.exc import IntegrityError
 from sqlalchemy.sql.elements import ColumnElement
 
-from api.db import Database
+from api.db import Database, StorageError
 from api.models import Job, JobState, utcnow
 
 
@@ -28,6 +31,10 @@ class JobNotFoundError(LookupError):
 
 class JobStateError(RuntimeError):
     """The job is not in a state that allows the operation (HTTP 409)."""
+
+
+class IdempotencyConflictError(RuntimeError):
+    """An Idempotency-Key already used with another request (HTTP 409)."""
 
 
 class LeaseLostError(RuntimeError):
@@ -40,6 +47,12 @@ class Progress:
     best_objective: float
     history_entry: dict[str, Any]
     checkpoint: bytes
+
+
+def request_digest(request: dict[str, Any]) -> str:
+    """sha256 of the request's canonical JSON: equal requests, equal digests."""
+    canonical = json.dumps(request, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(canonical.encode()).hexdigest()
 
 
 def _claimable(now: dt.datetime) -> ColumnElement[bool]:
@@ -56,8 +69,22 @@ class JobStore:
     # -- the API side -------------------------------------------------------------------
 
     def create(
-        self, request: dict[str, Any], controller: str, optimizer: str, total_iterations: int
-    ) -> Job:
+        self,
+        request: dict[str, Any],
+        controller: str,
+        optimizer: str,
+        total_iterations: int,
+        idempotency_key: str | None = None,
+    ) -> tuple[Job, bool]:
+        """Store a queued job; returns (job, created). With an idempotency key already
+        stored for the same request, that job instead (created False); for another
+        request, IdempotencyConflictError. Two racing submissions of one key: the unique
+        index lets one insert win, the other reads the winner."""
+        digest = request_digest(request)
+        if idempotency_key is not None:
+            existing = self._by_key(idempotency_key, digest)
+            if existing is not None:
+                return existing, False
         job = Job(
             id=str(uuid.uuid4()),
             state=JobState.QUEUED,
@@ -70,9 +97,28 @@ class JobStore:
             iteration=0,
             total_iterations=total_iterations,
             history=[],
+            idempotency_key=idempotency_key,
+            request_sha256=digest,
         )
+        try:
+            with self.db.session() as s:
+                s.add(job)
+        except StorageError as e:
+            if idempotency_key is None or not isinstance(e.__cause__, IntegrityError):
+                raise
+            winner = self._by_key(idempotency_key, digest)
+            if winner is None:
+                raise
+            return winner, False
+        return job, True
+
+    def _by_key(self, key: str, digest: str) -> Job | None:
         with self.db.session() as s:
-            s.add(job)
+            job = s.scalar(select(Job).where(Job.idempotency_key == key))
+        if job is not None and job.request_sha256 != digest:
+            raise IdempotencyConflictError(
+                f"Idempotency-Key: {key!r} was used for another request (job {job.id})"
+            )
         return job
 
     def get(self, job_id: str) -> Job:

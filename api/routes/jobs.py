@@ -4,26 +4,57 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, HTTPException, Query, Response, status
+from fastapi import APIRouter, Header, HTTPException, Query, Response, status
 
 from api.deps import Reader, SettingsDep, StoreDep, Writer
 from api.models import JobState
 from api.schemas import HistoryPublic, JobCreate, JobPublic, JobsPublic, ResultPublic
 from api.specs import build_spec, check_budget
-from api.store import JobNotFoundError, JobStateError
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 MAX_OFFSET = 2**31 - 1
 
 
-@router.post("", status_code=status.HTTP_201_CREATED, dependencies=[Writer])
-def submit_job(job: JobCreate, store: StoreDep, settings: SettingsDep) -> JobPublic:
-    """Queue a tuning job; it is validated (and its budget checked) before it is stored."""
+IdempotencyKey = Annotated[
+    str | None,
+    Header(
+        alias="Idempotency-Key",
+        min_length=1,
+        max_length=200,
+        pattern=r"^[\x21-\x7e]+$",
+        description="Retries with the same key and body return the same job",
+    ),
+]
+
+
+@router.post(
+    "",
+    status_code=status.HTTP_201_CREATED,
+    dependencies=[Writer],
+    responses={200: {"description": "A retry: the job this Idempotency-Key created"}},
+)
+def submit_job(
+    job: JobCreate,
+    store: StoreDep,
+    settings: SettingsDep,
+    response: Response,
+    idempotency_key: IdempotencyKey = None,
+) -> JobPublic:
+    """Queue a tuning job; it is validated (and its budget checked) before it is stored.
+
+    With an `Idempotency-Key` header, a retry of the same request (a client that timed
+    out after the server had stored it) returns the job the first one created, with 200
+    and `Idempotent-Replayed: true`; the same key with another body is a 409."""
     spec = build_spec(job, settings.studies_dir)
     check_budget(spec, settings.max_budget)
     request = job.model_dump(mode="json", exclude_none=True)
-    created = store.create(request, spec.controller, spec.optimizer, spec.iterations)
-    return JobPublic.of(created)
+    stored, created = store.create(
+        request, spec.controller, spec.optimizer, spec.iterations, idempotency_key
+    )
+    if not created:
+        response.status_code = status.HTTP_200_OK
+        response.headers["Idempotent-Replayed"] = "true"
+    return JobPublic.of(stored)
 
 
 @router.get("", dependencies=[Reader])
@@ -38,35 +69,20 @@ def list_jobs(
     return JobsPublic(data=[JobPublic.of(j) for j in jobs], count=count)
 
 
-def _get(store: StoreDep, job_id: str) -> JobPublic:
-    try:
-        return JobPublic.of(store.get(job_id))
-    except JobNotFoundError as e:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"job_id: {e}") from None
-
-
 @router.get("/{job_id}", dependencies=[Reader])
 def get_job(job_id: str, store: StoreDep) -> JobPublic:
     """State, progress (iteration / total), best objective so far, timings, error."""
-    return _get(store, job_id)
+    return JobPublic.of(store.get(job_id))
 
 
 @router.post("/{job_id}/cancel", dependencies=[Writer])
 def cancel_job(job_id: str, store: StoreDep) -> JobPublic:
     """A queued job is cancelled at once; a running one after its current iteration."""
-    try:
-        return JobPublic.of(store.cancel(job_id))
-    except JobNotFoundError as e:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"job_id: {e}") from None
-    except JobStateError as e:
-        raise HTTPException(status.HTTP_409_CONFLICT, detail=str(e)) from None
+    return JobPublic.of(store.cancel(job_id))
 
 
 def _finished_job(store: StoreDep, job_id: str) -> tuple[JobPublic, dict[str, object], str]:
-    try:
-        job = store.get(job_id)
-    except JobNotFoundError as e:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"job_id: {e}") from None
+    job = store.get(job_id)
     if job.result is None or job.gains_yaml is None:
         reason = f"job {job_id} is {job.state}" + (f": {job.error}" if job.error else "")
         raise HTTPException(status.HTTP_409_CONFLICT, detail=f"no result yet; {reason}")
@@ -100,8 +116,5 @@ def download_gains(job_id: str, store: StoreDep) -> Response:
 @router.get("/{job_id}/history", dependencies=[Reader])
 def get_history(job_id: str, store: StoreDep) -> HistoryPublic:
     """Best and mean objective per iteration so far."""
-    try:
-        history = store.get(job_id).history
-    except JobNotFoundError as e:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, detail=f"job_id: {e}") from None
+    history = store.get(job_id).history
     return HistoryPublic(data=history, count=len(history))

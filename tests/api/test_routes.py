@@ -151,3 +151,22 @@ def test_catalogue_and_health(client: TestClient) -> None:
     assert "duration_s" in catalogue["scenario_schema"]["properties"]
     health = client.get("/healthz").json()
     assert health["status"] == "ok"
+
+
+def test_a_retried_submission_with_its_idempotency_key_returns_the_same_job(
+    client: TestClient,
+) -> None:
+    key = {"Idempotency-Key": "retry-7f3a"}
+    first = client.post("/jobs", json=TINY_JOB, headers=key)
+    again = client.post("/jobs", json=TINY_JOB, headers=key)
+    assert first.status_code == 201 and "Idempotent-Replayed" not in first.headers
+    assert again.status_code == 200 and again.headers["Idempotent-Replayed"] == "true"
+    assert again.json()["id"] == first.json()["id"]
+    assert client.get("/jobs").json()["count"] == 1
+    other = client.post("/jobs", json={**TINY_JOB, "seed": 4}, headers=key)
+    assert other.status_code == 409 and "Idempotency-Key" in other.json()["detail"]
+    without_key = [client.post("/jobs", json=TINY_JOB).json()["id"] for _ in range(2)]
+    assert len(set(without_key)) == 2  # no key: every submission is a job
+    bad = client.post("/jobs", json=TINY_JOB, headers={"Idempotency-Key": "x" * 201})
+    assert bad.status_code == 422
+    assert any("Idempotency-Key" in item["field"] for item in bad.json()["detail"])

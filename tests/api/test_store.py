@@ -8,12 +8,19 @@ import time
 import pytest
 
 from api.models import JobState
-from api.store import JobNotFoundError, JobStateError, JobStore, LeaseLostError, Progress
+from api.store import (
+    IdempotencyConflictError,
+    JobNotFoundError,
+    JobStateError,
+    JobStore,
+    LeaseLostError,
+    Progress,
+)
 
 
 def submit(store: JobStore, n: int = 1) -> list[str]:
     return [
-        store.create({"controller": "pid", "study": "examples/quick"}, "pid", "pso", 4).id
+        store.create({"controller": "pid", "study": "examples/quick"}, "pid", "pso", 4)[0].id
         for _ in range(n)
     ]
 
@@ -120,3 +127,21 @@ def test_list_filters_and_paginates(store: JobStore) -> None:
     assert count == 4 and len(jobs) == 2
     _, total = store.list(None, 0, 50)
     assert total == 5
+
+
+def test_racing_submissions_of_one_idempotency_key_store_one_job(store: JobStore) -> None:
+    from concurrent.futures import ThreadPoolExecutor
+
+    request = {"controller": "pid", "study": "examples/quick", "seed": 1}
+
+    def submit(_: int) -> tuple[str, bool]:
+        job, created = store.create(request, "pid", "pso", 4, idempotency_key="race-1")
+        return job.id, created
+
+    with ThreadPoolExecutor(8) as pool:
+        outcomes = list(pool.map(submit, range(16)))
+    assert len({job_id for job_id, _ in outcomes}) == 1
+    assert sum(created for _, created in outcomes) == 1
+    assert store.counts()["queued"] == 1
+    with pytest.raises(IdempotencyConflictError, match="another request"):
+        store.create({**request, "seed": 2}, "pid", "pso", 4, idempotency_key="race-1")

@@ -45,7 +45,7 @@ def test_a_job_whose_checkpoint_cannot_be_resumed_starts_over_and_succeeds(
     upgrade_schema(url)
     db = Database(url)
     store = JobStore(db)
-    job = store.create(REQUEST, "pid", "pso", 3)
+    job, _ = store.create(REQUEST, "pid", "pso", 3)
     assert store.claim("old-worker", 0.2, 3) is not None
     store.save_progress(
         job.id, "old-worker", 0.2, Progress(1, 9.0, {"iteration": 1}, stale_checkpoint)
