@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from sqlalchemy import and_, func, or_, select, update
+from sqlalchemy import and_, delete, func, or_, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.sql.elements import ColumnElement
 
@@ -47,6 +47,9 @@ class Progress:
     best_objective: float
     history_entry: dict[str, Any]
     checkpoint: bytes
+
+
+FINISHED = [state.value for state in JobState if state.is_finished()]
 
 
 def request_digest(request: dict[str, Any]) -> str:
@@ -165,6 +168,26 @@ class JobStore:
             if dropped.rowcount == 0:  # type: ignore[attr-defined]  # claimed meanwhile
                 s.execute(update(Job).where(Job.id == job_id).values(cancel_requested=True))
         return self.get(job_id)
+
+    def delete(self, job_id: str) -> None:
+        """Remove a finished job and everything stored with it; a queued or running job
+        must be cancelled first (JobStateError)."""
+        with self.db.session() as s:
+            state = s.scalar(select(Job.state).where(Job.id == job_id))
+            if state is None:
+                raise JobNotFoundError(f"job {job_id} not found")
+            if not JobState(state).is_finished():
+                raise JobStateError(f"job {job_id} is {state}: cancel it before deleting it")
+            s.execute(delete(Job).where(Job.id == job_id, Job.state.in_(FINISHED)))
+
+    def prune(self, older_than: dt.timedelta) -> int:
+        """Delete the jobs that finished more than `older_than` ago; returns how many."""
+        cutoff = utcnow() - older_than
+        with self.db.session() as s:
+            removed = s.execute(
+                delete(Job).where(Job.state.in_(FINISHED), Job.finished_at < cutoff)
+            )
+            return int(removed.rowcount)  # type: ignore[attr-defined]
 
     # -- the worker side ----------------------------------------------------------------
 

@@ -235,6 +235,7 @@ app.command()(tune_commands.export)
 app.command()(report_commands.report)
 app.command()(service_commands.serve)
 app.command()(service_commands.worker)
+app.command()(service_commands.prune)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import datetime as dt
 import logging
+import math
 import os
 import subprocess
 import sys
@@ -12,6 +14,9 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+
+from gaintune.console import console, user_errors
+from sim.errors import InputError
 
 log = logging.getLogger("gaintune.serve")
 
@@ -122,3 +127,47 @@ def worker(
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
     settings = Settings(db_url=db) if db else Settings()
     run_worker(settings)
+
+
+DURATION_UNITS_S = {"s": 1.0, "m": 60.0, "h": 3600.0, "d": 86400.0}
+
+
+def parse_duration(text: str) -> dt.timedelta:
+    """'30d', '12h', '90m' or '45s' as a timedelta; InputError naming --older-than."""
+    number, unit = text[:-1], text[-1:]
+    try:
+        value = float(number)
+    except ValueError:
+        value = math.nan
+    if unit not in DURATION_UNITS_S or not math.isfinite(value) or value < 0:
+        raise InputError(f"--older-than: {text!r} is not an age such as 30d, 12h, 90m or 45s")
+    return dt.timedelta(seconds=value * DURATION_UNITS_S[unit])
+
+
+def prune(
+    older_than: Annotated[
+        str, typer.Option("--older-than", help="age since the job finished: 30d, 12h, 90m")
+    ],
+    db: Annotated[str | None, typer.Option(help="SQLAlchemy URL (default: SQLite file)")] = None,
+    data_dir: Annotated[Path | None, typer.Option(help="data directory (SQLite file)")] = None,
+) -> None:
+    """Delete finished jobs (succeeded, failed, cancelled) older than --older-than."""
+    from api.db import Database, upgrade_schema
+    from api.settings import Settings
+    from api.store import JobStore
+
+    with user_errors():
+        age = parse_duration(older_than)
+    overrides: dict[str, object] = {}
+    if db:
+        overrides["db_url"] = db
+    if data_dir:
+        overrides["data_dir"] = data_dir
+    settings = Settings(**overrides)  # type: ignore[arg-type]
+    upgrade_schema(settings.database_url)
+    database = Database(settings.database_url)
+    try:
+        removed = JobStore(database).prune(age)
+    finally:
+        database.dispose()
+    console.print(f"deleted {removed} finished job(s) older than {older_than}")

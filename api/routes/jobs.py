@@ -1,4 +1,4 @@
-"""Jobs: submit, list, get, cancel, result, best-gain YAML, history."""
+"""Jobs: submit, list, get, cancel, delete, result, best-gain YAML, history."""
 
 from __future__ import annotations
 
@@ -79,6 +79,14 @@ def get_job(job_id: str, store: StoreDep) -> JobPublic:
 def cancel_job(job_id: str, store: StoreDep) -> JobPublic:
     """A queued job is cancelled at once; a running one after its current iteration."""
     return JobPublic.of(store.cancel(job_id))
+
+
+@router.delete("/{job_id}", status_code=status.HTTP_204_NO_CONTENT, dependencies=[Writer])
+def delete_job(job_id: str, store: StoreDep) -> Response:
+    """Delete a finished job with its result and history (a 409 while it is queued or
+    running: cancel it first)."""
+    store.delete(job_id)
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
 
 
 def _finished_job(store: StoreDep, job_id: str) -> tuple[JobPublic, dict[str, object], str]:

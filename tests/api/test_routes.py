@@ -170,3 +170,34 @@ def test_a_retried_submission_with_its_idempotency_key_returns_the_same_job(
     bad = client.post("/jobs", json=TINY_JOB, headers={"Idempotency-Key": "x" * 201})
     assert bad.status_code == 422
     assert any("Idempotency-Key" in item["field"] for item in bad.json()["detail"])
+
+
+def test_only_a_finished_job_can_be_deleted(client: TestClient) -> None:
+    job_id = client.post("/jobs", json=TINY_JOB).json()["id"]
+    refused = client.delete(f"/jobs/{job_id}")
+    assert refused.status_code == 409 and "cancel it" in refused.json()["detail"]
+    client.post(f"/jobs/{job_id}/cancel")
+    assert client.delete(f"/jobs/{job_id}").status_code == 204
+    assert client.get(f"/jobs/{job_id}").status_code == 404
+    assert client.delete(f"/jobs/{job_id}").status_code == 404
+
+
+def test_prune_deletes_old_finished_jobs_and_refuses_a_bad_age(
+    client: TestClient, settings: Settings
+) -> None:
+    import subprocess
+    import sys
+
+    from tests.conftest import ROOT
+
+    job_id = client.post("/jobs", json=TINY_JOB).json()["id"]
+    client.post(f"/jobs/{job_id}/cancel")
+    command = [sys.executable, "-m", "gaintune.cli", "prune", "--db", settings.database_url]
+    kept = subprocess.run([*command, "--older-than", "1d"], cwd=ROOT, capture_output=True)
+    assert kept.returncode == 0 and b"deleted 0 finished job(s)" in kept.stdout
+    gone = subprocess.run([*command, "--older-than", "0s"], cwd=ROOT, capture_output=True)
+    assert gone.returncode == 0 and b"deleted 1 finished job(s)" in gone.stdout
+    assert client.get(f"/jobs/{job_id}").status_code == 404
+    bad = subprocess.run([*command, "--older-than", "soon"], cwd=ROOT, capture_output=True)
+    assert bad.returncode == 2 and bad.stderr.decode().count("\n") == 1  # one line
+    assert b"--older-than" in bad.stderr and b"Traceback" not in bad.stderr

@@ -145,3 +145,28 @@ def test_racing_submissions_of_one_idempotency_key_store_one_job(store: JobStore
     assert store.counts()["queued"] == 1
     with pytest.raises(IdempotencyConflictError, match="another request"):
         store.create({**request, "seed": 2}, "pid", "pso", 4, idempotency_key="race-1")
+
+
+def test_finished_jobs_are_deleted_and_pruned_by_age_never_live_ones(store: JobStore) -> None:
+    import datetime as dt
+
+    from sqlalchemy import update
+
+    from api.models import Job
+
+    old, recent, live = submit(store, 3)
+    for job_id in (old, recent):
+        store.cancel(job_id)
+    with pytest.raises(JobStateError, match="cancel it before deleting it"):
+        store.delete(live)
+    month_ago = dt.datetime.now(dt.UTC).replace(tzinfo=None) - dt.timedelta(days=31)
+    with store.db.session() as s:
+        s.execute(update(Job).where(Job.id == old).values(finished_at=month_ago))
+    assert store.prune(dt.timedelta(days=30)) == 1
+    with pytest.raises(JobNotFoundError):
+        store.get(old)
+    assert store.get(recent).state == JobState.CANCELLED
+    assert store.get(live).state == JobState.QUEUED  # queued: never pruned
+    store.delete(recent)
+    with pytest.raises(JobNotFoundError):
+        store.delete(recent)
