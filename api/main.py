@@ -15,6 +15,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
 from api.db import Database, StorageError, upgrade_schema
+from api.observability import RequestContext, make_registry
 from api.routes import catalogue, health, jobs
 from api.settings import Settings
 from api.store import IdempotencyConflictError, JobNotFoundError, JobStateError, JobStore
@@ -72,7 +73,13 @@ async def _no_receive() -> Message:
     return {"type": "http.disconnect"}
 
 
-def create_app(settings: Settings | None = None, *, migrate: bool = True) -> FastAPI:
+def create_app(
+    settings: Settings | None = None,
+    *,
+    migrate: bool = True,
+    worker_restarts: Callable[[], int] | None = None,
+) -> FastAPI:
+    """The app; `worker_restarts` reports the supervisor's replaced workers in /metrics."""
     settings = settings or Settings()
     if migrate:
         upgrade_schema(settings.database_url)
@@ -84,6 +91,7 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
     app.state.settings = settings
     app.state.db = Database(settings.database_url)
     app.state.store = JobStore(app.state.db)
+    app.state.metrics, latency = make_registry(app.state.store, worker_restarts)
     app.include_router(jobs.router)
     app.include_router(catalogue.router)
     app.include_router(health.router)
@@ -126,6 +134,7 @@ def create_app(settings: Settings | None = None, *, migrate: bool = True) -> Fas
         )
 
     app.add_middleware(BodySizeLimit, limit=settings.max_body_bytes)
+    app.add_middleware(RequestContext, latency=latency)  # outermost: sees every answer
     return app
 
 

@@ -169,6 +169,24 @@ class JobStore:
                 s.execute(update(Job).where(Job.id == job_id).values(cancel_requested=True))
         return self.get(job_id)
 
+    def timings(self) -> tuple[Sequence[float], Sequence[float]]:
+        """Seconds from submission to first claim of every started job, and seconds per
+        iteration of every finished job that ran (for the metrics)."""
+        with self.db.session() as s:
+            rows = s.execute(
+                select(Job.created_at, Job.started_at, Job.finished_at, Job.iteration).where(
+                    Job.started_at.is_not(None)
+                )
+            ).all()
+        waits, per_iteration = [], []
+        for created, started, finished, iterations in rows:
+            if started is None:
+                continue
+            waits.append((started - created).total_seconds())
+            if finished is not None and iterations > 0:
+                per_iteration.append((finished - started).total_seconds() / iterations)
+        return waits, per_iteration
+
     def delete(self, job_id: str) -> None:
         """Remove a finished job and everything stored with it; a queued or running job
         must be cancelled first (JobStateError)."""

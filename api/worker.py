@@ -140,7 +140,13 @@ class Worker:
         job = self.store.claim(self.id, self.settings.lease_seconds, self.settings.max_attempts)
         if job is None:
             return False
-        log.info("worker %s: job %s (attempt %d)", self.id, job.id, job.attempts)
+        log.info(
+            "worker %s: job %s (attempt %d)",
+            self.id,
+            job.id,
+            job.attempts,
+            extra={"job_id": job.id, "worker": self.id},
+        )
         self.process(job)
         return True
 
@@ -162,10 +168,21 @@ class Worker:
                 except CheckpointError as e:
                     # e.g. the service was upgraded while the job ran: it cannot continue
                     # exactly, so it starts again rather than fail (its request is intact)
-                    log.warning("worker %s: job %s starts over: %s", self.id, job.id, e)
+                    log.warning(
+                        "worker %s: job %s starts over: %s",
+                        self.id,
+                        job.id,
+                        e,
+                        extra={"job_id": job.id, "worker": self.id},
+                    )
                     result = run_tuning(spec, checkpoint, resume=False, should_stop=should_stop)
         except LeaseLostError:
-            log.warning("worker %s: lost the lease of job %s; leaving it", self.id, job.id)
+            log.warning(
+                "worker %s: lost the lease of job %s; leaving it",
+                self.id,
+                job.id,
+                extra={"job_id": job.id, "worker": self.id},
+            )
             return
         except Exception as e:
             detail = "".join(traceback.format_exception_only(type(e), e)).strip()
@@ -184,8 +201,20 @@ class Worker:
     def _finish(self, job: Job, state: JobState, **fields: Any) -> None:
         try:
             self.store.finish(job.id, self.id, state, **fields)
+            log.info(
+                "worker %s: job %s %s",
+                self.id,
+                job.id,
+                state,
+                extra={"job_id": job.id, "worker": self.id},
+            )
         except LeaseLostError:
-            log.warning("worker %s: job %s was taken over before it finished", self.id, job.id)
+            log.warning(
+                "worker %s: job %s was taken over before it finished",
+                self.id,
+                job.id,
+                extra={"job_id": job.id, "worker": self.id},
+            )
 
 
 def watch_supervisor(stop: threading.Event) -> None:

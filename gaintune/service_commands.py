@@ -90,6 +90,7 @@ def serve(
 
     from api.db import upgrade_schema
     from api.main import create_app
+    from api.observability import configure_logging
     from api.settings import Settings
 
     overrides: dict[str, object] = {}
@@ -100,7 +101,7 @@ def serve(
     settings = Settings(**overrides)  # type: ignore[arg-type]
     if workers < 0:
         raise typer.BadParameter("must be >= 0", param_hint="--workers")
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
+    configure_logging()
     upgrade_schema(settings.database_url)
     supervisor = Supervisor(workers, settings_env(settings))
     supervisor.start()
@@ -112,7 +113,8 @@ def serve(
         settings.database_url,
     )
     try:
-        uvicorn.run(create_app(settings, migrate=False), host=host, port=port, log_level="warning")
+        app = create_app(settings, migrate=False, worker_restarts=lambda: supervisor.restarts)
+        uvicorn.run(app, host=host, port=port, log_level="warning")
     finally:
         supervisor.stop()
 
@@ -121,10 +123,11 @@ def worker(
     db: Annotated[str | None, typer.Option(help="SQLAlchemy URL of the job queue")] = None,
 ) -> None:
     """Run one worker: claim jobs from the database until stopped."""
+    from api.observability import configure_logging
     from api.settings import Settings
     from api.worker import run_worker
 
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
+    configure_logging()
     settings = Settings(db_url=db) if db else Settings()
     run_worker(settings)
 

@@ -201,3 +201,47 @@ def test_prune_deletes_old_finished_jobs_and_refuses_a_bad_age(
     bad = subprocess.run([*command, "--older-than", "soon"], cwd=ROOT, capture_output=True)
     assert bad.returncode == 2 and bad.stderr.decode().count("\n") == 1  # one line
     assert b"--older-than" in bad.stderr and b"Traceback" not in bad.stderr
+
+
+def test_metrics_count_jobs_requests_queue_wait_and_iterations(
+    client: TestClient, settings: Settings
+) -> None:
+    from prometheus_client.parser import text_string_to_metric_families
+
+    client.post("/jobs", json=TINY_JOB)
+    assert Worker(settings, "test-worker").run_one()
+    client.post("/jobs", json=TINY_JOB)
+    response = client.get("/metrics")
+    assert response.status_code == 200 and response.headers["content-type"].startswith("text/")
+    samples = {
+        (sample.name, tuple(sorted(sample.labels.items()))): sample.value
+        for family in text_string_to_metric_families(response.text)
+        for sample in family.samples
+    }
+    assert samples[("gaintune_jobs", (("state", "succeeded"),))] == 1
+    assert samples[("gaintune_jobs", (("state", "queued"),))] == 1
+    assert samples[("gaintune_queue_wait_seconds_count", ())] == 1
+    assert samples[("gaintune_iteration_seconds_count", ())] == 1
+    posted = (("method", "POST"), ("route", "/jobs"), ("status", "201"))
+    assert samples[("gaintune_request_seconds_count", posted)] == 2
+
+
+def test_every_answer_carries_a_request_id_and_logs_are_json_lines(
+    client: TestClient, caplog: pytest.LogCaptureFixture
+) -> None:
+    import logging
+
+    from api.observability import JsonLogFormatter
+
+    given = client.get("/healthz", headers={"X-Request-ID": "trace-42"})
+    assert given.headers["x-request-id"] == "trace-42"
+    made = client.get("/healthz", headers={"X-Request-ID": "not valid\\n"})
+    assert len(made.headers["x-request-id"]) == 32  # refused, a fresh one instead
+    with caplog.at_level(logging.INFO, logger="gaintune.api"):
+        client.get("/jobs/not-a-job", headers={"X-Request-ID": "trace-43"})
+    record = next(r for r in caplog.records if getattr(r, "path", None) == "/jobs/not-a-job")
+    line = json.loads(JsonLogFormatter().format(record))
+    assert line["status"] == 404 and line["method"] == "GET" and line["message"] == "request"
+    job_line = logging.LogRecord("gaintune.worker", logging.INFO, "", 0, "job", None, None)
+    job_line.job_id = "1234"
+    assert json.loads(JsonLogFormatter().format(job_line))["job_id"] == "1234"
