@@ -230,6 +230,49 @@ def test_killing_and_restarting_the_server_loses_nothing(tmp_path: Path) -> None
         last.stop()
 
 
+SHUTDOWN_BOUND_S = 20.0  # README: serve exits within this after SIGTERM
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_stops_serve_gracefully_and_the_next_start_resumes_exactly(
+    tmp_path: Path, sig: signal.Signals
+) -> None:
+    """SIGTERM (or Ctrl-C's SIGINT) to `serve`: the worker stops after its iteration,
+    keeps the checkpoint and gives the job back (queued, no lease), all within the
+    bound; the next start finishes it with the result of an uninterrupted run."""
+    request = {**QUICK_JOB, "controller": "dosmc", "iterations": 25, "particles": 96, "seed": 9}
+    first = start_server(tmp_path, workers=1)
+    with first.client() as client:
+        job_id = client.post("/jobs", json=request).json()["id"]
+        deadline = time.monotonic() + 60
+        while client.get(f"/jobs/{job_id}").json()["progress"]["iteration"] < 3:
+            assert time.monotonic() < deadline
+            time.sleep(0.02)
+    started = time.monotonic()
+    first.process.send_signal(sig)
+    first.process.wait(SHUTDOWN_BOUND_S + 10)
+    assert time.monotonic() - started < SHUTDOWN_BOUND_S
+    idle = start_server(tmp_path, workers=0)
+    try:
+        with idle.client() as client:
+            job = client.get(f"/jobs/{job_id}").json()
+    finally:
+        idle.stop()
+    assert job["state"] == "queued" and job["worker"] is None, job
+    assert 3 <= job["progress"]["iteration"] < 25 and job["attempts"] == 1
+    last = start_server(tmp_path, workers=1)
+    try:
+        with last.client() as client:
+            job = wait_for(client, job_id, {"succeeded", "failed"}, timeout_s=180)
+            assert job["state"] == "succeeded", job
+            result = client.get(f"/jobs/{job_id}/result").json()
+    finally:
+        last.stop()
+    whole = run_tuning(build_spec(JobCreate.model_validate(request), ROOT / "studies"))
+    assert result["best_gains"] == whole.best_gains
+    assert result["best_objective"] == whole.best_objective
+
+
 def test_a_token_guards_mutations_only(tmp_path: Path) -> None:
     server = start_server(tmp_path, workers=0, GAINTUNE_API_TOKEN="s3cret")
     try:
