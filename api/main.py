@@ -15,6 +15,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
 from api.db import Database, StorageError, upgrade_schema
+from api.limits import RateLimit
 from api.observability import RequestContext, make_registry
 from api.routes import catalogue, health, jobs
 from api.settings import Settings
@@ -134,6 +135,7 @@ def create_app(
         )
 
     app.add_middleware(BodySizeLimit, limit=settings.max_body_bytes)
+    app.add_middleware(RateLimit, per_minute=settings.rate_limit_per_minute)
     app.add_middleware(RequestContext, latency=latency)  # outermost: sees every answer
     return app
 

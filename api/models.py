@@ -56,3 +56,4 @@ class Job(Base):
     # the client's Idempotency-Key (unique) and the sha256 of the request it came with
     idempotency_key: Mapped[str | None] = mapped_column(String(200), unique=True, index=True)
     request_sha256: Mapped[str | None] = mapped_column(String(64))
+    client: Mapped[str | None] = mapped_column(String(64), index=True)  # for the quota

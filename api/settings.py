@@ -29,6 +29,17 @@ class Settings(BaseSettings):
     poll_seconds: float = Field(default=0.5, gt=0)
     max_attempts: int = Field(default=3, ge=1, description="claims before a job fails")
     worker_nice: int = Field(default=10, ge=0, le=19)
+    rate_limit_per_minute: int = Field(
+        default=600, ge=1, description="requests per client (token, else address) per minute"
+    )
+    max_queued_jobs: int = Field(
+        default=100, ge=1, description="queued or running jobs per client at once"
+    )
+    max_job_seconds: float = Field(
+        default=6 * 3600.0,
+        gt=0,
+        description="wall-clock cap of one attempt; then failed, best so far kept",
+    )
 
     @property
     def database_url(self) -> str:

@@ -78,6 +78,7 @@ class JobStore:
         optimizer: str,
         total_iterations: int,
         idempotency_key: str | None = None,
+        client: str | None = None,
     ) -> tuple[Job, bool]:
         """Store a queued job; returns (job, created). With an idempotency key already
         stored for the same request, that job instead (created False); for another
@@ -102,6 +103,7 @@ class JobStore:
             history=[],
             idempotency_key=idempotency_key,
             request_sha256=digest,
+            client=client,
         )
         try:
             with self.db.session() as s:
@@ -114,6 +116,11 @@ class JobStore:
                 raise
             return winner, False
         return job, True
+
+    def replay(self, key: str, request: dict[str, Any]) -> Job | None:
+        """The job an Idempotency-Key created for this request, if any (a conflict for
+        another request raises IdempotencyConflictError)."""
+        return self._by_key(key, request_digest(request))
 
     def _by_key(self, key: str, digest: str) -> Job | None:
         with self.db.session() as s:
@@ -168,6 +175,16 @@ class JobStore:
             if dropped.rowcount == 0:  # type: ignore[attr-defined]  # claimed meanwhile
                 s.execute(update(Job).where(Job.id == job_id).values(cancel_requested=True))
         return self.get(job_id)
+
+    def active_count(self, client: str) -> int:
+        """Queued or running jobs a client submitted."""
+        with self.db.session() as s:
+            count = s.scalar(
+                select(func.count())
+                .select_from(Job)
+                .where(Job.client == client, Job.state.in_([JobState.QUEUED, JobState.RUNNING]))
+            )
+        return int(count or 0)
 
     def timings(self) -> tuple[Sequence[float], Sequence[float]]:
         """Seconds from submission to first claim of every started job, and seconds per

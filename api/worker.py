@@ -14,6 +14,7 @@ import pickle
 import socket
 import sys
 import threading
+import time
 import traceback
 import uuid
 from typing import Any
@@ -157,11 +158,15 @@ class Worker:
             self._finish(job, JobState.FAILED, error=str(e))
             return
         checkpoint = DatabaseCheckpoint(self.store, job.id, self.id, self.settings.lease_seconds)
+        started = time.monotonic()
+        capped = threading.Event()  # this attempt ran past GAINTUNE_MAX_JOB_SECONDS
         try:
             with Lease(self.store, job.id, self.id, self.settings) as lease:
 
                 def should_stop() -> bool:
-                    return lease.should_stop() or self.stopping.is_set()
+                    if time.monotonic() - started > self.settings.max_job_seconds:
+                        capped.set()
+                    return lease.should_stop() or self.stopping.is_set() or capped.is_set()
 
                 try:
                     result = run_tuning(spec, checkpoint, resume=True, should_stop=should_stop)
@@ -190,13 +195,27 @@ class Worker:
             return
         if lease.lost:
             return
-        if result.stopped_early and not lease.cancel_requested:  # shutting down
+        error = None
+        if result.stopped_early and capped.is_set() and not lease.cancel_requested:
+            error = (
+                f"wall-clock cap GAINTUNE_MAX_JOB_SECONDS = {self.settings.max_job_seconds:g} s "
+                f"reached after {len(result.history)} of {spec.iterations} iterations; "
+                "the best gains so far are kept"
+            )
+        elif result.stopped_early and not lease.cancel_requested:  # shutting down
             self.store.release(job.id, self.id)
             return
         state = JobState.CANCELLED if lease.cancel_requested else JobState.SUCCEEDED
+        state = JobState.FAILED if error else state
         document = best_gain_document(result, job.request.get("study"))
         document["provenance"]["job"] = job.id
-        self._finish(job, state, result=result_payload(result), gains_yaml=dump_yaml(document))
+        self._finish(
+            job,
+            state,
+            result=result_payload(result),
+            gains_yaml=dump_yaml(document),
+            error=error,
+        )
 
     def _finish(self, job: Job, state: JobState, **fields: Any) -> None:
         try:

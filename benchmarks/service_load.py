@@ -116,7 +116,13 @@ def main() -> None:
     parser.add_argument("--small-jobs", type=int, default=40)
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as data:
-        server = start_server(Path(data), workers=2)
+        # the service's own speed: the per-client limits far above what the load sends
+        server = start_server(
+            Path(data),
+            workers=2,
+            GAINTUNE_RATE_LIMIT_PER_MINUTE="1000000",
+            GAINTUNE_MAX_QUEUED_JOBS="1000000",
+        )
         try:
             with server.client() as client:
                 probe = client.post("/jobs", json=SMALL_JOB).json()["id"]

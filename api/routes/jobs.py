@@ -4,9 +4,10 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Header, HTTPException, Query, Response, status
+from fastapi import APIRouter, Header, HTTPException, Query, Request, Response, status
 
 from api.deps import Reader, SettingsDep, StoreDep, Writer
+from api.limits import client_key
 from api.models import JobState
 from api.schemas import HistoryPublic, JobCreate, JobPublic, JobsPublic, ResultPublic
 from api.specs import build_spec, check_budget
@@ -37,6 +38,7 @@ def submit_job(
     job: JobCreate,
     store: StoreDep,
     settings: SettingsDep,
+    request: Request,
     response: Response,
     idempotency_key: IdempotencyKey = None,
 ) -> JobPublic:
@@ -44,12 +46,25 @@ def submit_job(
 
     With an `Idempotency-Key` header, a retry of the same request (a client that timed
     out after the server had stored it) returns the job the first one created, with 200
-    and `Idempotent-Replayed: true`; the same key with another body is a 409."""
+    and `Idempotent-Replayed: true`; the same key with another body is a 409. A client
+    with `GAINTUNE_MAX_QUEUED_JOBS` queued or running jobs gets a 429."""
     spec = build_spec(job, settings.studies_dir)
     check_budget(spec, settings.max_budget)
-    request = job.model_dump(mode="json", exclude_none=True)
+    body = job.model_dump(mode="json", exclude_none=True)
+    client = client_key(
+        {k.encode("latin-1"): v.encode("latin-1") for k, v in request.headers.items()},
+        request.client.host if request.client else None,
+    )
+    replay = idempotency_key is not None and store.replay(idempotency_key, body) is not None
+    if not replay and store.active_count(client) >= settings.max_queued_jobs:
+        raise HTTPException(
+            status.HTTP_429_TOO_MANY_REQUESTS,
+            detail=f"quota: {settings.max_queued_jobs} queued or running jobs for this client; "
+            "wait for one to finish or cancel one",
+            headers={"Retry-After": "30"},
+        )
     stored, created = store.create(
-        request, spec.controller, spec.optimizer, spec.iterations, idempotency_key
+        body, spec.controller, spec.optimizer, spec.iterations, idempotency_key, client
     )
     if not created:
         response.status_code = status.HTTP_200_OK

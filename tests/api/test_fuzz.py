@@ -28,7 +28,13 @@ pytestmark = pytest.mark.slow
 
 @pytest.fixture(scope="module")
 def served(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ServerProcess]:
-    server = start_server(tmp_path_factory.mktemp("fuzz"), workers=0)
+    # limits far above what the fuzzer sends: a 429 would hide what lies behind it
+    server = start_server(
+        tmp_path_factory.mktemp("fuzz"),
+        workers=0,
+        GAINTUNE_RATE_LIMIT_PER_MINUTE="1000000",
+        GAINTUNE_MAX_QUEUED_JOBS="1000000",
+    )
     yield server
     server.stop()
 
@@ -40,6 +46,8 @@ def api_schema(served: ServerProcess) -> Any:
 
 def refusal_problem(case: Any, response: Any) -> str | None:
     """What is wrong with the answer to one generated request, or None."""
+    if response.status_code == 429:
+        return "429: the fuzzer ran into a limit, so it tested nothing behind it"
     if response.status_code >= 500:
         return f"{response.status_code}: {response.text[:300]}"
     if 400 <= response.status_code < 500:

@@ -245,3 +245,47 @@ def test_every_answer_carries_a_request_id_and_logs_are_json_lines(
     job_line = logging.LogRecord("gaintune.worker", logging.INFO, "", 0, "job", None, None)
     job_line.job_id = "1234"
     assert json.loads(JsonLogFormatter().format(job_line))["job_id"] == "1234"
+
+
+def test_a_client_beyond_its_request_rate_gets_429_with_retry_after(tmp_path: Path) -> None:
+    limited = Settings(
+        data_dir=tmp_path, db_url=f"sqlite:///{tmp_path / 'j.sqlite'}", rate_limit_per_minute=5
+    )
+    with TestClient(create_app(limited)) as c:
+        assert all(c.get("/controllers").status_code == 200 for _ in range(5))
+        refused = c.get("/controllers")
+        assert refused.status_code == 429 and "rate limit" in refused.json()["detail"]
+        assert int(refused.headers["retry-after"]) >= 1
+        assert c.get("/healthz").status_code == 200  # probes are not limited
+        other = c.get("/controllers", headers={"Authorization": "Bearer another-client"})
+        assert other.status_code == 200  # a bucket per client
+
+
+def test_a_client_at_its_job_quota_gets_429_until_one_is_done(tmp_path: Path) -> None:
+    quota = Settings(
+        data_dir=tmp_path, db_url=f"sqlite:///{tmp_path / 'j.sqlite'}", max_queued_jobs=2
+    )
+    with TestClient(create_app(quota)) as c:
+        key = {"Idempotency-Key": "first"}
+        first = c.post("/jobs", json=TINY_JOB, headers=key).json()["id"]
+        c.post("/jobs", json=TINY_JOB)
+        refused = c.post("/jobs", json=TINY_JOB)
+        assert refused.status_code == 429 and "quota" in refused.json()["detail"]
+        assert refused.headers["retry-after"] == "30"
+        assert c.post("/jobs", json=TINY_JOB, headers=key).status_code == 200  # a retry
+        c.post(f"/jobs/{first}/cancel")
+        assert c.post("/jobs", json=TINY_JOB).status_code == 201
+
+
+def test_a_job_past_its_wall_clock_cap_fails_with_its_best_so_far(tmp_path: Path) -> None:
+    capped = Settings(
+        data_dir=tmp_path, db_url=f"sqlite:///{tmp_path / 'j.sqlite'}", max_job_seconds=1e-6
+    )
+    with TestClient(create_app(capped)) as c:
+        job_id = c.post("/jobs", json={**TINY_JOB, "iterations": 50}).json()["id"]
+        assert Worker(capped, "test-worker").run_one()
+        job = c.get(f"/jobs/{job_id}").json()
+        assert job["state"] == "failed" and "GAINTUNE_MAX_JOB_SECONDS" in job["error"]
+        assert 1 <= job["progress"]["iteration"] < 50
+        assert c.get(f"/jobs/{job_id}/result").json()["best_gains"]
+        assert c.get(f"/jobs/{job_id}/gains.yaml").status_code == 200
