@@ -47,10 +47,16 @@ class ServerProcess:
 
 
 def start_server(
-    data_dir: Path, workers: int = 1, db: str | None = None, timeout_s: float = 60.0, **env: str
+    data_dir: Path,
+    workers: int = 1,
+    db: str | None = None,
+    timeout_s: float = 60.0,
+    port: int | None = None,
+    **env: str,
 ) -> ServerProcess:
-    """`gaintune serve` on a free loopback port, with short leases for quick takeovers."""
-    port = free_port()
+    """`gaintune serve` on a loopback port (a free one unless given), with short leases
+    for quick takeovers."""
+    port = port or free_port()
     args = [
         sys.executable,
         "-m",

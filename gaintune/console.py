@@ -37,7 +37,8 @@ def user_errors() -> Iterator[None]:
     try:
         yield
     except InputError as e:
-        err_console.print(f"[bold red]error:[/] {e}", markup=True, highlight=False)
+        # soft_wrap: one line however long, as the error contract promises
+        err_console.print(f"[bold red]error:[/] {e}", markup=True, highlight=False, soft_wrap=True)
         raise typer.Exit(USER_ERROR_EXIT) from None
 
 

@@ -1,0 +1,177 @@
+"""`gaintune submit | jobs | wait | download`: the command line against a remote service.
+
+STUDY is a study on the server (`examples/quick`, as `GET /scenarios` lists them) or a
+local study file, whose scenarios, optimiser, objective, seed and search space are sent
+inline. The server's URL comes from --server or `GAINTUNE_SERVER`, the token from
+`GAINTUNE_API_TOKEN`. Errors print one line and exit with code 2.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from gaintune.client import Client, ServiceError
+from gaintune.console import console, user_errors
+from sim.errors import InputError
+
+# a typo'd URL should not hang: 4 retries from 0.25 s, about 4 s in all
+CLI_RETRIES, CLI_BACKOFF_S = 4, 0.25
+
+ServerOption = Annotated[
+    str | None, typer.Option("--server", help="service URL (default: $GAINTUNE_SERVER)")
+]
+
+
+def _server(server: str | None) -> str:
+    url = server or os.environ.get("GAINTUNE_SERVER")
+    if not url:
+        raise InputError("--server: give the service URL (or set GAINTUNE_SERVER)")
+    return url
+
+
+@contextmanager
+def remote(server: str | None) -> Iterator[Client]:
+    """The service's client; a refusal or an unreachable service (and any other user
+    error inside) prints one line and exits with code 2."""
+    with user_errors():
+        try:
+            with Client(_server(server), retries=CLI_RETRIES, backoff_s=CLI_BACKOFF_S) as client:
+                yield client
+        except ServiceError as e:
+            raise InputError(str(e)) from None
+
+
+def study_request(study: str) -> dict[str, Any]:
+    """The part of a job request that says what to tune on."""
+    path = Path(study)
+    if not path.is_file():
+        return {"study": study.removesuffix(".yaml")}
+    from tuner.study import load_study
+
+    local = load_study(path)
+    spec = local.spec
+    request: dict[str, Any] = {
+        "scenarios": [sc.model_dump(mode="json") for sc in local.scenarios],
+        "optimizer": spec.optimizer.name,
+        "iterations": spec.optimizer.iterations,
+        "particles": spec.optimizer.particles,
+        "seed": spec.seed,
+        "weights": spec.objective.weights.model_dump(),
+        "aggregate": spec.objective.aggregate,
+    }
+    if spec.optimizer.options:
+        request["options"] = spec.optimizer.options
+    return request
+
+
+def _show_progress(client: Client, job_id: str) -> dict[str, Any]:
+    columns = (
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("best J {task.fields[best]}"),
+        TimeElapsedColumn(),
+    )
+    with Progress(*columns, console=console, transient=False) as bar:
+        task = bar.add_task(job_id[:8], total=None, best="-")
+
+        def update(job: dict[str, Any]) -> None:
+            best = job.get("best_objective")
+            bar.update(
+                task,
+                total=job["progress"]["total"],
+                completed=job["progress"]["iteration"],
+                description=f"{job_id[:8]} {job['state']}",
+                best=f"{best:.4g}" if best is not None else "-",
+            )
+
+        return client.wait(job_id, on_progress=update)
+
+
+def _finish(client: Client, job: dict[str, Any], out: Path | None) -> None:
+    if job["state"] != "succeeded":
+        reason = f": {job['error']}" if job.get("error") else ""
+        raise InputError(f"job {job['id']} ended {job['state']}{reason}")
+    if out is not None:
+        out.write_text(client.download(job["id"]))
+        console.print(f"best gains written to {out}")
+
+
+def submit(
+    study: Annotated[str, typer.Argument(help="study on the server, or a local study file")],
+    controller: Annotated[str, typer.Option(help="pid, smc, ladrc or dosmc")],
+    server: ServerOption = None,
+    optimizer: Annotated[str | None, typer.Option(help="pso, tpe, cmaes, gp, nsga2")] = None,
+    iterations: Annotated[int | None, typer.Option(help="iterations")] = None,
+    particles: Annotated[int | None, typer.Option(help="particles (population)")] = None,
+    seed: Annotated[int | None, typer.Option(help="random seed")] = None,
+    wait: Annotated[bool, typer.Option("--wait", help="follow the job until it ends")] = False,
+    out: Annotated[Path | None, typer.Option(help="with --wait: write the best gains")] = None,
+) -> None:
+    """Submit a tuning job to a remote `gaintune serve`."""
+    with remote(server) as client:
+        request = {"controller": controller, **study_request(study)}
+        overrides = {"optimizer": optimizer, "iterations": iterations, "particles": particles}
+        request.update({k: v for k, v in {**overrides, "seed": seed}.items() if v is not None})
+        job = client.submit(request)
+        console.print(f"job {job['id']} {job['state']}")
+        if wait:
+            _finish(client, _show_progress(client, job["id"]), out)
+
+
+def jobs(
+    server: ServerOption = None,
+    state: Annotated[str | None, typer.Option(help="only jobs in this state")] = None,
+    limit: Annotated[int, typer.Option(help="at most this many")] = 50,
+) -> None:
+    """List the jobs of a remote service, newest first."""
+    with remote(server) as client:
+        listing = client.jobs(state, limit=limit)
+    table = Table(title=f"{listing['count']} job(s)")
+    for column in ("id", "state", "controller", "optimizer", "progress", "best J", "created"):
+        table.add_column(column)
+    for job in listing["data"]:
+        best = job.get("best_objective")
+        table.add_row(
+            job["id"],
+            job["state"],
+            job["controller"],
+            job.get("optimizer") or "-",
+            f"{job['progress']['iteration']}/{job['progress']['total']}",
+            f"{best:.4g}" if best is not None else "-",
+            str(job.get("created_at", "-")),
+        )
+    console.print(table)
+
+
+def wait(
+    job_id: Annotated[str, typer.Argument(help="the job's id")],
+    server: ServerOption = None,
+    out: Annotated[Path | None, typer.Option(help="write the best gains when it succeeds")] = None,
+) -> None:
+    """Follow a remote job with a progress bar until it ends (through server restarts)."""
+    with remote(server) as client:
+        _finish(client, _show_progress(client, job_id), out)
+
+
+def download(
+    job_id: Annotated[str, typer.Argument(help="the job's id")],
+    server: ServerOption = None,
+    out: Annotated[Path | None, typer.Option(help="file to write (default: stdout)")] = None,
+) -> None:
+    """Download the best-gain YAML of a finished remote job."""
+    with remote(server) as client:
+        text = client.download(job_id)
+    if out is None:
+        print(text, end="")
+    else:
+        out.write_text(text)
+        console.print(f"best gains written to {out}")

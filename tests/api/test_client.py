@@ -1,0 +1,154 @@
+"""The Python client and the remote command line.
+
+Retries against httpx's mock transport (fast); the commands against a real
+`gaintune serve`, including a server killed and restarted while `gaintune wait` polls.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+import pytest
+
+from api.launch import start_server
+from gaintune.client import Client, ServiceError
+from tests.api.conftest import wait_for
+from tests.conftest import ROOT
+
+QUICK = ["--controller", "pid", "--iterations", "3", "--particles", "4", "--seed", "1"]
+
+
+def scripted(
+    *answers: httpx.Response | Exception,
+) -> tuple[httpx.MockTransport, list[httpx.Request]]:
+    """A transport that gives the answers in order and records the requests."""
+    seen: list[httpx.Request] = []
+    queue = list(answers)
+
+    def handle(request: httpx.Request) -> httpx.Response:
+        seen.append(request)
+        answer = queue.pop(0)
+        if isinstance(answer, Exception):
+            raise answer
+        return answer
+
+    return httpx.MockTransport(handle), seen
+
+
+def test_a_submission_is_retried_with_one_idempotency_key_through_errors() -> None:
+    transport, seen = scripted(
+        httpx.ConnectError("refused"),
+        httpx.Response(503, json={"detail": "the database is unavailable; try again"}),
+        httpx.Response(429, json={"detail": "rate limit"}, headers={"Retry-After": "3"}),
+        httpx.Response(201, json={"id": "abc", "state": "queued"}),
+    )
+    sleeps: list[float] = []
+    client = Client("http://service", transport=transport, sleep=sleeps.append, backoff_s=0.1)
+    assert client.submit({"controller": "pid", "study": "examples/quick"})["id"] == "abc"
+    keys = {request.headers["idempotency-key"] for request in seen}
+    assert len(seen) == 4 and len(keys) == 1  # the same key on every attempt
+    assert sleeps == [0.1, 0.2, 3.0]  # backoff, then the server's Retry-After
+
+
+def test_a_refusal_is_not_retried_and_names_the_field() -> None:
+    detail = [{"field": "controller", "msg": "'lqr' is not registered", "type": "value_error"}]
+    transport, seen = scripted(httpx.Response(422, json={"detail": detail}))
+    client = Client("http://service", transport=transport, sleep=lambda _: None)
+    with pytest.raises(ServiceError, match="422.*controller") as refused:
+        client.submit({"controller": "lqr", "study": "examples/quick"})
+    assert refused.value.status == 422 and refused.value.detail == detail and len(seen) == 1
+
+
+def test_an_unreachable_service_fails_after_the_retries() -> None:
+    transport, seen = scripted(*[httpx.ConnectError("refused")] * 3)
+    client = Client("http://service", transport=transport, retries=2, sleep=lambda _: None)
+    with pytest.raises(ServiceError, match="did not answer: ConnectError"):
+        client.get("some-job")
+    assert len(seen) == 3
+
+
+def gaintune(*args: str, timeout_s: float = 180.0) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "gaintune.cli", *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+        env={**os.environ, "COLUMNS": "200"},
+    )
+
+
+@pytest.mark.slow
+def test_submit_wait_jobs_and_download_against_a_real_server(tmp_path: Path) -> None:
+    server = start_server(tmp_path / "serve", workers=1)
+    try:
+        out = tmp_path / "best.yaml"
+        done = gaintune(
+            "submit", "examples/quick", *QUICK, "--server", server.url, "--wait", "--out", str(out)
+        )
+        assert done.returncode == 0, done.stderr
+        job_id = done.stdout.split()[1]
+        with server.client() as client:
+            assert out.read_text() == client.get(f"/jobs/{job_id}/gains.yaml").text
+        listed = gaintune("jobs", "--server", server.url)
+        assert listed.returncode == 0 and job_id in listed.stdout and "succeeded" in listed.stdout
+        downloaded = gaintune("download", job_id, "--server", server.url)
+        assert downloaded.stdout == out.read_text()
+        local = gaintune(
+            "submit",
+            str(ROOT / "studies/examples/quick.yaml"),
+            *QUICK,
+            "--server",
+            server.url,
+            "--wait",
+        )
+        assert local.returncode == 0, local.stderr  # a local study file, sent inline
+        refused = gaintune(
+            "submit", "examples/quick", "--controller", "lqr", "--server", server.url
+        )
+        assert refused.returncode == 2 and refused.stderr.count("\n") == 1
+        assert "controller" in refused.stderr and "Traceback" not in refused.stderr
+    finally:
+        server.stop()
+
+
+@pytest.mark.slow
+def test_wait_follows_a_job_through_a_server_restart(tmp_path: Path) -> None:
+    data = tmp_path / "serve"
+    first = start_server(data, workers=1)
+    port = int(first.url.rsplit(":", 1)[1])
+    request = {
+        "controller": "dosmc",
+        "study": "examples/quick",
+        "optimizer": "pso",
+        "iterations": 25,
+        "particles": 96,
+        "seed": 5,
+    }
+    with first.client() as client:
+        job_id = client.post("/jobs", json=request).json()["id"]
+    waiting = subprocess.Popen(
+        [sys.executable, "-m", "gaintune.cli", "wait", job_id, "--server", first.url],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(1.5)
+    first.kill()  # the server and its worker go away while `wait` polls
+    time.sleep(1.0)
+    second = start_server(data, workers=1, port=port)
+    try:
+        _, errors = waiting.communicate(timeout=240)
+        assert waiting.returncode == 0, errors
+        with second.client() as client:
+            job = wait_for(client, job_id, {"succeeded", "failed"})
+        assert job["state"] == "succeeded" and job["attempts"] == 2, json.dumps(job)
+    finally:
+        second.stop()
