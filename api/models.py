@@ -6,7 +6,7 @@ import datetime as dt
 import enum
 from typing import Any
 
-from sqlalchemy import JSON, DateTime, Float, Integer, LargeBinary, String, Text
+from sqlalchemy import JSON, DateTime, Enum, Float, Integer, LargeBinary, String, Text
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column
 
 
@@ -25,6 +25,10 @@ class JobState(enum.StrEnum):
         return self in (JobState.SUCCEEDED, JobState.FAILED, JobState.CANCELLED)
 
 
+def _values(states: type[JobState]) -> list[str]:
+    return [state.value for state in states]
+
+
 def utcnow() -> dt.datetime:
     """Naive UTC: stored the same way by SQLite and PostgreSQL, compared in SQL."""
     return dt.datetime.now(dt.UTC).replace(tzinfo=None)
@@ -34,7 +38,14 @@ class Job(Base):
     __tablename__ = "jobs"
 
     id: Mapped[str] = mapped_column(String(36), primary_key=True)
-    state: Mapped[str] = mapped_column(String(16), index=True, default=JobState.QUEUED)
+    # a plain VARCHAR of the state's value, as before the column was typed
+    state: Mapped[JobState] = mapped_column(
+        Enum(
+            JobState, native_enum=False, length=16, values_callable=_values, validate_strings=True
+        ),
+        index=True,
+        default=JobState.QUEUED,
+    )
     controller: Mapped[str] = mapped_column(String(32))
     optimizer: Mapped[str] = mapped_column(String(32))
     request: Mapped[dict[str, Any]] = mapped_column(JSON)

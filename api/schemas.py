@@ -97,7 +97,7 @@ class JobPublic(BaseModel):
 
         return cls(
             id=job.id,
-            state=JobState(job.state),
+            state=job.state,
             controller=job.controller,
             optimizer=job.optimizer,
             progress=Progress(iteration=job.iteration, total=job.total_iterations),
@@ -118,10 +118,9 @@ class JobsPublic(BaseModel):
     count: int
 
 
-class ResultPublic(BaseModel):
-    id: str
-    state: JobState
-    controller: str
+class JobResult(BaseModel):
+    """What a finished job keeps as its result (the job row's `result`)."""
+
     best_gains: dict[str, float]
     best_objective: float
     scenarios: dict[str, dict[str, Any]]
@@ -130,8 +129,25 @@ class ResultPublic(BaseModel):
     stopped_early: bool
 
 
+class ResultPublic(JobResult):
+    id: str
+    state: JobState
+    controller: str
+
+
+class HistoryEntry(BaseModel):
+    """One iteration of a job, as the worker records it (the job row's `history`)."""
+
+    iteration: int
+    best_objective: float
+    iteration_best: float
+    mean_objective: float
+    failed: int
+    elapsed_s: float
+
+
 class HistoryPublic(BaseModel):
-    data: list[dict[str, Any]]
+    data: list[HistoryEntry]
     count: int
 
 

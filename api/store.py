@@ -49,7 +49,7 @@ class Progress:
     checkpoint: bytes
 
 
-FINISHED = [state.value for state in JobState if state.is_finished()]
+FINISHED = [state for state in JobState if state.is_finished()]
 
 
 def request_digest(request: dict[str, Any]) -> str:

@@ -21,7 +21,7 @@ from typing import Any
 
 from api.db import Database
 from api.models import Job, JobState
-from api.schemas import JobCreate
+from api.schemas import HistoryEntry, JobCreate, JobResult
 from api.settings import Settings
 from api.specs import build_spec
 from api.store import JobStore, LeaseLostError, Progress
@@ -41,14 +41,14 @@ class DatabaseCheckpoint:
 
     def save(self, state: dict[str, Any]) -> None:
         last = state["history"][-1]
-        entry = {
-            "iteration": last.iteration,
-            "best_objective": last.best_objective,
-            "iteration_best": last.iteration_best,
-            "mean_objective": last.mean_objective,
-            "failed": last.failed,
-            "elapsed_s": last.elapsed_s,
-        }
+        entry = HistoryEntry(
+            iteration=last.iteration,
+            best_objective=last.best_objective,
+            iteration_best=last.iteration_best,
+            mean_objective=last.mean_objective,
+            failed=last.failed,
+            elapsed_s=last.elapsed_s,
+        ).model_dump()
         self.store.save_progress(
             self.job_id,
             self.worker,
@@ -106,14 +106,15 @@ class Lease:
 
 
 def result_payload(result: TuneResult) -> dict[str, Any]:
-    return {
-        "best_gains": result.best_gains,
-        "best_objective": result.best_objective,
-        "scenarios": result.scenario_metrics,
-        "pareto_front": result.pareto,
-        "iterations_done": result.iterations_done,
-        "stopped_early": result.stopped_early,
-    }
+    """The job row's `result`: a `JobResult`, stored as JSON."""
+    return JobResult(
+        best_gains=result.best_gains,
+        best_objective=result.best_objective,
+        scenarios=result.scenario_metrics,
+        pareto_front=result.pareto,
+        iterations_done=result.iterations_done,
+        stopped_early=result.stopped_early,
+    ).model_dump(mode="json")
 
 
 class Worker:

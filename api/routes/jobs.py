@@ -9,7 +9,15 @@ from fastapi import APIRouter, Header, HTTPException, Query, Request, Response, 
 from api.deps import Reader, SettingsDep, StoreDep, Writer
 from api.limits import client_key
 from api.models import JobState
-from api.schemas import HistoryPublic, JobCreate, JobPublic, JobsPublic, ResultPublic
+from api.schemas import (
+    HistoryEntry,
+    HistoryPublic,
+    JobCreate,
+    JobPublic,
+    JobResult,
+    JobsPublic,
+    ResultPublic,
+)
 from api.specs import build_spec, check_budget
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
@@ -116,7 +124,8 @@ def _finished_job(store: StoreDep, job_id: str) -> tuple[JobPublic, dict[str, ob
 def get_result(job_id: str, store: StoreDep) -> ResultPublic:
     """Best gains, per-scenario metrics and, for NSGA-II, the Pareto front."""
     job, result, _ = _finished_job(store, job_id)
-    return ResultPublic(id=job.id, state=job.state, controller=job.controller, **result)  # type: ignore[arg-type]
+    stored = JobResult.model_validate(result)
+    return ResultPublic(id=job.id, state=job.state, controller=job.controller, **dict(stored))
 
 
 @router.get(
@@ -139,5 +148,5 @@ def download_gains(job_id: str, store: StoreDep) -> Response:
 @router.get("/{job_id}/history", dependencies=[Reader])
 def get_history(job_id: str, store: StoreDep) -> HistoryPublic:
     """Best and mean objective per iteration so far."""
-    history = store.get(job_id).history
+    history = [HistoryEntry.model_validate(entry) for entry in store.get(job_id).history]
     return HistoryPublic(data=history, count=len(history))
