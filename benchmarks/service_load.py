@@ -6,7 +6,11 @@ Starts `gaintune serve --workers 2` on a loopback port with a fresh SQLite datab
 Phase 1 (baseline, same run): p50/p95 of GET /jobs/{id} and POST /jobs while the workers
 run only the small jobs the load submits. Phase 2: jobs per minute for small jobs.
 Phase 3: the same bounded load while two long tuning jobs keep both workers (and both
-cores) busy. Reads are the goal: p95 under 50 ms while tuning.
+cores) busy. Reads are the goal: p95 under 50 ms while tuning. Phase 4, still tuning:
+GET /jobs/{id} from 1, 2, 4, 8 and 16 client threads, the requests per second each
+sustains and its p95: the highest rate with p95 under 50 ms is what one `serve` takes.
+Phase 5: the 429 path, on a second server whose rate limit refuses all but the first
+request of a minute: the p50/p95 of a refusal against that of a read.
 """
 
 from __future__ import annotations
@@ -87,6 +91,40 @@ def load(url: str, job_id: str, reads: int, writes: int) -> dict[str, float]:
     }
 
 
+def read_rate(url: str, job_id: str, clients: int, per_client: int) -> dict[str, float]:
+    """Requests per second and p95 of GET /jobs/{id} from `clients` threads at once."""
+
+    def reader(_: int) -> list[float]:
+        with httpx.Client(base_url=url, timeout=30) as client:
+            return [timed(client, "GET", f"/jobs/{job_id}") for _ in range(per_client)]
+
+    start = time.perf_counter()
+    with ThreadPoolExecutor(clients) as pool:
+        times = [t for part in pool.map(reader, range(clients)) for t in part]
+    seconds = time.perf_counter() - start
+    return {"clients": clients, "rps": len(times) / seconds, "p95_ms": percentile(times, 0.95)}
+
+
+def refusal_cost(data: Path, requests: int) -> dict[str, float]:
+    """p50/p95 of a 429 (a server limiting every client to one request a minute)."""
+    server = start_server(data, workers=0, GAINTUNE_RATE_LIMIT_PER_MINUTE="1")
+    try:
+        with server.client() as client:
+            refused: list[float] = []
+            for _ in range(requests):
+                start = time.perf_counter()
+                response = client.get("/controllers")
+                if response.status_code == 429:
+                    refused.append((time.perf_counter() - start) * 1000.0)
+    finally:
+        server.stop()
+    return {
+        "refused_p50_ms": statistics.median(refused),
+        "refused_p95_ms": percentile(refused, 0.95),
+        "refused": len(refused),
+    }
+
+
 def wait_running(client: httpx.Client, ids: list[str], timeout_s: float = 60) -> None:
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
@@ -133,15 +171,21 @@ def main() -> None:
                 ]
                 wait_running(client, long_ids)
                 busy = load(server.url, probe, args.reads, args.writes)
+                ramp = [read_rate(server.url, probe, n, 100) for n in (1, 2, 4, 8, 16)]
                 for job_id in long_ids:
                     client.post(f"/jobs/{job_id}/cancel")
         finally:
             server.stop()
+        refusals = refusal_cost(Path(data) / "limited", 200)
+    within = [r["rps"] for r in ramp if r["p95_ms"] < 50.0]
     row = {
         "idle": idle,
         "busy": busy,
         "jobs_per_minute": throughput,
         "read_p95_ratio_busy_to_idle": busy["read_p95_ms"] / idle["read_p95_ms"],
+        "read_ramp_busy": ramp,
+        "max_read_rps_p95_under_50ms": max(within) if within else None,
+        "rate_limited": refusals,
     }
     if args.json:
         print(json.dumps(row, indent=2))
@@ -155,6 +199,18 @@ def main() -> None:
     print(
         f"read p95 busy/idle: {row['read_p95_ratio_busy_to_idle']:.2f}; small jobs: "
         f"{throughput:.0f} per minute"
+    )
+    for r in ramp:
+        print(
+            f"both workers tuning, {r['clients']:>2.0f} clients: GET /jobs/{{id}} "
+            f"{r['rps']:.0f} req/s, p95 {r['p95_ms']:.1f} ms"
+        )
+    best = row["max_read_rps_p95_under_50ms"]
+    print(f"highest read rate with p95 under 50 ms: {f'{best:.0f} req/s' if best else 'none'}")
+    print(
+        f"429 path: p50 {refusals['refused_p50_ms']:.1f} ms "
+        f"p95 {refusals['refused_p95_ms']:.1f} ms ({refusals['refused']:.0f} refusals; "
+        f"reads above: p50 {idle['read_p50_ms']:.1f} ms)"
     )
 
 
