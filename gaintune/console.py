@@ -9,6 +9,14 @@ from typing import Any
 
 import typer
 from rich.console import Console
+from rich.progress import (
+    BarColumn,
+    MofNCompleteColumn,
+    Progress,
+    TextColumn,
+    TimeElapsedColumn,
+    TimeRemainingColumn,
+)
 from rich.table import Table
 
 from sim.errors import InputError
@@ -66,3 +74,18 @@ def metrics_table(
             _fmt(metrics.get("success"), ""),
         )
     return table
+
+
+def tuning_progress(target: Console) -> Progress:
+    """The bar of a tuning run, local or remote: iterations, best objective, ETA."""
+    return Progress(
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn("best J {task.fields[best]}"),
+        TimeElapsedColumn(),
+        TextColumn("ETA"),
+        TimeRemainingColumn(),
+        console=target,
+        transient=False,
+    )

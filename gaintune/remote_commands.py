@@ -15,11 +15,10 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from gaintune.client import Client, ServiceError
-from gaintune.console import console, user_errors
+from gaintune.console import console, tuning_progress, user_errors
 from sim.errors import InputError
 
 # a typo'd URL should not hang: 4 retries from 0.25 s, about 4 s in all
@@ -73,14 +72,7 @@ def study_request(study: str) -> dict[str, Any]:
 
 
 def _show_progress(client: Client, job_id: str) -> dict[str, Any]:
-    columns = (
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("best J {task.fields[best]}"),
-        TimeElapsedColumn(),
-    )
-    with Progress(*columns, console=console, transient=False) as bar:
+    with tuning_progress(console) as bar:
         task = bar.add_task(job_id[:8], total=None, best="-")
 
         def update(job: dict[str, Any]) -> None:

@@ -11,7 +11,7 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -78,6 +78,18 @@ class Supervisor:
                 proc.kill()
 
 
+def service_settings(db: str | None, data_dir: Path | None) -> Any:
+    """The environment's settings with --db and --data-dir applied."""
+    from api.settings import Settings
+
+    overrides: dict[str, object] = {}
+    if db:
+        overrides["db_url"] = db
+    if data_dir:
+        overrides["data_dir"] = data_dir
+    return Settings(**overrides)  # type: ignore[arg-type]
+
+
 def serve(
     host: Annotated[str, typer.Option(help="address to listen on")] = "127.0.0.1",
     port: Annotated[int, typer.Option(help="port")] = 8000,
@@ -91,14 +103,8 @@ def serve(
     from api.db import upgrade_schema
     from api.main import create_app
     from api.observability import configure_logging
-    from api.settings import Settings
 
-    overrides: dict[str, object] = {}
-    if db:
-        overrides["db_url"] = db
-    if data_dir:
-        overrides["data_dir"] = data_dir
-    settings = Settings(**overrides)  # type: ignore[arg-type]
+    settings = service_settings(db, data_dir)
     if workers < 0:
         raise typer.BadParameter("must be >= 0", param_hint="--workers")
     configure_logging()
@@ -156,17 +162,11 @@ def prune(
 ) -> None:
     """Delete finished jobs (succeeded, failed, cancelled) older than --older-than."""
     from api.db import Database, upgrade_schema
-    from api.settings import Settings
     from api.store import JobStore
 
     with user_errors():
         age = parse_duration(older_than)
-    overrides: dict[str, object] = {}
-    if db:
-        overrides["db_url"] = db
-    if data_dir:
-        overrides["data_dir"] = data_dir
-    settings = Settings(**overrides)  # type: ignore[arg-type]
+    settings = service_settings(db, data_dir)
     upgrade_schema(settings.database_url)
     database = Database(settings.database_url)
     try:

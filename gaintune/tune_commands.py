@@ -16,17 +16,9 @@ from types import FrameType
 from typing import Annotated, Any
 
 import typer
-from rich.progress import (
-    BarColumn,
-    MofNCompleteColumn,
-    Progress,
-    TextColumn,
-    TimeElapsedColumn,
-    TimeRemainingColumn,
-)
 from rich.table import Table
 
-from gaintune.console import console, err_console, metrics_table, user_errors
+from gaintune.console import console, err_console, metrics_table, tuning_progress, user_errors
 from sim.errors import InputError
 
 INTERRUPTED_EXIT = 130
@@ -65,16 +57,7 @@ def run_with_progress(spec: Any, checkpoint: Any, resume: bool, label: str, stop
     """run_tuning with a progress bar: iteration, best objective, ETA."""
     from tuner.loop import IterationRecord, run_tuning
 
-    columns = (
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
-        MofNCompleteColumn(),
-        TextColumn("best J {task.fields[best]}"),
-        TimeElapsedColumn(),
-        TextColumn("ETA"),
-        TimeRemainingColumn(),
-    )
-    with Progress(*columns, console=err_console, transient=False) as progress:
+    with tuning_progress(err_console) as progress:
         task = progress.add_task(label, total=spec.iterations, best="-")
 
         def on_iteration(record: IterationRecord) -> None:
