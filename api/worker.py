@@ -26,7 +26,7 @@ from api.settings import Settings
 from api.specs import build_spec
 from api.store import JobStore, LeaseLostError, Progress
 from sim.errors import InputError
-from tuner.checkpoint import CheckpointError
+from tuner.checkpoint import CheckpointError, RunState, run_state
 from tuner.export import best_gain_document, dump_yaml
 from tuner.loop import TuneResult, run_tuning
 
@@ -39,8 +39,8 @@ class DatabaseCheckpoint:
     def __init__(self, store: JobStore, job_id: str, worker: str, lease_s: float) -> None:
         self.store, self.job_id, self.worker, self.lease_s = store, job_id, worker, lease_s
 
-    def save(self, state: dict[str, Any]) -> None:
-        last = state["history"][-1]
+    def save(self, state: RunState) -> None:
+        last = state.history[-1]
         entry = HistoryEntry(
             iteration=last.iteration,
             best_objective=last.best_objective,
@@ -54,21 +54,22 @@ class DatabaseCheckpoint:
             self.worker,
             self.lease_s,
             Progress(
-                state["iteration"],
-                float(state["best_objective"]),
+                state.iteration,
+                float(state.best_objective),
                 entry,
                 pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL),
             ),
         )
 
-    def load(self) -> dict[str, Any] | None:
+    def load(self) -> RunState | None:
         blob = self.store.load_checkpoint(self.job_id)
         if blob is None:
             return None
         try:
-            return dict(pickle.loads(blob))
+            loaded = pickle.loads(blob)
         except Exception as e:  # written by another version of the code
             raise CheckpointError(f"checkpoint: cannot be read ({type(e).__name__})") from e
+        return run_state(loaded, f"job {self.job_id}'s checkpoint")
 
 
 class Lease:

@@ -10,16 +10,42 @@ from __future__ import annotations
 import os
 import pickle
 import tempfile
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, Protocol
+
+import numpy as np
 
 from sim.errors import InputError
 
 
-class CheckpointStore(Protocol):
-    def save(self, state: dict[str, Any]) -> None: ...
+@dataclass
+class RunState:
+    """Everything a tuning run needs to continue exactly where it stopped."""
 
-    def load(self) -> dict[str, Any] | None: ...
+    fingerprint: str  # the run it belongs to (spec, scenarios, simulator's sources)
+    iteration: int  # iterations done
+    optimizer: dict[str, Any]  # the optimiser's own state (`Optimizer.state()`)
+    history: list[Any]  # `tuner.loop.IterationRecord` per iteration
+    best_unit: np.ndarray  # the best point so far, in the unit box
+    best_objective: float
+    elapsed_s: float
+
+
+def run_state(loaded: object, source: str) -> RunState:
+    """A loaded checkpoint as a RunState (an older version's dict is converted, and then
+    refused by its fingerprint); CheckpointError for anything else."""
+    if isinstance(loaded, RunState):
+        return loaded
+    if isinstance(loaded, dict) and set(loaded) == {f.name for f in fields(RunState)}:
+        return RunState(**loaded)
+    raise CheckpointError(f"{source}: not a gaintune checkpoint")
+
+
+class CheckpointStore(Protocol):
+    def save(self, state: RunState) -> None: ...
+
+    def load(self) -> RunState | None: ...
 
 
 class CheckpointError(InputError):
@@ -30,7 +56,7 @@ class FileCheckpoint:
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
 
-    def save(self, state: dict[str, Any]) -> None:
+    def save(self, state: RunState) -> None:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=self.path.parent, prefix=self.path.name, suffix=".tmp")
         try:
@@ -43,7 +69,7 @@ class FileCheckpoint:
             Path(tmp).unlink(missing_ok=True)
             raise
 
-    def load(self) -> dict[str, Any] | None:
+    def load(self) -> RunState | None:
         try:
             with self.path.open("rb") as f:
                 state = pickle.load(f)
@@ -51,21 +77,19 @@ class FileCheckpoint:
             return None
         except (pickle.UnpicklingError, EOFError, AttributeError, ImportError) as e:
             raise CheckpointError(f"{self.path}: not a gaintune checkpoint ({e})") from None
-        if not isinstance(state, dict) or "fingerprint" not in state:
-            raise CheckpointError(f"{self.path}: not a gaintune checkpoint")
-        return state
+        return run_state(state, str(self.path))
 
 
 class MemoryCheckpoint:
     """Keeps the last state in memory (tests, and runs that need no resume)."""
 
     def __init__(self) -> None:
-        self.state: dict[str, Any] | None = None
+        self.state: RunState | None = None
         self.saves = 0
 
-    def save(self, state: dict[str, Any]) -> None:
+    def save(self, state: RunState) -> None:
         self.state = pickle.loads(pickle.dumps(state))
         self.saves += 1
 
-    def load(self) -> dict[str, Any] | None:
+    def load(self) -> RunState | None:
         return None if self.state is None else pickle.loads(pickle.dumps(self.state))

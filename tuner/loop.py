@@ -21,7 +21,7 @@ from sim.controllers import get_controller
 from sim.errors import InputError
 from sim.objective import FAILURE_PENALTY, ObjectiveWeights
 from sim.scenario import Scenario
-from tuner.checkpoint import CheckpointError, CheckpointStore
+from tuner.checkpoint import CheckpointError, CheckpointStore, RunState
 from tuner.evaluate import Aggregate, Evaluator
 from tuner.optimizers import get_optimizer
 from tuner.space import GainOverride, SearchSpace, search_space
@@ -125,16 +125,16 @@ def run_tuning(
     fingerprint = spec.fingerprint()  # hashes every scenario: once per run, not per save
     state = checkpoint.load() if (checkpoint is not None and resume) else None
     if state is not None:
-        if state["fingerprint"] != fingerprint:
+        if state.fingerprint != fingerprint:
             raise CheckpointError(
                 "checkpoint: it belongs to another run (study, controller, "
                 "optimizer, particles or seed differ, or another version of the simulator "
                 "wrote it)"
             )
-        optimizer.restore(state["optimizer"])
-        history = list(state["history"])
-        best_unit, best_objective = state["best_unit"], state["best_objective"]
-        done, elapsed_before = state["iteration"], state["elapsed_s"]
+        optimizer.restore(state.optimizer)
+        history = list(state.history)
+        best_unit, best_objective = state.best_unit, state.best_objective
+        done, elapsed_before = state.iteration, state.elapsed_s
     stopped = False
     for iteration in range(done, spec.iterations):
         points = optimizer.ask()
@@ -156,15 +156,15 @@ def run_tuning(
         done = iteration + 1
         if checkpoint is not None:
             checkpoint.save(
-                {
-                    "fingerprint": fingerprint,
-                    "iteration": done,
-                    "optimizer": optimizer.state(),
-                    "history": history,
-                    "best_unit": best_unit,
-                    "best_objective": best_objective,
-                    "elapsed_s": record.elapsed_s,
-                }
+                RunState(
+                    fingerprint,
+                    done,
+                    optimizer.state(),
+                    history,
+                    best_unit,
+                    best_objective,
+                    record.elapsed_s,
+                )
             )
         if on_iteration is not None:
             on_iteration(record)

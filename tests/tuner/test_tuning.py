@@ -178,3 +178,29 @@ def test_every_shipped_study_and_scenario_file_loads(path: Path) -> None:
     else:
         study = load_study(path)
         assert study.scenarios and study.spec.controllers
+
+
+def test_a_checkpoint_of_the_dict_format_is_read_and_anything_else_refused(
+    tmp_path: Path,
+) -> None:
+    import pickle
+
+    from tuner.checkpoint import CheckpointError, FileCheckpoint, RunState
+
+    state = {
+        "fingerprint": "abc",
+        "iteration": 3,
+        "optimizer": {},
+        "history": [],
+        "best_unit": np.zeros(2),
+        "best_objective": 1.5,
+        "elapsed_s": 0.2,
+    }
+    older = tmp_path / "older.checkpoint"
+    older.write_bytes(pickle.dumps(state))
+    loaded = FileCheckpoint(older).load()
+    assert isinstance(loaded, RunState) and loaded.iteration == 3 and loaded.fingerprint == "abc"
+    other = tmp_path / "other.checkpoint"
+    other.write_bytes(pickle.dumps({"fingerprint": "abc"}))
+    with pytest.raises(CheckpointError, match="not a gaintune checkpoint"):
+        FileCheckpoint(other).load()
