@@ -11,14 +11,15 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
 RUN useradd --create-home --uid 10001 gaintune
 
 WORKDIR /app
-COPY pyproject.toml README.md ./
+COPY pyproject.toml README.md constraints.txt ./
 COPY sim sim
 COPY tuner tuner
 COPY api api
 COPY gaintune gaintune
 COPY studies studies
-# The same installation as `make`, without the editable link: pip installs the package.
-RUN pip install --no-cache-dir . && mkdir -p /data && chown gaintune:gaintune /data
+# The same installation as `make` (the tested versions of constraints.txt), without the
+# editable link: pip installs the package.
+RUN pip install --no-cache-dir -c constraints.txt . && mkdir -p /data && chown gaintune:gaintune /data
 
 USER 10001
 VOLUME ["/data"]
