@@ -82,13 +82,10 @@ class JobStore:
     ) -> tuple[Job, bool]:
         """Store a queued job; returns (job, created). With an idempotency key already
         stored for the same request, that job instead (created False); for another
-        request, IdempotencyConflictError. Two racing submissions of one key: the unique
-        index lets one insert win, the other reads the winner."""
+        request, IdempotencyConflictError. The unique index on the key decides: an insert
+        of a stored key fails, and the stored job is read instead, so racing submissions
+        of one key store one job."""
         digest = request_digest(request)
-        if idempotency_key is not None:
-            existing = self._by_key(idempotency_key, digest)
-            if existing is not None:
-                return existing, False
         job = Job(
             id=str(uuid.uuid4()),
             state=JobState.QUEUED,

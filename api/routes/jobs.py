@@ -59,12 +59,12 @@ def submit_job(
     spec = build_spec(job, settings.studies_dir)
     check_budget(spec, settings.max_budget)
     body = job.model_dump(mode="json", exclude_none=True)
-    client = client_key(
-        {k.encode("latin-1"): v.encode("latin-1") for k, v in request.headers.items()},
-        request.client.host if request.client else None,
-    )
-    replay = idempotency_key is not None and store.replay(idempotency_key, body) is not None
-    if not replay and store.active_count(client) >= settings.max_queued_jobs:
+    if idempotency_key is not None and (stored := store.replay(idempotency_key, body)):
+        response.status_code = status.HTTP_200_OK  # a retry: never refused by the quota
+        response.headers["Idempotent-Replayed"] = "true"
+        return JobPublic.of(stored)
+    client = client_key(dict(request.headers.raw), request.client.host if request.client else None)
+    if store.active_count(client) >= settings.max_queued_jobs:
         raise HTTPException(
             status.HTTP_429_TOO_MANY_REQUESTS,
             detail=f"quota: {settings.max_queued_jobs} queued or running jobs for this client; "
@@ -74,7 +74,7 @@ def submit_job(
     stored, created = store.create(
         body, spec.controller, spec.optimizer, spec.iterations, idempotency_key, client
     )
-    if not created:
+    if not created:  # a retry that raced its first submission
         response.status_code = status.HTTP_200_OK
         response.headers["Idempotent-Replayed"] = "true"
     return JobPublic.of(stored)
