@@ -26,7 +26,7 @@ import pinocchio as pin
 
 from sim import robot
 from sim.actuators import actuator_step
-from sim.blocks import LaneRun, drives_of, lane_blocks, lane_run, metric_setup, signals_of
+from sim.blocks import LaneRun, lane_run, prepare_run
 from sim.controllers import CONTROLLERS, ControllerSpec
 from sim.lanes import LANES, LanePlan
 from sim.loop import LANE, Drives, Signals, WorkRows, bind, compile_parallel, control_stages
@@ -228,12 +228,11 @@ def run_arm(
     batch, joints = gains.shape[0], gains.shape[1]
     n, substeps, h = inputs.time_s.size, inputs.substeps, inputs.step_s
     h_p = h / substeps
-    holds, limits = metric_setup(scenario, inputs)
-    blocks, plan, work_rows = lane_blocks(spec, gains, h, holds, inputs.delay_steps, recorded)
-    signals, drives = signals_of(inputs), drives_of(inputs)
+    run = prepare_run(spec, gains, scenario, inputs, recorded)
+    blocks, plan = run.blocks, run.plan
     rows = LaneRows(blocks.work, plan, joints)
     kernel_start, kernel_control = arm_kernels(spec)
-    kernel_start(*blocks[:4], signals, plan.n_chunks)
+    kernel_start(*blocks[:4], run.signals, plan.n_chunks)
     q = np.tile(inputs.initial_rad, (batch, 1))
     v = np.zeros((batch, joints))
     x1, x2 = np.zeros((batch, joints)), np.zeros((batch, joints))
@@ -251,7 +250,7 @@ def run_arm(
             y, vm = q + inputs.noise_q[:, k], v + inputs.noise_v[:, k]
             nle = pin.rneaInParallel(THREADS, plant.pools[0], y.T, vm.T, zeros)
             rows.put("tau_model", np.reshape(nle, (joints, batch)).T)
-        kernel_control(*blocks, signals, holds, drives, limits, work_rows, h, k, plan.n_chunks)
+        kernel_control(*blocks, *run.inputs(h), k, plan.n_chunks)
         applied = rows.get("applied")
         control_s += time.perf_counter() - clock
         clock = time.perf_counter()
@@ -260,7 +259,7 @@ def run_arm(
             link, x1, x2 = actuator_step(inputs.actuator, x1, x2, applied)  # eq. (26)
             q, v = physics_step(plant, q, v, link - inputs.external_nm[:, i], i, h_p, accel)
         dynamics_s += time.perf_counter() - clock
-        r = signals.r[:, k]
+        r = run.signals.r[:, k]
         bad = alive & ~(
             np.all(np.abs(r - q) <= cfg.divergence_error_rad, axis=1)
             & np.all(np.abs(v) <= cfg.divergence_velocity_rad_s, axis=1)
@@ -272,4 +271,4 @@ def run_arm(
     if timings is not None:
         timings["control_s"] = timings.get("control_s", 0.0) + control_s
         timings["dynamics_s"] = timings.get("dynamics_s", 0.0) + dynamics_s
-    return lane_run(blocks, plan, work_rows, joints, fail, recorded)
+    return lane_run(blocks, plan, run.rows, joints, fail, recorded)

@@ -145,3 +145,35 @@ def metrics_options(scenario: Scenario) -> MetricsOptions:
     return MetricsOptions(
         cfg.rise_limits, cfg.settling_band, cfg.steady_fraction, cfg.steady_after_s
     )
+
+
+@dataclass(frozen=True)
+class RunSetup:
+    """A run ready for its compiled loop: the blocks, how lanes map to samples, and the
+    read-only inputs the control stage takes (`inputs()`, in the stage's order)."""
+
+    blocks: Blocks
+    plan: LanePlan
+    rows: WorkRows
+    signals: Signals
+    holds: Holds
+    drives: Drives
+    limits: Limits
+
+    def inputs(self, step_s: float) -> tuple[Signals, Holds, Drives, Limits, WorkRows, float]:
+        return self.signals, self.holds, self.drives, self.limits, self.rows, step_s
+
+
+def prepare_run(
+    spec: ControllerSpec,
+    gains: np.ndarray,
+    scenario: Scenario,
+    inputs: PlantInputs,
+    recorded: np.ndarray,
+) -> RunSetup:
+    """Blocks and inputs of B samples x J joints (gains (B, J, n_gains)), either mode."""
+    holds, limits = metric_setup(scenario, inputs)
+    blocks, plan, rows = lane_blocks(
+        spec, gains, inputs.step_s, holds, inputs.delay_steps, recorded
+    )
+    return RunSetup(blocks, plan, rows, signals_of(inputs), holds, drives_of(inputs), limits)

@@ -21,12 +21,9 @@ from sim.arm import arm_plant_of, run_arm
 from sim.blocks import (
     LaneRun,
     Record,
-    drives_of,
-    lane_blocks,
     lane_run,
-    metric_setup,
+    prepare_run,
     recorded_samples,
-    signals_of,
 )
 from sim.controllers import CONTROLLERS, ControllerSpec, get_controller
 from sim.kernel import JointBody, make_joint_kernel
@@ -103,10 +100,7 @@ def run_joint(
     """B closed loops of the single-joint plant in the controller's compiled kernel."""
     plant = joint_plant_of(scenario)
     inputs = plant.inputs
-    holds, limits = metric_setup(scenario, inputs)
-    blocks, plan, rows = lane_blocks(
-        spec, matrix[:, None, :], scenario.step_s, holds, inputs.delay_steps, recorded
-    )
+    run = prepare_run(spec, matrix[:, None, :], scenario, inputs, recorded)
     cfg = scenario.metrics
     body = JointBody(
         plant.inertia_kgm2,
@@ -123,9 +117,8 @@ def run_joint(
         cfg.divergence_error_rad,
         cfg.divergence_velocity_rad_s,
     )
-    signals, drives = signals_of(inputs), drives_of(inputs)
-    kernel_for(spec)(*blocks, signals, holds, drives, limits, rows, scenario.step_s, body)
-    return plant, lane_run(blocks, plan, rows, 1, None, recorded)
+    kernel_for(spec)(*run.blocks, *run.inputs(scenario.step_s), body)
+    return plant, lane_run(run.blocks, run.plan, run.rows, 1, None, recorded)
 
 
 def simulate(
