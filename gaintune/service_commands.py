@@ -11,12 +11,15 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
 from gaintune.console import console, user_errors
 from sim.errors import InputError
+
+if TYPE_CHECKING:  # the service's modules load only when a service command runs
+    from api.settings import Settings
 
 log = logging.getLogger("gaintune.serve")
 
@@ -78,7 +81,7 @@ class Supervisor:
                 proc.kill()
 
 
-def service_settings(db: str | None, data_dir: Path | None) -> Any:
+def service_settings(db: str | None, data_dir: Path | None) -> Settings:
     """The environment's settings with --db and --data-dir applied."""
     from api.settings import Settings
 
