@@ -6,6 +6,7 @@ import datetime as dt
 import logging
 import math
 import os
+import signal
 import subprocess
 import sys
 import threading
@@ -121,11 +122,19 @@ def serve(
         workers,
         settings.database_url,
     )
+    # uvicorn shuts down gracefully on SIGTERM and then raises the signal again into the
+    # handler it found: by default that ends the process on the spot, before the workers
+    # are stopped and have given their jobs back. This handler makes it unwind instead.
+    signal.signal(signal.SIGTERM, _exit_on_sigterm)
     try:
         app = create_app(settings, migrate=False, worker_restarts=lambda: supervisor.restarts)
         uvicorn.run(app, host=host, port=port, log_level="warning")
     finally:
         supervisor.stop()
+
+
+def _exit_on_sigterm(signum: int, frame: object) -> None:
+    raise SystemExit(128 + signum)
 
 
 def worker(
