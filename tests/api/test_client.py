@@ -127,7 +127,7 @@ def test_wait_follows_a_job_through_a_server_restart(tmp_path: Path) -> None:
         "controller": "dosmc",
         "study": "examples/quick",
         "optimizer": "pso",
-        "iterations": 25,
+        "iterations": 150,  # long enough to be cut by the kill below (~1 s per 20 here)
         "particles": 96,
         "seed": 5,
     }
@@ -140,7 +140,11 @@ def test_wait_follows_a_job_through_a_server_restart(tmp_path: Path) -> None:
         stderr=subprocess.PIPE,
         text=True,
     )
-    time.sleep(1.5)
+    with first.client() as client:  # kill only once the job is under way, not at a guess
+        deadline = time.monotonic() + 60
+        while client.get(f"/jobs/{job_id}").json()["progress"]["iteration"] < 3:
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
     first.kill()  # the server and its worker go away while `wait` polls
     time.sleep(1.0)
     second = start_server(data, workers=1, port=port)

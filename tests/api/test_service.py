@@ -240,7 +240,8 @@ def test_a_signal_stops_serve_gracefully_and_the_next_start_resumes_exactly(
     """SIGTERM (or Ctrl-C's SIGINT) to `serve`: the worker stops after its iteration,
     keeps the checkpoint and gives the job back (queued, no lease), all within the
     bound; the next start finishes it with the result of an uninterrupted run."""
-    request = {**QUICK_JOB, "controller": "dosmc", "iterations": 25, "particles": 96, "seed": 9}
+    # long enough that the signal always lands mid-run (about 20 iterations a second here)
+    request = {**QUICK_JOB, "controller": "dosmc", "iterations": 100, "particles": 96, "seed": 9}
     first = start_server(tmp_path, workers=1)
     with first.client() as client:
         job_id = client.post("/jobs", json=request).json()["id"]
@@ -259,7 +260,7 @@ def test_a_signal_stops_serve_gracefully_and_the_next_start_resumes_exactly(
     finally:
         idle.stop()
     assert job["state"] == "queued" and job["worker"] is None, job
-    assert 3 <= job["progress"]["iteration"] < 25 and job["attempts"] == 1
+    assert 3 <= job["progress"]["iteration"] < 100 and job["attempts"] == 1
     last = start_server(tmp_path, workers=1)
     try:
         with last.client() as client:
