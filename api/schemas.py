@@ -44,9 +44,22 @@ class JobCreate(BaseModel):
     particles: Annotated[int, Field(ge=1, le=10_000)] | None = None
     seed: Annotated[int, Field(ge=0, le=2**32 - 1)] | None = None
     weights: dict[str, Finite] | None = None
-    aggregate: Literal["mean", "worst"] | None = None
+    aggregate: Literal["mean", "worst", "cvar"] | None = None
+    cvar_fraction: Annotated[float, Field(gt=0.0, le=1.0)] | None = None
     options: dict[str, Any] | None = None
     search_space: dict[str, GainOverride] | None = None
+    constraints: dict[str, dict[str, Finite]] | None = Field(
+        default=None, description="hard bounds on metrics and margins, as in a study file"
+    )
+    validation: list[dict[str, Any]] | None = Field(
+        default=None, max_length=32, description="held-out inline scenarios, as in a study"
+    )
+    survival: dict[str, Finite] | None = Field(
+        default=None, description='what "still works" means for margins and constraints'
+    )
+    robustness: bool | None = Field(
+        default=None, description="measure the best gains' margins (default: yes)"
+    )
 
     @field_validator("controller")
     @classmethod
@@ -127,6 +140,11 @@ class JobResult(BaseModel):
     pareto_front: list[dict[str, Any]]
     iterations_done: int
     stopped_early: bool
+    # the best gains against the study's constraints, on its held-out scenarios, and
+    # their margins per scenario (`gaintune robustness`); None where the study has none
+    constraints: dict[str, Any] | None = None
+    validation: dict[str, Any] | None = None
+    robustness: dict[str, Any] | None = None
 
 
 class ResultPublic(JobResult):

@@ -58,6 +58,19 @@ def build_spec(request: JobCreate, studies_dir: Path) -> TuneSpec:
         if request.aggregate is not None:
             objective["aggregate"] = request.aggregate
         data["objective"] = objective
+    if request.cvar_fraction is not None:
+        data["objective"] = {
+            **(data.get("objective") or {}),
+            "cvar_fraction": request.cvar_fraction,
+        }
+    for name in ("constraints", "survival", "robustness"):
+        if getattr(request, name) is not None:
+            data[name] = getattr(request, name)
+    if request.validation is not None:
+        for i, scenario in enumerate(request.validation):
+            if "file" in scenario:
+                raise InputError(f"validation.{i}.file: inline scenarios cannot name files")
+        data["validation"] = request.validation
     if request.search_space is not None:
         data["search_space"] = {
             request.controller: {

@@ -115,6 +115,9 @@ def result_payload(result: TuneResult) -> dict[str, Any]:
         pareto_front=result.pareto,
         iterations_done=result.iterations_done,
         stopped_early=result.stopped_early,
+        constraints=result.constraints,
+        validation=result.validation,
+        robustness=result.robustness,
     ).model_dump(mode="json")
 
 

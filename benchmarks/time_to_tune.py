@@ -1,7 +1,13 @@
 """Wall time to PSO-tune all four controllers on the paper's nominal study.
 
     python benchmarks/time_to_tune.py [--json] [--study studies/paper/nominal.yaml]
+        [--robust-study studies/paper_robust/nominal.yaml | --no-robust]
         [--previous REF | --no-previous]
+
+The robust case (`robust` in the JSON) tunes the paper_robust study: the same budget
+with its constraints (a delay margin of 2 periods, a bounded saturated fraction), whose
+check costs extra simulations every iteration; `robustness_seconds` is the part spent
+measuring the best gains' margins at the end.
 
 Runs in a fresh process, so start-up (imports, robot model, gravity tables) and loading
 or compiling the kernels count. `sim_share` is the share of the wall time spent inside
@@ -23,6 +29,7 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDY = ROOT / "studies" / "paper" / "nominal.yaml"
+ROBUST_STUDY = ROOT / "studies" / "paper_robust" / "nominal.yaml"
 sys.path.insert(0, str(ROOT))
 
 from benchmarks._previous import PREVIOUS_REF, previous_tree, run_script  # noqa: E402
@@ -37,20 +44,25 @@ def measure(study: Path) -> dict[str, object]:
     from tuner.study import load_study
 
     st = load_study(study)
-    sim_seconds = 0.0
+    sim_seconds = robustness_seconds = 0.0
     per_controller = {}
     for controller in st.spec.controllers:
         result = run_tuning(st.tune_spec(controller))
         sim_seconds += result.sim_seconds
+        robustness_seconds += result.robustness_seconds
         per_controller[controller] = {
             "objective": result.best_objective,
             "seconds": result.wall_seconds,
+            "constraints_met": None
+            if result.constraints is None
+            else bool(result.constraints["satisfied"]),
         }
     seconds = time.perf_counter() - start
     return {
         "controllers": per_controller,
         "seconds": seconds,
         "sim_share": sim_seconds / seconds,
+        "robustness_seconds": robustness_seconds,
         "budget": f"{st.spec.optimizer.particles} particles x {st.spec.optimizer.iterations} "
         f"iterations x {len(st.scenarios)} scenarios",
     }
@@ -85,6 +97,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--study", type=Path, default=STUDY)
+    parser.add_argument("--robust-study", type=Path, default=ROBUST_STUDY)
+    parser.add_argument("--no-robust", action="store_true", help="skip the robust case")
     parser.add_argument("--previous", default=PREVIOUS_REF, help="commit of the old core")
     parser.add_argument("--no-previous", action="store_true", help="skip the old core")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
@@ -95,6 +109,8 @@ def main() -> None:
         return
     timed_child(study)  # compile or load the kernels
     row = timed_child(study)
+    if not args.no_robust:
+        row["robust"] = timed_child(args.robust_study.resolve())
     if not args.no_previous:
         row["previous_seconds"] = previous_seconds(args.previous, study)
     if args.json:
@@ -102,7 +118,8 @@ def main() -> None:
         return
     print(
         f"{row['budget']}, PSO, all four controllers: {row['seconds']:.2f} s "
-        f"(simulation {100 * row['sim_share']:.0f} %)"
+        f"(simulation {100 * row['sim_share']:.0f} %; measuring the best gains' margins "
+        f"{row['robustness_seconds']:.2f} s)"
         + (
             f"; previous core: {row['previous_seconds']:.2f} s"
             if row.get("previous_seconds")
@@ -111,6 +128,18 @@ def main() -> None:
     )
     for name, c in row["controllers"].items():
         print(f"  {name:6s} J = {c['objective']:.4f} in {c['seconds']:.2f} s")
+    if "robust" in row:
+        robust = row["robust"]
+        print(
+            f"robust study ({robust['budget']}, constraints): {robust['seconds']:.2f} s "
+            f"(simulation {100 * robust['sim_share']:.0f} %, of which measuring the best "
+            f"gains' margins {robust['robustness_seconds']:.2f} s)"
+        )
+        for name, c in robust["controllers"].items():
+            print(
+                f"  {name:6s} J = {c['objective']:.4f} in {c['seconds']:.2f} s, "
+                f"constraints {'met' if c['constraints_met'] else 'missed'}"
+            )
 
 
 if __name__ == "__main__":

@@ -16,7 +16,13 @@ from typing import Annotated, Any
 import numpy as np
 import typer
 
-from gaintune import remote_commands, report_commands, service_commands, tune_commands
+from gaintune import (
+    remote_commands,
+    report_commands,
+    robustness_commands,
+    service_commands,
+    tune_commands,
+)
 from gaintune.console import console, err_console, metrics_table, user_errors
 from sim.cache import configure_kernel_cache
 from sim.errors import InputError
@@ -237,6 +243,7 @@ app.command()(service_commands.serve)
 app.command()(service_commands.worker)
 app.command()(service_commands.prune)
 app.command()(remote_commands.submit)
+app.command()(robustness_commands.robustness)
 app.command()(remote_commands.jobs)
 app.command()(remote_commands.wait)
 app.command()(remote_commands.download)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -74,8 +75,10 @@ def plot_sweep(
     title: str,
     log_x: bool = False,
     bound: float | None = None,
+    ylabel: str = "max steady-state error (deg)",
 ) -> Path:
-    """Max steady-state error against a swept parameter, one line per controller."""
+    """A figure of merit (default: the max steady-state error) against a swept
+    parameter, one line per series."""
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for name, errors in series.items():
         ys = [np.nan if e is None else e for e in errors]
@@ -86,10 +89,10 @@ def plot_sweep(
         ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel(xlabel)
-    ax.set_ylabel("max steady-state error (deg)")
+    ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
+    ax.legend(fontsize=8 if len(series) > 6 else None)
     fig.tight_layout()
     return _save(fig, path, 110)
 
@@ -118,3 +121,28 @@ def plot_arm(results: Sequence[SimResult], path: str | Path, sample: int = 0) ->
     axes[-1, 0].set_xlabel("time (s)")
     fig.tight_layout()
     return _save(fig, path, 100)
+
+
+def plot_sensitivity(controller: str, report: dict[str, dict[str, Any]], path: str | Path) -> Path:
+    """J against each tuned gain's scale factor (x0.5 .. x2), one panel per scenario:
+    a flat line is a gain the controller is insensitive to (the paper's claim 3)."""
+    fig, axes = plt.subplots(1, len(report), figsize=(4.5 * len(report), 4), squeeze=False)
+    for ax, (scenario, entry) in zip(axes[0], report.items(), strict=True):
+        nominal = entry["nominal"]["objective"]
+        for gain, factors in entry["sensitivity"].items():
+            points = [(1.0, nominal)] + [
+                (float(key[1:]), value["objective"])
+                for key, value in factors.items()
+                if value is not None
+            ]
+            points.sort()
+            ax.plot(*zip(*points, strict=True), marker="o", lw=1.2, label=gain)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("gain scale factor")
+        ax.set_ylabel("J")
+        ax.set_title(f"{controller.upper()} on {scenario}", fontsize=9)
+        ax.grid(True, alpha=0.3, which="both")
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path, 110)

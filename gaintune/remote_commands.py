@@ -58,17 +58,47 @@ def study_request(study: str) -> dict[str, Any]:
     local = load_study(path)
     spec = local.spec
     request: dict[str, Any] = {
-        "scenarios": [sc.model_dump(mode="json") for sc in local.scenarios],
+        "scenarios": inline_entries(spec.scenarios, spec, path),
         "optimizer": spec.optimizer.name,
         "iterations": spec.optimizer.iterations,
         "particles": spec.optimizer.particles,
         "seed": spec.seed,
         "weights": spec.objective.weights.model_dump(),
         "aggregate": spec.objective.aggregate,
+        "cvar_fraction": spec.objective.cvar_fraction,
+        "survival": spec.survival.model_dump(),
+        "robustness": spec.robustness,
     }
+    if spec.validation:
+        request["validation"] = inline_entries(spec.validation, spec, path)
+    if spec.constraints:
+        request["constraints"] = {
+            name: bound.model_dump(exclude_none=True) for name, bound in spec.constraints.items()
+        }
     if spec.optimizer.options:
         request["options"] = spec.optimizer.options
     return request
+
+
+def inline_entries(entries: list[Any], spec: Any, path: Path) -> list[dict[str, Any]]:
+    """A study's scenario entries as inline mappings (files read, `set` applied, the
+    study's robot and joint written in), each with its `vary:` still unexpanded, so
+    the server expands the matrix exactly as a local run does."""
+    from tuner.study import entry_data
+
+    out = []
+    for i, entry in enumerate(entries):
+        data, vary, _ = entry_data(entry, f"{path}: {i}", path.parent)
+        for key in ("robot", "joint"):
+            if getattr(spec, key) is not None:
+                data[key] = getattr(spec, key)
+        if vary is not None:
+            # the draws are part of the study: they keep the study's seed whatever seed
+            # the job's optimiser runs with
+            seed = spec.seed if vary.seed is None else vary.seed
+            data["vary"] = {**vary.model_dump(exclude_none=True), "seed": seed}
+        out.append(data)
+    return out
 
 
 def _show_progress(client: Client, job_id: str) -> dict[str, Any]:

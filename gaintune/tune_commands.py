@@ -198,24 +198,56 @@ def batch(
 
 
 def print_summary(study: str, results: dict[str, Any]) -> None:
-    for name in next(iter(results.values())).scenario_metrics:
+    from gaintune.robustness_commands import margins_table
+
+    first = next(iter(results.values()))
+    for name in first.scenario_metrics:
         rows = {c: r.scenario_metrics[name] for c, r in results.items()}
         console.print(metrics_table(f"{study} / {name}: tuned gains", rows))
+        if first.robustness and name in first.robustness:
+            margins = {c: r.robustness[name] for c, r in results.items() if r.robustness}
+            console.print(margins_table(f"{study} / {name}: margins", margins, "controller"))
+    constrained = any(r.constraints is not None for r in results.values())
     table = Table(title=f"{study}: objective (aggregate over scenarios)")
     table.add_column("controller")
     table.add_column("J", justify="right")
+    if constrained:
+        table.add_column("constraints")
     table.add_column("gains")
     for c, r in results.items():
         tuned = ", ".join(f"{k}={r.best_gains[k]:.4g}" for k in r.space.names)
-        table.add_row(c, f"{r.best_objective:.4f}", tuned)
+        cells = [c, f"{r.best_objective:.4f}"]
+        if constrained:
+            cells.append(constraint_cell(r.constraints))
+        table.add_row(*cells, tuned)
     console.print(table)
+    if constrained:
+        bounds = ", ".join(bound_text(c) for c in first.spec.constraints)
+        console.print(f"constraints: {bounds} (on every training scenario)")
+
+
+def bound_text(constraint: Any) -> str:
+    parts = []
+    if constraint.low is not None:
+        parts.append(f">= {constraint.low:g}")
+    if constraint.high is not None:
+        parts.append(f"<= {constraint.high:g}")
+    return f"{constraint.name} {' and '.join(parts)}"
+
+
+def constraint_cell(report: dict[str, Any] | None) -> str:
+    if report is None:
+        return "-"
+    return "met" if report["satisfied"] else f"missed by {report['violation']:.3g}"
 
 
 def export(
     gains: Annotated[Path, typer.Argument(help="a best-gain YAML written by gaintune")],
     format_: Annotated[str, typer.Option("--format", help="ros2_control or native")] = "native",
     out: Annotated[Path | None, typer.Option(help="write here instead of stdout")] = None,
-    node: Annotated[str, typer.Option(help="ros2 controller name")] = "joint_trajectory_controller",
+    node: Annotated[
+        str, typer.Option(help="joint_trajectory_controller or pid_controller")
+    ] = "joint_trajectory_controller",
 ) -> None:
     """Convert a best-gain YAML: ros2_control parameters (PID), or the native form."""
     from tuner.export import ExportError, dump_yaml, read_best_gains, ros2_control_document
@@ -229,7 +261,16 @@ def export(
             try:
                 document = ros2_control_document(best, node)
             except ExportError as e:
+                if str(e).startswith(("--node", "gains:")):
+                    raise
                 err_console.print(f"[yellow]note:[/] {e}; writing the native YAML")
+            if best.controller == "pid":
+                err_console.print(
+                    "[yellow]note:[/] pid's law (a filtered derivative, friction feedforward) "
+                    "is not control_toolbox's; tune ros2_pid for gains that run on the robot "
+                    "exactly as simulated",
+                    soft_wrap=True,
+                )
     text = dump_yaml(document)
     if out is None:
         print(text, end="")

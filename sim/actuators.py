@@ -36,6 +36,20 @@ class ActuatorCoefficients:
         """[A00, A01, A10, A11, B0, B1, C0, C1, D] for the compiled kernel."""
         return np.concatenate([self.A.ravel(), self.B, self.C, [self.D]])
 
+    @property
+    def dc_gain(self) -> float:
+        """Link torque per unit of a held command at steady state (0.625 for eq. (26))."""
+        return dc_gain(self.packed())
+
+
+def dc_gain(packed: np.ndarray) -> float:
+    """The steady-state gain of a packed actuator: C (I - A)^-1 B + D."""
+    a = packed
+    A = np.array([[a[0], a[1]], [a[2], a[3]]])
+    B = np.array([a[4], a[5]])
+    C = np.array([a[6], a[7]])
+    return float(C @ np.linalg.solve(np.eye(2) - A, B) + a[8])
+
 
 def ideal() -> ActuatorCoefficients:
     """T_L = T_E."""

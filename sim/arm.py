@@ -29,7 +29,16 @@ from sim.actuators import actuator_step
 from sim.blocks import LaneRun, lane_run, prepare_run
 from sim.controllers import CONTROLLERS, ControllerSpec
 from sim.lanes import LANES, LanePlan
-from sim.loop import LANE, Drives, Signals, WorkRows, bind, compile_parallel, control_stages
+from sim.loop import (
+    LANE,
+    Drives,
+    Signals,
+    WorkRows,
+    bind,
+    compile_parallel,
+    control_stages,
+    measured_position,
+)
 from sim.metrics import Holds, Limits
 from sim.plant import PlantInputs, plant_inputs
 from sim.scenario import Scenario
@@ -48,10 +57,11 @@ def _arm_start(
     buffer: np.ndarray,
     work: np.ndarray,
     signals: Signals,
+    drives: Drives,
     chunks_per_joint: int,
 ) -> None:
     for c in nb.prange(params.shape[0]):
-        start_chunk(params, state, buffer, work, signals, c, c // chunks_per_joint)
+        start_chunk(params, state, buffer, work, signals, drives, c, c // chunks_per_joint)
 
 
 def _arm_control(
@@ -232,7 +242,7 @@ def run_arm(
     blocks, plan = run.blocks, run.plan
     rows = LaneRows(blocks.work, plan, joints)
     kernel_start, kernel_control = arm_kernels(spec)
-    kernel_start(*blocks[:4], run.signals, plan.n_chunks)
+    kernel_start(*blocks[:4], run.signals, run.drives, plan.n_chunks)
     q = np.tile(inputs.initial_rad, (batch, 1))
     v = np.zeros((batch, joints))
     x1, x2 = np.zeros((batch, joints)), np.zeros((batch, joints))
@@ -247,7 +257,8 @@ def run_arm(
         rows.put("q", q)
         rows.put("v", v)
         if spec.uses_model:  # C0 q' + G0 of the nominal model at the measured state
-            y, vm = q + inputs.noise_q[:, k], v + inputs.noise_v[:, k]
+            y = measured_position(q, inputs.noise_q[:, k], inputs.encoder_step_rad)
+            vm = v + inputs.noise_v[:, k]
             nle = pin.rneaInParallel(THREADS, plant.pools[0], y.T, vm.T, zeros)
             rows.put("tau_model", np.reshape(nle, (joints, batch)).T)
         kernel_control(*blocks, *run.inputs(h), k, plan.n_chunks)

@@ -128,8 +128,14 @@ def signals_of(inputs: PlantInputs) -> Signals:
 
 
 def drives_of(inputs: PlantInputs) -> Drives:
+    """Each `Drives` field from the `PlantInputs` field of its name, per joint (a
+    scenario-wide scalar is repeated for every joint)."""
+    joints = len(inputs.joints)
     return Drives(
-        inputs.inertia0_kgm2, inputs.ff_coulomb_nm, inputs.ff_viscous_nm_s, inputs.tau_max_nm
+        *(
+            np.broadcast_to(np.asarray(getattr(inputs, name), dtype=float), (joints,)).copy()
+            for name in Drives._fields
+        )
     )
 
 

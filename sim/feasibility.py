@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sim.actuators import dc_gain
 from sim.plant import JointPlant, joint_plant_of
 from sim.scenario import Scenario
 
@@ -26,7 +27,7 @@ class TorqueBudget:
     peak_command_nm: float
     peak_friction_and_d1_nm: float  # the arm-independent part of the link torque
     torque_limit_nm: float
-    actuator_dc_gain: float
+    actuator_dc_gain: float  # times the scenario's actuator_gain
     time_above_limit_fraction: float
 
     @property
@@ -35,11 +36,7 @@ class TorqueBudget:
 
 
 def actuator_dc_gain(plant: JointPlant) -> float:
-    a = plant.inputs.actuator
-    A = np.array([[a[0], a[1]], [a[2], a[3]]])
-    B = np.array([a[4], a[5]])
-    C = np.array([a[6], a[7]])
-    return float(C @ np.linalg.solve(np.eye(2) - A, B) + a[8])
+    return dc_gain(plant.inputs.actuator)
 
 
 def torque_budget(scenario: Scenario) -> TorqueBudget:
@@ -61,7 +58,7 @@ def torque_budget(scenario: Scenario) -> TorqueBudget:
     friction = coulomb * np.sign(ref.velocity) + viscous * ref.velocity
     external = inputs.external_nm[0, ::substeps]
     link = plant.inertia_kgm2[loaded] * ref.acceleration + gravity + friction + external
-    gain = actuator_dc_gain(plant)
+    gain = actuator_dc_gain(plant) * scenario.actuator_gain
     command = np.abs(link) / gain
     return TorqueBudget(
         float(np.max(np.abs(link))),

@@ -25,7 +25,16 @@ import numpy as np
 from sim.actuators import actuator_step
 from sim.controllers._laws import jit_inline, sign
 from sim.lanes import LANES
-from sim.loop import LANE, Drives, Signals, WorkRows, bind, compile_parallel, control_stages
+from sim.loop import (
+    LANE,
+    Drives,
+    Signals,
+    WorkRows,
+    bind,
+    compile_parallel,
+    compiled_measured_position,
+    control_stages,
+)
 from sim.metrics import Holds, Limits
 
 compiled_actuator_step = jit_inline(actuator_step)
@@ -112,7 +121,8 @@ def _joint_kernel(
     actuator, external = body.actuator, body.external_nm
     start_rad, step_rad = body.gravity_start_rad, body.gravity_step_rad
     for c in nb.prange(params.shape[0]):
-        start_chunk(params, state, buffer, work, signals, c, 0)
+        start_chunk(params, state, buffer, work, signals, drives, c, 0)
+        encoder = drives.encoder_step_rad[0]
         for k in range(n_steps):
             noise = signals.noise_q[0, k]
             for b in range(LANES):  # the controllers' nominal G0 at the measured angle
@@ -122,7 +132,7 @@ def _joint_kernel(
                     points,
                     start_rad,
                     step_rad,
-                    work[c, L.q + b] + noise,
+                    compiled_measured_position(work[c, L.q + b], noise, encoder),
                 )
             control_chunk(
                 params,

@@ -86,12 +86,16 @@ class Signals(NamedTuple):
 
 
 class Drives(NamedTuple):
-    """Per moving joint (J): what the controllers know of it and its torque limit."""
+    """Per moving joint (J): what the controllers know of it, its command limit, its
+    encoder and the gain error of its actuator. Each field is the `PlantInputs` field
+    of the same name (`sim.blocks.drives_of`)."""
 
-    inertia0: np.ndarray  # nominal D, mismatch applied
-    ff_coulomb: np.ndarray
-    ff_viscous: np.ndarray
-    tau_max: np.ndarray
+    inertia0_kgm2: np.ndarray  # nominal D, mismatch applied
+    ff_coulomb_nm: np.ndarray
+    ff_viscous_nm_s: np.ndarray
+    tau_max_nm: np.ndarray
+    encoder_step_rad: np.ndarray  # rad per count; 0: exact
+    actuator_gain: np.ndarray  # scale on the delivered torque
 
 
 # Templates: `bind` compiles one copy per controller with `init`, `step` and `tick` bound
@@ -102,17 +106,32 @@ step: Any = None
 tick: Any = None
 
 
+def measured_position(q: Any, noise_rad: Any, encoder_step_rad: float) -> Any:
+    """The joint angle the controller reads: the encoder's nearest whole count (q itself
+    for an exact measurement) plus the measurement noise. Floats in the compiled loops,
+    arrays in arm mode; the one place a measurement effect goes, for both modes and for
+    the nominal model evaluated at the measured angle."""
+    if encoder_step_rad > 0.0:
+        return encoder_step_rad * np.floor(q / encoder_step_rad + 0.5) + noise_rad
+    return q + noise_rad
+
+
+compiled_measured_position = jit_inline(measured_position)
+
+
 def _start_chunk(
     params: np.ndarray,
     state: np.ndarray,
     buffer: np.ndarray,
     work: np.ndarray,
     signals: Signals,
+    drives: Drives,
     c: int,
     j: int,
 ) -> None:
     """Lanes at rest at the initial angle, the controller initialised, metrics opened."""
-    y0 = signals.initial[j] + signals.noise_q[j, 0]
+    encoder = drives.encoder_step_rad[j]
+    y0 = compiled_measured_position(signals.initial[j], signals.noise_q[j, 0], encoder)
     for b in range(LANES):
         work[c, L.q + b] = signals.initial[j]
         work[c, L.v + b] = 0.0
@@ -134,6 +153,7 @@ class StepScalars(NamedTuple):
     rdd: float
     noise_q: float
     noise_v: float
+    encoder_step: float
     inertia0: float
     tau_max: float
     ff_coulomb: float
@@ -157,7 +177,8 @@ def _control_lanes(
 ) -> None:
     for b in range(LANES):
         q = work[c, L.q + b]
-        sensed = Sensed(q + u.noise_q, work[c, L.v + b] + u.noise_v, u.r, u.rd, u.rdd)
+        y = compiled_measured_position(q, u.noise_q, u.encoder_step)
+        sensed = Sensed(y, work[c, L.v + b] + u.noise_v, u.r, u.rd, u.rdd)
         model = work[c, L.tau_model + b]
         nominal = Nominal(u.inertia0, model, u.ff_coulomb, u.ff_viscous, u.tau_max)
         tau = step(params, state, buffer, c, b, shared, shared_by_lanes, u.t, u.h, sensed, nominal)
@@ -201,10 +222,11 @@ def _control_chunk(
         signals.rdd[j, k],
         signals.noise_q[j, k],
         signals.noise_v[j, k],
-        drives.inertia0[j],
-        drives.tau_max[j],
-        drives.ff_coulomb[j],
-        drives.ff_viscous[j],
+        drives.encoder_step_rad[j],
+        drives.inertia0_kgm2[j],
+        drives.tau_max_nm[j],
+        drives.ff_coulomb_nm[j],
+        drives.ff_viscous_nm_s[j],
         before,
         holds.after[j, hold] - before if hold >= 0 else 1.0,
         holds.with_steps[j] > 0 and hold >= 0,
@@ -226,12 +248,14 @@ def _control_chunk(
             if row >= 0:
                 recorded[0, row, k] = np.float32(u.r - work[c, L.q + b])
                 recorded[1, row, k] = np.float32(work[c, L.tau + b])
-    # the command delay: tau(k) goes into the ring, tau(k - delay) (0 before) comes out
+    # the command delay: tau(k) goes into the ring, tau(k - delay) (0 before) comes out,
+    # and the actuator delivers it times its gain error
     slot_in = rows.ring + (k % rows.depth) * LANES
     slot_out = rows.ring + ((k + 1) % rows.depth) * LANES
+    gain = drives.actuator_gain[j]
     for b in range(LANES):
         work[c, slot_in + b] = work[c, L.tau + b]
-        work[c, L.applied + b] = work[c, slot_out + b]
+        work[c, L.applied + b] = work[c, slot_out + b] * gain
 
 
 def bind(template: Callable[..., Any], name: str, **bound: Any) -> types.FunctionType:

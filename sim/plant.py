@@ -1,10 +1,11 @@
 """The plant of a scenario, assembled from parts that joint mode and arm mode share.
 
 `plant_inputs` builds, for the moving joints of either mode, every part that is not the
-rigid body: the references, the measurement noise, the external torques on the physics
-grid, each joint's drive (friction of eq. (27), torque limit, friction feedforward), the
-controllers' nominal inertia, the actuator of eq. (26), the payload instant and the
-command delay. The rigid body is the mode's own: `JointPlant` (the paper's single joint,
+rigid body: the references, the measurement noise and the encoder's resolution, the
+external torques on the physics grid, each joint's drive (friction of eq. (27), torque
+limit on the command or at the link, friction feedforward), the controllers' nominal
+inertia, the actuator of eq. (26) and its gain error, the payload instant and the command
+delay. The rigid body is the mode's own: `JointPlant` (the paper's single joint,
 D_jj and a gravity table) here, `ArmPlant` (pinocchio's multibody dynamics) in `sim.arm`.
 
 Adding a plant effect: its scenario field (`sim/scenario.py`), its part here, and where
@@ -43,7 +44,9 @@ class PlantInputs:
     viscous_nm_s: np.ndarray
     ff_coulomb_nm: np.ndarray  # (J,) the controllers' friction feedforward
     ff_viscous_nm_s: np.ndarray
-    tau_max_nm: np.ndarray  # (J,)
+    tau_max_nm: np.ndarray  # (J,) the limit of the controllers' command
+    actuator_gain: float  # scale on the torque the actuator delivers
+    encoder_step_rad: float  # one count of the position measurement; 0: exact
     inertia0_kgm2: np.ndarray  # (J,) the controllers' nominal D, mismatch applied
     actuator: np.ndarray  # packed `ActuatorCoefficients` of one physics step
     payload_step: int  # first physics step that carries the payload
@@ -102,6 +105,9 @@ def plant_inputs(
     ).reshape(joints, 3)
     coulomb, viscous = drives[:, 0], drives[:, 1]
     fraction = sc.friction.feedforward_fraction
+    coefficients = actuator(sc.actuator, h / substeps)
+    # a rated torque at the link is a command limit of that over the actuator's DC gain
+    tau_max = drives[:, 2] / (coefficients.dc_gain if sc.torque_limit_at == "link" else 1.0)
     return PlantInputs(
         joints=tuple(names),
         time_s=t,
@@ -117,9 +123,11 @@ def plant_inputs(
         viscous_nm_s=viscous,
         ff_coulomb_nm=fraction * coulomb,
         ff_viscous_nm_s=fraction * viscous,
-        tau_max_nm=drives[:, 2],
+        tau_max_nm=tau_max,
+        actuator_gain=sc.actuator_gain,
+        encoder_step_rad=sc.encoder_step_rad,
         inertia0_kgm2=np.asarray(nominal_inertia_kgm2, dtype=float) / sc.inertia_mismatch,
-        actuator=actuator(sc.actuator, h / substeps).packed(),
+        actuator=coefficients.packed(),
         payload_step=sc.payload_physics_step,
         delay_steps=sc.control_delay_steps,
         focus=focus,

@@ -132,7 +132,15 @@ class Scenario(_Strict):
     control_delay_steps: Annotated[int, Field(ge=0, le=100)] = 0
     reference: ReferenceSpec = Field(default_factory=SquareReference)
     actuator: Literal["ideal", "two_mass"] = "two_mass"
+    # a scale on the torque the actuator delivers (a torque-constant error): what the
+    # gain margins sweep; the controllers do not know of it
+    actuator_gain: Annotated[float, Field(gt=0.0, le=1000.0, allow_inf_nan=False)] = 1.0
     torque_limit_nm: PositiveFloat | None = None
+    # where the rated torque holds: on the controller's command (the paper's reading) or
+    # at the link, through the actuator's DC gain (eq. (26) passes 0.625 of the command)
+    torque_limit_at: Literal["command", "link"] = "command"
+    # an incremental encoder: the measured angle is a whole number of counts (None: exact)
+    encoder_counts_per_rev: Annotated[int, Field(ge=4, le=2**40)] | None = None
     friction: Friction = Field(default_factory=Friction)
     external_disturbance: ExternalDisturbance | None = None
     payload: Payload | None = None
@@ -164,6 +172,12 @@ class Scenario(_Strict):
     def replace(self, **changes: Any) -> Scenario:
         """A validated copy with some fields changed (nested fields as mappings)."""
         return scenario_from_mapping({**self.model_dump(), **changes}, self.name)
+
+    @property
+    def encoder_step_rad(self) -> float:
+        """One encoder count in rad; 0 for an exact measurement."""
+        counts = self.encoder_counts_per_rev
+        return 0.0 if counts is None else 2.0 * math.pi / counts
 
     @property
     def step_s(self) -> float:

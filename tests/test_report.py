@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import pytest
+import yaml
 
 from gaintune.cli import main
 from tests.conftest import ROOT
@@ -107,3 +108,46 @@ def test_dosmc_rejects_the_disturbance_better_than_pid(
     cases: dict[str, dict[str, dict[str, float]]] = report[1]  # type: ignore[assignment]
     disturbance = cases["disturbance"]
     assert disturbance["dosmc"]["max_steady_error_deg"] < disturbance["pid"]["max_steady_error_deg"]
+
+
+@pytest.mark.slow
+def test_robust_paper_report_runs_its_constraints_both_limit_readings_and_margins(
+    tmp_path: Path,
+) -> None:
+    """studies/paper_robust with a reduced budget: every case runs, the disturbance case
+    has both readings of the rating, and the robustness case holds every controller's
+    margins on both of its scenarios; the link reading makes the sine feasible."""
+    out = tmp_path / "robust"
+    args = ["report", str(ROOT / "studies" / "paper_robust"), "--out", str(out)]
+    assert main([*args, "--iters", "2", "--particles", "4"]) == 0
+    document = json.loads((out / "report.json").read_text())
+    for controller in ("pid", "smc", "ladrc", "dosmc"):
+        scenarios = document["disturbance"][controller]["scenarios"]
+        assert {"paper-disturbance-sine", "paper-disturbance-sine-link-limit"} <= set(scenarios)
+        margins = document["robustness"][controller]
+        assert set(margins) == {"paper-nominal-square", "paper-disturbance-step"}
+        for block in margins.values():
+            assert {"delay_margin", "gain_margin", "sensitivity"} <= set(block)
+    budgets = document["torque_budget"]
+    assert not budgets["paper-disturbance-sine"]["feasible"]
+    assert budgets["paper-disturbance-sine-link-limit"]["feasible"]
+    gains = yaml.safe_load((out / "gains" / "pid.yaml").read_text())
+    assert gains["constraints"]["bounds"] == {
+        "delay_margin_steps": {"min": 2.0, "max": None},
+        "saturated_fraction": {"min": None, "max": 0.3},
+    }
+    assert (out / "fig_sensitivity_paper-disturbance-step.png").read_bytes()[:4] == b"\x89PNG"
+    assert "Robustness of the gains" in (out / "report.md").read_text()
+
+
+def test_seeds_are_parsed_and_conflicting_options_refused(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    from gaintune.report_commands import parse_seeds
+
+    assert parse_seeds("1-4") == [1, 2, 3, 4]
+    assert parse_seeds("1,3, 5") == [1, 3, 5]
+    folder = str(ROOT / "studies" / "paper")
+    for bad in (["--seeds", "x"], ["--seeds", "1-2", "--seed", "3"]):
+        assert main(["report", folder, "--out", str(tmp_path), *bad]) == 2
+        assert "--seeds" in capsys.readouterr().err

@@ -1,8 +1,9 @@
-"""The robust objective across scenarios: mean or worst case of per-scenario J.
+"""The robust objective across scenarios: mean, worst case or CVaR of per-scenario J,
+ranked by the study's hard constraints.
 
 One evaluation is one batched simulation per scenario over all candidates of an
 iteration (the batch axis is the candidates; scenarios differ in length and plant, so
-each has its own kernel call).
+each has its own kernel call), plus one per margin constraint's check point.
 """
 
 from __future__ import annotations
@@ -19,19 +20,24 @@ from sim.errors import InputError
 from sim.objective import FAILURE_PENALTY, ObjectiveWeights
 from sim.runner import SimResult, simulate
 from sim.scenario import Scenario
+from tuner.constraints import Constraint, ConstraintReport, check_constraints, ranked
+from tuner.matrix import cvar
+from tuner.robustness import Survival
 from tuner.space import SearchSpace
 
-Aggregate = Literal["mean", "worst"]
+Aggregate = Literal["mean", "worst", "cvar"]
 # NSGA-II's three objectives, each normalised by the weights' scales
 OBJECTIVE_NAMES = ("rise_time", "overshoot", "steady_state_error")
 
 
 @dataclass(frozen=True)
 class Evaluation:
-    objective: np.ndarray  # (n,) aggregated J
+    objective: np.ndarray  # (n,) ranked: aggregated J, or INFEASIBLE + violation
     per_scenario: np.ndarray  # (n, S) J_s
     components: np.ndarray  # (n, 3) normalised rise time, overshoot, steady-state error
     sim_seconds: float
+    violation: np.ndarray  # (n,) 0 where every constraint holds
+    aggregated: np.ndarray  # (n,) J before the constraints' ranking
 
 
 @dataclass(frozen=True)
@@ -40,6 +46,9 @@ class Evaluator:
     scenarios: tuple[Scenario, ...]
     weights: ObjectiveWeights = field(default_factory=ObjectiveWeights)
     aggregate: Aggregate = "mean"
+    cvar_fraction: float = 0.2
+    constraints: tuple[Constraint, ...] = ()
+    survival: Survival = field(default_factory=Survival)
 
     def __post_init__(self) -> None:
         if not self.scenarios:
@@ -54,13 +63,31 @@ class Evaluator:
     def evaluate(self, unit: np.ndarray) -> Evaluation:
         start = time.perf_counter()
         results = self.simulate_all(self.space.to_gains(unit))
-        took = time.perf_counter() - start
         per_scenario = np.column_stack([r.objective for r in results])
+        objective = self.aggregated(per_scenario)
+        violation = np.zeros(objective.shape)
+        if self.constraints:
+            violation = self.check(results).violation
+        took = time.perf_counter() - start
+        return Evaluation(
+            ranked(objective, violation),
+            per_scenario,
+            self.components(results),
+            took,
+            violation,
+            objective,
+        )
+
+    def aggregated(self, per_scenario: np.ndarray) -> np.ndarray:
+        """J over the scenarios (n, S) -> (n,)."""
         if self.aggregate == "worst":
-            objective = per_scenario.max(axis=1)
-        else:
-            objective = per_scenario.mean(axis=1)
-        return Evaluation(objective, per_scenario, self.components(results), took)
+            return per_scenario.max(axis=1)
+        if self.aggregate == "cvar":
+            return cvar(per_scenario, self.cvar_fraction)
+        return per_scenario.mean(axis=1)
+
+    def check(self, results: Sequence[SimResult]) -> ConstraintReport:
+        return check_constraints(self.constraints, results, self.survival)
 
     def components(self, results: Sequence[SimResult]) -> np.ndarray:
         """Normalised (t_r, M_p, e_ss), averaged over scenarios; failures get the penalty."""

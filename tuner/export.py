@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import yaml
 
 from sim.controllers import get_controller
@@ -84,6 +85,21 @@ def best_gain_document(result: TuneResult, study: str | None = None) -> dict[str
             for h in result.history
         ],
     }
+    if result.constraints is not None:
+        document["constraints"] = {
+            "bounds": {c.name: {"min": c.low, "max": c.high} for c in spec.constraints},
+            **result.constraints,
+        }
+    if result.validation is not None:
+        document["validation"] = {
+            **result.validation,
+            "definitions": {sc.name: sc.model_dump(mode="json") for sc in spec.validation},
+        }
+    if result.robustness is not None:
+        document["robustness"] = {
+            "survival": dict(spec.survival.__dict__),
+            "scenarios": result.robustness,
+        }
     if result.pareto:
         document["pareto_front"] = result.pareto
     return document
@@ -165,23 +181,101 @@ def read_best_gains(path: str | Path) -> BestGains:
     return BestGains(str(document["controller"]), document["gains"], scenarios, metrics, document)
 
 
+ROS2_NODES = ("joint_trajectory_controller", "pid_controller")
+CONTROL_TOOLBOX_RELEASE = "6.3.0"  # the release whose Pid::compute_command ros2_pid follows
+
+
 def ros2_control_document(
     best: BestGains, node: str = "joint_trajectory_controller"
 ) -> dict[str, Any]:
-    """The ros2_control parameter shape of PID gains (joint_trajectory_controller's gains)."""
-    if best.controller != "pid":
+    """ros2_control parameters of PID gains: `joint_trajectory_controller`'s `gains` or
+    `pid_controller`'s (`dof_names`, effort command, position and velocity reference and
+    state, so that its error rate is the velocity error as simulated).
+
+    `ros2_pid` gains are control_toolbox's own law: every parameter is written under
+    control_toolbox's name, and u_clamp is the joint's command limit in the scenarios
+    the gains were scored on. `pid` gains (this project's PID: a filtered derivative and
+    friction feedforward) map to p, i, d and the integral clamp only."""
+    if best.controller not in ("pid", "ros2_pid"):
         raise ExportError(
             f"ros2_control has no standard parameters for {best.controller.upper()} gains; "
             "use the native YAML"
         )
-    gains = {}
-    for joint, g in best.gains.items():
-        clamp = float(g["i_clamp_nm"])
-        gains[joint] = {
-            "p": float(g["kp"]),
-            "i": float(g["ki"]),
-            "d": float(g["kd"]),
-            "i_clamp_max": clamp,
-            "i_clamp_min": -clamp,
+    if node not in ROS2_NODES:
+        raise ExportError(f"--node: {node!r}; use {' or '.join(ROS2_NODES)}")
+    if best.controller == "ros2_pid":
+        limits = command_limits(best.scenarios.values())
+        gains = {
+            joint: ros2_pid_parameters(g, limits.get(joint)) for joint, g in best.gains.items()
         }
-    return {node: {"ros__parameters": {"joints": list(best.gains), "gains": gains}}}
+    else:
+        gains = {joint: legacy_pid_parameters(g) for joint, g in best.gains.items()}
+    joints = list(best.gains)
+    if node == "pid_controller":
+        parameters: dict[str, Any] = {
+            "dof_names": joints,
+            "command_interface": "effort",
+            "reference_and_state_interfaces": ["position", "velocity"],
+            "gains": gains,
+        }
+    else:
+        parameters = {"joints": joints, "gains": gains}
+    return {node: {"ros__parameters": parameters}}
+
+
+def legacy_pid_parameters(g: dict[str, float]) -> dict[str, Any]:
+    clamp = float(g["i_clamp_nm"])
+    return {
+        "p": float(g["kp"]),
+        "i": float(g["ki"]),
+        "d": float(g["kd"]),
+        "i_clamp_max": clamp,
+        "i_clamp_min": -clamp,
+    }
+
+
+def ros2_pid_parameters(g: dict[str, float], u_clamp_nm: float | None) -> dict[str, Any]:
+    from sim.controllers.ros2_pid import STRATEGIES
+
+    if u_clamp_nm is None:
+        raise ExportError("gains: a joint without a scenario gives no command limit (u_clamp)")
+    return {
+        "p": float(g["p"]),
+        "i": float(g["i"]),
+        "d": float(g["d"]),
+        "i_clamp_max": float(g["i_clamp_max"]),
+        "i_clamp_min": float(g["i_clamp_min"]),
+        "u_clamp_max": u_clamp_nm,
+        "u_clamp_min": -u_clamp_nm,
+        "antiwindup_strategy": STRATEGIES[int(g["antiwindup_strategy"])],
+        "tracking_time_constant": float(g["tracking_time_constant"]),
+        "error_deadband": float(g["error_deadband"]),
+    }
+
+
+def command_limits(scenarios: Any) -> dict[str, float]:
+    """The command limit (Nm) of every moving joint of the scenarios: the torque limit,
+    or the link's rated torque over the actuator's DC gain (`torque_limit_at: link`);
+    the smallest where scenarios differ."""
+    from sim.actuators import actuator
+    from sim.robot import joint_drive, joint_id, load_model
+
+    limits: dict[str, float] = {}
+    for sc in scenarios:
+        model, _ = load_model(sc.robot)
+        names = sc.joints if sc.mode == "arm" and sc.joints else None
+        if names is None:
+            names = (
+                [str(model.names[j]) for j in range(1, model.njoints)]
+                if sc.mode == "arm"
+                else [str(model.names[joint_id(model, sc.joint)])]
+            )
+        gain = actuator(sc.actuator, sc.step_s / sc.physics_substeps).dc_gain
+        for name in names:
+            limit = joint_drive(
+                sc.robot, joint_id(model, name) - 1, None, None, sc.torque_limit_nm
+            )[2]
+            if sc.torque_limit_at == "link":
+                limit = limit / gain
+            limits[name] = min(limits.get(name, np.inf), float(limit))
+    return limits

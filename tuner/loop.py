@@ -22,8 +22,10 @@ from sim.errors import InputError
 from sim.objective import FAILURE_PENALTY, ObjectiveWeights
 from sim.scenario import Scenario
 from tuner.checkpoint import CheckpointError, CheckpointStore, RunState
+from tuner.constraints import Constraint
 from tuner.evaluate import Aggregate, Evaluator
 from tuner.optimizers import get_optimizer
+from tuner.robustness import Survival, scenario_robustness
 from tuner.space import GainOverride, SearchSpace, search_space
 
 
@@ -41,19 +43,39 @@ class TuneSpec:
     weights: ObjectiveWeights = field(default_factory=ObjectiveWeights)
     aggregate: Aggregate = "mean"
     search_space: Mapping[str, GainOverride] = field(default_factory=dict)
+    cvar_fraction: float = 0.2
+    constraints: tuple[Constraint, ...] = ()
+    survival: Survival = field(default_factory=Survival)
+    validation: tuple[Scenario, ...] = ()  # scored on the best gains only
+    # measure the best gains' margins on these scenarios (a study gives one per entry:
+    # a matrix's base scenario), or on every training scenario if empty
+    robustness: bool = False
+    robustness_scenarios: tuple[Scenario, ...] = ()
 
     def __post_init__(self) -> None:
         if self.particles < 1:
             raise InputError("particles: must be at least 1")
         if self.iterations < 1:
             raise InputError("iterations: must be at least 1")
-        if self.aggregate not in ("mean", "worst"):
-            raise InputError(f"objective.aggregate: {self.aggregate!r}; use mean or worst")
+        if self.aggregate not in ("mean", "worst", "cvar"):
+            raise InputError(f"objective.aggregate: {self.aggregate!r}; use mean, worst or cvar")
+        if not 0.0 < self.cvar_fraction <= 1.0:
+            raise InputError("objective.cvar_fraction: must lie in (0, 1]")
 
     def scenario_hash(self) -> str:
         """sha256 of the scenarios' full content, in order."""
         payload = json.dumps([sc.model_dump(mode="json") for sc in self.scenarios], sort_keys=True)
         return hashlib.sha256(payload.encode()).hexdigest()
+
+    def ranking(self) -> dict[str, Any] | None:
+        """What, besides the scenarios and weights, orders candidates (None: plain J)."""
+        if self.aggregate != "cvar" and not self.constraints:
+            return None  # so that the runs of earlier versions keep their fingerprint
+        return {
+            "cvar_fraction": self.cvar_fraction if self.aggregate == "cvar" else None,
+            "constraints": [[c.name, c.low, c.high] for c in self.constraints],
+            "survival": self.survival.__dict__ if self.constraints else None,
+        }
 
     def fingerprint(self) -> str:
         """Identifies a run for resuming; the iteration budget may grow on resume."""
@@ -67,6 +89,7 @@ class TuneSpec:
             "aggregate": self.aggregate,
             "space": {k: v.model_dump() for k, v in sorted(self.search_space.items())},
             "scenarios": self.scenario_hash(),
+            "ranking": self.ranking(),
             "simulator": source_hash(),  # other physics: the history would not continue
         }
         return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
@@ -95,6 +118,12 @@ class TuneResult:
     stopped_early: bool
     sim_seconds: float
     wall_seconds: float
+    # the best gains against the constraints ({satisfied, violation, misses}), on the
+    # held-out scenarios ({objective, scenarios}), and their margins per scenario
+    constraints: dict[str, Any] | None = None
+    validation: dict[str, Any] | None = None
+    robustness: dict[str, Any] | None = None
+    robustness_seconds: float = 0.0  # measuring the margins of the best gains
 
 
 ProgressCallback = Callable[[IterationRecord], None]
@@ -116,8 +145,19 @@ def run_tuning(
     """
     started = time.perf_counter()
     space = search_space(get_controller(spec.controller), spec.search_space)
-    evaluator = Evaluator(space, spec.scenarios, spec.weights, spec.aggregate)
-    optimizer = get_optimizer(spec.optimizer)(space.names, spec.particles, spec.seed, spec.options)
+    evaluator = Evaluator(
+        space,
+        spec.scenarios,
+        spec.weights,
+        spec.aggregate,
+        spec.cvar_fraction,
+        spec.constraints,
+        spec.survival,
+    )
+    engine = get_optimizer(spec.optimizer)
+    optimizer = engine(
+        space.names, spec.particles, spec.seed, spec.options, constrained=bool(spec.constraints)
+    )
     history: list[IterationRecord] = []
     best_unit = np.full(space.dims, np.nan)
     best_objective = np.inf
@@ -139,7 +179,7 @@ def run_tuning(
     for iteration in range(done, spec.iterations):
         points = optimizer.ask()
         evaluation = evaluator.evaluate(points)
-        optimizer.tell(points, evaluation.objective, evaluation.components)
+        optimizer.tell(points, evaluation.objective, evaluation.components, evaluation.violation)
         sim_seconds += evaluation.sim_seconds
         i = int(np.argmin(evaluation.objective))
         if evaluation.objective[i] < best_objective:
@@ -149,7 +189,7 @@ def run_tuning(
             best_objective,
             float(evaluation.objective[i]),
             float(np.mean(evaluation.objective)),
-            int(np.sum(evaluation.objective >= FAILURE_PENALTY)),
+            int(np.sum(evaluation.aggregated >= FAILURE_PENALTY)),
             elapsed_before + time.perf_counter() - started,
         )
         history.append(record)
@@ -202,6 +242,28 @@ def _result(
     best_row = space.to_gains(best_unit[None, :])[0]
     results = evaluator.simulate_all(best_row[None, :])
     scenario_metrics = {sc.name: r.sample(0) for sc, r in zip(spec.scenarios, results, strict=True)}
+    constraints = evaluator.check(results).of(0) if spec.constraints else None
+    validation = None
+    if spec.validation:
+        held_out = Evaluator(
+            space, spec.validation, spec.weights, spec.aggregate, spec.cvar_fraction
+        )
+        scored = held_out.simulate_all(best_row[None, :])
+        per_scenario = np.column_stack([r.objective for r in scored])
+        validation = {
+            "objective": float(held_out.aggregated(per_scenario)[0]),
+            "scenarios": {r.scenario.name: r.sample(0) for r in scored},
+        }
+    robustness = None
+    clock = time.perf_counter()
+    if spec.robustness:
+        gains = space.gains_dict(best_row)
+        robustness = {
+            sc.name: scenario_robustness(
+                sc, spec.controller, gains, spec.survival, weights=spec.weights, tuned=space.names
+            ).to_dict()
+            for sc in spec.robustness_scenarios or spec.scenarios
+        }
     w = spec.weights
     pareto = []
     for unit, values in pareto_points:
@@ -225,4 +287,8 @@ def _result(
         stopped,
         sim_seconds,
         wall_seconds,
+        constraints,
+        validation,
+        robustness,
+        time.perf_counter() - clock,
     )

@@ -8,9 +8,17 @@
       - file: ../scenarios/paper_nominal_sine.yaml   # a file with changes
         set: {duration_s: 4.0}
       - {name: short-step, reference: {kind: step}}  # inline
+      - file: ../scenarios/paper_nominal_square.yaml # a matrix (`tuner.matrix`)
+        set: {name: square-varied}
+        vary: {inertia_mismatch: [0.5, 2.0], control_delay_steps: [0, 1]}
+    validation:                 # scored on the best gains only, never optimised on
+      - {name: held-out, control_delay_steps: 2}
     controllers: [pid, smc, ladrc, dosmc]
     optimizer: {name: pso, particles: 16, iterations: 10, options: {c1: 0.5}}
-    objective: {weights: {rise_time: 1.0}, aggregate: mean}
+    objective: {weights: {rise_time: 1.0}, aggregate: cvar, cvar_fraction: 0.2}
+    constraints: {delay_margin_steps: {min: 2}, saturated_fraction: {max: 0.05}}
+    survival: {variation_factor: 3.0}   # when perturbed gains still work
+    robustness: true            # measure the best gains' margins (the default)
     seed: 1
     search_space: {dosmc: {wo: {fixed: 200.0}}}
 
@@ -24,7 +32,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from sim.controllers import CONTROLLERS
+from sim.controllers import CONTROLLERS, PAPER_CONTROLLERS
 from sim.errors import InputError
 from sim.objective import ObjectiveWeights
 from sim.scenario import (
@@ -34,8 +42,11 @@ from sim.scenario import (
     load_yaml,
     scenario_from_mapping,
 )
+from tuner.constraints import Bound, constraint_list
 from tuner.loop import TuneSpec
+from tuner.matrix import Vary, expand
 from tuner.optimizers import OPTIMIZERS
+from tuner.robustness import Survival
 from tuner.space import GainOverride
 
 NonNegative = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
@@ -53,6 +64,7 @@ class _Strict(BaseModel):
 class ScenarioFile(_Strict):
     file: str
     set: dict[str, Any] = Field(default_factory=dict)
+    vary: Vary | None = None
 
 
 class OptimizerSpec(_Strict):
@@ -85,7 +97,19 @@ class Weights(_Strict):
 
 class ObjectiveSpec(_Strict):
     weights: Weights = Field(default_factory=Weights)
-    aggregate: Literal["mean", "worst"] = "mean"
+    aggregate: Literal["mean", "worst", "cvar"] = "mean"
+    # cvar: the mean of the worst fraction of the scenarios' J
+    cvar_fraction: Annotated[float, Field(gt=0.0, le=1.0)] = 0.2
+
+
+class SurvivalSpec(_Strict):
+    """When perturbed gains still work (`tuner.robustness.Survival`)."""
+
+    saturation_factor: NonNegative = 2.0
+    saturation_slack: NonNegative = 0.02
+    variation_factor: NonNegative = 3.0
+    max_steady_error_deg: NonNegative = 1.0
+    steady_error_factor: NonNegative = 2.0
 
 
 class Sweep(_Strict):
@@ -100,22 +124,39 @@ class Sweep(_Strict):
     values: list[Annotated[float, Field(allow_inf_nan=False)]] = Field(min_length=1)
 
 
+ScenarioEntry = str | ScenarioFile | dict[str, Any]
+
+
 class StudyFile(_Strict):
     name: str | None = None
     robot: str | None = None
     joint: str | int | None = None
-    scenarios: list[str | ScenarioFile | dict[str, Any]] = Field(min_length=1)
-    controllers: list[str] = Field(default_factory=lambda: list(CONTROLLERS), min_length=1)
+    scenarios: list[ScenarioEntry] = Field(min_length=1)
+    # scored on the best gains only, never seen by the optimiser
+    validation: list[ScenarioEntry] = Field(default_factory=list)
+    constraints: dict[str, Bound] = Field(default_factory=dict)
+    survival: SurvivalSpec = Field(default_factory=SurvivalSpec)
+    # measure the best gains' margins on each scenario (`gaintune robustness`)
+    robustness: bool = True
+    controllers: list[str] = Field(default_factory=lambda: list(PAPER_CONTROLLERS), min_length=1)
     optimizer: OptimizerSpec = Field(default_factory=OptimizerSpec)
     objective: ObjectiveSpec = Field(default_factory=ObjectiveSpec)
     seed: Annotated[int, Field(ge=0)] = 0
     search_space: dict[str, dict[str, GainOverride]] = Field(default_factory=dict)
     # for `gaintune report`: which of the paper's cases (or `delay`, a robustness check
     # of ours), where its gains come from
-    case: Literal["nominal", "disturbance", "mismatch", "noise", "delay"] | None = None
+    case: Literal["nominal", "disturbance", "mismatch", "noise", "delay", "robustness"] | None = (
+        None
+    )
     gains_from: str | None = None
     sweep: Sweep | None = None
     stability_bound_deg: Positive = 1.0
+
+    @field_validator("constraints")
+    @classmethod
+    def _known_constraints(cls, constraints: dict[str, Bound]) -> dict[str, Bound]:
+        constraint_list(constraints)
+        return constraints
 
     @field_validator("controllers")
     @classmethod
@@ -131,9 +172,19 @@ class StudyFile(_Strict):
 class Study:
     """A validated study with its scenarios loaded."""
 
-    def __init__(self, spec: StudyFile, scenarios: list[Scenario], path: Path | None) -> None:
+    def __init__(
+        self,
+        spec: StudyFile,
+        scenarios: list[Scenario],
+        path: Path | None,
+        validation: list[Scenario] | None = None,
+        bases: list[Scenario] | None = None,
+    ) -> None:
         self.spec = spec
         self.scenarios = tuple(scenarios)
+        self.validation = tuple(validation or [])
+        # one scenario per entry, a matrix's unvaried base: where margins are measured
+        self.bases = tuple(bases or scenarios)
         self.path = path
         self.name = spec.name or (path.stem if path else "study")
 
@@ -173,7 +224,13 @@ class Study:
             seed=self.spec.seed if seed is None else seed,
             weights=ObjectiveWeights(**self.spec.objective.weights.model_dump()),
             aggregate=self.spec.objective.aggregate,
+            cvar_fraction=self.spec.objective.cvar_fraction,
             search_space=self.spec.search_space.get(controller, {}),
+            constraints=constraint_list(self.spec.constraints),
+            survival=Survival(**self.spec.survival.model_dump()),
+            validation=self.validation,
+            robustness=self.spec.robustness,
+            robustness_scenarios=self.bases,
         )
 
 
@@ -184,48 +241,73 @@ def study_from_mapping(data: Any, source: str, base_dir: Path) -> Study:
         spec = StudyFile.model_validate(data)
     except ValidationError as e:
         raise StudyError(format_validation_error(e, source)) from None
-    scenarios = [
-        _scenario(entry, i, spec, source, base_dir) for i, entry in enumerate(spec.scenarios)
-    ]
-    names = [sc.name for sc in scenarios]
+    bases: list[Scenario] = []
+    scenarios = _scenario_list(spec.scenarios, "scenarios", spec, source, base_dir, bases)
+    validation = _scenario_list(spec.validation, "validation", spec, source, base_dir, [])
+    names = [sc.name for sc in [*scenarios, *validation]]
     duplicates = sorted({n for n in names if names.count(n) > 1})
     if duplicates:
-        raise StudyError(f"{source}: scenarios: names must be unique ({', '.join(duplicates)})")
+        raise StudyError(
+            f"{source}: scenarios: names must be unique across scenarios and validation "
+            f"({', '.join(duplicates)})"
+        )
     _check_search_space(spec, source)
-    return Study(spec, scenarios, None)
+    return Study(spec, scenarios, None, validation, bases)
 
 
-def _scenario(
-    entry: str | ScenarioFile | dict[str, Any],
-    index: int,
+def _scenario_list(
+    entries: list[ScenarioEntry],
+    key: str,
     spec: StudyFile,
     source: str,
     base_dir: Path,
-) -> Scenario:
-    where = f"{source}: scenarios.{index}"
+    bases: list[Scenario],
+) -> list[Scenario]:
+    """The scenarios of a list of entries, `vary:` expanded; a draw's stream depends on
+    the entry's position (validation entries count after the training ones). `bases`
+    receives each entry's scenario before expansion."""
+    offset = 0 if key == "scenarios" else len(spec.scenarios)
+    out: list[Scenario] = []
+    for i, entry in enumerate(entries):
+        data, vary, label = entry_data(entry, f"{source}: {key}.{i}", base_dir)
+        data.setdefault("name", f"{key}-{i}" if key != "scenarios" else f"scenario-{i}")
+        if spec.robot is not None:
+            data["robot"] = spec.robot
+        if spec.joint is not None:
+            data["joint"] = spec.joint
+        try:
+            base = scenario_from_mapping(data, label)
+            bases.append(base)
+            if vary is None:
+                out.append(base)
+            else:
+                out.extend(expand(data, vary, spec.seed, offset + i, label))
+        except ScenarioError as e:
+            raise StudyError(str(e)) from None
+    return out
+
+
+def entry_data(
+    entry: ScenarioEntry, where: str, base_dir: Path
+) -> tuple[dict[str, Any], Vary | None, str]:
+    """(scenario fields, its `vary:` if any, the label errors name)."""
     if isinstance(entry, str):
         entry = ScenarioFile(file=entry)
-    if isinstance(entry, ScenarioFile):
-        path = (base_dir / entry.file).resolve()
+    if isinstance(entry, dict):
+        data = dict(entry)
+        vary = data.pop("vary", None)
         try:
-            data = load_yaml(path)
-        except ScenarioError as e:
-            raise StudyError(f"{where}: {e}") from None
-        if not isinstance(data, dict):
-            raise StudyError(f"{where}: {path}: expected a mapping of scenario fields")
-        data = {**data, **entry.set}
-        label = f"{where} ({entry.file})"
-    else:
-        data, label = dict(entry), where
-    data.setdefault("name", f"scenario-{index}")
-    if spec.robot is not None:
-        data["robot"] = spec.robot
-    if spec.joint is not None:
-        data["joint"] = spec.joint
+            return data, (None if vary is None else Vary.model_validate(vary)), where
+        except ValidationError as e:
+            raise StudyError(format_validation_error(e, f"{where}: vary")) from None
+    path = (base_dir / entry.file).resolve()
     try:
-        return scenario_from_mapping(data, label)
+        data = load_yaml(path)
     except ScenarioError as e:
-        raise StudyError(str(e)) from None
+        raise StudyError(f"{where}: {e}") from None
+    if not isinstance(data, dict):
+        raise StudyError(f"{where}: {path}: expected a mapping of scenario fields")
+    return {**data, **entry.set}, entry.vary, f"{where} ({entry.file})"
 
 
 def _check_search_space(spec: StudyFile, source: str) -> None:
@@ -252,4 +334,4 @@ def load_study(path: str | Path) -> Study:
     except ScenarioError as e:
         raise StudyError(str(e)) from None
     study = study_from_mapping(data, str(path), path.parent)
-    return Study(study.spec, list(study.scenarios), path)
+    return Study(study.spec, list(study.scenarios), path, list(study.validation), list(study.bases))

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
-from sim.controllers import dosmc, ladrc, pid, smc
+from sim.controllers import dosmc, ladrc, pid, ros2_pid, smc
 from sim.controllers._base import ControllerSpec, Gain, GainError
 from sim.errors import InputError
 
 CONTROLLERS: dict[str, ControllerSpec] = {
-    spec.name: spec for spec in (pid.SPEC, smc.SPEC, ladrc.SPEC, dosmc.SPEC)
+    spec.name: spec for spec in (pid.SPEC, smc.SPEC, ladrc.SPEC, dosmc.SPEC, ros2_pid.SPEC)
 }
+# the paper's four, which a study tunes when it does not name its controllers
+PAPER_CONTROLLERS = ("pid", "smc", "ladrc", "dosmc")
 
 
 def get_controller(name: str) -> ControllerSpec:
@@ -21,4 +23,11 @@ def get_controller(name: str) -> ControllerSpec:
         ) from None
 
 
-__all__ = ["CONTROLLERS", "ControllerSpec", "Gain", "GainError", "get_controller"]
+__all__ = [
+    "CONTROLLERS",
+    "PAPER_CONTROLLERS",
+    "ControllerSpec",
+    "Gain",
+    "GainError",
+    "get_controller",
+]

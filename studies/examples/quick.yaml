@@ -2,6 +2,9 @@
 # disturbance step, a small swarm. All four controllers tune in well under a minute.
 # A light chattering weight (torque total variation per second) keeps the gains
 # deployable: without it PSO drives SMC and DOSMC to a +-30 Nm bang-bang at 1 kHz.
+# The constraint asks every controller to survive two control periods (2 ms) of extra
+# delay, which a real 1 kHz loop (bus, computation) commonly has: without it PSO's PID
+# goes into a +-30 Nm limit cycle at the first period of delay.
 name: quick
 scenarios:
   - file: ../scenarios/paper_nominal_square.yaml
@@ -16,6 +19,8 @@ optimizer:
 objective:
   weights: {rise_time: 1.0, overshoot: 1.0, steady_state_error: 1.0, chattering: 0.1}
   aggregate: mean
+constraints:
+  delay_margin_steps: {min: 2}
 seed: 1
 search_space:
   ladrc: {wo: {fixed: 266.6666667}}   # the paper's first ESO gain, 3 wo = 800

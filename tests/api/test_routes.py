@@ -99,6 +99,11 @@ def test_bad_list_parameters_are_a_422_naming_the_parameter(
         ({**TINY_JOB, "weights": {"rise_time": float("nan")}}, 422, "weights"),
         ({"controller": "pid", "study": "no/such/study"}, 422, "study"),
         ({**TINY_JOB, "scenarios": [{"control_delay_steps": 1.5}]}, 422, "control_delay_steps"),
+        ({**TINY_JOB, "constraints": {"no_such": {"max": 1}}}, 422, "constraints"),
+        ({**TINY_JOB, "constraints": {"delay_margin_steps": {"max": 2}}}, 422, "constraints"),
+        ({**TINY_JOB, "validation": [{"file": "x.yaml"}]}, 422, "validation.0.file"),
+        ({**TINY_JOB, "cvar_fraction": 0}, 422, "cvar_fraction"),
+        ({**TINY_JOB, "scenarios": [{"vary": {"inertia_mismatch": [-1]}}]}, 422, "vary"),
     ],
 )
 def test_bad_submissions_are_a_4xx_naming_the_field(
@@ -145,7 +150,7 @@ def test_a_token_guards_mutations_and_optionally_reads(tmp_path: Path) -> None:
 
 def test_catalogue_and_health(client: TestClient) -> None:
     controllers = client.get("/controllers").json()
-    assert [c["name"] for c in controllers] == ["pid", "smc", "ladrc", "dosmc"]
+    assert [c["name"] for c in controllers] == ["pid", "smc", "ladrc", "dosmc", "ros2_pid"]
     catalogue = client.get("/scenarios").json()
     assert "examples/quick" in catalogue["studies"]
     assert "duration_s" in catalogue["scenario_schema"]["properties"]
@@ -289,3 +294,54 @@ def test_a_job_past_its_wall_clock_cap_fails_with_its_best_so_far(tmp_path: Path
         assert 1 <= job["progress"]["iteration"] < 50
         assert c.get(f"/jobs/{job_id}/result").json()["best_gains"]
         assert c.get(f"/jobs/{job_id}/gains.yaml").status_code == 200
+
+
+def test_a_local_robust_study_is_tuned_on_the_server_as_it_would_be_locally(
+    client: TestClient, settings: Settings, tmp_path: Path
+) -> None:
+    """`gaintune submit my_study.yaml` sends the matrix unexpanded, the constraints, the
+    validation scenarios and the survival definition; the server builds the same run."""
+    from api.schemas import JobCreate
+    from api.specs import build_spec
+    from gaintune.remote_commands import study_request
+    from tuner.study import load_study
+
+    (tmp_path / "base.yaml").write_text(yaml.safe_dump({"duration_s": 0.3}))
+    study = tmp_path / "robust.yaml"
+    study.write_text(
+        yaml.safe_dump(
+            {
+                "scenarios": [
+                    {
+                        "file": "base.yaml",
+                        "set": {"name": "m"},
+                        "vary": {"control_delay_steps": [0, 1]},
+                    },
+                    {
+                        "name": "drawn",
+                        "duration_s": 0.3,
+                        "vary": {"inertia_mismatch": {"low": 0.5, "high": 2}, "sample": 2},
+                    },
+                ],
+                "validation": [{"name": "held", "duration_s": 0.3, "inertia_mismatch": 3.0}],
+                "constraints": {"saturated_fraction": {"max": 0.5}},
+                "objective": {"aggregate": "cvar", "cvar_fraction": 0.5},
+                "survival": {"variation_factor": 4.0},
+                "optimizer": {"particles": 3, "iterations": 2},
+                "robustness": False,
+                "seed": 7,
+            }
+        )
+    )
+    request = {"controller": "pid", **study_request(str(study))}
+    remote = build_spec(JobCreate.model_validate(request), settings.studies_dir)
+    local = load_study(study).tune_spec("pid")
+    assert remote.fingerprint() == local.fingerprint()  # scenarios, ranking, budget, seed
+    assert remote.validation == local.validation and remote.survival == local.survival
+    assert len(remote.scenarios) == 4 and remote.robustness is False
+    job_id = client.post("/jobs", json=request).json()["id"]
+    assert Worker(settings, "test-worker").run_one()
+    result = client.get(f"/jobs/{job_id}/result").json()
+    assert result["constraints"]["satisfied"] in (True, False)
+    assert set(result["validation"]["scenarios"]) == {"held"}
+    assert result["robustness"] is None

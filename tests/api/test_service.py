@@ -72,6 +72,11 @@ def test_the_documented_request_runs_to_a_yaml_that_reproduces(
     for name, scenario in best.scenarios.items():
         again = simulate(scenario, "pid", best.joint_gains(), weights=best.weights).sample()
         assert again == best.metrics[name] == result["scenarios"][name]
+    # the quick study's margins and its delay-margin constraint, as in the YAML
+    assert result["robustness"] == best.document["robustness"]["scenarios"]
+    assert set(result["robustness"]) == set(best.scenarios)
+    assert result["constraints"]["satisfied"] == best.document["constraints"]["satisfied"]
+    assert result["constraints"]["misses"].keys() == {"delay_margin_steps"}
 
 
 @pytest.mark.parametrize(
@@ -174,7 +179,7 @@ def test_catalogue_lists_controllers_scenarios_and_studies(server: Server) -> No
     with server.client() as client:
         controllers = client.get("/controllers").json()
         catalogue = client.get("/scenarios").json()
-    assert [c["name"] for c in controllers] == ["pid", "smc", "ladrc", "dosmc"]
+    assert [c["name"] for c in controllers] == ["pid", "smc", "ladrc", "dosmc", "ros2_pid"]
     kp = controllers[0]["gains"][0]
     assert kp["name"] == "kp" and kp["scale"] == "log" and kp["unit"] == "Nm/rad"
     assert "examples/quick" in catalogue["studies"]

@@ -36,8 +36,15 @@ class Optimizer(ABC):
     OPTIONS: ClassVar[Mapping[str, Any]] = {}
 
     def __init__(
-        self, names: list[str], batch: int, seed: int, options: Mapping[str, Any] | None = None
+        self,
+        names: list[str],
+        batch: int,
+        seed: int,
+        options: Mapping[str, Any] | None = None,
+        constrained: bool = False,
     ) -> None:
+        """`constrained`: the run has hard constraints; `tell` then gets each point's
+        violation, and its objective is already ranked (`tuner.constraints.ranked`)."""
         if batch < 1:
             raise OptimizerError(f"{self.name}: particles must be at least 1")
         unknown = sorted(set(options or {}) - set(self.OPTIONS))
@@ -51,14 +58,23 @@ class Optimizer(ABC):
         self.batch = batch
         self.seed = seed
         self.options = {**self.OPTIONS, **(options or {})}
+        self.constrained = constrained
 
     @abstractmethod
     def ask(self) -> np.ndarray:
         """The next batch of points, (batch, dims) in [0, 1]."""
 
     @abstractmethod
-    def tell(self, points: np.ndarray, objective: np.ndarray, components: np.ndarray) -> None:
-        """Scores of the points just asked: scalar J (batch,), (t_r, M_p, e_ss) (batch, 3)."""
+    def tell(
+        self,
+        points: np.ndarray,
+        objective: np.ndarray,
+        components: np.ndarray,
+        violation: np.ndarray | None = None,
+    ) -> None:
+        """Scores of the points just asked: scalar J (batch,) ranked by the constraints,
+        (t_r, M_p, e_ss) (batch, 3), and the constraints' violation (batch,), 0 where
+        they all hold. Single-objective engines need only the ranked J."""
 
     @abstractmethod
     def state(self) -> dict[str, Any]:

@@ -48,9 +48,14 @@ class OptunaOptimizer(Optimizer):
     OPTIONS: ClassVar[Mapping[str, Any]] = {"storage": None, "study_name": None}
 
     def __init__(
-        self, names: list[str], batch: int, seed: int, options: Mapping[str, Any] | None = None
+        self,
+        names: list[str],
+        batch: int,
+        seed: int,
+        options: Mapping[str, Any] | None = None,
+        constrained: bool = False,
     ) -> None:
-        super().__init__(names, batch, seed, options)
+        super().__init__(names, batch, seed, options, constrained)
         self.sampler = self.make_sampler()
         self.study = self._new_study(self.sampler)
         self.pending: list[optuna.trial.Trial] = []
@@ -84,10 +89,24 @@ class OptunaOptimizer(Optimizer):
         ]
         return np.array([[t.params[n] for n in self.names] for t in self.pending])
 
-    def tell(self, points: np.ndarray, objective: np.ndarray, components: np.ndarray) -> None:
+    def tell(
+        self,
+        points: np.ndarray,
+        objective: np.ndarray,
+        components: np.ndarray,
+        violation: np.ndarray | None = None,
+    ) -> None:
         for i, trial in enumerate(self.pending):
             values = components[i].tolist() if self.multi_objective else float(objective[i])
             trial.set_user_attr("objective", float(objective[i]))
+            if violation is not None and self.constrained:
+                trial.set_user_attr("violation", float(violation[i]))
+                if self.multi_objective:
+                    # Optuna's own constraint record: NSGA-II then ranks by constrained
+                    # domination (a feasible trial dominates every infeasible one,
+                    # infeasible ones rank by total violation); the single-objective
+                    # engines already get J ranked by it
+                    trial.set_constraint("violation", float(violation[i]))
             self.study.tell(trial, values)
         self.pending = []
         self._sync_mirror()
@@ -112,11 +131,13 @@ class OptunaOptimizer(Optimizer):
         self._sync_mirror()
 
     def pareto(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The front of the trials that satisfy every constraint."""
         if not self.multi_objective:
             return []
         return [
             (np.array([t.params[n] for n in self.names]), np.array(t.values))
             for t in self.study.best_trials
+            if t.constraints.get("violation", 0.0) <= 0.0
         ]
 
 

@@ -50,9 +50,14 @@ class ParticleSwarm(Optimizer):
     }
 
     def __init__(
-        self, names: list[str], batch: int, seed: int, options: Mapping[str, Any] | None = None
+        self,
+        names: list[str],
+        batch: int,
+        seed: int,
+        options: Mapping[str, Any] | None = None,
+        constrained: bool = False,
     ) -> None:
-        super().__init__(names, batch, seed, options)
+        super().__init__(names, batch, seed, options, constrained)
         o = self.options
         if o["topology"] not in ("star", "ring"):
             raise OptimizerError(
@@ -86,7 +91,13 @@ class ParticleSwarm(Optimizer):
     def ask(self) -> np.ndarray:
         return np.array(self.swarm.position, dtype=float, copy=True)
 
-    def tell(self, points: np.ndarray, objective: np.ndarray, components: np.ndarray) -> None:
+    def tell(
+        self,
+        points: np.ndarray,
+        objective: np.ndarray,
+        components: np.ndarray,
+        violation: np.ndarray | None = None,
+    ) -> None:
         swarm = self.swarm
         swarm.current_cost = np.asarray(objective, dtype=float)
         swarm.pbest_pos, swarm.pbest_cost = compute_pbest(swarm)

@@ -1,0 +1,71 @@
+"""`gaintune robustness`: the margins of a gain set on its scenarios, as a table, JSON
+or a figure (`tuner.robustness` says what "still works" means)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.table import Table
+
+from gaintune.console import console, err_console, user_errors
+from sim.errors import InputError
+
+
+def robustness(
+    gains: Annotated[Path, typer.Argument(help="gains YAML: a best-gain file or {gains: ...}")],
+    scenario: Annotated[
+        list[Path] | None,
+        typer.Option(help="scenario YAML (repeatable; default: the best-gain file's)"),
+    ] = None,
+    controller: Annotated[
+        str | None, typer.Option(help="controller, if the gains file does not name it")
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="print the margins as JSON")] = False,
+    plot: Annotated[Path | None, typer.Option(help="save a PNG of the sensitivity table")] = None,
+) -> None:
+    """Delay margin, gain margins, inertia and payload tolerance, noise floor and gain
+    sensitivity of one gain set, per scenario."""
+    from gaintune.cli import load_gains_file
+    from sim.scenario import load_scenario
+    from tuner.robustness import scenario_robustness
+
+    with user_errors():
+        given = [load_scenario(path) for path in scenario or []]
+        joint = str(given[0].joint) if given else None
+        file_controller, values, embedded, weights = load_gains_file(gains, joint)
+        name = controller or file_controller
+        if name is None:
+            raise InputError("--controller: the gains file does not name its controller")
+        if file_controller is not None and controller and controller != file_controller:
+            raise InputError(f"--controller: the file holds {file_controller} gains")
+        scenarios = given or embedded
+        if not scenarios:
+            raise InputError("--scenario: give a scenario file (or a best-gain file)")
+        report: dict[str, Any] = {}
+        for sc in scenarios:
+            err_console.print(f"measuring margins on {sc.name} ...", highlight=False)
+            report[sc.name] = scenario_robustness(sc, name, values, weights=weights).to_dict()
+    if as_json:
+        print(json.dumps({"controller": name, "scenarios": report}, indent=2))
+    else:
+        console.print(margins_table(f"{name}: robustness", report))
+    if plot is not None:
+        from gaintune.plots import plot_sensitivity
+
+        out = plot_sensitivity(name, report, plot)
+        (err_console if as_json else console).print(f"plot written to {out}")
+
+
+def margins_table(title: str, report: dict[str, dict[str, Any]], first: str = "scenario") -> Table:
+    from report.tables import MARGIN_HEADERS, margin_cells
+
+    table = Table(title=title)
+    table.add_column(first)
+    for header in MARGIN_HEADERS:
+        table.add_column(header, justify="right")
+    for name, entry in report.items():
+        table.add_row(name, *margin_cells(entry))
+    return table

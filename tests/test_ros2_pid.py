@@ -1,0 +1,195 @@
+"""ros2_pid against a line-by-line port of control_toolbox's Pid::compute_command
+(release 6.3.0, control_toolbox/src/pid.cpp), fed the errors a closed-loop run recorded,
+and its ros2_control export."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numba as nb
+import numpy as np
+import pytest
+import yaml
+
+from gaintune.cli import main
+from sim.controllers import get_controller
+from sim.controllers._base import Nominal, Sensed
+from sim.controllers.ros2_pid import EPSILON, STRATEGIES
+from sim.lanes import LANES, lane_plan
+from sim.runner import simulate
+from sim.scenario import Scenario
+
+SPEC = get_controller("ros2_pid")
+TAU_MAX = 30.0
+H = 1e-3
+
+
+@dataclass
+class ControlToolboxPid:
+    """compute_command(error, error_dot, dt_s), statement by statement; set_gains'
+    default tracking time constant; std::clamp; is_zero with machine epsilon."""
+
+    p: float
+    i: float
+    d: float
+    u_max: float
+    u_min: float
+    i_max: float
+    i_min: float
+    strategy: str
+    tracking_time_constant: float
+    error_deadband: float
+    i_term: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.strategy == "back_calculation":
+            if is_zero(self.tracking_time_constant) and not is_zero(self.d) and not is_zero(self.i):
+                self.tracking_time_constant = math.sqrt(self.d / self.i)
+            elif is_zero(self.tracking_time_constant) and is_zero(self.d) and not is_zero(self.i):
+                self.tracking_time_constant = self.p / self.i
+
+    def compute_command(self, error: float, error_dot: float, dt_s: float) -> float:
+        p_term = self.p * error
+        d_term = self.d * error_dot
+        is_error_in_deadband_zone = is_zero(error, self.error_deadband)
+        cmd_unsat = p_term + self.i_term + d_term
+        cmd = std_clamp(cmd_unsat, self.u_min, self.u_max)
+        if not is_error_in_deadband_zone:
+            if self.strategy == "back_calculation" and not is_zero(self.i):
+                self.i_term += dt_s * (
+                    self.i * error + 1 / self.tracking_time_constant * (cmd - cmd_unsat)
+                )
+            elif self.strategy == "conditional_integration":
+                if not (not is_zero(cmd_unsat - cmd) and error * cmd_unsat > 0):
+                    self.i_term += dt_s * self.i * error
+            elif self.strategy == "none":
+                self.i_term += dt_s * self.i * error
+        self.i_term = std_clamp(self.i_term, self.i_min, self.i_max)
+        return cmd
+
+
+def is_zero(value: float, tolerance: float = EPSILON) -> bool:
+    return abs(value) <= tolerance
+
+
+def std_clamp(v: float, lo: float, hi: float) -> float:
+    return lo if v < lo else (hi if hi < v else v)
+
+
+@nb.njit(cache=False)
+def drive(params, state, errors, error_dots, h, tau_max):  # type: ignore[no-untyped-def]
+    """The compiled step of lane 0, fed e and e' (r = e, y = 0; rd = e', v = 0)."""
+    out = np.empty((errors.size, 2))
+    buffer = np.zeros((1, LANES))
+    for k in range(errors.size):
+        sensed = Sensed(0.0, 0.0, errors[k], error_dots[k], 0.0)
+        nominal = Nominal(1.0, 0.0, 0.0, 0.0, tau_max)
+        out[k, 0] = STEP(params, state, buffer, 0, 0, (False,), False, k * h, h, sensed, nominal)
+        out[k, 1] = state[0, 0]
+    return out
+
+
+STEP = SPEC.step
+
+
+def recorded_errors() -> tuple[np.ndarray, np.ndarray]:
+    """e and e' from a closed-loop run that saturates (a square wave, 30 Nm limit), the
+    rate by finite difference of the recording."""
+    sc = Scenario(
+        duration_s=2.0, reference={"kind": "square", "amplitude_rad": 0.4, "period_s": 1.0}
+    )
+    run = simulate(sc, "ros2_pid", {"p": 2000.0, "i": 4000.0, "d": 40.0}, record=True)
+    assert run.error_rad is not None
+    error = run.error_rad[0].astype(float)
+    rate = np.diff(error, prepend=error[0]) / sc.step_s
+    return error, rate
+
+
+CASES = [
+    {"antiwindup_strategy": 0.0},
+    {"antiwindup_strategy": 1.0},
+    {"antiwindup_strategy": 2.0},  # tracking time constant: sqrt(d / i)
+    {"antiwindup_strategy": 2.0, "d": 0.1, "tracking_time_constant": 0.02},
+    {"antiwindup_strategy": 1.0, "error_deadband": 0.01, "i_clamp_min": -5.0},
+]
+
+
+@pytest.mark.parametrize("changes", CASES)
+def test_step_is_control_toolbox_compute_command_to_the_bit(changes: dict[str, float]) -> None:
+    gains = {**SPEC.defaults(), "p": 2000.0, "i": 4000.0, "d": 40.0, **changes}
+    matrix = SPEC.gain_matrix(gains)
+    plan = lane_plan(1)
+    params = SPEC.params.pack(SPEC.prepare(SPEC.columns(matrix), H), plan)
+    state = np.zeros((plan.n_chunks, SPEC.state.size * LANES))
+    errors, rates = recorded_errors()
+    ours = drive(params, state, errors, rates, H, TAU_MAX)
+    reference = ControlToolboxPid(
+        gains["p"],
+        gains["i"],
+        gains["d"],
+        TAU_MAX,
+        -TAU_MAX,
+        gains["i_clamp_max"],
+        gains["i_clamp_min"],
+        STRATEGIES[int(gains["antiwindup_strategy"])],
+        gains["tracking_time_constant"],
+        gains["error_deadband"],
+    )
+    expected = []
+    for e, rate in zip(errors, rates, strict=True):
+        expected.append((reference.compute_command(float(e), float(rate), H), reference.i_term))
+    expected_array = np.array(expected)
+    assert np.abs(expected_array[:, 0]).max() == TAU_MAX  # the run saturates: anti-windup acts
+    np.testing.assert_array_equal(ours, expected_array)
+
+
+def test_the_strategy_must_be_one_of_three() -> None:
+    with pytest.raises(Exception, match="antiwindup_strategy"):
+        simulate(Scenario(duration_s=0.1), "ros2_pid", {"antiwindup_strategy": 1.5})
+
+
+def test_export_writes_control_toolbox_names(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    study = tmp_path / "study.yaml"
+    study.write_text(
+        yaml.safe_dump(
+            {
+                "scenarios": [{"name": "s", "duration_s": 0.5, "torque_limit_nm": 30.0}],
+                "controllers": ["ros2_pid"],
+                "optimizer": {"particles": 2, "iterations": 1},
+                "robustness": False,
+            }
+        )
+    )
+    best = tmp_path / "best.yaml"
+    assert main(["tune", str(study), "--controller", "ros2_pid", "--out", str(best)]) == 0
+    tuned = yaml.safe_load(best.read_text())["gains"]["elbow_joint"]
+    names = {
+        "p",
+        "i",
+        "d",
+        "i_clamp_max",
+        "i_clamp_min",
+        "u_clamp_max",
+        "u_clamp_min",
+        "antiwindup_strategy",
+        "tracking_time_constant",
+        "error_deadband",
+    }
+    for node, joints_key in (
+        ("joint_trajectory_controller", "joints"),
+        ("pid_controller", "dof_names"),
+    ):
+        capsys.readouterr()
+        assert main(["export", str(best), "--format", "ros2_control", "--node", node]) == 0
+        params = yaml.safe_load(capsys.readouterr().out)[node]["ros__parameters"]
+        assert params[joints_key] == ["elbow_joint"]
+        gains = params["gains"]["elbow_joint"]
+        assert set(gains) == names
+        assert gains["p"] == tuned["p"] and gains["i"] == tuned["i"] and gains["d"] == tuned["d"]
+        assert gains["u_clamp_max"] == 30.0 and gains["u_clamp_min"] == -30.0
+        assert gains["antiwindup_strategy"] == "conditional_integration"
+    assert main(["export", str(best), "--format", "ros2_control", "--node", "nope"]) == 2
