@@ -80,9 +80,10 @@ def plot_sweep(
     """A figure of merit (default: the max steady-state error) against a swept
     parameter, one line per series."""
     fig, ax = plt.subplots(figsize=(7, 4.5))
-    for name, errors in series.items():
+    for i, (name, errors) in enumerate(series.items()):
         ys = [np.nan if e is None else e for e in errors]
-        ax.plot(values, ys, marker="o", lw=1.2, label=name.upper())
+        style = ("-", "--", ":", "-.")[(i // 10) % 4]  # matplotlib's 10 colours repeat
+        ax.plot(values, ys, marker="o", lw=1.2, ls=style, label=name.upper())
     if bound is not None:
         ax.axhline(bound, color="k", ls="--", lw=0.8, label="stability bound")
     if log_x:

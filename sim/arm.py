@@ -38,6 +38,7 @@ from sim.loop import (
     compile_parallel,
     control_stages,
     measured_position,
+    sense_chunk,
 )
 from sim.metrics import Holds, Limits
 from sim.plant import PlantInputs, plant_inputs
@@ -83,6 +84,7 @@ def _arm_control(
     """Control step k of every chunk; the blocks (`sim.loop.Blocks`) come first, in order."""
     for c in nb.prange(params.shape[0]):
         j = c // chunks_per_joint
+        sense_chunk(work, signals, drives, c, j, k)
         control_chunk(
             params,
             state,

@@ -2,8 +2,8 @@
 
 Batch-inner: threads take whole chunks of LANES samples (`prange`); within a chunk time
 is the outer loop and each stage is a loop over the chunk's lanes that LLVM vectorises
-(`sim.lanes`). Per control step: the nominal model, the shared control stage
-(`sim.loop`), the physics sub-steps, the divergence check.
+(`sim.lanes`). Per control step: the measurement, the nominal model, the shared control
+stage (`sim.loop`), the physics sub-steps, the divergence check.
 
 Plant per physics step h_p (eq. (1) for one joint, eq. (27) friction):
     D q'' = T_L - G(q) - d1 - f_c1 sgn(q') - f_c2 q'
@@ -32,8 +32,8 @@ from sim.loop import (
     WorkRows,
     bind,
     compile_parallel,
-    compiled_measured_position,
     control_stages,
+    sense_chunk,
 )
 from sim.metrics import Holds, Limits
 
@@ -122,17 +122,11 @@ def _joint_kernel(
     start_rad, step_rad = body.gravity_start_rad, body.gravity_step_rad
     for c in nb.prange(params.shape[0]):
         start_chunk(params, state, buffer, work, signals, drives, c, 0)
-        encoder = drives.encoder_step_rad[0]
         for k in range(n_steps):
-            noise = signals.noise_q[0, k]
+            sense_chunk(work, signals, drives, c, 0, k)
             for b in range(LANES):  # the controllers' nominal G0 at the measured angle
                 work[c, L.tau_model + b] = interpolate_periodic(
-                    nominal_table,
-                    np.uint64(0),
-                    points,
-                    start_rad,
-                    step_rad,
-                    compiled_measured_position(work[c, L.q + b], noise, encoder),
+                    nominal_table, np.uint64(0), points, start_rad, step_rad, work[c, L.y + b]
                 )
             control_chunk(
                 params,

@@ -37,14 +37,15 @@ from sim.metrics import (
 )
 
 # The work block of a run, per chunk: the metric accumulators, then the plant's state per
-# lane (joint angle and velocity, the actuator's two states, the nominal model torque
+# lane (joint angle and velocity, the angle the controller reads, the actuator's two
+# states, the nominal model torque
 # C0 q' + G0, the plant's gravity torque, the command, the command reaching the actuator,
 # the control step at which
 # the run failed or -1), then the delay ring (delay_steps + 1 rows: the commands not yet
 # applied), then the figures of every hold (5 rows each, `sim.metrics.close_hold`).
 LANE = Layout(
     "plant lanes",
-    ["q", "v", "x1", "x2", "tau_model", "gravity", "tau", "applied", "fail"],
+    ["q", "v", "y", "x1", "x2", "tau_model", "gravity", "tau", "applied", "fail"],
     start=ACCUMULATORS.end,
 )
 L = LANE.at
@@ -119,6 +120,22 @@ def measured_position(q: Any, noise_rad: Any, encoder_step_rad: float) -> Any:
 compiled_measured_position = jit_inline(measured_position)
 
 
+@jit_inline
+def sense_chunk(work: np.ndarray, signals: Signals, drives: Drives, c: int, j: int, k: int) -> None:
+    """Row `y` of chunk c at control step k: the angle each lane's controller reads
+    (`measured_position`). Both modes call it before their nominal model and the control
+    stage. Two copies of the loop, one per side of the encoder test, so that in each the
+    test folds away and the loop vectorises (a division per lane for exact encoders
+    cost DOSMC about 10 %)."""
+    noise, encoder = signals.noise_q[j, k], drives.encoder_step_rad[j]
+    if encoder > 0.0:
+        for b in range(LANES):
+            work[c, L.y + b] = compiled_measured_position(work[c, L.q + b], noise, encoder)
+    else:
+        for b in range(LANES):
+            work[c, L.y + b] = compiled_measured_position(work[c, L.q + b], noise, encoder)
+
+
 def _start_chunk(
     params: np.ndarray,
     state: np.ndarray,
@@ -151,9 +168,7 @@ class StepScalars(NamedTuple):
     r: float  # reference position, velocity, acceleration
     rd: float
     rdd: float
-    noise_q: float
     noise_v: float
-    encoder_step: float
     inertia0: float
     tau_max: float
     ff_coulomb: float
@@ -177,8 +192,7 @@ def _control_lanes(
 ) -> None:
     for b in range(LANES):
         q = work[c, L.q + b]
-        y = compiled_measured_position(q, u.noise_q, u.encoder_step)
-        sensed = Sensed(y, work[c, L.v + b] + u.noise_v, u.r, u.rd, u.rdd)
+        sensed = Sensed(work[c, L.y + b], work[c, L.v + b] + u.noise_v, u.r, u.rd, u.rdd)
         model = work[c, L.tau_model + b]
         nominal = Nominal(u.inertia0, model, u.ff_coulomb, u.ff_viscous, u.tau_max)
         tau = step(params, state, buffer, c, b, shared, shared_by_lanes, u.t, u.h, sensed, nominal)
@@ -220,9 +234,7 @@ def _control_chunk(
         signals.r[j, k],
         signals.rd[j, k],
         signals.rdd[j, k],
-        signals.noise_q[j, k],
         signals.noise_v[j, k],
-        drives.encoder_step_rad[j],
         drives.inertia0_kgm2[j],
         drives.tau_max_nm[j],
         drives.ff_coulomb_nm[j],
