@@ -173,8 +173,18 @@ class Worker:
                         capped.set()
                     return lease.should_stop() or self.stopping.is_set() or capped.is_set()
 
+                def on_phase(what: str) -> None:
+                    log.info(
+                        "job %s: %s",
+                        job.id,
+                        what,
+                        extra={"job_id": job.id, "worker": self.id},
+                    )
+
                 try:
-                    result = run_tuning(spec, checkpoint, resume=True, should_stop=should_stop)
+                    result = run_tuning(
+                        spec, checkpoint, resume=True, should_stop=should_stop, on_phase=on_phase
+                    )
                 except CheckpointError as e:
                     # e.g. the service was upgraded while the job ran: it cannot continue
                     # exactly, so it starts again rather than fail (its request is intact)
@@ -185,7 +195,9 @@ class Worker:
                         e,
                         extra={"job_id": job.id, "worker": self.id},
                     )
-                    result = run_tuning(spec, checkpoint, resume=False, should_stop=should_stop)
+                    result = run_tuning(
+                        spec, checkpoint, resume=False, should_stop=should_stop, on_phase=on_phase
+                    )
         except LeaseLostError:
             log.warning(
                 "worker %s: lost the lease of job %s; leaving it",

@@ -63,8 +63,16 @@ def run_with_progress(spec: Any, checkpoint: Any, resume: bool, label: str, stop
         def on_iteration(record: IterationRecord) -> None:
             progress.update(task, completed=record.iteration, best=f"{record.best_objective:.4g}")
 
+        def on_phase(what: str) -> None:
+            progress.update(task, description=f"{label}: {what}")
+
         return run_tuning(
-            spec, checkpoint, resume=resume, on_iteration=on_iteration, should_stop=stop
+            spec,
+            checkpoint,
+            resume=resume,
+            on_iteration=on_iteration,
+            should_stop=stop,
+            on_phase=on_phase,
         )
 
 

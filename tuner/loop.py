@@ -127,6 +127,7 @@ class TuneResult:
 
 
 ProgressCallback = Callable[[IterationRecord], None]
+PhaseCallback = Callable[[str], None]
 StopCallback = Callable[[], bool]
 
 
@@ -137,8 +138,12 @@ def run_tuning(
     resume: bool = False,
     on_iteration: ProgressCallback | None = None,
     should_stop: StopCallback | None = None,
+    on_phase: PhaseCallback | None = None,
 ) -> TuneResult:
     """Tune `spec.controller` and return the best gains with their metrics.
+
+    `on_phase` hears of the work after the last iteration that takes time (measuring the
+    best gains' margins: seconds per scenario, half a minute for an arm scenario).
 
     `should_stop` is polled after each iteration (and its checkpoint): a True answer ends
     the run cleanly with the best so far, `stopped_early=True`.
@@ -223,6 +228,7 @@ def run_tuning(
         stopped,
         sim_seconds,
         time.perf_counter() - started,
+        on_phase,
     )
 
 
@@ -238,6 +244,7 @@ def _result(
     stopped: bool,
     sim_seconds: float,
     wall_seconds: float,
+    on_phase: PhaseCallback | None = None,
 ) -> TuneResult:
     best_row = space.to_gains(best_unit[None, :])[0]
     results = evaluator.simulate_all(best_row[None, :])
@@ -257,12 +264,15 @@ def _result(
     robustness = None
     clock = time.perf_counter()
     if spec.robustness:
+        measured = spec.robustness_scenarios or spec.scenarios
+        if on_phase is not None:
+            on_phase(f"measuring the best gains' margins on {len(measured)} scenario(s)")
         gains = space.gains_dict(best_row)
         robustness = {
             sc.name: scenario_robustness(
                 sc, spec.controller, gains, spec.survival, weights=spec.weights, tuned=space.names
             ).to_dict()
-            for sc in spec.robustness_scenarios or spec.scenarios
+            for sc in measured
         }
     w = spec.weights
     pareto = []

@@ -131,3 +131,11 @@ def test_validation_scenarios_never_reach_the_optimiser(monkeypatch: pytest.Monk
     assert result.validation is not None
     assert set(result.validation["scenarios"]) == {"held-out"}
     assert result.validation["objective"] == result.validation["scenarios"]["held-out"]["objective"]
+
+
+def test_the_margins_phase_is_announced() -> None:
+    phases: list[str] = []
+    study = tiny(optimizer={"name": "pso", "particles": 2, "iterations": 1})
+    result = run_tuning(study.tune_spec("pid"), on_phase=phases.append)
+    assert phases == ["measuring the best gains' margins on 2 scenario(s)"]
+    assert result.robustness is not None and result.robustness_seconds > 0.0
