@@ -44,10 +44,13 @@ def robustness(
         scenarios = given or embedded
         if not scenarios:
             raise InputError("--scenario: give a scenario file (or a best-gain file)")
+        tuned, survival = measured_as(gains)
         report: dict[str, Any] = {}
         for sc in scenarios:
             err_console.print(f"measuring margins on {sc.name} ...", highlight=False)
-            report[sc.name] = scenario_robustness(sc, name, values, weights=weights).to_dict()
+            report[sc.name] = scenario_robustness(
+                sc, name, values, survival, weights=weights, tuned=tuned
+            ).to_dict()
     if as_json:
         print(json.dumps({"controller": name, "scenarios": report}, indent=2))
     else:
@@ -57,6 +60,25 @@ def robustness(
 
         out = plot_sensitivity(name, report, plot)
         (err_console if as_json else console).print(f"plot written to {out}")
+
+
+def measured_as(path: Path) -> tuple[list[str] | None, Any]:
+    """The tuned gains and the "still works" definition a best-gain file's margins were
+    measured with (the controller's defaults for any other gains file), so that the
+    command measures again what tuning wrote."""
+    from sim.scenario import load_yaml
+    from tuner.robustness import Survival
+
+    document = load_yaml(path)
+    if not isinstance(document, dict) or "format_version" not in document:
+        return None, Survival()
+    written = (document.get("robustness") or {}).get("survival") or {}
+    try:
+        survival = Survival(**written)
+    except TypeError as e:
+        raise InputError(f"{path}: robustness.survival: {e}") from None
+    tuned = document.get("tuned")
+    return (list(tuned) if isinstance(tuned, list) else None), survival
 
 
 def margins_table(title: str, report: dict[str, dict[str, Any]], first: str = "scenario") -> Table:

@@ -10,6 +10,7 @@ from typing import Any
 from report.case import Context, Figure, Sweep, fmt
 from sim.controllers import get_controller
 from tuner.robustness import SENSITIVITY_FACTORS, Survival, scenario_robustness
+from tuner.space import search_space
 
 FACTOR_KEYS = [f"x{f:g}" for f in SENSITIVITY_FACTORS]
 
@@ -98,11 +99,7 @@ def evaluate(ctx: Context) -> RobustnessSummary:
     margins: dict[str, dict[str, dict[str, Any]]] = {}
     for controller in ctx.controllers:
         overrides = ctx.study.spec.search_space.get(controller, {})
-        tuned = [
-            g.name
-            for g in get_controller(controller).gains
-            if g.tune and not (g.name in overrides and overrides[g.name].fixed is not None)
-        ]
+        tuned = search_space(get_controller(controller), overrides).names
         margins[controller] = {
             sc.name: scenario_robustness(
                 sc,

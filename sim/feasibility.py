@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.actuators import dc_gain
-from sim.plant import JointPlant, joint_plant_of
+from sim.plant import joint_plant_of
 from sim.scenario import Scenario
 
 
@@ -33,10 +33,6 @@ class TorqueBudget:
     @property
     def feasible(self) -> bool:
         return self.peak_command_nm <= self.torque_limit_nm
-
-
-def actuator_dc_gain(plant: JointPlant) -> float:
-    return dc_gain(plant.inputs.actuator)
 
 
 def torque_budget(scenario: Scenario) -> TorqueBudget:
@@ -58,7 +54,7 @@ def torque_budget(scenario: Scenario) -> TorqueBudget:
     friction = coulomb * np.sign(ref.velocity) + viscous * ref.velocity
     external = inputs.external_nm[0, ::substeps]
     link = plant.inertia_kgm2[loaded] * ref.acceleration + gravity + friction + external
-    gain = actuator_dc_gain(plant) * scenario.actuator_gain
+    gain = dc_gain(inputs.actuator) * scenario.actuator_gain
     command = np.abs(link) / gain
     return TorqueBudget(
         float(np.max(np.abs(link))),

@@ -17,7 +17,17 @@ from tests.tuner.test_tuning import STUDY
 def best_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("robust")
     study = folder / "study.yaml"
-    study.write_text(yaml.safe_dump({**STUDY, "optimizer": {"particles": 4, "iterations": 2}}))
+    # a fixed gain and a survival of its own: the command must measure with both again
+    study.write_text(
+        yaml.safe_dump(
+            {
+                **STUDY,
+                "optimizer": {"particles": 4, "iterations": 2},
+                "search_space": {"pid": {"ki": {"fixed": 300.0}}},
+                "survival": {"variation_factor": 4.0},
+            }
+        )
+    )
     out = folder / "pid.yaml"
     assert main(["tune", str(study), "--controller", "pid", "--out", str(out)]) == 0
     return out
@@ -29,7 +39,8 @@ def test_best_gain_yaml_carries_the_margins_that_the_command_measures(
     document = yaml.safe_load(best_file.read_text())
     written = document["robustness"]["scenarios"]
     assert set(written) == {"step", "disturbed"}
-    assert document["robustness"]["survival"]["variation_factor"] == 3.0
+    assert document["robustness"]["survival"]["variation_factor"] == 4.0
+    assert document["tuned"] == ["kp", "kd"]
     capsys.readouterr()
     assert main(["robustness", str(best_file), "--json"]) == 0
     measured = json.loads(capsys.readouterr().out)

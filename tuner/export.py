@@ -182,7 +182,6 @@ def read_best_gains(path: str | Path) -> BestGains:
 
 
 ROS2_NODES = ("joint_trajectory_controller", "pid_controller")
-CONTROL_TOOLBOX_RELEASE = "6.3.0"  # the release whose Pid::compute_command ros2_pid follows
 
 
 def ros2_control_document(
@@ -254,28 +253,15 @@ def ros2_pid_parameters(g: dict[str, float], u_clamp_nm: float | None) -> dict[s
 
 
 def command_limits(scenarios: Any) -> dict[str, float]:
-    """The command limit (Nm) of every moving joint of the scenarios: the torque limit,
-    or the link's rated torque over the actuator's DC gain (`torque_limit_at: link`);
-    the smallest where scenarios differ."""
-    from sim.actuators import actuator
-    from sim.robot import joint_drive, joint_id, load_model
+    """The command limit (Nm) of every moving joint of the scenarios, as their plants
+    simulate it (`sim.plant.plant_inputs`: the torque limit, or the link's rated torque
+    over the actuator's DC gain); the smallest where scenarios differ."""
+    from sim.arm import arm_plant_of
+    from sim.plant import joint_plant_of
 
     limits: dict[str, float] = {}
     for sc in scenarios:
-        model, _ = load_model(sc.robot)
-        names = sc.joints if sc.mode == "arm" and sc.joints else None
-        if names is None:
-            names = (
-                [str(model.names[j]) for j in range(1, model.njoints)]
-                if sc.mode == "arm"
-                else [str(model.names[joint_id(model, sc.joint)])]
-            )
-        gain = actuator(sc.actuator, sc.step_s / sc.physics_substeps).dc_gain
-        for name in names:
-            limit = joint_drive(
-                sc.robot, joint_id(model, name) - 1, None, None, sc.torque_limit_nm
-            )[2]
-            if sc.torque_limit_at == "link":
-                limit = limit / gain
+        inputs = (arm_plant_of(sc) if sc.mode == "arm" else joint_plant_of(sc)).inputs
+        for name, limit in zip(inputs.joints, inputs.tau_max_nm, strict=True):
             limits[name] = min(limits.get(name, np.inf), float(limit))
     return limits

@@ -17,7 +17,7 @@ Each expanded scenario is named `base[field=value,...]`.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Annotated, Any
 
 import numpy as np
@@ -144,7 +144,3 @@ def cvar(values: np.ndarray, fraction: float) -> np.ndarray:
     count = max(1, int(np.ceil(fraction * values.shape[1] - 1e-9)))
     worst = -np.sort(-values, axis=1)[:, :count]
     return worst.mean(axis=1)
-
-
-def names_of(scenarios: Sequence[Scenario]) -> list[str]:
-    return [sc.name for sc in scenarios]

@@ -402,7 +402,7 @@ def scenario_robustness(
         scenario=scenario.name,
         nominal=figures,
         delay_margin_steps=steps,
-        delay_margin_ms=steps * scenario.step_s * 1e3,
+        delay_margin_ms=steps * 1e3 / scenario.control_rate_hz,
         delay_at_limit=delay_limit,
         gain_margin_low=done["gain_low"],
         gain_margin_high=done["gain_high"],
