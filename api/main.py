@@ -14,9 +14,11 @@ from fastapi import FastAPI, Request, status
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
+from api import dashboard
 from api.db import Database, StorageError, upgrade_schema
 from api.limits import RateLimit
 from api.observability import RequestContext, make_registry
+from api.responses import ResponseCache
 from api.routes import catalogue, health, jobs
 from api.settings import Settings
 from api.store import IdempotencyConflictError, JobNotFoundError, JobStateError, JobStore
@@ -92,10 +94,12 @@ def create_app(
     app.state.settings = settings
     app.state.db = Database(settings.database_url)
     app.state.store = JobStore(app.state.db)
+    app.state.responses = ResponseCache()
     app.state.metrics, latency = make_registry(app.state.store, worker_restarts)
     app.include_router(jobs.router)
     app.include_router(catalogue.router)
     app.include_router(health.router)
+    dashboard.mount(app)
 
     @app.exception_handler(RequestValidationError)
     async def request_error(request: Request, exc: RequestValidationError) -> JSONResponse:

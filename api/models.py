@@ -58,6 +58,8 @@ class Job(Base):
     cancel_requested: Mapped[bool] = mapped_column(default=False)
     iteration: Mapped[int] = mapped_column(Integer, default=0)
     total_iterations: Mapped[int] = mapped_column(Integer)
+    # candidates per iteration, as the spec resolved them (None for jobs stored before)
+    particles: Mapped[int | None] = mapped_column(Integer)
     best_objective: Mapped[float | None] = mapped_column(Float)
     history: Mapped[list[dict[str, Any]]] = mapped_column(JSON, default=list)
     checkpoint: Mapped[bytes | None] = mapped_column(LargeBinary)

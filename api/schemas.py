@@ -13,6 +13,22 @@ from tuner.optimizers import OPTIMIZERS
 from tuner.space import GainOverride
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
+# the objective's weights and scales by name (sim.objective.ObjectiveWeights), so that a
+# wrong one is a 422 naming `weights.<name>` in the request, not a line of the study
+WeightName = Literal[
+    "rise_time",
+    "overshoot",
+    "steady_state_error",
+    "settling_time",
+    "saturation",
+    "chattering",
+    "rise_time_scale_s",
+    "overshoot_scale_pct",
+    "steady_state_error_scale_deg",
+    "settling_time_scale_s",
+    "chattering_scale_nm_per_s",
+]
+Weight = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 
 
 class JobCreate(BaseModel):
@@ -43,7 +59,9 @@ class JobCreate(BaseModel):
     iterations: Annotated[int, Field(ge=1, le=100_000)] | None = None
     particles: Annotated[int, Field(ge=1, le=10_000)] | None = None
     seed: Annotated[int, Field(ge=0, le=2**32 - 1)] | None = None
-    weights: dict[str, Finite] | None = None
+    weights: dict[WeightName, Weight] | None = Field(
+        default=None, description="objective weights and scales over the study's"
+    )
     aggregate: Literal["mean", "worst", "cvar"] | None = None
     cvar_fraction: Annotated[float, Field(gt=0.0, le=1.0)] | None = None
     options: dict[str, Any] | None = None
@@ -67,6 +85,14 @@ class JobCreate(BaseModel):
         if name not in CONTROLLERS:
             raise ValueError(f"{name!r} is not registered; controllers: {', '.join(CONTROLLERS)}")
         return name
+
+    @field_validator("weights")
+    @classmethod
+    def _positive_scales(cls, weights: dict[str, float] | None) -> dict[str, float] | None:
+        for name, value in (weights or {}).items():
+            if "_scale" in name and value == 0.0:
+                raise ValueError(f"{name}: a scale must be positive")
+        return weights
 
     @field_validator("optimizer")
     @classmethod
@@ -93,6 +119,7 @@ class JobPublic(BaseModel):
     controller: str
     optimizer: str
     progress: Progress
+    particles: int | None = Field(description="candidates per iteration (None: stored before)")
     best_objective: float | None
     attempts: int
     worker: str | None
@@ -114,6 +141,7 @@ class JobPublic(BaseModel):
             controller=job.controller,
             optimizer=job.optimizer,
             progress=Progress(iteration=job.iteration, total=job.total_iterations),
+            particles=job.particles,
             best_objective=job.best_objective,
             attempts=job.attempts,
             worker=job.lease_owner,
@@ -167,6 +195,34 @@ class HistoryEntry(BaseModel):
 class HistoryPublic(BaseModel):
     data: list[HistoryEntry]
     count: int
+
+
+class Trace(BaseModel):
+    """One joint's recorded run, thinned to the points of `time_s`; None after a failure."""
+
+    reference_rad: list[float | None]
+    position_rad: list[float | None]
+    torque_nm: list[float | None]
+
+
+class ScenarioResponse(BaseModel):
+    name: str
+    role: Literal["training", "validation"]
+    mode: str
+    robot: str
+    joint: str
+    time_s: list[float]
+    trace: Trace = Field(description="the scenario's joint (arm mode: the tuned one)")
+    joints: dict[str, Trace] | None = Field(description="arm mode: every moving joint")
+    metrics: dict[str, Any] = Field(description="of this re-simulation; equal to the result's")
+
+
+class ResponsesPublic(BaseModel):
+    id: str
+    controller: str
+    gains: dict[str, float]
+    max_points: int
+    scenarios: list[ScenarioResponse]
 
 
 class GainPublic(BaseModel):

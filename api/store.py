@@ -19,6 +19,7 @@ from typing import Any
 
 from sqlalchemy import and_, delete, func, or_, select, update
 from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import defer
 from sqlalchemy.sql.elements import ColumnElement
 
 from api.db import Database, StorageError
@@ -79,6 +80,7 @@ class JobStore:
         total_iterations: int,
         idempotency_key: str | None = None,
         client: str | None = None,
+        particles: int | None = None,
     ) -> tuple[Job, bool]:
         """Store a queued job; returns (job, created). With an idempotency key already
         stored for the same request, that job instead (created False); for another
@@ -97,6 +99,7 @@ class JobStore:
             cancel_requested=False,
             iteration=0,
             total_iterations=total_iterations,
+            particles=particles,
             history=[],
             idempotency_key=idempotency_key,
             request_sha256=digest,
@@ -139,7 +142,10 @@ class JobStore:
         self, state: JobState | None = None, offset: int = 0, limit: int = 50
     ) -> tuple[Sequence[Job], int]:
         with self.db.session() as s:
-            query = select(Job)
+            # a list shows no checkpoint, history or result: leave them in the database
+            query = select(Job).options(
+                defer(Job.checkpoint), defer(Job.history), defer(Job.result), defer(Job.gains_yaml)
+            )
             counter = select(func.count()).select_from(Job)
             if state is not None:
                 query = query.where(Job.state == state)

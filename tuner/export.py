@@ -161,7 +161,20 @@ class BestGains:
 def read_best_gains(path: str | Path) -> BestGains:
     """Load a best-gain YAML written by `write_best_gains`."""
     path = Path(path)
-    document = load_yaml(path)  # ScenarioError (an InputError) names the file
+    return best_gains_of(load_yaml(path), str(path))  # ScenarioError names the file
+
+
+def parse_best_gains(text: str, source: str) -> BestGains:
+    """A best-gain YAML held as text (the service keeps each job's as a column)."""
+    try:
+        document = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise ExportError(f"{source}: not valid YAML: {e}") from None
+    return best_gains_of(document, source)
+
+
+def best_gains_of(document: Any, path: str) -> BestGains:
+    """A best-gain document, checked: its version, its scenarios' definitions."""
     if not isinstance(document, dict) or "controller" not in document:
         raise ExportError(f"{path}: not a best-gain file (no controller)")
     version = document.get("format_version")

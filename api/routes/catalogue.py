@@ -9,6 +9,7 @@ from fastapi import APIRouter
 from api.deps import Reader, SettingsDep
 from api.schemas import ControllerPublic, GainPublic
 from sim.controllers import CONTROLLERS
+from sim.objective import ObjectiveWeights
 from sim.scenario import Scenario, load_yaml
 from tuner.optimizers import OPTIMIZERS, get_optimizer
 
@@ -42,7 +43,8 @@ def list_controllers() -> list[ControllerPublic]:
 
 @router.get("/scenarios", dependencies=[Reader])
 def list_scenarios(settings: SettingsDep) -> dict[str, Any]:
-    """Scenario files, study names for POST /jobs, the scenario schema, the optimisers."""
+    """Scenario files, study names for POST /jobs, the scenario schema, the optimisers
+    with their options, and the objective's weights with their defaults."""
     root = settings.studies_dir
     scenarios = {}
     for path in sorted((root / "scenarios").glob("*.yaml")):
@@ -57,4 +59,5 @@ def list_scenarios(settings: SettingsDep) -> dict[str, Any]:
         "studies": studies,
         "scenario_schema": Scenario.model_json_schema(),
         "optimizers": {name: dict(get_optimizer(name).OPTIONS) for name in OPTIMIZERS},
+        "weights": dict(ObjectiveWeights().__dict__),
     }

@@ -1,14 +1,16 @@
-"""Jobs: submit, list, get, cancel, delete, result, best-gain YAML, history."""
+"""Jobs: submit, list, get, cancel, delete, result, best-gain YAML and its ros2_control
+form, history, the responses of the best gains."""
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 from fastapi import APIRouter, Header, HTTPException, Query, Request, Response, status
 
 from api.deps import Reader, SettingsDep, StoreDep, Writer
 from api.limits import client_key
 from api.models import JobState
+from api.responses import DEFAULT_MAX_POINTS, job_responses
 from api.schemas import (
     HistoryEntry,
     HistoryPublic,
@@ -16,9 +18,11 @@ from api.schemas import (
     JobPublic,
     JobResult,
     JobsPublic,
+    ResponsesPublic,
     ResultPublic,
 )
 from api.specs import build_spec, check_budget
+from tuner.export import dump_yaml, parse_best_gains, ros2_control_document
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 MAX_OFFSET = 2**31 - 1
@@ -72,7 +76,13 @@ def submit_job(
             headers={"Retry-After": "30"},
         )
     stored, created = store.create(
-        body, spec.controller, spec.optimizer, spec.iterations, idempotency_key, client
+        body,
+        spec.controller,
+        spec.optimizer,
+        spec.iterations,
+        idempotency_key,
+        client,
+        particles=spec.particles,
     )
     if not created:  # a retry that raced its first submission
         response.status_code = status.HTTP_200_OK
@@ -105,10 +115,11 @@ def cancel_job(job_id: str, store: StoreDep) -> JobPublic:
 
 
 @router.delete("/{job_id}", status_code=status.HTTP_204_NO_CONTENT, dependencies=[Writer])
-def delete_job(job_id: str, store: StoreDep) -> Response:
+def delete_job(job_id: str, store: StoreDep, request: Request) -> Response:
     """Delete a finished job with its result and history (a 409 while it is queued or
     running: cancel it first)."""
     store.delete(job_id)
+    request.app.state.responses.forget(job_id)
     return Response(status_code=status.HTTP_204_NO_CONTENT)
 
 
@@ -150,3 +161,54 @@ def get_history(job_id: str, store: StoreDep) -> HistoryPublic:
     """Best and mean objective per iteration so far."""
     history = [HistoryEntry.model_validate(entry) for entry in store.get(job_id).history]
     return HistoryPublic(data=history, count=len(history))
+
+
+@router.get(
+    "/{job_id}/ros2_control.yaml",
+    dependencies=[Reader],
+    response_class=Response,
+    responses={
+        200: {"content": {"application/yaml": {}}},
+        409: {"description": "not a PID job, or no result yet"},
+    },
+)
+def download_ros2_control(
+    job_id: str,
+    store: StoreDep,
+    node: Literal["joint_trajectory_controller", "pid_controller"] = "joint_trajectory_controller",
+) -> Response:
+    """The best gains as ros2_control parameters (`gaintune export --format ros2_control`):
+    PID jobs only; `ros2_pid` gains under control_toolbox's names."""
+    job, _, text = _finished_job(store, job_id)
+    best = parse_best_gains(text, f"job {job_id}: gains.yaml")
+    if best.controller not in ("pid", "ros2_pid"):
+        raise HTTPException(
+            status.HTTP_409_CONFLICT,
+            detail=f"controller: ros2_control has no standard parameters for "
+            f"{best.controller.upper()} gains; download gains.yaml instead",
+        )
+    filename = f"gaintune-{job.controller}-{job.id[:8]}-{node}.yaml"
+    return Response(
+        dump_yaml(ros2_control_document(best, node)),
+        media_type="application/yaml",
+        headers={"Content-Disposition": f'attachment; filename="{filename}"'},
+    )
+
+
+@router.get("/{job_id}/responses", dependencies=[Reader])
+def get_responses(
+    job_id: str,
+    store: StoreDep,
+    request: Request,
+    max_points: Annotated[int, Query(ge=2, le=100_000)] = DEFAULT_MAX_POINTS,
+) -> ResponsesPublic:
+    """The best gains re-simulated on every scenario they were scored on (then on the
+    held-out ones): reference, joint angle and torque command against time, thinned to
+    `max_points` samples; cached per job. Their metrics equal the job's result."""
+    cache = request.app.state.responses
+    if (cached := cache.get((job_id, max_points))) is not None:
+        return cached
+    job, result, text = _finished_job(store, job_id)
+    answer = job_responses(job.id, text, JobResult.model_validate(result).best_gains, max_points)
+    cache.put((job_id, max_points), answer)
+    return answer

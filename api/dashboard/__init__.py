@@ -1,0 +1,68 @@
+"""The web dashboard: pages served by the same FastAPI app at `/` and `/ui/...`.
+
+The pages are static shells; their scripts read and write through the JSON API (with
+the bearer token when the service asks for one), so a page shows nothing the API would
+refuse and there is one source of data. Everything works offline: the scripts and styles
+ship in this package, and plotly.js comes from the `plotly` wheel.
+"""
+
+from __future__ import annotations
+
+from importlib.util import find_spec
+from pathlib import Path
+
+from fastapi import APIRouter, FastAPI
+from fastapi.responses import FileResponse
+from fastapi.staticfiles import StaticFiles
+
+HERE = Path(__file__).resolve().parent
+PAGES = HERE / "pages"
+
+
+def _plotly_js() -> Path:
+    spec = find_spec("plotly")  # not imported: only its bundled plotly.min.js is used
+    if spec is None or spec.origin is None:
+        raise RuntimeError("the dashboard needs the plotly package (pip install plotly)")
+    return Path(spec.origin).parent / "package_data" / "plotly.min.js"
+
+
+PLOTLY_JS = _plotly_js()
+# the scripts change with the package; plotly.js only with the wheel's version
+NO_CACHE = {"Cache-Control": "no-cache"}
+LONG_CACHE = {"Cache-Control": "public, max-age=86400"}
+
+router = APIRouter(include_in_schema=False)
+
+
+def _page(name: str) -> FileResponse:
+    return FileResponse(PAGES / f"{name}.html", media_type="text/html", headers=NO_CACHE)
+
+
+@router.get("/")
+def jobs_page() -> FileResponse:
+    return _page("jobs")
+
+
+@router.get("/ui/jobs/{job_id}")
+def job_page(job_id: str) -> FileResponse:
+    return _page("job")
+
+
+@router.get("/ui/compare")
+def compare_page() -> FileResponse:
+    return _page("compare")
+
+
+@router.get("/ui/submit")
+def submit_page() -> FileResponse:
+    return _page("submit")
+
+
+@router.get("/ui/vendor/plotly.min.js")
+def plotly_js() -> FileResponse:
+    return FileResponse(PLOTLY_JS, media_type="text/javascript", headers=LONG_CACHE)
+
+
+def mount(app: FastAPI) -> None:
+    app.include_router(router)
+    app.mount("/ui/static", StaticFiles(directory=HERE / "static"), name="dashboard-static")

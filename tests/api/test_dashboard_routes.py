@@ -1,0 +1,222 @@
+"""What the dashboard reads besides the jobs API: the responses of a job's best gains,
+its ros2_control export, the pages and their scripts (in-process, TestClient).
+
+The browser itself is driven in `tests/dashboard/`.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any, get_args
+
+import numpy as np
+import pytest
+import yaml
+from fastapi.testclient import TestClient
+
+from api.main import create_app
+from api.schemas import WeightName
+from api.settings import Settings
+from api.worker import Worker
+from sim.objective import ObjectiveWeights
+from sim.runner import simulate
+from sim.scenario import scenario_from_mapping
+
+ROOT = Path(__file__).resolve().parents[2]
+STEP = {"name": "step", "duration_s": 0.4, "reference": {"kind": "step", "amplitude_rad": 0.2}}
+SINE = {
+    "name": "sine",
+    "duration_s": 0.3,
+    "reference": {"kind": "sine", "amplitude_rad": 0.1, "period_s": 0.5},
+}
+PID_JOB = {
+    "controller": "ros2_pid",
+    "scenarios": [STEP, SINE],
+    "iterations": 2,
+    "particles": 4,
+    "seed": 5,
+    "robustness": False,
+}
+
+
+@pytest.fixture
+def settings(tmp_path: Path) -> Settings:
+    return Settings(data_dir=tmp_path, db_url=f"sqlite:///{tmp_path / 'jobs.sqlite'}")
+
+
+@pytest.fixture
+def client(settings: Settings) -> Iterator[TestClient]:
+    with TestClient(create_app(settings), raise_server_exceptions=False) as c:
+        yield c
+
+
+def finished(client: TestClient, settings: Settings, body: dict[str, Any]) -> str:
+    job_id: str = client.post("/jobs", json=body).json()["id"]
+    assert Worker(settings, "test-worker").run_one()
+    assert client.get(f"/jobs/{job_id}").json()["state"] == "succeeded"
+    return job_id
+
+
+def test_the_responses_reproduce_the_jobs_metrics_and_thin_without_moving_samples(
+    client: TestClient, settings: Settings
+) -> None:
+    job_id = finished(client, settings, PID_JOB)
+    result = client.get(f"/jobs/{job_id}/result").json()
+    full = client.get(f"/jobs/{job_id}/responses", params={"max_points": 100_000}).json()
+    assert [s["name"] for s in full["scenarios"]] == ["step", "sine"]
+    assert full["gains"] == result["best_gains"]
+    for response in full["scenarios"]:
+        # the worker scored these gains while tuning: the re-simulation must agree
+        assert response["metrics"] == result["scenarios"][response["name"]]
+        # an independent run of the same gains on the scenario as submitted
+        scenario = scenario_from_mapping(STEP if response["name"] == "step" else SINE, "test")
+        own = simulate(scenario, "ros2_pid", result["best_gains"], record=[0])
+        assert np.array_equal(response["time_s"], own.time_s)
+        assert np.array_equal(response["trace"]["reference_rad"], own.reference_rad)
+        assert np.array_equal(response["trace"]["position_rad"], own.position_rad[0])
+        assert np.array_equal(response["trace"]["torque_nm"], own.torque_nm[0])  # type: ignore[index]
+        assert response["joints"] is None and response["role"] == "training"
+    thin = client.get(f"/jobs/{job_id}/responses", params={"max_points": 50}).json()
+    for coarse, fine in zip(thin["scenarios"], full["scenarios"], strict=True):
+        assert 2 <= len(coarse["time_s"]) <= 50
+        assert coarse["time_s"][0] == fine["time_s"][0]
+        assert coarse["time_s"][-1] == fine["time_s"][-1]
+        at = np.searchsorted(fine["time_s"], coarse["time_s"])
+        assert np.array_equal(np.asarray(fine["time_s"])[at], coarse["time_s"])
+        for signal in ("reference_rad", "position_rad", "torque_nm"):
+            assert np.array_equal(np.asarray(fine["trace"][signal])[at], coarse["trace"][signal])
+
+
+def test_responses_refuse_unknown_unfinished_jobs_and_bad_sizes_and_forget_deleted_ones(
+    client: TestClient, settings: Settings
+) -> None:
+    assert client.get("/jobs/nope/responses").status_code == 404
+    queued = client.post("/jobs", json=PID_JOB).json()["id"]
+    assert client.get(f"/jobs/{queued}/responses").status_code == 409
+    assert Worker(settings, "test-worker").run_one()
+    bad = client.get(f"/jobs/{queued}/responses", params={"max_points": 1})
+    assert bad.status_code == 422 and bad.json()["detail"][0]["field"] == "query.max_points"
+    first = client.get(f"/jobs/{queued}/responses").json()
+    assert client.get(f"/jobs/{queued}/responses").json() == first  # cached
+    assert client.delete(f"/jobs/{queued}").status_code == 204
+    assert client.get(f"/jobs/{queued}/responses").status_code == 404
+
+
+def test_the_held_out_scenarios_follow_the_training_ones(
+    client: TestClient, settings: Settings
+) -> None:
+    job_id = finished(client, settings, {**PID_JOB, "scenarios": [STEP], "validation": [SINE]})
+    result = client.get(f"/jobs/{job_id}/result").json()
+    responses = client.get(f"/jobs/{job_id}/responses").json()["scenarios"]
+    assert [(s["name"], s["role"]) for s in responses] == [
+        ("step", "training"),
+        ("sine", "validation"),
+    ]
+    assert responses[1]["metrics"] == result["validation"]["scenarios"]["sine"]
+
+
+@pytest.mark.parametrize("node", ["joint_trajectory_controller", "pid_controller"])
+def test_the_ros2_control_download_is_what_gaintune_export_writes(
+    client: TestClient, settings: Settings, tmp_path: Path, node: str
+) -> None:
+    job_id = finished(client, settings, PID_JOB)
+    gains = tmp_path / "best.yaml"
+    gains.write_text(client.get(f"/jobs/{job_id}/gains.yaml").text)
+    command = [sys.executable, "-m", "gaintune.cli", "export", str(gains)]
+    exported = subprocess.run(
+        [*command, "--format", "ros2_control", "--node", node],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        check=True,
+    ).stdout
+    download = client.get(f"/jobs/{job_id}/ros2_control.yaml", params={"node": node})
+    assert download.status_code == 200
+    assert download.headers["content-type"].startswith("application/yaml")
+    assert node in download.headers["content-disposition"]
+    assert download.text == exported
+    assert yaml.safe_load(download.text)[node]["ros__parameters"]["gains"]
+
+
+def test_ros2_control_refuses_other_controllers_and_unknown_nodes(
+    client: TestClient, settings: Settings
+) -> None:
+    job_id = finished(client, settings, {**PID_JOB, "controller": "ladrc"})
+    refused = client.get(f"/jobs/{job_id}/ros2_control.yaml")
+    assert refused.status_code == 409 and refused.json()["detail"].startswith("controller:")
+    bad = client.get(f"/jobs/{job_id}/ros2_control.yaml", params={"node": "moveit"})
+    assert bad.status_code == 422 and bad.json()["detail"][0]["field"] == "query.node"
+
+
+def test_a_job_shows_its_population_size_and_the_catalogue_the_weights(
+    client: TestClient,
+) -> None:
+    inline = client.post("/jobs", json=PID_JOB).json()
+    assert inline["particles"] == 4
+    study = client.post("/jobs", json={"controller": "pid", "study": "examples/quick"}).json()
+    quick = yaml.safe_load((ROOT / "studies/examples/quick.yaml").read_text())
+    assert study["particles"] == quick["optimizer"]["particles"]
+    listed = {j["id"]: j for j in client.get("/jobs").json()["data"]}
+    assert listed[inline["id"]]["particles"] == 4
+    weights = client.get("/scenarios").json()["weights"]
+    assert weights == json.loads(json.dumps(ObjectiveWeights().__dict__))
+
+
+def test_the_request_names_every_objective_weight_and_a_bad_one_by_its_field(
+    client: TestClient,
+) -> None:
+    assert set(get_args(WeightName)) == set(ObjectiveWeights().__dict__)
+    for weights, field in [
+        ({"rise_time": -1.0}, "weights.rise_time"),
+        ({"rise_tim": 1.0}, "weights.rise_tim"),
+        ({"rise_time_scale_s": 0.0}, "weights"),
+    ]:
+        body = {"controller": "pid", "study": "examples/quick", "weights": weights}
+        refused = client.post("/jobs", json=body)
+        assert refused.status_code == 422, refused.text
+        assert refused.json()["detail"][0]["field"].startswith(field), refused.text
+
+
+def test_the_pages_and_their_scripts_are_served_from_the_package(client: TestClient) -> None:
+    for path, marker in [
+        ("/", "jobs.js"),
+        ("/ui/jobs/any-id", "job.js"),
+        ("/ui/compare", "compare.js"),
+        ("/ui/submit", "submit.js"),
+    ]:
+        page = client.get(path)
+        assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
+        assert marker in page.text
+    for script in ("common.js", "charts.js", "jobs.js", "job.js", "compare.js", "submit.js"):
+        served = client.get(f"/ui/static/{script}")
+        assert served.status_code == 200
+        assert served.text == (ROOT / "api/dashboard/static" / script).read_text()
+    plotly = client.get("/ui/vendor/plotly.min.js")
+    assert plotly.status_code == 200 and plotly.text.lstrip().startswith("/**\n* plotly.js v")
+    assert client.get("/ui/static/../main.py").status_code == 404
+    assert "/ui/jobs/{job_id}" not in client.get("/openapi.json").json()["paths"]
+
+
+def test_pages_hold_no_data_so_a_protected_service_shows_nothing_without_the_token(
+    tmp_path: Path,
+) -> None:
+    settings = Settings(
+        data_dir=tmp_path,
+        db_url=f"sqlite:///{tmp_path / 'jobs.sqlite'}",
+        api_token="s3cret",
+        protect_reads=True,
+    )
+    with TestClient(create_app(settings)) as c:
+        job_id = c.post("/jobs", json=PID_JOB, headers={"Authorization": "Bearer s3cret"}).json()[
+            "id"
+        ]
+        page = c.get(f"/ui/jobs/{job_id}")
+        assert page.status_code == 200 and job_id not in page.text
+        assert page.text == c.get("/ui/jobs/another").text  # a shell: the same for every job
+        for path in ("/jobs", f"/jobs/{job_id}", f"/jobs/{job_id}/responses"):
+            assert c.get(path).status_code == 401, path
+        assert c.get(f"/jobs/{job_id}/ros2_control.yaml").status_code == 401

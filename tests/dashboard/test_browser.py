@@ -1,0 +1,301 @@
+"""The dashboard in a real headless Chromium against a real `gaintune serve`.
+
+Every figure a page draws is checked against the JSON API it came from: the convergence
+chart against GET /jobs/{id}/history, the response charts against GET .../responses,
+the downloads byte for byte against GET .../gains.yaml and .../ros2_control.yaml.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import Any
+from urllib.parse import unquote
+
+import httpx
+import pytest
+
+from api.launch import ServerProcess, start_server
+from tests.api.conftest import wait_for
+from tests.dashboard.conftest import screenshot
+
+pytestmark = pytest.mark.slow
+
+# long enough per iteration (about 0.3 s with warm kernels) for the page to see the
+# convergence chart grow while the job runs
+WATCHED = {"controller": "pid", "study": "examples/quick", "iterations": 10, "particles": 800}
+SMALL = {"controller": "pid", "study": "examples/quick", "iterations": 3, "particles": 8, "seed": 2}
+
+CHART_DATA = """(id) => {
+  const div = document.getElementById(id);
+  return div && div.data ? div.data.map((t) => ({x: t.x, y: t.y, meta: t.meta})) : null;
+}"""
+
+
+def finished_job(api: httpx.Client, body: dict[str, Any]) -> str:
+    job_id: str = api.post("/jobs", json=body).json()["id"]
+    assert wait_for(api, job_id, {"succeeded", "failed"}, 300)["state"] == "succeeded"
+    return job_id
+
+
+def chart(page: Any, div_id: str) -> list[dict[str, Any]]:
+    data: list[dict[str, Any]] | None = page.evaluate(CHART_DATA, div_id)
+    assert data is not None, f"no chart in #{div_id}"
+    return data
+
+
+def signal(traces: list[dict[str, Any]], job: str | None, name: str) -> dict[str, Any]:
+    found = [
+        t for t in traces if t["meta"]["signal"] == name and t["meta"].get("job") in (job, None)
+    ]
+    assert len(found) == 1, (job, name, [t["meta"] for t in traces])
+    return found[0]
+
+
+def same(drawn: list[Any], served: list[Any]) -> bool:
+    """Equal as numbers; plotly keeps a gap (None in the JSON) as null."""
+    return len(drawn) == len(served) and all(
+        (a is None and b is None) or (a is not None and b is not None and a == b)
+        for a, b in zip(drawn, served, strict=True)
+    )
+
+
+def test_a_job_submitted_through_the_form_is_watched_to_the_end_and_its_result_read(
+    page: Any, server: ServerProcess, api: httpx.Client, tmp_path: Path
+) -> None:
+    page.goto(f"{server.url}/ui/submit")
+    page.select_option("#controller", WATCHED["controller"])
+    page.select_option("#study", WATCHED["study"])
+    page.fill("#iterations", str(WATCHED["iterations"]))
+    page.fill("#particles", str(WATCHED["particles"]))
+    page.fill("#seed", "4")
+    page.click("#submit-button")
+    page.wait_for_url(f"{server.url}/ui/jobs/*")
+    job_id = page.url.rsplit("/", 1)[-1]
+    job = api.get(f"/jobs/{job_id}").json()
+    assert job["request"] == {**WATCHED, "seed": 4}
+
+    # watch the chart while the job runs: it grows, never shrinks, without a reload
+    page.evaluate("window.__notReloaded = true")
+    seen: list[int] = []
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline:
+        drawn = page.evaluate(CHART_DATA, "convergence")
+        seen.append(len(drawn[0]["x"]) if drawn else 0)
+        if page.text_content("#job-state") == "succeeded":
+            break
+        time.sleep(0.15)
+    assert page.text_content("#job-state") == "succeeded", seen
+    assert page.evaluate("window.__notReloaded") is True
+    total = WATCHED["iterations"]
+    assert seen == sorted(seen) and seen[-1] == total, seen
+    assert any(0 < n < total for n in seen), f"the chart never showed a running job: {seen}"
+    assert page.text_content("#progress-text") == f"{total} / {total} iterations (100 %)"
+
+    history = api.get(f"/jobs/{job_id}/history").json()["data"]
+    convergence = chart(page, "convergence")
+    best = signal(convergence, None, "best_objective")
+    mean = signal(convergence, None, "mean_objective")
+    assert best["x"] == [h["iteration"] for h in history] == list(range(1, total + 1))
+    assert best["y"] == [h["best_objective"] for h in history]
+    assert mean["y"] == [h["mean_objective"] for h in history]
+
+    # the result: gains with units, metrics, responses, robustness
+    page.wait_for_selector("#responses .chart[data-scenario]")
+    result = api.get(f"/jobs/{job_id}/result").json()
+    for name, value in result["best_gains"].items():
+        cell = page.text_content(f'#gains-table tr[data-gain="{name}"] td.num')
+        assert math.isclose(float(cell), value, rel_tol=1e-5), (name, cell, value)
+    assert page.text_content('#gains-table tr[data-gain="kp"] td:last-child') == "Nm/rad"
+    objective_row = page.locator('#metrics-table tr[data-metric="objective"] td.num')
+    scenario_names = list(result["scenarios"])
+    for i, name in enumerate(scenario_names):
+        assert math.isclose(
+            float(objective_row.nth(i).text_content()),
+            result["scenarios"][name]["objective"],
+            rel_tol=1e-3,
+        )
+    responses = api.get(f"/jobs/{job_id}/responses").json()["scenarios"]
+    assert [r["name"] for r in responses] == scenario_names
+    for i, response in enumerate(responses):
+        traces = chart(page, f"response-{i}")
+        for name in ("reference_rad", "position_rad", "torque_nm"):
+            drawn = signal(traces, job_id, name)
+            assert drawn["x"] == response["time_s"]
+            assert same(drawn["y"], response["trace"][name]), name
+    rows = page.locator("#robustness-table tbody tr")
+    assert rows.count() == len(result["robustness"])
+    delay = result["robustness"][scenario_names[0]]["delay_margin"]
+    assert page.text_content("#robustness-table tbody tr:first-child td").startswith(
+        f"{'>=' if delay['at_limit'] else ''}{delay['steps']} ("
+    )
+
+    # downloads: byte for byte what the API serves
+    with page.expect_download() as saved:
+        page.click("#download-gains")
+    assert Path(saved.value.path()).read_bytes() == api.get(f"/jobs/{job_id}/gains.yaml").content
+    assert saved.value.suggested_filename == f"gaintune-pid-{job_id[:8]}.yaml"
+    page.select_option("#ros2-node", "pid_controller")
+    with page.expect_download() as saved:
+        page.click("#download-ros2")
+    expected = api.get(f"/jobs/{job_id}/ros2_control.yaml", params={"node": "pid_controller"})
+    assert Path(saved.value.path()).read_bytes() == expected.content
+    screenshot(page, "job")
+
+
+def test_a_bad_budget_and_a_bad_field_are_shown_beside_them(
+    page: Any, server: ServerProcess, api: httpx.Client
+) -> None:
+    before = api.get("/jobs").json()["count"]
+    page.goto(f"{server.url}/ui/submit")
+    page.wait_for_selector("#controller option", state="attached")
+    page.fill("#iterations", "100000")
+    page.fill("#particles", "10000")
+    page.click("#submit-button")
+    budget = page.locator('fieldset[data-field="budget"] > .field-error')
+    budget.wait_for()
+    assert budget.text_content().startswith("budget: particles x iterations x simulated seconds")
+    assert "GAINTUNE_MAX_BUDGET" in budget.text_content()
+    page.fill("#iterations", "0")
+    page.fill("#particles", "8")
+    page.click("#submit-button")
+    iterations = page.locator('[data-field="iterations"] > .field-error')
+    page.wait_for_function(
+        "() => document.querySelector('[data-field=\"iterations\"] > .field-error').textContent"
+    )
+    assert "greater than or equal to 1" in iterations.text_content()
+    assert budget.text_content() == ""  # the previous message is gone
+    assert page.get_attribute("#iterations", "aria-invalid") == "true"
+    page.fill("#iterations", "2")
+    page.fill("#weight-rise_time", "-1")
+    page.click("#submit-button")
+    weight = page.locator('[data-field="weights.rise_time"] > .field-error')
+    page.wait_for_function(
+        "() => document.querySelector('[data-field=\"weights.rise_time\"] > .field-error')"
+        ".textContent"
+    )
+    assert weight.text_content().startswith("weights.rise_time:")
+    assert page.url == f"{server.url}/ui/submit"
+    assert api.get("/jobs").json()["count"] == before  # nothing was queued
+
+
+def test_two_jobs_compared_side_by_side_and_overlaid(
+    page: Any, server: ServerProcess, api: httpx.Client
+) -> None:
+    picked = [finished_job(api, SMALL), finished_job(api, {**SMALL, "controller": "ladrc"})]
+    page.goto(f"{server.url}/ui/compare")
+    for job_id in picked:
+        page.check(f'input[name="job"][value="{job_id}"]')
+    page.click("#compare-button")
+    page.wait_for_selector("#compare-responses .chart")
+    ids = unquote(page.url.split("?ids=", 1)[1]).split(",")  # columns in the list's order
+    assert sorted(ids) == sorted(picked)
+    results = [api.get(f"/jobs/{i}/result").json() for i in ids]
+    for scenario in results[0]["scenarios"]:
+        for metric in ("rise_time_s", "max_steady_error_deg", "objective"):
+            cells = page.locator(f'tr[data-row="{scenario}/{metric}"] td')
+            values = [r["scenarios"][scenario][metric] for r in results]
+            best = values.index(min(values))
+            marked = [i for i in range(len(ids)) if "best" in cells.nth(i).get_attribute("class")]
+            assert marked == [best], (scenario, metric, values)
+    responses = [api.get(f"/jobs/{i}/responses").json()["scenarios"] for i in ids]
+    for i, scenario in enumerate(responses[0]):
+        traces = chart(page, f"compare-response-{i}")
+        assert page.get_attribute(f"#compare-response-{i}", "data-scenario") == scenario["name"]
+        for job_id, served in zip(ids, responses, strict=True):
+            drawn = signal(traces, job_id, "position_rad")
+            assert same(drawn["y"], served[i]["trace"]["position_rad"])
+    screenshot(page, "compare")
+
+
+def test_the_jobs_table_refreshes_by_itself_filters_and_cancels(
+    page: Any, server: ServerProcess, api: httpx.Client
+) -> None:
+    page.goto(f"{server.url}/")
+    page.wait_for_selector("#jobs-body tr")
+    page.evaluate("window.__notReloaded = true")
+    long = {**SMALL, "iterations": 2000, "particles": 64}
+    job_id = api.post("/jobs", json=long).json()["id"]
+    row = page.locator(f'#jobs-body tr[data-job-id="{job_id}"]')
+    row.wait_for()  # appeared without a reload
+    page.wait_for_function(
+        f"() => document.querySelector('tr[data-job-id=\"{job_id}\"] progress')?.value > 0",
+        timeout=120_000,
+    )
+    assert row.locator("td").nth(5).text_content() == "64 × 2000"
+    screenshot(page, "jobs")
+    row.locator("button.cancel").click()
+    page.wait_for_selector(f'tr[data-job-id="{job_id}"][data-state="cancelled"]', timeout=60_000)
+    assert api.get(f"/jobs/{job_id}").json()["state"] == "cancelled"
+    page.select_option("#state-filter", "cancelled")
+    page.wait_for_function(
+        "() => [...document.querySelectorAll('#jobs-body tr[data-state]')]"
+        ".every((r) => r.dataset.state === 'cancelled')"
+    )
+    assert page.locator(f'tr[data-job-id="{job_id}"]').count() == 1
+    assert page.evaluate("window.__notReloaded") is True
+
+
+def test_an_nsga2_front_point_clicked_shows_its_gains(
+    page: Any, server: ServerProcess, api: httpx.Client
+) -> None:
+    job_id = finished_job(
+        api, {**SMALL, "optimizer": "nsga2", "particles": 12, "robustness": False}
+    )
+    front = api.get(f"/jobs/{job_id}/result").json()["pareto_front"]
+    assert front
+    page.goto(f"{server.url}/ui/jobs/{job_id}")
+    page.wait_for_selector("#pareto .scatterlayer .point")
+    drawn = signal(chart(page, "pareto"), None, "pareto_front")
+    assert drawn["x"] == [p["rise_time_s"] for p in front]
+    assert drawn["y"] == [p["overshoot_pct"] for p in front]
+    point = page.locator("#pareto .scatterlayer .point").nth(0)
+    point.scroll_into_view_if_needed()
+    box = point.bounding_box()
+    centre = (box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    page.mouse.move(*centre)  # plotly picks the point under the pointer on hover
+    page.mouse.click(*centre)
+    page.wait_for_selector("#pareto-gains")
+    heading = page.text_content("#pareto-selection h3")
+    index = int(heading.split()[1]) - 1
+    for name, value in front[index]["gains"].items():
+        cell = page.text_content(f'#pareto-gains tr[data-gain="{name}"] td.num')
+        assert math.isclose(float(cell), value, rel_tol=1e-5), name
+
+
+def test_with_a_token_the_pages_ask_once_and_show_nothing_before(
+    browser: Any, tmp_path: Path
+) -> None:
+    guarded = start_server(
+        tmp_path / "guarded", workers=1, GAINTUNE_API_TOKEN="s3cret", GAINTUNE_PROTECT_READS="1"
+    )
+    try:
+        with guarded.client("s3cret") as api:
+            job_id = finished_job(api, {**SMALL, "robustness": False})
+        context = browser.new_context()
+        page = context.new_page()
+        page.goto(f"{guarded.url}/")
+        page.wait_for_selector("#token-dialog[open]")
+        assert page.locator("#jobs-body tr").count() == 0  # nothing shown without it
+        page.fill("#token-dialog input[name=token]", "wrong")
+        page.click("#token-dialog button[type=submit]")
+        page.wait_for_selector("#token-dialog[open] .token-refused:not([hidden])")
+        assert page.locator("#jobs-body tr").count() == 0
+        page.fill("#token-dialog input[name=token]", "s3cret")
+        page.click("#token-dialog button[type=submit]")
+        page.wait_for_selector(f'tr[data-job-id="{job_id}"]')
+        # the other pages of the tab reuse it: the form submits without a second prompt
+        page.goto(f"{guarded.url}/ui/submit")
+        page.wait_for_selector("#controller option", state="attached")
+        page.fill("#iterations", "2")
+        page.fill("#particles", "4")
+        page.click("#submit-button")
+        page.wait_for_url(f"{guarded.url}/ui/jobs/*")
+        assert page.locator("#token-dialog[open]").count() == 0
+        new_id = page.url.rsplit("/", 1)[-1]
+        with guarded.client("s3cret") as api:
+            assert api.get(f"/jobs/{new_id}").json()["request"]["iterations"] == 2
+        context.close()
+    finally:
+        guarded.stop()
