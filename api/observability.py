@@ -134,7 +134,8 @@ def make_registry(
 
 
 class RequestContext:
-    """Request id in and out (`X-Request-ID`), latency observed, one log line a request."""
+    """Request id in and out (`X-Request-ID`), latency observed (and sent back as
+    `Server-Timing: app;dur=<ms>`), one log line a request."""
 
     def __init__(self, app: ASGIApp, latency: Histogram) -> None:
         self.app, self.latency = app, latency
@@ -151,8 +152,14 @@ class RequestContext:
         async def send_with_id(message: MutableMapping[str, Any]) -> None:
             if message["type"] == "http.response.start":
                 status[0] = message["status"]
-                message.setdefault("headers", [])
-                message["headers"] = [*message["headers"], (b"x-request-id", current.encode())]
+                # the time to the answer's headers (all of it but the body's bytes), so a
+                # client or a benchmark can tell the server's time from the network's
+                took_ms = 1000 * (time.perf_counter() - start)
+                message["headers"] = [
+                    *message.get("headers", []),
+                    (b"x-request-id", current.encode()),
+                    (b"server-timing", f"app;dur={took_ms:.2f}".encode()),
+                ]
             await send(message)
 
         start = time.perf_counter()

@@ -11,25 +11,36 @@ GET /jobs/{id} from 1, 2, 4, 8 and 16 client threads, the requests per second ea
 sustains and its p95: the highest rate with p95 under 50 ms is what one `serve` takes.
 Phase 5: the 429 path, on a second server whose rate limit refuses all but the first
 request of a minute: the p50/p95 of a refusal against that of a read.
+Phase 6, the dashboard, on a third server holding 200 finished jobs (four real ones
+tuned on the quick study, the rest copies of them): the server time (`Server-Timing`)
+of the jobs page, its shell and `GET /jobs?limit=200`, against a single job's read; and
+of `GET /jobs/{id}/responses`, the first one (the API process loads the kernels), warm
+for a job not yet cached, and cached. Goals: the page under 300 ms, responses under 1 s
+warm. `--dashboard-only` runs this phase alone.
 """
 
 from __future__ import annotations
 
 import argparse
+import datetime as dt
 import json
 import statistics
 import sys
 import tempfile
 import time
+import uuid
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import Any
 
 import httpx
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from api.db import Database  # noqa: E402
 from api.launch import start_server  # noqa: E402
+from api.models import Job, JobState  # noqa: E402
 
 LONG_JOB = {
     "controller": "dosmc",
@@ -134,10 +145,14 @@ def wait_running(client: httpx.Client, ids: list[str], timeout_s: float = 60) ->
     raise RuntimeError("the long jobs did not start")
 
 
-def small_job_throughput(client: httpx.Client, count: int) -> float:
+def small_job_throughput(client: httpx.Client, count: int, margins: bool = True) -> float:
+    """Small jobs per minute; with `margins`, each also measures its best gains' margins
+    (the service's default since the robustness work), else tuning alone."""
     start = time.perf_counter()
     ids = [
-        client.post("/jobs", json={**SMALL_JOB, "seed": 900_000 + i}).json()["id"]
+        client.post("/jobs", json={**SMALL_JOB, "seed": 900_000 + i, "robustness": margins}).json()[
+            "id"
+        ]
         for i in range(count)
     ]
     for job_id in ids:
@@ -146,13 +161,101 @@ def small_job_throughput(client: httpx.Client, count: int) -> float:
     return count / ((time.perf_counter() - start) / 60.0)
 
 
+DASHBOARD_JOBS = 200
+CONTROLLERS = ("pid", "smc", "ladrc", "dosmc")
+TUNED = [{"controller": c, "study": "examples/quick", "seed": 1} for c in CONTROLLERS]
+
+
+def server_ms(client: httpx.Client, path: str) -> float:
+    """The server's own time for one request (its Server-Timing header)."""
+    response = client.get(path)
+    response.raise_for_status()
+    return float(response.headers["server-timing"].partition(";dur=")[2])
+
+
+def fill_with_copies(database_url: str, total: int) -> None:
+    """Copies of the finished jobs up to `total` rows, each with its own id and time."""
+    db = Database(database_url)
+    with db.session() as s:
+        tuned = s.query(Job).filter(Job.state == JobState.SUCCEEDED).all()
+        columns = [c.key for c in Job.__table__.columns if c.key not in ("id", "idempotency_key")]
+        for i in range(total - len(tuned)):
+            source = tuned[i % len(tuned)]
+            copy = Job(**{c: getattr(source, c) for c in columns})
+            copy.id = str(uuid.uuid4())
+            copy.created_at = source.created_at - dt.timedelta(seconds=i + 1)
+            s.add(copy)
+    db.dispose()
+
+
+def dashboard_timings(data: Path, repeats: int = 30) -> dict[str, Any]:
+    server = start_server(data, workers=2, GAINTUNE_MAX_QUEUED_JOBS="1000")
+    try:
+        with server.client() as client:
+            ids = [client.post("/jobs", json=job).json()["id"] for job in TUNED]
+            for job_id in ids:
+                while client.get(f"/jobs/{job_id}").json()["state"] not in ("succeeded", "failed"):
+                    time.sleep(0.2)
+            fill_with_copies(f"sqlite:///{data / 'gaintune.sqlite'}", DASHBOARD_JOBS)
+            listed = client.get("/jobs", params={"limit": DASHBOARD_JOBS})
+            assert len(listed.json()["data"]) == DASHBOARD_JOBS
+            shell = [server_ms(client, "/") for _ in range(repeats)]
+            table = [server_ms(client, f"/jobs?limit={DASHBOARD_JOBS}") for _ in range(repeats)]
+            one = [server_ms(client, f"/jobs/{ids[0]}") for _ in range(repeats)]
+            first = server_ms(client, f"/jobs/{ids[0]}/responses")
+            warm = [server_ms(client, f"/jobs/{job_id}/responses") for job_id in ids[1:]]
+            cached = [server_ms(client, f"/jobs/{ids[0]}/responses") for _ in range(repeats)]
+            responses_bytes = len(client.get(f"/jobs/{ids[0]}/responses").content)
+    finally:
+        server.stop()
+    page = [a + b for a, b in zip(shell, table, strict=True)]
+    return {
+        "jobs": DASHBOARD_JOBS,
+        "page_p50_ms": statistics.median(page),
+        "page_p95_ms": percentile(page, 0.95),
+        "shell_p50_ms": statistics.median(shell),
+        "jobs_list_p50_ms": statistics.median(table),
+        "jobs_list_bytes": len(listed.content),
+        "one_job_p50_ms": statistics.median(one),
+        "page_to_one_job_ratio": statistics.median(page) / statistics.median(one),
+        "responses_first_ms": first,
+        "responses_warm_ms": warm,
+        "responses_cached_p50_ms": statistics.median(cached),
+        "responses_bytes": responses_bytes,
+    }
+
+
+def print_dashboard(d: dict[str, Any]) -> None:
+    print(
+        f"dashboard, {d['jobs']} jobs: page p50 {d['page_p50_ms']:.1f} ms p95 "
+        f"{d['page_p95_ms']:.1f} ms (shell {d['shell_p50_ms']:.1f} ms + GET /jobs?limit=200 "
+        f"{d['jobs_list_p50_ms']:.1f} ms, {d['jobs_list_bytes'] / 1e3:.0f} kB; "
+        f"{d['page_to_one_job_ratio']:.1f}x one job's read)"
+    )
+    warm = ", ".join(f"{t:.0f}" for t in d["responses_warm_ms"])
+    print(
+        f"responses of a job's best gains: first {d['responses_first_ms']:.0f} ms, warm "
+        f"{warm} ms, cached p50 {d['responses_cached_p50_ms']:.1f} ms "
+        f"({d['responses_bytes'] / 1e3:.0f} kB)"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--reads", type=int, default=400)
     parser.add_argument("--writes", type=int, default=60)
     parser.add_argument("--small-jobs", type=int, default=40)
+    parser.add_argument("--dashboard-only", action="store_true", help="phase 6 alone")
     args = parser.parse_args()
+    if args.dashboard_only:
+        with tempfile.TemporaryDirectory() as data:
+            dashboard = dashboard_timings(Path(data))
+        if args.json:
+            print(json.dumps({"dashboard": dashboard}, indent=2))
+        else:
+            print_dashboard(dashboard)
+        return
     with tempfile.TemporaryDirectory() as data:
         # the service's own speed: the per-client limits far above what the load sends
         server = start_server(
@@ -166,6 +269,7 @@ def main() -> None:
                 probe = client.post("/jobs", json=SMALL_JOB).json()["id"]
                 idle = load(server.url, probe, args.reads, args.writes)
                 throughput = small_job_throughput(client, args.small_jobs)
+                tuning_only = small_job_throughput(client, args.small_jobs, margins=False)
                 long_ids = [
                     client.post("/jobs", json={**LONG_JOB, "seed": s}).json()["id"] for s in (1, 2)
                 ]
@@ -177,15 +281,18 @@ def main() -> None:
         finally:
             server.stop()
         refusals = refusal_cost(Path(data) / "limited", 200)
+        dashboard = dashboard_timings(Path(data) / "dashboard")
     within = [r["rps"] for r in ramp if r["p95_ms"] < 50.0]
     row = {
         "idle": idle,
         "busy": busy,
         "jobs_per_minute": throughput,
+        "jobs_per_minute_without_margins": tuning_only,
         "read_p95_ratio_busy_to_idle": busy["read_p95_ms"] / idle["read_p95_ms"],
         "read_ramp_busy": ramp,
         "max_read_rps_p95_under_50ms": max(within) if within else None,
         "rate_limited": refusals,
+        "dashboard": dashboard,
     }
     if args.json:
         print(json.dumps(row, indent=2))
@@ -198,7 +305,7 @@ def main() -> None:
         )
     print(
         f"read p95 busy/idle: {row['read_p95_ratio_busy_to_idle']:.2f}; small jobs: "
-        f"{throughput:.0f} per minute"
+        f"{throughput:.0f} per minute ({tuning_only:.0f} without their margins)"
     )
     for r in ramp:
         print(
@@ -212,6 +319,7 @@ def main() -> None:
         f"p95 {refusals['refused_p95_ms']:.1f} ms ({refusals['refused']:.0f} refusals; "
         f"reads above: p50 {idle['read_p50_ms']:.1f} ms)"
     )
+    print_dashboard(dashboard)
 
 
 if __name__ == "__main__":

@@ -8,11 +8,15 @@ ship in this package, and plotly.js comes from the `plotly` wheel.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from functools import cache
+from html import escape
 from importlib.util import find_spec
 from pathlib import Path
+from string import Template
 
 from fastapi import APIRouter, FastAPI
-from fastapi.responses import FileResponse
+from fastapi.responses import FileResponse, HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
 HERE = Path(__file__).resolve().parent
@@ -34,27 +38,56 @@ LONG_CACHE = {"Cache-Control": "public, max-age=86400"}
 router = APIRouter(include_in_schema=False)
 
 
-def _page(name: str) -> FileResponse:
-    return FileResponse(PAGES / f"{name}.html", media_type="text/html", headers=NO_CACHE)
+@dataclass(frozen=True)
+class Page:
+    title: str
+    script: str  # its module in static/
+    charts: bool  # loads plotly.js
+
+
+PAGES_BY_NAME = {
+    "jobs": Page("jobs", "jobs.js", charts=False),
+    "job": Page("job", "job.js", charts=True),
+    "compare": Page("compare jobs", "compare.js", charts=True),
+    "submit": Page("submit a job", "submit.js", charts=False),
+}
+
+
+@cache
+def html(name: str) -> str:
+    """pages/<name>.html (its <main>) in the shared layout: head, styles, scripts, nav."""
+    page = PAGES_BY_NAME[name]
+    scripts = ['  <script src="/ui/vendor/plotly.min.js"></script>'] if page.charts else []
+    scripts.append(f'  <script type="module" src="/ui/static/{page.script}"></script>')
+    layout = Template((PAGES / "layout.html").read_text())
+    return layout.substitute(
+        title=escape(page.title),
+        scripts="\n".join(scripts),
+        main=(PAGES / f"{name}.html").read_text().rstrip("\n"),
+    )
+
+
+def _page(name: str) -> HTMLResponse:
+    return HTMLResponse(html(name), headers=NO_CACHE)
 
 
 @router.get("/")
-def jobs_page() -> FileResponse:
+def jobs_page() -> HTMLResponse:
     return _page("jobs")
 
 
 @router.get("/ui/jobs/{job_id}")
-def job_page(job_id: str) -> FileResponse:
+def job_page(job_id: str) -> HTMLResponse:
     return _page("job")
 
 
 @router.get("/ui/compare")
-def compare_page() -> FileResponse:
+def compare_page() -> HTMLResponse:
     return _page("compare")
 
 
 @router.get("/ui/submit")
-def submit_page() -> FileResponse:
+def submit_page() -> HTMLResponse:
     return _page("submit")
 
 

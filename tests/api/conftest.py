@@ -11,9 +11,12 @@ from pathlib import Path
 
 import httpx
 import pytest
+from fastapi.testclient import TestClient
 
 from api.db import Database, upgrade_schema
 from api.launch import ServerProcess
+from api.main import create_app
+from api.settings import Settings
 from api.store import JobStore
 
 POSTGRES_ADMIN = os.environ.get(
@@ -64,6 +67,18 @@ def store(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[JobStore]:
     db = Database(url)
     yield JobStore(db)
     db.dispose()
+
+
+@pytest.fixture
+def settings(tmp_path: Path) -> Settings:
+    """A service on a temporary SQLite database (the in-process route tests)."""
+    return Settings(data_dir=tmp_path, db_url=f"sqlite:///{tmp_path / 'jobs.sqlite'}")
+
+
+@pytest.fixture
+def client(settings: Settings) -> Iterator[TestClient]:
+    with TestClient(create_app(settings), raise_server_exceptions=False) as c:
+        yield c
 
 
 Server = ServerProcess

@@ -8,7 +8,6 @@ workers, crashes, restarts and PostgreSQL.
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -28,17 +27,6 @@ TINY_JOB = {
     "particles": 4,
     "seed": 3,
 }
-
-
-@pytest.fixture
-def settings(tmp_path: Path) -> Settings:
-    return Settings(data_dir=tmp_path, db_url=f"sqlite:///{tmp_path / 'jobs.sqlite'}")
-
-
-@pytest.fixture
-def client(settings: Settings) -> Iterator[TestClient]:
-    with TestClient(create_app(settings), raise_server_exceptions=False) as c:
-        yield c
 
 
 def test_a_submitted_job_is_queued_listed_run_and_its_results_served(
@@ -250,6 +238,19 @@ def test_every_answer_carries_a_request_id_and_logs_are_json_lines(
     job_line = logging.LogRecord("gaintune.worker", logging.INFO, "", 0, "job", None, None)
     job_line.job_id = "1234"
     assert json.loads(JsonLogFormatter().format(job_line))["job_id"] == "1234"
+
+
+def test_every_answer_says_how_long_the_server_took_before_its_headers(
+    client: TestClient,
+) -> None:
+    import time
+
+    for path in ("/healthz", "/jobs", "/jobs/not-a-job", "/"):
+        start = time.perf_counter()
+        answer = client.get(path)
+        measured_ms = 1000 * (time.perf_counter() - start)
+        name, _, duration = answer.headers["server-timing"].partition(";dur=")
+        assert name == "app" and 0.0 <= float(duration) <= measured_ms, path
 
 
 def test_a_client_beyond_its_request_rate_gets_429_with_retry_after(tmp_path: Path) -> None:

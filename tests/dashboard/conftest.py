@@ -23,9 +23,12 @@ SCREENSHOTS = Path(os.environ.get("GAINTUNE_SCREENSHOTS", ROOT / "results" / "sc
 
 
 def chromium_path() -> str | None:
-    for candidate in (os.environ.get("GAINTUNE_CHROMIUM"), "/usr/bin/chromium"):
-        if candidate and Path(candidate).is_file():
-            return candidate
+    """GAINTUNE_CHROMIUM if set (only it), else Debian's /usr/bin/chromium or the PATH's."""
+    chosen = os.environ.get("GAINTUNE_CHROMIUM")
+    if chosen is not None:
+        return chosen if Path(chosen).is_file() else None
+    if Path("/usr/bin/chromium").is_file():
+        return "/usr/bin/chromium"
     return shutil.which("chromium") or shutil.which("chromium-browser")
 
 

@@ -61,6 +61,14 @@ def same(drawn: list[Any], served: list[Any]) -> bool:
     )
 
 
+def field_error(page: Any, field: str) -> str:
+    """The message beside a form field, once shown (an empty one is not displayed)."""
+    message = page.locator(f'[data-field="{field}"] > .field-error')
+    message.wait_for()
+    text: str = message.text_content()
+    return text
+
+
 def test_a_job_submitted_through_the_form_is_watched_to_the_end_and_its_result_read(
     page: Any, server: ServerProcess, api: httpx.Client, tmp_path: Path
 ) -> None:
@@ -153,29 +161,19 @@ def test_a_bad_budget_and_a_bad_field_are_shown_beside_them(
     page.fill("#iterations", "100000")
     page.fill("#particles", "10000")
     page.click("#submit-button")
-    budget = page.locator('fieldset[data-field="budget"] > .field-error')
-    budget.wait_for()
-    assert budget.text_content().startswith("budget: particles x iterations x simulated seconds")
-    assert "GAINTUNE_MAX_BUDGET" in budget.text_content()
+    budget = field_error(page, "budget")
+    assert budget.startswith("budget: particles x iterations x simulated seconds")
+    assert "GAINTUNE_MAX_BUDGET" in budget
     page.fill("#iterations", "0")
     page.fill("#particles", "8")
     page.click("#submit-button")
-    iterations = page.locator('[data-field="iterations"] > .field-error')
-    page.wait_for_function(
-        "() => document.querySelector('[data-field=\"iterations\"] > .field-error').textContent"
-    )
-    assert "greater than or equal to 1" in iterations.text_content()
-    assert budget.text_content() == ""  # the previous message is gone
+    assert "greater than or equal to 1" in field_error(page, "iterations")
+    assert page.locator('[data-field="budget"] > .field-error').text_content() == ""  # gone
     assert page.get_attribute("#iterations", "aria-invalid") == "true"
     page.fill("#iterations", "2")
     page.fill("#weight-rise_time", "-1")
     page.click("#submit-button")
-    weight = page.locator('[data-field="weights.rise_time"] > .field-error')
-    page.wait_for_function(
-        "() => document.querySelector('[data-field=\"weights.rise_time\"] > .field-error')"
-        ".textContent"
-    )
-    assert weight.text_content().startswith("weights.rise_time:")
+    assert field_error(page, "weights.rise_time").startswith("weights.rise_time:")
     assert page.url == f"{server.url}/ui/submit"
     assert api.get("/jobs").json()["count"] == before  # nothing was queued
 
