@@ -35,6 +35,13 @@ class Settings(BaseSettings):
     max_queued_jobs: int = Field(
         default=100, ge=1, description="queued or running jobs per client at once"
     )
+    dask_scheduler: str | None = Field(
+        default=None,
+        description="run each job's closed loops on this Dask scheduler (tcp://host:8786)",
+    )
+    dask_retries: int = Field(default=3, ge=0, description="reconnections per iteration")
+    dask_backoff_seconds: float = Field(default=1.0, ge=0, description="first retry's wait")
+    dask_timeout_seconds: float = Field(default=10.0, gt=0, description="to connect")
     max_job_seconds: float = Field(
         default=6 * 3600.0,
         gt=0,

@@ -17,6 +17,7 @@ import threading
 import time
 import traceback
 import uuid
+from dataclasses import replace
 from typing import Any
 
 from api.db import Database
@@ -27,6 +28,7 @@ from api.specs import build_spec
 from api.store import JobStore, LeaseLostError, Progress
 from sim.errors import InputError
 from tuner.checkpoint import CheckpointError, RunState, run_state
+from tuner.executor import ExecutorConfig, ExecutorError
 from tuner.export import best_gain_document, dump_yaml
 from tuner.loop import TuneResult, run_tuning
 
@@ -162,6 +164,19 @@ class Worker:
         except InputError as e:  # validated at submit, but the study file may have changed
             self._finish(job, JobState.FAILED, error=str(e))
             return
+        if self.settings.dask_scheduler:
+            # this process becomes the Dask client; the results are the local ones
+            spec = replace(
+                spec,
+                executor=ExecutorConfig(
+                    "dask",
+                    self.settings.dask_scheduler,
+                    spec.executor.chunk_steps,
+                    self.settings.dask_retries,
+                    self.settings.dask_backoff_seconds,
+                    self.settings.dask_timeout_seconds,
+                ),
+            )
         checkpoint = DatabaseCheckpoint(self.store, job.id, self.id, self.settings.lease_seconds)
         started = time.monotonic()
         capped = threading.Event()  # this attempt ran past GAINTUNE_MAX_JOB_SECONDS
@@ -206,6 +221,9 @@ class Worker:
                 extra={"job_id": job.id, "worker": self.id},
             )
             return
+        except ExecutorError as e:
+            self._cluster_lost(job, e)
+            return
         except Exception as e:
             detail = "".join(traceback.format_exception_only(type(e), e)).strip()
             self._finish(job, JobState.FAILED, error=f"tuning failed: {detail}")
@@ -232,6 +250,27 @@ class Worker:
             result=result_payload(result),
             gains_yaml=dump_yaml(document),
             error=error,
+        )
+
+    def _cluster_lost(self, job: Job, error: ExecutorError) -> None:
+        """The cluster could not run an iteration: back to the queue, whose next claim
+        resumes from the checkpoint, until the job's attempts are spent."""
+        if job.attempts < self.settings.max_attempts:
+            log.warning(
+                "worker %s: job %s back to the queue (attempt %d of %d): %s",
+                self.id,
+                job.id,
+                job.attempts,
+                self.settings.max_attempts,
+                error,
+                extra={"job_id": job.id, "worker": self.id},
+            )
+            self.store.release(job.id, self.id)
+            return
+        self._finish(
+            job,
+            JobState.FAILED,
+            error=f"{error}; giving up after {job.attempts} attempts",
         )
 
     def _finish(self, job: Job, state: JobState, **fields: Any) -> None:

@@ -11,6 +11,7 @@ import json
 import signal
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import replace
 from pathlib import Path
 from types import FrameType
 from typing import Annotated, Any
@@ -22,6 +23,7 @@ from gaintune.console import console, err_console, metrics_table, tuning_progres
 from sim.errors import InputError
 
 INTERRUPTED_EXIT = 130
+CLUSTER_EXIT = 1  # the Dask cluster could not run an iteration (not the input's fault)
 
 
 class StopFlag:
@@ -76,6 +78,28 @@ def run_with_progress(spec: Any, checkpoint: Any, resume: bool, label: str, stop
         )
 
 
+def on_executor(spec: Any, dask: str | None) -> Any:
+    """The spec on `--dask`'s scheduler if given (over the study's `executor:`)."""
+    if dask is None:
+        return spec
+    from tuner.executor import dask_config
+
+    return replace(spec, executor=dask_config(dask, spec.executor.chunk_steps))
+
+
+@contextmanager
+def cluster_errors(then: str) -> Iterator[None]:
+    """A cluster that cannot run the iterations: one line, exit 1, checkpoint kept."""
+    from tuner.executor import ExecutorError
+
+    try:
+        yield
+    except ExecutorError as e:
+        message = f"[bold red]error:[/] {e}; the checkpoint is kept: {then}"
+        err_console.print(message, soft_wrap=True)
+        raise typer.Exit(CLUSTER_EXIT) from None
+
+
 def default_checkpoint(out: Path) -> Path:
     return out.with_name(out.name + ".checkpoint")
 
@@ -94,6 +118,14 @@ def tune(
         Path | None, typer.Option(help="checkpoint file (default: OUT.checkpoint)")
     ] = None,
     resume: Annotated[bool, typer.Option(help="continue from the checkpoint")] = False,
+    dask: Annotated[
+        str | None,
+        typer.Option(
+            "--dask",
+            help="run the closed loops on this Dask scheduler (tcp://host:8786); "
+            "results are identical to a local run",
+        ),
+    ] = None,
 ) -> None:
     """Tune one controller's gains on a study and write the best-gain YAML."""
     from tuner.checkpoint import FileCheckpoint
@@ -102,13 +134,16 @@ def tune(
 
     with user_errors():
         st = load_study(study)
-        spec = st.tune_spec(
-            controller, optimizer=optimizer, iterations=iters, particles=particles, seed=seed
+        spec = on_executor(
+            st.tune_spec(
+                controller, optimizer=optimizer, iterations=iters, particles=particles, seed=seed
+            ),
+            dask,
         )
         store = FileCheckpoint(checkpoint or default_checkpoint(out))
         if resume and not store.path.exists():
             raise InputError(f"--resume: no checkpoint at {store.path}")
-        with stop_on_interrupt() as stop:
+        with stop_on_interrupt() as stop, cluster_errors("rerun with --resume"):
             result = run_with_progress(spec, store, resume, f"{controller} {spec.optimizer}", stop)
         written = write_best_gains(result, out, st.name)
     console.print(
@@ -145,6 +180,14 @@ def batch(
     iters: Annotated[int | None, typer.Option(help="override iterations")] = None,
     particles: Annotated[int | None, typer.Option(help="override particles")] = None,
     seed: Annotated[int | None, typer.Option(help="override the seed")] = None,
+    dask: Annotated[
+        str | None,
+        typer.Option(
+            "--dask",
+            help="run the closed loops on this Dask scheduler (tcp://host:8786); "
+            "results are identical to a local run",
+        ),
+    ] = None,
 ) -> None:
     """Tune every controller of every study; write YAMLs, plots and summary.json."""
     from gaintune.plots import plot_convergence, plot_responses
@@ -159,13 +202,16 @@ def batch(
         for st in studies:
             folder = out / st.name
             specs = {
-                c: st.tune_spec(
-                    c, optimizer=optimizer, iterations=iters, particles=particles, seed=seed
+                c: on_executor(
+                    st.tune_spec(
+                        c, optimizer=optimizer, iterations=iters, particles=particles, seed=seed
+                    ),
+                    dask,
                 )
                 for c in st.spec.controllers
             }
             results = {}
-            with stop_on_interrupt() as stop:
+            with stop_on_interrupt() as stop, cluster_errors("rerun the batch"):
                 for name, spec in specs.items():
                     store = FileCheckpoint(folder / f"{name}.yaml.checkpoint")
                     results[name] = run_with_progress(

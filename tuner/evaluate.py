@@ -3,7 +3,9 @@ ranked by the study's hard constraints.
 
 One evaluation is one batched simulation per scenario over all candidates of an
 iteration (the batch axis is the candidates; scenarios differ in length and plant, so
-each has its own kernel call), plus one per margin constraint's check point.
+each has its own kernel call), plus one per margin constraint's check point. Where
+they run is the executor's business (`tuner.executor`: here, or chunks on a Dask
+cluster); the numbers, and so everything below, are the same to the bit.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from sim.objective import FAILURE_PENALTY, ObjectiveWeights
 from sim.runner import SimResult, simulate
 from sim.scenario import Scenario
 from tuner.constraints import Constraint, ConstraintReport, check_constraints, ranked
+from tuner.executor import Executor, LocalExecutor, ScenarioScore, Work
 from tuner.matrix import cvar
 from tuner.robustness import Survival
 from tuner.space import SearchSpace
@@ -49,6 +52,7 @@ class Evaluator:
     cvar_fraction: float = 0.2
     constraints: tuple[Constraint, ...] = ()
     survival: Survival = field(default_factory=Survival)
+    executor: Executor = field(default_factory=LocalExecutor, compare=False)
 
     def __post_init__(self) -> None:
         if not self.scenarios:
@@ -62,17 +66,30 @@ class Evaluator:
 
     def evaluate(self, unit: np.ndarray) -> Evaluation:
         start = time.perf_counter()
-        results = self.simulate_all(self.space.to_gains(unit))
-        per_scenario = np.column_stack([r.objective for r in results])
+        scores = self.executor.score(
+            Work(
+                self.space.controller,
+                self.scenarios,
+                self.space.to_gains(unit),
+                self.weights,
+                self.constraints,
+                self.survival,
+            )
+        )
+        per_scenario = np.column_stack([s.objective for s in scores])
         objective = self.aggregated(per_scenario)
         violation = np.zeros(objective.shape)
         if self.constraints:
-            violation = self.check(results).violation
+            # summed in the order check_constraints sums: constraint, then scenario
+            named = list(zip(self.scenarios, scores, strict=True))
+            violation = ConstraintReport(
+                {c.name: {sc.name: s.misses[c.name] for sc, s in named} for c in self.constraints}
+            ).violation
         took = time.perf_counter() - start
         return Evaluation(
             ranked(objective, violation),
             per_scenario,
-            self.components(results),
+            self.components(scores),
             took,
             violation,
             objective,
@@ -89,7 +106,7 @@ class Evaluator:
     def check(self, results: Sequence[SimResult]) -> ConstraintReport:
         return check_constraints(self.constraints, results, self.survival)
 
-    def components(self, results: Sequence[SimResult]) -> np.ndarray:
+    def components(self, scores: Sequence[ScenarioScore]) -> np.ndarray:
         """Normalised (t_r, M_p, e_ss), averaged over scenarios; failures get the penalty."""
         w = self.weights
         columns = []
@@ -99,12 +116,12 @@ class Evaluator:
             ("steady_state_error_deg", w.steady_state_error_scale_deg),
         ):
             values = []
-            for r in results:
-                v = r.metrics[key] / scale
-                if key != "steady_state_error_deg" and not r.has_steps:
+            for sc, score in zip(self.scenarios, scores, strict=True):
+                v = score.metrics[key] / scale
+                if key != "steady_state_error_deg" and not score.has_steps:
                     continue  # a sine has no rise time or overshoot
                 if key == "rise_time_s":
-                    v = np.where(np.isnan(v), 2.0 * r.scenario.duration_s / scale, v)
-                values.append(np.where(r.success & np.isfinite(v), v, FAILURE_PENALTY))
-            columns.append(np.mean(values, axis=0) if values else np.zeros(results[0].success.size))
+                    v = np.where(np.isnan(v), 2.0 * sc.duration_s / scale, v)
+                values.append(np.where(score.success & np.isfinite(v), v, FAILURE_PENALTY))
+            columns.append(np.mean(values, axis=0) if values else np.zeros(scores[0].success.size))
         return np.column_stack(columns)

@@ -24,6 +24,7 @@ from sim.scenario import Scenario
 from tuner.checkpoint import CheckpointError, CheckpointStore, RunState
 from tuner.constraints import Constraint
 from tuner.evaluate import Aggregate, Evaluator
+from tuner.executor import Executor, ExecutorConfig
 from tuner.optimizers import get_optimizer
 from tuner.robustness import Survival, scenario_robustness
 from tuner.space import GainOverride, SearchSpace, search_space
@@ -51,6 +52,8 @@ class TuneSpec:
     # a matrix's base scenario), or on every training scenario if empty
     robustness: bool = False
     robustness_scenarios: tuple[Scenario, ...] = ()
+    # where the closed loops run; not in the fingerprint: it never changes a result
+    executor: ExecutorConfig = field(default_factory=ExecutorConfig)
 
     def __post_init__(self) -> None:
         if self.particles < 1:
@@ -146,8 +149,25 @@ def run_tuning(
     best gains' margins: seconds per scenario, half a minute for an arm scenario).
 
     `should_stop` is polled after each iteration (and its checkpoint): a True answer ends
-    the run cleanly with the best so far, `stopped_early=True`.
+    the run cleanly with the best so far, `stopped_early=True`. The closed loops run
+    where `spec.executor` says (a Dask cluster's connection is closed at the end).
     """
+    executor = spec.executor.build()
+    try:
+        return _tune(spec, checkpoint, executor, resume, on_iteration, should_stop, on_phase)
+    finally:
+        executor.close()
+
+
+def _tune(
+    spec: TuneSpec,
+    checkpoint: CheckpointStore | None,
+    executor: Executor,
+    resume: bool,
+    on_iteration: ProgressCallback | None,
+    should_stop: StopCallback | None,
+    on_phase: PhaseCallback | None,
+) -> TuneResult:
     started = time.perf_counter()
     space = search_space(get_controller(spec.controller), spec.search_space)
     evaluator = Evaluator(
@@ -158,6 +178,7 @@ def run_tuning(
         spec.cvar_fraction,
         spec.constraints,
         spec.survival,
+        executor,
     )
     engine = get_optimizer(spec.optimizer)
     optimizer = engine(

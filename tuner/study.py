@@ -30,7 +30,14 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from sim.controllers import CONTROLLERS, PAPER_CONTROLLERS
 from sim.errors import InputError
@@ -43,6 +50,7 @@ from sim.scenario import (
     scenario_from_mapping,
 )
 from tuner.constraints import Bound, constraint_list
+from tuner.executor import DEFAULT_CHUNK_STEPS, SCHEDULER_ADDRESS, ExecutorConfig
 from tuner.loop import TuneSpec
 from tuner.matrix import Vary, expand
 from tuner.optimizers import OPTIMIZERS
@@ -65,6 +73,23 @@ class ScenarioFile(_Strict):
     file: str
     set: dict[str, Any] = Field(default_factory=dict)
     vary: Vary | None = None
+
+
+class ExecutorSpec(_Strict):
+    """Where the iterations' closed loops run (`tuner.executor`); never changes a result."""
+
+    kind: Literal["local", "dask"] = "local"
+    scheduler: str | None = Field(default=None, pattern=SCHEDULER_ADDRESS.pattern)
+    chunk_steps: Annotated[int, Field(ge=1000)] = DEFAULT_CHUNK_STEPS
+
+    @model_validator(mode="after")
+    def _address_for_dask(self) -> ExecutorSpec:
+        if self.kind == "dask" and self.scheduler is None:
+            raise ValueError("scheduler: a Dask scheduler address, e.g. tcp://host:8786")
+        return self
+
+    def config(self) -> ExecutorConfig:
+        return ExecutorConfig(self.kind, self.scheduler, self.chunk_steps)
 
 
 class OptimizerSpec(_Strict):
@@ -140,6 +165,7 @@ class StudyFile(_Strict):
     robustness: bool = True
     controllers: list[str] = Field(default_factory=lambda: list(PAPER_CONTROLLERS), min_length=1)
     optimizer: OptimizerSpec = Field(default_factory=OptimizerSpec)
+    executor: ExecutorSpec = Field(default_factory=ExecutorSpec)
     objective: ObjectiveSpec = Field(default_factory=ObjectiveSpec)
     seed: Annotated[int, Field(ge=0)] = 0
     search_space: dict[str, dict[str, GainOverride]] = Field(default_factory=dict)
@@ -231,6 +257,7 @@ class Study:
             validation=self.validation,
             robustness=self.spec.robustness,
             robustness_scenarios=self.bases,
+            executor=self.spec.executor.config(),
         )
 
 
