@@ -79,12 +79,21 @@ def run_with_progress(spec: Any, checkpoint: Any, resume: bool, label: str, stop
 
 
 def on_executor(spec: Any, dask: str | None) -> Any:
-    """The spec on `--dask`'s scheduler if given (over the study's `executor:`)."""
+    """The spec on `--dask`'s scheduler if given (over the study's `executor:`), with the
+    service's retry settings (GAINTUNE_DASK_RETRIES, _BACKOFF_SECONDS, _TIMEOUT_SECONDS)."""
     if dask is None:
         return spec
+    from api.settings import Settings
     from tuner.executor import dask_config
 
-    return replace(spec, executor=dask_config(dask, spec.executor.chunk_steps))
+    settings = Settings()
+    executor = replace(
+        dask_config(dask, spec.executor.chunk_steps),
+        retries=settings.dask_retries,
+        backoff_s=settings.dask_backoff_seconds,
+        connect_timeout_s=settings.dask_timeout_seconds,
+    )
+    return replace(spec, executor=executor)
 
 
 @contextmanager

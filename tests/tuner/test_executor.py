@@ -155,6 +155,27 @@ def test_the_command_line_refuses_a_bad_address_in_one_line(tmp_path: Path) -> N
     ]
 
 
+def test_the_command_line_on_an_unreachable_scheduler_says_so_and_keeps_the_checkpoint(
+    tmp_path: Path,
+) -> None:
+    address = f"tcp://127.0.0.1:{free_port()}"
+    out = tmp_path / "g.yaml"
+    command = [sys.executable, "-m", "gaintune.cli", "tune", "studies/examples/quick.yaml"]
+    done = subprocess.run(
+        [*command, "--controller", "pid", "--out", str(out), "--iters", "2", "--dask", address],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        env={**os.environ, "GAINTUNE_DASK_RETRIES": "1", "GAINTUNE_DASK_TIMEOUT_SECONDS": "1"},
+        timeout=120,
+    )
+    assert done.returncode == 1, done.stderr
+    last = done.stderr.strip().splitlines()[-1]
+    assert last.startswith(f"error: executor: the Dask scheduler at {address} is unreachable")
+    assert last.endswith("; the checkpoint is kept: rerun with --resume")
+    assert not out.exists()
+
+
 def test_an_unreachable_scheduler_fails_after_its_retries_naming_it() -> None:
     address = f"tcp://127.0.0.1:{free_port()}"
     executor = DaskExecutor(address, retries=1, backoff_s=0.1, connect_timeout_s=1.0)
