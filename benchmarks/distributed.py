@@ -58,16 +58,7 @@ WORKERS = 2
 
 def evaluator(controller: str, executor: Executor) -> Evaluator:
     spec = load_study(STUDY).tune_spec(controller)
-    return Evaluator(
-        search_space(get_controller(controller), spec.search_space),
-        spec.scenarios,
-        spec.weights,
-        spec.aggregate,
-        spec.cvar_fraction,
-        spec.constraints,
-        spec.survival,
-        executor,
-    )
+    return Evaluator.of(spec, search_space(get_controller(controller), spec.search_space), executor)
 
 
 def timed(ev: Evaluator, unit: np.ndarray, repeats: int) -> tuple[float, Evaluation]:

@@ -23,6 +23,14 @@ from gaintune.console import console, err_console, metrics_table, tuning_progres
 from sim.errors import InputError
 
 INTERRUPTED_EXIT = 130
+DaskOption = Annotated[
+    str | None,
+    typer.Option(
+        "--dask",
+        help="run the closed loops on this Dask scheduler (tcp://host:8786); "
+        "results are identical to a local run",
+    ),
+]
 CLUSTER_EXIT = 1  # the Dask cluster could not run an iteration (not the input's fault)
 
 
@@ -127,14 +135,7 @@ def tune(
         Path | None, typer.Option(help="checkpoint file (default: OUT.checkpoint)")
     ] = None,
     resume: Annotated[bool, typer.Option(help="continue from the checkpoint")] = False,
-    dask: Annotated[
-        str | None,
-        typer.Option(
-            "--dask",
-            help="run the closed loops on this Dask scheduler (tcp://host:8786); "
-            "results are identical to a local run",
-        ),
-    ] = None,
+    dask: DaskOption = None,
 ) -> None:
     """Tune one controller's gains on a study and write the best-gain YAML."""
     from tuner.checkpoint import FileCheckpoint
@@ -189,14 +190,7 @@ def batch(
     iters: Annotated[int | None, typer.Option(help="override iterations")] = None,
     particles: Annotated[int | None, typer.Option(help="override particles")] = None,
     seed: Annotated[int | None, typer.Option(help="override the seed")] = None,
-    dask: Annotated[
-        str | None,
-        typer.Option(
-            "--dask",
-            help="run the closed loops on this Dask scheduler (tcp://host:8786); "
-            "results are identical to a local run",
-        ),
-    ] = None,
+    dask: DaskOption = None,
 ) -> None:
     """Tune every controller of every study; write YAMLs, plots and summary.json."""
     from gaintune.plots import plot_convergence, plot_responses

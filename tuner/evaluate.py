@@ -13,7 +13,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
@@ -27,6 +27,9 @@ from tuner.executor import Executor, LocalExecutor, ScenarioScore, Work
 from tuner.matrix import cvar
 from tuner.robustness import Survival
 from tuner.space import SearchSpace
+
+if TYPE_CHECKING:
+    from tuner.loop import TuneSpec
 
 Aggregate = Literal["mean", "worst", "cvar"]
 # NSGA-II's three objectives, each normalised by the weights' scales
@@ -53,6 +56,20 @@ class Evaluator:
     constraints: tuple[Constraint, ...] = ()
     survival: Survival = field(default_factory=Survival)
     executor: Executor = field(default_factory=LocalExecutor, compare=False)
+
+    @classmethod
+    def of(cls, spec: TuneSpec, space: SearchSpace, executor: Executor) -> Evaluator:
+        """The evaluator of a run: its scenarios, objective and constraints."""
+        return cls(
+            space,
+            spec.scenarios,
+            spec.weights,
+            spec.aggregate,
+            spec.cvar_fraction,
+            spec.constraints,
+            spec.survival,
+            executor,
+        )
 
     def __post_init__(self) -> None:
         if not self.scenarios:

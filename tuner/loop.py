@@ -170,16 +170,7 @@ def _tune(
 ) -> TuneResult:
     started = time.perf_counter()
     space = search_space(get_controller(spec.controller), spec.search_space)
-    evaluator = Evaluator(
-        space,
-        spec.scenarios,
-        spec.weights,
-        spec.aggregate,
-        spec.cvar_fraction,
-        spec.constraints,
-        spec.survival,
-        executor,
-    )
+    evaluator = Evaluator.of(spec, space, executor)
     engine = get_optimizer(spec.optimizer)
     optimizer = engine(
         space.names, spec.particles, spec.seed, spec.options, constrained=bool(spec.constraints)

@@ -68,17 +68,8 @@ def small_study(**extra: Any) -> Any:
 
 def evaluator(executor: Any, controller: str = "dosmc") -> Evaluator:
     study = small_study()
-    spec = study.tune_spec(controller)
-    return Evaluator(
-        search_space(get_controller(controller), spec.search_space),
-        spec.scenarios,
-        spec.weights,
-        "cvar",
-        0.3,
-        spec.constraints,
-        spec.survival,
-        executor,
-    )
+    spec = replace(study.tune_spec(controller), aggregate="cvar", cvar_fraction=0.3)
+    return Evaluator.of(spec, search_space(get_controller(controller), spec.search_space), executor)
 
 
 def points(n: int, dims: int, seed: int = 0) -> np.ndarray:
