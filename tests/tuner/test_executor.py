@@ -189,6 +189,18 @@ def cluster() -> Iterator[Any]:
         yield local
 
 
+def worker_chose_its_cache() -> bool:
+    import sim.cache
+
+    return bool(sim.cache._chosen)
+
+
+def kernels_built() -> int:
+    import sim.runner
+
+    return int(sim.runner.kernel_for.cache_info().misses)
+
+
 def tuned(spec: TuneSpec, executor: ExecutorConfig | None = None) -> TuneResult:
     return run_tuning(spec if executor is None else replace(spec, executor=executor))
 
@@ -197,10 +209,17 @@ def tuned(spec: TuneSpec, executor: ExecutorConfig | None = None) -> TuneResult:
 def test_a_run_on_a_cluster_is_the_local_run_whatever_the_chunks_and_workers(
     cluster: Any,
 ) -> None:
+    from distributed import Client
+
     spec = small_study().tune_spec("ladrc")
     local = tuned(spec)
     for chunk_steps in (5_000, 60_000, 10**8):
         assert_same_run(tuned(spec, dask_config(cluster.scheduler_address, chunk_steps)), local)
+    with Client(cluster.scheduler_address) as client:
+        # each worker chose its kernel cache folder (the plugin) and built ladrc's kernel
+        # once, for every chunk of the three runs
+        assert all(client.run(worker_chose_its_cache).values())
+        assert set(client.run(kernels_built).values()) == {1}
     cluster.scale(1)
     cluster.wait_for_workers(1)
     try:
