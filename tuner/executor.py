@@ -270,12 +270,14 @@ class DaskExecutor:
                 time.sleep(wait)
             try:
                 return self._score(work, name, chunks)
-            except (OSError, TimeoutError) as e:
-                last = e
-                self._drop_client()
-            except Exception as e:  # distributed's CommClosedError and kin
-                if type(e).__module__.split(".")[0] not in ("distributed", "tornado"):
-                    raise
+            except Exception as e:
+                if type(e).__name__ == "KilledWorker":  # not the scheduler: a chunk's fault
+                    raise ExecutorError(
+                        f"executor: a chunk's workers kept dying on {self.scheduler} ({e}); "
+                        "see the Dask workers' logs (memory?)"
+                    ) from e
+                if not lost_connection(e):
+                    raise  # the simulation's own error, raised on the worker: not the cluster
                 last = e
                 self._drop_client()
         raise ExecutorError(
@@ -320,6 +322,12 @@ class DaskExecutor:
 
     def close(self) -> None:
         self._drop_client()
+
+
+def lost_connection(error: Exception) -> bool:
+    """A connection to the cluster failed (refused, timed out, closed by distributed)."""
+    package = type(error).__module__.split(".")[0]
+    return isinstance(error, OSError | TimeoutError) or package in ("distributed", "tornado")
 
 
 def _score_remote(
