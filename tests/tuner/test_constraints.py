@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import tuner.evaluate
+import tuner.executor
 from tests.tuner.test_tuning import tiny
 from tuner.constraints import INFEASIBLE, ranked
 from tuner.loop import run_tuning
@@ -118,7 +119,8 @@ def test_validation_scenarios_never_reach_the_optimiser(monkeypatch: pytest.Monk
         calls[scenario.name] += 1
         return real(scenario, *args, **kwargs)
 
-    monkeypatch.setattr(tuner.evaluate, "simulate", counting)
+    monkeypatch.setattr(tuner.evaluate, "simulate", counting)  # the best gains, held out
+    monkeypatch.setattr(tuner.executor, "simulate", counting)  # the iterations' chunks
     study = tiny(
         optimizer={"name": "pso", "particles": 4, "iterations": 3},
         validation=[{"name": "held-out", "duration_s": 1.0, "control_delay_steps": 1}],
