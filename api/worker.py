@@ -322,9 +322,9 @@ def run_worker(settings: Settings) -> None:
     import signal
 
     from api.db import upgrade_schema
-    from sim.cache import configure_kernel_cache
+    from sim.runtime import configure_process
 
-    configure_kernel_cache()
+    configure_process()
     if settings.worker_nice:
         os.nice(settings.worker_nice)  # tuning yields the CPU to the API
     upgrade_schema(settings.database_url)

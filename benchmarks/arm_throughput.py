@@ -29,11 +29,11 @@ sys.path.insert(0, str(ROOT))
 from benchmarks._previous import PREVIOUS_REF, previous_tree, run_script  # noqa: E402
 from sim.arm import arm_plant_of, friction_step, run_arm  # noqa: E402
 from sim.blocks import lane_blocks, metric_setup  # noqa: E402
-from sim.cache import configure_kernel_cache  # noqa: E402
 from sim.controllers import get_controller  # noqa: E402
 from sim.controllers._base import Nominal, Sensed  # noqa: E402
 from sim.robot import load_model  # noqa: E402
 from sim.runner import arm_gains  # noqa: E402
+from sim.runtime import configure_process  # noqa: E402
 from sim.scenario import Scenario, load_scenario  # noqa: E402
 
 SCENARIO = ROOT / "studies" / "scenarios" / "paper_arm_square.yaml"
@@ -132,7 +132,7 @@ def main() -> None:
     parser.add_argument("--previous", default=PREVIOUS_REF, help="commit of the old core")
     parser.add_argument("--no-previous", action="store_true", help="skip the old core")
     args = parser.parse_args()
-    configure_kernel_cache()
+    configure_process()
     previous = (
         []
         if args.no_previous

@@ -6,14 +6,14 @@ The iteration: 30 candidates x the 64 scenarios of studies/examples/robust_matri
 (the disturbance step drawn over inertia, payload, friction, actuator gain and noise,
 each checked at one and two periods of extra delay), the study's own objective and
 constraint. Measured in the same run:
-- local: the evaluate step in this process (numba's threads on every core), and on one
-  thread (what one Dask worker with `--nthreads 1` gets);
-- dask: the same points on `LocalCluster(n_workers=2, threads_per_worker=1)` with
-  worker processes, one numba thread each: the first iteration (each worker loads the
-  kernels), then the
-  median of `--repeats`; its chunks and the bytes they moved (pickled, both ways);
+- dask, first (this process has then run no kernel of its own): the same points on
+  `LocalCluster(n_workers=2, threads_per_worker=1)` with worker processes, one numba
+  thread each: the first iteration (each worker loads the kernels), then the median of
+  `--repeats`; its chunks and the bytes they moved (pickled, both ways);
 - the overhead of a chunk: round trips of chunks with the same arguments that simulate
-  nothing.
+  nothing;
+- local: the evaluate step in this process (numba's threads on every core), and on one
+  thread (what one Dask worker with `--nthreads 1` gets).
 The result of every Dask iteration is checked equal, to the bit, to the local one.
 Goal on this 2-core machine (overhead, not speed-up): the Dask iteration at most 20 %
 slower than the local one. From the figures, the scaling model of the README: kernel
@@ -29,7 +29,7 @@ import statistics
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -38,18 +38,14 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).parent]
 sys.path.insert(0, str(ROOT))
 
-from sim.cache import configure_kernel_cache  # noqa: E402
-from sim.controllers import get_controller  # noqa: E402
-from tuner.evaluate import Evaluation, Evaluator  # noqa: E402
-from tuner.executor import (  # noqa: E402
-    DaskExecutor,
-    Executor,
-    LocalExecutor,
-    control_steps,
-    plan_chunks,
-)
-from tuner.space import search_space  # noqa: E402
-from tuner.study import load_study  # noqa: E402
+
+if TYPE_CHECKING:
+    from tuner.evaluate import Evaluation, Evaluator
+    from tuner.executor import DaskExecutor, Executor
+
+# The project's modules are imported inside the functions: the LocalCluster's worker
+# processes import this file again when they start, before their NUMBA_NUM_THREADS=1 is
+# set, and numba reads it once, at its import.
 
 STUDY = ROOT / "studies" / "examples" / "robust_matrix.yaml"
 CANDIDATES = 30
@@ -57,6 +53,11 @@ WORKERS = 2
 
 
 def evaluator(controller: str, executor: Executor) -> Evaluator:
+    from sim.controllers import get_controller
+    from tuner.evaluate import Evaluator
+    from tuner.space import search_space
+    from tuner.study import load_study
+
     spec = load_study(STUDY).tune_spec(controller)
     return Evaluator.of(spec, search_space(get_controller(controller), spec.search_space), executor)
 
@@ -84,7 +85,7 @@ def _nothing(*args: Any) -> list[Any]:
 
 def chunk_overhead_ms(executor: DaskExecutor, ev: Evaluator, unit: np.ndarray) -> float:
     """A chunk's round trip with its real arguments and no simulation, per chunk."""
-    from tuner.executor import Work
+    from tuner.executor import Work, plan_chunks
 
     client = executor.client()
     work = Work(
@@ -119,20 +120,19 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--controller", default="dosmc")
     args = parser.parse_args()
-    configure_kernel_cache()
     import numba
     from distributed import LocalCluster
 
+    from sim.runtime import configure_process
+    from tuner.executor import DaskExecutor, LocalExecutor, control_steps
+
+    configure_process()
+
     local = evaluator(args.controller, LocalExecutor())
     unit = np.random.default_rng(0).random((CANDIDATES, local.space.dims))
-    local.evaluate(unit)  # kernels loaded
-    local_s, reference = timed(local, unit, args.repeats)
-    threads = numba.get_num_threads()
-    numba.set_num_threads(1)
-    one_thread_s, _ = timed(local, unit, args.repeats)
-    numba.set_num_threads(threads)
     steps = CANDIDATES * sum(control_steps(sc, local.constraints) for sc in local.scenarios)
-
+    # the cluster first: a client that has just run parallel kernels itself keeps its
+    # OpenMP threads spinning for a while, on the cores the local workers need
     with LocalCluster(
         n_workers=WORKERS,
         threads_per_worker=1,
@@ -151,6 +151,12 @@ def main() -> None:
         stats = executor.stats
         overhead_ms = chunk_overhead_ms(executor, remote, unit)
         executor.close()
+    local.evaluate(unit)  # kernels loaded
+    local_s, reference = timed(local, unit, args.repeats)
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    one_thread_s, _ = timed(local, unit, args.repeats)
+    numba.set_num_threads(threads)
     identical = same(first, reference) and same(last, reference)
     k = steps / one_thread_s  # control steps per second on one core
     row = {

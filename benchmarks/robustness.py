@@ -36,9 +36,9 @@ def main() -> None:
     parser.add_argument("--controller", default="dosmc")
     args = parser.parse_args()
 
-    from sim.cache import configure_kernel_cache
+    from sim.runtime import configure_process
 
-    configure_kernel_cache()
+    configure_process()
     from sim.controllers import get_controller
     from sim.scenario import load_scenario
     from tuner import robustness

@@ -31,10 +31,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from benchmarks._previous import PREVIOUS_REF, previous_tree, run_script  # noqa: E402
-from sim.cache import configure_kernel_cache  # noqa: E402
 from sim.controllers import get_controller  # noqa: E402
 from sim.plant import joint_plant_of  # noqa: E402
 from sim.runner import simulate  # noqa: E402
+from sim.runtime import configure_process  # noqa: E402
 from sim.scenario import Scenario, load_scenario  # noqa: E402
 
 SCENARIO = ROOT / "studies" / "scenarios" / "paper_nominal_square.yaml"
@@ -125,7 +125,7 @@ def main() -> None:
     parser.add_argument("--one", type=int, help=argparse.SUPPRESS)  # child process
     parser.add_argument("--seconds", type=float, default=4.0, help=argparse.SUPPRESS)
     args = parser.parse_args()
-    configure_kernel_cache()
+    configure_process()
     if args.one is not None:
         print(json.dumps(measure_batch(args.one, args.seconds)))
         return

@@ -37,10 +37,10 @@ from benchmarks._previous import PREVIOUS_REF, previous_tree, run_script  # noqa
 
 def measure(study: Path) -> dict[str, object]:
     start = time.perf_counter()
-    from sim.cache import configure_kernel_cache
+    from sim.runtime import configure_process
     from tuner.loop import run_tuning
 
-    configure_kernel_cache()
+    configure_process()
     from tuner.study import load_study
 
     st = load_study(study)

@@ -24,9 +24,9 @@ from gaintune import (
     tune_commands,
 )
 from gaintune.console import console, err_console, metrics_table, user_errors
-from sim.cache import configure_kernel_cache
 from sim.errors import InputError
 from sim.objective import ObjectiveWeights
+from sim.runtime import configure_process
 from sim.scenario import Scenario, load_yaml
 
 app = typer.Typer(
@@ -39,7 +39,7 @@ app = typer.Typer(
 @app.callback()
 def start() -> None:
     """Controller-gain tuning for robot manipulators."""
-    configure_kernel_cache()  # the program starts here: choose and prune the kernel cache
+    configure_process()  # the program starts here: one BLAS thread, the kernel cache
 
 
 def parse_assignments(assignments: list[str]) -> dict[str, float]:

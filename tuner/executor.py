@@ -343,17 +343,18 @@ def _score_remote(
 
 def kernel_cache_plugin() -> Any:
     """A Dask worker plugin: on each worker, the kernel cache folder of that machine,
-    chosen once (`sim.cache.configure_kernel_cache`); each worker process then compiles
-    or loads a controller's kernel once (`sim.runner.kernel_for`) for every later chunk."""
+    chosen once, and one BLAS thread (`sim.runtime.configure_process`); each worker
+    process then compiles or loads a controller's kernel once (`sim.runner.kernel_for`)
+    for every later chunk."""
     from distributed import WorkerPlugin
 
     class KernelCache(WorkerPlugin):
         idempotent = True
 
         def setup(self, worker: Any) -> None:
-            from sim.cache import configure_kernel_cache
+            from sim.runtime import configure_process
 
-            configure_kernel_cache()
+            configure_process()
 
     return KernelCache()
 

@@ -140,11 +140,16 @@ def test_wait_follows_a_job_through_a_server_restart(tmp_path: Path) -> None:
         stderr=subprocess.PIPE,
         text=True,
     )
-    with first.client() as client:  # kill only once the job is under way, not at a guess
-        deadline = time.monotonic() + 60
-        while client.get(f"/jobs/{job_id}").json()["progress"]["iteration"] < 3:
-            assert time.monotonic() < deadline
-            time.sleep(0.05)
+    try:
+        with first.client() as client:  # kill only once the job is under way, not at a guess
+            deadline = time.monotonic() + 60
+            while client.get(f"/jobs/{job_id}").json()["progress"]["iteration"] < 3:
+                assert time.monotonic() < deadline
+                time.sleep(0.05)
+    except BaseException:
+        waiting.kill()
+        first.stop()  # a failed wait must not leave the server tuning for the rest of the run
+        raise
     first.kill()  # the server and its worker go away while `wait` polls
     time.sleep(1.0)
     second = start_server(data, workers=1, port=port)
