@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import threading
 from collections import OrderedDict
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -23,6 +23,7 @@ from sim.scenario import scenario_from_mapping
 from tuner.export import BestGains, parse_best_gains
 
 DEFAULT_MAX_POINTS = 2000
+Role = Literal["training", "validation"]
 CACHED_JOBS = 32
 
 
@@ -48,7 +49,7 @@ def _trace(result: SimResult, keep: np.ndarray) -> Trace:
 
 
 def _scenario_response(
-    best: BestGains, gains: dict[str, float], role: str, scenario: Any, max_points: int
+    best: BestGains, gains: dict[str, float], role: Role, scenario: Any, max_points: int
 ) -> ScenarioResponse:
     result = simulate(scenario, best.controller, gains, record=[0], weights=best.weights)
     keep = thinned(result.time_s.size, max_points)
@@ -57,7 +58,7 @@ def _scenario_response(
         joints = {name: _trace(joint, keep) for name, joint in result.joints.items()}
     return ScenarioResponse(
         name=scenario.name,
-        role=role,  # type: ignore[arg-type]
+        role=role,
         mode=scenario.mode,
         robot=scenario.robot,
         joint=joint_name(scenario.robot, scenario.joint),

@@ -3,32 +3,36 @@
 from __future__ import annotations
 
 import datetime as dt
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeAlias
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, create_model, field_validator, model_validator
 
 from api.models import Job, JobState
 from sim.controllers import CONTROLLERS
 from tuner.optimizers import OPTIMIZERS
 from tuner.space import GainOverride
+from tuner.study import Weights
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
-# the objective's weights and scales by name (sim.objective.ObjectiveWeights), so that a
-# wrong one is a 422 naming `weights.<name>` in the request, not a line of the study
-WeightName = Literal[
-    "rise_time",
-    "overshoot",
-    "steady_state_error",
-    "settling_time",
-    "saturation",
-    "chattering",
-    "rise_time_scale_s",
-    "overshoot_scale_pct",
-    "steady_state_error_scale_deg",
-    "settling_time_scale_s",
-    "chattering_scale_nm_per_s",
-]
-Weight = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+
+
+def _overrides(model: type[BaseModel]) -> type[BaseModel]:
+    """`model`'s fields, each optional with its own constraints: what a request may
+    override, so that a wrong one is a 422 naming `<field>.<name>` in the request."""
+    fields: dict[str, Any] = {
+        name: (Annotated[(info.annotation, *info.metadata)] | None, None)
+        for name, info in model.model_fields.items()
+    }
+    return create_model(
+        f"{model.__name__}Override", __config__=ConfigDict(extra="forbid"), **fields
+    )
+
+
+# the study file's weights and scales (tuner.study.Weights), any of them
+if TYPE_CHECKING:
+    WeightsOverride: TypeAlias = BaseModel
+else:
+    WeightsOverride = _overrides(Weights)
 
 
 class JobCreate(BaseModel):
@@ -59,7 +63,7 @@ class JobCreate(BaseModel):
     iterations: Annotated[int, Field(ge=1, le=100_000)] | None = None
     particles: Annotated[int, Field(ge=1, le=10_000)] | None = None
     seed: Annotated[int, Field(ge=0, le=2**32 - 1)] | None = None
-    weights: dict[WeightName, Weight] | None = Field(
+    weights: WeightsOverride | None = Field(
         default=None, description="objective weights and scales over the study's"
     )
     aggregate: Literal["mean", "worst", "cvar"] | None = None
@@ -85,14 +89,6 @@ class JobCreate(BaseModel):
         if name not in CONTROLLERS:
             raise ValueError(f"{name!r} is not registered; controllers: {', '.join(CONTROLLERS)}")
         return name
-
-    @field_validator("weights")
-    @classmethod
-    def _positive_scales(cls, weights: dict[str, float] | None) -> dict[str, float] | None:
-        for name, value in (weights or {}).items():
-            if "_scale" in name and value == 0.0:
-                raise ValueError(f"{name}: a scale must be positive")
-        return weights
 
     @field_validator("optimizer")
     @classmethod

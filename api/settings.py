@@ -3,9 +3,13 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
+
+if TYPE_CHECKING:
+    from tuner.executor import ExecutorConfig
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -53,3 +57,17 @@ class Settings(BaseSettings):
         if self.db_url:
             return self.db_url
         return f"sqlite:///{(self.data_dir / 'gaintune.sqlite').resolve()}"
+
+    def dask_executor(self, scheduler: str, chunk_steps: int) -> ExecutorConfig:
+        """A Dask executor on `scheduler` with these retry settings (the service's
+        GAINTUNE_DASK_SCHEDULER, or the command line's `--dask`)."""
+        from tuner.executor import ExecutorConfig
+
+        return ExecutorConfig(
+            "dask",
+            scheduler,
+            chunk_steps,
+            self.dask_retries,
+            self.dask_backoff_seconds,
+            self.dask_timeout_seconds,
+        )

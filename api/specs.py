@@ -54,7 +54,8 @@ def build_spec(request: JobCreate, studies_dir: Path) -> TuneSpec:
     if request.weights is not None or request.aggregate is not None:
         objective = dict(data.get("objective") or {})
         if request.weights is not None:
-            objective["weights"] = {**(objective.get("weights") or {}), **request.weights}
+            given = request.weights.model_dump(exclude_none=True)
+            objective["weights"] = {**(objective.get("weights") or {}), **given}
         if request.aggregate is not None:
             objective["aggregate"] = request.aggregate
         data["objective"] = objective

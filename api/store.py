@@ -331,7 +331,8 @@ class JobStore:
                 raise LeaseLostError(job_id)
 
     def release(self, job_id: str, worker: str) -> None:
-        """Give a running job back to the queue (worker shutting down); its checkpoint stays."""
+        """Give a running job back to the queue (its worker shutting down, or its Dask
+        cluster unreachable); its checkpoint stays for the next claim."""
         with self.db.session() as s:
             s.execute(
                 update(Job)

@@ -28,7 +28,7 @@ from api.specs import build_spec
 from api.store import JobStore, LeaseLostError, Progress
 from sim.errors import InputError
 from tuner.checkpoint import CheckpointError, RunState, run_state
-from tuner.executor import ExecutorConfig, ExecutorError
+from tuner.executor import ExecutorError
 from tuner.export import best_gain_document, dump_yaml
 from tuner.loop import TuneResult, run_tuning
 
@@ -166,17 +166,10 @@ class Worker:
             return
         if self.settings.dask_scheduler:
             # this process becomes the Dask client; the results are the local ones
-            spec = replace(
-                spec,
-                executor=ExecutorConfig(
-                    "dask",
-                    self.settings.dask_scheduler,
-                    spec.executor.chunk_steps,
-                    self.settings.dask_retries,
-                    self.settings.dask_backoff_seconds,
-                    self.settings.dask_timeout_seconds,
-                ),
+            executor = self.settings.dask_executor(
+                self.settings.dask_scheduler, spec.executor.chunk_steps
             )
+            spec = replace(spec, executor=executor)
         checkpoint = DatabaseCheckpoint(self.store, job.id, self.id, self.settings.lease_seconds)
         started = time.monotonic()
         capped = threading.Event()  # this attempt ran past GAINTUNE_MAX_JOB_SECONDS

@@ -92,15 +92,9 @@ def on_executor(spec: Any, dask: str | None) -> Any:
     if dask is None:
         return spec
     from api.settings import Settings
-    from tuner.executor import dask_config
+    from tuner.executor import scheduler_address
 
-    settings = Settings()
-    executor = replace(
-        dask_config(dask, spec.executor.chunk_steps),
-        retries=settings.dask_retries,
-        backoff_s=settings.dask_backoff_seconds,
-        connect_timeout_s=settings.dask_timeout_seconds,
-    )
+    executor = Settings().dask_executor(scheduler_address(dask), spec.executor.chunk_steps)
     return replace(spec, executor=executor)
 
 

@@ -362,12 +362,16 @@ def kernel_cache_plugin() -> Any:
 SCHEDULER_ADDRESS = re.compile(r"^(tcp|tls|inproc|ws|wss)://\S+$")
 
 
-def dask_config(scheduler: str, chunk_steps: int = DEFAULT_CHUNK_STEPS) -> ExecutorConfig:
-    """`--dask ADDRESS`, GAINTUNE_DASK_SCHEDULER: the address checked here, its
-    reachability by the first iteration."""
+def scheduler_address(scheduler: str) -> str:
+    """`--dask ADDRESS`, checked here (its reachability by the first iteration)."""
     if not SCHEDULER_ADDRESS.match(scheduler):
         raise InputError(f"--dask: {scheduler!r} is not a scheduler address (tcp://host:8786)")
-    return ExecutorConfig("dask", scheduler, chunk_steps)
+    return scheduler
+
+
+def dask_config(scheduler: str, chunk_steps: int = DEFAULT_CHUNK_STEPS) -> ExecutorConfig:
+    """A Dask executor on a checked address, with the default retries."""
+    return ExecutorConfig("dask", scheduler_address(scheduler), chunk_steps)
 
 
 @dataclass(frozen=True)

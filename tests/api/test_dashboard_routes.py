@@ -10,7 +10,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
-from typing import Any, get_args
+from typing import Any
 
 import numpy as np
 import pytest
@@ -18,7 +18,7 @@ import yaml
 from fastapi.testclient import TestClient
 
 from api.main import create_app
-from api.schemas import WeightName
+from api.schemas import WeightsOverride
 from api.settings import Settings
 from api.worker import Worker
 from sim.objective import ObjectiveWeights
@@ -157,7 +157,7 @@ def test_a_job_shows_its_population_size_and_the_catalogue_the_weights(
 def test_the_request_names_every_objective_weight_and_a_bad_one_by_its_field(
     client: TestClient,
 ) -> None:
-    assert set(get_args(WeightName)) == set(ObjectiveWeights().__dict__)
+    assert set(WeightsOverride.model_fields) == set(ObjectiveWeights().__dict__)
     for weights, field in [
         ({"rise_time": -1.0}, "weights.rise_time"),
         ({"rise_tim": 1.0}, "weights.rise_tim"),
