@@ -7,6 +7,7 @@ from typing import Annotated
 
 from fastapi import Depends, HTTPException, Request, status
 
+from api.robots import RobotStore
 from api.settings import Settings
 from api.store import JobStore
 
@@ -21,8 +22,14 @@ def get_store(request: Request) -> JobStore:
     return store
 
 
+def get_robots(request: Request) -> RobotStore:
+    robots: RobotStore = request.app.state.robots
+    return robots
+
+
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 StoreDep = Annotated[JobStore, Depends(get_store)]
+RobotsDep = Annotated[RobotStore, Depends(get_robots)]
 
 
 def _check_token(request: Request, settings: Settings) -> None:

@@ -19,7 +19,8 @@ from api.db import Database, StorageError, upgrade_schema
 from api.limits import RateLimit
 from api.observability import RequestContext, make_registry
 from api.responses import ResponseCache
-from api.routes import catalogue, health, jobs
+from api.robots import RobotNotFoundError, RobotStore
+from api.routes import catalogue, health, jobs, robots
 from api.settings import Settings
 from api.store import IdempotencyConflictError, JobNotFoundError, JobStateError, JobStore
 from sim.errors import InputError
@@ -36,18 +37,20 @@ class BodyTooLargeError(Exception):
 
 
 class BodySizeLimit:
-    """Refuse request bodies above `limit` bytes with 413, declared or streamed."""
+    """Refuse request bodies above `limit` bytes with 413, declared or streamed; the
+    paths in `by_path` (a URDF upload) have their own limit."""
 
-    def __init__(self, app: ASGIApp, limit: int) -> None:
-        self.app, self.limit = app, limit
+    def __init__(self, app: ASGIApp, limit: int, by_path: dict[str, int] | None = None) -> None:
+        self.app, self.limit, self.by_path = app, limit, by_path or {}
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
+        limit = self.by_path.get(scope.get("path", ""), self.limit)
         declared = dict(scope.get("headers") or []).get(b"content-length")
-        if declared is not None and declared.isdigit() and int(declared) > self.limit:
-            await self._refuse(send)
+        if declared is not None and declared.isdigit() and int(declared) > limit:
+            await self._refuse(send, limit)
             return
         seen = 0
 
@@ -55,18 +58,18 @@ class BodySizeLimit:
             nonlocal seen
             message = await receive()
             seen += len(message.get("body", b""))
-            if seen > self.limit:
+            if seen > limit:
                 raise BodyTooLargeError
             return message
 
         try:
             await self.app(scope, counting_receive, send)
         except BodyTooLargeError:
-            await self._refuse(send)
+            await self._refuse(send, limit)
 
-    async def _refuse(self, send: Send) -> None:
+    async def _refuse(self, send: Send, limit: int) -> None:
         response = JSONResponse(
-            {"detail": f"body: request body above {self.limit} bytes"},
+            {"detail": f"body: request body above {limit} bytes"},
             status_code=status.HTTP_413_CONTENT_TOO_LARGE,
         )
         await response({"type": "http"}, _no_receive, send)
@@ -94,10 +97,12 @@ def create_app(
     app.state.settings = settings
     app.state.db = Database(settings.database_url)
     app.state.store = JobStore(app.state.db)
+    app.state.robots = RobotStore(app.state.db, settings.robots_dir)
     app.state.responses = ResponseCache()
     app.state.metrics, latency = make_registry(app.state.store, worker_restarts)
     app.include_router(jobs.router)
     app.include_router(catalogue.router)
+    app.include_router(robots.router)
     app.include_router(health.router)
     dashboard.mount(app)
 
@@ -123,6 +128,10 @@ def create_app(
     async def not_found(request: Request, exc: JobNotFoundError) -> JSONResponse:
         return JSONResponse({"detail": f"job_id: {exc}"}, status_code=status.HTTP_404_NOT_FOUND)
 
+    @app.exception_handler(RobotNotFoundError)
+    async def robot_not_found(request: Request, exc: RobotNotFoundError) -> JSONResponse:
+        return JSONResponse({"detail": f"robot_id: {exc}"}, status_code=status.HTTP_404_NOT_FOUND)
+
     @app.exception_handler(JobStateError)
     async def wrong_state(request: Request, exc: JobStateError) -> JSONResponse:
         return JSONResponse({"detail": str(exc)}, status_code=status.HTTP_409_CONFLICT)
@@ -138,7 +147,11 @@ def create_app(
             status_code=status.HTTP_503_SERVICE_UNAVAILABLE,
         )
 
-    app.add_middleware(BodySizeLimit, limit=settings.max_body_bytes)
+    app.add_middleware(
+        BodySizeLimit,
+        limit=settings.max_body_bytes,
+        by_path={"/robots": settings.max_urdf_bytes},
+    )
     app.add_middleware(RateLimit, per_minute=settings.rate_limit_per_minute)
     app.add_middleware(RequestContext, latency=latency)  # outermost: sees every answer
     return app

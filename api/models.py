@@ -70,3 +70,17 @@ class Job(Base):
     idempotency_key: Mapped[str | None] = mapped_column(String(200), unique=True, index=True)
     request_sha256: Mapped[str | None] = mapped_column(String(64))
     client: Mapped[str | None] = mapped_column(String(64), index=True)  # for the quota
+
+
+class Robot(Base):
+    """An uploaded URDF, addressed by the sha256 of its bytes."""
+
+    __tablename__ = "robots"
+
+    id: Mapped[str] = mapped_column(String(64), primary_key=True)  # sha256, hex
+    name: Mapped[str] = mapped_column(String(200))
+    size_bytes: Mapped[int] = mapped_column(Integer)
+    joints: Mapped[list[str]] = mapped_column(JSON)
+    mass_kg: Mapped[float] = mapped_column(Float)
+    created_at: Mapped[dt.datetime] = mapped_column(DateTime(), default=utcnow)
+    urdf: Mapped[bytes] = mapped_column(LargeBinary)

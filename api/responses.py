@@ -19,7 +19,7 @@ import numpy as np
 from api.schemas import ResponsesPublic, ScenarioResponse, Trace
 from sim.robot import joint_name
 from sim.runner import SimResult, simulate
-from sim.scenario import scenario_from_mapping
+from sim.scenario import robot_label, scenario_from_mapping
 from tuner.export import BestGains, parse_best_gains
 
 DEFAULT_MAX_POINTS = 2000
@@ -60,7 +60,7 @@ def _scenario_response(
         name=scenario.name,
         role=role,
         mode=scenario.mode,
-        robot=scenario.robot,
+        robot=robot_label(scenario.robot),
         joint=joint_name(scenario.robot, scenario.joint),
         time_s=[float(t) for t in result.time_s[keep]],
         trace=_trace(result, keep),

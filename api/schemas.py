@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeAlias
 
 from pydantic import BaseModel, ConfigDict, Field, create_model, field_validator, model_validator
 
-from api.models import Job, JobState
+from api.models import Job, JobState, Robot
 from sim.controllers import CONTROLLERS
 from tuner.optimizers import OPTIMIZERS
 from tuner.space import GainOverride
@@ -58,6 +58,13 @@ class JobCreate(BaseModel):
     study: str | None = Field(default=None, description="a study under studies/, no .yaml")
     scenarios: list[dict[str, Any]] | None = Field(
         default=None, min_length=1, max_length=32, description="inline scenario mappings"
+    )
+    robot: str | None = Field(
+        default=None,
+        min_length=1,
+        max_length=100,
+        description="every scenario's robot: an example-robot-data name or an uploaded "
+        "robot's id (POST /robots)",
     )
     optimizer: str | None = Field(default=None, description="pso, tpe, cmaes, gp or nsga2")
     iterations: Annotated[int, Field(ge=1, le=100_000)] | None = None
@@ -153,6 +160,28 @@ class JobPublic(BaseModel):
 class JobsPublic(BaseModel):
     data: list[JobPublic]
     count: int
+
+
+class RobotPublic(BaseModel):
+    """An uploaded URDF: name a job's robot by its `id` (the sha256 of the file)."""
+
+    id: str = Field(description="sha256 of the URDF's bytes; a job's `robot`")
+    name: str
+    size_bytes: int
+    joints: list[str] = Field(description="the moving single-axis joints")
+    mass_kg: float = Field(description="the links' total mass")
+    created_at: dt.datetime
+
+    @classmethod
+    def of(cls, robot: Robot) -> RobotPublic:
+        return cls(
+            id=robot.id,
+            name=robot.name,
+            size_bytes=robot.size_bytes,
+            joints=list(robot.joints),
+            mass_kg=robot.mass_kg,
+            created_at=robot.created_at,
+        )
 
 
 class JobResult(BaseModel):

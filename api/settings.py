@@ -8,6 +8,8 @@ from typing import TYPE_CHECKING
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from sim.urdf import MAX_URDF_BYTES
+
 if TYPE_CHECKING:
     from tuner.executor import ExecutorConfig
 
@@ -28,6 +30,9 @@ class Settings(BaseSettings):
         description="max particles x iterations x simulated seconds summed over scenarios",
     )
     max_body_bytes: int = Field(default=256 * 1024, gt=0)
+    max_urdf_bytes: int = Field(
+        default=MAX_URDF_BYTES, gt=0, le=MAX_URDF_BYTES, description="a POST /robots body"
+    )
     lease_seconds: float = Field(default=30.0, gt=0)
     heartbeat_seconds: float = Field(default=5.0, gt=0)
     poll_seconds: float = Field(default=0.5, gt=0)
@@ -51,6 +56,11 @@ class Settings(BaseSettings):
         gt=0,
         description="wall-clock cap of one attempt; then failed, best so far kept",
     )
+
+    @property
+    def robots_dir(self) -> Path:
+        """Where uploaded URDFs are materialised for the runs that use them."""
+        return self.data_dir / "robots"
 
     @property
     def database_url(self) -> str:

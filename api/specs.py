@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from api.robots import RobotStore, is_robot_id
 from api.schemas import JobCreate
 from sim.errors import InputError
 from sim.runner import check_scenario
@@ -27,8 +28,30 @@ def study_path(name: str, studies_dir: Path) -> Path:
     return path
 
 
-def build_spec(request: JobCreate, studies_dir: Path) -> TuneSpec:
-    """The TuneSpec a request describes; InputError naming the field if it is invalid."""
+def _inline(entries: list[dict[str, Any]], key: str) -> list[dict[str, Any]]:
+    """Inline scenarios name no file on the server: no `file`, no URDF path."""
+    for i, scenario in enumerate(entries):
+        if "file" in scenario:
+            raise InputError(f"{key}.{i}.file: inline scenarios cannot name files")
+        if isinstance(scenario.get("robot"), dict):
+            raise InputError(
+                f"{key}.{i}.robot: inline scenarios cannot name URDF files; upload the URDF "
+                "(POST /robots) and set the job's `robot` to its id"
+            )
+    return entries
+
+
+def robot_of(name: str, robots: RobotStore | None) -> str | dict[str, str]:
+    """A request's `robot`: an example-robot-data name as is, an uploaded robot's id as
+    its materialised URDF with the sha256 pinned."""
+    if robots is None or not is_robot_id(name):
+        return name
+    return {"urdf": str(robots.urdf_file(name)), "sha256": name}
+
+
+def build_spec(request: JobCreate, studies_dir: Path, robots: RobotStore | None = None) -> TuneSpec:
+    """The TuneSpec a request describes; InputError naming the field if it is invalid.
+    `robots` resolves a request's uploaded robot."""
     if request.options:
         engine = get_optimizer(request.optimizer or "pso")
         unknown = sorted(set(request.options) - set(engine.OPTIONS))
@@ -46,10 +69,10 @@ def build_spec(request: JobCreate, studies_dir: Path) -> TuneSpec:
         data: dict[str, Any] = dict(load_yaml(path))
         source, base = f"study {request.study}", path.parent
     else:
-        for i, scenario in enumerate(request.scenarios or []):
-            if "file" in scenario:
-                raise InputError(f"scenarios.{i}.file: inline scenarios cannot name files")
-        data, source, base = {"scenarios": request.scenarios}, "request", studies_dir
+        scenarios = _inline(request.scenarios or [], "scenarios")
+        data, source, base = {"scenarios": scenarios}, "request", studies_dir
+    if request.robot is not None:
+        data["robot"] = robot_of(request.robot, robots)
     data["controllers"] = [request.controller]
     if request.weights is not None or request.aggregate is not None:
         objective = dict(data.get("objective") or {})
@@ -68,10 +91,7 @@ def build_spec(request: JobCreate, studies_dir: Path) -> TuneSpec:
         if getattr(request, name) is not None:
             data[name] = getattr(request, name)
     if request.validation is not None:
-        for i, scenario in enumerate(request.validation):
-            if "file" in scenario:
-                raise InputError(f"validation.{i}.file: inline scenarios cannot name files")
-        data["validation"] = request.validation
+        data["validation"] = _inline(request.validation, "validation")
     if request.search_space is not None:
         data["search_space"] = {
             request.controller: {

@@ -22,6 +22,7 @@ from typing import Any
 
 from api.db import Database
 from api.models import Job, JobState
+from api.robots import RobotStore
 from api.schemas import HistoryEntry, JobCreate, JobResult
 from api.settings import Settings
 from api.specs import build_spec
@@ -128,6 +129,7 @@ class Worker:
         self.settings = settings
         self.db = Database(settings.database_url)
         self.store = JobStore(self.db)
+        self.robots = RobotStore(self.db, settings.robots_dir)
         self.id = worker_id or f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
         self.stopping = threading.Event()
 
@@ -160,7 +162,9 @@ class Worker:
 
     def process(self, job: Job) -> None:
         try:
-            spec = build_spec(JobCreate.model_validate(job.request), self.settings.studies_dir)
+            spec = build_spec(
+                JobCreate.model_validate(job.request), self.settings.studies_dir, self.robots
+            )
         except InputError as e:  # validated at submit, but the study file may have changed
             self._finish(job, JobState.FAILED, error=str(e))
             return

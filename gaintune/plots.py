@@ -14,6 +14,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from sim.runner import SimResult
+from sim.scenario import robot_label
 
 
 def _save(fig: Figure, path: str | Path, dpi: int = 110) -> Path:
@@ -41,7 +42,9 @@ def plot_responses(results: Sequence[SimResult], path: str | Path, sample: int =
     axes[1].set_ylabel("error (deg)")
     axes[2].set_ylabel("torque command (Nm)")
     axes[2].set_xlabel("time (s)")
-    axes[0].set_title(f"{first.scenario.name}: {first.scenario.robot} {first.scenario.joint}")
+    axes[0].set_title(
+        f"{first.scenario.name}: {robot_label(first.scenario.robot)} {first.scenario.joint}"
+    )
     for ax in axes:
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best", fontsize=8)
@@ -118,7 +121,9 @@ def plot_arm(results: Sequence[SimResult], path: str | Path, sample: int = 0) ->
         ax.set_ylabel(f"{name}\n(deg)", fontsize=8)
         ax.grid(True, alpha=0.3)
     axes[0, 0].legend(loc="best", fontsize=7)
-    axes[0, 0].set_title(f"{results[0].scenario.name}: all joints ({results[0].scenario.robot})")
+    axes[0, 0].set_title(
+        f"{results[0].scenario.name}: all joints ({robot_label(results[0].scenario.robot)})"
+    )
     axes[-1, 0].set_xlabel("time (s)")
     fig.tight_layout()
     return _save(fig, path, 100)

@@ -1,4 +1,4 @@
-"""Robot models from example-robot-data and the single-joint plant of the paper.
+"""Robot models (example-robot-data or a user's URDF) and the single-joint plant of the paper.
 
 The paper's own setup moves one joint and holds the others ("the coupling effect of
 other joints is reflected in the applied disturbance torque", section 4). For a serial
@@ -10,11 +10,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
 from sim.errors import InputError
+from sim.scenario import RobotSpec, UrdfRobot
+from sim.urdf import MAX_URDF_BYTES, UrdfError, model_from_urdf, sha256_of
 
 # Paper, section 4: rated torques and identified friction of the six joints, eq. (27).
 PAPER_TORQUE_LIMITS_NM = (85.0, 85.0, 30.0, 30.0, 10.0, 10.0)
@@ -35,9 +38,41 @@ def available_robots() -> list[str]:
     return sorted(ROBOTS)
 
 
+def read_urdf(spec: UrdfRobot) -> bytes:
+    """The URDF file's bytes, size-capped and checked against its pinned sha256."""
+    path = Path(spec.urdf)
+    try:
+        size = path.stat().st_size
+        if size > MAX_URDF_BYTES:
+            raise UrdfError(f"robot.urdf: {path}: {size} bytes, above the URDF size limit")
+        data = path.read_bytes()
+    except OSError as e:
+        raise UrdfError(f"robot.urdf: cannot read {path}: {e.strerror}") from None
+    if spec.sha256 is not None and sha256_of(data) != spec.sha256:
+        raise UrdfError(f"robot.urdf: {path} changed: its sha256 is not {spec.sha256}")
+    return data
+
+
+def urdf_home(model: pin.Model) -> np.ndarray:
+    """Zero angles, moved to the middle of a joint's limits where zero is outside them."""
+    q = pin.neutral(model)
+    lower, upper = model.lowerPositionLimit, model.upperPositionLimit
+    outside = (q < lower) | (q > upper)
+    q[outside] = 0.5 * (lower[outside] + upper[outside])
+    return np.asarray(q, dtype=float)
+
+
+def load_model(robot: RobotSpec) -> tuple[pin.Model, np.ndarray]:
+    """The pinocchio model of a robot and its reference configuration: example-robot-data's
+    q0, or for a URDF zero angles within the joint limits."""
+    if isinstance(robot, UrdfRobot):
+        model = model_from_urdf(read_urdf(robot), f"robot.urdf: {robot.urdf}")
+        return model, urdf_home(model)
+    return _example_robot(robot)
+
+
 @lru_cache(maxsize=8)
-def load_model(robot: str) -> tuple[pin.Model, np.ndarray]:
-    """The pinocchio model of an example-robot-data robot and its reference configuration."""
+def _example_robot(robot: str) -> tuple[pin.Model, np.ndarray]:
     names = available_robots()
     if robot not in names:
         raise RobotError(f"robot: unknown robot {robot!r}; valid robots: {', '.join(names)}")
@@ -114,7 +149,11 @@ def joint_dynamics(model: pin.Model, jid: int, home: np.ndarray) -> JointDynamic
 
 @lru_cache(maxsize=32)
 def cached_joint_dynamics(
-    robot: str, joint: str | int, home: tuple[float, ...], payload_kg: float, payload_frame: str
+    robot: RobotSpec,
+    joint: str | int,
+    home: tuple[float, ...],
+    payload_kg: float,
+    payload_frame: str,
 ) -> JointDynamics:
     """Joint dynamics of a robot, with or without payload, cached per process."""
     model, _ = load_model(robot)
@@ -124,7 +163,7 @@ def cached_joint_dynamics(
     return joint_dynamics(model, jid, np.asarray(home, dtype=float))
 
 
-def home_configuration(robot: str, home: list[float] | None) -> np.ndarray:
+def home_configuration(robot: RobotSpec, home: list[float] | None) -> np.ndarray:
     """The scenario's home configuration, or the robot's reference configuration."""
     model, q0 = load_model(robot)
     if home is None:
@@ -135,35 +174,64 @@ def home_configuration(robot: str, home: list[float] | None) -> np.ndarray:
     return q
 
 
-def joint_index(robot: str, joint: str | int) -> int:
+def joint_index(robot: RobotSpec, joint: str | int) -> int:
     """0-based index of the joint among the actuated joints (for per-joint tables)."""
     model, _ = load_model(robot)
     return joint_id(model, joint) - 1
 
 
-def joint_name(robot: str, joint: str | int) -> str:
+def joint_name(robot: RobotSpec, joint: str | int) -> str:
     model, _ = load_model(robot)
     return str(model.names[joint_id(model, joint)])
 
 
-def default_torque_limit(robot: str, index: int) -> float:
-    """The paper's rated torque for six-joint arms, else the URDF effort limit."""
+def default_torque_limit(robot: RobotSpec, index: int) -> float:
+    """The paper's rated torque for example-robot-data's six-joint arms, else the URDF's
+    effort limit."""
     model, _ = load_model(robot)
-    if model.nv == 6:
+    if model.nv == 6 and isinstance(robot, str):
         return PAPER_TORQUE_LIMITS_NM[index]
     return float(model.effortLimit[model.joints[index + 1].idx_v])
 
 
-def default_friction(robot: str, index: int) -> tuple[float, float]:
-    """The paper's identified friction (Coulomb Nm, viscous Nm s/rad) for six-joint arms."""
+def default_friction(robot: RobotSpec, index: int) -> tuple[float, float]:
+    """The paper's identified friction (Coulomb Nm, viscous Nm s/rad) for example-robot-data's
+    six-joint arms; a URDF's `<dynamics friction damping>`; else none."""
     model, _ = load_model(robot)
-    if model.nv == 6:
+    if model.nv == 6 and isinstance(robot, str):
         return PAPER_COULOMB_NM[index], PAPER_VISCOUS_NM_S[index]
+    if isinstance(robot, UrdfRobot):
+        iv = model.joints[index + 1].idx_v
+        return float(model.friction[iv]), float(model.damping[iv])
     return 0.0, 0.0
 
 
+@dataclass(frozen=True)
+class JointLimits:
+    """A joint's limits from its model: angle (rad), speed (rad/s), torque (Nm)."""
+
+    lower_rad: float
+    upper_rad: float
+    velocity_rad_s: float
+    torque_nm: float
+
+
+def joint_limits(robot: RobotSpec, joint: str | int, torque_limit_nm: float | None) -> JointLimits:
+    """The URDF limits of one joint; the torque is the scenario's limit when it sets one."""
+    model, _ = load_model(robot)
+    jid = joint_id(model, joint)
+    iq, iv = model.joints[jid].idx_q, model.joints[jid].idx_v
+    torque = default_torque_limit(robot, jid - 1) if torque_limit_nm is None else torque_limit_nm
+    return JointLimits(
+        float(model.lowerPositionLimit[iq]),
+        float(model.upperPositionLimit[iq]),
+        float(model.velocityLimit[iv]),
+        float(torque),
+    )
+
+
 def joint_drive(
-    robot: str,
+    robot: RobotSpec,
     index: int,
     coulomb_nm: float | None,
     viscous_nm_s: float | None,

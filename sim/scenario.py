@@ -111,9 +111,46 @@ class MetricsConfig(_Strict):
         return self
 
 
+class UrdfRobot(_Strict):
+    """A robot described by a URDF file; meshes are not read (dynamics only).
+
+    `sha256`, when given, pins the file's content: a run refuses a file that changed.
+    Relative paths in a scenario or study file are relative to that file.
+    """
+
+    urdf: str = Field(min_length=1)
+    package_dirs: tuple[str, ...] = ()
+    # the base is fixed to the world: a manipulator bolted to its table
+    root_joint: Literal["fixed"] = "fixed"
+    sha256: Annotated[str, Field(pattern="^[0-9a-f]{64}$")] | None = None
+
+
+# an example-robot-data name (`ur5`) or a URDF
+RobotSpec = str | UrdfRobot
+
+
+def robot_label(robot: RobotSpec) -> str:
+    """A short name of a robot for titles and tables."""
+    return robot if isinstance(robot, str) else Path(robot.urdf).name
+
+
+def resolve_robot_paths(data: dict[str, Any], base_dir: Path) -> dict[str, Any]:
+    """The fields with a URDF robot's relative paths made relative to `base_dir`."""
+    spec = data.get("robot")
+    if not isinstance(spec, dict) or not isinstance(spec.get("urdf"), str):
+        return data
+    dirs = spec.get("package_dirs") or []
+    resolved = {
+        **spec,
+        "urdf": str((base_dir / spec["urdf"]).resolve()),
+        "package_dirs": [str((base_dir / d).resolve()) for d in dirs if isinstance(d, str)],
+    }
+    return {**data, "robot": resolved}
+
+
 class Scenario(_Strict):
     name: str = "scenario"
-    robot: str = "ur5"
+    robot: RobotSpec = "ur5"
     joint: str | int = "elbow_joint"
     home: list[FiniteFloat] | None = None
     mode: Literal["joint", "arm"] = "joint"
@@ -233,4 +270,7 @@ def load_yaml(path: Path) -> Any:
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario YAML file."""
     path = Path(path)
-    return scenario_from_mapping(load_yaml(path), str(path))
+    data = load_yaml(path)
+    if isinstance(data, dict):
+        data = resolve_robot_paths(data, path.parent)
+    return scenario_from_mapping(data, str(path))

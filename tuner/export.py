@@ -42,7 +42,11 @@ def best_gain_document(result: TuneResult, study: str | None = None) -> dict[str
     controller = get_controller(spec.controller)
     per_joint = joint_gains(result)
     joints = list(per_joint)
-    robots = list(dict.fromkeys(sc.robot for sc in spec.scenarios))
+    robots: list[Any] = []  # a name, or a URDF's mapping, once each
+    for sc in spec.scenarios:
+        dumped = sc.model_dump(mode="json")["robot"]
+        if dumped not in robots:
+            robots.append(dumped)
     document: dict[str, Any] = {
         "format_version": FORMAT_VERSION,
         "controller": controller.name,

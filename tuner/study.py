@@ -47,6 +47,7 @@ from sim.scenario import (
     ScenarioError,
     format_validation_error,
     load_yaml,
+    resolve_robot_paths,
     scenario_from_mapping,
 )
 from tuner.constraints import Bound, constraint_list
@@ -154,7 +155,8 @@ ScenarioEntry = str | ScenarioFile | dict[str, Any]
 
 class StudyFile(_Strict):
     name: str | None = None
-    robot: str | None = None
+    # an example-robot-data name or a URDF mapping (`sim.scenario.UrdfRobot`)
+    robot: str | dict[str, Any] | None = None
     joint: str | int | None = None
     scenarios: list[ScenarioEntry] = Field(min_length=1)
     # scored on the best gains only, never seen by the optimiser
@@ -302,6 +304,7 @@ def _scenario_list(
             data["robot"] = spec.robot
         if spec.joint is not None:
             data["joint"] = spec.joint
+        data = resolve_robot_paths(data, base_dir)
         try:
             base = scenario_from_mapping(data, label)
             bases.append(base)
@@ -334,7 +337,8 @@ def entry_data(
         raise StudyError(f"{where}: {e}") from None
     if not isinstance(data, dict):
         raise StudyError(f"{where}: {path}: expected a mapping of scenario fields")
-    return {**data, **entry.set}, entry.vary, f"{where} ({entry.file})"
+    data = resolve_robot_paths({**data, **entry.set}, path.parent)
+    return data, entry.vary, f"{where} ({entry.file})"
 
 
 def _check_search_space(spec: StudyFile, source: str) -> None:

@@ -7,7 +7,7 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Header, HTTPException, Query, Request, Response, status
 
-from api.deps import Reader, SettingsDep, StoreDep, Writer
+from api.deps import Reader, RobotsDep, SettingsDep, StoreDep, Writer
 from api.limits import client_key
 from api.models import JobState
 from api.responses import DEFAULT_MAX_POINTS, job_responses
@@ -50,6 +50,7 @@ def submit_job(
     job: JobCreate,
     store: StoreDep,
     settings: SettingsDep,
+    robots: RobotsDep,
     request: Request,
     response: Response,
     idempotency_key: IdempotencyKey = None,
@@ -60,7 +61,7 @@ def submit_job(
     out after the server had stored it) returns the job the first one created, with 200
     and `Idempotent-Replayed: true`; the same key with another body is a 409. A client
     with `GAINTUNE_MAX_QUEUED_JOBS` queued or running jobs gets a 429."""
-    spec = build_spec(job, settings.studies_dir)
+    spec = build_spec(job, settings.studies_dir, robots)
     check_budget(spec, settings.max_budget)
     body = job.model_dump(mode="json", exclude_none=True)
     if idempotency_key is not None and (stored := store.replay(idempotency_key, body)):

@@ -1,0 +1,1 @@
+"""URDFs written by the tests, with known masses and lengths."""
