@@ -17,6 +17,7 @@ import numpy as np
 import typer
 
 from gaintune import (
+    identify_commands,
     remote_commands,
     report_commands,
     robustness_commands,
@@ -244,6 +245,8 @@ app.command()(service_commands.worker)
 app.command()(service_commands.prune)
 app.command()(remote_commands.submit)
 app.command()(robustness_commands.robustness)
+app.command()(identify_commands.excite)
+app.command()(identify_commands.identify)
 app.command()(remote_commands.jobs)
 app.command()(remote_commands.wait)
 app.command()(remote_commands.download)

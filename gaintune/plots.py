@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import matplotlib
 
@@ -15,6 +15,9 @@ from matplotlib.figure import Figure
 
 from sim.runner import SimResult
 from sim.scenario import robot_label
+
+if TYPE_CHECKING:
+    from ident.fit import FitResult
 
 
 def _save(fig: Figure, path: str | Path, dpi: int = 110) -> Path:
@@ -150,5 +153,25 @@ def plot_sensitivity(controller: str, report: dict[str, dict[str, Any]], path: s
         ax.set_title(f"{controller.upper()} on {scenario}", fontsize=9)
         ax.grid(True, alpha=0.3, which="both")
         ax.legend(fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path, 110)
+
+
+def save_fit_plot(result: FitResult, path: str | Path) -> Path:
+    """An identification: the recorded and the simulated angle, and their difference."""
+    log = result.log
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    axes[0].plot(log.time_s, np.degrees(log.reference_rad), "k--", lw=0.8, label="reference")
+    axes[0].plot(log.time_s, np.degrees(log.position_rad), lw=1.4, label="recorded")
+    axes[0].plot(log.time_s, np.degrees(result.simulated_rad), lw=0.9, label="simulated")
+    axes[1].plot(log.time_s, np.degrees(result.simulated_rad - log.position_rad), lw=0.8)
+    axes[0].set_ylabel("joint angle (deg)")
+    axes[1].set_ylabel("simulated - recorded (deg)")
+    axes[1].set_xlabel("time (s)")
+    fitted = ", ".join(f"{k} {v.value:.4g}" for k, v in result.fitted.items())
+    axes[0].set_title(f"{Path(log.path).name}: R^2 {result.r_squared:.5f}; {fitted}", fontsize=9)
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="best", fontsize=8)
     fig.tight_layout()
     return _save(fig, path, 110)

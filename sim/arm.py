@@ -159,8 +159,16 @@ def build_arm_plant(sc: Scenario) -> ArmPlant:
     inertia_home = np.stack(
         [np.diag(pin.crba(m, m.createData(), q_reduced_home)).copy() for m in (reduced, loaded)]
     )
+    nominal_inertia = inertia_home[0].copy()  # the controllers' D, before the plant's error
+    if sc.inertia_scale != 1.0:
+        # the plant's inertia error as armature on each moving joint: D_jj at home scaled
+        armature = (sc.inertia_scale - 1.0) * nominal_inertia
+        reduced, loaded = reduced.copy(), loaded.copy()
+        for m in (reduced, loaded):
+            m.armature = m.armature + armature
+        inertia_home = inertia_home + armature
     return ArmPlant(
-        inputs=plant_inputs(sc, names, [jid - 1 for jid in ids], q_home, inertia_home[0]),
+        inputs=plant_inputs(sc, names, [jid - 1 for jid in ids], q_home, nominal_inertia),
         pools=(pin.ModelPool(reduced, THREADS), pin.ModelPool(loaded, THREADS)),
         inertia_home=inertia_home,
     )

@@ -172,9 +172,11 @@ def build_joint_plant(sc: Scenario) -> JointPlant:
         np.array([home[model.joints[jid].idx_q]]),
         np.array([nominal.inertia_kgm2]),
     )
+    # the plant's inertia error: the controllers' nominal (in `inputs`) stays the model's
+    excess = (sc.inertia_scale - 1.0) * nominal.inertia_kgm2
     return JointPlant(
         inputs=inputs,
-        inertia_kgm2=np.array([nominal.inertia_kgm2, loaded.inertia_kgm2]),
+        inertia_kgm2=np.array([nominal.inertia_kgm2, loaded.inertia_kgm2]) + excess,
         gravity_nm=np.stack([nominal.gravity_nm, loaded.gravity_nm]),
         nominal_gravity_nm=nominal.gravity_nm,
         gravity_start_rad=nominal.q_start_rad,

@@ -52,12 +52,26 @@ class SineReference(_Strict):
     offset_rad: FiniteFloat = 0.0
 
 
+class TableReference(_Strict):
+    """A recorded or planned reference: one angle per control period from t = 0, relative
+    to home, held after the last (`gaintune excite` plans, `gaintune identify` replays
+    a log's). The joint starts at rest at the first sample."""
+
+    kind: Literal["table"] = "table"
+    position_rad: list[FiniteFloat] = Field(min_length=2, max_length=2_000_000)
+
+    @property
+    def offset_rad(self) -> float:
+        return self.position_rad[0]
+
+
 ReferenceSpec = Annotated[
-    StepReference | SquareReference | SineReference, Field(discriminator="kind")
+    StepReference | SquareReference | SineReference | TableReference,
+    Field(discriminator="kind"),
 ]
 
 
-REFERENCE_KINDS = ("step", "square", "sine")
+REFERENCE_KINDS = ("step", "square", "sine", "table")
 NEVER = 2**63 - 1  # the int64 maximum: a step index no run reaches
 
 
@@ -148,6 +162,24 @@ def resolve_robot_paths(data: dict[str, Any], base_dir: Path) -> dict[str, Any]:
     return {**data, "robot": resolved}
 
 
+class FittedValue(_Strict):
+    value: float
+    ci95_low: float  # the 95 % confidence interval, from the fit's Jacobian
+    ci95_high: float
+    unit: str
+
+
+class Calibration(_Strict):
+    """Where a calibrated scenario's values come from (`gaintune identify`); a record
+    only, the simulation does not read it."""
+
+    log: str
+    samples: Annotated[int, Field(ge=0)]
+    rms_residual_rad: float
+    r_squared: float
+    fitted: dict[str, FittedValue]
+
+
 class Scenario(_Strict):
     name: str = "scenario"
     robot: RobotSpec = "ur5"
@@ -182,8 +214,13 @@ class Scenario(_Strict):
     external_disturbance: ExternalDisturbance | None = None
     payload: Payload | None = None
     inertia_mismatch: Annotated[float, Field(gt=0.0, allow_inf_nan=False)] = 1.0
+    # the joint's true inertia over the model's D_jj (an unmodelled rotor, a wrong CAD
+    # mass): the plant's, not the controllers' (compare inertia_mismatch); in arm mode
+    # the excess is the joint's armature, (scale - 1) D_jj at home
+    inertia_scale: Annotated[float, Field(gt=0.0, le=100.0, allow_inf_nan=False)] = 1.0
     noise: Noise | None = Field(default_factory=Noise)
     metrics: MetricsConfig = Field(default_factory=MetricsConfig)
+    calibration: Calibration | None = None
 
     @model_validator(mode="after")
     def _arm_fields(self) -> Scenario:

@@ -7,6 +7,7 @@ scores differ only by their gains (common random numbers).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -63,24 +64,37 @@ def _piecewise_constant(position: np.ndarray, initial_level: float) -> Reference
 
 
 class ReferenceParameters(Protocol):
+    """A scenario's `reference` block; the kind says which other fields it has."""
+
     @property
     def kind(self) -> str: ...
-    @property
-    def amplitude_rad(self) -> float: ...
-    @property
-    def start_s(self) -> float: ...
     @property
     def offset_rad(self) -> float: ...
 
 
+def table_reference(samples: Sequence[float], t: np.ndarray) -> Reference:
+    """Samples on the control grid, the last held; derivatives by central differences."""
+    position = np.full(t.size, float(samples[-1]))
+    n = min(len(samples), t.size)
+    position[:n] = np.asarray(samples[:n], dtype=float)
+    h = float(t[1] - t[0]) if t.size > 1 else 1.0
+    velocity = np.gradient(position, h) if t.size > 1 else np.zeros(1)
+    acceleration = np.gradient(velocity, h) if t.size > 1 else np.zeros(1)
+    return Reference(position, velocity, acceleration, [])
+
+
 def reference_signal(spec: ReferenceParameters, t: np.ndarray) -> Reference:
     """The reference a scenario's `reference` block describes, on the time grid t."""
+    if spec.kind == "table":
+        return table_reference(getattr(spec, "position_rad"), t)  # noqa: B009
+    amplitude = float(getattr(spec, "amplitude_rad"))  # noqa: B009
+    start_s = float(getattr(spec, "start_s"))  # noqa: B009
     if spec.kind == "step":
-        return step_reference(t, spec.amplitude_rad, spec.start_s, spec.offset_rad)
-    period_s = float(getattr(spec, "period_s", 0.0))  # square and sine have a period
+        return step_reference(t, amplitude, start_s, spec.offset_rad)
+    period_s = float(getattr(spec, "period_s"))  # noqa: B009 square and sine have one
     if spec.kind == "square":
-        return square_reference(t, spec.amplitude_rad, period_s, spec.start_s, spec.offset_rad)
-    return sine_reference(t, spec.amplitude_rad, period_s, spec.start_s, spec.offset_rad)
+        return square_reference(t, amplitude, period_s, start_s, spec.offset_rad)
+    return sine_reference(t, amplitude, period_s, start_s, spec.offset_rad)
 
 
 def triangle_wave(t: np.ndarray, frequency_hz: float) -> np.ndarray:

@@ -1,0 +1,186 @@
+"""`gaintune excite` and `gaintune identify`: from the robot's own logs to a calibrated
+scenario (`ident`)."""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+from typing import Annotated, Any, cast
+
+import typer
+
+from gaintune.console import console, err_console, user_errors
+from sim.errors import InputError
+from sim.scenario import Scenario
+
+ControllerOption = Annotated[
+    str, typer.Option(help="the controller that runs on the robot (pid, ros2_pid, ...)")
+]
+GainsOption = Annotated[
+    Path | None,
+    typer.Option(help="its gains: a gains YAML or best-gain file (default: the declared defaults)"),
+]
+
+
+def _controller_gains(
+    controller: str, gains: Path | None, scenario: Scenario
+) -> tuple[str, dict[str, float]]:
+    from gaintune.cli import load_gains_file
+    from sim.controllers import get_controller
+
+    spec = get_controller(controller)
+    if gains is None:
+        return spec.name, spec.defaults()
+    named, values, _, _ = load_gains_file(gains, str(scenario.joint))
+    if named is not None and named != spec.name:
+        raise InputError(f"--gains: the file holds {named} gains, not {spec.name} gains")
+    spec.gain_matrix(values)  # names and bounds, before anything runs
+    return spec.name, values
+
+
+def portable(scenario: Scenario, folder: Path) -> dict[str, Any]:
+    """The scenario's fields as YAML data, a URDF path relative to `folder` (where the
+    file goes), so that the folder can move."""
+    document: dict[str, Any] = scenario.model_dump(mode="json")
+    defaults = Scenario().model_dump(mode="json")
+    # top-level fields at their defaults are left out; nested ones stay whole (a
+    # reference keeps its `kind`)
+    document = {k: v for k, v in document.items() if k == "name" or v != defaults.get(k)}
+    robot = document.get("robot")
+    if isinstance(robot, dict) and "urdf" in robot:
+        robot["urdf"] = os.path.relpath(robot["urdf"], folder.resolve())
+        dirs = robot.get("package_dirs") or []
+        robot["package_dirs"] = [os.path.relpath(d, folder.resolve()) for d in dirs]
+        for key in [k for k, v in robot.items() if v in (None, [])]:
+            del robot[key]
+    calibration = document.get("calibration")
+    if isinstance(calibration, dict):
+        calibration["log"] = os.path.relpath(Path(calibration["log"]).resolve(), folder.resolve())
+    return document
+
+
+def excite(
+    scenario: Annotated[Path, typer.Argument(help="the joint's scenario YAML (mode: joint)")],
+    out: Annotated[Path, typer.Option(help="CSV to write: t_s, r_rad (absolute angle)")],
+    kind: Annotated[str, typer.Option(help="chirp, multisine or steps")] = "multisine",
+    amplitude_rad: Annotated[float, typer.Option(help="largest excursion from home")] = 0.2,
+    band_hz: Annotated[
+        tuple[float, float], typer.Option(help="LOW HIGH: the band to excite (Hz)")
+    ] = (0.5, 5.0),
+    duration_s: Annotated[float, typer.Option(help="length of the plan")] = 8.0,
+    controller: ControllerOption = "pid",
+    gains: GainsOption = None,
+    seed: Annotated[int, typer.Option(help="the random steps' seed")] = 0,
+) -> None:
+    """Write an excitation plan for the robot's controller to follow while q is logged.
+
+    The plan is simulated with the controller and gains: the amplitude is reduced until
+    the simulated angle, speed and torque stay within 90 % of the joint's limits (the
+    URDF's, or the scenario's torque_limit_nm)."""
+    from ident.excitation import KINDS, Kind, make_plan, write_plan
+    from sim.scenario import load_scenario
+
+    with user_errors():
+        if kind not in KINDS:
+            raise InputError(f"--kind: {kind!r} is not one of {', '.join(KINDS)}")
+        base = load_scenario(scenario)
+        name, values = _controller_gains(controller, gains, base)
+        plan = make_plan(
+            base,
+            cast("Kind", kind),
+            amplitude_rad,
+            band_hz,
+            duration_s,
+            name,
+            values,
+            seed,
+        )
+        out.parent.mkdir(parents=True, exist_ok=True)
+        write_plan(plan, str(out))
+    limits = plan.limits
+    if plan.amplitude_rad < plan.requested_amplitude_rad:
+        err_console.print(
+            f"amplitude reduced from {plan.requested_amplitude_rad:.4g} to "
+            f"{plan.amplitude_rad:.4g} rad to stay within the joint's limits"
+        )
+    console.print(
+        f"wrote {out}: {kind}, {plan.time_s.size} samples over {duration_s:g} s, "
+        f"{band_hz[0]:g}-{band_hz[1]:g} Hz, amplitude {plan.amplitude_rad:.4g} rad about "
+        f"home {plan.home_rad:.4g} rad\nsimulated with {name}: angle "
+        f"[{plan.peak_position_rad[0]:.4g}, {plan.peak_position_rad[1]:.4g}] rad (limits "
+        f"[{limits.lower_rad:.4g}, {limits.upper_rad:.4g}]), speed "
+        f"{plan.peak_velocity_rad_s:.3g} rad/s (limit {limits.velocity_rad_s:.3g}), torque "
+        f"{plan.peak_torque_nm:.3g} Nm (limit {limits.torque_nm:.3g})"
+    )
+
+
+def identify(
+    log: Annotated[Path, typer.Argument(help="CSV log: t (s), q (rad), r (rad)")],
+    scenario: Annotated[Path, typer.Option(help="the base scenario YAML of the joint")],
+    fit: Annotated[
+        str,
+        typer.Option(
+            help="comma-separated: coulomb, viscous, inertia_scale, payload_mass, delay, actuator"
+        ),
+    ] = "coulomb,viscous,inertia_scale",
+    controller: ControllerOption = "pid",
+    gains: GainsOption = None,
+    out: Annotated[Path | None, typer.Option(help="calibrated scenario YAML to write")] = None,
+    plot: Annotated[Path | None, typer.Option(help="PNG: recorded vs simulated")] = None,
+    method: Annotated[str, typer.Option(help="least_squares or cmaes")] = "least_squares",
+    starts: Annotated[int, typer.Option(min=1, max=50, help="least-squares starts")] = 3,
+    max_delay_steps: Annotated[int, typer.Option(min=0, max=100)] = 5,
+    seed: Annotated[int, typer.Option(help="seed of the random starts")] = 0,
+) -> None:
+    """Fit the plant's parameters so that the simulated closed loop replays the log.
+
+    The log's reference drives the base scenario with the controller and gains that
+    ran on the robot; nothing is written when the log is unusable or the fit does not
+    converge (exit code 2)."""
+    from ident.fit import identify as run_identify
+    from ident.log import read_log
+    from sim.scenario import load_scenario
+    from tuner.export import dump_yaml
+
+    with user_errors():
+        if method not in ("least_squares", "cmaes"):
+            raise InputError(f"--method: {method!r} is not least_squares or cmaes")
+        base = load_scenario(scenario)
+        name, values = _controller_gains(controller, gains, base)
+        recorded = read_log(log, base.step_s)
+        names = [n.strip() for n in fit.split(",") if n.strip()]
+        started = time.monotonic()
+        result = run_identify(
+            base,
+            recorded,
+            name,
+            values,
+            names,
+            method=method,  # type: ignore[arg-type]
+            starts=starts,
+            max_delay_steps=max_delay_steps,
+            seed=seed,
+            progress=lambda what: err_console.print(f"identify: {what}", highlight=False),
+        )
+    elapsed = time.monotonic() - started
+    console.print(
+        f"{log}: {recorded.samples} samples, {result.evaluations} simulations in {elapsed:.1f} s;"
+        f" RMS residual {result.rms_residual_rad:.3g} rad, R^2 of the tracking error "
+        f"{result.r_squared:.6f}"
+    )
+    for key, value in result.fitted.items():
+        console.print(
+            f"  {key:14s} {value.value:12.6g} {value.unit:9s} "
+            f"95 % [{value.ci95_low:.6g}, {value.ci95_high:.6g}]",
+            highlight=False,
+        )
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(dump_yaml(portable(result.scenario, out.parent)))
+        console.print(f"wrote {out}")
+    if plot is not None:
+        from gaintune.plots import save_fit_plot
+
+        save_fit_plot(result, plot)
+        console.print(f"wrote {plot}")

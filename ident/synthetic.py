@@ -1,0 +1,79 @@
+"""Logs made by the simulator: a robot whose plant the test (or the worked example)
+knows and `identify` does not.
+
+The plan's reference drives the true scenario with the robot's controller, and the
+recorded angle gets the measurement noise of the paper's SNR (124 dB of the reference's
+power, `sim.signals.noise_sigma`) from its own seeded stream.
+
+    python -m ident.synthetic TRUTH.yaml PLAN.csv GAINS.yaml OUT.csv [--snr-db 124]
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from ident.excitation import plan_scenario
+from ident.log import RobotLog
+from sim.robot import home_configuration, joint_id, load_model
+from sim.runner import simulate
+from sim.scenario import Scenario, load_scenario
+from sim.signals import noise_sigma
+
+PAPER_POSITION_SNR_DB = 124.0
+
+
+def home_angle(scenario: Scenario) -> float:
+    model, _ = load_model(scenario.robot)
+    q = home_configuration(scenario.robot, scenario.home)
+    return float(q[model.joints[joint_id(model, scenario.joint)].idx_q])
+
+
+def synthetic_log(
+    truth: Scenario,
+    reference_rad: np.ndarray,
+    controller: str,
+    gains: dict[str, float],
+    snr_db: float | None = PAPER_POSITION_SNR_DB,
+    seed: int = 0,
+) -> RobotLog:
+    """The log the true plant would record following `reference_rad` (absolute, one
+    sample per control period from t = 0)."""
+    relative = reference_rad - home_angle(truth)
+    scenario = plan_scenario(truth.replace(duration_s=relative.size * truth.step_s), relative)
+    run = simulate(scenario.replace(noise=None), controller, gains, record=True)
+    if not run.success[0]:
+        raise ValueError(f"the true plant diverged: {run.message}")
+    q = run.position_rad[0][: relative.size]
+    sigma = noise_sigma(relative, snr_db)
+    q = q + np.random.default_rng(seed).normal(0.0, sigma, q.size)
+    return RobotLog("synthetic", np.arange(relative.size) * truth.step_s, q, reference_rad)
+
+
+def write_log(log: RobotLog, path: str | Path) -> None:
+    table = np.column_stack([log.time_s, log.position_rad, log.reference_rad])
+    np.savetxt(path, table, delimiter=",", header="t,q,r", comments="", fmt="%.10g")
+
+
+def main() -> None:
+    from tuner.gains_file import read_gains
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("truth", type=Path)
+    parser.add_argument("plan", type=Path)
+    parser.add_argument("gains", type=Path)
+    parser.add_argument("out", type=Path)
+    parser.add_argument("--snr-db", type=float, default=PAPER_POSITION_SNR_DB)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    truth = load_scenario(args.truth)
+    plan = np.loadtxt(args.plan, delimiter=",", skiprows=1)
+    controller, gains = read_gains(args.gains, str(truth.joint))
+    log = synthetic_log(truth, plan[:, 1], controller or "pid", gains, args.snr_db, args.seed)
+    write_log(log, args.out)
+
+
+if __name__ == "__main__":
+    main()

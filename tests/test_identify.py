@@ -1,0 +1,300 @@
+"""Excitation plans and identification on logs the simulator made from parameters the
+test draws and hides: recovered within stated tolerances, and gains tuned on the
+calibrated model as good on the truth as gains tuned on the truth."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from gaintune.cli import app
+from ident.excitation import KINDS, ExcitationError, make_plan
+from ident.fit import FitError, identify
+from ident.log import LogError, RobotLog, read_log
+from ident.synthetic import synthetic_log
+from sim.runner import simulate
+from sim.scenario import Scenario, load_scenario, scenario_from_mapping
+from tests.robots.two_link import TwoLink
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "studies" / "examples" / "identify"
+ROBOT_GAINS = {"kp": 300.0, "ki": 100.0, "kd": 20.0}
+BAND_HZ = (0.5, 3.0)
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory: pytest.TempPathFactory) -> Scenario:
+    folder = tmp_path_factory.mktemp("robot")
+    urdf = TwoLink().write(folder)
+    return scenario_from_mapping(
+        {
+            "name": "elbow",
+            "robot": {"urdf": str(urdf)},
+            "joint": "elbow",
+            "home": [0.4, 0.0],
+            "duration_s": 1.0,
+            "reference": {"kind": "step", "amplitude_rad": 0.3, "start_s": 0.1},
+            "friction": {"feedforward_fraction": 0.0},
+            "payload": None,
+            "external_disturbance": None,
+        }
+    )
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_a_plan_stays_inside_the_joint_s_limits_when_simulated(base: Scenario, kind: str) -> None:
+    """Checked here by an independent simulation of the written plan, and the requested
+    amplitude is shrunk only as far as the speed limit needs (sines: A 2 pi f <= v)."""
+    plan = make_plan(base, kind, 1.0, BAND_HZ, 5.0, "pid", ROBOT_GAINS)  # type: ignore[arg-type]
+    limits = plan.limits
+    assert plan.amplitude_rad < 1.0
+    if kind != "steps":
+        assert plan.amplitude_rad <= 0.9 * limits.velocity_rad_s / (2 * np.pi * BAND_HZ[1])
+        assert plan.amplitude_rad >= 0.9 * 0.8 * limits.velocity_rad_s / (2 * np.pi * BAND_HZ[1])
+    relative = plan.reference_rad - plan.home_rad
+    assert relative[0] == pytest.approx(0.0, abs=1e-9)  # faded in: starts at home
+    assert abs(relative[-1]) < 1e-6 * plan.amplitude_rad + 1e-12
+    run = simulate(
+        base.replace(duration_s=5.0, reference={"kind": "table", "position_rad": list(relative)}),
+        "pid",
+        ROBOT_GAINS,
+        record=True,
+    )
+    q = run.position_rad[0]
+    assert limits.lower_rad < q.min() and q.max() < limits.upper_rad
+    assert np.abs(np.gradient(q, base.step_s)).max() <= limits.velocity_rad_s
+    assert run.torque_nm is not None
+    assert np.abs(run.torque_nm[0]).max() < limits.torque_nm
+    assert run.metrics["saturated_fraction"][0] == 0.0
+
+
+def test_a_band_beyond_what_the_plan_can_hold_is_refused(base: Scenario) -> None:
+    with pytest.raises(ExcitationError, match="fewer than two periods"):
+        make_plan(base, "chirp", 0.1, (0.1, 2.0), 5.0, "pid", ROBOT_GAINS)
+    with pytest.raises(ExcitationError, match="LOW HIGH"):
+        make_plan(base, "chirp", 0.1, (3.0, 2.0), 5.0, "pid", ROBOT_GAINS)
+
+
+def _truth(base: Scenario, rng: np.random.Generator) -> tuple[Scenario, dict[str, float]]:
+    hidden = {
+        "coulomb": float(rng.uniform(0.3, 2.0)),
+        "viscous": float(rng.uniform(0.1, 1.0)),
+        "inertia_scale": float(rng.uniform(0.8, 1.8)),
+        "payload_mass": float(rng.uniform(0.2, 1.5)),
+        "delay": float(rng.integers(0, 4)),
+    }
+    truth = base.replace(
+        friction={
+            "coulomb_nm": hidden["coulomb"],
+            "viscous_nm_s": hidden["viscous"],
+            "feedforward_fraction": 0.0,
+        },
+        inertia_scale=hidden["inertia_scale"],
+        payload={"mass_kg": hidden["payload_mass"], "t_s": 0.0, "frame": "tool0"},
+        control_delay_steps=int(hidden["delay"]),
+    )
+    return truth, hidden
+
+
+# stated tolerances: 5 % for the continuous parameters, one control period for the delay
+TOLERANCE = {"coulomb": 0.05, "viscous": 0.05, "inertia_scale": 0.05, "payload_mass": 0.05}
+
+
+@pytest.mark.parametrize("draw", [11, 12])
+def test_identify_recovers_hidden_parameters_at_the_paper_s_snr(base: Scenario, draw: int) -> None:
+    rng = np.random.default_rng(draw)
+    truth, hidden = _truth(base, rng)
+    plan = make_plan(base, "multisine", 0.2, BAND_HZ, 4.0, "pid", ROBOT_GAINS)
+    log = synthetic_log(truth, plan.reference_rad, "pid", ROBOT_GAINS, seed=draw)
+    fit = identify(
+        base, log, "pid", ROBOT_GAINS, [*TOLERANCE, "delay"], starts=2, max_delay_steps=3
+    )
+    for name, tolerance in TOLERANCE.items():
+        assert fit.fitted[name].value == pytest.approx(hidden[name], rel=tolerance), name
+        assert fit.fitted[name].ci95_low <= fit.fitted[name].value <= fit.fitted[name].ci95_high
+    assert abs(fit.fitted["delay"].value - hidden["delay"]) <= 1.0
+    assert fit.r_squared > 0.99
+
+
+def test_at_a_noisier_snr_the_intervals_widen_and_hold_the_truth(base: Scenario) -> None:
+    truth, hidden = _truth(base, np.random.default_rng(5))
+    truth = truth.replace(control_delay_steps=0)
+    plan = make_plan(base, "multisine", 0.2, BAND_HZ, 4.0, "pid", ROBOT_GAINS)
+    names = ["viscous", "inertia_scale"]
+    known = base.replace(
+        friction={"coulomb_nm": hidden["coulomb"], "feedforward_fraction": 0.0},
+        payload={"mass_kg": hidden["payload_mass"], "t_s": 0.0, "frame": "tool0"},
+    )
+    quiet = identify(
+        known, synthetic_log(truth, plan.reference_rad, "pid", ROBOT_GAINS), "pid",
+        ROBOT_GAINS, names, starts=1,
+    )  # fmt: skip
+    noisy = identify(
+        known, synthetic_log(truth, plan.reference_rad, "pid", ROBOT_GAINS, snr_db=50.0), "pid",
+        ROBOT_GAINS, names, starts=1,
+    )  # fmt: skip
+    for name in names:
+        q, n = quiet.fitted[name], noisy.fitted[name]
+        assert n.ci95_high - n.ci95_low > 10 * (q.ci95_high - q.ci95_low)
+        assert n.ci95_low <= hidden[name] <= n.ci95_high, (name, n, hidden[name])
+
+
+def test_gains_tuned_on_the_calibrated_model_score_as_well_on_the_truth(base: Scenario) -> None:
+    """Within 5 % of gains tuned on the true plant, both scored on the truth; the
+    uncalibrated model's gains for comparison."""
+    from tuner.loop import TuneSpec, run_tuning
+
+    truth, _ = _truth(base, np.random.default_rng(11))
+    plan = make_plan(base, "multisine", 0.2, BAND_HZ, 4.0, "pid", ROBOT_GAINS)
+    log = synthetic_log(truth, plan.reference_rad, "pid", ROBOT_GAINS, seed=3)
+    calibrated = identify(
+        base, log, "pid", ROBOT_GAINS, [*TOLERANCE, "delay"], starts=2, max_delay_steps=3
+    ).scenario
+
+    def tuned_on(scenario: Scenario) -> dict[str, float]:
+        # a converged budget: with fewer iterations the swarm's path, not the model, decides
+        step = (scenario.replace(name="step"),)
+        return run_tuning(TuneSpec("pid", step, particles=30, iterations=40, seed=1)).best_gains
+
+    def on_truth(gains: dict[str, float]) -> float:
+        return float(simulate(truth, "pid", gains).objective[0])
+
+    j_truth = on_truth(tuned_on(truth))
+    j_calibrated = on_truth(tuned_on(calibrated))
+    j_uncalibrated = on_truth(tuned_on(base))
+    assert j_calibrated <= 1.05 * j_truth, (j_calibrated, j_truth)
+    assert j_uncalibrated > 2.0 * j_truth  # what calibrating is for
+
+
+def _write_csv(path: Path, header: str, rows: np.ndarray) -> None:
+    np.savetxt(path, rows, delimiter=",", header=header, comments="", fmt="%.10g")
+
+
+def _good_rows(n: int = 1000, step_s: float = 0.001) -> np.ndarray:
+    t = np.arange(n) * step_s
+    r = 0.1 * np.sin(2 * np.pi * t)
+    return np.column_stack([t, r, r])
+
+
+BAD_LOGS = {
+    "time goes back": (lambda rows: rows.__setitem__((500, 0), 0.1), "line 502: time 't' does not"),
+    "nan": (lambda rows: rows.__setitem__((300, 1), np.nan), "line 302: column 'q' is nan"),
+    "too short": (None, "too short: 100 samples"),
+    "no excitation": (lambda rows: rows.__setitem__((slice(None), 2), 0.0), "no excitation"),
+    "wrong period": (lambda rows: rows.__setitem__((slice(None), 0), rows[:, 0] * 2), "steps by"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_LOGS))
+def test_a_bad_log_exits_2_with_one_line_and_writes_nothing(tmp_path: Path, case: str) -> None:
+    change, message = BAD_LOGS[case]
+    rows = _good_rows(100 if case == "too short" else 1000)
+    if change is not None:
+        change(rows)
+    log = tmp_path / "log.csv"
+    _write_csv(log, "t,q,r", rows)
+    out = tmp_path / "calibrated.yaml"
+    result = CliRunner().invoke(
+        app,
+        ["identify", str(log), "--scenario", str(EXAMPLE / "elbow.yaml"), "--out", str(out)],
+    )
+    assert result.exit_code == 2, result.output
+    lines = [line for line in result.output.splitlines() if line.strip()]
+    assert len(lines) == 1 and message in lines[0], result.output
+    assert not out.exists()
+
+
+def test_a_log_without_a_reference_says_what_is_missing(tmp_path: Path) -> None:
+    rows = _good_rows()
+    _write_csv(tmp_path / "tau.csv", "t,q,tau", rows)
+    with pytest.raises(LogError, match="torque log .* not fitted yet"):
+        read_log(tmp_path / "tau.csv", 0.001)
+    _write_csv(tmp_path / "x.csv", "time,angle", rows[:, :2])
+    with pytest.raises(LogError, match="no column 'q'"):
+        read_log(tmp_path / "x.csv", 0.001)
+
+
+def test_a_fit_that_cannot_explain_the_log_is_refused(tmp_path: Path) -> None:
+    """The example's log fitted with viscous friction alone (its plant also has a
+    payload, a heavier rotor and a delay): the error stays unexplained, nothing written."""
+    out = tmp_path / "calibrated.yaml"
+    result = CliRunner().invoke(
+        app,
+        [
+            "identify", str(EXAMPLE / "log.csv"), "--scenario", str(EXAMPLE / "elbow.yaml"),
+            "--gains", str(EXAMPLE / "robot_gains.yaml"), "--fit", "viscous", "--starts", "1",
+            "--out", str(out),
+        ],
+    )  # fmt: skip
+    assert result.exit_code == 2, result.output
+    assert "did not converge" in result.output and "R^2" in result.output
+    assert not out.exists()
+
+
+def test_an_unknown_parameter_is_named(base: Scenario) -> None:
+    log = RobotLog("x", np.arange(1000) * 0.001, np.zeros(1000), np.linspace(0, 0.1, 1000))
+    with pytest.raises(FitError, match="unknown parameter.*stiffness"):
+        identify(base, log, "pid", ROBOT_GAINS, ["stiffness"])
+
+
+@pytest.mark.slow
+def test_the_worked_example_reproduces_its_calibrated_scenario(tmp_path: Path) -> None:
+    """README's worked example, offline: excite, identify the shipped log (made from
+    truth.yaml), tune on the calibrated scenario, export for ros2_control."""
+    runner = CliRunner()
+    plan = tmp_path / "plan.csv"
+    excited = runner.invoke(
+        app,
+        [
+            "excite", str(EXAMPLE / "elbow.yaml"), "--out", str(plan), "--kind", "multisine",
+            "--amplitude-rad", "0.2", "--band-hz", "0.4", "3", "--duration-s", "6",
+            "--gains", str(EXAMPLE / "robot_gains.yaml"),
+        ],
+    )  # fmt: skip
+    assert excited.exit_code == 0, excited.output
+    # the shipped log followed this plan
+    shipped = read_log(EXAMPLE / "log.csv", 0.001)
+    np.testing.assert_allclose(
+        np.loadtxt(plan, delimiter=",", skiprows=1)[:, 1], shipped.reference_rad, atol=1e-9
+    )
+    out = tmp_path / "calibrated.yaml"
+    identified = runner.invoke(
+        app,
+        [
+            "identify", str(EXAMPLE / "log.csv"), "--scenario", str(EXAMPLE / "elbow.yaml"),
+            "--gains", str(EXAMPLE / "robot_gains.yaml"),
+            "--fit", "coulomb,viscous,inertia_scale,payload_mass,delay", "--out", str(out),
+            "--plot", str(tmp_path / "fit.png"),
+        ],
+    )  # fmt: skip
+    assert identified.exit_code == 0, identified.output
+    truth = load_scenario(EXAMPLE / "truth.yaml")
+    calibrated = load_scenario(out)
+    assert calibrated.control_delay_steps == truth.control_delay_steps
+    assert calibrated.inertia_scale == pytest.approx(truth.inertia_scale, rel=0.01)
+    assert calibrated.friction.viscous_nm_s == pytest.approx(truth.friction.viscous_nm_s, rel=0.01)
+    shipped_calibrated = yaml.safe_load((EXAMPLE / "calibrated.yaml").read_text())
+    written = yaml.safe_load(out.read_text())
+    for key in ("inertia_scale", "control_delay_steps"):
+        assert written[key] == pytest.approx(shipped_calibrated[key], rel=1e-6), key
+    for key, field in (
+        ("friction", "coulomb_nm"),
+        ("friction", "viscous_nm_s"),
+        ("payload", "mass_kg"),
+    ):
+        assert written[key][field] == pytest.approx(shipped_calibrated[key][field], rel=1e-6)
+    best = tmp_path / "pid.yaml"
+    tuned = runner.invoke(
+        app,
+        [
+            "tune", str(EXAMPLE / "tune.yaml"), "--controller", "pid", "--out", str(best),
+            "--iters", "5", "--particles", "8",
+        ],
+    )  # fmt: skip
+    assert tuned.exit_code == 0, tuned.output
+    exported = runner.invoke(app, ["export", str(best), "--format", "ros2_control"])
+    assert exported.exit_code == 0, exported.output
+    assert "elbow" in exported.output
