@@ -89,6 +89,9 @@ class JobCreate(BaseModel):
     robustness: bool | None = Field(
         default=None, description="measure the best gains' margins (default: yes)"
     )
+    strategy: Literal["shared", "joint_by_joint"] | None = Field(
+        default=None, description="arm mode: each moving joint its own gains, one at a time"
+    )
 
     @field_validator("controller")
     @classmethod

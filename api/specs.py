@@ -87,7 +87,7 @@ def build_spec(request: JobCreate, studies_dir: Path, robots: RobotStore | None 
             **(data.get("objective") or {}),
             "cvar_fraction": request.cvar_fraction,
         }
-    for name in ("constraints", "survival", "robustness"):
+    for name in ("constraints", "survival", "robustness", "strategy"):
         if getattr(request, name) is not None:
             data[name] = getattr(request, name)
     if request.validation is not None:
@@ -123,8 +123,9 @@ def build_spec(request: JobCreate, studies_dir: Path, robots: RobotStore | None 
 
 
 def budget(spec: TuneSpec) -> float:
-    """particles x iterations x simulated seconds over all scenarios."""
-    return spec.particles * spec.iterations * sum(sc.duration_s for sc in spec.scenarios)
+    """particles x iterations (of every joint, joint by joint) x simulated seconds over
+    all scenarios."""
+    return spec.particles * spec.total_iterations * sum(sc.duration_s for sc in spec.scenarios)
 
 
 def check_budget(spec: TuneSpec, max_budget: float) -> None:

@@ -45,7 +45,7 @@ class DatabaseCheckpoint:
     def save(self, state: RunState) -> None:
         last = state.history[-1]
         entry = HistoryEntry(
-            iteration=last.iteration,
+            iteration=state.offset + last.iteration,
             best_objective=last.best_objective,
             iteration_best=last.iteration_best,
             mean_objective=last.mean_objective,
@@ -57,7 +57,7 @@ class DatabaseCheckpoint:
             self.worker,
             self.lease_s,
             Progress(
-                state.iteration,
+                state.offset + state.iteration,
                 float(state.best_objective),
                 entry,
                 pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL),
@@ -231,7 +231,7 @@ class Worker:
         if result.stopped_early and capped.is_set() and not lease.cancel_requested:
             error = (
                 f"wall-clock cap GAINTUNE_MAX_JOB_SECONDS = {self.settings.max_job_seconds:g} s "
-                f"reached after {len(result.history)} of {spec.iterations} iterations; "
+                f"reached after {len(result.history)} of {spec.total_iterations} iterations; "
                 "the best gains so far are kept"
             )
         elif result.stopped_early and not lease.cancel_requested:  # shutting down

@@ -2,12 +2,15 @@
 
     python benchmarks/time_to_tune.py [--json] [--study studies/paper/nominal.yaml]
         [--robust-study studies/paper_robust/nominal.yaml | --no-robust]
+        [--arm-study studies/examples/ur5_joint_by_joint.yaml | --no-arm]
         [--previous REF | --no-previous]
 
 The robust case (`robust` in the JSON) tunes the paper_robust study: the same budget
 with its constraints (a delay margin of 2 periods, a bounded saturated fraction), whose
 check costs extra simulations every iteration; `robustness_seconds` is the part spent
-measuring the best gains' margins at the end.
+measuring the best gains' margins at the end. The arm case (`arm_joint_by_joint`) tunes
+the six UR5 joints their own PID gains, joint by joint, 30 particles x 50 iterations
+each, in arm mode (pinocchio's ABA), without margins.
 
 Runs in a fresh process, so start-up (imports, robot model, gravity tables) and loading
 or compiling the kernels count. `sim_share` is the share of the wall time spent inside
@@ -30,6 +33,7 @@ from typing import Any
 ROOT = Path(__file__).resolve().parents[1]
 STUDY = ROOT / "studies" / "paper" / "nominal.yaml"
 ROBUST_STUDY = ROOT / "studies" / "paper_robust" / "nominal.yaml"
+ARM_STUDY = ROOT / "studies" / "examples" / "ur5_joint_by_joint.yaml"
 sys.path.insert(0, str(ROOT))
 
 from benchmarks._previous import PREVIOUS_REF, previous_tree, run_script  # noqa: E402
@@ -47,12 +51,14 @@ def measure(study: Path) -> dict[str, object]:
     sim_seconds = robustness_seconds = 0.0
     per_controller = {}
     for controller in st.spec.controllers:
-        result = run_tuning(st.tune_spec(controller))
+        spec = st.tune_spec(controller)
+        result = run_tuning(spec)
         sim_seconds += result.sim_seconds
         robustness_seconds += result.robustness_seconds
         per_controller[controller] = {
             "objective": result.best_objective,
             "seconds": result.wall_seconds,
+            "iterations": spec.total_iterations,
             "constraints_met": None
             if result.constraints is None
             else bool(result.constraints["satisfied"]),
@@ -99,6 +105,8 @@ def main() -> None:
     parser.add_argument("--study", type=Path, default=STUDY)
     parser.add_argument("--robust-study", type=Path, default=ROBUST_STUDY)
     parser.add_argument("--no-robust", action="store_true", help="skip the robust case")
+    parser.add_argument("--arm-study", type=Path, default=ARM_STUDY)
+    parser.add_argument("--no-arm", action="store_true", help="skip the UR5 joint-by-joint case")
     parser.add_argument("--previous", default=PREVIOUS_REF, help="commit of the old core")
     parser.add_argument("--no-previous", action="store_true", help="skip the old core")
     parser.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
@@ -111,6 +119,10 @@ def main() -> None:
     row = timed_child(study)
     if not args.no_robust:
         row["robust"] = timed_child(args.robust_study.resolve())
+    if not args.no_arm:
+        arm_study = args.arm_study.resolve()
+        timed_child(arm_study)  # the arm kernels
+        row["arm_joint_by_joint"] = timed_child(arm_study)
     if not args.no_previous:
         row["previous_seconds"] = previous_seconds(args.previous, study)
     if args.json:
@@ -139,6 +151,15 @@ def main() -> None:
             print(
                 f"  {name:6s} J = {c['objective']:.4f} in {c['seconds']:.2f} s, "
                 f"constraints {'met' if c['constraints_met'] else 'missed'}"
+            )
+    if "arm_joint_by_joint" in row:
+        arm = row["arm_joint_by_joint"]
+        for name, c in arm["controllers"].items():
+            print(
+                f"UR5, six joints their own {name.upper()} gains, joint by joint "
+                f"({arm['budget']} per joint, {c['iterations']} iterations in all): "
+                f"{arm['seconds']:.2f} s (simulation {100 * arm['sim_share']:.0f} %), "
+                f"J of the last joint {c['objective']:.4f}"
             )
 
 

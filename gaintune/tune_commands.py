@@ -68,7 +68,7 @@ def run_with_progress(spec: Any, checkpoint: Any, resume: bool, label: str, stop
     from tuner.loop import IterationRecord, run_tuning
 
     with tuning_progress(err_console) as progress:
-        task = progress.add_task(label, total=spec.iterations, best="-")
+        task = progress.add_task(label, total=spec.total_iterations, best="-")
 
         def on_iteration(record: IterationRecord) -> None:
             progress.update(task, completed=record.iteration, best=f"{record.best_objective:.4g}")
@@ -150,20 +150,37 @@ def tune(
         with stop_on_interrupt() as stop, cluster_errors("rerun with --resume"):
             result = run_with_progress(spec, store, resume, f"{controller} {spec.optimizer}", stop)
         written = write_best_gains(result, out, st.name)
-    console.print(
-        metrics_table(
-            f"{controller}: best gains on {st.name}",
-            {name: m for name, m in result.scenario_metrics.items()},
-            first_column="scenario",
+    if result.joint_results is not None:
+        console.print(joint_table(controller, st.name, result.joint_results))
+    else:
+        console.print(
+            metrics_table(
+                f"{controller}: best gains on {st.name}",
+                {name: m for name, m in result.scenario_metrics.items()},
+                first_column="scenario",
+            )
         )
-    )
     console.print(f"best objective {result.best_objective:.6g}; gains written to {written}")
     if result.stopped_early:
         console.print(
-            f"stopped after iteration {result.iterations_done}/{spec.iterations}; "
+            f"stopped after iteration {result.iterations_done}/{spec.total_iterations}; "
             f"continue with --resume (checkpoint {store.path})"
         )
         raise typer.Exit(INTERRUPTED_EXIT)
+
+
+def joint_table(controller: str, study: str, joints: dict[str, Any]) -> Any:
+    """Joint by joint: each joint's J and gains, in tuning order (its scenarios' metrics
+    are in the best-gain YAML's `joint_by_joint` block)."""
+    from rich.table import Table
+
+    table = Table(title=f"{controller}: each joint's own gains on {study}, in tuning order")
+    for column in ("joint", "J", "gains"):
+        table.add_column(column, justify="left" if column != "J" else "right")
+    for joint, run in joints.items():
+        gains = ", ".join(f"{k}={v:.4g}" for k, v in run["best_gains"].items())
+        table.add_row(joint, f"{run['objective']:.4f}", gains)
+    return table
 
 
 def study_files(target: Path) -> list[Path]:

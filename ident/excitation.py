@@ -3,8 +3,8 @@ response is recorded, inside the joint's limits.
 
 A chirp (a logarithmic sweep, scipy.signal.chirp), a multisine (log-spaced lines with
 Schroeder's phases, which keep the crest factor low) or random steps (hold times from
-1/f_high to 1/f_low, each edge a ramp), each faded in and out by a Tukey window so the joint starts and
-ends at rest at home. The amplitude is first bounded by the limits the signal alone
+1/f_high to 1/f_low, each edge a ramp), each faded in and out by a Tukey window so the
+joint starts and ends at rest at home. The amplitude is first bounded by the limits the signal alone
 must respect (angle, and speed for the sines: A 2 pi f_high), then the closed loop is
 simulated with the scenario's controller and gains and the amplitude shrunk until the
 simulated angle, speed and torque stay inside the URDF's (or the scenario's) limits.

@@ -30,6 +30,15 @@ class RunState:
     best_unit: np.ndarray  # the best point so far, in the unit box
     best_objective: float
     elapsed_s: float
+    # a run of several stages (`tuner.joints`): which one this state is of, and what the
+    # stages before it found
+    stage: dict[str, Any] | None = None
+
+    @property
+    def offset(self) -> int:
+        """Iterations of the stages before this one: a staged run's progress is
+        `offset + iteration` of its whole `total_iterations`."""
+        return int((self.stage or {}).get("offset", 0))
 
 
 def run_state(loaded: object, source: str) -> RunState:
@@ -37,7 +46,8 @@ def run_state(loaded: object, source: str) -> RunState:
     refused by its fingerprint); CheckpointError for anything else."""
     if isinstance(loaded, RunState):
         return loaded
-    if isinstance(loaded, dict) and set(loaded) == {f.name for f in fields(RunState)}:
+    names = {f.name for f in fields(RunState)}
+    if isinstance(loaded, dict) and set(loaded) in (names, names - {"stage"}):
         return RunState(**loaded)
     raise CheckpointError(f"{source}: not a gaintune checkpoint")
 

@@ -106,6 +106,10 @@ def best_gain_document(result: TuneResult, study: str | None = None) -> dict[str
         }
     if result.pareto:
         document["pareto_front"] = result.pareto
+    if result.joint_results is not None:
+        # each joint's own run, in tuning order; `gains` holds every joint's final gains
+        document["strategy"] = "joint_by_joint"
+        document["joint_by_joint"] = result.joint_results
     return document
 
 

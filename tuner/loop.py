@@ -11,8 +11,8 @@ import hashlib
 import json
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass, field, replace
+from typing import Any, Literal
 
 import numpy as np
 
@@ -54,6 +54,9 @@ class TuneSpec:
     robustness_scenarios: tuple[Scenario, ...] = ()
     # where the closed loops run; not in the fingerprint: it never changes a result
     executor: ExecutorConfig = field(default_factory=ExecutorConfig)
+    # one gain set for every simulated joint, or each moving joint its own, tuned one
+    # joint at a time with the others held (`tuner.joints`)
+    strategy: Literal["shared", "joint_by_joint"] = "shared"
 
     def __post_init__(self) -> None:
         if self.particles < 1:
@@ -64,6 +67,15 @@ class TuneSpec:
             raise InputError(f"objective.aggregate: {self.aggregate!r}; use mean, worst or cvar")
         if not 0.0 < self.cvar_fraction <= 1.0:
             raise InputError("objective.cvar_fraction: must lie in (0, 1]")
+
+    @property
+    def total_iterations(self) -> int:
+        """Iterations of the whole run: per joint in a joint-by-joint run."""
+        if self.strategy == "joint_by_joint":
+            from tuner.joints import moving_joints
+
+            return self.iterations * len(moving_joints(self.scenarios))
+        return self.iterations
 
     def scenario_hash(self) -> str:
         """sha256 of the scenarios' full content, in order."""
@@ -127,6 +139,8 @@ class TuneResult:
     validation: dict[str, Any] | None = None
     robustness: dict[str, Any] | None = None
     robustness_seconds: float = 0.0  # measuring the margins of the best gains
+    # joint by joint: per joint, in tuning order, its best gains, J and metrics
+    joint_results: dict[str, Any] | None = None
 
 
 ProgressCallback = Callable[[IterationRecord], None]
@@ -154,9 +168,89 @@ def run_tuning(
     """
     executor = spec.executor.build()
     try:
+        if spec.strategy == "joint_by_joint":
+            return _tune_joints(
+                spec, checkpoint, executor, resume, on_iteration, should_stop, on_phase
+            )
         return _tune(spec, checkpoint, executor, resume, on_iteration, should_stop, on_phase)
     finally:
         executor.close()
+
+
+def _tune_joints(
+    spec: TuneSpec,
+    checkpoint: CheckpointStore | None,
+    executor: Executor,
+    resume: bool,
+    on_iteration: ProgressCallback | None,
+    should_stop: StopCallback | None,
+    on_phase: PhaseCallback | None,
+) -> TuneResult:
+    """Each moving joint in turn (`tuner.joints`); iterations are numbered across the
+    joints, so the run's progress goes from 1 to `spec.total_iterations`."""
+    from tuner.joints import StagedCheckpoint, moving_joints, pinned, starting_gains
+
+    order = moving_joints(spec.scenarios)
+    held = {name: starting_gains(spec.controller, spec.search_space) for name in order}
+    per_joint: dict[str, Any] = {}
+    history: list[IterationRecord] = []
+    start = 0
+    saved = checkpoint.load() if (checkpoint is not None and resume) else None
+    if saved is not None and saved.stage is not None and saved.stage.get("joint") in order:
+        start = order.index(saved.stage["joint"])
+        held.update(saved.stage["held"])
+        per_joint, history = dict(saved.stage["per_joint"]), list(saved.stage["history"])
+    result: TuneResult | None = None
+    started, sim_seconds = time.perf_counter(), 0.0
+    for k in range(start, len(order)):
+        joint = order[k]
+        offset = k * spec.iterations
+        before = list(history)  # the joints before this one
+        stage = {
+            "joint": joint,
+            "offset": offset,
+            "held": dict(held),
+            "per_joint": dict(per_joint),
+            "history": before,
+        }
+
+        def renumbered(record: IterationRecord, offset: int = offset) -> None:
+            if on_iteration is not None:
+                on_iteration(replace(record, iteration=record.iteration + offset))
+
+        def at(scenarios: tuple[Scenario, ...], joint: str = joint) -> tuple[Scenario, ...]:
+            return tuple(pinned(sc, joint, held) for sc in scenarios)
+
+        run = replace(
+            spec,
+            strategy="shared",
+            seed=spec.seed + k,  # each joint's swarm its own start
+            scenarios=at(spec.scenarios),
+            validation=at(spec.validation),
+            robustness_scenarios=at(spec.robustness_scenarios),
+        )
+        store = None if checkpoint is None else StagedCheckpoint(checkpoint, stage)
+        result = _tune(
+            run, store, executor, resume and k == start, renumbered, should_stop, on_phase
+        )
+        # the joint's records (a resumed joint's from its checkpoint too), numbered on
+        history = before + [replace(h, iteration=h.iteration + offset) for h in result.history]
+        sim_seconds += result.sim_seconds
+        held[joint] = dict(result.best_gains)
+        per_joint[joint] = {
+            "best_gains": dict(result.best_gains),
+            "objective": result.best_objective,
+            "scenarios": result.scenario_metrics,
+            "iterations_done": result.iterations_done,
+        }
+        if result.stopped_early:
+            break
+    assert result is not None
+    result.history = history
+    result.iterations_done = len(history)
+    result.joint_results = per_joint
+    result.sim_seconds, result.wall_seconds = sim_seconds, time.perf_counter() - started
+    return result
 
 
 def _tune(

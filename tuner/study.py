@@ -166,6 +166,9 @@ class StudyFile(_Strict):
     # measure the best gains' margins on each scenario (`gaintune robustness`)
     robustness: bool = True
     controllers: list[str] = Field(default_factory=lambda: list(PAPER_CONTROLLERS), min_length=1)
+    # arm mode: one gain set for all simulated joints, or each moving joint its own,
+    # tuned one at a time with the others held (`tuner.joints`)
+    strategy: Literal["shared", "joint_by_joint"] = "shared"
     optimizer: OptimizerSpec = Field(default_factory=OptimizerSpec)
     executor: ExecutorSpec = Field(default_factory=ExecutorSpec)
     objective: ObjectiveSpec = Field(default_factory=ObjectiveSpec)
@@ -260,6 +263,7 @@ class Study:
             robustness=self.spec.robustness,
             robustness_scenarios=self.bases,
             executor=self.spec.executor.config(),
+            strategy=self.spec.strategy,
         )
 
 
@@ -281,6 +285,13 @@ def study_from_mapping(data: Any, source: str, base_dir: Path) -> Study:
             f"({', '.join(duplicates)})"
         )
     _check_search_space(spec, source)
+    if spec.strategy == "joint_by_joint":
+        from tuner.joints import moving_joints
+
+        try:
+            moving_joints(tuple(scenarios))
+        except InputError as e:
+            raise StudyError(f"{source}: {e}") from None
     return Study(spec, scenarios, None, validation, bases)
 
 

@@ -80,7 +80,7 @@ def submit_job(
         body,
         spec.controller,
         spec.optimizer,
-        spec.iterations,
+        spec.total_iterations,
         idempotency_key,
         client,
         particles=spec.particles,

@@ -1,0 +1,42 @@
+"""A joint-by-joint job through the service: its progress counts every joint's
+iterations and its YAML holds one gain block per joint."""
+
+from __future__ import annotations
+
+import yaml
+from fastapi.testclient import TestClient
+
+from api.models import JobState
+from api.settings import Settings
+from api.store import JobStore
+from api.worker import Worker
+from tests.tuner.test_joints import ARM, JOINTS
+
+
+def test_a_joint_by_joint_job_reports_progress_over_all_joints(
+    client: TestClient, settings: Settings
+) -> None:
+    job = {
+        "controller": "pid",
+        "scenarios": [ARM],
+        "iterations": 2,
+        "particles": 4,
+        "seed": 1,
+        "robustness": False,
+        "strategy": "joint_by_joint",
+    }
+    submitted = client.post("/jobs", json=job)
+    assert submitted.status_code == 201, submitted.text
+    assert submitted.json()["progress"]["total"] == 4
+    bad = client.post("/jobs", json={**job, "scenarios": [{"name": "j"}]})
+    assert bad.status_code == 422 and "joint_by_joint tunes arm scenarios" in bad.json()["detail"]
+    worker = Worker(settings, "w")
+    assert worker.run_one()
+    done = JobStore(worker.db).get(submitted.json()["id"])
+    assert done.state == JobState.SUCCEEDED, done.error
+    assert [h["iteration"] for h in done.history] == [1, 2, 3, 4]
+    gains = yaml.safe_load(client.get(f"/jobs/{done.id}/gains.yaml").text)
+    assert list(gains["gains"]) == JOINTS and gains["strategy"] == "joint_by_joint"
+    ros2 = yaml.safe_load(client.get(f"/jobs/{done.id}/ros2_control.yaml").text)
+    assert ros2["joint_trajectory_controller"]["ros__parameters"]["joints"] == JOINTS
+    worker.db.dispose()
