@@ -89,8 +89,10 @@ class JobCreate(BaseModel):
     robustness: bool | None = Field(
         default=None, description="measure the best gains' margins (default: yes)"
     )
-    strategy: Literal["shared", "joint_by_joint"] | None = Field(
-        default=None, description="arm mode: each moving joint its own gains, one at a time"
+    strategy: Literal["shared", "joint_by_joint", "per_joint"] | None = Field(
+        default=None,
+        description="arm mode: each moving joint its own gains, one joint at a time "
+        "(joint_by_joint) or all at once (per_joint)",
     )
 
     @field_validator("controller")

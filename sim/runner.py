@@ -25,7 +25,7 @@ from sim.blocks import (
     prepare_run,
     recorded_samples,
 )
-from sim.controllers import CONTROLLERS, ControllerSpec, get_controller
+from sim.controllers import CONTROLLERS, ControllerSpec, GainError, get_controller
 from sim.kernel import JointBody, make_joint_kernel
 from sim.metrics import holds_of, summarise_holds
 from sim.objective import ObjectiveWeights, scenario_objective
@@ -135,7 +135,9 @@ def simulate(
         scenario: the validated scenario.
         controller: a registered name ("pid", "smc", "ladrc", "dosmc") or its spec.
         gains: (B, n_gains) in the controller's gain order, or a mapping name -> scalar or
-            (B,) array; missing names take their defaults.
+            (B,) array; missing names take their defaults. In arm mode also (B, J, n_gains):
+            each moving joint its own gains, in the arm's joint order (`fixed_gains`
+            still hold their joints).
         record: keep the error and the commanded torque (R, N) of every sample (True) or
             of the given sample indices, for plots; metrics never need it.
         weights: objective weights for `result.objective`.
@@ -147,7 +149,10 @@ def simulate(
         (2,)
     """
     spec = get_controller(controller) if isinstance(controller, str) else controller
-    matrix = spec.gain_matrix(gains)
+    if isinstance(gains, np.ndarray) and gains.ndim == 3:
+        matrix = per_joint_matrix(spec, gains, scenario)
+    else:
+        matrix = spec.gain_matrix(gains)
     recorded = recorded_samples(record, matrix.shape[0])
     if scenario.mode == "arm":
         arm = arm_plant_of(scenario)
@@ -239,11 +244,27 @@ def finish(
     )
 
 
+def per_joint_matrix(spec: ControllerSpec, gains: np.ndarray, scenario: Scenario) -> np.ndarray:
+    """(B, J, n_gains) per-joint gains, each joint's checked like a gain matrix."""
+    if scenario.mode != "arm":
+        raise GainError(f"{spec.name}: gains per joint (B, J, n_gains) need mode: arm")
+    for j in range(gains.shape[1]):
+        spec.gain_matrix(gains[:, j, :])
+    return np.asarray(gains, dtype=float)
+
+
 def arm_gains(
     scenario: Scenario, spec: ControllerSpec, matrix: np.ndarray, joints: tuple[str, ...]
 ) -> np.ndarray:
     """(B, J, n_gains): the simulated gains on every joint but those in `fixed_gains`."""
-    gains = np.repeat(matrix[:, None, :], len(joints), axis=1)
+    if matrix.ndim == 3:
+        if matrix.shape[1] != len(joints):
+            raise GainError(
+                f"{spec.name}: gains for {matrix.shape[1]} joints, the arm moves {len(joints)}"
+            )
+        gains = matrix.copy()
+    else:
+        gains = np.repeat(matrix[:, None, :], len(joints), axis=1)
     for name, fixed in scenario.fixed_gains.items():
         row = spec.gain_matrix({**spec.defaults(), **fixed})[0]
         gains[:, joints.index(name), :] = row

@@ -106,7 +106,9 @@ def best_gain_document(result: TuneResult, study: str | None = None) -> dict[str
         }
     if result.pareto:
         document["pareto_front"] = result.pareto
-    if result.joint_results is not None:
+    if result.space.joints:
+        document["strategy"] = "per_joint"  # one search space of joints x gains
+    elif result.joint_results is not None:
         # each joint's own run, in tuning order; `gains` holds every joint's final gains
         document["strategy"] = "joint_by_joint"
         document["joint_by_joint"] = result.joint_results
@@ -126,9 +128,12 @@ def joint_gains(result: TuneResult) -> dict[str, dict[str, float]]:
             continue
         model, _ = load_model(sc.robot)
         moving = sc.joints or [str(model.names[j]) for j in range(1, model.njoints)]
+        own = {j: r["best_gains"] for j, r in (result.joint_results or {}).items()}
         for name in moving:
             fixed = sc.fixed_gains.get(name)
             values = {**controller.defaults(), **fixed} if fixed else dict(result.best_gains)
+            if name in own:  # joint by joint, or per joint: the joint's own
+                values = dict(own[name])
             gains.setdefault(name, {k: float(v) for k, v in values.items()})
     return gains
 

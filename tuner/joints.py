@@ -1,5 +1,7 @@
-"""Joint by joint: every moving joint of an arm its own gains, tuned one joint at a time
-with the others holding theirs, the usual practice on real arms.
+"""Every moving joint of an arm its own gains: joint by joint (one joint at a time, the
+others holding theirs, the usual practice on real arms), or all at once in one search
+space of joints x gains (`strategy: per_joint`, `tuner.space`), whose candidates are
+(J, n_gains) gain sets that the arm simulates as given.
 
 Joint k's run is an ordinary tuning run (`tuner.loop`) on the study's arm scenarios
 with `joint` set to it and `fixed_gains` holding every other moving joint at its gains
@@ -59,6 +61,25 @@ def moving_joints(scenarios: tuple[Scenario, ...]) -> list[str]:
     if not order:
         raise InputError("strategy: joint_by_joint: no joint moves in every scenario")
     return order
+
+
+def per_joint_joints(scenarios: tuple[Scenario, ...]) -> tuple[str, ...]:
+    """The joints of a per-joint space: every scenario moves the same joints (the arm's
+    order) and holds none by `fixed_gains`."""
+    if any(sc.mode != "arm" for sc in scenarios):
+        raise InputError("strategy: per_joint tunes arm scenarios (mode: arm) only")
+    lists = []
+    for sc in scenarios:
+        model, _ = load_model(sc.robot)
+        lists.append(tuple(sc.joints or [str(model.names[j]) for j in range(1, model.njoints)]))
+        if sc.fixed_gains:
+            raise InputError(
+                f"strategy: per_joint tunes every moving joint; scenario {sc.name!r} holds "
+                f"{', '.join(sc.fixed_gains)} by fixed_gains (use joint_by_joint, or drop them)"
+            )
+    if len(set(lists)) != 1:
+        raise InputError("strategy: per_joint needs every scenario to move the same joints")
+    return lists[0]
 
 
 def pinned(sc: Scenario, joint: str, held: dict[str, Gains]) -> Scenario:

@@ -20,6 +20,7 @@ from sim.cache import source_hash
 from sim.controllers import get_controller
 from sim.errors import InputError
 from sim.objective import FAILURE_PENALTY, ObjectiveWeights
+from sim.robot import joint_name
 from sim.scenario import Scenario
 from tuner.checkpoint import CheckpointError, CheckpointStore, RunState
 from tuner.constraints import Constraint
@@ -56,7 +57,7 @@ class TuneSpec:
     executor: ExecutorConfig = field(default_factory=ExecutorConfig)
     # one gain set for every simulated joint, or each moving joint its own, tuned one
     # joint at a time with the others held (`tuner.joints`)
-    strategy: Literal["shared", "joint_by_joint"] = "shared"
+    strategy: Literal["shared", "joint_by_joint", "per_joint"] = "shared"
 
     def __post_init__(self) -> None:
         if self.particles < 1:
@@ -107,6 +108,8 @@ class TuneSpec:
             "ranking": self.ranking(),
             "simulator": source_hash(),  # other physics: the history would not continue
         }
+        if self.strategy != "shared":  # so that shared runs keep their fingerprint
+            payload["strategy"] = self.strategy
         return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 
 
@@ -175,6 +178,16 @@ def run_tuning(
         return _tune(spec, checkpoint, executor, resume, on_iteration, should_stop, on_phase)
     finally:
         executor.close()
+
+
+def space_of(spec: TuneSpec) -> SearchSpace:
+    """The run's search space: one gain set, or per joint (`strategy: per_joint`)."""
+    joints: tuple[str, ...] = ()
+    if spec.strategy == "per_joint":
+        from tuner.joints import per_joint_joints
+
+        joints = per_joint_joints(spec.scenarios)
+    return search_space(get_controller(spec.controller), spec.search_space, joints)
 
 
 def _tune_joints(
@@ -263,7 +276,7 @@ def _tune(
     on_phase: PhaseCallback | None,
 ) -> TuneResult:
     started = time.perf_counter()
-    space = search_space(get_controller(spec.controller), spec.search_space)
+    space = space_of(spec)
     evaluator = Evaluator.of(spec, space, executor)
     engine = get_optimizer(spec.optimizer)
     optimizer = engine(
@@ -369,32 +382,44 @@ def _result(
         }
     robustness = None
     clock = time.perf_counter()
+    per_joint = space.joint_gains_dict(best_row) if space.joints else None
     if spec.robustness:
         measured = spec.robustness_scenarios or spec.scenarios
         if on_phase is not None:
             on_phase(f"measuring the best gains' margins on {len(measured)} scenario(s)")
-        gains = space.gains_dict(best_row)
-        robustness = {
-            sc.name: scenario_robustness(
-                sc, spec.controller, gains, spec.survival, weights=spec.weights, tuned=space.names
+        robustness = {}
+        for sc in measured:
+            gains, tuned, at = space.gains_dict(best_row), space.names, sc
+            if per_joint is not None:
+                # the scenario's joint with its gains, the others holding theirs
+                from tuner.joints import pinned
+
+                focus = joint_name(sc.robot, sc.joint)
+                gains = per_joint[focus]
+                tuned = list(dict.fromkeys(d.gain.name for d in space.dimensions))
+                at = pinned(sc, focus, per_joint)
+            robustness[sc.name] = scenario_robustness(
+                at, spec.controller, gains, spec.survival, weights=spec.weights, tuned=tuned
             ).to_dict()
-            for sc in measured
-        }
     w = spec.weights
     pareto = []
     for unit, values in pareto_points:
         pareto.append(
             {
-                "gains": space.gains_dict(space.to_gains(unit[None, :])[0]),
+                "gains": gains_of(space, space.to_gains(unit[None, :])[0]),
                 "rise_time_s": float(values[0] * w.rise_time_scale_s),
                 "overshoot_pct": float(values[1] * w.overshoot_scale_pct),
                 "steady_state_error_deg": float(values[2] * w.steady_state_error_scale_deg),
             }
         )
+    focus_gains = space.gains_dict(best_row)
+    if per_joint is not None:
+        spec, scenario_metrics = _pinned_result(spec, per_joint, scenario_metrics)
+        focus_gains = per_joint[joint_name(spec.scenarios[0].robot, spec.scenarios[0].joint)]
     return TuneResult(
         spec,
         space,
-        space.gains_dict(best_row),
+        focus_gains,
         best_objective,
         scenario_metrics,
         history,
@@ -407,4 +432,40 @@ def _result(
         validation,
         robustness,
         time.perf_counter() - clock,
+        None if per_joint is None else {j: {"best_gains": g} for j, g in per_joint.items()},
     )
+
+
+def _pinned_result(
+    spec: TuneSpec, per_joint: dict[str, dict[str, float]], metrics: dict[str, dict[str, Any]]
+) -> tuple[TuneSpec, dict[str, dict[str, Any]]]:
+    """A per-joint run's best gains as the best-gain file holds them: each scenario with
+    its joint simulated and the other joints held at their gains (`fixed_gains`), so
+    that re-simulating the file's scenarios with the joint's gains reproduces its
+    metrics; the objective there is that joint's J (the run's is the mean over joints)."""
+    from sim.runner import simulate
+    from tuner.joints import pinned
+
+    def at(scenarios: tuple[Scenario, ...]) -> tuple[Scenario, ...]:
+        return tuple(pinned(sc, joint_name(sc.robot, sc.joint), per_joint) for sc in scenarios)
+
+    held = replace(
+        spec,
+        strategy="shared",
+        scenarios=at(spec.scenarios),
+        validation=at(spec.validation),
+        robustness_scenarios=at(spec.robustness_scenarios),
+    )
+    rerun = {
+        sc.name: simulate(
+            sc, spec.controller, per_joint[joint_name(sc.robot, sc.joint)], weights=spec.weights
+        ).sample(0)
+        for sc in held.scenarios
+    }
+    assert set(rerun) == set(metrics)
+    return held, rerun
+
+
+def gains_of(space: SearchSpace, row: np.ndarray) -> dict[str, Any]:
+    """A gain set by name, per joint in a per-joint space."""
+    return space.joint_gains_dict(row) if space.joints else space.gains_dict(row)

@@ -3,6 +3,10 @@
 Optimisers see the unit box [0, 1]^d of the tuned gains; `to_gains` maps it onto the full
 gain matrix the simulator takes (log-scale gains map geometrically, fixed gains are
 filled in), and `to_unit` is its inverse.
+
+A per-joint space (`joints` given: arm mode, every moving joint its own gains) has one
+dimension per joint and tuned gain, named `joint.gain`, and maps onto (n, J, n_gains);
+an override keyed `joint.gain` applies to that joint only, one keyed `gain` to all.
 """
 
 from __future__ import annotations
@@ -45,6 +49,7 @@ class Dimension:
 
     gain: Gain
     column: int
+    joint: int = 0  # in a per-joint space, the joint's index in `SearchSpace.joints`
 
     def to_value(self, unit: np.ndarray) -> np.ndarray:
         u = np.clip(unit, 0.0, 1.0)
@@ -64,7 +69,8 @@ class Dimension:
 class SearchSpace:
     controller: ControllerSpec
     dimensions: tuple[Dimension, ...]
-    base: np.ndarray  # (n_gains,) defaults with fixed values applied
+    base: np.ndarray  # (n_gains,) defaults with fixed values applied; per joint (J, n_gains)
+    joints: tuple[str, ...] = ()  # a per-joint space: the moving joints, in the arm's order
 
     @property
     def dims(self) -> int:
@@ -72,43 +78,86 @@ class SearchSpace:
 
     @property
     def names(self) -> list[str]:
+        if self.joints:
+            return [f"{self.joints[d.joint]}.{d.gain.name}" for d in self.dimensions]
         return [d.gain.name for d in self.dimensions]
 
     def to_gains(self, unit: np.ndarray) -> np.ndarray:
-        """(n, d) unit points -> (n, n_gains) gain matrix in the controller's order."""
+        """(n, d) unit points -> (n, n_gains) gain matrix in the controller's order, or
+        (n, J, n_gains) in a per-joint space."""
         unit = np.atleast_2d(np.asarray(unit, dtype=float))
         if unit.shape[1] != self.dims:
             raise ValueError(f"expected points of {self.dims} dimensions, got {unit.shape[1]}")
-        gains = np.tile(self.base, (unit.shape[0], 1))
+        gains = np.repeat(self.base[None, ...], unit.shape[0], axis=0)
         for j, dim in enumerate(self.dimensions):
-            gains[:, dim.column] = dim.to_value(unit[:, j])
+            if self.joints:
+                gains[:, dim.joint, dim.column] = dim.to_value(unit[:, j])
+            else:
+                gains[:, dim.column] = dim.to_value(unit[:, j])
         return gains
 
     def to_unit(self, gains: np.ndarray) -> np.ndarray:
-        """(n, n_gains) gain matrix -> (n, d) unit points (the tuned columns only)."""
-        gains = np.atleast_2d(np.asarray(gains, dtype=float))
+        """The inverse of `to_gains` (the tuned entries only)."""
+        gains = np.asarray(gains, dtype=float)
+        if self.joints:
+            gains = gains.reshape(-1, len(self.joints), gains.shape[-1])
+            return np.column_stack(
+                [d.to_unit(gains[:, d.joint, d.column]) for d in self.dimensions]
+            )
+        gains = np.atleast_2d(gains)
         return np.column_stack([d.to_unit(gains[:, d.column]) for d in self.dimensions])
 
     def gains_dict(self, gains_row: np.ndarray) -> dict[str, float]:
-        return {g.name: float(v) for g, v in zip(self.controller.gains, gains_row, strict=True)}
+        """One gain set by name; in a per-joint space the first joint's (see
+        `joint_gains_dict`)."""
+        row = gains_row[0] if self.joints else gains_row
+        return {g.name: float(v) for g, v in zip(self.controller.gains, row, strict=True)}
+
+    def joint_gains_dict(self, gains_row: np.ndarray) -> dict[str, dict[str, float]]:
+        """Per joint, by name: a per-joint space's (J, n_gains) row."""
+        return {
+            joint: {g.name: float(v) for g, v in zip(self.controller.gains, row, strict=True)}
+            for joint, row in zip(self.joints, gains_row, strict=True)
+        }
 
 
 def search_space(
-    spec: ControllerSpec, overrides: Mapping[str, GainOverride] | None = None
+    spec: ControllerSpec,
+    overrides: Mapping[str, GainOverride] | None = None,
+    joints: tuple[str, ...] = (),
 ) -> SearchSpace:
-    """The controller's declared space with a study's overrides applied."""
+    """The controller's declared space with a study's overrides applied; with `joints`,
+    one gain set per joint (overrides keyed `joint.gain` for one joint)."""
     overrides = dict(overrides or {})
-    unknown = sorted(set(overrides) - set(spec.gain_names))
+    valid = set(spec.gain_names) | {f"{j}.{g}" for j in joints for g in spec.gain_names}
+    unknown = sorted(set(overrides) - valid)
     if unknown:
         raise GainError(
             f"search_space.{spec.name}: unknown gain(s) {', '.join(unknown)}; "
             f"gains: {', '.join(spec.gain_names)}"
+            + (f", or joint.gain for the joints {', '.join(joints)}" if joints else "")
         )
+    if not joints:
+        base, dimensions = _gain_dimensions(spec, overrides, "", 0)
+        return SearchSpace(spec, tuple(dimensions), base)
+    bases, every = [], []
+    for j, joint in enumerate(joints):
+        base, dimensions = _gain_dimensions(spec, overrides, joint, j)
+        bases.append(base)
+        every.extend(dimensions)
+    return SearchSpace(spec, tuple(every), np.stack(bases), joints)
+
+
+def _gain_dimensions(
+    spec: ControllerSpec, overrides: Mapping[str, GainOverride], joint: str, index: int
+) -> tuple[np.ndarray, list[Dimension]]:
+    """One gain set's defaults with fixed values, and its tuned dimensions."""
     base = np.array([g.default for g in spec.gains])
     dimensions = []
+    prefix = f"{joint}." if joint else ""
     for column, gain in enumerate(spec.gains):
-        change = overrides.get(gain.name, GainOverride())
-        where = f"search_space.{spec.name}.{gain.name}"
+        change = overrides.get(f"{prefix}{gain.name}", overrides.get(gain.name, GainOverride()))
+        where = f"search_space.{spec.name}.{prefix}{gain.name}"
         if change.fixed is not None:
             _check_within(gain, change.fixed, where)
             base[column] = change.fixed
@@ -129,10 +178,13 @@ def search_space(
             continue
         default = min(max(gain.default, low), high)
         narrowed = Gain(gain.name, low, high, default, gain.unit, scale, True, gain.doc)
-        dimensions.append(Dimension(narrowed, column))
+        dimensions.append(Dimension(narrowed, column, index))
     if not dimensions:
-        raise GainError(f"search_space.{spec.name}: every gain is fixed; nothing to tune")
-    return SearchSpace(spec, tuple(dimensions), base)
+        raise GainError(
+            f"search_space.{spec.name}: every gain{' of ' + joint if joint else ''} is fixed; "
+            "nothing to tune"
+        )
+    return base, dimensions
 
 
 def _check_within(gain: Gain, value: float, where: str) -> None:

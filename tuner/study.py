@@ -168,7 +168,7 @@ class StudyFile(_Strict):
     controllers: list[str] = Field(default_factory=lambda: list(PAPER_CONTROLLERS), min_length=1)
     # arm mode: one gain set for all simulated joints, or each moving joint its own,
     # tuned one at a time with the others held (`tuner.joints`)
-    strategy: Literal["shared", "joint_by_joint"] = "shared"
+    strategy: Literal["shared", "joint_by_joint", "per_joint"] = "shared"
     optimizer: OptimizerSpec = Field(default_factory=OptimizerSpec)
     executor: ExecutorSpec = Field(default_factory=ExecutorSpec)
     objective: ObjectiveSpec = Field(default_factory=ObjectiveSpec)
@@ -284,12 +284,16 @@ def study_from_mapping(data: Any, source: str, base_dir: Path) -> Study:
             f"{source}: scenarios: names must be unique across scenarios and validation "
             f"({', '.join(duplicates)})"
         )
-    _check_search_space(spec, source)
-    if spec.strategy == "joint_by_joint":
-        from tuner.joints import moving_joints
+    if spec.strategy != "per_joint":  # a per-joint space is checked with its joints
+        _check_search_space(spec, source)
+    if spec.strategy != "shared":
+        from tuner.joints import moving_joints, per_joint_joints
 
         try:
-            moving_joints(tuple(scenarios))
+            if spec.strategy == "joint_by_joint":
+                moving_joints(tuple(scenarios))
+            else:
+                _check_search_space(spec, source, per_joint_joints(tuple(scenarios)))
         except InputError as e:
             raise StudyError(f"{source}: {e}") from None
     return Study(spec, scenarios, None, validation, bases)
@@ -352,7 +356,7 @@ def entry_data(
     return data, entry.vary, f"{where} ({entry.file})"
 
 
-def _check_search_space(spec: StudyFile, source: str) -> None:
+def _check_search_space(spec: StudyFile, source: str, joints: tuple[str, ...] = ()) -> None:
     from sim.controllers import GainError
     from tuner.space import search_space
 
@@ -363,7 +367,7 @@ def _check_search_space(spec: StudyFile, source: str) -> None:
                 f"controllers: {', '.join(CONTROLLERS)}"
             )
         try:
-            search_space(CONTROLLERS[controller], overrides)
+            search_space(CONTROLLERS[controller], overrides, joints)
         except GainError as e:
             raise StudyError(f"{source}: {e}") from None
 

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from sim.errors import InputError
 from sim.runner import simulate
 from sim.scenario import Scenario
 from tuner.checkpoint import MemoryCheckpoint
@@ -120,3 +121,55 @@ def test_joint_by_joint_needs_arm_scenarios() -> None:
             "test",
             Path("."),
         )
+
+
+def per_joint_spec(**changes: Any) -> TuneSpec:
+    return spec(strategy="per_joint", **changes)
+
+
+def test_per_joint_gains_simulate_as_each_joint_holding_its_own() -> None:
+    """(B, J, n_gains) in one batch against the same gains given as `fixed_gains` (one
+    run per candidate), joint by joint to the bit."""
+    from sim.controllers import get_controller
+
+    pid = get_controller("pid")
+    rng = np.random.default_rng(0)
+    shoulder = pid.gain_matrix({"kp": rng.uniform(2e3, 2e4, 3), "kd": rng.uniform(50, 500, 3)})
+    elbow = pid.gain_matrix({"kp": rng.uniform(500, 5e3, 3), "kd": rng.uniform(20, 200, 3)})
+    scenario = Scenario.model_validate(ARM)
+    batch = simulate(scenario, "pid", np.stack([shoulder, elbow], axis=1))
+    for b in range(3):
+        held = scenario.replace(
+            fixed_gains={"shoulder_lift_joint": dict(zip(pid.gain_names, shoulder[b], strict=True))}
+        )
+        alone = simulate(held, "pid", elbow[b][None, :])
+        assert batch.joints is not None and alone.joints is not None
+        for joint in JOINTS:
+            for key, values in alone.joints[joint].metrics.items():
+                np.testing.assert_array_equal(batch.joints[joint].metrics[key][b], values[0])
+    with pytest.raises(InputError, match="need mode: arm"):
+        simulate(Scenario(), "pid", np.stack([shoulder, elbow], axis=1))
+
+
+def test_per_joint_tunes_joints_x_gains_with_per_joint_bounds() -> None:
+    result = run_tuning(per_joint_spec(search_space={"pid": {"elbow_joint.kp": {"high": 5000.0}}}))
+    assert result.space.names == [f"{j}.{g}" for j in JOINTS for g in ("kp", "ki", "kd")]
+    document = best_gain_document(result)
+    assert document["strategy"] == "per_joint"
+    gains = document["gains"]
+    assert list(gains) == JOINTS and gains["shoulder_lift_joint"] != gains["elbow_joint"]
+    assert gains["elbow_joint"]["kp"] <= 5000.0
+    # the file's scenario holds the other joint at its gains: it re-simulates exactly
+    best = parse_best_gains(dump_yaml(document), "test")
+    held = best.scenarios["arm-step"]
+    assert held.fixed_gains == {"shoulder_lift_joint": gains["shoulder_lift_joint"]}
+    again = simulate(held, "pid", best.joint_gains("elbow_joint")).sample(0)
+    assert again == document["scenarios"]["arm-step"]["metrics"]
+
+
+def test_per_joint_refuses_what_it_cannot_tune() -> None:
+    with pytest.raises(StudyError, match="unknown gain.*wrist_1_joint.kp"):
+        per_joint_spec(search_space={"pid": {"wrist_1_joint.kp": {"high": 10.0}}})
+    held = {**ARM, "fixed_gains": {"shoulder_lift_joint": {"kp": 1000.0}}}
+    with pytest.raises(StudyError, match="holds shoulder_lift_joint by fixed_gains"):
+        spec(strategy="per_joint", scenarios=[held])
