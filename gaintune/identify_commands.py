@@ -21,20 +21,27 @@ GainsOption = Annotated[
     Path | None,
     typer.Option(help="its gains: a gains YAML or best-gain file (default: the declared defaults)"),
 ]
+SetOption = Annotated[
+    list[str] | None,
+    typer.Option("--set", help="one of its gains: name=value (repeatable; over --gains)"),
+]
 
 
 def _controller_gains(
-    controller: str, gains: Path | None, scenario: Scenario
+    controller: str, gains: Path | None, assignments: list[str] | None, scenario: Scenario
 ) -> tuple[str, dict[str, float]]:
-    from gaintune.cli import load_gains_file
+    """The gains that run on the robot: the declared defaults, a file's, and --set."""
+    from gaintune.cli import load_gains_file, parse_assignments
     from sim.controllers import get_controller
 
     spec = get_controller(controller)
-    if gains is None:
-        return spec.name, spec.defaults()
-    named, values, _, _ = load_gains_file(gains, str(scenario.joint))
-    if named is not None and named != spec.name:
-        raise InputError(f"--gains: the file holds {named} gains, not {spec.name} gains")
+    values = spec.defaults()
+    if gains is not None:
+        named, given, _, _ = load_gains_file(gains, str(scenario.joint))
+        if named is not None and named != spec.name:
+            raise InputError(f"--gains: the file holds {named} gains, not {spec.name} gains")
+        values.update(given)
+    values.update(parse_assignments(assignments or []))
     spec.gain_matrix(values)  # names and bounds, before anything runs
     return spec.name, values
 
@@ -71,6 +78,7 @@ def excite(
     duration_s: Annotated[float, typer.Option(help="length of the plan")] = 8.0,
     controller: ControllerOption = "pid",
     gains: GainsOption = None,
+    set_: SetOption = None,
     seed: Annotated[int, typer.Option(help="the random steps' seed")] = 0,
 ) -> None:
     """Write an excitation plan for the robot's controller to follow while q is logged.
@@ -85,7 +93,7 @@ def excite(
         if kind not in KINDS:
             raise InputError(f"--kind: {kind!r} is not one of {', '.join(KINDS)}")
         base = load_scenario(scenario)
-        name, values = _controller_gains(controller, gains, base)
+        name, values = _controller_gains(controller, gains, set_, base)
         plan = make_plan(
             base,
             cast("Kind", kind),
@@ -126,6 +134,7 @@ def identify(
     ] = "coulomb,viscous,inertia_scale",
     controller: ControllerOption = "pid",
     gains: GainsOption = None,
+    set_: SetOption = None,
     out: Annotated[Path | None, typer.Option(help="calibrated scenario YAML to write")] = None,
     plot: Annotated[Path | None, typer.Option(help="PNG: recorded vs simulated")] = None,
     method: Annotated[str, typer.Option(help="least_squares or cmaes")] = "least_squares",
@@ -147,7 +156,7 @@ def identify(
         if method not in ("least_squares", "cmaes"):
             raise InputError(f"--method: {method!r} is not least_squares or cmaes")
         base = load_scenario(scenario)
-        name, values = _controller_gains(controller, gains, base)
+        name, values = _controller_gains(controller, gains, set_, base)
         recorded = read_log(log, base.step_s)
         names = [n.strip() for n in fit.split(",") if n.strip()]
         started = time.monotonic()

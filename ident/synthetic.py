@@ -5,7 +5,8 @@ The plan's reference drives the true scenario with the robot's controller, and t
 recorded angle gets the measurement noise of the paper's SNR (124 dB of the reference's
 power, `sim.signals.noise_sigma`) from its own seeded stream.
 
-    python -m ident.synthetic TRUTH.yaml PLAN.csv GAINS.yaml OUT.csv [--snr-db 124]
+    python -m ident.synthetic TRUTH.yaml PLAN.csv OUT.csv [--controller pid]
+        [--set kp=300 ...] [--snr-db 124] [--seed 0]
 """
 
 from __future__ import annotations
@@ -58,20 +59,21 @@ def write_log(log: RobotLog, path: str | Path) -> None:
 
 
 def main() -> None:
-    from tuner.gains_file import read_gains
+    from gaintune.cli import parse_assignments
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("truth", type=Path)
     parser.add_argument("plan", type=Path)
-    parser.add_argument("gains", type=Path)
     parser.add_argument("out", type=Path)
+    parser.add_argument("--controller", default="pid")
+    parser.add_argument("--set", dest="assignments", action="append", default=[])
     parser.add_argument("--snr-db", type=float, default=PAPER_POSITION_SNR_DB)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     truth = load_scenario(args.truth)
     plan = np.loadtxt(args.plan, delimiter=",", skiprows=1)
-    controller, gains = read_gains(args.gains, str(truth.joint))
-    log = synthetic_log(truth, plan[:, 1], controller or "pid", gains, args.snr_db, args.seed)
+    gains = parse_assignments(args.assignments)
+    log = synthetic_log(truth, plan[:, 1], args.controller, gains, args.snr_db, args.seed)
     write_log(log, args.out)
 
 

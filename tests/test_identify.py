@@ -21,7 +21,9 @@ from sim.scenario import Scenario, load_scenario, scenario_from_mapping
 from tests.robots.two_link import TwoLink
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "studies" / "examples" / "identify"
+ELBOW = str(EXAMPLE / "scenarios" / "elbow.yaml")
 ROBOT_GAINS = {"kp": 300.0, "ki": 100.0, "kd": 20.0}
+ROBOT_SET = ["--set", "kp=300", "--set", "ki=100", "--set", "kd=20"]  # the example's robot
 BAND_HZ = (0.5, 3.0)
 
 
@@ -199,7 +201,14 @@ def test_a_bad_log_exits_2_with_one_line_and_writes_nothing(tmp_path: Path, case
     out = tmp_path / "calibrated.yaml"
     result = CliRunner().invoke(
         app,
-        ["identify", str(log), "--scenario", str(EXAMPLE / "elbow.yaml"), "--out", str(out)],
+        [
+            "identify",
+            str(log),
+            "--scenario",
+            ELBOW,
+            "--out",
+            str(out),
+        ],
     )
     assert result.exit_code == 2, result.output
     lines = [line for line in result.output.splitlines() if line.strip()]
@@ -224,8 +233,8 @@ def test_a_fit_that_cannot_explain_the_log_is_refused(tmp_path: Path) -> None:
     result = CliRunner().invoke(
         app,
         [
-            "identify", str(EXAMPLE / "log.csv"), "--scenario", str(EXAMPLE / "elbow.yaml"),
-            "--gains", str(EXAMPLE / "robot_gains.yaml"), "--fit", "viscous", "--starts", "1",
+            "identify", str(EXAMPLE / "log.csv"), "--scenario", ELBOW,
+            *ROBOT_SET, "--fit", "viscous", "--starts", "1",
             "--out", str(out),
         ],
     )  # fmt: skip
@@ -249,9 +258,9 @@ def test_the_worked_example_reproduces_its_calibrated_scenario(tmp_path: Path) -
     excited = runner.invoke(
         app,
         [
-            "excite", str(EXAMPLE / "elbow.yaml"), "--out", str(plan), "--kind", "multisine",
+            "excite", ELBOW, "--out", str(plan), "--kind", "multisine",
             "--amplitude-rad", "0.2", "--band-hz", "0.4", "3", "--duration-s", "6",
-            "--gains", str(EXAMPLE / "robot_gains.yaml"),
+            *ROBOT_SET,
         ],
     )  # fmt: skip
     assert excited.exit_code == 0, excited.output
@@ -264,19 +273,19 @@ def test_the_worked_example_reproduces_its_calibrated_scenario(tmp_path: Path) -
     identified = runner.invoke(
         app,
         [
-            "identify", str(EXAMPLE / "log.csv"), "--scenario", str(EXAMPLE / "elbow.yaml"),
-            "--gains", str(EXAMPLE / "robot_gains.yaml"),
+            "identify", str(EXAMPLE / "log.csv"), "--scenario", ELBOW,
+            *ROBOT_SET,
             "--fit", "coulomb,viscous,inertia_scale,payload_mass,delay", "--out", str(out),
             "--plot", str(tmp_path / "fit.png"),
         ],
     )  # fmt: skip
     assert identified.exit_code == 0, identified.output
-    truth = load_scenario(EXAMPLE / "truth.yaml")
+    truth = load_scenario(EXAMPLE / "scenarios" / "truth.yaml")
     calibrated = load_scenario(out)
     assert calibrated.control_delay_steps == truth.control_delay_steps
     assert calibrated.inertia_scale == pytest.approx(truth.inertia_scale, rel=0.01)
     assert calibrated.friction.viscous_nm_s == pytest.approx(truth.friction.viscous_nm_s, rel=0.01)
-    shipped_calibrated = yaml.safe_load((EXAMPLE / "calibrated.yaml").read_text())
+    shipped_calibrated = yaml.safe_load((EXAMPLE / "scenarios" / "calibrated.yaml").read_text())
     written = yaml.safe_load(out.read_text())
     for key in ("inertia_scale", "control_delay_steps"):
         assert written[key] == pytest.approx(shipped_calibrated[key], rel=1e-6), key
@@ -298,3 +307,27 @@ def test_the_worked_example_reproduces_its_calibrated_scenario(tmp_path: Path) -
     exported = runner.invoke(app, ["export", str(best), "--format", "ros2_control"])
     assert exported.exit_code == 0, exported.output
     assert "elbow" in exported.output
+
+
+def test_the_robot_s_gains_come_from_a_file_or_set_and_a_wrong_file_is_named(
+    tmp_path: Path,
+) -> None:
+    scenario = ELBOW
+    plan = ["--kind", "steps", "--band-hz", "0.5", "3", "--duration-s", "4"]
+    gains = tmp_path / "gains.yaml"
+    gains.write_text(yaml.safe_dump({"controller": "pid", "gains": ROBOT_GAINS}))
+    runner = CliRunner()
+    by_file = runner.invoke(
+        app, ["excite", scenario, "--out", str(tmp_path / "a.csv"), *plan, "--gains", str(gains)]
+    )
+    by_set = runner.invoke(
+        app, ["excite", scenario, "--out", str(tmp_path / "b.csv"), *plan, *ROBOT_SET]
+    )
+    assert by_file.exit_code == 0 and by_set.exit_code == 0, by_file.output + by_set.output
+    assert (tmp_path / "a.csv").read_text() == (tmp_path / "b.csv").read_text()
+    gains.write_text(yaml.safe_dump({"controller": "smc", "gains": {"c": 10.0}}))
+    wrong = runner.invoke(
+        app, ["excite", scenario, "--out", str(tmp_path / "c.csv"), "--gains", str(gains)]
+    )
+    assert wrong.exit_code == 2 and "holds smc gains, not pid" in wrong.output
+    assert not (tmp_path / "c.csv").exists()

@@ -1,7 +1,7 @@
 # The simulated robot behind log.csv: the plant `gaintune identify` has to find. identify
 # never reads this file; the tests compare its result with it.
 name: elbow-truth
-robot: {urdf: arm.urdf}
+robot: {urdf: ../arm.urdf}
 joint: elbow
 home: [0.4, 0.0]
 duration_s: 1.5

@@ -1,7 +1,7 @@
 # The elbow of the arm as its URDF describes it: the model before calibration. URDF
 # limits: 20 Nm, 4 rad/s, +-2.5 rad; no friction declared for this joint.
 name: elbow
-robot: {urdf: arm.urdf}
+robot: {urdf: ../arm.urdf}
 joint: elbow
 home: [0.4, 0.0]          # shoulder held at 0.4 rad
 duration_s: 1.5

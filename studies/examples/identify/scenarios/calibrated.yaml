@@ -1,6 +1,6 @@
 name: elbow
 robot:
-  urdf: arm.urdf
+  urdf: ../arm.urdf
   root_joint: fixed
 joint: elbow
 home:
@@ -23,7 +23,7 @@ payload:
   frame: tool0
 inertia_scale: 1.3999999296057037
 calibration:
-  log: log.csv
+  log: ../log.csv
   samples: 6000
   rms_residual_rad: 3.8434894092331434e-08
   r_squared: 0.9999999999718913
