@@ -18,7 +18,7 @@ iteration and gives the result an uninterrupted run gives.
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from sim.controllers import get_controller
 from sim.errors import InputError
@@ -26,6 +26,9 @@ from sim.robot import joint_name, load_model
 from sim.scenario import Scenario
 from tuner.checkpoint import CheckpointStore, RunState
 from tuner.space import search_space
+
+if TYPE_CHECKING:
+    from tuner.loop import TuneSpec
 
 Gains = dict[str, float]
 
@@ -95,5 +98,17 @@ def starting_gains(controller: str, overrides: Any) -> Gains:
     return space.gains_dict(space.base)
 
 
-def joint_label(sc: Scenario, joint: str) -> str:
-    return joint_name(sc.robot, joint)
+def held_run(spec: TuneSpec, held: dict[str, Gains], joint: str | None = None) -> TuneSpec:
+    """The run with `joint` (or each scenario's own `joint`) simulated in every scenario,
+    training, validation and margins alike, and the other joints held at `held`."""
+
+    def at(scenarios: tuple[Scenario, ...]) -> tuple[Scenario, ...]:
+        return tuple(pinned(sc, joint or joint_name(sc.robot, sc.joint), held) for sc in scenarios)
+
+    return replace(
+        spec,
+        strategy="shared",
+        scenarios=at(spec.scenarios),
+        validation=at(spec.validation),
+        robustness_scenarios=at(spec.robustness_scenarios),
+    )

@@ -201,7 +201,7 @@ def _tune_joints(
 ) -> TuneResult:
     """Each moving joint in turn (`tuner.joints`); iterations are numbered across the
     joints, so the run's progress goes from 1 to `spec.total_iterations`."""
-    from tuner.joints import StagedCheckpoint, moving_joints, pinned, starting_gains
+    from tuner.joints import StagedCheckpoint, held_run, moving_joints, starting_gains
 
     order = moving_joints(spec.scenarios)
     held = {name: starting_gains(spec.controller, spec.search_space) for name in order}
@@ -231,17 +231,8 @@ def _tune_joints(
             if on_iteration is not None:
                 on_iteration(replace(record, iteration=record.iteration + offset))
 
-        def at(scenarios: tuple[Scenario, ...], joint: str = joint) -> tuple[Scenario, ...]:
-            return tuple(pinned(sc, joint, held) for sc in scenarios)
-
-        run = replace(
-            spec,
-            strategy="shared",
-            seed=spec.seed + k,  # each joint's swarm its own start
-            scenarios=at(spec.scenarios),
-            validation=at(spec.validation),
-            robustness_scenarios=at(spec.robustness_scenarios),
-        )
+        # each joint's swarm its own start
+        run = replace(held_run(spec, held, joint), seed=spec.seed + k)
         store = None if checkpoint is None else StagedCheckpoint(checkpoint, stage)
         result = _tune(
             run, store, executor, resume and k == start, renumbered, should_stop, on_phase
@@ -444,18 +435,9 @@ def _pinned_result(
     that re-simulating the file's scenarios with the joint's gains reproduces its
     metrics; the objective there is that joint's J (the run's is the mean over joints)."""
     from sim.runner import simulate
-    from tuner.joints import pinned
+    from tuner.joints import held_run
 
-    def at(scenarios: tuple[Scenario, ...]) -> tuple[Scenario, ...]:
-        return tuple(pinned(sc, joint_name(sc.robot, sc.joint), per_joint) for sc in scenarios)
-
-    held = replace(
-        spec,
-        strategy="shared",
-        scenarios=at(spec.scenarios),
-        validation=at(spec.validation),
-        robustness_scenarios=at(spec.robustness_scenarios),
-    )
+    held = held_run(spec, per_joint)
     rerun = {
         sc.name: simulate(
             sc, spec.controller, per_joint[joint_name(sc.robot, sc.joint)], weights=spec.weights
