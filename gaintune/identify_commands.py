@@ -6,13 +6,16 @@ from __future__ import annotations
 import os
 import time
 from pathlib import Path
-from typing import Annotated, Any, cast
+from typing import TYPE_CHECKING, Annotated, Any, cast
 
 import typer
 
 from gaintune.console import console, err_console, user_errors
 from sim.errors import InputError
 from sim.scenario import Scenario
+
+if TYPE_CHECKING:
+    from ident.fit import FitResult, Method
 
 ControllerOption = Annotated[
     str, typer.Option(help="the controller that runs on the robot (pid, ros2_pid, ...)")
@@ -124,7 +127,7 @@ def excite(
 
 
 def identify(
-    log: Annotated[Path, typer.Argument(help="CSV log: t (s), q (rad), r (rad)")],
+    log: Annotated[Path, typer.Argument(help="CSV log: t (s), q (rad), and r (rad) or tau (Nm)")],
     scenario: Annotated[Path, typer.Option(help="the base scenario YAML of the joint")],
     fit: Annotated[
         str,
@@ -142,13 +145,16 @@ def identify(
     max_delay_steps: Annotated[int, typer.Option(min=0, max=100)] = 5,
     seed: Annotated[int, typer.Option(help="seed of the random starts")] = 0,
 ) -> None:
-    """Fit the plant's parameters so that the simulated closed loop replays the log.
+    """Fit the plant's parameters to a log of the robot.
 
-    The log's reference drives the base scenario with the controller and gains that
-    ran on the robot; nothing is written when the log is unusable or the fit does not
-    converge (exit code 2)."""
+    A log of the reference `r`: the reference drives the base scenario with the
+    controller and gains that ran on the robot, and the simulated angle is fitted to the
+    recorded one. A log of the applied torque `tau`: the joint's inverse dynamics are
+    fitted to it (no controller involved). Nothing is written when the log is unusable
+    or the fit does not converge (exit code 2)."""
     from ident.fit import identify as run_identify
-    from ident.log import read_log
+    from ident.log import TorqueLog, read_log
+    from ident.regression import TorqueFit, identify_torque
     from sim.scenario import load_scenario
     from tuner.export import dump_yaml
 
@@ -160,24 +166,34 @@ def identify(
         recorded = read_log(log, base.step_s)
         names = [n.strip() for n in fit.split(",") if n.strip()]
         started = time.monotonic()
-        result = run_identify(
-            base,
-            recorded,
-            name,
-            values,
-            names,
-            method=method,  # type: ignore[arg-type]
-            starts=starts,
-            max_delay_steps=max_delay_steps,
-            seed=seed,
-            progress=lambda what: err_console.print(f"identify: {what}", highlight=False),
-        )
-    elapsed = time.monotonic() - started
-    console.print(
-        f"{log}: {recorded.samples} samples, {result.evaluations} simulations in {elapsed:.1f} s;"
-        f" RMS residual {result.rms_residual_rad:.3g} rad, R^2 of the tracking error "
-        f"{result.r_squared:.6f}"
-    )
+        result: FitResult | TorqueFit
+        if isinstance(recorded, TorqueLog):
+            result = identify_torque(base, recorded, names)
+            summary = (
+                f"{result.samples_used} of {recorded.samples} samples (the joint moving), "
+                f"inverse dynamics; RMS residual {result.rms_residual_nm:.3g} Nm, R^2 of the "
+                f"torque {result.r_squared:.6f}"
+            )
+        else:
+            result = run_identify(
+                base,
+                recorded,
+                name,
+                values,
+                names,
+                method=cast("Method", method),
+                starts=starts,
+                max_delay_steps=max_delay_steps,
+                seed=seed,
+                progress=lambda what: err_console.print(f"identify: {what}", highlight=False),
+            )
+            summary = (
+                f"{recorded.samples} samples, {result.evaluations} simulations in "
+                f"{time.monotonic() - started:.1f} s; RMS residual "
+                f"{result.rms_residual_rad:.3g} rad, R^2 of the tracking error "
+                f"{result.r_squared:.6f}"
+            )
+    console.print(f"{log}: {summary}", soft_wrap=True, highlight=False)
     for key, value in result.fitted.items():
         console.print(
             f"  {key:14s} {value.value:12.6g} {value.unit:9s} "
@@ -189,7 +205,10 @@ def identify(
         out.write_text(dump_yaml(portable(result.scenario, out.parent)))
         console.print(f"wrote {out}")
     if plot is not None:
-        from gaintune.plots import save_fit_plot
+        from gaintune.plots import save_fit_plot, save_torque_fit_plot
 
-        save_fit_plot(result, plot)
+        if isinstance(result, TorqueFit):
+            save_torque_fit_plot(result, plot)
+        else:
+            save_fit_plot(result, plot)
         console.print(f"wrote {plot}")

@@ -18,6 +18,7 @@ from sim.scenario import robot_label
 
 if TYPE_CHECKING:
     from ident.fit import FitResult
+    from ident.regression import TorqueFit
 
 
 def _save(fig: Figure, path: str | Path, dpi: int = 110) -> Path:
@@ -167,6 +168,26 @@ def save_fit_plot(result: FitResult, path: str | Path) -> Path:
     axes[1].plot(log.time_s, np.degrees(result.simulated_rad - log.position_rad), lw=0.8)
     axes[0].set_ylabel("joint angle (deg)")
     axes[1].set_ylabel("simulated - recorded (deg)")
+    axes[1].set_xlabel("time (s)")
+    fitted = ", ".join(f"{k} {v.value:.4g}" for k, v in result.fitted.items())
+    axes[0].set_title(f"{Path(log.path).name}: R^2 {result.r_squared:.5f}; {fitted}", fontsize=9)
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="best", fontsize=8)
+    fig.tight_layout()
+    return _save(fig, path, 110)
+
+
+def save_torque_fit_plot(result: TorqueFit, path: str | Path) -> Path:
+    """An identification from a torque log: the recorded and the fitted model's torque
+    (where the joint moved), and the angle."""
+    log = result.log
+    fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
+    axes[0].plot(log.time_s, log.torque_nm, lw=1.4, label="recorded")
+    axes[0].plot(log.time_s, result.predicted_nm, lw=0.9, label="fitted model")
+    axes[1].plot(log.time_s, np.degrees(log.position_rad), lw=1.0)
+    axes[0].set_ylabel("torque at the joint (Nm)")
+    axes[1].set_ylabel("joint angle (deg)")
     axes[1].set_xlabel("time (s)")
     fitted = ", ".join(f"{k} {v.value:.4g}" for k, v in result.fitted.items())
     axes[0].set_title(f"{Path(log.path).name}: R^2 {result.r_squared:.5f}; {fitted}", fontsize=9)

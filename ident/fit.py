@@ -75,17 +75,17 @@ class Parameter:
         return (value - self.low) / (self.high - self.low)
 
 
-def _friction(sc: Scenario, **change: float) -> Scenario:
+def with_friction(sc: Scenario, **change: float) -> Scenario:
     return sc.model_copy(update={"friction": sc.friction.model_copy(update=change)})
 
 
-def _payload(sc: Scenario, mass_kg: float, frame: str) -> Scenario:
+def with_payload_mass(sc: Scenario, mass_kg: float, frame: str) -> Scenario:
     # a payload held throughout the log; below a gram it is no payload
     payload = Payload(mass_kg=mass_kg, t_s=0.0, frame=frame) if mass_kg > 1e-3 else None
     return sc.model_copy(update={"payload": payload})
 
 
-def _drive(sc: Scenario) -> tuple[float, float]:
+def simulated_friction(sc: Scenario) -> tuple[float, float]:
     """The friction the scenario simulates: its own, else the robot's defaults."""
     from sim.robot import joint_drive, joint_index
 
@@ -100,6 +100,14 @@ def _payload_mass(sc: Scenario) -> float:
     return sc.payload.mass_kg if sc.payload is not None else 0.0
 
 
+def _coulomb(sc: Scenario) -> float:
+    return simulated_friction(sc)[0]
+
+
+def _viscous(sc: Scenario) -> float:
+    return simulated_friction(sc)[1]
+
+
 def parameters(base: Scenario, names: Sequence[str], torque_limit_nm: float) -> list[Parameter]:
     """The continuous parameters named in `--fit` (delay is enumerated apart), bounded
     by the joint's torque limit where they are torques."""
@@ -109,14 +117,14 @@ def parameters(base: Scenario, names: Sequence[str], torque_limit_nm: float) -> 
         p.name: p
         for p in (
             Parameter("coulomb", "Nm", 0.0, 0.5 * tau, False,
-                      lambda sc, v: _friction(sc, coulomb_nm=v), lambda sc: _drive(sc)[0]),
+                      lambda sc, v: with_friction(sc, coulomb_nm=v), _coulomb),
             Parameter("viscous", "Nm s/rad", 0.0, 2.0 * tau, False,
-                      lambda sc, v: _friction(sc, viscous_nm_s=v), lambda sc: _drive(sc)[1]),
+                      lambda sc, v: with_friction(sc, viscous_nm_s=v), _viscous),
             Parameter("inertia_scale", "", 0.1, 10.0, True,
                       lambda sc, v: sc.model_copy(update={"inertia_scale": v}),
                       lambda sc: sc.inertia_scale),
             Parameter("payload_mass", "kg", 0.0, 20.0, False,
-                      lambda sc, v: _payload(sc, v, frame), _payload_mass),
+                      lambda sc, v: with_payload_mass(sc, v, frame), _payload_mass),
             Parameter("actuator", "", 0.2, 5.0, True,
                       lambda sc, v: sc.model_copy(update={"actuator_gain": v}),
                       lambda sc: sc.actuator_gain),
@@ -296,7 +304,14 @@ def identify(
         fitted["delay"] = FittedValue(
             value=float(delay), ci95_low=float(delay), ci95_high=float(delay), unit="steps"
         )
-    calibrated = _calibrated(base, scenario, log, ss_res, r_squared, fitted)
+    record = Calibration(
+        log=log.path,
+        samples=log.samples,
+        rms_residual_rad=math.sqrt(ss_res / n),
+        r_squared=r_squared,
+        fitted=fitted,
+    )
+    calibrated = calibrated_scenario(base, scenario, fitted, record)
     return FitResult(
         calibrated, fitted, math.sqrt(ss_res / n), r_squared, simulated, log, replay.evaluations
     )
@@ -324,16 +339,11 @@ def _fitted(
     return out
 
 
-def _calibrated(
-    base: Scenario,
-    fitted_scenario: Scenario,
-    log: RobotLog,
-    ss_res: float,
-    r_squared: float,
-    fitted: dict[str, FittedValue],
+def calibrated_scenario(
+    base: Scenario, fitted_scenario: Scenario, fitted: dict[str, FittedValue], record: Calibration
 ) -> Scenario:
     """The base scenario (its own reference, noise and disturbances) with the fitted
-    plant values and a record of the fit."""
+    plant values and the record of the fit."""
     fields: dict[str, Any] = {}
     f = fitted_scenario
     if "coulomb" in fitted or "viscous" in fitted:
@@ -350,11 +360,4 @@ def _calibrated(
         fields["control_delay_steps"] = f.control_delay_steps
     if "payload_mass" in fitted:
         fields["payload"] = None if f.payload is None else f.payload.model_dump()
-    record = Calibration(
-        log=log.path,
-        samples=log.samples,
-        rms_residual_rad=math.sqrt(ss_res / log.samples),
-        r_squared=r_squared,
-        fitted=fitted,
-    )
     return base.replace(**fields, calibration=record.model_dump())

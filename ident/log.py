@@ -1,7 +1,8 @@
 """A robot's log for identification: time, the measured angle, and what drove the joint.
 
-CSV with a header naming the columns: `t` (s), `q` (rad, measured) and `r` (rad, the
-reference the robot's controller followed); `t_s`, `q_rad` and `r_rad` are accepted too.
+CSV with a header naming the columns: `t` (s), `q` (rad, measured) and either `r` (rad,
+the reference the robot's controller followed) or `tau` (Nm, the torque applied at the
+joint); `t_s`, `q_rad`, `r_rad` and `tau_nm` are accepted too.
 Checked before any fit: every value a finite number, time strictly increasing on the
 scenario's control period, long enough, and the reference moving.
 """
@@ -44,6 +45,20 @@ class RobotLog:
         return int(self.time_s.size)
 
 
+@dataclass(frozen=True)
+class TorqueLog:
+    """A log of the torque applied at the joint and the angle it produced."""
+
+    path: str
+    time_s: np.ndarray
+    position_rad: np.ndarray
+    torque_nm: np.ndarray
+
+    @property
+    def samples(self) -> int:
+        return int(self.time_s.size)
+
+
 def _columns(header: list[str], source: str) -> dict[str, int]:
     names = [h.strip().lower() for h in header]
     found: dict[str, int] = {}
@@ -55,13 +70,11 @@ def _columns(header: list[str], source: str) -> dict[str, int]:
     for key in ("t", "q"):
         if key not in found:
             raise LogError(f"{source}: no column {key!r} (columns: {', '.join(names)})")
-    if "r" not in found:
-        if "tau" in found:
-            raise LogError(
-                f"{source}: a torque log (column 'tau') is not fitted yet; record the "
-                "reference 'r' your controller followed (gaintune excite writes one)"
-            )
-        raise LogError(f"{source}: no column 'r' (the reference the controller followed)")
+    if "r" not in found and "tau" not in found:
+        raise LogError(
+            f"{source}: no column 'r' (the reference the controller followed) or 'tau' "
+            "(the torque applied at the joint)"
+        )
     return found
 
 
@@ -78,8 +91,9 @@ def _values(rows: list[list[str]], column: int, name: str, source: str) -> np.nd
     return out
 
 
-def read_log(path: str | Path, step_s: float) -> RobotLog:
-    """The log at `path`, checked against the scenario's control period `step_s`."""
+def read_log(path: str | Path, step_s: float) -> RobotLog | TorqueLog:
+    """The log at `path`, checked against the scenario's control period `step_s`: with
+    a reference column a `RobotLog`, else with a torque column a `TorqueLog`."""
     source = str(path)
     try:
         with open(path, newline="") as f:
@@ -92,7 +106,8 @@ def read_log(path: str | Path, step_s: float) -> RobotLog:
         raise LogError(f"{source}: empty")
     columns = _columns(rows[0], source)
     body = rows[1:]
-    t, q, r = (_values(body, columns[k], k, source) for k in ("t", "q", "r"))
+    driven_by = "r" if "r" in columns else "tau"
+    t, q, r = (_values(body, columns[k], k, source) for k in ("t", "q", driven_by))
     if t.size < MIN_SAMPLES or t[-1] - t[0] < MIN_DURATION_S:
         raise LogError(
             f"{source}: too short: {t.size} samples over {t[-1] - t[0] if t.size else 0:.3g} s; "
@@ -109,9 +124,13 @@ def read_log(path: str | Path, step_s: float) -> RobotLog:
             f"{source}: line {line}: 't' steps by {dt[off][0]:.6g} s, not the scenario's "
             f"control period {step_s:.6g} s (set control_rate_hz, or resample the log)"
         )
-    if np.ptp(r) < MIN_EXCITATION_RAD:
+    moved = np.ptp(r) if driven_by == "r" else np.ptp(q)
+    if moved < MIN_EXCITATION_RAD:
+        what = "the reference" if driven_by == "r" else "the joint"
         raise LogError(
-            f"{source}: no excitation: the reference moves by {np.ptp(r):.3g} rad; run an "
+            f"{source}: no excitation: {what} moves by {moved:.3g} rad; run an "
             "excitation plan (gaintune excite) and record that"
         )
+    if driven_by == "tau":
+        return TorqueLog(source, t - t[0], q, r)
     return RobotLog(source, t - t[0], q, r)

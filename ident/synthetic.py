@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ident.excitation import plan_scenario
-from ident.log import RobotLog
+from ident.log import RobotLog, TorqueLog
 from sim.robot import home_configuration, joint_id, load_model
 from sim.runner import simulate
 from sim.scenario import Scenario, load_scenario
@@ -51,6 +51,33 @@ def synthetic_log(
     sigma = noise_sigma(relative, snr_db)
     q = q + np.random.default_rng(seed).normal(0.0, sigma, q.size)
     return RobotLog("synthetic", np.arange(relative.size) * truth.step_s, q, reference_rad)
+
+
+def synthetic_torque_log(
+    truth: Scenario,
+    reference_rad: np.ndarray,
+    controller: str,
+    gains: dict[str, float],
+    snr_db: float | None = PAPER_POSITION_SNR_DB,
+    seed: int = 0,
+) -> TorqueLog:
+    """The log of the torque applied at the joint and the angle, the true plant driven
+    by its controller along `reference_rad`. The applied torque is the command delayed
+    and scaled by the actuator gain, so the true scenario's actuator must be `ideal`
+    (the two-mass actuator's link torque is not recorded)."""
+    if truth.actuator != "ideal":
+        raise ValueError("a torque log needs the ideal actuator (the link torque is not recorded)")
+    relative = reference_rad - home_angle(truth)
+    scenario = plan_scenario(truth.replace(duration_s=relative.size * truth.step_s), relative)
+    run = simulate(scenario.replace(noise=None), controller, gains, record=True)
+    if not run.success[0] or run.torque_nm is None:
+        raise ValueError(f"the true plant diverged: {run.message}")
+    command = run.torque_nm[0][: relative.size]
+    d = truth.control_delay_steps
+    applied = truth.actuator_gain * np.concatenate([np.zeros(d), command[: command.size - d]])
+    q = run.position_rad[0][: relative.size]
+    q = q + np.random.default_rng(seed).normal(0.0, noise_sigma(relative, snr_db), q.size)
+    return TorqueLog("synthetic", np.arange(relative.size) * truth.step_s, q, applied)
 
 
 def write_log(log: RobotLog, path: str | Path) -> None:

@@ -175,7 +175,11 @@ class Calibration(_Strict):
 
     log: str
     samples: Annotated[int, Field(ge=0)]
-    rms_residual_rad: float
+    # what the fit matched: the simulated angle to a log of the reference followed
+    # (its R^2 that of the tracking error), or the torque to a log of the torque applied
+    matched: Literal["angle", "torque"] = "angle"
+    rms_residual_rad: float | None = None
+    rms_residual_nm: float | None = None
     r_squared: float
     fitted: dict[str, FittedValue]
 

@@ -216,14 +216,14 @@ def test_a_bad_log_exits_2_with_one_line_and_writes_nothing(tmp_path: Path, case
     assert not out.exists()
 
 
-def test_a_log_without_a_reference_says_what_is_missing(tmp_path: Path) -> None:
+def test_a_log_without_a_reference_or_a_torque_says_what_is_missing(tmp_path: Path) -> None:
     rows = _good_rows()
-    _write_csv(tmp_path / "tau.csv", "t,q,tau", rows)
-    with pytest.raises(LogError, match="torque log .* not fitted yet"):
-        read_log(tmp_path / "tau.csv", 0.001)
     _write_csv(tmp_path / "x.csv", "time,angle", rows[:, :2])
     with pytest.raises(LogError, match="no column 'q'"):
         read_log(tmp_path / "x.csv", 0.001)
+    _write_csv(tmp_path / "y.csv", "t,q,current", rows)
+    with pytest.raises(LogError, match="no column 'r' .* or 'tau'"):
+        read_log(tmp_path / "y.csv", 0.001)
 
 
 def test_a_fit_that_cannot_explain_the_log_is_refused(tmp_path: Path) -> None:
@@ -331,3 +331,59 @@ def test_the_robot_s_gains_come_from_a_file_or_set_and_a_wrong_file_is_named(
     )
     assert wrong.exit_code == 2 and "holds smc gains, not pid" in wrong.output
     assert not (tmp_path / "c.csv").exists()
+
+
+TORQUE_FIT = ["coulomb", "viscous", "inertia_scale", "payload_mass"]
+
+
+@pytest.mark.parametrize(("draw", "kind"), [(11, "multisine"), (12, "chirp"), (13, "multisine")])
+def test_a_torque_log_is_fitted_by_inverse_dynamics(base: Scenario, draw: int, kind: str) -> None:
+    """The applied torque and the angle, from hidden parameters at the paper's SNR: each
+    within 5 % by the regression (no simulation; the delay and actuator cannot be)."""
+    from ident.regression import identify_torque
+    from ident.synthetic import synthetic_torque_log
+
+    ideal = base.replace(actuator="ideal")
+    truth, hidden = _truth(ideal, np.random.default_rng(draw))
+    truth = truth.replace(control_delay_steps=0)
+    plan = make_plan(ideal, kind, 0.2, BAND_HZ, 4.0, "pid", ROBOT_GAINS)  # type: ignore[arg-type]
+    log = synthetic_torque_log(truth, plan.reference_rad, "pid", ROBOT_GAINS, seed=draw)
+    fit = identify_torque(ideal, log, TORQUE_FIT)
+    for name in TORQUE_FIT:
+        assert fit.fitted[name].value == pytest.approx(hidden[name], rel=0.05), name
+    assert fit.r_squared > 0.99
+    assert fit.scenario.calibration is not None
+    assert fit.scenario.calibration.matched == "torque"
+    with pytest.raises(FitError, match="cannot determine it"):
+        identify_torque(ideal, log, ["delay"])
+
+
+def test_a_torque_log_through_the_command_line(tmp_path: Path, base: Scenario) -> None:
+    from ident.synthetic import synthetic_torque_log
+
+    ideal = base.replace(actuator="ideal")
+    truth, _ = _truth(ideal, np.random.default_rng(4))
+    plan = make_plan(ideal, "chirp", 0.2, BAND_HZ, 4.0, "pid", ROBOT_GAINS)
+    log = synthetic_torque_log(
+        truth.replace(control_delay_steps=0), plan.reference_rad, "pid", ROBOT_GAINS
+    )
+    path = tmp_path / "tau.csv"
+    table = np.column_stack([log.time_s, log.position_rad, log.torque_nm])
+    np.savetxt(path, table, delimiter=",", header="t,q,tau", comments="", fmt="%.10g")
+    scenario = tmp_path / "base.yaml"
+    scenario.write_text(yaml.safe_dump(ideal.model_dump(mode="json")))
+    out = tmp_path / "calibrated.yaml"
+    result = CliRunner().invoke(
+        app,
+        [
+            "identify", str(path), "--scenario", str(scenario), "--fit", ",".join(TORQUE_FIT),
+            "--out", str(out), "--plot", str(tmp_path / "fit.png"),
+        ],
+    )  # fmt: skip
+    assert result.exit_code == 0, result.output
+    assert "inverse dynamics" in result.output and out.exists()
+    assert load_scenario(out).calibration is not None
+    refused = CliRunner().invoke(
+        app, ["identify", str(path), "--scenario", str(scenario), "--fit", "delay"]
+    )
+    assert refused.exit_code == 2 and "cannot determine it" in refused.output

@@ -142,7 +142,9 @@ def test_wait_follows_a_job_through_a_server_restart(tmp_path: Path) -> None:
     )
     try:
         with first.client() as client:  # kill only once the job is under way, not at a guess
-            deadline = time.monotonic() + 60
+            # on a cold kernel cache the worker first compiles DOSMC's kernel (tens of
+            # seconds on a busy 2-core machine): a guard against a hang, not a speed test
+            deadline = time.monotonic() + 240
             while client.get(f"/jobs/{job_id}").json()["progress"]["iteration"] < 3:
                 assert time.monotonic() < deadline
                 time.sleep(0.05)
