@@ -88,8 +88,13 @@ def wait_for(
     client: httpx.Client, job_id: str, states: set[str], timeout_s: float = 120.0
 ) -> dict[str, object]:
     deadline = time.monotonic() + timeout_s
+    job: dict[str, object] = {}
     while time.monotonic() < deadline:
-        job: dict[str, object] = client.get(f"/jobs/{job_id}").json()
+        answer = client.get(f"/jobs/{job_id}")
+        if answer.status_code == 429:  # the rate limit, on a long wait: back off
+            time.sleep(float(answer.headers.get("retry-after", "1")))
+            continue
+        job = answer.json()
         if job["state"] in states:
             return job
         time.sleep(0.1)

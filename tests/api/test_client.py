@@ -144,10 +144,15 @@ def test_wait_follows_a_job_through_a_server_restart(tmp_path: Path) -> None:
         with first.client() as client:  # kill only once the job is under way, not at a guess
             # on a cold kernel cache the worker first compiles DOSMC's kernel (tens of
             # seconds on a busy 2-core machine): a guard against a hang, not a speed test
+            # polled four times a second: the API's rate limit (600 a minute) stays clear
             deadline = time.monotonic() + 240
-            while client.get(f"/jobs/{job_id}").json()["progress"]["iteration"] < 3:
+            while True:
+                answer = client.get(f"/jobs/{job_id}")
+                assert answer.status_code == 200, answer.text
+                if answer.json()["progress"]["iteration"] >= 3:
+                    break
                 assert time.monotonic() < deadline
-                time.sleep(0.05)
+                time.sleep(0.25)
     except BaseException:
         waiting.kill()
         first.stop()  # a failed wait must not leave the server tuning for the rest of the run
