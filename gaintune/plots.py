@@ -168,14 +168,7 @@ def save_fit_plot(result: FitResult, path: str | Path) -> Path:
     axes[1].plot(log.time_s, np.degrees(result.simulated_rad - log.position_rad), lw=0.8)
     axes[0].set_ylabel("joint angle (deg)")
     axes[1].set_ylabel("simulated - recorded (deg)")
-    axes[1].set_xlabel("time (s)")
-    fitted = ", ".join(f"{k} {v.value:.4g}" for k, v in result.fitted.items())
-    axes[0].set_title(f"{Path(log.path).name}: R^2 {result.r_squared:.5f}; {fitted}", fontsize=9)
-    for ax in axes:
-        ax.grid(True, alpha=0.3)
-    axes[0].legend(loc="best", fontsize=8)
-    fig.tight_layout()
-    return _save(fig, path, 110)
+    return _fit_figure(fig, axes, log.path, result.r_squared, result.fitted, path)
 
 
 def save_torque_fit_plot(result: TorqueFit, path: str | Path) -> Path:
@@ -188,9 +181,16 @@ def save_torque_fit_plot(result: TorqueFit, path: str | Path) -> Path:
     axes[1].plot(log.time_s, np.degrees(log.position_rad), lw=1.0)
     axes[0].set_ylabel("torque at the joint (Nm)")
     axes[1].set_ylabel("joint angle (deg)")
+    return _fit_figure(fig, axes, log.path, result.r_squared, result.fitted, path)
+
+
+def _fit_figure(
+    fig: Figure, axes: Any, log: str, r_squared: float, fitted: dict[str, Any], path: str | Path
+) -> Path:
+    """The title (the log, R^2 and the fitted values), grid, legend and file."""
+    values = ", ".join(f"{k} {v.value:.4g}" for k, v in fitted.items())
+    axes[0].set_title(f"{Path(log).name}: R^2 {r_squared:.5f}; {values}", fontsize=9)
     axes[1].set_xlabel("time (s)")
-    fitted = ", ".join(f"{k} {v.value:.4g}" for k, v in result.fitted.items())
-    axes[0].set_title(f"{Path(log.path).name}: R^2 {result.r_squared:.5f}; {fitted}", fontsize=9)
     for ax in axes:
         ax.grid(True, alpha=0.3)
     axes[0].legend(loc="best", fontsize=8)

@@ -19,7 +19,7 @@ import numpy as np
 from ident.excitation import plan_scenario
 from ident.log import RobotLog, TorqueLog
 from sim.robot import home_configuration, joint_id, load_model
-from sim.runner import simulate
+from sim.runner import SimResult, simulate
 from sim.scenario import Scenario, load_scenario
 from sim.signals import noise_sigma
 
@@ -32,6 +32,24 @@ def home_angle(scenario: Scenario) -> float:
     return float(q[model.joints[joint_id(model, scenario.joint)].idx_q])
 
 
+def _true_run(
+    truth: Scenario, reference_rad: np.ndarray, controller: str, gains: dict[str, float]
+) -> tuple[np.ndarray, SimResult]:
+    """(the reference relative to home, the true plant's noiseless run along it)."""
+    relative = reference_rad - home_angle(truth)
+    scenario = plan_scenario(truth.replace(duration_s=relative.size * truth.step_s), relative)
+    run = simulate(scenario.replace(noise=None), controller, gains, record=True)
+    if not run.success[0] or run.torque_nm is None:
+        raise ValueError(f"the true plant diverged: {run.message}")
+    return relative, run
+
+
+def _measured(relative: np.ndarray, run: SimResult, snr_db: float | None, seed: int) -> np.ndarray:
+    """The run's angle as an encoder-less sensor reads it: with the SNR's noise."""
+    q = run.position_rad[0][: relative.size]
+    return q + np.random.default_rng(seed).normal(0.0, noise_sigma(relative, snr_db), q.size)
+
+
 def synthetic_log(
     truth: Scenario,
     reference_rad: np.ndarray,
@@ -42,14 +60,8 @@ def synthetic_log(
 ) -> RobotLog:
     """The log the true plant would record following `reference_rad` (absolute, one
     sample per control period from t = 0)."""
-    relative = reference_rad - home_angle(truth)
-    scenario = plan_scenario(truth.replace(duration_s=relative.size * truth.step_s), relative)
-    run = simulate(scenario.replace(noise=None), controller, gains, record=True)
-    if not run.success[0]:
-        raise ValueError(f"the true plant diverged: {run.message}")
-    q = run.position_rad[0][: relative.size]
-    sigma = noise_sigma(relative, snr_db)
-    q = q + np.random.default_rng(seed).normal(0.0, sigma, q.size)
+    relative, run = _true_run(truth, reference_rad, controller, gains)
+    q = _measured(relative, run, snr_db, seed)
     return RobotLog("synthetic", np.arange(relative.size) * truth.step_s, q, reference_rad)
 
 
@@ -67,16 +79,12 @@ def synthetic_torque_log(
     (the two-mass actuator's link torque is not recorded)."""
     if truth.actuator != "ideal":
         raise ValueError("a torque log needs the ideal actuator (the link torque is not recorded)")
-    relative = reference_rad - home_angle(truth)
-    scenario = plan_scenario(truth.replace(duration_s=relative.size * truth.step_s), relative)
-    run = simulate(scenario.replace(noise=None), controller, gains, record=True)
-    if not run.success[0] or run.torque_nm is None:
-        raise ValueError(f"the true plant diverged: {run.message}")
+    relative, run = _true_run(truth, reference_rad, controller, gains)
+    assert run.torque_nm is not None
     command = run.torque_nm[0][: relative.size]
     d = truth.control_delay_steps
     applied = truth.actuator_gain * np.concatenate([np.zeros(d), command[: command.size - d]])
-    q = run.position_rad[0][: relative.size]
-    q = q + np.random.default_rng(seed).normal(0.0, noise_sigma(relative, snr_db), q.size)
+    q = _measured(relative, run, snr_db, seed)
     return TorqueLog("synthetic", np.arange(relative.size) * truth.step_s, q, applied)
 
 
