@@ -73,8 +73,13 @@ def test_the_urdf_s_limits_and_friction_are_the_scenario_s_defaults(urdf: Path) 
     assert plant.inputs.viscous_nm_s[0] == ARM.shoulder_damping_nm_s
 
 
-def test_arm_mode_with_one_moving_joint_reproduces_joint_mode_on_a_urdf(urdf: Path) -> None:
+@pytest.mark.parametrize("inertia_scale", [1.0, 1.5])
+def test_arm_mode_with_one_moving_joint_reproduces_joint_mode_on_a_urdf(
+    urdf: Path, inertia_scale: float
+) -> None:
+    """Also with the plant's inertia error: D_jj scaled in joint mode, armature in arm mode."""
     base = {
+        "inertia_scale": inertia_scale,
         "robot": {"urdf": str(urdf)},
         "joint": "elbow",
         "home": [0.4, 0.0],
