@@ -21,7 +21,7 @@ from scipy.signal import chirp
 from scipy.signal.windows import tukey
 
 from sim.errors import InputError
-from sim.robot import JointLimits, home_configuration, joint_id, joint_limits, load_model
+from sim.robot import JointLimits, home_angle, joint_limits
 from sim.runner import SimResult, simulate
 from sim.scenario import Scenario, TableReference
 
@@ -166,9 +166,7 @@ def make_plan(
     if amplitude_rad <= 0.0:
         raise ExcitationError("--amplitude-rad: must be positive")
     scenario = base.replace(duration_s=duration_s)
-    model, _ = load_model(scenario.robot)
-    home_q = home_configuration(scenario.robot, scenario.home)
-    home = float(home_q[model.joints[joint_id(model, scenario.joint)].idx_q])
+    home = home_angle(scenario.robot, scenario.home, scenario.joint)
     limits = joint_limits(scenario.robot, scenario.joint, scenario.torque_limit_nm)
     t = np.arange(scenario.n_steps) * scenario.step_s
     unit = shape(kind, t, band_hz, seed)

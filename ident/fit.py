@@ -28,7 +28,7 @@ from scipy.optimize import least_squares
 
 from ident.log import RobotLog
 from sim.errors import InputError
-from sim.robot import home_configuration, joint_id, load_model
+from sim.robot import home_angle
 from sim.runner import simulate
 from sim.scenario import (
     Calibration,
@@ -156,9 +156,7 @@ class Replay:
     def __init__(self, base: Scenario, log: RobotLog, controller: str, gains: dict[str, float]):
         if base.mode != "joint":
             raise FitError("mode: identification fits one joint (mode: joint)")
-        model, _ = load_model(base.robot)
-        home_q = home_configuration(base.robot, base.home)
-        home = float(home_q[model.joints[joint_id(model, base.joint)].idx_q])
+        home = home_angle(base.robot, base.home, base.joint)
         relative = [float(x) for x in log.reference_rad - home]
         # the log's own noise is in q: the replay is noiseless, with no artificial d1
         self.scenario = base.replace(

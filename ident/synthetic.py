@@ -18,7 +18,7 @@ import numpy as np
 
 from ident.excitation import plan_scenario
 from ident.log import RobotLog, TorqueLog
-from sim.robot import home_configuration, joint_id, load_model
+from sim.robot import home_angle
 from sim.runner import SimResult, simulate
 from sim.scenario import Scenario, load_scenario
 from sim.signals import noise_sigma
@@ -26,17 +26,11 @@ from sim.signals import noise_sigma
 PAPER_POSITION_SNR_DB = 124.0
 
 
-def home_angle(scenario: Scenario) -> float:
-    model, _ = load_model(scenario.robot)
-    q = home_configuration(scenario.robot, scenario.home)
-    return float(q[model.joints[joint_id(model, scenario.joint)].idx_q])
-
-
 def _true_run(
     truth: Scenario, reference_rad: np.ndarray, controller: str, gains: dict[str, float]
 ) -> tuple[np.ndarray, SimResult]:
     """(the reference relative to home, the true plant's noiseless run along it)."""
-    relative = reference_rad - home_angle(truth)
+    relative = reference_rad - home_angle(truth.robot, truth.home, truth.joint)
     scenario = plan_scenario(truth.replace(duration_s=relative.size * truth.step_s), relative)
     run = simulate(scenario.replace(noise=None), controller, gains, record=True)
     if not run.success[0] or run.torque_nm is None:

@@ -142,7 +142,7 @@ def _reduced(model: pin.Model, moving: list[int], home: np.ndarray) -> pin.Model
 def build_arm_plant(sc: Scenario) -> ArmPlant:
     model, _ = robot.load_model(sc.robot)
     home = robot.home_configuration(sc.robot, sc.home)
-    names = sc.joints or [str(model.names[j]) for j in range(1, model.njoints)]
+    names = robot.moving_joint_names(sc.robot, sc.joints)
     ids = [robot.joint_id(model, n) for n in names]
     focus_name = robot.joint_name(sc.robot, sc.joint)
     if focus_name not in names:

@@ -64,11 +64,23 @@ def urdf_home(model: pin.Model) -> np.ndarray:
 
 def load_model(robot: RobotSpec) -> tuple[pin.Model, np.ndarray]:
     """The pinocchio model of a robot and its reference configuration: example-robot-data's
-    q0, or for a URDF zero angles within the joint limits."""
+    q0, or for a URDF zero angles within the joint limits. Cached per process; a URDF by
+    its file's identity and modification, so a changed file is read (and checked) again."""
     if isinstance(robot, UrdfRobot):
-        model = model_from_urdf(read_urdf(robot), f"robot.urdf: {robot.urdf}")
-        return model, urdf_home(model)
+        try:
+            st = Path(robot.urdf).stat()
+        except OSError as e:
+            raise UrdfError(f"robot.urdf: cannot read {robot.urdf}: {e.strerror}") from None
+        return _urdf_robot(robot, st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
     return _example_robot(robot)
+
+
+@lru_cache(maxsize=16)
+def _urdf_robot(
+    spec: UrdfRobot, inode: int, size: int, mtime_ns: int, ctime_ns: int
+) -> tuple[pin.Model, np.ndarray]:
+    model = model_from_urdf(read_urdf(spec), f"robot.urdf: {spec.urdf}")
+    return model, urdf_home(model)
 
 
 @lru_cache(maxsize=8)
@@ -172,6 +184,21 @@ def home_configuration(robot: RobotSpec, home: list[float] | None) -> np.ndarray
     if q.shape != (model.nq,):
         raise RobotError(f"home: expected {model.nq} joint values for {robot}, got {q.size}")
     return q
+
+
+def home_angle(robot: RobotSpec, home: list[float] | None, joint: str | int) -> float:
+    """One joint's home angle (rad): the scenario's home, or the robot's reference."""
+    model, _ = load_model(robot)
+    q = home_configuration(robot, home)
+    return float(q[model.joints[joint_id(model, joint)].idx_q])
+
+
+def moving_joint_names(robot: RobotSpec, joints: list[str] | None) -> list[str]:
+    """The joints an arm scenario moves: its `joints`, else every joint of the robot."""
+    if joints:
+        return list(joints)
+    model, _ = load_model(robot)
+    return [str(model.names[j]) for j in range(1, model.njoints)]
 
 
 def joint_index(robot: RobotSpec, joint: str | int) -> int:

@@ -13,7 +13,6 @@ from __future__ import annotations
 import hashlib
 import math
 from dataclasses import dataclass
-from functools import lru_cache
 from xml.etree.ElementTree import Element, ParseError
 
 import numpy as np
@@ -127,10 +126,15 @@ def _check_tree(root: Element, source: str) -> tuple[int, float]:
     return len(links), mass
 
 
-@lru_cache(maxsize=16)
 def model_from_urdf(data: bytes, source: str = "urdf") -> pin.Model:
-    """The checked URDF's pinocchio model, fixed base (cached by content)."""
+    """The checked URDF's pinocchio model, fixed base (`sim.robot.load_model` caches it
+    per file)."""
     _check_tree(_parse(data, source), source)
+    return _pinocchio_model(data, source)
+
+
+def _pinocchio_model(data: bytes, source: str) -> pin.Model:
+    """pinocchio's model of a URDF that passed `_check_tree`."""
     try:
         model = pin.buildModelFromXML(data.decode("utf-8"))
     except (ValueError, RuntimeError, UnicodeDecodeError) as e:
@@ -144,7 +148,7 @@ def check_urdf(data: bytes, source: str = "urdf") -> UrdfSummary:
     """Check a URDF as `model_from_urdf` does and say what it holds."""
     root = _parse(data, source)
     links, mass = _check_tree(root, source)
-    model = model_from_urdf(data, source)
+    model = _pinocchio_model(data, source)
     joints = tuple(str(model.names[j]) for j in range(1, model.njoints) if model.joints[j].nv == 1)
     return UrdfSummary(
         name=str(root.get("name") or ""),

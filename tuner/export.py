@@ -118,18 +118,16 @@ def best_gain_document(result: TuneResult, study: str | None = None) -> dict[str
 def joint_gains(result: TuneResult) -> dict[str, dict[str, float]]:
     """Gains per joint: the tuned ones on every joint they drive (in arm mode every moving
     joint without `fixed_gains`), and the fixed ones where a scenario holds them."""
-    from sim.robot import joint_name, load_model
+    from sim.robot import joint_name, moving_joint_names
 
     controller = get_controller(result.spec.controller)
+    own = {j: r["best_gains"] for j, r in (result.joint_results or {}).items()}
     gains: dict[str, dict[str, float]] = {}
     for sc in result.spec.scenarios:
         if sc.mode != "arm":
             gains.setdefault(joint_name(sc.robot, sc.joint), dict(result.best_gains))
             continue
-        model, _ = load_model(sc.robot)
-        moving = sc.joints or [str(model.names[j]) for j in range(1, model.njoints)]
-        own = {j: r["best_gains"] for j, r in (result.joint_results or {}).items()}
-        for name in moving:
+        for name in moving_joint_names(sc.robot, sc.joints):
             fixed = sc.fixed_gains.get(name)
             values = {**controller.defaults(), **fixed} if fixed else dict(result.best_gains)
             if name in own:  # joint by joint, or per joint: the joint's own

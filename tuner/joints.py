@@ -22,7 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 from sim.controllers import get_controller
 from sim.errors import InputError
-from sim.robot import joint_name, load_model
+from sim.robot import joint_name, moving_joint_names
 from sim.scenario import Scenario
 from tuner.checkpoint import CheckpointStore, RunState
 from tuner.space import search_space
@@ -55,11 +55,10 @@ def moving_joints(scenarios: tuple[Scenario, ...]) -> list[str]:
     every scenario and not held by a scenario's own `fixed_gains`."""
     if any(sc.mode != "arm" for sc in scenarios):
         raise InputError("strategy: joint_by_joint tunes arm scenarios (mode: arm) only")
-    per_scenario = []
-    for sc in scenarios:
-        model, _ = load_model(sc.robot)
-        names = sc.joints or [str(model.names[j]) for j in range(1, model.njoints)]
-        per_scenario.append([n for n in names if n not in sc.fixed_gains])
+    per_scenario = [
+        [n for n in moving_joint_names(sc.robot, sc.joints) if n not in sc.fixed_gains]
+        for sc in scenarios
+    ]
     order = [n for n in per_scenario[0] if all(n in other for other in per_scenario)]
     if not order:
         raise InputError("strategy: joint_by_joint: no joint moves in every scenario")
@@ -73,8 +72,7 @@ def per_joint_joints(scenarios: tuple[Scenario, ...]) -> tuple[str, ...]:
         raise InputError("strategy: per_joint tunes arm scenarios (mode: arm) only")
     lists = []
     for sc in scenarios:
-        model, _ = load_model(sc.robot)
-        lists.append(tuple(sc.joints or [str(model.names[j]) for j in range(1, model.njoints)]))
+        lists.append(tuple(moving_joint_names(sc.robot, sc.joints)))
         if sc.fixed_gains:
             raise InputError(
                 f"strategy: per_joint tunes every moving joint; scenario {sc.name!r} holds "

@@ -26,6 +26,13 @@ from tuner.checkpoint import CheckpointError, CheckpointStore, RunState
 from tuner.constraints import Constraint
 from tuner.evaluate import Aggregate, Evaluator
 from tuner.executor import Executor, ExecutorConfig
+from tuner.joints import (
+    StagedCheckpoint,
+    held_run,
+    moving_joints,
+    per_joint_joints,
+    starting_gains,
+)
 from tuner.optimizers import get_optimizer
 from tuner.robustness import Survival, scenario_robustness
 from tuner.space import GainOverride, SearchSpace, search_space
@@ -73,8 +80,6 @@ class TuneSpec:
     def total_iterations(self) -> int:
         """Iterations of the whole run: per joint in a joint-by-joint run."""
         if self.strategy == "joint_by_joint":
-            from tuner.joints import moving_joints
-
             return self.iterations * len(moving_joints(self.scenarios))
         return self.iterations
 
@@ -184,8 +189,6 @@ def space_of(spec: TuneSpec) -> SearchSpace:
     """The run's search space: one gain set, or per joint (`strategy: per_joint`)."""
     joints: tuple[str, ...] = ()
     if spec.strategy == "per_joint":
-        from tuner.joints import per_joint_joints
-
         joints = per_joint_joints(spec.scenarios)
     return search_space(get_controller(spec.controller), spec.search_space, joints)
 
@@ -201,8 +204,6 @@ def _tune_joints(
 ) -> TuneResult:
     """Each moving joint in turn (`tuner.joints`); iterations are numbered across the
     joints, so the run's progress goes from 1 to `spec.total_iterations`."""
-    from tuner.joints import StagedCheckpoint, held_run, moving_joints, starting_gains
-
     order = moving_joints(spec.scenarios)
     held = {name: starting_gains(spec.controller, spec.search_space) for name in order}
     per_joint: dict[str, Any] = {}
@@ -371,27 +372,29 @@ def _result(
             "objective": float(held_out.aggregated(per_scenario)[0]),
             "scenarios": {r.scenario.name: r.sample(0) for r in scored},
         }
+    # a per-joint result is held as its file holds it: each scenario's joint simulated,
+    # the other joints pinned at their gains (`tuner.joints.held_run`)
+    per_joint = space.joint_gains_dict(best_row) if space.joints else None
+    held = None if per_joint is None else held_run(spec, per_joint)
     robustness = None
     clock = time.perf_counter()
-    per_joint = space.joint_gains_dict(best_row) if space.joints else None
     if spec.robustness:
-        measured = spec.robustness_scenarios or spec.scenarios
+        source = held or spec
+        measured = source.robustness_scenarios or source.scenarios
         if on_phase is not None:
             on_phase(f"measuring the best gains' margins on {len(measured)} scenario(s)")
-        robustness = {}
-        for sc in measured:
-            gains, tuned, at = space.gains_dict(best_row), space.names, sc
-            if per_joint is not None:
-                # the scenario's joint with its gains, the others holding theirs
-                from tuner.joints import pinned
-
-                focus = joint_name(sc.robot, sc.joint)
-                gains = per_joint[focus]
-                tuned = list(dict.fromkeys(d.gain.name for d in space.dimensions))
-                at = pinned(sc, focus, per_joint)
-            robustness[sc.name] = scenario_robustness(
-                at, spec.controller, gains, spec.survival, weights=spec.weights, tuned=tuned
+        tuned = list(dict.fromkeys(d.gain.name for d in space.dimensions))
+        robustness = {
+            sc.name: scenario_robustness(
+                sc,
+                spec.controller,
+                gains_at(space, best_row, sc, per_joint),
+                spec.survival,
+                weights=spec.weights,
+                tuned=tuned,
             ).to_dict()
+            for sc in measured
+        }
     w = spec.weights
     pareto = []
     for unit, values in pareto_points:
@@ -403,10 +406,9 @@ def _result(
                 "steady_state_error_deg": float(values[2] * w.steady_state_error_scale_deg),
             }
         )
-    focus_gains = space.gains_dict(best_row)
-    if per_joint is not None:
-        spec, scenario_metrics = _pinned_result(spec, per_joint, scenario_metrics)
-        focus_gains = per_joint[joint_name(spec.scenarios[0].robot, spec.scenarios[0].joint)]
+    if held is not None and per_joint is not None:
+        spec, scenario_metrics = held, _pinned_metrics(held, per_joint, scenario_metrics)
+    focus_gains = gains_at(space, best_row, spec.scenarios[0], per_joint)
     return TuneResult(
         spec,
         space,
@@ -427,25 +429,35 @@ def _result(
     )
 
 
-def _pinned_result(
-    spec: TuneSpec, per_joint: dict[str, dict[str, float]], metrics: dict[str, dict[str, Any]]
-) -> tuple[TuneSpec, dict[str, dict[str, Any]]]:
-    """A per-joint run's best gains as the best-gain file holds them: each scenario with
-    its joint simulated and the other joints held at their gains (`fixed_gains`), so
-    that re-simulating the file's scenarios with the joint's gains reproduces its
-    metrics; the objective there is that joint's J (the run's is the mean over joints)."""
+def _pinned_metrics(
+    held: TuneSpec, per_joint: dict[str, dict[str, float]], metrics: dict[str, dict[str, Any]]
+) -> dict[str, dict[str, Any]]:
+    """A per-joint run's metrics as its best-gain file reproduces them: each scenario of
+    the held run (its joint simulated, the others at their gains) with the joint's gains;
+    the objective there is that joint's J (the run's is the mean over joints)."""
     from sim.runner import simulate
-    from tuner.joints import held_run
 
-    held = held_run(spec, per_joint)
     rerun = {
         sc.name: simulate(
-            sc, spec.controller, per_joint[joint_name(sc.robot, sc.joint)], weights=spec.weights
+            sc, held.controller, per_joint[joint_name(sc.robot, sc.joint)], weights=held.weights
         ).sample(0)
         for sc in held.scenarios
     }
     assert set(rerun) == set(metrics)
-    return held, rerun
+    return rerun
+
+
+def gains_at(
+    space: SearchSpace,
+    row: np.ndarray,
+    scenario: Scenario,
+    per_joint: dict[str, dict[str, float]] | None,
+) -> dict[str, float]:
+    """The gains by name that drive a scenario's joint: the one gain set, or in a
+    per-joint space that joint's own."""
+    if per_joint is None:
+        return space.gains_dict(row)
+    return per_joint[joint_name(scenario.robot, scenario.joint)]
 
 
 def gains_of(space: SearchSpace, row: np.ndarray) -> dict[str, Any]:

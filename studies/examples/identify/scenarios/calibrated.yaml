@@ -25,7 +25,9 @@ inertia_scale: 1.3999999296057037
 calibration:
   log: ../log.csv
   samples: 6000
+  matched: angle
   rms_residual_rad: 3.8434894092331434e-08
+  rms_residual_nm: null
   r_squared: 0.9999999999718913
   fitted:
     coulomb:
