@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim.controllers import ControllerSpec
-from sim.lanes import LANES, LanePlan, lane_plan
+from sim.lanes import LANES, LanePlan, lane_plan, mark_lanes_share
 from sim.loop import LANE, RING_ROW, Blocks, Drives, Signals, WorkRows
 from sim.metrics import ACCUMULATORS, HOLD_FIGURES, Holds, Limits, MetricsOptions, hold_plan
 from sim.plant import PlantInputs
@@ -68,8 +68,11 @@ def lane_blocks(
     most_holds = holds.start.shape[1]
     rows = WorkRows(RING_ROW * LANES, delay_steps + 1, (RING_ROW + delay_steps + 1) * LANES)
     work_rows = RING_ROW + delay_steps + 1 + most_holds * HOLD_FIGURES
+    params = np.concatenate([spec.params.pack(p, plan) for p in prepared])
+    if spec.lanes_share:
+        mark_lanes_share(params, spec.params, spec.lanes_share)
     blocks = Blocks(
-        params=np.concatenate([spec.params.pack(p, plan) for p in prepared]),
+        params=params,
         state=np.zeros((chunks, spec.state.size * LANES)),
         buffer=np.zeros((chunks, buffer * LANES)),
         work=np.zeros((chunks, work_rows * LANES)),

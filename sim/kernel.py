@@ -73,7 +73,10 @@ def interpolate_periodic(
     x = (q - start) / step
     i0 = np.floor(x)
     frac = x - i0
-    wrapped = i0 - n * np.floor(i0 / n)
+    # i0 * (1 / n) has the floor of i0 / n except where i0 is a multiple of n: there it
+    # may be one lower, `wrapped` is then n and the select below makes it 0, the index
+    # i0 / n gives. The same index without a division per lane (bit-identical results).
+    wrapped = i0 - n * np.floor(i0 * (1.0 / n))
     wrapped = wrapped if (wrapped >= 0.0 and wrapped < n) else 0.0
     i = np.uint64(wrapped)
     following = i + np.uint64(1)

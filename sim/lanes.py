@@ -74,6 +74,20 @@ class Layout:
         return values[:, 0] if width == 1 else values
 
 
+def mark_lanes_share(block: np.ndarray, layout: Layout, names: Sequence[str]) -> None:
+    """Row `lanes_share` of every chunk of a packed block: 1 where all the chunk's lanes
+    have the same value of each of `names` (NaN agrees with nothing), 0 elsewhere.
+
+    Computed once per run here, instead of comparing the lanes at every control step in
+    the compiled loop (measured: that comparison cost DOSMC about 5 %)."""
+    rows = block.reshape(block.shape[0], -1, LANES)
+    agree = np.ones(block.shape[0], dtype=bool)
+    for name in names:
+        row = rows[:, layout.rows[name], :]
+        agree &= np.all(row == row[:, :1], axis=1)
+    rows[:, layout.rows["lanes_share"], :] = agree[:, None]
+
+
 @dataclass(frozen=True)
 class LanePlan:
     """Which sample each lane runs. Padding lanes repeat a sample of their chunk."""

@@ -14,7 +14,7 @@ from sim.arm import arm_plant_of
 from sim.blocks import metrics_options
 from sim.cache import configure_kernel_cache, source_hash
 from sim.controllers import CONTROLLERS, get_controller
-from sim.lanes import LANES, Layout, lane_plan
+from sim.lanes import LANES, Layout, lane_plan, mark_lanes_share
 from sim.metrics import tracking_metrics
 from sim.plant import joint_plant_of
 from sim.runner import simulate
@@ -196,3 +196,18 @@ def test_the_program_chooses_the_kernel_cache_by_the_sources_hash(
     assert sim.cache.kernel_cache_dir() == folder
     assert folder == tmp_path / source_hash() and folder.is_dir()
     assert len(source_hash()) == 16
+
+
+def test_lanes_share_marks_the_chunks_whose_lanes_agree_on_the_named_rows() -> None:
+    layout = Layout("example", ["a", "b", "lanes_share"])
+    plan = lane_plan(40)  # three chunks, the last padded with its last sample
+    a, b = np.ones(40), np.arange(40.0)
+    a[20], b[:16], b[32:] = 2.0, 7.0, 5.0  # chunk 0 agrees on both, chunk 1 on neither
+    a[33] = np.nan  # chunk 2 agrees on b only: NaN agrees with nothing
+    block = layout.pack({"a": a, "b": b, "lanes_share": np.zeros(40)}, plan)
+    mark_lanes_share(block, layout, ["a"])
+    np.testing.assert_array_equal(layout.unpack(block, "lanes_share", plan)[::16], [1, 0, 0])
+    mark_lanes_share(block, layout, ["a", "b"])
+    np.testing.assert_array_equal(layout.unpack(block, "lanes_share", plan)[::16], [1, 0, 0])
+    mark_lanes_share(block, layout, ["b"])
+    np.testing.assert_array_equal(layout.unpack(block, "lanes_share", plan)[::16], [1, 0, 1])

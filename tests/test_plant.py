@@ -14,6 +14,7 @@ from scipy.signal import cont2discrete, lsim
 from sim import actuators, robot
 from sim.controllers import ControllerSpec, Gain
 from sim.controllers._base import Nominal, Sensed
+from sim.kernel import interpolate_periodic
 from sim.lanes import Layout
 from sim.plant import joint_plant_of
 from sim.runner import simulate
@@ -198,3 +199,25 @@ def test_two_mass_actuator_dc_gain_boundedness_and_step_average() -> None:
     Ad, Bd, *_ = cont2discrete((A, B[:, None], C[None, :], np.zeros((1, 1))), h, method="zoh")
     np.testing.assert_allclose(coeff.A, Ad, rtol=1e-8, atol=1e-12)
     np.testing.assert_allclose(coeff.B, Bd[:, 0], rtol=1e-8)
+
+
+def test_periodic_gravity_interpolation_wraps_every_angle_to_the_exact_table_entries() -> None:
+    """The oracle: the index from exact integer arithmetic (Python's `%`) and the same
+    linear weights. Angles on the grid (i0 a multiple of the table's length, where the
+    kernel's reciprocal may floor one lower) and far outside one period included."""
+    rng = np.random.default_rng(4)
+    points, start, step = 360, -np.pi, 2.0 * np.pi / 360
+    table = rng.normal(size=2 * points)
+    grid = start + step * np.arange(-5 * points, 6 * points, dtype=float)
+    angles = np.concatenate([grid, rng.uniform(-60.0, 60.0, 20_000), [np.nan, np.inf]])
+    for base in (0, points):
+        for q in angles:
+            got = interpolate_periodic(table, np.uint64(base), points, start, step, float(q))
+            x = (q - start) / step
+            if not np.isfinite(x):
+                assert np.isnan(got)  # read from entry 0, not outside the table
+                continue
+            i0 = math.floor(x)
+            i, frac = i0 % points, x - i0
+            expected = (1.0 - frac) * table[base + i] + frac * table[base + (i + 1) % points]
+            assert got == expected, q

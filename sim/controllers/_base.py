@@ -100,6 +100,9 @@ class ControllerSpec:
     buffer_rows: Callable[[Mapping[str, np.ndarray]], int] = no_buffer
     tick: Any = no_tick  # numba dispatcher (p, c, k, t) -> (shared_by_lanes, ...)
     chunk_uniform: str | None = None  # a parameter that must not vary within a chunk
+    # parameters whose agreement across a chunk's lanes `tick` reads, from the params
+    # row `lanes_share` (1 where they agree), filled per chunk by `sim.blocks`
+    lanes_share: tuple[str, ...] = ()
 
     @property
     def gain_names(self) -> list[str]:

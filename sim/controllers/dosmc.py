@@ -24,6 +24,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from sim import vector_math
 from sim.controllers._base import ControllerSpec, Gain, Nominal, Sensed
 from sim.controllers._laws import (
     clip,
@@ -127,12 +128,17 @@ PARAMS = Layout(
         "bound_decay_s",
         "bound_until_s",
         "window_steps",
+        "per_window_step",
+        "per_sigma_sq",
+        "lanes_share",
         ("observer", 4 * 4 + 2 * 4),
     ],
 )
 # GPIO z1..z4, TD position and velocity, the running sum of the window of eq. (20)
 STATE = Layout("dosmc state", ["z1", "z2", "z3", "z4", "td_pos", "td_vel", "window_sum"])
 P, S = PARAMS.at, STATE.at
+# the parameters of gamma and zeta1 that `tick` computes once per chunk when they agree
+SHARED = ("rate_a", "window_s", "bound_decay_s", "bound_sigma3")
 STATE_ROWS = STATE.size
 
 
@@ -143,6 +149,9 @@ def window_steps(window_s: np.ndarray, step_s: float) -> np.ndarray:
 def prepare(gains: Mapping[str, np.ndarray], step_s: float) -> dict[str, np.ndarray]:
     columns = {name: gains[name] for name in PARAMS.names if name in gains}
     columns["window_steps"] = window_steps(gains["window_s"], step_s)
+    columns["per_window_step"] = 1.0 / columns["window_steps"]
+    columns["per_sigma_sq"] = 1.0 / np.asarray(gains["sigma_z4"], dtype=float) ** 2
+    columns["lanes_share"] = np.zeros_like(columns["window_steps"])  # per chunk: sim.blocks
     columns["observer"] = observer_coefficients(gains["wo"], 4, step_s)
     return columns
 
@@ -152,19 +161,31 @@ def buffer_rows(params: Mapping[str, np.ndarray]) -> int:
     return int(np.max(params["window_steps"]))
 
 
+# 1 - exp(-x) rounds to exactly 1.0 for x > 38: exp(-38) = 3.1e-17 is below half the
+# spacing of doubles under 1.0 (2^-54 = 5.6e-17), so gamma needs no exp from then on
+GAMMA_SATURATED = 38.0
+
+
+@jit_inline
+def weighting(rate: float, t_f: float, t: float) -> float:
+    """gamma(t) of eq. (19): 0 before t_f, then 1 - exp(-a (t - t_f))."""
+    x = rate * (t - t_f)
+    if t < t_f:
+        return 0.0
+    return 1.0 if x > GAMMA_SATURATED else 1.0 - math.exp(-x)
+
+
 @jit_inline
 def tick(p: np.ndarray, c: int, k: int, t: float) -> tuple[bool, int, float, float]:
     """Per chunk and step: the window slot (every lane of a chunk has the same window
     length), and gamma of eq. (19) and zeta1 of eq. (17), computed once when every lane
-    of the chunk has the same rate a, t_f and tau_z (they are not tuned by default)."""
+    of the chunk has the same rate a, t_f, tau_z and sigma3 (`SHARED`, not tuned by
+    default). zeta1 only scales sigma3, 0 by default: then any finite value gives the
+    same torque, and its exp is skipped."""
     rate, t_f, decay = p[c, P.rate_a], p[c, P.window_s], p[c, P.bound_decay_s]
-    same = True
-    for b in range(1, LANES):
-        same = same and p[c, P.rate_a + b] == rate and p[c, P.window_s + b] == t_f
-        same = same and p[c, P.bound_decay_s + b] == decay
-    gamma = 0.0 if t < t_f else 1.0 - math.exp(-rate * (t - t_f))
-    zeta1 = math.exp(-t / decay)
-    return same, k % int(p[c, P.window_steps]), gamma, zeta1
+    zeta1 = math.exp(-t / decay) if p[c, P.bound_sigma3] != 0.0 else 1.0
+    shared = p[c, P.lanes_share] > 0.0
+    return shared, k % int(p[c, P.window_steps]), weighting(rate, t_f, t), zeta1
 
 
 @jit_inline
@@ -188,19 +209,17 @@ def regularisation(
     t: float,
 ) -> float:
     """f(z4) of eq. (18)-(20): running mean of gamma(t - t_f) phi(z4) over t_f seconds."""
-    sigma, t_f = p[c, P.sigma_z4 + b], p[c, P.window_s + b]
+    t_f = p[c, P.window_s + b]
     z4 = s[c, S.z4 + b]
-    phi = math.exp(-(z4 * z4) / (sigma * sigma))
-    if shared_by_lanes:  # computed once for the chunk by `tick`, from the same parameters
-        gamma = shared_gamma
-    else:
-        gamma = 0.0 if t < t_f else 1.0 - math.exp(-p[c, P.rate_a + b] * (t - t_f))
+    phi = vector_math.exp(-(z4 * z4) * p[c, P.per_sigma_sq + b])  # 4 lanes per call (libmvec)
+    # shared: computed once for the chunk by `tick`, from the same parameters
+    gamma = shared_gamma if shared_by_lanes else weighting(p[c, P.rate_a + b], t_f, t)
     sample = gamma * phi
     # unsigned: numba then emits no negative-index wrap, which LLVM could not vectorise
     at = np.uint64(slot * LANES + b)
     s[c, S.window_sum + b] += sample - w[c, at]
     w[c, at] = sample
-    return clip(s[c, S.window_sum + b] / p[c, P.window_steps + b], 0.0, 1.0)
+    return clip(s[c, S.window_sum + b] * p[c, P.per_window_step + b], 0.0, 1.0)
 
 
 @jit_inline
@@ -245,7 +264,7 @@ def step(
     accel = c1 * e2 + qdd + p[c, P.xi + b] * sw + p[c, P.k + b] * sliding  # eq. (15)
     tau = inertia * (accel - f * s[c, S.z3 + b]) + m.tau_model_nm + bound + feedforward
     tau = saturate(tau, m.tau_max_nm)
-    u = (tau - m.tau_model_nm - feedforward) / inertia
+    u = (tau - m.tau_model_nm - feedforward) * (1.0 / inertia)
     observer_predict(s, S.z1, p, P.observer, 4, u, c, b)
     return tau
 
@@ -264,4 +283,5 @@ SPEC = ControllerSpec(
     buffer_rows=buffer_rows,
     tick=tick,
     chunk_uniform="window_steps",
+    lanes_share=SHARED,
 )
