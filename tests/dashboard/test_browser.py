@@ -243,6 +243,8 @@ def test_an_nsga2_front_point_clicked_shows_its_gains(
     )
     front = api.get(f"/jobs/{job_id}/result").json()["pareto_front"]
     assert front
+    held: list[Any] = []  # the responses, simulated on request, arrive when released
+    page.route("**/responses", held.append)
     page.goto(f"{server.url}/ui/jobs/{job_id}")
     page.wait_for_selector("#pareto .scatterlayer .point")
     drawn = signal(chart(page, "pareto"), None, "pareto_front")
@@ -252,6 +254,15 @@ def test_an_nsga2_front_point_clicked_shows_its_gains(
     point.scroll_into_view_if_needed()
     box = point.bounding_box()
     centre = (box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    # the user aims, then the responses arrive: the front must not move under the pointer
+    # (it did, with the responses above it; CI once clicked a response chart instead)
+    for _ in range(100):
+        if held:
+            break
+        page.wait_for_timeout(50)
+    assert held, "the page did not ask for the responses"
+    held[0].continue_()
+    page.wait_for_selector("#response-0 .main-svg")
     page.mouse.move(*centre)  # plotly picks the point under the pointer on hover
     page.mouse.click(*centre)
     page.wait_for_selector("#pareto-gains")
