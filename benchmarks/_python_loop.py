@@ -40,7 +40,8 @@ def _interp(table: list[float], start: float, dq: float, q: float) -> float:
 
 
 def run_dosmc(plant: JointPlant, params: dict[str, np.ndarray], h: float) -> list[float]:
-    """One closed loop (one sample, `dosmc.prepare`'s columns); returns the positions."""
+    """One closed loop (one sample: its gains and `dosmc.prepare`'s columns); returns the
+    positions."""
     p = {name: float(np.ravel(value)[0]) for name, value in params.items() if name != "observer"}
     observer = [float(x) for x in np.ravel(params["observer"])]
     phi_obs, g_u, l_obs = observer[:16], observer[16:20], observer[20:24]

@@ -118,7 +118,6 @@ PARAMS = Layout(
         "td_r0",
         "td_h0_s",
         "td_damping",
-        "sigma_z4",
         "rate_a",
         "window_s",
         "boundary_layer",
@@ -129,7 +128,7 @@ PARAMS = Layout(
         "bound_until_s",
         "window_steps",
         "per_window_step",
-        "per_sigma_sq",
+        "per_sigma_sq",  # 1 / sigma^2 of eq. (18): the law reads only this
         "lanes_share",
         ("observer", 4 * 4 + 2 * 4),
     ],
