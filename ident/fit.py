@@ -75,6 +75,13 @@ class Parameter:
         return (value - self.low) / (self.high - self.low)
 
 
+def r_squared_of(ss_res: float, observed: np.ndarray) -> float:
+    """1 - SS_res / SS_tot of the observed values; -inf where they do not vary: there is
+    nothing to explain, and any minimum R^2 refuses the fit."""
+    ss_tot = float(np.sum((observed - observed.mean()) ** 2))
+    return 1.0 - ss_res / ss_tot if ss_tot > 0 else -math.inf
+
+
 def with_friction(sc: Scenario, **change: float) -> Scenario:
     return sc.model_copy(update={"friction": sc.friction.model_copy(update=change)})
 
@@ -287,9 +294,7 @@ def identify(
     ss_res = float(np.nansum(residual**2)) if np.all(np.isfinite(simulated)) else math.inf
     # R^2 of the tracking error q - r, not of q: a closed loop that tracks well makes q
     # follow r whatever the plant, so only the error says how much of it the model explains
-    error = log.position_rad - log.reference_rad
-    ss_tot = float(np.sum((error - error.mean()) ** 2))
-    r_squared = 1.0 - ss_res / ss_tot if ss_tot > 0 else -math.inf
+    r_squared = r_squared_of(ss_res, log.position_rad - log.reference_rad)
     if not r_squared >= MIN_R_SQUARED:
         raise FitError(
             f"fit: did not converge: the fitted plant explains R^2 = {r_squared:.3g} < "

@@ -32,6 +32,7 @@ from ident.fit import (
     Z95,
     FitError,
     calibrated_scenario,
+    r_squared_of,
     simulated_friction,
     with_friction,
     with_payload_mass,
@@ -136,8 +137,7 @@ def identify_torque(base: Scenario, log: TorqueLog, fit: Sequence[str]) -> Torqu
     residual = y - x @ theta
     ss_res = float(residual @ residual)
     torque = log.torque_nm[used]
-    ss_tot = float(np.sum((torque - torque.mean()) ** 2))
-    r_squared = 1.0 - ss_res / ss_tot if ss_tot > 0 else -math.inf
+    r_squared = r_squared_of(ss_res, torque)
     if not r_squared >= MIN_R_SQUARED:
         raise FitError(
             f"fit: did not converge: the fitted model explains R^2 = {r_squared:.3g} < "
