@@ -56,6 +56,12 @@ def parse_assignments(assignments: list[str]) -> dict[str, float]:
     return gains
 
 
+def refuse_other_controller(file_controller: str | None, controller: str) -> None:
+    """A gains file that names its controller runs only that controller."""
+    if file_controller is not None and file_controller != controller:
+        raise InputError(f"--gains: the file holds {file_controller} gains, not {controller} gains")
+
+
 def load_gains_file(
     path: Path, joint: str | None
 ) -> tuple[str | None, dict[str, float], list[Scenario], ObjectiveWeights]:
@@ -132,10 +138,7 @@ def simulate(
             raise InputError("--controller: give a controller name or 'all'")
         if (gains is not None or overrides) and len(names) != 1:
             raise InputError("--gains/--set: give exactly one --controller")
-        if file_controller is not None and file_controller != names[0]:
-            raise InputError(
-                f"--gains: the file holds {file_controller} gains, not {names[0]} gains"
-            )
+        refuse_other_controller(file_controller, names[0])
         runs = {
             sc.name: [
                 run(

@@ -34,15 +34,14 @@ def _controller_gains(
     controller: str, gains: Path | None, assignments: list[str] | None, scenario: Scenario
 ) -> tuple[str, dict[str, float]]:
     """The gains that run on the robot: the declared defaults, a file's, and --set."""
-    from gaintune.cli import load_gains_file, parse_assignments
+    from gaintune.cli import load_gains_file, parse_assignments, refuse_other_controller
     from sim.controllers import get_controller
 
     spec = get_controller(controller)
     values = spec.defaults()
     if gains is not None:
         named, given, _, _ = load_gains_file(gains, str(scenario.joint))
-        if named is not None and named != spec.name:
-            raise InputError(f"--gains: the file holds {named} gains, not {spec.name} gains")
+        refuse_other_controller(named, spec.name)
         values.update(given)
     values.update(parse_assignments(assignments or []))
     spec.gain_matrix(values)  # names and bounds, before anything runs

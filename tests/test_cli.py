@@ -124,3 +124,30 @@ def test_bad_files_give_a_message_and_no_traceback(tmp_path: Path) -> None:
         assert proc.returncode == 2
         assert message in proc.stderr
         assert "Traceback" not in proc.stderr + proc.stdout
+
+
+@pytest.mark.parametrize("command", ["simulate", "excite", "identify"])
+def test_a_gains_file_of_another_controller_is_refused_by_every_command(
+    command: str, capsys: pytest.CaptureFixture[str], tmp_path: Path
+) -> None:
+    gains = tmp_path / "pid.yaml"
+    gains.write_text("controller: pid\ngains:\n  elbow_joint: {kp: 900.0}\n")
+    example = ROOT / "studies" / "examples" / "identify"
+    args = {
+        "simulate": ["simulate", "--scenario", SQUARE],
+        "excite": [
+            "excite",
+            str(example / "scenarios/elbow.yaml"),
+            "--out",
+            str(tmp_path / "r.csv"),
+        ],
+        "identify": [
+            "identify",
+            str(example / "log.csv"),
+            "--scenario",
+            str(example / "scenarios/elbow.yaml"),
+        ],
+    }[command]
+    assert main([*args, "--controller", "smc", "--gains", str(gains)]) == 2
+    assert "--gains: the file holds pid gains, not smc gains" in capsys.readouterr().err
+    assert not (tmp_path / "r.csv").exists()
