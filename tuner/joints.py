@@ -50,11 +50,16 @@ class StagedCheckpoint:
         return state
 
 
+def arm_only(scenarios: tuple[Scenario, ...], strategy: str) -> None:
+    """Every joint its own gains needs the arm: joint mode moves one joint."""
+    if any(sc.mode != "arm" for sc in scenarios):
+        raise InputError(f"strategy: {strategy} tunes arm scenarios (mode: arm) only")
+
+
 def moving_joints(scenarios: tuple[Scenario, ...]) -> list[str]:
     """The joints a joint-by-joint run tunes, in the first scenario's order: moving in
     every scenario and not held by a scenario's own `fixed_gains`."""
-    if any(sc.mode != "arm" for sc in scenarios):
-        raise InputError("strategy: joint_by_joint tunes arm scenarios (mode: arm) only")
+    arm_only(scenarios, "joint_by_joint")
     per_scenario = [
         [n for n in moving_joint_names(sc.robot, sc.joints) if n not in sc.fixed_gains]
         for sc in scenarios
@@ -68,8 +73,7 @@ def moving_joints(scenarios: tuple[Scenario, ...]) -> list[str]:
 def per_joint_joints(scenarios: tuple[Scenario, ...]) -> tuple[str, ...]:
     """The joints of a per-joint space: every scenario moves the same joints (the arm's
     order) and holds none by `fixed_gains`."""
-    if any(sc.mode != "arm" for sc in scenarios):
-        raise InputError("strategy: per_joint tunes arm scenarios (mode: arm) only")
+    arm_only(scenarios, "per_joint")
     lists = []
     for sc in scenarios:
         lists.append(tuple(moving_joint_names(sc.robot, sc.joints)))
