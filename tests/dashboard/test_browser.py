@@ -11,7 +11,7 @@ import math
 import time
 from pathlib import Path
 from typing import Any
-from urllib.parse import unquote
+from urllib.parse import unquote, urlparse
 
 import httpx
 import pytest
@@ -26,6 +26,14 @@ pytestmark = pytest.mark.slow
 # convergence chart grow while the job runs
 WATCHED = {"controller": "pid", "study": "examples/quick", "iterations": 10, "particles": 800}
 SMALL = {"controller": "pid", "study": "examples/quick", "iterations": 3, "particles": 8, "seed": 2}
+
+# the convergence chart's length and the job's state, read in one go: read in two calls,
+# the page's poll could redraw both in between
+WATCHED_STATE = """() => {
+  const div = document.getElementById("convergence");
+  const drawn = div && div.data ? div.data[0].x.length : 0;
+  return [drawn, document.getElementById("job-state").textContent];
+}"""
 
 CHART_DATA = """(id) => {
   const div = document.getElementById(id);
@@ -89,9 +97,9 @@ def test_a_job_submitted_through_the_form_is_watched_to_the_end_and_its_result_r
     seen: list[int] = []
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline:
-        drawn = page.evaluate(CHART_DATA, "convergence")
-        seen.append(len(drawn[0]["x"]) if drawn else 0)
-        if page.text_content("#job-state") == "succeeded":
+        drawn, state = page.evaluate(WATCHED_STATE)
+        seen.append(drawn)
+        if state == "succeeded":
             break
         time.sleep(0.15)
     assert page.text_content("#job-state") == "succeeded", seen
@@ -150,6 +158,43 @@ def test_a_job_submitted_through_the_form_is_watched_to_the_end_and_its_result_r
     expected = api.get(f"/jobs/{job_id}/ros2_control.yaml", params={"node": "pid_controller"})
     assert Path(saved.value.path()).read_bytes() == expected.content
     screenshot(page, "job")
+
+
+def test_a_job_seen_finished_shows_its_whole_history(
+    page: Any, server: ServerProcess, api: httpx.Client
+) -> None:
+    # both workers busy, so the job is still queued when the page first reads it
+    blockers = [
+        api.post("/jobs", json={**SMALL, "iterations": 2000, "particles": 64}).json()["id"]
+        for _ in range(2)
+    ]
+    for blocker in blockers:
+        wait_for(api, blocker, {"running"}, 60)
+    job_id = api.post("/jobs", json={**SMALL, "robustness": False}).json()["id"]
+    held: list[Any] = []  # the page's first read of the job, answered once it has finished
+
+    def the_job(url: str) -> bool:  # GET /jobs/{id} of the API, not the page /ui/jobs/{id}
+        return urlparse(url).path == f"/jobs/{job_id}"
+
+    page.route(the_job, held.append)
+    page.goto(f"{server.url}/ui/jobs/{job_id}")
+    for _ in range(100):
+        if held:
+            break
+        page.wait_for_timeout(50)
+    assert held, "the page did not ask for the job"
+    assert api.get(f"/jobs/{job_id}").json()["state"] == "queued"
+    for blocker in blockers:
+        assert api.post(f"/jobs/{blocker}/cancel").status_code == 200
+    assert wait_for(api, job_id, {"succeeded", "failed"}, 300)["state"] == "succeeded"
+    held[0].continue_()
+    page.unroute(the_job)
+    page.wait_for_function("() => document.getElementById('job-state').textContent === 'succeeded'")
+    # a history read beside that first answer, while the job was queued, would be empty
+    history = api.get(f"/jobs/{job_id}/history").json()["data"]
+    drawn = signal(chart(page, "convergence"), None, "best_objective")
+    every_iteration = list(range(1, SMALL["iterations"] + 1))
+    assert drawn["x"] == [h["iteration"] for h in history] == every_iteration
 
 
 def test_a_bad_budget_and_a_bad_field_are_shown_beside_them(

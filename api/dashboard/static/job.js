@@ -47,7 +47,12 @@ function showJob(job, history) {
 
 async function poll() {
   try {
-    const [job, history] = await Promise.all([getJson(`/jobs/${jobId}`), getJson(`/jobs/${jobId}/history`)]);
+    // The job first, then its history: a worker writes an iteration's history before it
+    // marks the job finished, so a history read after a finished job is complete. Read
+    // together, a history served first could miss the last iterations, and the page,
+    // which stops polling once the job is finished, would keep showing them missing.
+    const job = await getJson(`/jobs/${jobId}`);
+    const history = await getJson(`/jobs/${jobId}/history`);
     showJob(job, history.data);
     showError(null);
     if (isFinished(job.state)) {
