@@ -33,7 +33,9 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 SCALAR = "gaintune_exp"  # libm's exp, under a name LLVM's library-call passes do not know
-VECTOR = "_ZGVdN4v_exp"  # glibc's AVX2 exp of 4 doubles (x86-64 vector function ABI, 'd')
+# x86-64 vector function ABI: 'd' (AVX2), 'N' (unmasked), 4 lanes, one vector argument
+ABI_4_LANES = "_ZGVdN4v_"
+VECTOR = f"{ABI_4_LANES}exp"  # glibc's AVX2 exp of 4 doubles
 LIBMVEC = "libmvec.so.1"
 
 
@@ -61,7 +63,7 @@ def _declare(module: ir.Module, vectorised: bool) -> ir.Function:
     if not vectorised:
         return scalar
     # a string attribute: llvmlite only lists keyword attributes, so the set's own `add`
-    set.add(scalar.attributes, f'"vector-function-abi-variant"="_ZGVdN4v_{SCALAR}({VECTOR})"')
+    set.add(scalar.attributes, f'"vector-function-abi-variant"="{ABI_4_LANES}{SCALAR}({VECTOR})"')
     four = ir.VectorType(double, 4)
     vector = cgutils.get_or_insert_function(module, ir.FunctionType(four, [four]), VECTOR)
     # the vectoriser only uses a variant declared in the module; llvm.compiler.used keeps
