@@ -69,6 +69,16 @@ def same(drawn: list[Any], served: list[Any]) -> bool:
     )
 
 
+def wait_until_asked(page: Any, held: list[Any], what: str) -> Any:
+    """The first request a `page.route` handler has held (`held.append`); route handlers
+    run only while Playwright is called, hence the page's own waits."""
+    for _ in range(100):
+        if held:
+            return held[0]
+        page.wait_for_timeout(50)
+    raise AssertionError(f"the page did not ask for {what}")
+
+
 def field_error(page: Any, field: str) -> str:
     """The message beside a form field, once shown (an empty one is not displayed)."""
     message = page.locator(f'[data-field="{field}"] > .field-error')
@@ -178,16 +188,12 @@ def test_a_job_seen_finished_shows_its_whole_history(
 
     page.route(the_job, held.append)
     page.goto(f"{server.url}/ui/jobs/{job_id}")
-    for _ in range(100):
-        if held:
-            break
-        page.wait_for_timeout(50)
-    assert held, "the page did not ask for the job"
+    first_read = wait_until_asked(page, held, "the job")
     assert api.get(f"/jobs/{job_id}").json()["state"] == "queued"
     for blocker in blockers:
         assert api.post(f"/jobs/{blocker}/cancel").status_code == 200
     assert wait_for(api, job_id, {"succeeded", "failed"}, 300)["state"] == "succeeded"
-    held[0].continue_()
+    first_read.continue_()
     page.unroute(the_job)
     page.wait_for_function("() => document.getElementById('job-state').textContent === 'succeeded'")
     # a history read beside that first answer, while the job was queued, would be empty
@@ -301,12 +307,7 @@ def test_an_nsga2_front_point_clicked_shows_its_gains(
     centre = (box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
     # the user aims, then the responses arrive: the front must not move under the pointer
     # (it did, with the responses above it; CI once clicked a response chart instead)
-    for _ in range(100):
-        if held:
-            break
-        page.wait_for_timeout(50)
-    assert held, "the page did not ask for the responses"
-    held[0].continue_()
+    wait_until_asked(page, held, "the responses").continue_()
     page.wait_for_selector("#response-0 .main-svg")
     page.mouse.move(*centre)  # plotly picks the point under the pointer on hover
     page.mouse.click(*centre)
