@@ -5,7 +5,7 @@ ENV PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
     PIP_NO_CACHE_DIR=1 \
     GAINTUNE_DATA_DIR=/data \
-    GAINTUNE_CACHE_DIR=/data/cache \
+    GAINTUNE_CACHE_DIR=/opt/gaintune/cache \
     GAINTUNE_STUDIES_DIR=/app/studies
 
 RUN useradd --create-home --uid 10001 gaintune
@@ -16,10 +16,16 @@ COPY sim sim
 COPY tuner tuner
 COPY api api
 COPY gaintune gaintune
+COPY ident ident
+COPY report report
 COPY studies studies
 # The same installation as `make` (the tested versions of constraints.txt), without the
-# editable link: pip installs the package.
-RUN pip install --no-cache-dir -c constraints.txt . && mkdir -p /data && chown gaintune:gaintune /data
+# editable link: pip installs the package. Then every kernel is compiled into the image's
+# own cache folder (content-keyed, `sim.cache`), so a container compiles nothing.
+RUN pip install --no-cache-dir -c constraints.txt . \
+    && gaintune warmup --arm \
+    && mkdir -p /data \
+    && chown -R gaintune:gaintune /data /opt/gaintune
 
 USER 10001
 VOLUME ["/data"]

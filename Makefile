@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 RESULTS := results
 
-.PHONY: demo test test-fast lint bench clean
+.PHONY: demo test test-fast lint warmup bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -20,14 +20,19 @@ $(VENV)/.stamp-dev: pyproject.toml constraints.txt | $(BIN)/python
 	touch $@ $(VENV)/.stamp-run
 
 demo: $(VENV)/.stamp-run
+	@echo "the first run of this version on this machine compiles its kernels (about half a minute); later runs load them"
 	$(BIN)/gaintune batch studies/examples/quick.yaml --out $(RESULTS)
+
+# every kernel compiled once, in parallel, before the suite needs them (`gaintune warmup`)
+warmup: $(VENV)/.stamp-run
+	$(BIN)/gaintune warmup --arm
 
 lint: $(VENV)/.stamp-dev
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 
-test: lint
+test: lint warmup
 	$(BIN)/pytest
 
 test-fast: $(VENV)/.stamp-dev

@@ -70,6 +70,8 @@ class Job(Base):
     idempotency_key: Mapped[str | None] = mapped_column(String(200), unique=True, index=True)
     request_sha256: Mapped[str | None] = mapped_column(String(64))
     client: Mapped[str | None] = mapped_column(String(64), index=True)  # for the quota
+    # what a running job's worker is doing between iterations, e.g. compiling a kernel
+    phase: Mapped[str | None] = mapped_column(String(200))
 
 
 class Robot(Base):

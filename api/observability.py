@@ -29,6 +29,7 @@ from prometheus_client.core import (
 )
 
 from api.store import JobStore
+from sim.compiling import KERNEL_LOGGER
 
 request_id: contextvars.ContextVar[str | None] = contextvars.ContextVar("request_id", default=None)
 REQUEST_ID = re.compile(r"^[A-Za-z0-9._:-]{1,128}$")
@@ -69,6 +70,9 @@ def configure_logging(level: int = logging.INFO) -> None:
     root = logging.getLogger()
     root.handlers[:] = [handler]
     root.setLevel(level)
+    kernels = logging.getLogger(KERNEL_LOGGER)  # compiles: into the log, not on the console
+    kernels.handlers.clear()
+    kernels.propagate = True
 
 
 def _histogram(

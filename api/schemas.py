@@ -132,6 +132,11 @@ class JobPublic(BaseModel):
     attempts: int
     worker: str | None
     cancel_requested: bool
+    phase: str | None = Field(
+        default=None,
+        description="what a running job's worker is doing when it is not iterating: "
+        "'compiling the dosmc joint kernel (...)'; None otherwise",
+    )
     created_at: dt.datetime
     started_at: dt.datetime | None
     finished_at: dt.datetime | None
@@ -154,6 +159,7 @@ class JobPublic(BaseModel):
             attempts=job.attempts,
             worker=job.lease_owner,
             cancel_requested=job.cancel_requested,
+            phase=job.phase if job.state == JobState.RUNNING else None,
             created_at=job.created_at.replace(tzinfo=dt.UTC),
             started_at=utc(job.started_at),
             finished_at=utc(job.finished_at),

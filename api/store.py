@@ -287,6 +287,11 @@ class JobStore:
                 raise LeaseLostError(job_id)
             return bool(s.scalar(select(Job.cancel_requested).where(Job.id == job_id)))
 
+    def set_phase(self, job_id: str, worker: str, phase: str | None) -> None:
+        """What the worker holding the lease is doing now (None: iterating)."""
+        with self.db.session() as s:
+            s.execute(update(Job).where(self._owned(job_id, worker)).values(phase=phase))
+
     def save_progress(self, job_id: str, worker: str, lease_s: float, progress: Progress) -> None:
         """Checkpoint and progress of one finished iteration, under the lease."""
         with self.db.session() as s:

@@ -17,6 +17,7 @@ import threading
 import time
 import traceback
 import uuid
+from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
@@ -27,6 +28,7 @@ from api.schemas import HistoryEntry, JobCreate, JobResult
 from api.settings import Settings
 from api.specs import build_spec
 from api.store import JobStore, LeaseLostError, Progress
+from sim.compiling import Compile, on_compile
 from sim.errors import InputError
 from tuner.checkpoint import CheckpointError, RunState, run_state
 from tuner.executor import ExecutorError
@@ -194,9 +196,14 @@ class Worker:
                     )
 
                 try:
-                    result = run_tuning(
-                        spec, checkpoint, resume=True, should_stop=should_stop, on_phase=on_phase
-                    )
+                    with on_compile(self._compile_phase(job)):
+                        result = run_tuning(
+                            spec,
+                            checkpoint,
+                            resume=True,
+                            should_stop=should_stop,
+                            on_phase=on_phase,
+                        )
                 except CheckpointError as e:
                     # e.g. the service was upgraded while the job ran: it cannot continue
                     # exactly, so it starts again rather than fail (its request is intact)
@@ -248,6 +255,30 @@ class Worker:
             gains_yaml=dump_yaml(document),
             error=error,
         )
+
+    def _compile_phase(self, job: Job) -> Callable[[Compile], None]:
+        """Shows a kernel compile as the job's phase (the dashboard, `GET /jobs/{id}`) and
+        logs it: a cold job would otherwise sit at 0 % with no word for minutes."""
+
+        def show(event: Compile) -> None:
+            phase = event.announcement if event.took_s is None else None
+            extra = {"job_id": job.id, "worker": self.id}
+            if phase is not None:
+                log.info("job %s: %s", job.id, phase, extra=extra)
+            else:
+                log.info(
+                    "job %s: compiled the %s kernel in %.1f s",
+                    job.id,
+                    event.kernel,
+                    event.took_s,
+                    extra=extra,
+                )
+            try:
+                self.store.set_phase(job.id, self.id, phase)
+            except Exception as e:  # the phase is a courtesy: never fail the job for it
+                log.warning("job %s: phase not stored: %s", job.id, e, extra=extra)
+
+        return show
 
     def _cluster_lost(self, job: Job, error: ExecutorError) -> None:
         """The cluster could not run an iteration: back to the queue, whose next claim

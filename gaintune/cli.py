@@ -23,8 +23,15 @@ from gaintune import (
     robustness_commands,
     service_commands,
     tune_commands,
+    warmup_commands,
 )
-from gaintune.console import console, err_console, metrics_table, user_errors
+from gaintune.console import (
+    console,
+    err_console,
+    metrics_table,
+    show_kernel_compiles,
+    user_errors,
+)
 from sim.errors import InputError
 from sim.objective import ObjectiveWeights
 from sim.runtime import configure_process
@@ -41,6 +48,7 @@ app = typer.Typer(
 def start() -> None:
     """Controller-gain tuning for robot manipulators."""
     configure_process()  # the program starts here: one BLAS thread, the kernel cache
+    show_kernel_compiles()
 
 
 def parse_assignments(assignments: list[str]) -> dict[str, float]:
@@ -253,6 +261,7 @@ app.command()(identify_commands.identify)
 app.command()(remote_commands.jobs)
 app.command()(remote_commands.wait)
 app.command()(remote_commands.download)
+app.command()(warmup_commands.warmup)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -19,6 +20,7 @@ from rich.progress import (
 )
 from rich.table import Table
 
+from sim.compiling import KERNEL_LOGGER
 from sim.errors import InputError
 
 err_console = Console(stderr=True)
@@ -56,6 +58,24 @@ def _fmt(value: Any, pattern: str) -> str:
     if isinstance(value, bool):
         return "yes" if value else "no"
     return pattern.format(value)
+
+
+class CompileNotes(logging.Handler):
+    """The simulator's word before a compile and after it (`sim.compiling`), dimmed on
+    stderr, so that a first run never sits silent."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        err_console.print(f"[dim]{record.getMessage()}[/]", highlight=False, soft_wrap=True)
+
+
+def show_kernel_compiles() -> None:
+    """Print kernel compiles on stderr (the interactive commands; the server and its
+    workers log them instead, `api.observability.configure_logging`)."""
+    logger = logging.getLogger(KERNEL_LOGGER)
+    if not any(isinstance(h, CompileNotes) for h in logger.handlers):
+        logger.addHandler(CompileNotes())
+    logger.setLevel(logging.INFO)
+    logger.propagate = False
 
 
 def metrics_table(

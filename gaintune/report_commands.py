@@ -74,6 +74,8 @@ def report(
     """Tune on the nominal case (or load gains), evaluate all cases, write the report."""
     from report import run_report
     from report.seeds import headline, seeds_markdown
+    from sim.controllers import PAPER_CONTROLLERS
+    from sim.warmup import build_missing
 
     with user_errors():
         if defaults and gains_from is not None:
@@ -81,6 +83,7 @@ def report(
         if seeds is not None and (seed is not None or gains_from is not None or defaults):
             raise InputError("--seeds: tunes every seed; drop --seed, --gains-from, --defaults")
         chosen = parse_seeds(seeds) if seeds is not None else [seed]
+        build_missing(PAPER_CONTROLLERS, ["joint"])  # the paper's cases run joint mode
         by_seed: dict[int, dict[str, dict[str, object]]] = {}
         for current in chosen:
             result = run_report(

@@ -206,6 +206,7 @@ def batch(
     """Tune every controller of every study; write YAMLs, plots and summary.json."""
     from gaintune.plots import plot_convergence, plot_responses
     from sim.runner import simulate as run
+    from sim.warmup import build_missing
     from tuner.checkpoint import FileCheckpoint
     from tuner.export import write_best_gains
     from tuner.study import load_study
@@ -213,6 +214,10 @@ def batch(
     summary: dict[str, Any] = {}
     with user_errors():
         studies = [load_study(path) for path in study_files(target)]
+        build_missing(
+            [c for st in studies for c in st.spec.controllers],
+            [sc.mode for st in studies for sc in (*st.scenarios, *st.validation)],
+        )
         for st in studies:
             folder = out / st.name
             specs = {

@@ -20,7 +20,6 @@ from dataclasses import dataclass
 from functools import cache, lru_cache
 from typing import Any
 
-import numba as nb
 import numpy as np
 import pinocchio as pin
 
@@ -35,9 +34,10 @@ from sim.loop import (
     Signals,
     WorkRows,
     bind,
-    compile_parallel,
+    compile_kernel,
     control_stages,
     measured_position,
+    run_over_chunks,
     sense_chunk,
 )
 from sim.metrics import Holds, Limits
@@ -57,12 +57,16 @@ def _arm_start(
     state: np.ndarray,
     buffer: np.ndarray,
     work: np.ndarray,
+    recorded: np.ndarray,
+    record_row: np.ndarray,
     signals: Signals,
     drives: Drives,
     chunks_per_joint: int,
+    first_chunk: int,
 ) -> None:
-    for c in nb.prange(params.shape[0]):
-        start_chunk(params, state, buffer, work, signals, drives, c, c // chunks_per_joint)
+    for c in range(params.shape[0]):
+        j = (first_chunk + c) // chunks_per_joint
+        start_chunk(params, state, buffer, work, signals, drives, c, j)
 
 
 def _arm_control(
@@ -80,10 +84,12 @@ def _arm_control(
     h: float,
     k: int,
     chunks_per_joint: int,
+    first_chunk: int,
 ) -> None:
-    """Control step k of every chunk; the blocks (`sim.loop.Blocks`) come first, in order."""
-    for c in nb.prange(params.shape[0]):
-        j = c // chunks_per_joint
+    """Control step k of a range of chunks from `first_chunk` on; the blocks
+    (`sim.loop.Blocks`) of the range come first, in order."""
+    for c in range(params.shape[0]):
+        j = (first_chunk + c) // chunks_per_joint
         sense_chunk(work, signals, drives, c, j, k)
         control_chunk(
             params,
@@ -111,8 +117,12 @@ def arm_kernels(spec: ControllerSpec) -> tuple[Any, Any]:
     bound = {"start_chunk": start, "control_chunk": control}
     cached = CONTROLLERS.get(spec.name) is spec  # see `sim.runner.kernel_for`
     return (
-        compile_parallel(bind(_arm_start, spec.name, **bound), cache=cached),
-        compile_parallel(bind(_arm_control, spec.name, **bound), cache=cached),
+        compile_kernel(
+            bind(_arm_start, spec.name, **bound), f"{spec.name} arm start", "arm start", cached
+        ),
+        compile_kernel(
+            bind(_arm_control, spec.name, **bound), f"{spec.name} arm", "arm control", cached
+        ),
     )
 
 
@@ -252,7 +262,7 @@ def run_arm(
     blocks, plan = run.blocks, run.plan
     rows = LaneRows(blocks.work, plan, joints)
     kernel_start, kernel_control = arm_kernels(spec)
-    kernel_start(*blocks[:4], run.signals, run.drives, plan.n_chunks)
+    run_over_chunks(kernel_start, blocks, run.signals, run.drives, plan.n_chunks)
     q = np.tile(inputs.initial_rad, (batch, 1))
     v = np.zeros((batch, joints))
     x1, x2 = np.zeros((batch, joints)), np.zeros((batch, joints))
@@ -271,7 +281,7 @@ def run_arm(
             vm = v + inputs.noise_v[:, k]
             nle = pin.rneaInParallel(THREADS, plant.pools[0], y.T, vm.T, zeros)
             rows.put("tau_model", np.reshape(nle, (joints, batch)).T)
-        kernel_control(*blocks, *run.inputs(h), k, plan.n_chunks)
+        run_over_chunks(kernel_control, blocks, *run.inputs(h), k, plan.n_chunks)
         applied = rows.get("applied")
         control_s += time.perf_counter() - clock
         clock = time.perf_counter()

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 from typing import Any, NamedTuple
 
-import numba as nb
 import numpy as np
 
 from sim.actuators import actuator_step
@@ -31,7 +30,7 @@ from sim.loop import (
     Signals,
     WorkRows,
     bind,
-    compile_parallel,
+    compile_kernel,
     control_stages,
     sense_chunk,
 )
@@ -112,8 +111,10 @@ def _joint_kernel(
     rows: WorkRows,
     h: float,
     body: JointBody,
+    first_chunk: int,
 ) -> None:
-    """The blocks (`sim.loop.Blocks`, in order), the plant's inputs, the joint's body."""
+    """The blocks (`sim.loop.Blocks`, in order) of a range of chunks, the plant's inputs,
+    the joint's body; every chunk drives the one joint, whatever `first_chunk` is."""
     h_p = h / body.substeps
     n_steps = signals.r.shape[1]
     # The gravity tables are read at each lane's own angle (a gather). LLVM vectorises a
@@ -123,7 +124,7 @@ def _joint_kernel(
     points = nominal_table.size
     actuator, external = body.actuator, body.external_nm
     start_rad, step_rad = body.gravity_start_rad, body.gravity_step_rad
-    for c in nb.prange(params.shape[0]):
+    for c in range(params.shape[0]):
         start_chunk(params, state, buffer, work, signals, drives, c, 0)
         for k in range(n_steps):
             sense_chunk(work, signals, drives, c, 0, k)
@@ -192,4 +193,4 @@ def make_joint_kernel(spec: Any, cache: bool = True) -> Any:
     """Compile the single-joint closed loop around one controller (its own cache entry)."""
     start, control = control_stages(spec)
     kernel = bind(_joint_kernel, spec.name, start_chunk=start, control_chunk=control)
-    return compile_parallel(kernel, cache=cache)
+    return compile_kernel(kernel, f"{spec.name} joint", "joint", cache=cache)

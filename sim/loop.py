@@ -21,9 +21,9 @@ from typing import Any, NamedTuple
 import numba as nb
 import numpy as np
 
-from sim.cache import kernel_cache_dir
+from sim.compiling import register_kernel
 from sim.controllers import ControllerSpec
-from sim.controllers._base import Nominal, Sensed
+from sim.controllers._base import Nominal, Sensed, no_tick
 from sim.controllers._laws import jit_inline
 from sim.lanes import LANES, Layout
 from sim.metrics import (
@@ -35,6 +35,7 @@ from sim.metrics import (
     open_run,
     track,
 )
+from sim.parallel import over_chunks
 
 # The work block of a run, per chunk: the metric accumulators, then the plant's state per
 # lane (joint angle and velocity, the angle the controller reads, the actuator's two
@@ -105,6 +106,8 @@ class Drives(NamedTuple):
 init: Any = None
 step: Any = None
 tick: Any = None
+ticks = True  # whether `tick` may share anything (`no_tick` never does)
+NOTHING_SHARED = (False,)  # what `no_tick` returns
 
 
 def measured_position(q: Any, noise_rad: Any, encoder_step_rad: float) -> Any:
@@ -244,14 +247,17 @@ def _control_chunk(
         holds.with_steps[j] > 0 and hold >= 0,
         holds.windowed[j, k] > 0,
     )
-    shared = tick(params, c, k, u.t)  # first item: whether the lanes may share the rest
-    # two copies of the lane loop, each with a constant flag, rather than one loop
-    # branching on it: LLVM then drops the path a copy does not take instead of
-    # computing both and selecting
-    if shared[0]:
-        _control_lanes(params, state, buffer, work, c, u, limits, shared, True)
-    else:
-        _control_lanes(params, state, buffer, work, c, u, limits, shared, False)
+    if ticks:  # bound per controller; False (folded away) where `tick` shares nothing
+        shared = tick(params, c, k, u.t)  # first item: whether the lanes may share the rest
+        # two copies of the lane loop, each with a constant flag, rather than one loop
+        # branching on it: LLVM then drops the path a copy does not take instead of
+        # computing both and selecting
+        if shared[0]:
+            _control_lanes(params, state, buffer, work, c, u, limits, shared, True)
+        else:
+            _control_lanes(params, state, buffer, work, c, u, limits, shared, False)
+    else:  # one copy: the controllers without a tick never share (half the compiling)
+        _control_lanes(params, state, buffer, work, c, u, limits, NOTHING_SHARED, False)
     if holds.closing[j, k] > 0:
         close_hold(work, rows.holds, c, j, hold, holds)
     if recorded.shape[1] > 0:
@@ -283,21 +289,41 @@ def control_stages(spec: ControllerSpec) -> tuple[Any, Any]:
     """(start_chunk, control_chunk) of one controller, compiled inline into its callers."""
     bound = {"init": spec.init, "step": spec.step, "tick": spec.tick}
     lanes = jit_inline(bind(_control_lanes, spec.name, **bound))
+    ticks = spec.tick is not no_tick
     return (
         jit_inline(bind(_start_chunk, spec.name, **bound)),
-        jit_inline(bind(_control_chunk, spec.name, _control_lanes=lanes, **bound)),
+        jit_inline(bind(_control_chunk, spec.name, _control_lanes=lanes, ticks=ticks, **bound)),
     )
 
 
-def compile_parallel(function: types.FunctionType, cache: bool = True) -> Any:
-    """A parallel kernel whose machine code is cached in `kernel_cache_dir()`.
+def compile_kernel(function: types.FunctionType, name: str, kind: str, cache: bool = True) -> Any:
+    """A kernel over a range of chunks, compiled without numba's parfors
+    (`sim.parallel` says why) and releasing the GIL, so that `run_over_chunks` can
+    spread a run's chunks over threads. Cached by content (`sim.cache`); its compiles
+    are announced as the `name` kernel (`sim.compiling`)."""
+    kernel = nb.njit(cache=cache, nogil=True, error_model="numpy")(function)
+    return register_kernel(kernel, name, kind)
 
-    Numba reads its cache folder when a function is decorated, so the folder chosen at
-    the program's start applies to every kernel: they are all built on first use.
-    """
-    previous = nb.config.CACHE_DIR  # type: ignore[attr-defined]
-    nb.config.CACHE_DIR = str(kernel_cache_dir())  # type: ignore[attr-defined]
-    try:
-        return nb.njit(cache=cache, parallel=True, nogil=True, error_model="numpy")(function)
-    finally:
-        nb.config.CACHE_DIR = previous  # type: ignore[attr-defined]
+
+def chunk_slice(blocks: Blocks, first: int, stop: int) -> Blocks:
+    """The blocks of chunks [first, stop): views of their rows. The recording is shared,
+    each lane writes its own row of it."""
+    b = blocks
+    return Blocks(
+        b.params[first:stop],
+        b.state[first:stop],
+        b.buffer[first:stop],
+        b.work[first:stop],
+        b.recorded,
+        b.record_row[first:stop],
+    )
+
+
+def run_over_chunks(kernel: Any, blocks: Blocks, *inputs: Any) -> None:
+    """kernel(*blocks of a range of chunks, *inputs, first chunk of the range), the
+    ranges spread over `sim.parallel.kernel_threads()` threads."""
+
+    def run(first: int, stop: int) -> None:
+        kernel(*chunk_slice(blocks, first, stop), *inputs, first)
+
+    over_chunks(run, blocks.params.shape[0])

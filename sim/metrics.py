@@ -26,6 +26,7 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
+from sim.compiling import register_kernel
 from sim.controllers._laws import jit_inline
 from sim.lanes import LANES, Layout
 
@@ -42,7 +43,9 @@ class MetricsOptions:
     steady_after_s: float | None = None
 
 
-@nb.njit(cache=True, parallel=True, nogil=True)
+# serial: a parallel kernel's parfor passes cost more compile time than this offline
+# check of recorded trajectories ever runs (`sim.parallel`)
+@nb.njit(cache=True, nogil=True)
 def _edge_metrics(
     t: np.ndarray,
     reference: np.ndarray,
@@ -58,7 +61,7 @@ def _edge_metrics(
 ) -> None:
     """out[b, e] = (rise, overshoot, settling, mean |e| and max |e| in the steady window)."""
     nan = np.nan
-    for b in nb.prange(error.shape[0]):
+    for b in range(error.shape[0]):
         sum_sq = 0.0
         for k in range(error.shape[1]):
             sum_sq += float(error[b, k]) ** 2
@@ -102,6 +105,9 @@ def _edge_metrics(
             out[b, e, 2] = settling
             out[b, e, 3] = total / count
             out[b, e, 4] = worst
+
+
+register_kernel(_edge_metrics, "step-metrics", "metrics")
 
 
 def holds_of(

@@ -27,6 +27,7 @@ from sim.blocks import (
 )
 from sim.controllers import CONTROLLERS, ControllerSpec, GainError, get_controller
 from sim.kernel import JointBody, make_joint_kernel
+from sim.loop import run_over_chunks
 from sim.metrics import holds_of, summarise_holds
 from sim.objective import ObjectiveWeights, scenario_objective
 from sim.plant import JointPlant, PlantInputs, joint_plant_of
@@ -117,7 +118,7 @@ def run_joint(
         cfg.divergence_error_rad,
         cfg.divergence_velocity_rad_s,
     )
-    kernel_for(spec)(*run.blocks, *run.inputs(scenario.step_s), body)
+    run_over_chunks(kernel_for(spec), run.blocks, *run.inputs(scenario.step_s), body)
     return plant, lane_run(run.blocks, run.plan, run.rows, 1, None, recorded)
 
 

@@ -33,3 +33,12 @@ def test_dockerfile_runs_the_service_as_documented() -> None:
     assert "EXPOSE 8000" in text and "HEALTHCHECK" in text and "/healthz" in text
     assert 'CMD ["gaintune", "serve", "--host", "0.0.0.0"]' in text
     assert "USER 10001" in text and 'VOLUME ["/data"]' in text
+
+
+def test_the_image_compiles_its_kernels_at_build_time_outside_the_data_volume() -> None:
+    text = (ROOT / "Dockerfile").read_text()
+    assert "gaintune warmup --arm" in text  # `tests/test_kernel_cache.py`: loaded elsewhere
+    cache = next(line for line in text.splitlines() if "GAINTUNE_CACHE_DIR=" in line)
+    assert "/data" not in cache  # a mounted volume would hide the image's entries
+    for package in ("sim", "tuner", "api", "gaintune", "ident", "report"):
+        assert f"COPY {package} {package}" in text

@@ -186,15 +186,14 @@ def test_importing_the_simulator_writes_nothing(tmp_path: Path) -> None:
     assert not cache.exists()
 
 
-def test_the_program_chooses_the_kernel_cache_by_the_sources_hash(
+def test_the_program_chooses_the_kernel_cache_root(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     import sim.cache
 
     monkeypatch.setattr(sim.cache, "_chosen", [])  # the rest of the session keeps its own
-    folder = configure_kernel_cache(tmp_path)
-    assert sim.cache.kernel_cache_dir() == folder
-    assert folder == tmp_path / source_hash() and folder.is_dir()
+    assert configure_kernel_cache(tmp_path) == tmp_path
+    assert sim.cache.kernel_cache_root() == tmp_path
     assert len(source_hash()) == 16
 
 

@@ -132,18 +132,19 @@ def test_wrong_yaml_is_a_scenario_error(tmp_path: object) -> None:
         load_scenario(path)
 
 
-def test_stale_kernel_caches_are_pruned_and_the_current_one_is_kept(tmp_path: Path) -> None:
+def test_stale_kernel_caches_are_pruned_and_the_used_ones_kept(tmp_path: Path) -> None:
     import os
     import time
 
     from sim.cache import prune_stale_caches
 
-    current, fresh, stale = (tmp_path / name for name in ("current", "fresh", "stale"))
-    for folder in (current, fresh, stale):
+    used, fresh, stale = (tmp_path / name for name in ("used", "fresh", "stale"))
+    for folder in (used, fresh, stale):
         folder.mkdir()
         (folder / "kernel.nbi").write_text("index")
     month_ago = time.time() - 31 * 86400.0
     os.utime(stale, (month_ago, month_ago))
-    os.utime(current, (month_ago, month_ago))  # in use: importing touches it
-    assert prune_stale_caches(current) == [stale]
-    assert current.exists() and fresh.exists() and not stale.exists()
+    os.utime(used, (month_ago, month_ago))
+    os.utime(used)  # what decorating a kernel whose folder exists does (`sim.cache`)
+    assert prune_stale_caches(tmp_path) == [stale]
+    assert used.exists() and fresh.exists() and not stale.exists()

@@ -51,7 +51,7 @@ class Nominal(NamedTuple):
     tau_max_nm: float
 
 
-@nb.njit(cache=True, nogil=True, inline="always")
+@nb.njit(nogil=True, inline="always")
 def no_tick(p: np.ndarray, c: int, k: int, t: float) -> tuple[bool]:
     """Nothing shared by a chunk's lanes."""
     return (False,)

@@ -12,7 +12,9 @@ from sim.lanes import LANES
 
 # error_model="numpy": a division by zero gives inf or NaN (the run then fails as data)
 # instead of a Python exception, whose check on every division stops LLVM vectorising.
-jit_inline = nb.njit(cache=True, nogil=True, inline="always", error_model="numpy")
+# Not cached: numba inlines these into the kernels' IR, whose cache entries hold them
+# (`sim.cache`); called from Python (tests) they compile in a fraction of a second.
+jit_inline = nb.njit(nogil=True, inline="always", error_model="numpy")
 
 # The laws below are written with selects (`a if cond else b`) rather than Python's
 # min/max or integer `%`, which numba lowers to calls and branches that keep the loop

@@ -37,8 +37,8 @@ function showJob(job, history) {
   const progress = $("job-progress");
   progress.max = job.progress.total;
   progress.value = job.progress.iteration;
-  $("progress-text").textContent =
-    `${job.progress.iteration} / ${job.progress.total} iterations (${Math.round(100 * progressOf(job))} %)`;
+  const done = `${job.progress.iteration} / ${job.progress.total} iterations (${Math.round(100 * progressOf(job))} %)`;
+  $("progress-text").textContent = job.phase ? `${job.phase} ${done}` : done;
   $("job-eta").textContent = eta(job, history);
   $("job-error").hidden = !job.error;
   $("job-error").textContent = job.error ? `error: ${job.error}` : "";

@@ -1,0 +1,136 @@
+"""The kernel cache is keyed by content (`sim.cache`): two checkouts at different paths
+share one cache folder, an edit to a file no kernel reaches compiles nothing, an edit
+to one controller recompiles that controller's kernels only.
+
+The checkouts are copies of `sim/` in temporary folders, each imported by a child process
+of its own. What was compiled is read from numba's own record (the kernel dispatcher's
+`stats.cache_hits` and `stats.cache_misses`), not from a time.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+FINGERPRINTS = """
+import json, sim
+from sim.controllers import CONTROLLERS
+from sim.runner import kernel_for
+kernels = {name: kernel_for(spec) for name, spec in CONTROLLERS.items()}
+print(json.dumps({
+    "sim": sim.__file__,
+    "fingerprints": {n: k._cache._impl.locator.get_source_stamp() for n, k in kernels.items()},
+}))
+"""
+
+RUN_PID = """
+import json, sim
+from sim.controllers import get_controller
+from sim.runner import kernel_for, simulate
+from sim.scenario import Scenario
+simulate(Scenario(duration_s=0.01), "pid", None)
+stats = kernel_for(get_controller("pid")).stats
+print(json.dumps({
+    "sim": sim.__file__,
+    "hits": sum(stats.cache_hits.values()),
+    "misses": sum(stats.cache_misses.values()),
+}))
+"""
+
+
+def checkout(parent: Path) -> Path:
+    """A copy of the simulator's sources at another path (without compiled files)."""
+    tree = parent / "checkout"
+    shutil.copytree(ROOT / "sim", tree / "sim", ignore=shutil.ignore_patterns("__pycache__"))
+    return tree
+
+
+def child(tree: Path, code: str, cache: Path) -> dict[str, object]:
+    env = {**os.environ, "PYTHONPATH": str(tree), "GAINTUNE_CACHE_DIR": str(cache)}
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=tree, env=env, capture_output=True, text=True
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    row: dict[str, object] = json.loads(out.stdout.strip().splitlines()[-1])
+    assert str(row["sim"]).startswith(str(tree)), row  # that checkout's code ran
+    return row
+
+
+def append_comment(path: Path) -> None:
+    path.write_text(path.read_text() + "\n# an edit\n")
+
+
+def test_fingerprints_ignore_the_path_and_follow_the_files_each_kernel_reaches(
+    tmp_path: Path,
+) -> None:
+    a, b = checkout(tmp_path / "a"), checkout(tmp_path / "b")
+    cache = tmp_path / "cache"
+    first = child(a, FINGERPRINTS, cache)["fingerprints"]
+    assert child(b, FINGERPRINTS, cache)["fingerprints"] == first
+    assert isinstance(first, dict) and len(set(first.values())) == len(first)
+    append_comment(b / "sim" / "urdf.py")  # no kernel reaches the URDF checks
+    assert child(b, FINGERPRINTS, cache)["fingerprints"] == first
+    append_comment(b / "sim" / "controllers" / "smc.py")
+    after = child(b, FINGERPRINTS, cache)["fingerprints"]
+    assert isinstance(after, dict)
+    assert [name for name in first if after[name] != first[name]] == ["smc"]
+    append_comment(b / "sim" / "loop.py")  # the control stage every kernel inlines
+    shared = child(b, FINGERPRINTS, cache)["fingerprints"]
+    assert isinstance(shared, dict)
+    assert all(shared[name] != after[name] for name in first)
+    assert not cache.exists()  # deciding where an entry goes writes nothing
+
+
+@pytest.mark.slow
+def test_a_second_checkout_loads_the_kernels_the_first_compiled(tmp_path: Path) -> None:
+    a, b = checkout(tmp_path / "a"), checkout(tmp_path / "b")
+    cache = tmp_path / "cache"
+    assert child(a, RUN_PID, cache) | {"sim": None} == {"sim": None, "hits": 0, "misses": 1}
+    assert child(b, RUN_PID, cache) | {"sim": None} == {"sim": None, "hits": 1, "misses": 0}
+    append_comment(b / "sim" / "urdf.py")
+    append_comment(b / "sim" / "controllers" / "dosmc.py")
+    assert child(b, RUN_PID, cache)["misses"] == 0  # neither reaches the PID kernel
+    append_comment(b / "sim" / "controllers" / "pid.py")
+    assert child(b, RUN_PID, cache) | {"sim": None} == {"sim": None, "hits": 0, "misses": 1}
+    # both versions' entries stay side by side: the first checkout still loads its own
+    assert child(a, RUN_PID, cache)["misses"] == 0
+
+
+@pytest.mark.slow
+def test_warmup_writes_the_entries_a_process_elsewhere_then_loads(tmp_path: Path) -> None:
+    """What the Dockerfile and CI rely on: `gaintune warmup` at build time, and a program
+    started later from another folder compiles nothing."""
+    cache = tmp_path / "cache"
+    env = {**os.environ, "GAINTUNE_CACHE_DIR": str(cache)}
+    gaintune = str(Path(sys.executable).with_name("gaintune"))
+    out = subprocess.run(
+        [gaintune, "warmup", "--controller", "pid", "--controller", "smc"],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "pid joint" in out.stdout and "smc joint" in out.stdout  # both compiled
+    elsewhere = checkout(tmp_path / "elsewhere")
+    assert child(elsewhere, RUN_PID, cache) | {"sim": None} == {
+        "sim": None,
+        "hits": 1,
+        "misses": 0,
+    }
+    again = subprocess.run(
+        [gaintune, "warmup", "--controller", "pid"],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    assert again.returncode == 0 and "cached" in again.stdout
