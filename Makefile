@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 RESULTS := results
 
-.PHONY: demo test test-fast lint bench clean
+.PHONY: demo test test-fast lint docs bench clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -22,10 +22,12 @@ $(VENV)/.stamp-dev: pyproject.toml constraints.txt | $(BIN)/python
 demo: $(VENV)/.stamp-run
 	$(BIN)/gaintune batch studies/examples/quick.yaml --out $(RESULTS)
 
+# mkdocs --strict: a broken link, anchor or API reference in the manual fails (site/, git-ignored)
 lint: $(VENV)/.stamp-dev
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
 
 test: lint
 	$(BIN)/pytest
@@ -33,9 +35,13 @@ test: lint
 test-fast: $(VENV)/.stamp-dev
 	$(BIN)/pytest -m "not slow"
 
+# preview the manual at http://127.0.0.1:8000 while editing docs/
+docs: $(VENV)/.stamp-dev
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs serve
+
 bench: $(VENV)/.stamp-run
 	$(BIN)/python benchmarks/sim_throughput.py
 	$(BIN)/python benchmarks/time_to_tune.py
 
 clean:
-	rm -rf $(VENV) $(RESULTS) .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) $(RESULTS) site .pytest_cache .mypy_cache .ruff_cache
