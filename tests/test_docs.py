@@ -1,0 +1,492 @@
+"""Every command the README and the manual (docs/) show runs or parses (issue 26 item 3).
+
+The fenced ```bash blocks of README.md and docs/**/*.md are split into commands (a
+trailing backslash continues a line, `#` starts a comment, `cd` changes the directory
+of the block's later commands, `VAR=value` before a command is its environment).
+Each command is checked by the program's own parser; cheap ones also run for real.
+A command that is neither run nor listed in PARSED_ONLY, with the reason, fails.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import os
+import re
+import shlex
+import subprocess
+import sys
+import tomllib
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import ModuleType
+from typing import Any
+from unittest import mock
+
+import click
+import pytest
+import typer
+from markdown.extensions.toc import slugify
+
+from gaintune.cli import app, main
+from sim.controllers import CONTROLLERS
+from tuner.optimizers import OPTIMIZERS
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+PAGES = [ROOT / "README.md", *sorted(DOCS.rglob("*.md"))]
+BASH_BLOCK = re.compile(r"^```bash\n(.*?)^```$", re.MULTILINE | re.DOTALL)
+
+# The commands that are only parsed, by program (and gaintune subcommand), and why they
+# are not run here. A command shown in the docs that is neither run nor listed fails.
+PARSED_ONLY: dict[tuple[str, str | None], str] = {
+    ("gaintune", "tune"): "a tuning run: seconds with compiled kernels, minutes on a first run",
+    ("gaintune", "batch"): "tunes every controller of a study",
+    ("gaintune", "report"): "tunes the paper's four controllers, once per seed",
+    ("gaintune", "simulate"): "compiles the controllers' kernels on a first run; --gains "
+    "reads a file a tuning run wrote",
+    ("gaintune", "robustness"): "hundreds of simulations, on a file a tuning run wrote",
+    ("gaintune", "export"): "reads a best-gain file a tuning run wrote",
+    ("gaintune", "metrics"): "reads the user's own recording (response.csv)",
+    ("gaintune", "excite"): "simulates the closed loop to keep the plan inside the limits",
+    ("gaintune", "identify"): "thousands of simulations (about 20 s warm)",
+    ("gaintune", "serve"): "a server that runs until stopped, on a fixed port",
+    ("gaintune", "worker"): "runs until stopped, against a PostgreSQL server",
+    ("gaintune", "prune"): "deletes jobs from the service's database",
+    ("gaintune", "submit"): "needs a running service",
+    ("gaintune", "jobs"): "needs a running service",
+    ("gaintune", "wait"): "needs a running service and a job id",
+    ("gaintune", "download"): "needs a running service and a job id",
+    ("make", None): "make demo tunes, make test runs the whole suite, make bench the "
+    "benchmarks, make docs serves: `make -n` checks each target and its prerequisites",
+    ("python", None): "benchmarks run for minutes; the script's own argparse parser reads "
+    "the arguments, then the script stops",
+    ("dask", None): "a scheduler or worker runs until stopped; distributed's own click "
+    "command parses the arguments",
+    ("pip", None): "installs packages; the files it names must exist and the extras be "
+    "declared in pyproject.toml",
+}
+# Run for real: `gaintune ... --help`, `cd`, `export`, `source` (the file must exist)
+# and `curl` (sent to the app in-process, on a temporary SQLite database, no worker).
+
+
+@dataclass(frozen=True)
+class Command:
+    page: str
+    line: int
+    argv: tuple[str, ...]
+    cwd: Path
+    env: dict[str, str] = field(default_factory=dict)
+    text: str = ""  # the line as shown, continuations joined
+
+    @property
+    def key(self) -> tuple[str, str | None]:
+        program = self.argv[0]
+        if program == "gaintune":
+            words = [a for a in self.argv[1:] if not a.startswith("-")]
+            return program, words[0] if words else None
+        return program, None
+
+    def __str__(self) -> str:
+        return f"{self.page}:{self.line}: {shlex.join(self.argv)}"
+
+
+def commands_of(path: Path) -> list[Command]:
+    """The commands of every fenced bash block of one page."""
+    text = path.read_text()
+    found = []
+    for block in BASH_BLOCK.finditer(text):
+        first_line = text.count("\n", 0, block.start(1)) + 1
+        cwd = ROOT
+        logical, start = "", first_line
+        for offset, raw in enumerate(block.group(1).splitlines()):
+            if not logical:
+                start = first_line + offset
+            if raw.endswith("\\"):
+                logical += raw[:-1] + " "
+                continue
+            shown = logical + raw
+            words = shlex.split(shown, comments=True)
+            logical = ""
+            env = {}
+            while words and re.fullmatch(r"[A-Z_][A-Z0-9_]*=.*", words[0]):
+                name, _, value = words.pop(0).partition("=")
+                env[name] = value
+            if not words:
+                continue
+            command = Command(str(path.relative_to(ROOT)), start, tuple(words), cwd, env, shown)
+            found.append(command)
+            if words[0] == "cd":
+                cwd = (cwd / words[1]).resolve()
+    return found
+
+
+ALL_COMMANDS = [c for page in PAGES for c in commands_of(page)]
+
+
+# ---------------------------------------------------------------- the checkers
+
+
+def gaintune_context(argv: tuple[str, ...]) -> None:
+    """Parse a gaintune command line with the application's own click commands.
+
+    Raises typer's (vendored click's) UsageError for an unknown option, a missing
+    argument or a value of the wrong type, as `gaintune` itself would report it.
+    """
+    group = typer.main.get_command(app)
+    parent = typer.Context(group, info_name="gaintune")
+    name, *rest = argv[1:]
+    command = group.get_command(parent, name)  # type: ignore[attr-defined]
+    assert command is not None, f"gaintune has no command {name!r}"
+    with command.make_context(name, list(rest), parent=parent):
+        pass
+
+
+def check_gaintune_values(command: Command) -> None:
+    """The names and repository files a parsed command refers to exist."""
+    argv = command.argv
+    for option, known in (("--controller", {*CONTROLLERS, "all"}), ("--optimizer", OPTIMIZERS)):
+        for i, word in enumerate(argv[:-1]):
+            if word == option:
+                assert argv[i + 1] in known, f"{command}: {option} {argv[i + 1]} is not registered"
+    for word in argv[1:]:
+        if word.startswith(("studies/", "scenarios/", "benchmarks/")) or word.endswith(".urdf"):
+            assert (command.cwd / word).exists(), f"{command}: {word} does not exist"
+    if command.key == ("gaintune", "submit") and not argv[2].endswith(".yaml"):
+        assert (ROOT / "studies" / f"{argv[2]}.yaml").exists(), f"{command}: no study {argv[2]}"
+
+
+def check_gaintune(command: Command, capsys: pytest.CaptureFixture[str]) -> None:
+    if "--help" in command.argv:  # cheap: runs for real
+        assert main(list(command.argv[1:])) == 0, str(command)
+        assert "Usage" in capsys.readouterr().out
+        return
+    assert command.key in PARSED_ONLY, f"{command}: run it here or list it in PARSED_ONLY"
+    gaintune_context(command.argv)
+    check_gaintune_values(command)
+
+
+class ParsedError(Exception):
+    """Raised in place of a script's work once its argument parser has accepted argv."""
+
+
+def parse_script(script: Path, args: list[str]) -> argparse.Namespace:
+    """A script's `main()` up to its `parse_args()`: argparse's own errors exit with 2."""
+    module: ModuleType
+    if script.parent == ROOT / "benchmarks":
+        module = importlib.import_module(f"benchmarks.{script.stem}")
+    else:
+        spec = importlib.util.spec_from_file_location(f"docs_{script.stem}", script)
+        assert spec is not None and spec.loader is not None
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    parse_args = argparse.ArgumentParser.parse_args
+    parsed: list[argparse.Namespace] = []
+
+    def parse_then_stop(self: argparse.ArgumentParser, *a: object, **k: object) -> None:
+        parsed.append(parse_args(self, *a, **k))  # type: ignore[arg-type]
+        raise ParsedError
+
+    with (
+        mock.patch.object(argparse.ArgumentParser, "parse_args", parse_then_stop),
+        mock.patch.object(sys, "argv", [str(script), *args]),
+        pytest.raises(ParsedError),
+    ):
+        module.main()
+    return parsed[0]
+
+
+def check_python(command: Command) -> None:
+    script, *args = command.argv[1:]
+    assert not script.startswith("-"), f"{command}: only `python SCRIPT ...` is checked"
+    parse_script(command.cwd / script, args)
+
+
+def check_make(command: Command) -> None:
+    env = {**os.environ, **command.env}
+    done = subprocess.run(
+        ["make", "-n", *command.argv[1:]], cwd=command.cwd, env=env, capture_output=True
+    )
+    assert done.returncode == 0, f"{command}: {done.stderr.decode()}"
+
+
+def check_dask(command: Command) -> None:
+    from distributed.cli import dask_scheduler, dask_worker
+
+    commands = {"scheduler": dask_scheduler.main, "worker": dask_worker.main}
+    name, *rest = command.argv[1:]
+    assert name in commands, f"{command}: dask {name} is not checked"
+    with commands[name].make_context(f"dask {name}", rest):
+        pass
+
+
+def check_pip(command: Command) -> None:
+    argv = command.argv
+    assert argv[1] == "install", str(command)
+    extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"][
+        "optional-dependencies"
+    ]
+    for i, word in enumerate(argv):
+        if word in ("-c", "-r"):
+            assert (command.cwd / argv[i + 1]).is_file(), f"{command}: no {argv[i + 1]}"
+        match = re.fullmatch(r"\.\[(.+)\]", word)
+        if match:
+            assert set(match.group(1).split(",")) <= set(extras), f"{command}: unknown extra"
+
+
+def curl_request(command: Command) -> tuple[str, str, dict[str, str], str | None]:
+    """(method, path, headers, body) of a curl command line."""
+    method, url, headers, body = None, None, {}, None
+    words = list(command.argv[1:])
+    while words:
+        word = words.pop(0)
+        if word == "-X":
+            method = words.pop(0)
+        elif word == "-H":
+            name, _, value = words.pop(0).partition(":")
+            headers[name.strip()] = value.strip()
+        elif word == "-d":
+            body = words.pop(0)
+        elif word.startswith("-"):
+            assert set(word[1:]) <= set("sOJLf"), f"{command}: curl option {word} not checked"
+        else:
+            url = word
+    assert url is not None, str(command)
+    path = re.sub(r"^(https?://)?[^/]+", "", url)
+    return method or ("POST" if body is not None else "GET"), path, headers, body
+
+
+@dataclass
+class Service:
+    """The app in-process on a temporary SQLite database, with one queued job (no worker)."""
+
+    client: Any
+    job_id: str
+
+
+# routes that answer 409 until a worker has finished the job, which no test here runs
+NEEDS_A_RESULT = ("/result", "/gains.yaml", "/responses", "/ros2_control.yaml")
+
+
+@pytest.fixture(scope="module")
+def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Service]:
+    from fastapi.testclient import TestClient
+
+    from api.main import create_app
+    from api.settings import Settings
+
+    data = tmp_path_factory.mktemp("docs-service")
+    settings = Settings(data_dir=data, db_url=f"sqlite:///{data / 'jobs.sqlite'}")
+    with TestClient(create_app(settings)) as client:
+        job = {"controller": "pid", "study": "examples/quick", "iterations": 1, "particles": 4}
+        answer = client.post("/jobs", json=job)
+        assert answer.status_code == 201, answer.text
+        yield Service(client, answer.json()["id"])
+
+
+def check_curl(command: Command, service: Service) -> None:
+    """Sent to the app with the same method, path, headers and body; `$JOB_ID` is a job."""
+    method, path, headers, body = curl_request(command)
+    path = path.replace("$JOB_ID", service.job_id)
+    answer = service.client.request(method, path, headers=headers, content=body)
+    if answer.status_code == 409 and path.split("?")[0].endswith(NEEDS_A_RESULT):
+        return
+    assert answer.status_code < 400, f"{command}: {answer.status_code} {answer.text}"
+
+
+def check_shell(command: Command) -> None:
+    """`export` and `source` lines run in bash with the project's venv on the PATH."""
+    if command.argv[0] == "source":
+        assert (command.cwd / command.argv[1]).is_file(), str(command)
+        return
+    path = f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"
+    done = subprocess.run(
+        ["bash", "-c", f"set -eu; {command.text}"],
+        cwd=command.cwd,
+        env={**os.environ, "PATH": path},
+        capture_output=True,
+    )
+    assert done.returncode == 0, f"{command}: {done.stderr.decode()}"
+
+
+def check(command: Command, capsys: pytest.CaptureFixture[str], service: Service) -> None:
+    program = command.argv[0]
+    if program == "gaintune":
+        check_gaintune(command, capsys)
+    elif program == "cd":
+        assert command.cwd.joinpath(command.argv[1]).is_dir(), str(command)
+    elif program in ("export", "source"):
+        check_shell(command)
+    elif program == "curl":
+        check_curl(command, service)
+    else:
+        assert command.key in PARSED_ONLY, f"{command}: no check for {program}"
+        {"python": check_python, "make": check_make, "dask": check_dask, "pip": check_pip}[program](
+            command
+        )
+
+
+# ---------------------------------------------------------------- the tests
+
+
+@pytest.mark.parametrize("command", ALL_COMMANDS, ids=str)
+def test_command_shown_in_the_docs(
+    command: Command, capsys: pytest.CaptureFixture[str], service: Service
+) -> None:
+    check(command, capsys, service)
+
+
+@pytest.mark.parametrize(
+    "line",
+    [
+        "gaintune tune studies/examples/quick.yaml --controler pid --out best.yaml",
+        "gaintune tune studies/examples/quick.yaml --out best.yaml",
+        "gaintune tune studies/examples/quick.yaml --controller pid --iters many --out b.yaml",
+        "gaintune tune studies/examples/quick.yaml --controller pdi --out best.yaml",
+        "gaintune tune studies/examples/quik.yaml --controller pid --out best.yaml",
+        "gaintune tunes studies/examples/quick.yaml",
+        "gaintune submit examples/quik --controller pid",
+        "python benchmarks/sim_throughput.py --jsn",
+        "make nosuchtarget",
+        "dask worker --no-such-option 1",
+        "pip install -e .[nosuchextra]",
+        "curl -s http://127.0.0.1:8000/nosuch",
+        'curl -s -X POST localhost:8000/jobs -d \'{"controller": "pid"}\'',
+        "gaintune tune --hepl",
+        "ls docs",
+    ],
+)
+def test_a_command_that_does_not_parse_fails(
+    line: str, tmp_path: Path, capsys: pytest.CaptureFixture[str], service: Service
+) -> None:
+    page = tmp_path / "page.md"
+    page.write_text(f"```bash\n{line}\n```\n")
+    with mock.patch(f"{__name__}.ROOT", tmp_path):
+        (command,) = commands_of(page)
+    command = Command(command.page, command.line, command.argv, ROOT, command.env, command.text)
+    with pytest.raises((AssertionError, click.ClickException, typer.TyperException, SystemExit)):
+        check(command, capsys, service)
+
+
+def test_the_blocks_are_split_into_commands(tmp_path: Path) -> None:
+    page = tmp_path / "page.md"
+    page.write_text(
+        "text\n\n```bash\n# a comment\ncd studies  # go there\n"
+        "gaintune tune examples/quick.yaml --controller pid \\\n    --out best.yaml\n"
+        "X=1 make demo\n```\n\n```yaml\nnot: a command\n```\n"
+    )
+    with mock.patch(f"{__name__}.ROOT", tmp_path):
+        found = commands_of(page)
+    assert [c.argv[0] for c in found] == ["cd", "gaintune", "make"]
+    assert found[1].argv[-2:] == ("--out", "best.yaml") and found[1].line == 6
+    assert found[1].cwd == (tmp_path / "studies").resolve()
+    assert found[2].env == {"X": "1"}
+
+
+def test_every_page_shows_commands_and_every_program_is_checked() -> None:
+    assert len(ALL_COMMANDS) > 50
+    pages = {c.page for c in ALL_COMMANDS}
+    assert "README.md" in pages and "docs/getting-started.md" in pages
+    programs = {c.argv[0] for c in ALL_COMMANDS}
+    assert programs <= {"gaintune", "cd", "export", "source", "curl"} | {
+        program for program, _ in PARSED_ONLY
+    }
+
+
+def test_the_readme_is_the_front_door() -> None:
+    lines = (ROOT / "README.md").read_text().splitlines()
+    assert 150 <= len(lines) <= 250
+    text = "\n".join(lines)
+    for command in ("make demo", "make test"):
+        assert command in text
+
+
+def anchors_of(page: Path) -> set[str]:
+    text = BASH_BLOCK.sub("", page.read_text())
+    return {
+        slugify(heading.strip(), "-")
+        for heading in re.findall(
+            r"^#+ (.+)$", re.sub(r"^```.*?^```", "", text, flags=re.M | re.S), re.M
+        )
+    }
+
+
+def test_the_readme_links_into_the_docs_and_nothing_outside_the_repository() -> None:
+    readme = (ROOT / "README.md").read_text()
+    links = re.findall(r"\]\(([^)\s]+)\)", readme)
+    assert any(link.startswith("docs/") for link in links)
+    for link in links:
+        if re.match(r"https?://", link):
+            continue
+        target, _, anchor = link.partition("#")
+        path = (ROOT / target).resolve()
+        assert path.is_relative_to(ROOT) and path.exists(), f"README links to {link}"
+        if anchor:
+            assert anchor in anchors_of(path), f"README links to {link}: no such heading"
+    for page in PAGES:
+        text = page.read_text()
+        assert "../shared" not in text and "SPEC.md" not in text, page
+
+
+def test_the_reference_covers_every_top_level_package() -> None:
+    """Each package the wheel installs is rendered by a `::: package` directive."""
+    found = tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"][
+        "find"
+    ]["include"]
+    packages = {name.rstrip("*") for name in found}
+    directives = {
+        line.removeprefix("::: ").strip()
+        for page in (DOCS / "reference").glob("*.md")
+        for line in page.read_text().splitlines()
+        if line.startswith("::: ")
+    }
+    for package in packages:
+        assert any(d == package or d.startswith(f"{package}.") for d in directives), package
+
+
+def test_every_gain_of_every_controller_is_documented() -> None:
+    page = (DOCS / "controllers.md").read_text()
+    for name, spec in CONTROLLERS.items():
+        assert f"(`{name}`)" in page, f"controllers.md has no section for {name}"
+        for gain in spec.gains:
+            assert f"`{gain.name}`" in page, f"controllers.md does not describe {name}.{gain.name}"
+
+
+def test_the_pages_images_exist() -> None:
+    for page in DOCS.glob("*.md"):
+        for image in re.findall(r"!\[[^\]]*\]\(([^)]+)\)", page.read_text()):
+            assert (page.parent / image).is_file(), f"{page.name}: {image}"
+
+
+# ---------------------------------------------------------------- the tour, for real
+
+
+@pytest.mark.slow
+def test_the_readme_tour_runs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Tune, look and export exactly as the README's tour shows, in a scratch folder."""
+    (tmp_path / "studies").symlink_to(ROOT / "studies")
+    tour = [
+        c
+        for c in commands_of(ROOT / "README.md")
+        if c.key in {("gaintune", n) for n in ("tune", "simulate", "robustness", "export")}
+        and "--help" not in c.argv
+    ]
+    assert [c.key[1] for c in tour] == [
+        "tune",
+        "simulate",
+        "robustness",
+        "simulate",
+        "tune",
+        "export",
+    ]
+    cwd = Path.cwd()
+    os.chdir(tmp_path)
+    try:
+        for command in tour:
+            assert main(list(command.argv[1:])) == 0, str(command)
+    finally:
+        os.chdir(cwd)
+    assert (tmp_path / "dosmc.png").is_file()
+    assert "gains:" in (tmp_path / "ros2_pid_params.yaml").read_text()
