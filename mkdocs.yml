@@ -2,8 +2,6 @@
 # `mkdocs serve` previews it. Pages are in docs/, the API reference in docs/reference/.
 site_name: gaintune
 site_description: Controller-gain tuning for robot manipulators
-repo_url: https://github.com/gaintune/gaintune
-edit_uri: ""
 docs_dir: docs
 site_dir: site
 strict: true

@@ -464,6 +464,7 @@ def test_the_pages_images_exist() -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(1800)  # a first run compiles six controllers' kernels
 def test_the_readme_tour_runs(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """Tune, look and export exactly as the README's tour shows, in a scratch folder."""
     (tmp_path / "studies").symlink_to(ROOT / "studies")
