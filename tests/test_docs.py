@@ -15,6 +15,7 @@ import importlib.util
 import os
 import re
 import shlex
+import shutil
 import subprocess
 import sys
 import tomllib
@@ -70,6 +71,8 @@ PARSED_ONLY: dict[tuple[str, str | None], str] = {
 }
 # Run for real: `gaintune ... --help`, `cd`, `export`, `source` (the file must exist)
 # and `curl` (sent to the app in-process, on a temporary SQLite database, no worker).
+# The slow tests below also run, exactly as shown, the README tour's tune, simulate,
+# robustness and export commands and docs/identification.md's worked example.
 
 
 @dataclass(frozen=True)
@@ -491,3 +494,36 @@ def test_the_readme_tour_runs(tmp_path: Path, capsys: pytest.CaptureFixture[str]
         os.chdir(cwd)
     assert (tmp_path / "dosmc.png").is_file()
     assert "gains:" in (tmp_path / "ros2_pid_params.yaml").read_text()
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(1800)
+def test_the_identification_example_runs(tmp_path: Path) -> None:
+    """docs/identification.md's worked example, exactly as shown, on a copy of its folder
+    (its step 3 writes scenarios/calibrated.yaml, which the repository ships)."""
+    example = ROOT / "studies" / "examples" / "identify"
+    shutil.copytree(example, tmp_path / "identify")
+    shown = commands_of(DOCS / "identification.md")
+    start = next(i for i, c in enumerate(shown) if c.argv == ("cd", "studies/examples/identify"))
+    steps = [shown[start]]
+    for command in shown[start + 1 :]:
+        if command.argv[0] == "cd" or command.cwd != example:
+            break
+        steps.append(command)
+    assert [c.key[1] if c.argv[0] == "gaintune" else c.argv[0] for c in steps] == [
+        "cd",
+        "excite",
+        "identify",
+        "tune",
+        "export",
+    ]
+    cwd = Path.cwd()
+    os.chdir(tmp_path / "identify")
+    try:
+        for command in steps[1:]:
+            assert command.cwd == example
+            assert main(list(command.argv[1:])) == 0, str(command)
+    finally:
+        os.chdir(cwd)
+    assert (tmp_path / "identify" / "fit.png").is_file()
+    assert "calibration:" in (tmp_path / "identify" / "scenarios" / "calibrated.yaml").read_text()
