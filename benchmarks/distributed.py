@@ -120,9 +120,9 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--controller", default="dosmc")
     args = parser.parse_args()
-    import numba
     from distributed import LocalCluster
 
+    from sim.parallel import kernel_threads, set_kernel_threads
     from sim.runtime import configure_process
     from tuner.executor import DaskExecutor, LocalExecutor, control_steps
 
@@ -153,10 +153,10 @@ def main() -> None:
         executor.close()
     local.evaluate(unit)  # kernels loaded
     local_s, reference = timed(local, unit, args.repeats)
-    threads = numba.get_num_threads()
-    numba.set_num_threads(1)
+    threads = kernel_threads()
+    set_kernel_threads(1)
     one_thread_s, _ = timed(local, unit, args.repeats)
-    numba.set_num_threads(threads)
+    set_kernel_threads(threads)
     identical = same(first, reference) and same(last, reference)
     k = steps / one_thread_s  # control steps per second on one core
     row = {

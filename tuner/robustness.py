@@ -18,7 +18,6 @@ gain set. A margin at the end of its grid is reported as reaching it (`at_limit`
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
@@ -29,6 +28,7 @@ import numpy as np
 from sim.controllers import ControllerSpec, get_controller
 from sim.errors import InputError
 from sim.objective import ObjectiveWeights
+from sim.parallel import kernel_threads
 from sim.runner import SimResult, simulate
 from sim.scenario import Noise, Payload, Scenario, ScenarioError
 
@@ -439,18 +439,12 @@ def noise_floor(probe: Probe, ranges: Ranges) -> Margin:
 
 
 def run_all(tasks: dict[str, Callable[[], Any]]) -> dict[str, Any]:
-    """Run independent sweeps, on as many threads as there are cores when numba's
-    threading layer allows concurrent kernel calls (omp, tbb; workqueue does not).
-    The kernels release the GIL and a one-gain-set run fills one chunk, so the
-    threads do not compete for it."""
-    import numba
-
-    try:
-        layer: str = numba.threading_layer()
-    except ValueError:  # no parallel kernel has run yet
-        layer = "none"
-    workers = os.cpu_count() or 1
-    if layer not in ("omp", "tbb") or workers < 2:
+    """Run independent sweeps on as many threads as the kernels use (`sim.parallel`).
+    The kernels release the GIL and are plain functions that any number of threads may
+    call at once, and a one-gain-set run fills one chunk, so the threads do not compete
+    for it."""
+    workers = kernel_threads()
+    if workers < 2:
         return {name: task() for name, task in tasks.items()}
     with ThreadPoolExecutor(max_workers=workers) as pool:
         futures = {name: pool.submit(task) for name, task in tasks.items()}
