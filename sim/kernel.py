@@ -1,6 +1,6 @@
 """The fused, compiled closed loop of the single-joint plant: one kernel per controller.
 
-Batch-inner: threads take whole chunks of LANES samples (`prange`); within a chunk time
+Batch-inner: threads take ranges of chunks of LANES samples (`sim.parallel`); within a chunk time
 is the outer loop and each stage is a loop over the chunk's lanes that LLVM vectorises
 (`sim.lanes`). Per control step: the measurement, the nominal model, the shared control
 stage (`sim.loop`), the physics sub-steps, the divergence check.

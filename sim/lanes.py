@@ -3,7 +3,7 @@
 A batch of B samples runs as chunks of `LANES` samples. Inside a chunk every quantity
 (a gain, an observer state, the joint angle, a metric accumulator) is one row of LANES
 contiguous values, so the loop over a chunk's samples is the innermost loop and LLVM
-vectorises it; threads take whole chunks (`prange`), and time is the loop around the
+vectorises it; threads take whole ranges of chunks (`sim.parallel`), and time is the loop around the
 lanes. A row lives in a flat per-chunk block at offset `row * LANES`: the compiled code
 reads `block[c, offset + b]` with offsets that are compile-time constants, which is what
 lets LLVM prove that two rows never overlap. 16 lanes keep about 95 % of the speed of

@@ -56,8 +56,9 @@ RING_ROW = LANE.end
 class Blocks(NamedTuple):
     """The blocks of one run; (n_chunks, rows * LANES) each unless noted.
 
-    The compiled loops take them as separate arguments, in this order: numba loses the
-    writes made inside a `prange` through a tuple of arrays (reads are fine).
+    The compiled loops take them as separate arguments, in this order (the kernels were
+    parallel loops once, and numba lost the writes made inside a `prange` through a
+    tuple of arrays; `run_over_chunks` slices them one by one).
     """
 
     params: np.ndarray  # the controller's parameters (`spec.params`)
@@ -225,9 +226,8 @@ def _control_chunk(
 ) -> None:
     """Control step k of chunk c, whose lanes all drive moving joint j.
 
-    The blocks come one by one and the read-only inputs as groups of arrays: inside a
-    `prange` numba loses writes made through a tuple of arrays, rejects a tuple of such
-    tuples as a parameter, and fails to lower one rebuilt in the loop's body."""
+    The blocks come one by one and the read-only inputs as groups of arrays (as
+    `Blocks` says; numba also rejects a tuple of such tuples as a parameter)."""
     hold = holds.of_step[j, k]
     before = holds.before[j, hold] if hold >= 0 else 0.0
     u = StepScalars(
