@@ -134,3 +134,17 @@ def test_warmup_writes_the_entries_a_process_elsewhere_then_loads(tmp_path: Path
         text=True,
     )
     assert again.returncode == 0 and "cached" in again.stdout
+
+
+def test_one_specialisation_per_kernel_whatever_the_batch_length_or_recording() -> None:
+    """Batch size, scenario length, recording, noise, delay and sub-steps are values, not
+    types: a kernel compiles once for all of them."""
+    from sim.controllers import get_controller
+    from sim.runner import kernel_for, simulate
+    from sim.scenario import Scenario
+
+    short = Scenario(duration_s=0.05)
+    simulate(short, "pid", None)
+    simulate(short.replace(duration_s=0.2, control_delay_steps=2), "pid", {"kp": [1e3] * 40})
+    simulate(short.replace(physics_substeps=3), "pid", {"kp": [1e3] * 17}, record=[3, 16])
+    assert len(kernel_for(get_controller("pid")).signatures) == 1
