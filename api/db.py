@@ -5,12 +5,13 @@ Database errors are translated once, in `session_scope`, into `StorageError`.
 
 from __future__ import annotations
 
+import zlib
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import Engine, create_engine, event
+from sqlalchemy import Engine, create_engine, event, text
 from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -73,6 +74,18 @@ class Database:
             raise
         finally:
             session.close()
+
+    def lock(self, session: Session, name: str) -> None:
+        """Serialise the transactions that take the lock `name` until this one ends: on
+        SQLite the database's write lock (BEGIN IMMEDIATE, waiting up to the busy
+        timeout), on PostgreSQL a transaction-scoped advisory lock on the name's hash.
+        Call it first in the session: a read-then-write (a quota) is then atomic."""
+        connection = session.connection()
+        if self.is_sqlite:
+            connection.exec_driver_sql("BEGIN IMMEDIATE")
+        else:
+            key = zlib.crc32(name.encode())
+            connection.execute(text("SELECT pg_advisory_xact_lock(:key)"), {"key": key})
 
     def dispose(self) -> None:
         self.engine.dispose()

@@ -7,6 +7,7 @@ loop never waits on the database. CPU work happens only in the worker processes.
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Awaitable, Callable, MutableMapping
 from typing import Any
 
@@ -14,15 +15,22 @@ from fastapi import FastAPI, Request, status
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
-from api import dashboard
+from api import dashboard, docs
 from api.db import Database, StorageError, upgrade_schema
+from api.headers import SecurityHeaders
 from api.limits import RateLimit
 from api.observability import RequestContext, make_registry
 from api.responses import ResponseCache
-from api.robots import RobotNotFoundError, RobotStore
+from api.robots import RobotInUseError, RobotNotFoundError, RobotQuotaError, RobotStore
 from api.routes import catalogue, health, jobs, robots
 from api.settings import Settings
-from api.store import IdempotencyConflictError, JobNotFoundError, JobStateError, JobStore
+from api.store import (
+    IdempotencyConflictError,
+    JobNotFoundError,
+    JobStateError,
+    JobStore,
+    QuotaExceededError,
+)
 from sim.errors import InputError
 
 Scope = MutableMapping[str, Any]
@@ -53,18 +61,27 @@ class BodySizeLimit:
             await self._refuse(send, limit)
             return
         seen = 0
+        exceeded = started = False
 
         async def counting_receive() -> Message:
-            nonlocal seen
+            nonlocal seen, exceeded
             message = await receive()
             seen += len(message.get("body", b""))
             if seen > limit:
+                exceeded = True
                 raise BodyTooLargeError
             return message
 
-        try:
-            await self.app(scope, counting_receive, send)
-        except BodyTooLargeError:
+        async def guarded_send(message: Message) -> None:
+            # the app turns a failed body read into its own 400: the 413 is sent instead
+            nonlocal started
+            if not exceeded:
+                started = True
+                await send(message)
+
+        with contextlib.suppress(BodyTooLargeError):  # the app may let it through
+            await self.app(scope, counting_receive, guarded_send)
+        if exceeded and not started:
             await self._refuse(send, limit)
 
     async def _refuse(self, send: Send, limit: int) -> None:
@@ -93,6 +110,8 @@ def create_app(
         title="gaintune",
         version=_version(),
         description="Controller-gain tuning jobs for robot manipulators.",
+        docs_url=None,  # served from the package's files instead of a CDN (`api.docs`)
+        redoc_url=None,
     )
     app.state.settings = settings
     app.state.db = Database(settings.database_url)
@@ -105,6 +124,7 @@ def create_app(
     app.include_router(robots.router)
     app.include_router(health.router)
     dashboard.mount(app)
+    docs.mount(app)
 
     @app.exception_handler(RequestValidationError)
     async def request_error(request: Request, exc: RequestValidationError) -> JSONResponse:
@@ -140,6 +160,19 @@ def create_app(
     async def key_reused(request: Request, exc: IdempotencyConflictError) -> JSONResponse:
         return JSONResponse({"detail": str(exc)}, status_code=status.HTTP_409_CONFLICT)
 
+    @app.exception_handler(RobotInUseError)
+    async def robot_in_use(request: Request, exc: RobotInUseError) -> JSONResponse:
+        return JSONResponse({"detail": str(exc)}, status_code=status.HTTP_409_CONFLICT)
+
+    @app.exception_handler(QuotaExceededError)
+    @app.exception_handler(RobotQuotaError)
+    async def over_quota(request: Request, exc: Exception) -> JSONResponse:
+        return JSONResponse(
+            {"detail": str(exc)},
+            status_code=status.HTTP_429_TOO_MANY_REQUESTS,
+            headers={"Retry-After": "30"},
+        )
+
     @app.exception_handler(StorageError)
     async def storage_error(request: Request, exc: StorageError) -> JSONResponse:
         return JSONResponse(
@@ -153,6 +186,7 @@ def create_app(
         by_path={"/robots": settings.max_urdf_bytes},
     )
     app.add_middleware(RateLimit, per_minute=settings.rate_limit_per_minute)
+    app.add_middleware(SecurityHeaders)  # on every answer, a 413 and a 429 too
     app.add_middleware(RequestContext, latency=latency)  # outermost: sees every answer
     return app
 

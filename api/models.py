@@ -84,3 +84,4 @@ class Robot(Base):
     mass_kg: Mapped[float] = mapped_column(Float)
     created_at: Mapped[dt.datetime] = mapped_column(DateTime(), default=utcnow)
     urdf: Mapped[bytes] = mapped_column(LargeBinary)
+    client: Mapped[str | None] = mapped_column(String(64), index=True)  # for the quota

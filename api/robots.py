@@ -11,22 +11,55 @@ from __future__ import annotations
 import os
 import re
 import tempfile
+from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
+from xml.etree.ElementTree import ParseError
 
-from sqlalchemy import select
+from defusedxml import DefusedXmlException
+from defusedxml.ElementTree import fromstring
+from sqlalchemy import delete, func, select
 from sqlalchemy.exc import IntegrityError
 
 from api.db import Database, StorageError
 from api.models import Robot, utcnow
 from sim.errors import InputError
-from sim.urdf import check_urdf
+from sim.urdf import UrdfError, check_urdf
 
 ROBOT_ID = re.compile(r"^[0-9a-f]{64}$")
+# a manipulator has tens of links; the checks after this one may look at every pair
+MAX_URDF_LINKS = 1000
+MAX_URDF_JOINTS = 1000
 
 
 class RobotNotFoundError(LookupError):
     """No uploaded robot with that id (HTTP 404)."""
+
+
+class RobotQuotaError(RuntimeError):
+    """The client has its quota of uploaded robots (HTTP 429)."""
+
+
+class RobotInUseError(RuntimeError):
+    """A queued or running job uses the robot (HTTP 409)."""
+
+
+def check_urdf_size(data: bytes, source: str = "urdf") -> None:
+    """Refuse a URDF with more than MAX_URDF_LINKS links or MAX_URDF_JOINTS joints, or
+    two links or joints of one name, in one linear pass before the full check. XML that
+    does not parse is left to `check_urdf`, which names the problem."""
+    try:
+        root = fromstring(data, forbid_dtd=True, forbid_entities=True, forbid_external=True)
+    except (DefusedXmlException, ParseError):
+        return
+    for tag, limit in (("link", MAX_URDF_LINKS), ("joint", MAX_URDF_JOINTS)):
+        names = [element.get("name") for element in root.findall(tag)]
+        if len(names) > limit:
+            raise UrdfError(f"{source}: {len(names)} <{tag}> elements, above {limit}")
+        duplicates = sorted(str(n) for n, count in Counter(names).items() if count > 1)
+        if duplicates:
+            shown = ", ".join(duplicates[:10]) + (" ..." if len(duplicates) > 10 else "")
+            raise UrdfError(f"{source}: duplicate {tag} name(s) {shown}")
 
 
 def is_robot_id(text: str) -> bool:
@@ -38,9 +71,14 @@ class RobotStore:
         self.db = db
         self.robots_dir = robots_dir
 
-    def add(self, data: bytes, name: str | None) -> tuple[Robot, bool]:
+    def add(
+        self, data: bytes, name: str | None, client: str | None = None, quota: int | None = None
+    ) -> tuple[Robot, bool]:
         """Check and store a URDF; (robot, created). The same bytes again return the
-        stored robot (created False). InputError naming the problem if it is not one."""
+        stored robot (created False). InputError naming the problem if it is not one;
+        RobotQuotaError if `client` has uploaded `quota` robots (counted and stored in
+        one transaction under the client's lock)."""
+        check_urdf_size(data, "urdf")
         summary = check_urdf(data, "urdf")
         robot = Robot(
             id=summary.sha256,
@@ -50,11 +88,23 @@ class RobotStore:
             mass_kg=summary.mass_kg,
             created_at=utcnow(),
             urdf=data,
+            client=client,
         )
         try:
             with self.db.session() as s:
+                if quota is not None and client is not None:
+                    self.db.lock(s, f"robots:{client}")
                 if (stored := s.get(Robot, summary.sha256)) is not None:
                     return stored, False
+                if quota is not None and client is not None:
+                    count = s.scalar(
+                        select(func.count()).select_from(Robot).where(Robot.client == client)
+                    )
+                    if int(count or 0) >= quota:
+                        raise RobotQuotaError(
+                            f"quota: {quota} uploaded robots for this client; delete one "
+                            "(DELETE /robots/{id})"
+                        )
                 s.add(robot)
         except StorageError as e:  # a racing upload of the same bytes won
             if not isinstance(e.__cause__, IntegrityError):
@@ -72,6 +122,21 @@ class RobotStore:
     def list(self) -> Sequence[Robot]:
         with self.db.session() as s:
             return s.scalars(select(Robot).order_by(Robot.created_at.desc(), Robot.id)).all()
+
+    def delete(self, robot_id: str, in_use: Sequence[str]) -> None:
+        """Delete a robot and its materialised file; RobotInUseError if `in_use` names
+        jobs that use it, RobotNotFoundError if there is none."""
+        if in_use:
+            raise RobotInUseError(
+                f"robot_id: robot {robot_id} is used by queued or running job(s) "
+                f"{', '.join(in_use[:5])}; cancel them or wait for them to finish"
+            )
+        with self.db.session() as s:
+            gone = s.execute(delete(Robot).where(Robot.id == robot_id))
+            if gone.rowcount == 0:  # type: ignore[attr-defined]
+                raise RobotNotFoundError(f"robot {robot_id} not found; see GET /robots")
+        if is_robot_id(robot_id):
+            (self.robots_dir / f"{robot_id}.urdf").unlink(missing_ok=True)
 
     def urdf_file(self, robot_id: str) -> Path:
         """The robot's URDF as a local file (written once, atomically)."""

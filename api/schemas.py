@@ -14,6 +14,9 @@ from tuner.space import GainOverride
 from tuner.study import Weights
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
+# a study's name: folders and a file under the studies folder, no `..`, no control bytes
+STUDY_NAME = r"^[A-Za-z0-9_][A-Za-z0-9_.-]*(/[A-Za-z0-9_][A-Za-z0-9_.-]*)*$"
+STUDY_NAME_CHARS = 200
 
 
 def _overrides(model: type[BaseModel]) -> type[BaseModel]:
@@ -55,7 +58,12 @@ class JobCreate(BaseModel):
     )
 
     controller: str = Field(description="pid, smc, ladrc or dosmc")
-    study: str | None = Field(default=None, description="a study under studies/, no .yaml")
+    study: str | None = Field(
+        default=None,
+        max_length=STUDY_NAME_CHARS,
+        pattern=STUDY_NAME,
+        description="a study under studies/, no .yaml (GET /scenarios lists them)",
+    )
     scenarios: list[dict[str, Any]] | None = Field(
         default=None, min_length=1, max_length=32, description="inline scenario mappings"
     )

@@ -14,6 +14,7 @@ if TYPE_CHECKING:
     from tuner.executor import ExecutorConfig
 
 ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_MAX_JOB_STEPS = 10_000_000_000  # the shipped studies cost at most a few 1e8
 
 
 class Settings(BaseSettings):
@@ -24,11 +25,13 @@ class Settings(BaseSettings):
     api_token: str | None = Field(default=None, description="Bearer token for mutations")
     protect_reads: bool = Field(default=False, description="require the token for reads too")
     studies_dir: Path = Field(default=ROOT / "studies", description="studies named by jobs")
-    max_budget: float = Field(
-        default=2.0e6,
+    max_job_steps: int = Field(
+        default=DEFAULT_MAX_JOB_STEPS,
         gt=0,
-        description="max particles x iterations x simulated seconds summed over scenarios",
+        description="physics steps a job may cost (`tuner.budget`: particles x iterations x "
+        "scenarios x duration x control rate x substeps, plus validation and margins)",
     )
+    max_robots: int = Field(default=100, ge=1, description="uploaded robots per client")
     max_body_bytes: int = Field(default=256 * 1024, gt=0)
     max_urdf_bytes: int = Field(
         default=MAX_URDF_BYTES, gt=0, le=MAX_URDF_BYTES, description="a POST /robots body"

@@ -5,11 +5,13 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from api.inline import check_expansion, check_inline
 from api.robots import RobotStore, is_robot_id
 from api.schemas import JobCreate
 from sim.errors import InputError
 from sim.runner import check_scenario
 from sim.scenario import load_yaml
+from tuner.budget import FORMULA, job_cost
 from tuner.loop import TuneSpec
 from tuner.optimizers import get_optimizer
 from tuner.study import study_from_mapping
@@ -22,22 +24,21 @@ class BudgetError(InputError):
 def study_path(name: str, studies_dir: Path) -> Path:
     """studies/<name>.yaml, refusing anything that leaves the studies folder."""
     root = studies_dir.resolve()
-    path = (root / f"{name}.yaml").resolve()
-    if not path.is_relative_to(root) or not path.is_file():
-        raise InputError(f"study: unknown study {name!r}; see GET /scenarios for the list")
+    unknown = InputError(f"study: unknown study {name[:200]!r}; see GET /scenarios for the list")
+    try:
+        path = (root / f"{name}.yaml").resolve()
+        if not path.is_relative_to(root) or not path.is_file():
+            raise unknown
+    except (OSError, ValueError):  # a name too long for the file system, a NUL byte
+        raise unknown from None
     return path
 
 
 def _inline(entries: list[dict[str, Any]], key: str) -> list[dict[str, Any]]:
-    """Inline scenarios name no file on the server: no `file`, no URDF path."""
-    for i, scenario in enumerate(entries):
-        if "file" in scenario:
-            raise InputError(f"{key}.{i}.file: inline scenarios cannot name files")
-        if isinstance(scenario.get("robot"), dict):
-            raise InputError(
-                f"{key}.{i}.robot: inline scenarios cannot name URDF files; upload the URDF "
-                "(POST /robots) and set the job's `robot` to its id"
-            )
+    """Inline scenarios name no file on the server and stay within the sizes
+    (`api.inline`), checked before anything is built."""
+    check_inline(entries, key)
+    check_expansion(entries, key)
     return entries
 
 
@@ -122,17 +123,12 @@ def build_spec(request: JobCreate, studies_dir: Path, robots: RobotStore | None 
     return spec
 
 
-def budget(spec: TuneSpec) -> float:
-    """particles x iterations (of every joint, joint by joint) x simulated seconds over
-    all scenarios."""
-    return spec.particles * spec.total_iterations * sum(sc.duration_s for sc in spec.scenarios)
-
-
-def check_budget(spec: TuneSpec, max_budget: float) -> None:
-    used = budget(spec)
-    if used > max_budget:
+def check_budget(spec: TuneSpec, max_job_steps: int) -> None:
+    """Refuse a job that would simulate more than `max_job_steps` physics steps."""
+    cost = job_cost(spec)
+    if cost.total > max_job_steps:
         raise BudgetError(
-            f"budget: particles x iterations x simulated seconds = {used:.4g} is above the "
-            f"limit GAINTUNE_MAX_BUDGET = {max_budget:.4g}; use fewer particles, iterations "
-            "or shorter scenarios"
+            f"budget: {cost.describe()} is above the limit GAINTUNE_MAX_JOB_STEPS = "
+            f"{max_job_steps:.3e} ({FORMULA}); use fewer particles, iterations, scenarios "
+            "or shorter, slower ones"
         )

@@ -19,7 +19,7 @@ from typing import Any
 
 from sqlalchemy import and_, delete, func, or_, select, update
 from sqlalchemy.exc import IntegrityError
-from sqlalchemy.orm import defer
+from sqlalchemy.orm import Session, defer
 from sqlalchemy.sql.elements import ColumnElement
 
 from api.db import Database, StorageError
@@ -36,6 +36,10 @@ class JobStateError(RuntimeError):
 
 class IdempotencyConflictError(RuntimeError):
     """An Idempotency-Key already used with another request (HTTP 409)."""
+
+
+class QuotaExceededError(RuntimeError):
+    """The client has its quota of queued or running jobs (HTTP 429)."""
 
 
 class LeaseLostError(RuntimeError):
@@ -81,12 +85,15 @@ class JobStore:
         idempotency_key: str | None = None,
         client: str | None = None,
         particles: int | None = None,
+        quota: int | None = None,
     ) -> tuple[Job, bool]:
         """Store a queued job; returns (job, created). With an idempotency key already
         stored for the same request, that job instead (created False); for another
         request, IdempotencyConflictError. The unique index on the key decides: an insert
         of a stored key fails, and the stored job is read instead, so racing submissions
-        of one key store one job."""
+        of one key store one job. With a `quota`, a client with that many queued or
+        running jobs gets QuotaExceededError: counted and inserted in one transaction
+        under the client's lock, so concurrent submissions cannot all pass the count."""
         digest = request_digest(request)
         job = Job(
             id=str(uuid.uuid4()),
@@ -107,6 +114,24 @@ class JobStore:
         )
         try:
             with self.db.session() as s:
+                if quota is not None and client is not None:
+                    self.db.lock(s, f"quota:{client}")
+                    if idempotency_key is not None and (
+                        stored := s.scalar(
+                            select(Job).where(Job.idempotency_key == idempotency_key)
+                        )
+                    ):
+                        if stored.request_sha256 != digest:
+                            raise IdempotencyConflictError(
+                                f"Idempotency-Key: {idempotency_key!r} was used for another "
+                                f"request (job {stored.id})"
+                            )
+                        return stored, False
+                    if self._active(s, client) >= quota:
+                        raise QuotaExceededError(
+                            f"quota: {quota} queued or running jobs for this client; "
+                            "wait for one to finish or cancel one"
+                        )
                 s.add(job)
         except StorageError as e:
             if idempotency_key is None or not isinstance(e.__cause__, IntegrityError):
@@ -182,12 +207,26 @@ class JobStore:
     def active_count(self, client: str) -> int:
         """Queued or running jobs a client submitted."""
         with self.db.session() as s:
-            count = s.scalar(
-                select(func.count())
-                .select_from(Job)
-                .where(Job.client == client, Job.state.in_([JobState.QUEUED, JobState.RUNNING]))
-            )
+            return self._active(s, client)
+
+    @staticmethod
+    def _active(s: Session, client: str) -> int:
+        count = s.scalar(
+            select(func.count())
+            .select_from(Job)
+            .where(Job.client == client, Job.state.in_([JobState.QUEUED, JobState.RUNNING]))
+        )
         return int(count or 0)
+
+    def uses_robot(self, robot_id: str) -> Sequence[str]:
+        """The queued or running jobs whose request names the robot `robot_id`."""
+        with self.db.session() as s:
+            rows = s.execute(
+                select(Job.id, Job.request).where(
+                    Job.state.in_([JobState.QUEUED, JobState.RUNNING])
+                )
+            ).all()
+        return [job_id for job_id, request in rows if request.get("robot") == robot_id]
 
     def timings(self) -> tuple[Sequence[float], Sequence[float]]:
         """Seconds from submission to first claim of every started job, and seconds per

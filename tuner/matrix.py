@@ -17,6 +17,7 @@ Each expanded scenario is named `base[field=value,...]`.
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Mapping
 from typing import Annotated, Any
 
@@ -72,7 +73,19 @@ class Vary(BaseModel):
         return self
 
 
-MAX_MATRIX = 4096
+MAX_MATRIX = 4096  # scenarios of one entry's matrix, and of a request's in all
+
+
+def matrix_size(vary: Mapping[str, Any]) -> int:
+    """The scenarios a `vary:` mapping (as written, not yet validated) expands to:
+    `sample`, else the product of its lists' lengths, in Python ints (an int64 product
+    of 64 two-value fields wraps to 0)."""
+    sample = vary.get("sample")
+    if isinstance(sample, int) and not isinstance(sample, bool):
+        return sample
+    return math.prod(
+        len(v) for k, v in vary.items() if k not in ("sample", "seed") and isinstance(v, list)
+    )
 
 
 def set_path(data: dict[str, Any], path: str, value: Any) -> dict[str, Any]:
@@ -101,7 +114,7 @@ def combinations(vary: Vary, seed: int, position: int) -> list[dict[str, Any]]:
     fields = vary.fields
     if vary.sample is None:
         lists = [v for v in fields.values() if isinstance(v, list)]
-        count = int(np.prod([len(v) for v in lists]))
+        count = math.prod(len(v) for v in lists)  # Python ints: no wrap
         if count > MAX_MATRIX:
             raise ValueError(f"the product has {count} scenarios, above {MAX_MATRIX}")
         return [dict(zip(fields, combo, strict=True)) for combo in itertools.product(*lists)]

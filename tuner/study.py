@@ -27,6 +27,7 @@ Validation errors name the file and the field.
 
 from __future__ import annotations
 
+from collections import Counter
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -53,7 +54,7 @@ from sim.scenario import (
 from tuner.constraints import Bound, constraint_list
 from tuner.executor import DEFAULT_CHUNK_STEPS, SCHEDULER_ADDRESS, ExecutorConfig
 from tuner.loop import TuneSpec
-from tuner.matrix import Vary, expand
+from tuner.matrix import MAX_MATRIX, Vary, expand, matrix_size
 from tuner.optimizers import OPTIMIZERS
 from tuner.robustness import Survival
 from tuner.space import GainOverride
@@ -274,11 +275,17 @@ def study_from_mapping(data: Any, source: str, base_dir: Path) -> Study:
         spec = StudyFile.model_validate(data)
     except ValidationError as e:
         raise StudyError(format_validation_error(e, source)) from None
+    entries = [*spec.scenarios, *spec.validation]
+    expanded = sum(_entry_size(entry) for entry in entries)
+    if expanded > MAX_MATRIX:  # counted before any is built
+        raise StudyError(
+            f"{source}: scenarios: {expanded} in all once expanded, above {MAX_MATRIX}"
+        )
     bases: list[Scenario] = []
     scenarios = _scenario_list(spec.scenarios, "scenarios", spec, source, base_dir, bases)
     validation = _scenario_list(spec.validation, "validation", spec, source, base_dir, [])
     names = [sc.name for sc in [*scenarios, *validation]]
-    duplicates = sorted({n for n in names if names.count(n) > 1})
+    duplicates = sorted(n for n, count in Counter(names).items() if count > 1)
     if duplicates:
         raise StudyError(
             f"{source}: scenarios: names must be unique across scenarios and validation "
@@ -297,6 +304,15 @@ def study_from_mapping(data: Any, source: str, base_dir: Path) -> Study:
         except InputError as e:
             raise StudyError(f"{source}: {e}") from None
     return Study(spec, scenarios, None, validation, bases)
+
+
+def _entry_size(entry: ScenarioEntry) -> int:
+    """The scenarios one entry expands to (its matrix's size, else 1)."""
+    if isinstance(entry, ScenarioFile) and entry.vary is not None:
+        return matrix_size({**(entry.vary.model_extra or {}), "sample": entry.vary.sample})
+    if isinstance(entry, dict) and isinstance(entry.get("vary"), dict):
+        return matrix_size(entry["vary"])
+    return 1
 
 
 def _scenario_list(

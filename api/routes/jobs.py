@@ -8,7 +8,7 @@ from typing import Annotated, Literal
 from fastapi import APIRouter, Header, HTTPException, Query, Request, Response, status
 
 from api.deps import Reader, RobotsDep, SettingsDep, StoreDep, Writer
-from api.limits import client_key
+from api.limits import client_of
 from api.models import JobState
 from api.responses import DEFAULT_MAX_POINTS, job_responses
 from api.schemas import (
@@ -62,28 +62,21 @@ def submit_job(
     and `Idempotent-Replayed: true`; the same key with another body is a 409. A client
     with `GAINTUNE_MAX_QUEUED_JOBS` queued or running jobs gets a 429."""
     spec = build_spec(job, settings.studies_dir, robots)
-    check_budget(spec, settings.max_budget)
+    check_budget(spec, settings.max_job_steps)
     body = job.model_dump(mode="json", exclude_none=True)
     if idempotency_key is not None and (stored := store.replay(idempotency_key, body)):
         response.status_code = status.HTTP_200_OK  # a retry: never refused by the quota
         response.headers["Idempotent-Replayed"] = "true"
         return JobPublic.of(stored)
-    client = client_key(dict(request.headers.raw), request.client.host if request.client else None)
-    if store.active_count(client) >= settings.max_queued_jobs:
-        raise HTTPException(
-            status.HTTP_429_TOO_MANY_REQUESTS,
-            detail=f"quota: {settings.max_queued_jobs} queued or running jobs for this client; "
-            "wait for one to finish or cancel one",
-            headers={"Retry-After": "30"},
-        )
     stored, created = store.create(
         body,
         spec.controller,
         spec.optimizer,
         spec.total_iterations,
         idempotency_key,
-        client,
+        client_of(request),
         particles=spec.particles,
+        quota=settings.max_queued_jobs,
     )
     if not created:  # a retry that raced its first submission
         response.status_code = status.HTTP_200_OK

@@ -257,14 +257,18 @@ def test_a_client_beyond_its_request_rate_gets_429_with_retry_after(tmp_path: Pa
     limited = Settings(
         data_dir=tmp_path, db_url=f"sqlite:///{tmp_path / 'j.sqlite'}", rate_limit_per_minute=5
     )
-    with TestClient(create_app(limited)) as c:
+    app = create_app(limited)
+    with TestClient(app, client=("10.0.0.1", 5000)) as c:
         assert all(c.get("/controllers").status_code == 200 for _ in range(5))
         refused = c.get("/controllers")
         assert refused.status_code == 429 and "rate limit" in refused.json()["detail"]
         assert int(refused.headers["retry-after"]) >= 1
         assert c.get("/healthz").status_code == 200  # probes are not limited
+        # a bucket per address, before authentication: a new token buys no new bucket
         other = c.get("/controllers", headers={"Authorization": "Bearer another-client"})
-        assert other.status_code == 200  # a bucket per client
+        assert other.status_code == 429
+    with TestClient(app, client=("10.0.0.2", 5000)) as elsewhere:
+        assert elsewhere.get("/controllers").status_code == 200
 
 
 def test_a_client_at_its_job_quota_gets_429_until_one_is_done(tmp_path: Path) -> None:

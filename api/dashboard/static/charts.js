@@ -3,6 +3,13 @@
 // data (the browser tests compare them).
 
 const CONFIG = { responsive: true, displaylogo: false };
+
+// Plotly reads a title's, legend's or annotation's text as pseudo-HTML (<a href> is a
+// live link, <br> a break): user text (a scenario, joint or robot name) goes in
+// with its markup characters as entities, so it shows as written and links nowhere.
+export function plotlyText(text) {
+  return String(text).replace(/&/g, "&amp;").replace(/</g, "&lt;").replace(/>/g, "&gt;");
+}
 const COLORS = ["#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b", "#17becf"];
 
 export function convergenceChart(div, history) {
@@ -31,7 +38,7 @@ export function responseChart(div, runs, title) {
     const joints = runs.length === 1 && response.joints ? Object.entries(response.joints) : [[response.joint, response.trace]];
     joints.forEach(([joint, trace], j) => {
       const shade = joints.length > 1 ? COLORS[j % COLORS.length] : color;
-      const suffix = joints.length > 1 ? ` ${joint}` : "";
+      const suffix = joints.length > 1 ? ` ${plotlyText(joint)}` : "";
       if (i === 0) {
         data.push({
           x: response.time_s, y: trace.reference_rad, name: `reference${suffix}`, mode: "lines",
@@ -39,17 +46,17 @@ export function responseChart(div, runs, title) {
         });
       }
       data.push({
-        x: response.time_s, y: trace.position_rad, name: `${run.label}${suffix}`, mode: "lines",
+        x: response.time_s, y: trace.position_rad, name: `${plotlyText(run.label)}${suffix}`, mode: "lines",
         line: { color: shade, width: 1.5 }, legendgroup: `${run.job}${joint}`, meta: { job: run.job, joint, signal: "position_rad" },
       });
       data.push({
-        x: response.time_s, y: trace.torque_nm, name: `${run.label}${suffix} torque`, mode: "lines", yaxis: "y2",
+        x: response.time_s, y: trace.torque_nm, name: `${plotlyText(run.label)}${suffix} torque`, mode: "lines", yaxis: "y2",
         line: { color: shade, width: 1 }, legendgroup: `${run.job}${joint}`, showlegend: false, meta: { job: run.job, joint, signal: "torque_nm" },
       });
     });
   });
   const layout = {
-    title: { text: title, font: { size: 14 } },
+    title: { text: plotlyText(title), font: { size: 14 } },
     margin: { t: 40, r: 10, b: 40, l: 60 },
     height: 420,
     xaxis: { title: { text: "time (s)" }, anchor: "y2" },
