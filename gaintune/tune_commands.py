@@ -130,6 +130,12 @@ def tune(
     ] = None,
     resume: Annotated[bool, typer.Option(help="continue from the checkpoint")] = False,
     dask: DaskOption = None,
+    dry_run: Annotated[
+        bool,
+        typer.Option(
+            "--dry-run", help="print the job's cost in physics steps (as the service counts it)"
+        ),
+    ] = False,
 ) -> None:
     """Tune one controller's gains on a study and write the best-gain YAML."""
     from tuner.checkpoint import FileCheckpoint
@@ -144,6 +150,9 @@ def tune(
             ),
             dask,
         )
+        if dry_run:
+            print_cost(spec)
+            return
         store = FileCheckpoint(checkpoint or default_checkpoint(out))
         if resume and not store.path.exists():
             raise InputError(f"--resume: no checkpoint at {store.path}")
@@ -167,6 +176,18 @@ def tune(
             f"continue with --resume (checkpoint {store.path})"
         )
         raise typer.Exit(INTERRUPTED_EXIT)
+
+
+def print_cost(spec: Any) -> None:
+    """The run's physics steps by the service's formula, against its limit."""
+    from api.settings import Settings
+    from tuner.budget import FORMULA, job_cost
+
+    cost, limit = job_cost(spec), Settings().max_job_steps
+    verdict = "within" if cost.total <= limit else "above"
+    console.print(f"cost: {cost.describe()}")
+    console.print(f"formula: {FORMULA}")
+    console.print(f"{verdict} the service's limit GAINTUNE_MAX_JOB_STEPS = {limit:.3e}")
 
 
 def joint_table(controller: str, study: str, joints: dict[str, Any]) -> Any:
