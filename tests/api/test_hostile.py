@@ -392,25 +392,26 @@ def test_a_fresh_token_per_request_does_not_dodge_the_rate_limit(tmp_path: Path)
         limited.stop()
 
 
+@pytest.mark.parametrize("backend", ["sqlite", "postgresql"])
 def test_fifty_concurrent_submissions_against_a_quota_of_ten_store_ten(
-    tight: ServerProcess,
+    backend: str, request: pytest.FixtureRequest, tmp_path: Path
 ) -> None:
-    with httpx.Client(base_url=tight.url, timeout=QUICK) as client:
-        for job in client.get("/jobs", params={"limit": 500}).json()["data"]:
-            if job["state"] in ("queued", "running"):
-                client.post(f"/jobs/{job['id']}/cancel")
+    """Counted then inserted in separate transactions, 50 concurrent POSTs stored 16
+    jobs (SQLite, by the issue) or 29 (PostgreSQL, measured here on the old code)."""
+    db = request.getfixturevalue("postgres_url") if backend == "postgresql" else None
+    quota = start_server(tmp_path, workers=0, db=db, GAINTUNE_MAX_QUEUED_JOBS="10")
+    try:
 
-    def submit(i: int) -> int:
-        return post_job(tight, {**SMALL_JOB, "seed": i}, 60).status_code
+        def submit(i: int) -> int:
+            return post_job(quota, {**SMALL_JOB, "seed": i}, 60).status_code
 
-    with ThreadPoolExecutor(50) as pool:
-        codes = list(pool.map(submit, range(50)))
-    assert codes.count(201) == 10 and codes.count(429) == 40, codes
-    with httpx.Client(base_url=tight.url, timeout=QUICK) as client:
-        queued = client.get("/jobs", params={"state": "queued", "limit": 500}).json()["count"]
-        assert queued == 10
-        for job in client.get("/jobs", params={"state": "queued", "limit": 500}).json()["data"]:
-            client.post(f"/jobs/{job['id']}/cancel")
+        with ThreadPoolExecutor(50) as pool:
+            codes = list(pool.map(submit, range(50)))
+        assert codes.count(201) == 10 and codes.count(429) == 40, codes
+        with httpx.Client(base_url=quota.url, timeout=QUICK) as client:
+            assert client.get("/jobs", params={"state": "queued"}).json()["count"] == 10
+    finally:
+        quota.stop()
 
 
 def test_robots_have_a_quota_and_can_be_deleted_unless_a_job_uses_them(
