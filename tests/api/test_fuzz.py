@@ -9,13 +9,17 @@ bounded in examples; the server runs without workers, so submitted jobs stay que
 
 from __future__ import annotations
 
+import json
+import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import httpx
 import pytest
 import schemathesis
 from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from hypothesis.errors import Unsatisfiable
 from schemathesis import GenerationMode
 
@@ -96,6 +100,122 @@ def test_no_request_gets_a_server_error_and_every_refusal_says_why(api_schema: A
     for operation in operations:
         sent = sum(fuzz(operation, mode, problems) for mode in GenerationMode)
         assert sent > 0, operation.label
+    assert not problems, "\n".join(problems[:20])
+
+
+# -- hostile shapes (issue 22): what the schema-driven fuzzer does not generate ---------
+
+FILE_KEYS = ["file", "urdf", "package_dirs", "log"]  # fields that name a file somewhere
+VARIED = ["inertia_mismatch", "noise.position_snr_db", "robot", "robot.urdf", "calibration.log"]
+json_leaf = st.one_of(
+    st.none(),
+    st.booleans(),
+    st.integers(-(2**70), 2**70),
+    st.floats(allow_nan=False, allow_infinity=False),
+    st.text(max_size=8),
+    st.just("/dev/zero"),
+    st.just("../../etc/passwd"),
+)
+nested = st.recursive(
+    json_leaf,
+    lambda inner: (
+        st.lists(inner, max_size=3)
+        | st.dictionaries(st.sampled_from([*FILE_KEYS, "robot", "name", "x"]), inner, max_size=3)
+    ),
+    max_leaves=40,
+)
+hostile_name = st.one_of(
+    st.text(min_size=195, max_size=205),
+    st.text(max_size=10).map(lambda t: t + "\x00"),
+    st.just("n" * 100_000),
+)
+hostile_vary = st.dictionaries(
+    st.one_of(st.sampled_from(VARIED), st.from_regex(r"\Anoise\.f[0-9]{1,3}\Z")),
+    st.lists(nested, min_size=1, max_size=3),
+    max_size=70,
+)
+hostile_scenario = st.fixed_dictionaries(
+    {"duration_s": st.just(0.3)},
+    optional={
+        "name": hostile_name,
+        "vary": hostile_vary,
+        "robot": nested,
+        "payload": nested,
+        "calibration": nested,
+    },
+)
+hostile_job = st.fixed_dictionaries(
+    {"controller": st.just("pid")},
+    optional={
+        "scenarios": st.lists(hostile_scenario, min_size=1, max_size=4),
+        "validation": st.lists(hostile_scenario, max_size=2),
+        "study": st.one_of(st.text(max_size=300), st.just("a/" * 125_000), hostile_name),
+        "particles": st.integers(1, 10_000),
+        "iterations": st.integers(1, 100_000),
+    },
+)
+
+
+def names_a_file(value: Any) -> bool:
+    """Whether a scenario field anywhere in `value` would point the server at a file."""
+    if isinstance(value, dict):
+        return any(
+            k in FILE_KEYS or (k == "robot" and not isinstance(v, str)) or names_a_file(v)
+            for k, v in value.items()
+        )
+    if isinstance(value, list):
+        return any(names_a_file(v) for v in value)
+    return False
+
+
+def vary_names_a_file(scenario: dict[str, Any]) -> bool:
+    for field, values in (scenario.get("vary") or {}).items():
+        first = field.split(".")[0]
+        if first in FILE_KEYS or field.split(".")[-1] in FILE_KEYS:
+            return True
+        if first == "robot" and any(not isinstance(v, str) for v in values):
+            return True
+        if names_a_file(values):
+            return True
+    return False
+
+
+def test_hostile_job_shapes_are_refused_quickly_naming_a_field(served: ServerProcess) -> None:
+    """Deep nesting, file fields at any depth and through vary:, matrices of up to 70
+    fields, long names and NUL bytes, study names of any shape: never a 5xx or a hang,
+    a 422 naming a field, and never accepted when a scenario would name a file."""
+    problems: list[str] = []
+    client = httpx.Client(base_url=served.url, timeout=30)
+
+    @settings(
+        max_examples=300,
+        derandomize=True,
+        deadline=None,
+        database=None,
+        suppress_health_check=list(HealthCheck),
+    )
+    @given(job=hostile_job)
+    def check(job: dict[str, Any]) -> None:
+        start = time.monotonic()
+        answer = client.post("/jobs", json=job)
+        took_s = time.monotonic() - start
+        entries = [*job.get("scenarios", []), *job.get("validation", [])]
+        file_named = any(
+            names_a_file({k: v for k, v in e.items() if k != "vary"}) or vary_names_a_file(e)
+            for e in entries
+        )
+        shown = json.dumps(job)[:300]
+        if answer.status_code >= 500 or took_s > 5.0:
+            problems.append(f"{shown} -> {answer.status_code} in {took_s:.1f} s")
+        elif file_named and answer.status_code < 400:
+            problems.append(f"{shown} -> {answer.status_code}: a file-naming scenario accepted")
+        elif answer.status_code >= 400:
+            problem = refusal_problem(None, answer)
+            if problem:
+                problems.append(f"{shown} -> {problem}")
+
+    with client:
+        check()
     assert not problems, "\n".join(problems[:20])
 
 
