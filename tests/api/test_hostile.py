@@ -11,6 +11,8 @@ from __future__ import annotations
 import json
 import socket
 import time
+import types
+import typing
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -18,11 +20,13 @@ from typing import Any
 
 import httpx
 import pytest
+from pydantic import BaseModel
 
 from api.inline import MAX_EXPANDED_VALUES, MAX_NAME_CHARS
 from api.launch import ServerProcess, start_server
 from api.robots import MAX_URDF_LINKS
-from api.schemas import STUDY_NAME_CHARS
+from api.schemas import STUDY_NAME_CHARS, JobCreate
+from sim.scenario import Scenario
 from sim.urdf import MAX_URDF_BYTES
 from tests.robots.two_link import TwoLink
 
@@ -342,6 +346,96 @@ def test_vary_cannot_point_the_urdf_at_a_device_or_a_file(server: ServerProcess)
         detail = refused(post_job(server, with_scenario(vary=vary)), "scenarios.0.vary.robot")
         assert "cannot name" in detail and "passwd" not in detail and "zero" not in detail
     assert rss_mb(server) < before + 50
+    still_healthy(server)
+
+
+def string_fields(model: Any, path: tuple[str, ...] = ()) -> set[str]:
+    """Every str-typed field of a pydantic model at every depth, dotted (`*` for a
+    mapping's values): what could hold a path."""
+    origin = typing.get_origin(model)
+    if origin is typing.Annotated:
+        return string_fields(typing.get_args(model)[0], path)
+    if origin in (typing.Union, types.UnionType, list, tuple):
+        found: set[str] = set()
+        for arg in typing.get_args(model):
+            if arg is not Ellipsis:
+                found |= string_fields(arg, path)
+        return found
+    if origin is dict:
+        return string_fields(typing.get_args(model)[1], (*path, "*"))
+    if isinstance(model, type) and issubclass(model, BaseModel):
+        found = set()
+        for name, field in model.model_fields.items():
+            found |= string_fields(field.annotation, (*path, name))
+        return found
+    return {".".join(path)} if model is str else set()
+
+
+# the scenario fields that name a file on the server, and those that name something else
+FILE_FIELDS = {
+    "robot.urdf": "/dev/zero",
+    "robot.package_dirs": ["/etc"],
+    "calibration.log": "/etc/passwd",
+}
+NOT_FILES = {
+    "name",
+    "joint",
+    "joints",
+    "payload.frame",  # a frame of the robot's model
+    "robot",  # an example-robot-data name (the registry's, or a 422)
+    "robot.sha256",
+    "calibration.fitted.*.unit",
+}
+
+
+def test_every_string_field_of_a_scenario_and_a_job_is_classified() -> None:
+    """A new str field fails here until it is put in FILE_FIELDS (and so refused by the
+    walk below) or in NOT_FILES."""
+    assert string_fields(Scenario) == set(FILE_FIELDS) | NOT_FILES
+    # a job's own: the study is a server-side name, the robot a name or an uploaded id
+    assert string_fields(JobCreate) == {"controller", "optimizer", "robot", "study"}
+
+
+def nest(path: str, value: Any) -> dict[str, Any]:
+    head, _, rest = path.partition(".")
+    return {head: nest(rest, value) if rest else value}
+
+
+def placements(field: str, value: Any) -> Iterator[tuple[str, dict[str, Any]]]:
+    """(where the refusal must point, a job) for every way a request can set `field`:
+    in a scenario or a held-out one, through vary: dotted, or through vary: on each
+    mapping above it."""
+    parts = field.split(".")
+    yield "scenarios.0." + parts[0], with_scenario(**nest(field, value))
+    held_out = {**SMALL_SCENARIO, "name": "held-out", **nest(field, value)}
+    yield "validation.0." + parts[0], {**SMALL_JOB, "validation": [held_out]}
+    yield "scenarios.0.vary." + parts[0], with_scenario(vary={field: [value]})
+    for i in range(1, len(parts)):
+        above, below = ".".join(parts[:i]), ".".join(parts[i:])
+        yield "scenarios.0.vary." + parts[0], with_scenario(vary={above: [nest(below, value)]})
+
+
+@pytest.mark.parametrize("field", sorted(FILE_FIELDS))
+def test_a_file_field_is_refused_wherever_a_request_sets_it(
+    server: ServerProcess, field: str
+) -> None:
+    for where, job in placements(field, FILE_FIELDS[field]):
+        detail = refused(post_job(server, job), where)
+        assert "cannot name" in detail, (where, detail)
+
+
+def test_an_entry_naming_a_scenario_file_is_refused_wherever_it_appears(
+    server: ServerProcess,
+) -> None:
+    """A study's entry may be a file (`file:`); a request's may not, nor through vary:."""
+    cases = [
+        ("scenarios.0.file", with_scenario(file="/etc/passwd")),
+        ("validation.0.file", {**SMALL_JOB, "validation": [{"file": "../scenarios/x.yaml"}]}),
+        ("scenarios.0.vary.file", with_scenario(vary={"file": ["/etc/passwd"]})),
+        ("scenarios.0.vary.payload.file", with_scenario(vary={"payload": [{"file": "/x"}]})),
+    ]
+    for where, job in cases:
+        assert "cannot name" in refused(post_job(server, job), where)
     still_healthy(server)
 
 
