@@ -11,13 +11,9 @@ from __future__ import annotations
 import os
 import re
 import tempfile
-from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
-from xml.etree.ElementTree import ParseError
 
-from defusedxml import DefusedXmlException
-from defusedxml.ElementTree import fromstring
 from sqlalchemy import delete, func, select
 from sqlalchemy.exc import IntegrityError
 
@@ -27,9 +23,9 @@ from sim.errors import InputError
 from sim.urdf import UrdfError, check_urdf
 
 ROBOT_ID = re.compile(r"^[0-9a-f]{64}$")
-# a manipulator has tens of links; the checks after this one may look at every pair
+# a manipulator has tens of links; the checks after these may look at every pair
 MAX_URDF_LINKS = 1000
-MAX_URDF_JOINTS = 1000
+MAX_URDF_JOINTS = 2000  # a <transmission> names its joint again
 
 
 class RobotNotFoundError(LookupError):
@@ -45,21 +41,14 @@ class RobotInUseError(RuntimeError):
 
 
 def check_urdf_size(data: bytes, source: str = "urdf") -> None:
-    """Refuse a URDF with more than MAX_URDF_LINKS links or MAX_URDF_JOINTS joints, or
-    two links or joints of one name, in one linear pass before the full check. XML that
-    does not parse is left to `check_urdf`, which names the problem."""
-    try:
-        root = fromstring(data, forbid_dtd=True, forbid_entities=True, forbid_external=True)
-    except (DefusedXmlException, ParseError):
-        return
-    for tag, limit in (("link", MAX_URDF_LINKS), ("joint", MAX_URDF_JOINTS)):
-        names = [element.get("name") for element in root.findall(tag)]
-        if len(names) > limit:
-            raise UrdfError(f"{source}: {len(names)} <{tag}> elements, above {limit}")
-        duplicates = sorted(str(n) for n, count in Counter(names).items() if count > 1)
-        if duplicates:
-            shown = ", ".join(duplicates[:10]) + (" ..." if len(duplicates) > 10 else "")
-            raise UrdfError(f"{source}: duplicate {tag} name(s) {shown}")
+    """Refuse a URDF with more than MAX_URDF_LINKS links or MAX_URDF_JOINTS joints before
+    it is parsed: the tags are counted in one linear scan of the bytes (an upper bound:
+    a joint named again inside a <transmission> counts too), so the checks that follow,
+    which may compare every link with every other, stay within a million steps."""
+    for tag, limit in ((b"link", MAX_URDF_LINKS), (b"joint", MAX_URDF_JOINTS)):
+        count = sum(1 for _ in re.finditer(b"<" + tag + rb"[\s/>]", data))
+        if count > limit:
+            raise UrdfError(f"{source}: {count} <{tag.decode()}> elements, above {limit}")
 
 
 def is_robot_id(text: str) -> bool:
