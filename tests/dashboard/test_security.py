@@ -56,7 +56,7 @@ def test_swagger_ui_renders_offline_from_the_package(offline: Any, server: Serve
     offline.wait_for_selector(".opblock", timeout=20_000)
     operations = offline.locator(".opblock").count()
     assert operations >= 10  # every route: jobs, robots, catalogue, health
-    assert "gaintune" in offline.locator("h2.title").first.text_content()
+    assert "gaintune" in offline.locator(".info .title").first.text_content()
 
 
 def test_redoc_renders_offline_from_the_package(offline: Any, server: ServerProcess) -> None:
@@ -64,6 +64,11 @@ def test_redoc_renders_offline_from_the_package(offline: Any, server: ServerProc
     offline.wait_for_selector("h1", timeout=20_000)
     assert "gaintune" in offline.locator("h1").first.text_content()
     assert offline.locator("[data-section-id]").count() >= 10
+    # the one thing ReDoc fetches from elsewhere, the logo of its "API docs by Redocly"
+    # link, is an image that the policy blocks (no script): expected, and nothing else
+    logo = [v for v in offline.violations if "img-src" in v and "cdn.redoc.ly" in v]
+    assert len(logo) == len(offline.violations)
+    offline.violations.clear()
 
 
 @pytest.mark.parametrize("path", ["/", "/ui/submit", "/ui/compare"])
