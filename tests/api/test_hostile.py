@@ -22,7 +22,7 @@ import httpx
 import pytest
 from pydantic import BaseModel
 
-from api.inline import MAX_EXPANDED_VALUES, MAX_NAME_CHARS
+from api.inline import MAX_DEPTH, MAX_EXPANDED_VALUES, MAX_NAME_CHARS
 from api.launch import ServerProcess, start_server
 from api.robots import MAX_URDF_LINKS
 from api.schemas import STUDY_NAME_CHARS, JobCreate
@@ -272,6 +272,29 @@ def test_a_urdf_with_a_duplicate_name_is_refused(
     with httpx.Client(base_url=server.url, timeout=QUICK) as client:
         answer = client.post("/robots", content=chain_urdf(50, duplicate=kind), headers=XML)
     refused(answer, message)
+
+
+@pytest.mark.parametrize("levels, too_deep", [(MAX_DEPTH - 1, False), (MAX_DEPTH, True)])
+def test_values_nested_past_the_depth_limit_are_refused_before_anything_else(
+    server: ServerProcess, levels: int, too_deep: bool
+) -> None:
+    """The scalar at the bottom of `levels` mappings under `payload` sits at depth
+    levels + 1 of the entry."""
+    nested: Any = 0
+    for _ in range(levels):
+        nested = {"x": nested}
+    detail = refused(post_job(server, with_scenario(payload=nested)), "payload")
+    assert (f"nested deeper than {MAX_DEPTH}" in detail) == too_deep
+
+
+def test_json_nested_100000_deep_is_a_4xx_not_a_crash(server: ServerProcess) -> None:
+    with httpx.Client(base_url=server.url, timeout=QUICK) as client:
+        for body in (b"[" * 100_000 + b"]" * 100_000, b'{"a":' * 50_000 + b"1" + b"}" * 50_000):
+            answer = client.post(
+                "/jobs", content=body, headers={"content-type": "application/json"}
+            )
+            assert 400 <= answer.status_code < 500, answer.text[:300]
+    still_healthy(server)
 
 
 def raw_post(

@@ -213,8 +213,8 @@ def test_a_bad_budget_and_a_bad_field_are_shown_beside_them(
     page.fill("#particles", "10000")
     page.click("#submit-button")
     budget = field_error(page, "budget")
-    assert budget.startswith("budget: particles x iterations x simulated seconds")
-    assert "GAINTUNE_MAX_BUDGET" in budget
+    assert budget.startswith("budget: ") and "physics steps" in budget
+    assert "GAINTUNE_MAX_JOB_STEPS" in budget
     page.fill("#iterations", "0")
     page.fill("#particles", "8")
     page.click("#submit-button")
