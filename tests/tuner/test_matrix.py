@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tuner.matrix import cvar
+from tuner.matrix import MAX_MATRIX, Vary, combinations, cvar, matrix_size
 from tuner.study import StudyError, study_from_mapping
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -99,3 +99,22 @@ def test_cvar_is_the_mean_of_the_worst_fraction() -> None:
     assert cvar(values, 0.4).tolist() == [4.5, 5.0]  # the worst 2 of 5
     assert cvar(values, 0.01).tolist() == [5.0, 10.0]  # at least one
     assert cvar(values, 1.0).tolist() == pytest.approx(values.mean(axis=1).tolist())
+
+
+def test_a_matrix_size_is_a_python_int_that_does_not_wrap() -> None:
+    """64 two-value fields: int64's product wraps to 0, and the old cap let it through."""
+    fields = {f"noise.f{i}": [0.0, 1.0] for i in range(64)}
+    assert matrix_size(fields) == 2**64
+    assert matrix_size({**fields, "sample": 8}) == 8
+    with pytest.raises(ValueError, match=str(2**64)):
+        combinations(Vary.model_validate(fields), 0, 0)
+
+
+def test_a_study_whose_entries_expand_past_the_limit_in_all_is_refused_before_building() -> None:
+    vary = {
+        "inertia_mismatch": [1.0 + i / 64 for i in range(64)],
+        "control_delay_steps": list(range(64)),
+    }
+    entries = [{"name": f"m{i}", "duration_s": 0.01, "vary": vary} for i in range(2)]
+    with pytest.raises(StudyError, match=f"8192 in all once expanded, above {MAX_MATRIX}"):
+        study_from_mapping({"scenarios": entries}, "study", Path("."))
