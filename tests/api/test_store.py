@@ -15,6 +15,7 @@ from api.store import (
     JobStore,
     LeaseLostError,
     Progress,
+    QuotaExceededError,
 )
 
 
@@ -170,3 +171,27 @@ def test_finished_jobs_are_deleted_and_pruned_by_age_never_live_ones(store: JobS
     store.delete(recent)
     with pytest.raises(JobNotFoundError):
         store.delete(recent)
+
+
+def test_fifty_racing_submissions_against_a_quota_of_ten_store_ten(store: JobStore) -> None:
+    """The count and the insert under the client's lock: released together by a barrier,
+    no two submissions can both see nine."""
+    barrier = threading.Barrier(50)
+    outcomes: list[str] = []
+
+    def submit(i: int) -> None:
+        barrier.wait()
+        try:
+            store.create({"seed": i}, "pid", "pso", 4, client="address:192.0.2.9", quota=10)
+            outcomes.append("created")
+        except QuotaExceededError:
+            outcomes.append("refused")
+
+    threads = [threading.Thread(target=submit, args=(i,)) for i in range(50)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert outcomes.count("created") == 10 and outcomes.count("refused") == 40
+    assert store.active_count("address:192.0.2.9") == 10
+    assert store.active_count("address:192.0.2.10") == 0  # a quota per client
