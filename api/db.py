@@ -79,10 +79,12 @@ class Database:
         """Serialise the transactions that take the lock `name` until this one ends: on
         SQLite the database's write lock (BEGIN IMMEDIATE, waiting up to the busy
         timeout), on PostgreSQL a transaction-scoped advisory lock on the name's hash.
-        Call it first in the session: a read-then-write (a quota) is then atomic."""
+        Take the first before any statement of the session: a read-then-write (a quota)
+        is then atomic. A second lock in the same session is free on SQLite."""
         connection = session.connection()
         if self.is_sqlite:
-            connection.exec_driver_sql("BEGIN IMMEDIATE")
+            if not connection.connection.driver_connection.in_transaction:  # type: ignore[union-attr]
+                connection.exec_driver_sql("BEGIN IMMEDIATE")
         else:
             key = zlib.crc32(name.encode())
             connection.execute(text("SELECT pg_advisory_xact_lock(:key)"), {"key": key})

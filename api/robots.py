@@ -18,7 +18,7 @@ from sqlalchemy import delete, func, select
 from sqlalchemy.exc import IntegrityError
 
 from api.db import Database, StorageError
-from api.models import Robot, utcnow
+from api.models import Job, JobState, Robot, utcnow
 from sim.errors import InputError
 from sim.urdf import UrdfError, check_urdf
 
@@ -112,15 +112,23 @@ class RobotStore:
         with self.db.session() as s:
             return s.scalars(select(Robot).order_by(Robot.created_at.desc(), Robot.id)).all()
 
-    def delete(self, robot_id: str, in_use: Sequence[str]) -> None:
-        """Delete a robot and its materialised file; RobotInUseError if `in_use` names
-        jobs that use it, RobotNotFoundError if there is none."""
-        if in_use:
-            raise RobotInUseError(
-                f"robot_id: robot {robot_id} is used by queued or running job(s) "
-                f"{', '.join(in_use[:5])}; cancel them or wait for them to finish"
-            )
+    def delete(self, robot_id: str) -> None:
+        """Delete a robot and its materialised file; RobotInUseError while a queued or
+        running job names it (checked and deleted in one transaction under the robot's
+        lock, which a submission naming it takes too), RobotNotFoundError if none."""
         with self.db.session() as s:
+            self.db.lock(s, f"robot:{robot_id}")
+            active = s.execute(
+                select(Job.id, Job.request).where(
+                    Job.state.in_([JobState.QUEUED, JobState.RUNNING])
+                )
+            ).all()
+            in_use = [job_id for job_id, request in active if request.get("robot") == robot_id]
+            if in_use:
+                raise RobotInUseError(
+                    f"robot_id: robot {robot_id} is used by queued or running job(s) "
+                    f"{', '.join(in_use[:5])}; cancel them or wait for them to finish"
+                )
             gone = s.execute(delete(Robot).where(Robot.id == robot_id))
             if gone.rowcount == 0:  # type: ignore[attr-defined]
                 raise RobotNotFoundError(f"robot {robot_id} not found; see GET /robots")

@@ -23,7 +23,8 @@ from sqlalchemy.orm import Session, defer
 from sqlalchemy.sql.elements import ColumnElement
 
 from api.db import Database, StorageError
-from api.models import Job, JobState, utcnow
+from api.models import Job, JobState, Robot, utcnow
+from sim.errors import InputError
 
 
 class JobNotFoundError(LookupError):
@@ -86,6 +87,7 @@ class JobStore:
         client: str | None = None,
         particles: int | None = None,
         quota: int | None = None,
+        robot_id: str | None = None,
     ) -> tuple[Job, bool]:
         """Store a queued job; returns (job, created). With an idempotency key already
         stored for the same request, that job instead (created False); for another
@@ -93,7 +95,9 @@ class JobStore:
         of a stored key fails, and the stored job is read instead, so racing submissions
         of one key store one job. With a `quota`, a client with that many queued or
         running jobs gets QuotaExceededError: counted and inserted in one transaction
-        under the client's lock, so concurrent submissions cannot all pass the count."""
+        under the client's lock, so concurrent submissions cannot all pass the count.
+        With a `robot_id`, the uploaded robot must still be there (under its lock, which
+        `RobotStore.delete` takes too): InputError if it was deleted meanwhile."""
         digest = request_digest(request)
         job = Job(
             id=str(uuid.uuid4()),
@@ -132,6 +136,10 @@ class JobStore:
                             f"quota: {quota} queued or running jobs for this client; "
                             "wait for one to finish or cancel one"
                         )
+                if robot_id is not None:
+                    self.db.lock(s, f"robot:{robot_id}")
+                    if s.get(Robot, robot_id) is None:
+                        raise InputError(f"robot: robot {robot_id} was deleted; see GET /robots")
                 s.add(job)
         except StorageError as e:
             if idempotency_key is None or not isinstance(e.__cause__, IntegrityError):
@@ -217,16 +225,6 @@ class JobStore:
             .where(Job.client == client, Job.state.in_([JobState.QUEUED, JobState.RUNNING]))
         )
         return int(count or 0)
-
-    def uses_robot(self, robot_id: str) -> Sequence[str]:
-        """The queued or running jobs whose request names the robot `robot_id`."""
-        with self.db.session() as s:
-            rows = s.execute(
-                select(Job.id, Job.request).where(
-                    Job.state.in_([JobState.QUEUED, JobState.RUNNING])
-                )
-            ).all()
-        return [job_id for job_id, request in rows if request.get("robot") == robot_id]
 
     def timings(self) -> tuple[Sequence[float], Sequence[float]]:
         """Seconds from submission to first claim of every started job, and seconds per

@@ -11,6 +11,7 @@ from api.deps import Reader, RobotsDep, SettingsDep, StoreDep, Writer
 from api.limits import client_of
 from api.models import JobState
 from api.responses import DEFAULT_MAX_POINTS, job_responses
+from api.robots import is_robot_id
 from api.schemas import (
     HistoryEntry,
     HistoryPublic,
@@ -77,6 +78,7 @@ def submit_job(
         client_of(request),
         particles=spec.particles,
         quota=settings.max_queued_jobs,
+        robot_id=job.robot if job.robot is not None and is_robot_id(job.robot) else None,
     )
     if not created:  # a retry that raced its first submission
         response.status_code = status.HTTP_200_OK

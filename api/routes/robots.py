@@ -7,7 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, Query, Request, Response, status
 from fastapi.concurrency import run_in_threadpool
 
-from api.deps import Reader, RobotsDep, SettingsDep, StoreDep, Writer
+from api.deps import Reader, RobotsDep, SettingsDep, Writer
 from api.limits import client_of
 from api.schemas import RobotPublic
 
@@ -87,7 +87,7 @@ def get_robot_urdf(robot_id: str, robots: RobotsDep) -> Response:
     dependencies=[Writer],
     responses={409: {"description": "A queued or running job uses the robot"}},
 )
-def delete_robot(robot_id: str, robots: RobotsDep, store: StoreDep) -> Response:
+def delete_robot(robot_id: str, robots: RobotsDep) -> Response:
     """Delete an uploaded robot (a 409 while a queued or running job uses it)."""
-    robots.delete(robot_id, store.uses_robot(robot_id))
+    robots.delete(robot_id)
     return Response(status_code=status.HTTP_204_NO_CONTENT)

@@ -17,6 +17,7 @@ from api.store import (
     Progress,
     QuotaExceededError,
 )
+from sim.errors import InputError
 
 
 def submit(store: JobStore, n: int = 1) -> list[str]:
@@ -195,3 +196,11 @@ def test_fifty_racing_submissions_against_a_quota_of_ten_store_ten(store: JobSto
     assert outcomes.count("created") == 10 and outcomes.count("refused") == 40
     assert store.active_count("address:192.0.2.9") == 10
     assert store.active_count("address:192.0.2.10") == 0  # a quota per client
+
+
+def test_a_submission_naming_a_robot_deleted_meanwhile_is_refused(store: JobStore) -> None:
+    """The robot is looked for under its lock, in the transaction that stores the job
+    (`RobotStore.delete` takes the same lock to check the jobs and delete)."""
+    with pytest.raises(InputError, match="was deleted"):
+        store.create({"robot": "0" * 64}, "pid", "pso", 4, robot_id="0" * 64)
+    assert store.list()[1] == 0
