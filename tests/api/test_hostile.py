@@ -24,7 +24,7 @@ from pydantic import BaseModel
 
 from api.inline import MAX_DEPTH, MAX_EXPANDED_VALUES, MAX_NAME_CHARS
 from api.launch import ServerProcess, start_server
-from api.robots import MAX_URDF_LINKS
+from api.robots import MAX_URDF_JOINTS, MAX_URDF_LINKS
 from api.schemas import STUDY_NAME_CHARS, JobCreate
 from sim.scenario import Scenario
 from sim.urdf import MAX_URDF_BYTES
@@ -262,6 +262,22 @@ def test_a_urdf_at_the_link_limit_is_accepted_past_it_refused_at_once(
     if status == 422:
         assert "link" in answer.json()["detail"]
         assert time.monotonic() - start < 2.0
+
+
+@pytest.mark.parametrize("joints, status", [(MAX_URDF_JOINTS, 201), (MAX_URDF_JOINTS + 1, 422)])
+def test_a_urdf_at_the_joint_limit_is_accepted_past_it_refused(
+    server: ServerProcess, joints: int, status: int
+) -> None:
+    """Every <joint> tag counts, a transmission's too (the arm's own, then the rest)."""
+    arm = TwoLink(m1_kg=7.0 + joints).urdf()
+    transmission = '<transmission name="t{}"><joint name="elbow"/></transmission>'
+    extra = "".join(transmission.format(i) for i in range(joints - arm.count("<joint ")))
+    urdf = arm.replace("</robot>", extra + "</robot>")
+    with httpx.Client(base_url=server.url, timeout=QUICK) as client:
+        answer = client.post("/robots", content=urdf.encode(), headers=XML)
+    assert answer.status_code == status, answer.text[:300]
+    if status == 422:
+        assert f"{joints} <joint> elements" in answer.json()["detail"]
 
 
 @pytest.mark.parametrize("kind, message", [("link", "duplicate link"), ("joint", "urdf")])
