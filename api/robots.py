@@ -14,19 +14,41 @@ import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
-from sqlalchemy import select
+from sqlalchemy import delete, func, select
 from sqlalchemy.exc import IntegrityError
 
 from api.db import Database, StorageError
-from api.models import Robot, utcnow
+from api.models import Job, JobState, Robot, utcnow
 from sim.errors import InputError
-from sim.urdf import check_urdf
+from sim.urdf import UrdfError, check_urdf
 
 ROBOT_ID = re.compile(r"^[0-9a-f]{64}$")
+# a manipulator has tens of links; the checks after these may look at every pair
+MAX_URDF_LINKS = 1000
+MAX_URDF_JOINTS = 2000  # a <transmission> names its joint again
 
 
 class RobotNotFoundError(LookupError):
     """No uploaded robot with that id (HTTP 404)."""
+
+
+class RobotQuotaError(RuntimeError):
+    """The client has its quota of uploaded robots (HTTP 429)."""
+
+
+class RobotInUseError(RuntimeError):
+    """A queued or running job uses the robot (HTTP 409)."""
+
+
+def check_urdf_size(data: bytes, source: str = "urdf") -> None:
+    """Refuse a URDF with more than MAX_URDF_LINKS links or MAX_URDF_JOINTS joints before
+    it is parsed: the tags are counted in one linear scan of the bytes (an upper bound:
+    a joint named again inside a <transmission> counts too), so the checks that follow,
+    which may compare every link with every other, stay within a million steps."""
+    for tag, limit in ((b"link", MAX_URDF_LINKS), (b"joint", MAX_URDF_JOINTS)):
+        count = sum(1 for _ in re.finditer(b"<" + tag + rb"[\s/>]", data))
+        if count > limit:
+            raise UrdfError(f"{source}: {count} <{tag.decode()}> elements, above {limit}")
 
 
 def is_robot_id(text: str) -> bool:
@@ -38,9 +60,14 @@ class RobotStore:
         self.db = db
         self.robots_dir = robots_dir
 
-    def add(self, data: bytes, name: str | None) -> tuple[Robot, bool]:
+    def add(
+        self, data: bytes, name: str | None, client: str | None = None, quota: int | None = None
+    ) -> tuple[Robot, bool]:
         """Check and store a URDF; (robot, created). The same bytes again return the
-        stored robot (created False). InputError naming the problem if it is not one."""
+        stored robot (created False). InputError naming the problem if it is not one;
+        RobotQuotaError if `client` has uploaded `quota` robots (counted and stored in
+        one transaction under the client's lock)."""
+        check_urdf_size(data, "urdf")
         summary = check_urdf(data, "urdf")
         robot = Robot(
             id=summary.sha256,
@@ -50,11 +77,23 @@ class RobotStore:
             mass_kg=summary.mass_kg,
             created_at=utcnow(),
             urdf=data,
+            client=client,
         )
         try:
             with self.db.session() as s:
+                if quota is not None and client is not None:
+                    self.db.lock(s, f"robots:{client}")
                 if (stored := s.get(Robot, summary.sha256)) is not None:
                     return stored, False
+                if quota is not None and client is not None:
+                    count = s.scalar(
+                        select(func.count()).select_from(Robot).where(Robot.client == client)
+                    )
+                    if int(count or 0) >= quota:
+                        raise RobotQuotaError(
+                            f"quota: {quota} uploaded robots for this client; delete one "
+                            "(DELETE /robots/{id})"
+                        )
                 s.add(robot)
         except StorageError as e:  # a racing upload of the same bytes won
             if not isinstance(e.__cause__, IntegrityError):
@@ -72,6 +111,29 @@ class RobotStore:
     def list(self) -> Sequence[Robot]:
         with self.db.session() as s:
             return s.scalars(select(Robot).order_by(Robot.created_at.desc(), Robot.id)).all()
+
+    def delete(self, robot_id: str) -> None:
+        """Delete a robot and its materialised file; RobotInUseError while a queued or
+        running job names it (checked and deleted in one transaction under the robot's
+        lock, which a submission naming it takes too), RobotNotFoundError if none."""
+        with self.db.session() as s:
+            self.db.lock(s, f"robot:{robot_id}")
+            active = s.execute(
+                select(Job.id, Job.request).where(
+                    Job.state.in_([JobState.QUEUED, JobState.RUNNING])
+                )
+            ).all()
+            in_use = [job_id for job_id, request in active if request.get("robot") == robot_id]
+            if in_use:
+                raise RobotInUseError(
+                    f"robot_id: robot {robot_id} is used by queued or running job(s) "
+                    f"{', '.join(in_use[:5])}; cancel them or wait for them to finish"
+                )
+            gone = s.execute(delete(Robot).where(Robot.id == robot_id))
+            if gone.rowcount == 0:  # type: ignore[attr-defined]
+                raise RobotNotFoundError(f"robot {robot_id} not found; see GET /robots")
+        if is_robot_id(robot_id):
+            (self.robots_dir / f"{robot_id}.urdf").unlink(missing_ok=True)
 
     def urdf_file(self, robot_id: str) -> Path:
         """The robot's URDF as a local file (written once, atomically)."""

@@ -19,11 +19,12 @@ from typing import Any
 
 from sqlalchemy import and_, delete, func, or_, select, update
 from sqlalchemy.exc import IntegrityError
-from sqlalchemy.orm import defer
+from sqlalchemy.orm import Session, defer
 from sqlalchemy.sql.elements import ColumnElement
 
 from api.db import Database, StorageError
-from api.models import Job, JobState, utcnow
+from api.models import Job, JobState, Robot, utcnow
+from sim.errors import InputError
 
 
 class JobNotFoundError(LookupError):
@@ -36,6 +37,10 @@ class JobStateError(RuntimeError):
 
 class IdempotencyConflictError(RuntimeError):
     """An Idempotency-Key already used with another request (HTTP 409)."""
+
+
+class QuotaExceededError(RuntimeError):
+    """The client has its quota of queued or running jobs (HTTP 429)."""
 
 
 class LeaseLostError(RuntimeError):
@@ -81,12 +86,18 @@ class JobStore:
         idempotency_key: str | None = None,
         client: str | None = None,
         particles: int | None = None,
+        quota: int | None = None,
+        robot_id: str | None = None,
     ) -> tuple[Job, bool]:
         """Store a queued job; returns (job, created). With an idempotency key already
         stored for the same request, that job instead (created False); for another
         request, IdempotencyConflictError. The unique index on the key decides: an insert
         of a stored key fails, and the stored job is read instead, so racing submissions
-        of one key store one job."""
+        of one key store one job. With a `quota`, a client with that many queued or
+        running jobs gets QuotaExceededError: counted and inserted in one transaction
+        under the client's lock, so concurrent submissions cannot all pass the count.
+        With a `robot_id`, the uploaded robot must still be there (under its lock, which
+        `RobotStore.delete` takes too): InputError if it was deleted meanwhile."""
         digest = request_digest(request)
         job = Job(
             id=str(uuid.uuid4()),
@@ -107,6 +118,28 @@ class JobStore:
         )
         try:
             with self.db.session() as s:
+                if quota is not None and client is not None:
+                    self.db.lock(s, f"quota:{client}")
+                    if idempotency_key is not None and (
+                        stored := s.scalar(
+                            select(Job).where(Job.idempotency_key == idempotency_key)
+                        )
+                    ):
+                        if stored.request_sha256 != digest:
+                            raise IdempotencyConflictError(
+                                f"Idempotency-Key: {idempotency_key!r} was used for another "
+                                f"request (job {stored.id})"
+                            )
+                        return stored, False
+                    if self._active(s, client) >= quota:
+                        raise QuotaExceededError(
+                            f"quota: {quota} queued or running jobs for this client; "
+                            "wait for one to finish or cancel one"
+                        )
+                if robot_id is not None:
+                    self.db.lock(s, f"robot:{robot_id}")
+                    if s.get(Robot, robot_id) is None:
+                        raise InputError(f"robot: robot {robot_id} was deleted; see GET /robots")
                 s.add(job)
         except StorageError as e:
             if idempotency_key is None or not isinstance(e.__cause__, IntegrityError):
@@ -182,11 +215,15 @@ class JobStore:
     def active_count(self, client: str) -> int:
         """Queued or running jobs a client submitted."""
         with self.db.session() as s:
-            count = s.scalar(
-                select(func.count())
-                .select_from(Job)
-                .where(Job.client == client, Job.state.in_([JobState.QUEUED, JobState.RUNNING]))
-            )
+            return self._active(s, client)
+
+    @staticmethod
+    def _active(s: Session, client: str) -> int:
+        count = s.scalar(
+            select(func.count())
+            .select_from(Job)
+            .where(Job.client == client, Job.state.in_([JobState.QUEUED, JobState.RUNNING]))
+        )
         return int(count or 0)
 
     def timings(self) -> tuple[Sequence[float], Sequence[float]]:

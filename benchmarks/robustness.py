@@ -59,7 +59,7 @@ def main() -> None:
 
     measure()  # compile or load the kernels
     seconds, margins = measure()
-    with mock.patch.object(robustness.os, "cpu_count", return_value=1):
+    with mock.patch.object(robustness, "kernel_threads", return_value=1):
         serial_seconds, serial_margins = measure()
     assert serial_margins == margins, "threads changed a result"
     row = {

@@ -15,7 +15,9 @@ from api.store import (
     JobStore,
     LeaseLostError,
     Progress,
+    QuotaExceededError,
 )
+from sim.errors import InputError
 
 
 def submit(store: JobStore, n: int = 1) -> list[str]:
@@ -170,3 +172,35 @@ def test_finished_jobs_are_deleted_and_pruned_by_age_never_live_ones(store: JobS
     store.delete(recent)
     with pytest.raises(JobNotFoundError):
         store.delete(recent)
+
+
+def test_fifty_racing_submissions_against_a_quota_of_ten_store_ten(store: JobStore) -> None:
+    """The count and the insert under the client's lock: released together by a barrier,
+    no two submissions can both see nine."""
+    barrier = threading.Barrier(50)
+    outcomes: list[str] = []
+
+    def submit(i: int) -> None:
+        barrier.wait()
+        try:
+            store.create({"seed": i}, "pid", "pso", 4, client="address:192.0.2.9", quota=10)
+            outcomes.append("created")
+        except QuotaExceededError:
+            outcomes.append("refused")
+
+    threads = [threading.Thread(target=submit, args=(i,)) for i in range(50)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert outcomes.count("created") == 10 and outcomes.count("refused") == 40
+    assert store.active_count("address:192.0.2.9") == 10
+    assert store.active_count("address:192.0.2.10") == 0  # a quota per client
+
+
+def test_a_submission_naming_a_robot_deleted_meanwhile_is_refused(store: JobStore) -> None:
+    """The robot is looked for under its lock, in the transaction that stores the job
+    (`RobotStore.delete` takes the same lock to check the jobs and delete)."""
+    with pytest.raises(InputError, match="was deleted"):
+        store.create({"robot": "0" * 64}, "pid", "pso", 4, robot_id="0" * 64)
+    assert store.list()[1] == 0
