@@ -141,8 +141,16 @@ def service_job(cache: Path, scratch: Path) -> dict[str, Any]:
     finally:
         server.terminate()
         _, log = server.communicate(timeout=60)
-    row["compiled"] = [name for name, _ in COMPILED.findall(log)]
-    row["compile_seconds"] = round(sum(float(s) for _, s in COMPILED.findall(log)), 2)
+    # the worker's JSON log: the kernels logger's lines (the worker repeats them per job)
+    lines = [json.loads(line) for line in log.splitlines() if line.startswith("{")]
+    found = [
+        (name, float(s))
+        for entry in lines
+        if entry.get("logger") == "gaintune.kernels"
+        for name, s in COMPILED.findall(entry.get("message", ""))
+    ]
+    row["compiled"] = [name for name, _ in found]
+    row["compile_seconds"] = round(sum(s for _, s in found), 2)
     return row
 
 

@@ -116,9 +116,8 @@ def build_missing(
         typical,
     )
     built = _build_all(tasks, workers, kernel_cache_root())
-    compiled = [f"the {kernel} kernel in {s:.1f} s" for b in built for kernel, s in b.compiled]
-    if compiled:
-        log.info("compiled %s", ", ".join(compiled))
+    for kernel, seconds in (pair for b in built for pair in b.compiled):
+        log.info("compiled the %s kernel in %.1f s", kernel, seconds)
     return built
 
 
