@@ -60,6 +60,8 @@ PARSED_ONLY: dict[tuple[str, str | None], str] = {
     ("gaintune", "jobs"): "needs a running service",
     ("gaintune", "wait"): "needs a running service and a job id",
     ("gaintune", "download"): "needs a running service and a job id",
+    ("gaintune", "warmup"): "compiles every kernel (minutes of CPU from an empty cache); "
+    "tests/test_kernel_cache.py runs it for two controllers",
     ("make", None): "make demo tunes, make test runs the whole suite, make bench the "
     "benchmarks, make docs serves: `make -n` checks each target and its prerequisites",
     ("python", None): "benchmarks run for minutes; the script's own argparse parser reads "
