@@ -4,7 +4,9 @@ Every write a worker makes is guarded by its lease (`lease_owner = me AND state 
 running`): a worker whose lease was taken over can no longer touch the job, so a job is
 never finished twice or by a worker that was presumed dead. Claims are atomic: a
 candidate is picked (PostgreSQL: `FOR UPDATE SKIP LOCKED`) and taken by a conditional
-UPDATE whose row count says whether this worker won it.
+UPDATE whose row count says whether this worker won it. A cancel is final: a job whose
+cancel was requested is never claimed again, so a worker lost after the request (or one
+that gave the job back meanwhile) cannot make it run another iteration.
 """
 
 from __future__ import annotations
@@ -59,11 +61,16 @@ def request_digest(request: dict[str, Any]) -> str:
     return hashlib.sha256(canonical.encode()).hexdigest()
 
 
-def _claimable(now: dt.datetime) -> ColumnElement[bool]:
+def _unowned(now: dt.datetime) -> ColumnElement[bool]:
+    """Queued, or running under a lease that expired (its worker is gone)."""
     return or_(
         Job.state == JobState.QUEUED,
         and_(Job.state == JobState.RUNNING, Job.lease_expires_at < now),
     )
+
+
+def _claimable(now: dt.datetime) -> ColumnElement[bool]:
+    return and_(_unowned(now), Job.cancel_requested.is_(False))
 
 
 class JobStore:
@@ -163,7 +170,8 @@ class JobStore:
         return {state.value: found.get(state.value, 0) for state in JobState}
 
     def cancel(self, job_id: str) -> Job:
-        """Queued: cancelled now. Running: the worker stops after its iteration."""
+        """Queued: cancelled now. Running: the worker stops within a chunk of its
+        iteration, or, lost meanwhile, the next claim marks the job cancelled."""
         with self.db.session() as s:
             state = s.scalar(select(Job.state).where(Job.id == job_id))
             if state is None:
@@ -232,6 +240,7 @@ class JobStore:
     def claim(self, worker: str, lease_s: float, max_attempts: int) -> Job | None:
         """Take the oldest queued job, or one whose worker's lease expired."""
         now = utcnow()
+        self._cancel_abandoned(now)
         self._fail_exhausted(now, max_attempts)
         with self.db.session() as s:
             pick = select(Job.id).where(_claimable(now)).order_by(Job.created_at).limit(1)
@@ -254,6 +263,21 @@ class JobStore:
             if taken.rowcount != 1:  # type: ignore[attr-defined]
                 return None  # another worker won the race
         return self.get(job_id)
+
+    def _cancel_abandoned(self, now: dt.datetime) -> None:
+        """Cancel requested, and no worker holds the job any more: cancelled, with the
+        history and best objective its worker saved (no result: nobody computed one)."""
+        with self.db.session() as s:
+            s.execute(
+                update(Job)
+                .where(_unowned(now), Job.cancel_requested.is_(True))
+                .values(
+                    state=JobState.CANCELLED,
+                    finished_at=now,
+                    lease_owner=None,
+                    lease_expires_at=None,
+                )
+            )
 
     def _fail_exhausted(self, now: dt.datetime, max_attempts: int) -> None:
         with self.db.session() as s:
@@ -285,6 +309,11 @@ class JobStore:
             )
             if renewed.rowcount != 1:  # type: ignore[attr-defined]
                 raise LeaseLostError(job_id)
+            return bool(s.scalar(select(Job.cancel_requested).where(Job.id == job_id)))
+
+    def cancel_requested(self, job_id: str) -> bool:
+        """Whether a cancel of the job was requested (False for an unknown job)."""
+        with self.db.session() as s:
             return bool(s.scalar(select(Job.cancel_requested).where(Job.id == job_id)))
 
     def save_progress(self, job_id: str, worker: str, lease_s: float, progress: Progress) -> None:

@@ -1,9 +1,14 @@
 """Worker processes: claim a job, run the tuning loop under a lease, checkpoint, finish.
 
 A heartbeat thread renews the lease while the simulation runs (the kernels release the
-GIL); the loop checkpoints into the database after every iteration, so a job whose
-worker died is taken over by another worker and resumed from its last iteration, with
-the same result as if it had never stopped.
+GIL) and reads the job's cancel flag every second; the loop checkpoints into the database
+after every iteration, so a job whose worker died is taken over by another worker and
+resumed from its last iteration, with the same result as if it had never stopped.
+
+A cancel, the attempt's deadline (GAINTUNE_MAX_JOB_SECONDS), the worker's shutdown and a
+lost lease are looked at between the chunks of an iteration, so each stops the work
+within a chunk however large the iteration: the iteration in progress is abandoned (not
+checkpointed) and the job ends with the best of the iterations before it.
 """
 
 from __future__ import annotations
@@ -31,9 +36,10 @@ from sim.errors import InputError
 from tuner.checkpoint import CheckpointError, RunState, run_state
 from tuner.executor import ExecutorError
 from tuner.export import best_gain_document, dump_yaml
-from tuner.loop import TuneResult, run_tuning
+from tuner.loop import NothingTunedError, TuneResult, run_tuning
 
 log = logging.getLogger("gaintune.worker")
+CANCEL_POLL_S = 1.0  # how often a running job's cancel flag is read (at most)
 
 
 class DatabaseCheckpoint:
@@ -76,12 +82,16 @@ class DatabaseCheckpoint:
 
 
 class Lease:
-    """Renews the lease every heartbeat in a thread; records cancel requests and loss."""
+    """Renews the lease every heartbeat in a thread and reads the cancel flag every
+    second (and once on entry: a job cancelled as it was claimed runs nothing). The
+    lease counts as lost when another worker holds it, or when no renewal got through
+    for a whole lease period (the database unreachable: someone else may hold it now)."""
 
     def __init__(self, store: JobStore, job_id: str, worker: str, settings: Settings) -> None:
         self.store, self.job_id, self.worker, self.settings = store, job_id, worker, settings
-        self.cancel_requested = False
+        self.cancel_requested = store.cancel_requested(job_id)
         self.lost = False
+        self._renewed = time.monotonic()  # the claim took the lease
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True, name="lease")
 
@@ -94,16 +104,27 @@ class Lease:
         self._thread.join()
 
     def _run(self) -> None:
-        while not self._stop.wait(self.settings.heartbeat_seconds):
+        heartbeat_s = self.settings.heartbeat_seconds
+        next_beat = time.monotonic() + heartbeat_s
+        while not self._stop.wait(min(heartbeat_s, CANCEL_POLL_S)):
             try:
-                self.cancel_requested = self.store.heartbeat(
-                    self.job_id, self.worker, self.settings.lease_seconds
-                )
+                if time.monotonic() >= next_beat:
+                    next_beat = time.monotonic() + heartbeat_s
+                    self.cancel_requested = self.store.heartbeat(
+                        self.job_id, self.worker, self.settings.lease_seconds
+                    )
+                    self._renewed = time.monotonic()
+                else:
+                    self.cancel_requested = self.store.cancel_requested(self.job_id)
             except LeaseLostError:
                 self.lost = True
                 return
             except Exception:
                 log.exception("heartbeat failed for job %s", self.job_id)
+            if time.monotonic() - self._renewed > self.settings.lease_seconds:
+                log.warning("job %s: no renewal for a lease period; leaving it", self.job_id)
+                self.lost = True
+                return
 
     def should_stop(self) -> bool:
         return self.cancel_requested or self.lost
@@ -193,10 +214,18 @@ class Worker:
                         extra={"job_id": job.id, "worker": self.id},
                     )
 
-                try:
-                    result = run_tuning(
-                        spec, checkpoint, resume=True, should_stop=should_stop, on_phase=on_phase
+                def tune(resume: bool) -> TuneResult:
+                    return run_tuning(
+                        spec,
+                        checkpoint,
+                        resume=resume,
+                        should_stop=should_stop,
+                        on_phase=on_phase,
+                        interrupt=should_stop,
                     )
+
+                try:
+                    result: TuneResult | None = tune(resume=True)
                 except CheckpointError as e:
                     # e.g. the service was upgraded while the job ran: it cannot continue
                     # exactly, so it starts again rather than fail (its request is intact)
@@ -207,9 +236,9 @@ class Worker:
                         e,
                         extra={"job_id": job.id, "worker": self.id},
                     )
-                    result = run_tuning(
-                        spec, checkpoint, resume=False, should_stop=should_stop, on_phase=on_phase
-                    )
+                    result = tune(resume=False)
+        except NothingTunedError:  # stopped in its first iteration: no best gains to keep
+            result = None
         except LeaseLostError:
             log.warning(
                 "worker %s: lost the lease of job %s; leaving it",
@@ -227,18 +256,23 @@ class Worker:
             return
         if lease.lost:
             return
+        stopped = result is None or result.stopped_early
         error = None
-        if result.stopped_early and capped.is_set() and not lease.cancel_requested:
+        if stopped and capped.is_set() and not lease.cancel_requested:
+            done = 0 if result is None else len(result.history)
+            kept = "no iteration finished" if result is None else "the best gains so far are kept"
             error = (
                 f"wall-clock cap GAINTUNE_MAX_JOB_SECONDS = {self.settings.max_job_seconds:g} s "
-                f"reached after {len(result.history)} of {spec.total_iterations} iterations; "
-                "the best gains so far are kept"
+                f"reached after {done} of {spec.total_iterations} iterations; {kept}"
             )
-        elif result.stopped_early and not lease.cancel_requested:  # shutting down
+        elif stopped and not lease.cancel_requested:  # shutting down
             self.store.release(job.id, self.id)
             return
         state = JobState.CANCELLED if lease.cancel_requested else JobState.SUCCEEDED
         state = JobState.FAILED if error else state
+        if result is None:
+            self._finish(job, state, error=error)
+            return
         document = best_gain_document(result, job.request.get("study"))
         document["provenance"]["job"] = job.id
         self._finish(
@@ -292,8 +326,10 @@ class Worker:
 def watch_supervisor(stop: threading.Event) -> None:
     """Under `gaintune serve`: stop when the serving process is gone, even if SIGKILLed.
 
-    On Linux the kernel sends SIGTERM the moment the parent dies (PR_SET_PDEATHSIG), so
-    no worker of a dead server goes on claiming jobs; elsewhere a thread polls getppid.
+    On Linux the kernel sends SIGTERM the moment the parent dies (PR_SET_PDEATHSIG), and
+    a thread polls getppid every second everywhere (also for a parent that died before
+    the signal was asked for). `stop` is looked at between the chunks of an iteration,
+    so the worker gives its job back and exits within a chunk, not after its iteration.
     """
     supervisor = os.environ.get("GAINTUNE_SUPERVISOR_PID")
     if not supervisor:
@@ -305,11 +341,19 @@ def watch_supervisor(stop: threading.Event) -> None:
         pr_set_pdeathsig = 1
         ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGTERM)
 
+    def gone() -> bool:
+        if os.getppid() == int(supervisor):
+            return False
+        log.warning("the serving process %s is gone; stopping", supervisor)
+        stop.set()
+        return True
+
     def watch() -> None:
-        while not stop.wait(1.0):
-            if os.getppid() != int(supervisor):
-                log.warning("the serving process %s is gone; stopping", supervisor)
-                stop.set()
+        while not stop.wait(1.0) and not gone():
+            pass
+
+    if gone():
+        return
 
     threading.Thread(target=watch, daemon=True, name="supervisor-watch").start()
 

@@ -5,7 +5,9 @@ One evaluation is one batched simulation per scenario over all candidates of an
 iteration (the batch axis is the candidates; scenarios differ in length and plant, so
 each has its own kernel call), plus one per margin constraint's check point. Where
 they run is the executor's business (`tuner.executor`: here, or chunks on a Dask
-cluster); the numbers, and so everything below, are the same to the bit.
+cluster); the numbers, and so everything below, are the same to the bit. Given an
+`interrupt` callback the executor asks it between chunks of the iteration and abandons it
+with `tuner.executor.IterationInterruptedError` (a cancel, a deadline, a shutdown).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ from sim.objective import FAILURE_PENALTY, ObjectiveWeights
 from sim.runner import SimResult, simulate
 from sim.scenario import Scenario
 from tuner.constraints import Constraint, ConstraintReport, check_constraints, ranked
-from tuner.executor import Executor, LocalExecutor, ScenarioScore, Work
+from tuner.executor import Executor, Interrupt, LocalExecutor, ScenarioScore, Work
 from tuner.matrix import cvar
 from tuner.robustness import Survival
 from tuner.space import SearchSpace
@@ -81,7 +83,9 @@ class Evaluator:
             for sc in self.scenarios
         ]
 
-    def evaluate(self, unit: np.ndarray) -> Evaluation:
+    def evaluate(self, unit: np.ndarray, interrupt: Interrupt | None = None) -> Evaluation:
+        """Score candidates (n, dims) in the unit box; IterationInterruptedError if
+        `interrupt` answered True before the last chunk."""
         start = time.perf_counter()
         scores = self.executor.score(
             Work(
@@ -91,7 +95,8 @@ class Evaluator:
                 self.weights,
                 self.constraints,
                 self.survival,
-            )
+            ),
+            interrupt,
         )
         per_scenario = np.column_stack([s.objective for s in scores])
         objective = self.aggregated(per_scenario)

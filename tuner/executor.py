@@ -15,6 +15,12 @@ steps (candidates x steps, the margin checks included) to a Dask scheduler; Dask
 recomputes the chunks of a worker that dies, and a scheduler that goes away makes the
 iteration retry with backoff and then fail with `ExecutorError`, so that the tuning
 loop's checkpoint resumes it later (the service's queue does).
+
+Given an `interrupt` callback, an executor asks it between pieces of an iteration (the
+local one between chunks of `interruptible_chunk_steps`, the Dask one while it waits
+for its chunks) and abandons the iteration with `IterationInterruptedError` when it answers
+True: a cancel or a deadline stops the work within a chunk, whatever the iteration's
+size. Chunking changes no number, so an uninterrupted run is the same to the bit.
 """
 
 from __future__ import annotations
@@ -25,7 +31,7 @@ import math
 import pickle
 import re
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal, Protocol
 
@@ -45,10 +51,20 @@ log = logging.getLogger("gaintune.executor")
 SCORED_METRICS = ("rise_time_s", "overshoot_pct", "steady_state_error_deg")
 LANES = 16  # a kernel chunk (sim/lanes.py): candidate slices are multiples of it
 DEFAULT_CHUNK_STEPS = 2_000_000
+# the local executor's chunks when it can be interrupted, per numba thread: about 50 ms
+# of a core's work in joint mode (18 M steps/s), a few kernel calls' overhead an iteration
+INTERRUPT_CHUNK_STEPS = 1_000_000
+INTERRUPT_POLL_S = 0.2  # the Dask executor's wait between two questions
+Interrupt = Callable[[], bool]  # True: abandon the iteration
 
 
 class ExecutorError(RuntimeError):
     """The cluster could not run an iteration (scheduler unreachable after retries)."""
+
+
+class IterationInterruptedError(Exception):
+    """The `interrupt` callback answered True between two chunks: the iteration was
+    abandoned, none of its scores exist."""
 
 
 @dataclass(frozen=True)
@@ -125,6 +141,17 @@ def control_steps(scenario: Scenario, constraints: Sequence[Constraint]) -> int:
     return runs * math.ceil(scenario.duration_s / scenario.step_s)
 
 
+def interruptible_chunk_steps(work: Work) -> int:
+    """The local executor's chunk size when it may be interrupted: INTERRUPT_CHUNK_STEPS
+    a numba thread, and never fewer than LANES candidates a thread of the longest
+    scenario (the kernel's threads take whole lane chunks: narrower slices would leave
+    threads idle)."""
+    import numba
+
+    longest = max(control_steps(scenario, work.constraints) for scenario in work.scenarios)
+    return int(numba.get_num_threads()) * max(INTERRUPT_CHUNK_STEPS, LANES * longest)
+
+
 def plan_chunks(work: Work, chunk_steps: int) -> list[Chunk]:
     """Chunks of about `chunk_steps` control steps: consecutive scenarios grouped for
     all candidates while they fit, a scenario too large split into slices of whole
@@ -165,7 +192,10 @@ def assemble(
 
 
 class Executor(Protocol):
-    def score(self, work: Work) -> list[ScenarioScore]: ...
+    def score(self, work: Work, interrupt: Interrupt | None = None) -> list[ScenarioScore]:
+        """Every candidate's scores on every scenario; raises IterationInterruptedError when
+        `interrupt` answers True before the last chunk has run."""
+        ...
 
     def close(self) -> None: ...
 
@@ -174,12 +204,17 @@ class Executor(Protocol):
 class LocalExecutor:
     """In this process; by default one chunk per scenario with every candidate (the
     largest batches, what the evaluate step always ran). `chunk_steps` splits it as the
-    Dask executor would, for the tests that show chunking changes nothing."""
+    Dask executor would, for the tests that show chunking changes nothing; an
+    `interrupt` callback is asked before each chunk, of `interruptible_chunk_steps`
+    unless `chunk_steps` says otherwise."""
 
     chunk_steps: int | None = None
 
-    def score(self, work: Work) -> list[ScenarioScore]:
-        if self.chunk_steps is None:
+    def score(self, work: Work, interrupt: Interrupt | None = None) -> list[ScenarioScore]:
+        chunk_steps = self.chunk_steps
+        if interrupt is not None and chunk_steps is None:
+            chunk_steps = interruptible_chunk_steps(work)
+        if chunk_steps is None:
             return score_chunk(
                 work.controller,
                 work.scenarios,
@@ -188,18 +223,21 @@ class LocalExecutor:
                 work.constraints,
                 work.survival,
             )
-        chunks = plan_chunks(work, self.chunk_steps)
-        outcomes = [
-            score_chunk(
-                work.controller,
-                [work.scenarios[i] for i in c.scenarios],
-                work.gains[c.start : c.stop],
-                work.weights,
-                work.constraints,
-                work.survival,
+        chunks = plan_chunks(work, chunk_steps)
+        outcomes: list[list[ScenarioScore]] = []
+        for c in chunks:
+            if interrupt is not None and interrupt():
+                raise IterationInterruptedError(f"after {len(outcomes)} of {len(chunks)} chunks")
+            outcomes.append(
+                score_chunk(
+                    work.controller,
+                    [work.scenarios[i] for i in c.scenarios],
+                    work.gains[c.start : c.stop],
+                    work.weights,
+                    work.constraints,
+                    work.survival,
+                )
             )
-            for c in chunks
-        ]
         return assemble(work, chunks, outcomes)
 
     def close(self) -> None:
@@ -244,7 +282,7 @@ class DaskExecutor:
             self._client.register_plugin(kernel_cache_plugin(), name="gaintune-kernel-cache")
         return self._client
 
-    def score(self, work: Work) -> list[ScenarioScore]:
+    def score(self, work: Work, interrupt: Interrupt | None = None) -> list[ScenarioScore]:
         controller = work.controller
         name = controller if isinstance(controller, str) else controller.name
         if CONTROLLERS.get(name) is None or (
@@ -269,7 +307,7 @@ class DaskExecutor:
                 )
                 time.sleep(wait)
             try:
-                return self._score(work, name, chunks)
+                return self._score(work, name, chunks, interrupt)
             except Exception as e:
                 if type(e).__name__ == "KilledWorker":  # not the scheduler: a chunk's fault
                     raise ExecutorError(
@@ -285,7 +323,9 @@ class DaskExecutor:
             f"{self.retries + 1} attempts ({type(last).__name__}: {last})"
         )
 
-    def _score(self, work: Work, controller: str, chunks: Sequence[Chunk]) -> list[ScenarioScore]:
+    def _score(
+        self, work: Work, controller: str, chunks: Sequence[Chunk], interrupt: Interrupt | None
+    ) -> list[ScenarioScore]:
         client = self.client()
         start = time.perf_counter()
         futures, sent = [], 0
@@ -305,6 +345,8 @@ class DaskExecutor:
                     pure=False,
                 )
             )
+        if interrupt is not None:
+            self._wait(client, futures, interrupt)
         outcomes = client.gather(futures)
         self.stats = ChunkStats(
             len(chunks),
@@ -313,6 +355,19 @@ class DaskExecutor:
             time.perf_counter() - start,
         )
         return assemble(work, chunks, outcomes)
+
+    def _wait(self, client: Any, futures: list[Any], interrupt: Interrupt) -> None:
+        """Until every chunk is back, asking `interrupt` in between: True cancels the
+        chunks still pending (Dask stops those not started) and abandons the iteration."""
+        from distributed import wait
+
+        while not all(f.done() for f in futures):
+            if interrupt():
+                pending = sum(not f.done() for f in futures)
+                client.cancel(futures)
+                raise IterationInterruptedError(f"{pending} of {len(futures)} chunks cancelled")
+            with contextlib.suppress(TimeoutError):  # not all back yet: ask again
+                wait(futures, timeout=INTERRUPT_POLL_S)
 
     def _drop_client(self) -> None:
         client, self._client = self._client, None

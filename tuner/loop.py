@@ -2,7 +2,9 @@
 
 Every iteration ends with a checkpoint of the optimiser's state, the history and the best
 point so far; `run_tuning(..., resume=True)` continues from it and gives exactly the
-result of a run that was never interrupted.
+result of a run that was never interrupted. An `interrupt` callback is asked between the
+chunks of each iteration too: a True answer abandons the iteration in progress, which is
+neither kept nor checkpointed (a resume runs it again, so the result is still exact).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ from sim.scenario import Scenario
 from tuner.checkpoint import CheckpointError, CheckpointStore, RunState
 from tuner.constraints import Constraint
 from tuner.evaluate import Aggregate, Evaluator
-from tuner.executor import Executor, ExecutorConfig
+from tuner.executor import Executor, ExecutorConfig, IterationInterruptedError
 from tuner.joints import (
     StagedCheckpoint,
     held_run,
@@ -118,6 +120,10 @@ class TuneSpec:
         return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 
 
+class NothingTunedError(RuntimeError):
+    """The run was interrupted before its first iteration finished: no best gains."""
+
+
 @dataclass(frozen=True)
 class IterationRecord:
     iteration: int  # 1-based
@@ -164,6 +170,7 @@ def run_tuning(
     on_iteration: ProgressCallback | None = None,
     should_stop: StopCallback | None = None,
     on_phase: PhaseCallback | None = None,
+    interrupt: StopCallback | None = None,
 ) -> TuneResult:
     """Tune `spec.controller` and return the best gains with their metrics.
 
@@ -173,14 +180,22 @@ def run_tuning(
     `should_stop` is polled after each iteration (and its checkpoint): a True answer ends
     the run cleanly with the best so far, `stopped_early=True`. The closed loops run
     where `spec.executor` says (a Dask cluster's connection is closed at the end).
+
+    `interrupt` is asked between the chunks of every iteration and after it: a True
+    answer abandons the iteration in progress (not checkpointed) and ends the run with
+    the best of the iterations before, `stopped_early=True`, without measuring its
+    margins (`robustness` None: they take seconds to minutes); NothingTunedError if no
+    iteration had finished, in this call or in the checkpoint it resumed.
     """
     executor = spec.executor.build()
     try:
         if spec.strategy == "joint_by_joint":
             return _tune_joints(
-                spec, checkpoint, executor, resume, on_iteration, should_stop, on_phase
+                spec, checkpoint, executor, resume, on_iteration, should_stop, on_phase, interrupt
             )
-        return _tune(spec, checkpoint, executor, resume, on_iteration, should_stop, on_phase)
+        return _tune(
+            spec, checkpoint, executor, resume, on_iteration, should_stop, on_phase, interrupt
+        )
     finally:
         executor.close()
 
@@ -201,6 +216,7 @@ def _tune_joints(
     on_iteration: ProgressCallback | None,
     should_stop: StopCallback | None,
     on_phase: PhaseCallback | None,
+    interrupt: StopCallback | None,
 ) -> TuneResult:
     """Each moving joint in turn (`tuner.joints`); iterations are numbered across the
     joints, so the run's progress goes from 1 to `spec.total_iterations`."""
@@ -235,9 +251,22 @@ def _tune_joints(
         # each joint's swarm its own start
         run = replace(held_run(spec, held, joint), seed=spec.seed + k)
         store = None if checkpoint is None else StagedCheckpoint(checkpoint, stage)
-        result = _tune(
-            run, store, executor, resume and k == start, renumbered, should_stop, on_phase
-        )
+        try:
+            result = _tune(
+                run,
+                store,
+                executor,
+                resume and k == start,
+                renumbered,
+                should_stop,
+                on_phase,
+                interrupt,
+            )
+        except NothingTunedError:
+            if result is None:
+                raise
+            result.stopped_early = True  # in this joint's first iteration: the joints before
+            break
         # the joint's records (a resumed joint's from its checkpoint too), numbered on
         history = before + [replace(h, iteration=h.iteration + offset) for h in result.history]
         sim_seconds += result.sim_seconds
@@ -266,6 +295,7 @@ def _tune(
     on_iteration: ProgressCallback | None,
     should_stop: StopCallback | None,
     on_phase: PhaseCallback | None,
+    interrupt: StopCallback | None,
 ) -> TuneResult:
     started = time.perf_counter()
     space = space_of(spec)
@@ -291,10 +321,14 @@ def _tune(
         history = list(state.history)
         best_unit, best_objective = state.best_unit, state.best_objective
         done, elapsed_before = state.iteration, state.elapsed_s
-    stopped = False
+    stopped = interrupted = False
     for iteration in range(done, spec.iterations):
         points = optimizer.ask()
-        evaluation = evaluator.evaluate(points)
+        try:
+            evaluation = evaluator.evaluate(points, interrupt)
+        except IterationInterruptedError:
+            stopped = interrupted = True
+            break
         optimizer.tell(points, evaluation.objective, evaluation.components, evaluation.violation)
         sim_seconds += evaluation.sim_seconds
         i = int(np.argmin(evaluation.objective))
@@ -324,9 +358,14 @@ def _tune(
             )
         if on_iteration is not None:
             on_iteration(record)
+        if done < spec.iterations and interrupt is not None and interrupt():
+            stopped = interrupted = True
+            break
         if should_stop is not None and should_stop() and done < spec.iterations:
             stopped = True
             break
+    if done == 0:
+        raise NothingTunedError("interrupted before its first iteration finished")
     return _result(
         spec,
         space,
@@ -340,6 +379,7 @@ def _tune(
         sim_seconds,
         time.perf_counter() - started,
         on_phase,
+        margins=not interrupted,
     )
 
 
@@ -356,6 +396,7 @@ def _result(
     sim_seconds: float,
     wall_seconds: float,
     on_phase: PhaseCallback | None = None,
+    margins: bool = True,
 ) -> TuneResult:
     best_row = space.to_gains(best_unit[None, :])[0]
     results = evaluator.simulate_all(best_row[None, :])
@@ -378,7 +419,7 @@ def _result(
     held = None if per_joint is None else held_run(spec, per_joint)
     robustness = None
     clock = time.perf_counter()
-    if spec.robustness:
+    if spec.robustness and margins:
         source = held or spec
         measured = source.robustness_scenarios or source.scenarios
         if on_phase is not None:

@@ -242,7 +242,7 @@ SHUTDOWN_BOUND_S = 20.0  # README: serve exits within this after SIGTERM
 def test_a_signal_stops_serve_gracefully_and_the_next_start_resumes_exactly(
     tmp_path: Path, sig: signal.Signals
 ) -> None:
-    """SIGTERM (or Ctrl-C's SIGINT) to `serve`: the worker stops after its iteration,
+    """SIGTERM (or Ctrl-C's SIGINT) to `serve`: the worker stops inside its iteration,
     keeps the checkpoint and gives the job back (queued, no lease), all within the
     bound; the next start finishes it with the result of an uninterrupted run."""
     # long enough that the signal always lands mid-run (about 20 iterations a second here)

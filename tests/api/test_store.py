@@ -112,6 +112,29 @@ def test_cancel_queued_running_and_finished(store: JobStore) -> None:
         store.cancel("no-such-job")
 
 
+def test_a_cancel_is_final_when_its_worker_is_lost_or_gives_the_job_back(
+    store: JobStore,
+) -> None:
+    """Cancel requested, then the worker dies (its lease runs out) or gives the job back
+    (shutting down): no claim takes the job again, and the next claim marks it
+    cancelled, keeping the history its worker saved."""
+    given_back, lost = submit(store, 2)
+    assert store.claim("w1", 30, 3) is not None
+    assert store.claim("w2", -1.0, 3) is not None  # a lease already run out: w2 is dead
+    store.save_progress(lost, "w2", -1.0, progress(1))
+    assert store.cancel(lost).cancel_requested and store.cancel(given_back).cancel_requested
+    assert store.cancel_requested(lost) and not store.cancel_requested("no-such-job")
+    store.release(given_back, "w1")
+    assert store.claim("w3", 30, 3) is None
+    for job_id in (lost, given_back):
+        job = store.get(job_id)
+        assert job.state == JobState.CANCELLED and job.finished_at is not None
+        assert job.attempts == 1 and job.lease_owner is None
+    assert [h["iteration"] for h in store.get(lost).history] == [1]
+    with pytest.raises(JobStateError):
+        store.cancel(lost)
+
+
 def test_release_puts_a_job_back_in_the_queue(store: JobStore) -> None:
     (job_id,) = submit(store)
     store.claim("w", 30, 3)

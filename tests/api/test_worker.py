@@ -65,3 +65,53 @@ def test_a_job_whose_checkpoint_cannot_be_resumed_starts_over_and_succeeds(
     assert done.result["best_objective"] == uninterrupted.best_objective
     worker.db.dispose()
     db.dispose()
+
+
+def claimed_by(tmp_path: Path, worker_id: str, **settings: float) -> tuple[JobStore, Worker, str]:
+    """A job of REQUEST claimed by an in-process worker that has not started it yet."""
+    url = f"sqlite:///{tmp_path / 'jobs.sqlite'}"
+    upgrade_schema(url)
+    store = JobStore(Database(url))
+    job, _ = store.create(REQUEST, "pid", "pso", 3)
+    worker = Worker(Settings(db_url=url, data_dir=tmp_path, **settings), worker_id)
+    assert store.claim(worker_id, 30, 3) is not None
+    return store, worker, job.id
+
+
+def test_a_job_cancelled_as_it_was_claimed_runs_no_iteration(tmp_path: Path) -> None:
+    """The cancel flag is read before the first chunk and between every two: the job ends
+    cancelled without a finished iteration, so without a result."""
+    store, worker, job_id = claimed_by(tmp_path, "w")
+    store.cancel(job_id)
+    worker.process(store.get(job_id))
+    job = store.get(job_id)
+    assert job.state == JobState.CANCELLED, job.error
+    assert job.iteration == 0 and job.history == [] and job.result is None
+    assert job.lease_owner is None
+    worker.db.dispose()
+    store.db.dispose()
+
+
+def test_the_deadline_is_looked_at_inside_the_first_iteration(tmp_path: Path) -> None:
+    """GAINTUNE_MAX_JOB_SECONDS passed before the first chunk: failed, nothing run."""
+    store, worker, job_id = claimed_by(tmp_path, "w", max_job_seconds=1e-9)
+    worker.process(store.get(job_id))
+    job = store.get(job_id)
+    assert job.state == JobState.FAILED
+    assert job.error is not None and "reached after 0 of 3 iterations" in job.error
+    assert job.iteration == 0 and job.result is None
+    worker.db.dispose()
+    store.db.dispose()
+
+
+def test_a_worker_told_to_stop_gives_its_job_back_before_any_chunk(tmp_path: Path) -> None:
+    """Shutting down (SIGTERM, or the serving process gone): the job goes back to the
+    queue at once with nothing of its iteration kept, for the next claim to run it."""
+    store, worker, job_id = claimed_by(tmp_path, "w")
+    worker.stopping.set()
+    worker.process(store.get(job_id))
+    job = store.get(job_id)
+    assert job.state == JobState.QUEUED and job.lease_owner is None
+    assert job.iteration == 0 and job.checkpoint is None
+    worker.db.dispose()
+    store.db.dispose()

@@ -22,14 +22,17 @@ from typing import Any
 import numpy as np
 import pytest
 
+import tuner.executor
 from api.launch import free_port
 from sim.controllers import get_controller
 from sim.errors import InputError
 from tuner.evaluate import Evaluation, Evaluator
 from tuner.executor import (
+    LANES,
     DaskExecutor,
     ExecutorConfig,
     ExecutorError,
+    IterationInterruptedError,
     LocalExecutor,
     Work,
     dask_config,
@@ -115,6 +118,54 @@ def test_any_chunking_scores_to_the_bit_what_one_batch_per_scenario_does(
     reference = whole.evaluate(unit)
     assert np.any(reference.violation > 0) and np.any(reference.violation == 0)
     assert_same(chunked.evaluate(unit), reference)
+
+
+def test_an_interrupt_after_the_first_chunk_runs_no_other_chunk(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The local executor asks before every chunk; the answer True stops the iteration
+    there, so no chunk after it runs, and asked nothing the scores are the one batch's."""
+    ran: list[int] = []
+    score_chunk = tuner.executor.score_chunk
+
+    def counted(*args: Any) -> Any:
+        ran.append(len(args[2]))  # the chunk's candidates
+        return score_chunk(*args)
+
+    monkeypatch.setattr(tuner.executor, "score_chunk", counted)
+    chunked = evaluator(LocalExecutor(chunk_steps=9_000))
+    unit = points(37, chunked.space.dims)
+    work = Work("dosmc", chunked.scenarios, unit, chunked.weights, chunked.constraints, Survival())
+    assert len(plan_chunks(work, 9_000)) > 3
+    with pytest.raises(IterationInterruptedError, match="after 1 of"):
+        chunked.evaluate(unit, interrupt=lambda: len(ran) >= 1)
+    assert len(ran) == 1
+    ran.clear()
+    reference = evaluator(LocalExecutor()).evaluate(unit)
+    assert_same(chunked.evaluate(unit, interrupt=lambda: False), reference)
+    assert len(ran) == 1 + len(plan_chunks(work, 9_000))  # the reference, then each chunk
+
+
+def test_an_interruptible_batch_is_cut_into_chunks_of_whole_lanes_for_each_thread(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Without `chunk_steps`, an interrupt is asked every INTERRUPT_CHUNK_STEPS control
+    steps a thread, however many candidates an iteration has, and each slice of a
+    scenario keeps every numba thread busy (LANES candidates each)."""
+    import numba
+
+    monkeypatch.setattr(tuner.executor, "INTERRUPT_CHUNK_STEPS", 1_000)
+    asked: list[int] = []
+    whole = evaluator(LocalExecutor())
+    unit = points(200, whole.space.dims)
+    reference = whole.evaluate(unit)
+    assert_same(whole.evaluate(unit, interrupt=lambda: bool(asked.append(1))), reference)
+    work = Work("dosmc", whole.scenarios, unit, whole.weights, whole.constraints, Survival())
+    chunks = plan_chunks(work, tuner.executor.interruptible_chunk_steps(work))
+    assert len(asked) == len(chunks) > 2
+    for chunk in chunks:
+        width = chunk.stop - chunk.start
+        assert chunk.stop == 200 or width >= LANES * numba.get_num_threads()  # or the rest
 
 
 def test_scheduler_addresses_and_executor_blocks_are_checked() -> None:

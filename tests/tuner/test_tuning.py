@@ -8,11 +8,12 @@ import numpy as np
 import pytest
 import yaml
 
+import tuner.executor
 from sim.runner import simulate
 from tests.conftest import ROOT
-from tuner.checkpoint import CheckpointError, FileCheckpoint
+from tuner.checkpoint import CheckpointError, FileCheckpoint, MemoryCheckpoint
 from tuner.export import read_best_gains, ros2_control_document, write_best_gains
-from tuner.loop import IterationRecord, TuneSpec, run_tuning
+from tuner.loop import IterationRecord, NothingTunedError, TuneSpec, run_tuning
 from tuner.study import Study, StudyError, load_study, study_from_mapping
 
 STUDY = {
@@ -88,6 +89,54 @@ def test_a_checkpoint_of_another_run_is_refused(tmp_path: Path) -> None:
 def test_stop_request_ends_after_the_current_iteration() -> None:
     result = run_tuning(tiny().tune_spec("smc"), should_stop=lambda: True)
     assert result.stopped_early and result.iterations_done == 1
+
+
+def test_an_interrupt_inside_an_iteration_abandons_it_and_the_resume_is_exact(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Interrupted after the first chunk of the third iteration: no other chunk of it
+    runs, it is neither kept nor checkpointed, the result is the best of two iterations
+    (without margins), and the resume ends exactly where an uninterrupted run does."""
+    monkeypatch.setattr(tuner.executor, "interruptible_chunk_steps", lambda work: 5_000)
+    ran: list[int] = []
+    score_chunk = tuner.executor.score_chunk
+
+    def counted(*args: object) -> object:
+        ran.append(1)
+        return score_chunk(*args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(tuner.executor, "score_chunk", counted)
+    spec = tiny().tune_spec("pid", iterations=4, particles=40)  # 3 slices a scenario
+    whole = run_tuning(spec, interrupt=lambda: False)  # in chunks, never interrupted
+    chunks_per_iteration = len(ran) // 4
+    assert chunks_per_iteration > 2 and whole.robustness is not None
+    assert history_without_time(whole.history) == history_without_time(run_tuning(spec).history)
+
+    ran.clear()
+    store = MemoryCheckpoint()
+    done: list[int] = []
+    stopped = run_tuning(
+        spec,
+        store,
+        on_iteration=lambda record: done.append(record.iteration),
+        interrupt=lambda: len(done) == 2 and len(ran) > 2 * chunks_per_iteration,
+    )
+    assert len(ran) == 2 * chunks_per_iteration + 1  # one chunk of the third iteration
+    assert done == [1, 2] and store.saves == 2
+    assert stopped.stopped_early and stopped.iterations_done == 2
+    assert stopped.robustness is None  # margins take long; an interrupt wants it over
+    assert history_without_time(stopped.history) == history_without_time(whole.history[:2])
+    resumed = run_tuning(spec, store, resume=True)
+    assert resumed.best_gains == whole.best_gains
+    assert resumed.best_objective == whole.best_objective
+    assert history_without_time(resumed.history) == history_without_time(whole.history)
+
+
+def test_an_interrupt_before_any_iteration_finished_leaves_nothing_to_keep() -> None:
+    store = MemoryCheckpoint()
+    with pytest.raises(NothingTunedError):
+        run_tuning(tiny().tune_spec("pid", iterations=2), store, interrupt=lambda: True)
+    assert store.saves == 0
 
 
 def test_same_seed_same_result_other_seed_other_result() -> None:

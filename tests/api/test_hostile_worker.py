@@ -1,0 +1,188 @@
+"""Hostile work against a real `gaintune serve`: an iteration too large to wait for, a
+cancel its worker never saw, a server SIGKILLed under a busy worker (issue 22, items 4
+and 7).
+
+Every wait is on a condition with a bound. The large iteration (10,000 candidates of a
+60 s scenario: 6e8 control steps, tens of seconds on this machine's cores) is what a
+worker that only looks at its job between iterations would finish first; the workers
+here stop within a chunk of it, so the job's progress stays at 0, which is the assert.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import sys
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+
+from api.db import Database
+from api.launch import ServerProcess, start_server
+from api.models import Job, JobState
+from api.store import JobStore
+from tests.api.conftest import wait_for
+
+pytestmark = [
+    pytest.mark.slow,
+    pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc"),
+]
+
+# the request-side limits must let the large job through: what is hostile here is its size
+LIMITS = {"GAINTUNE_MAX_BUDGET": "1e9", "GAINTUNE_MAX_JOB_STEPS": "1e15"}
+STEP = {"kind": "step", "amplitude_rad": 0.1}
+WARM_UP = {  # loads the pid kernel into the worker (compiled once, then from the cache)
+    "controller": "pid",
+    "scenarios": [{"name": "tiny", "duration_s": 0.3, "reference": STEP}],
+    "iterations": 1,
+    "particles": 2,
+}
+LARGE_ITERATION = {
+    "controller": "pid",
+    "scenarios": [{"name": "long", "duration_s": 60.0, "reference": STEP}],
+    "iterations": 2,
+    "particles": 10_000,
+    "seed": 3,
+}
+MANY_SMALL_ITERATIONS = {
+    "controller": "pid",
+    "scenarios": [{"name": "short", "duration_s": 0.5, "reference": STEP}],
+    "iterations": 5_000,
+    "particles": 16,
+    "seed": 4,
+}
+BOUND_S = 30.0  # a stop takes a chunk (well under a second) plus a cancel poll (1 s)
+
+
+def wait_until(condition: Callable[[], bool], what: str, timeout_s: float = BOUND_S) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, f"not within {timeout_s:.0f} s: {what}"
+        time.sleep(0.05)
+
+
+def exited(pid: int) -> bool:
+    """Gone, or a zombie nobody reaped yet (it runs nothing either way)."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except FileNotFoundError:
+        return True
+    return stat.rsplit(")", 1)[1].split()[0] in ("Z", "X")
+
+
+def children(pid: int) -> list[int]:
+    found: list[int] = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        found += [int(p) for p in (task / "children").read_text().split()]
+    return found
+
+
+def worker_pid(job: dict[str, object]) -> int:
+    return int(str(job["worker"]).split(":")[1])  # host:pid:suffix
+
+
+@contextlib.contextmanager
+def serving(tmp_path: Path, workers: int) -> Iterator[tuple[ServerProcess, list[int]]]:
+    """A server, and the pids of every worker process it started, all ended afterwards
+    (a worker that outlived its server is this test's failure, not the next one's)."""
+    server = start_server(tmp_path, workers=workers, **LIMITS)
+    started: list[int] = []
+    try:
+        yield server, started
+    finally:
+        server.stop()
+        for pid in started:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGKILL)
+
+
+def job_row(server: ServerProcess, job_id: str) -> Job:
+    db = Database(f"sqlite:///{(server.data_dir / 'gaintune.sqlite').resolve()}")
+    try:
+        return JobStore(db).get(job_id)
+    finally:
+        db.dispose()
+
+
+def submit(server: ServerProcess, request: dict[str, object]) -> str:
+    with server.client() as client:
+        answer = client.post("/jobs", json=request)
+        assert answer.status_code == 201, answer.text
+        return str(answer.json()["id"])
+
+
+def warm_up(server: ServerProcess) -> int:
+    """Run a tiny job; the pid of the worker that ran it."""
+    with server.client() as client:
+        return worker_pid(wait_for(client, submit(server, WARM_UP), {"succeeded"}, 600))
+
+
+def test_a_cancel_during_a_large_iteration_ends_it_there(tmp_path: Path) -> None:
+    with serving(tmp_path, workers=1) as (server, started):
+        started += children(server.process.pid)
+        warm_up(server)
+        with server.client() as client:
+            job_id = submit(server, LARGE_ITERATION)
+            wait_for(client, job_id, {"running"})
+            assert client.post(f"/jobs/{job_id}/cancel").status_code == 200
+            job = wait_for(client, job_id, {"cancelled", "failed", "succeeded"}, BOUND_S)
+            assert job["state"] == "cancelled", job
+            assert job["progress"]["iteration"] == 0  # type: ignore[index]
+            assert job["attempts"] == 1
+            assert client.get(f"/jobs/{job_id}/result").status_code == 409  # nothing tuned
+            # the worker is free again at once
+            wait_for(client, submit(server, WARM_UP), {"succeeded"}, BOUND_S)
+
+
+def test_a_cancelled_job_stays_cancelled_when_its_worker_is_killed(tmp_path: Path) -> None:
+    """The worker is SIGKILLed before it could act on the cancel (the cancel arrives
+    while its lease still holds): the respawned worker never claims the job again, the
+    next claim marks it cancelled, and no iteration runs after the kill."""
+    with serving(tmp_path, workers=1) as (server, started):
+        started += children(server.process.pid)
+        with server.client() as client:
+            job_id = submit(server, MANY_SMALL_ITERATIONS)
+            wait_until(
+                lambda: client.get(f"/jobs/{job_id}").json()["progress"]["iteration"] >= 2,
+                "two iterations done",
+                600,
+            )
+            pid = worker_pid(client.get(f"/jobs/{job_id}").json())
+            os.kill(pid, signal.SIGKILL)
+            cancel = client.post(f"/jobs/{job_id}/cancel")
+            assert cancel.status_code == 200 and cancel.json()["state"] == "running"
+            wait_until(lambda: exited(pid), "the killed worker gone")
+            at_kill = job_row(server, job_id)
+            job = wait_for(client, job_id, {"cancelled", "failed", "succeeded"}, BOUND_S)
+            started += children(server.process.pid)  # the respawned worker
+            assert job["state"] == "cancelled", job
+            assert job["attempts"] == 1  # never claimed again
+            # the respawned worker polls the queue: it runs a new job, never the old one
+            wait_for(client, submit(server, WARM_UP), {"succeeded"}, 600)
+        row = job_row(server, job_id)
+        assert row.state == JobState.CANCELLED and row.attempts == 1
+        assert row.iteration == at_kill.iteration >= 2
+        assert len(row.history) == len(at_kill.history) == at_kill.iteration
+
+
+def test_workers_of_a_killed_server_exit_and_give_their_job_back(tmp_path: Path) -> None:
+    """SIGKILL of `gaintune serve` while one worker is inside a large iteration and the
+    other polls: both exit within seconds, the busy one after abandoning its iteration
+    and giving the job back to the queue (no lease left behind)."""
+    with serving(tmp_path, workers=2) as (server, started):
+        started += children(server.process.pid)
+        assert len(started) == 2
+        warm_up(server)
+        job_id = submit(server, LARGE_ITERATION)
+        with server.client() as client:
+            busy = worker_pid(wait_for(client, job_id, {"running"}))
+        assert busy in started
+        server.kill()
+        for pid in started:
+            wait_until(lambda pid=pid: exited(pid), f"worker {pid} exited")  # type: ignore[misc]
+        row = job_row(server, job_id)
+        assert row.state == JobState.QUEUED and row.lease_owner is None
+        assert row.iteration == 0 and row.checkpoint is None
