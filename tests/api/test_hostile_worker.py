@@ -114,10 +114,10 @@ def submit(server: ServerProcess, request: dict[str, object]) -> str:
         return str(answer.json()["id"])
 
 
-def warm_up(server: ServerProcess) -> int:
-    """Run a tiny job; the pid of the worker that ran it."""
+def warm_up(server: ServerProcess) -> None:
+    """Run a tiny job (the first run in a process loads the kernel: no chunk before)."""
     with server.client() as client:
-        return worker_pid(wait_for(client, submit(server, WARM_UP), {"succeeded"}, 600))
+        wait_for(client, submit(server, WARM_UP), {"succeeded"}, 600)
 
 
 def test_a_cancel_during_a_large_iteration_ends_it_there(tmp_path: Path) -> None:
