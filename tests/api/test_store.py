@@ -123,7 +123,6 @@ def test_a_cancel_is_final_when_its_worker_is_lost_or_gives_the_job_back(
     assert store.claim("w2", -1.0, 3) is not None  # a lease already run out: w2 is dead
     store.save_progress(lost, "w2", -1.0, progress(1))
     assert store.cancel(lost).cancel_requested and store.cancel(given_back).cancel_requested
-    assert store.cancel_requested(lost) and not store.cancel_requested("no-such-job")
     store.release(given_back, "w1")
     assert store.claim("w3", 30, 3) is None
     for job_id in (lost, given_back):
@@ -133,6 +132,7 @@ def test_a_cancel_is_final_when_its_worker_is_lost_or_gives_the_job_back(
     assert [h["iteration"] for h in store.get(lost).history] == [1]
     with pytest.raises(JobStateError):
         store.cancel(lost)
+    assert store.cancel_requested(lost) and not store.cancel_requested("no-such-job")
 
 
 def test_release_puts_a_job_back_in_the_queue(store: JobStore) -> None:
