@@ -22,6 +22,7 @@ import threading
 import time
 import traceback
 import uuid
+from collections.abc import Callable
 from dataclasses import replace
 from typing import Any
 
@@ -146,8 +147,15 @@ def result_payload(result: TuneResult) -> dict[str, Any]:
 
 
 class Worker:
-    def __init__(self, settings: Settings, worker_id: str | None = None) -> None:
+    def __init__(
+        self,
+        settings: Settings,
+        worker_id: str | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        """`clock` (seconds) times an attempt against GAINTUNE_MAX_JOB_SECONDS."""
         self.settings = settings
+        self.clock = clock
         self.db = Database(settings.database_url)
         self.store = JobStore(self.db)
         self.robots = RobotStore(self.db, settings.robots_dir)
@@ -196,13 +204,13 @@ class Worker:
             )
             spec = replace(spec, executor=executor)
         checkpoint = DatabaseCheckpoint(self.store, job.id, self.id, self.settings.lease_seconds)
-        started = time.monotonic()
+        started = self.clock()
         capped = threading.Event()  # this attempt ran past GAINTUNE_MAX_JOB_SECONDS
         try:
             with Lease(self.store, job.id, self.id, self.settings) as lease:
 
                 def should_stop() -> bool:
-                    if time.monotonic() - started > self.settings.max_job_seconds:
+                    if self.clock() - started > self.settings.max_job_seconds:
                         capped.set()
                     return lease.should_stop() or self.stopping.is_set() or capped.is_set()
 

@@ -285,14 +285,19 @@ def test_a_client_at_its_job_quota_gets_429_until_one_is_done(tmp_path: Path) ->
 
 def test_a_job_past_its_wall_clock_cap_fails_with_its_best_so_far(tmp_path: Path) -> None:
     capped = Settings(
-        data_dir=tmp_path, db_url=f"sqlite:///{tmp_path / 'j.sqlite'}", max_job_seconds=1e-6
+        data_dir=tmp_path, db_url=f"sqlite:///{tmp_path / 'j.sqlite'}", max_job_seconds=60
     )
     with TestClient(create_app(capped)) as c:
         job_id = c.post("/jobs", json={**TINY_JOB, "iterations": 50}).json()["id"]
-        assert Worker(capped, "test-worker").run_one()
+
+        def clock() -> float:  # still until the first iteration is saved, then past the cap
+            return 0.0 if worker.store.get(job_id).iteration == 0 else 3600.0
+
+        worker = Worker(capped, "test-worker", clock)
+        assert worker.run_one()
         job = c.get(f"/jobs/{job_id}").json()
         assert job["state"] == "failed" and "GAINTUNE_MAX_JOB_SECONDS" in job["error"]
-        assert 1 <= job["progress"]["iteration"] < 50
+        assert job["progress"]["iteration"] == 1
         assert c.get(f"/jobs/{job_id}/result").json()["best_gains"]
         assert c.get(f"/jobs/{job_id}/gains.yaml").status_code == 200
 

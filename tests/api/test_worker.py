@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pickle
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -67,13 +68,15 @@ def test_a_job_whose_checkpoint_cannot_be_resumed_starts_over_and_succeeds(
     db.dispose()
 
 
-def claimed_by(tmp_path: Path, worker_id: str, **settings: float) -> tuple[JobStore, Worker, str]:
+def claimed_by(
+    tmp_path: Path, worker_id: str, clock: Callable[[], float] = time.monotonic
+) -> tuple[JobStore, Worker, str]:
     """A job of REQUEST claimed by an in-process worker that has not started it yet."""
     url = f"sqlite:///{tmp_path / 'jobs.sqlite'}"
     upgrade_schema(url)
     store = JobStore(Database(url))
     job, _ = store.create(REQUEST, "pid", "pso", 3)
-    worker = Worker(Settings(db_url=url, data_dir=tmp_path, **settings), worker_id)
+    worker = Worker(Settings(db_url=url, data_dir=tmp_path, max_job_seconds=60), worker_id, clock)
     assert store.claim(worker_id, 30, 3) is not None
     return store, worker, job.id
 
@@ -94,7 +97,12 @@ def test_a_job_cancelled_as_it_was_claimed_runs_no_iteration(tmp_path: Path) -> 
 
 def test_the_deadline_is_looked_at_inside_the_first_iteration(tmp_path: Path) -> None:
     """GAINTUNE_MAX_JOB_SECONDS passed before the first chunk: failed, nothing run."""
-    store, worker, job_id = claimed_by(tmp_path, "w", max_job_seconds=1e-9)
+    readings = [0.0]  # the attempt starts at 0 s; every later reading is an hour on
+
+    def clock() -> float:
+        return readings.pop() if readings else 3600.0
+
+    store, worker, job_id = claimed_by(tmp_path, "w", clock)
     worker.process(store.get(job_id))
     job = store.get(job_id)
     assert job.state == JobState.FAILED
