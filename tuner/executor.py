@@ -30,6 +30,7 @@ import logging
 import math
 import pickle
 import re
+import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -54,7 +55,7 @@ DEFAULT_CHUNK_STEPS = 2_000_000
 # the local executor's chunks when it can be interrupted, per numba thread: about 50 ms
 # of a core's work in joint mode (18 M steps/s), a few kernel calls' overhead an iteration
 INTERRUPT_CHUNK_STEPS = 1_000_000
-INTERRUPT_POLL_S = 0.2  # the Dask executor's wait between two questions
+INTERRUPT_POLL_S = 0.2  # the Dask executor asks at least this often while chunks are out
 Interrupt = Callable[[], bool]  # True: abandon the iteration
 
 
@@ -357,17 +358,21 @@ class DaskExecutor:
         return assemble(work, chunks, outcomes)
 
     def _wait(self, client: Any, futures: list[Any], interrupt: Interrupt) -> None:
-        """Until every chunk is back, asking `interrupt` in between: True cancels the
-        chunks still pending (Dask stops those not started) and abandons the iteration."""
-        from distributed import wait
-
-        while not all(f.done() for f in futures):
+        """Until every chunk is back, asking `interrupt` whenever one comes back (and at
+        least every INTERRUPT_POLL_S): True cancels the chunks still pending (Dask stops
+        those not started) and abandons the iteration."""
+        returned = threading.Event()
+        for future in futures:
+            future.add_done_callback(lambda _: returned.set())
+        while True:
+            returned.clear()
+            pending = sum(not f.done() for f in futures)
+            if not pending:
+                return
             if interrupt():
-                pending = sum(not f.done() for f in futures)
                 client.cancel(futures)
                 raise IterationInterruptedError(f"{pending} of {len(futures)} chunks cancelled")
-            with contextlib.suppress(TimeoutError):  # not all back yet: ask again
-                wait(futures, timeout=INTERRUPT_POLL_S)
+            returned.wait(INTERRUPT_POLL_S)
 
     def _drop_client(self) -> None:
         client, self._client = self._client, None

@@ -309,6 +309,20 @@ def test_a_worker_killed_mid_iteration_changes_nothing(cluster: Any) -> None:
     executor.close()
 
 
+@pytest.mark.slow
+def test_an_interrupt_cancels_the_chunks_still_on_the_cluster(cluster: Any) -> None:
+    """Asked as soon as the chunks are submitted, True cancels them and abandons the
+    iteration; asked nothing (False), the cluster's scores are the local ones."""
+    executor = DaskExecutor(cluster.scheduler_address, chunk_steps=3_000)
+    remote = evaluator(executor)
+    unit = points(80, remote.space.dims, seed=9)
+    with pytest.raises(IterationInterruptedError, match=r"[1-9]\d* of \d+ chunks cancelled"):
+        remote.evaluate(unit, interrupt=lambda: True)
+    reference = evaluator(LocalExecutor()).evaluate(unit)
+    assert_same(remote.evaluate(unit, interrupt=lambda: False), reference)
+    executor.close()
+
+
 def dask_command(*args: str) -> subprocess.Popen[bytes]:
     return subprocess.Popen(
         [sys.executable, "-m", "distributed.cli." + args[0], *args[1:]],
