@@ -77,6 +77,29 @@ def test_each_joint_gets_its_own_gains_tuned_with_the_other_held(
     assert elbow_j < defaults
 
 
+def test_an_interrupt_in_the_second_joints_first_iteration_keeps_the_first_joint(
+    uninterrupted: TuneResult,
+) -> None:
+    """Nothing of the elbow is kept (its first iteration abandoned, never checkpointed):
+    the run ends with the shoulder's result, and the resume ends as if never stopped."""
+    store = MemoryCheckpoint()
+    seen: list[int] = []
+    stopped = run_tuning(
+        spec(),
+        store,
+        on_iteration=lambda r: seen.append(r.iteration),
+        interrupt=lambda: len(seen) >= 3,
+    )
+    assert stopped.stopped_early and seen == [1, 2, 3] and store.saves == 3
+    assert stopped.joint_results is not None and list(stopped.joint_results) == JOINTS[:1]
+    assert [h.iteration for h in stopped.history] == [1, 2, 3]
+    resumed = run_tuning(spec(), store, resume=True)
+    assert resumed.joint_results == uninterrupted.joint_results
+    assert [h.best_objective for h in resumed.history] == [
+        h.best_objective for h in uninterrupted.history
+    ]
+
+
 def test_a_run_stopped_in_the_second_joint_resumes_to_the_same_result(
     uninterrupted: TuneResult,
 ) -> None:
