@@ -240,8 +240,7 @@ class JobStore:
     def claim(self, worker: str, lease_s: float, max_attempts: int) -> Job | None:
         """Take the oldest queued job, or one whose worker's lease expired."""
         now = utcnow()
-        self._cancel_abandoned(now)
-        self._fail_exhausted(now, max_attempts)
+        self._end_unowned(now, max_attempts)
         with self.db.session() as s:
             pick = select(Job.id).where(_claimable(now)).order_by(Job.created_at).limit(1)
             if not self.db.is_sqlite:
@@ -264,9 +263,11 @@ class JobStore:
                 return None  # another worker won the race
         return self.get(job_id)
 
-    def _cancel_abandoned(self, now: dt.datetime) -> None:
-        """Cancel requested, and no worker holds the job any more: cancelled, with the
-        history and best objective its worker saved (no result: nobody computed one)."""
+    def _end_unowned(self, now: dt.datetime, max_attempts: int) -> None:
+        """In one transaction, the jobs no worker holds that must not run again: those
+        whose cancel was requested end cancelled, with the history and best objective
+        their worker saved (no result: nobody computed one); those that lost their
+        worker `max_attempts` times end failed."""
         with self.db.session() as s:
             s.execute(
                 update(Job)
@@ -278,9 +279,6 @@ class JobStore:
                     lease_expires_at=None,
                 )
             )
-
-    def _fail_exhausted(self, now: dt.datetime, max_attempts: int) -> None:
-        with self.db.session() as s:
             s.execute(
                 update(Job)
                 .where(
