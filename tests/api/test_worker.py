@@ -8,13 +8,14 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from sqlalchemy import update
 
 from api.db import Database, upgrade_schema
 from api.models import JobState
 from api.schemas import JobCreate
 from api.settings import Settings
 from api.specs import build_spec
-from api.store import JobStore, Progress
+from api.store import JobStore, LeaseLostError, Progress
 from api.worker import Worker
 from tuner.loop import run_tuning
 
@@ -121,5 +122,56 @@ def test_a_worker_told_to_stop_gives_its_job_back_before_any_chunk(tmp_path: Pat
     job = store.get(job_id)
     assert job.state == JobState.QUEUED and job.lease_owner is None
     assert job.iteration == 0 and job.checkpoint is None
+    worker.db.dispose()
+    store.db.dispose()
+
+
+def test_a_worker_whose_lease_was_taken_over_leaves_inside_the_iteration(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Another worker takes the job over during the first chunk: the next heartbeat
+    finds the lease gone, and no other chunk of the iteration runs (16 of its 48
+    candidates simulated)."""
+    import threading
+
+    import tuner.executor
+    from api.models import Job
+
+    url = f"sqlite:///{tmp_path / 'jobs.sqlite'}"
+    upgrade_schema(url)
+    store = JobStore(Database(url))
+    job, _ = store.create({**REQUEST, "particles": 48}, "pid", "pso", 3)  # 3 slices
+    settings = Settings(db_url=url, data_dir=tmp_path, heartbeat_seconds=0.05)
+    worker = Worker(settings, "w")
+    assert store.claim("w", 30, 3) is not None
+    monkeypatch.setattr(tuner.executor, "interruptible_chunk_steps", lambda work: 1)
+    refused = threading.Event()
+    heartbeat = JobStore.heartbeat
+
+    def watched(self: JobStore, *args: object) -> bool:
+        try:
+            return heartbeat(self, *args)  # type: ignore[arg-type]
+        except LeaseLostError:
+            refused.set()
+            raise
+
+    monkeypatch.setattr(JobStore, "heartbeat", watched)
+    ran: list[int] = []
+    score_chunk = tuner.executor.score_chunk
+
+    def first_chunk_taken_over(*args: object) -> object:
+        ran.append(len(args[2]))  # type: ignore[arg-type]  # the chunk's candidates
+        if len(ran) == 1:  # as if w had stalled past its lease and "other" claimed it
+            with store.db.session() as s:
+                s.execute(update(Job).where(Job.id == job.id).values(lease_owner="other"))
+            assert refused.wait(30), "no heartbeat noticed the takeover"
+        return score_chunk(*args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(tuner.executor, "score_chunk", first_chunk_taken_over)
+    worker.process(store.get(job.id))
+    assert ran == [16]
+    left = store.get(job.id)
+    assert left.lease_owner == "other" and left.state == JobState.RUNNING
+    assert left.iteration == 0 and left.checkpoint is None
     worker.db.dispose()
     store.db.dispose()
