@@ -144,13 +144,15 @@ def control_steps(scenario: Scenario, constraints: Sequence[Constraint]) -> int:
 
 def interruptible_chunk_steps(work: Work) -> int:
     """The local executor's chunk size when it may be interrupted: INTERRUPT_CHUNK_STEPS
-    a numba thread, and never fewer than LANES candidates a thread of the longest
-    scenario (the kernel's threads take whole lane chunks: narrower slices would leave
-    threads idle)."""
+    physics steps a numba thread (control steps x the most physics substeps), and never
+    fewer than LANES candidates a thread of the longest scenario (the kernel's threads
+    take whole lane chunks: narrower slices would leave threads idle)."""
     import numba
 
     longest = max(control_steps(scenario, work.constraints) for scenario in work.scenarios)
-    return int(numba.get_num_threads()) * max(INTERRUPT_CHUNK_STEPS, LANES * longest)
+    substeps = max(scenario.physics_substeps for scenario in work.scenarios)
+    per_thread = max(INTERRUPT_CHUNK_STEPS // substeps, LANES * longest)
+    return int(numba.get_num_threads()) * per_thread
 
 
 def plan_chunks(work: Work, chunk_steps: int) -> list[Chunk]:

@@ -168,6 +168,25 @@ def test_an_interruptible_batch_is_cut_into_chunks_of_whole_lanes_for_each_threa
         assert chunk.stop == 200 or width >= LANES * numba.get_num_threads()  # or the rest
 
 
+def test_interruptible_chunks_are_measured_in_physics_steps() -> None:
+    """Ten physics substeps a control step: chunks of a tenth of the control steps."""
+    from sim.scenario import Scenario
+
+    def chunk_steps(substeps: int) -> int:
+        scenario = Scenario(name="s", duration_s=0.1, physics_substeps=substeps)
+        work = Work(
+            "pid",
+            (scenario,),
+            np.zeros((64, 3)),
+            small_study().tune_spec("pid").weights,
+            (),
+            Survival(),
+        )
+        return tuner.executor.interruptible_chunk_steps(work)
+
+    assert chunk_steps(1) == 10 * chunk_steps(10)
+
+
 def test_scheduler_addresses_and_executor_blocks_are_checked() -> None:
     with pytest.raises(InputError, match="--dask: 'localhost:8786' is not a scheduler"):
         dask_config("localhost:8786")
