@@ -4,7 +4,9 @@ Every write a worker makes is guarded by its lease (`lease_owner = me AND state 
 running`): a worker whose lease was taken over can no longer touch the job, so a job is
 never finished twice or by a worker that was presumed dead. Claims are atomic: a
 candidate is picked (PostgreSQL: `FOR UPDATE SKIP LOCKED`) and taken by a conditional
-UPDATE whose row count says whether this worker won it.
+UPDATE whose row count says whether this worker won it. A cancel is final: a job whose
+cancel was requested is never claimed again, so a worker lost after the request (or one
+that gave the job back meanwhile) cannot make it run another iteration.
 """
 
 from __future__ import annotations
@@ -64,11 +66,16 @@ def request_digest(request: dict[str, Any]) -> str:
     return hashlib.sha256(canonical.encode()).hexdigest()
 
 
-def _claimable(now: dt.datetime) -> ColumnElement[bool]:
+def _unowned(now: dt.datetime) -> ColumnElement[bool]:
+    """Queued, or running under a lease that expired (its worker is gone)."""
     return or_(
         Job.state == JobState.QUEUED,
         and_(Job.state == JobState.RUNNING, Job.lease_expires_at < now),
     )
+
+
+def _claimable(now: dt.datetime) -> ColumnElement[bool]:
+    return and_(_unowned(now), Job.cancel_requested.is_(False))
 
 
 class JobStore:
@@ -196,7 +203,8 @@ class JobStore:
         return {state.value: found.get(state.value, 0) for state in JobState}
 
     def cancel(self, job_id: str) -> Job:
-        """Queued: cancelled now. Running: the worker stops after its iteration."""
+        """Queued: cancelled now. Running: the worker stops within a chunk of its
+        iteration, or, lost meanwhile, the next claim marks the job cancelled."""
         with self.db.session() as s:
             state = s.scalar(select(Job.state).where(Job.id == job_id))
             if state is None:
@@ -269,7 +277,7 @@ class JobStore:
     def claim(self, worker: str, lease_s: float, max_attempts: int) -> Job | None:
         """Take the oldest queued job, or one whose worker's lease expired."""
         now = utcnow()
-        self._fail_exhausted(now, max_attempts)
+        self._end_unowned(now, max_attempts)
         with self.db.session() as s:
             pick = select(Job.id).where(_claimable(now)).order_by(Job.created_at).limit(1)
             if not self.db.is_sqlite:
@@ -292,8 +300,22 @@ class JobStore:
                 return None  # another worker won the race
         return self.get(job_id)
 
-    def _fail_exhausted(self, now: dt.datetime, max_attempts: int) -> None:
+    def _end_unowned(self, now: dt.datetime, max_attempts: int) -> None:
+        """In one transaction, the jobs no worker holds that must not run again: those
+        whose cancel was requested end cancelled, with the history and best objective
+        their worker saved (no result: nobody computed one); those that lost their
+        worker `max_attempts` times end failed."""
         with self.db.session() as s:
+            s.execute(
+                update(Job)
+                .where(_unowned(now), Job.cancel_requested.is_(True))
+                .values(
+                    state=JobState.CANCELLED,
+                    finished_at=now,
+                    lease_owner=None,
+                    lease_expires_at=None,
+                )
+            )
             s.execute(
                 update(Job)
                 .where(
@@ -328,6 +350,11 @@ class JobStore:
         """What the worker holding the lease is doing now (None: iterating)."""
         with self.db.session() as s:
             s.execute(update(Job).where(self._owned(job_id, worker)).values(phase=phase))
+
+    def cancel_requested(self, job_id: str) -> bool:
+        """Whether a cancel of the job was requested (False for an unknown job)."""
+        with self.db.session() as s:
+            return bool(s.scalar(select(Job.cancel_requested).where(Job.id == job_id)))
 
     def save_progress(self, job_id: str, worker: str, lease_s: float, progress: Progress) -> None:
         """Checkpoint and progress of one finished iteration, under the lease."""

@@ -4,16 +4,18 @@ from __future__ import annotations
 
 import pickle
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from sqlalchemy import update
 
 from api.db import Database, upgrade_schema
 from api.models import JobState
 from api.schemas import JobCreate
 from api.settings import Settings
 from api.specs import build_spec
-from api.store import JobStore, Progress
+from api.store import JobStore, LeaseLostError, Progress
 from api.worker import Worker
 from tuner.loop import run_tuning
 
@@ -65,3 +67,111 @@ def test_a_job_whose_checkpoint_cannot_be_resumed_starts_over_and_succeeds(
     assert done.result["best_objective"] == uninterrupted.best_objective
     worker.db.dispose()
     db.dispose()
+
+
+def claimed_by(
+    tmp_path: Path, worker_id: str, clock: Callable[[], float] = time.monotonic
+) -> tuple[JobStore, Worker, str]:
+    """A job of REQUEST claimed by an in-process worker that has not started it yet."""
+    url = f"sqlite:///{tmp_path / 'jobs.sqlite'}"
+    upgrade_schema(url)
+    store = JobStore(Database(url))
+    job, _ = store.create(REQUEST, "pid", "pso", 3)
+    worker = Worker(Settings(db_url=url, data_dir=tmp_path, max_job_seconds=60), worker_id, clock)
+    assert store.claim(worker_id, 30, 3) is not None
+    return store, worker, job.id
+
+
+def test_a_job_cancelled_as_it_was_claimed_runs_no_iteration(tmp_path: Path) -> None:
+    """The cancel flag is read before the first chunk and between every two: the job ends
+    cancelled without a finished iteration, so without a result."""
+    store, worker, job_id = claimed_by(tmp_path, "w")
+    store.cancel(job_id)
+    worker.process(store.get(job_id))
+    job = store.get(job_id)
+    assert job.state == JobState.CANCELLED, job.error
+    assert job.iteration == 0 and job.history == [] and job.result is None
+    assert job.lease_owner is None
+    worker.db.dispose()
+    store.db.dispose()
+
+
+def test_the_deadline_is_looked_at_inside_the_first_iteration(tmp_path: Path) -> None:
+    """GAINTUNE_MAX_JOB_SECONDS passed before the first chunk: failed, nothing run."""
+    readings = [0.0]  # the attempt starts at 0 s; every later reading is an hour on
+
+    def clock() -> float:
+        return readings.pop() if readings else 3600.0
+
+    store, worker, job_id = claimed_by(tmp_path, "w", clock)
+    worker.process(store.get(job_id))
+    job = store.get(job_id)
+    assert job.state == JobState.FAILED
+    assert job.error is not None and "reached after 0 of 3 iterations" in job.error
+    assert job.iteration == 0 and job.result is None
+    worker.db.dispose()
+    store.db.dispose()
+
+
+def test_a_worker_told_to_stop_gives_its_job_back_before_any_chunk(tmp_path: Path) -> None:
+    """Shutting down (SIGTERM, or the serving process gone): the job goes back to the
+    queue at once with nothing of its iteration kept, for the next claim to run it."""
+    store, worker, job_id = claimed_by(tmp_path, "w")
+    worker.stopping.set()
+    worker.process(store.get(job_id))
+    job = store.get(job_id)
+    assert job.state == JobState.QUEUED and job.lease_owner is None
+    assert job.iteration == 0 and job.checkpoint is None
+    worker.db.dispose()
+    store.db.dispose()
+
+
+def test_a_worker_whose_lease_was_taken_over_leaves_inside_the_iteration(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Another worker takes the job over during the first chunk: the next heartbeat
+    finds the lease gone, and no other chunk of the iteration runs (16 of its 48
+    candidates simulated)."""
+    import threading
+
+    import tuner.executor
+    from api.models import Job
+
+    url = f"sqlite:///{tmp_path / 'jobs.sqlite'}"
+    upgrade_schema(url)
+    store = JobStore(Database(url))
+    job, _ = store.create({**REQUEST, "particles": 48}, "pid", "pso", 3)  # 3 slices
+    settings = Settings(db_url=url, data_dir=tmp_path, heartbeat_seconds=0.05)
+    worker = Worker(settings, "w")
+    assert store.claim("w", 30, 3) is not None
+    monkeypatch.setattr(tuner.executor, "interruptible_chunk_steps", lambda work: 1)
+    refused = threading.Event()
+    heartbeat = JobStore.heartbeat
+
+    def watched(self: JobStore, *args: object) -> bool:
+        try:
+            return heartbeat(self, *args)  # type: ignore[arg-type]
+        except LeaseLostError:
+            refused.set()
+            raise
+
+    monkeypatch.setattr(JobStore, "heartbeat", watched)
+    ran: list[int] = []
+    score_chunk = tuner.executor.score_chunk
+
+    def first_chunk_taken_over(*args: object) -> object:
+        ran.append(len(args[2]))  # type: ignore[arg-type]  # the chunk's candidates
+        if len(ran) == 1:  # as if w had stalled past its lease and "other" claimed it
+            with store.db.session() as s:
+                s.execute(update(Job).where(Job.id == job.id).values(lease_owner="other"))
+            assert refused.wait(30), "no heartbeat noticed the takeover"
+        return score_chunk(*args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(tuner.executor, "score_chunk", first_chunk_taken_over)
+    worker.process(store.get(job.id))
+    assert ran == [16]
+    left = store.get(job.id)
+    assert left.lease_owner == "other" and left.state == JobState.RUNNING
+    assert left.iteration == 0 and left.checkpoint is None
+    worker.db.dispose()
+    store.db.dispose()
