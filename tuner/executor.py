@@ -40,6 +40,7 @@ import numpy as np
 
 from sim.controllers import CONTROLLERS, ControllerSpec
 from sim.errors import InputError
+from sim.lanes import LANES  # a kernel chunk: candidate slices are multiples of it
 from sim.objective import ObjectiveWeights
 from sim.parallel import kernel_threads
 from sim.runner import simulate
@@ -51,7 +52,7 @@ log = logging.getLogger("gaintune.executor")
 
 # the metrics NSGA-II's objectives and the failure count need, per candidate
 SCORED_METRICS = ("rise_time_s", "overshoot_pct", "steady_state_error_deg")
-LANES = 16  # a kernel chunk (sim/lanes.py): candidate slices are multiples of it
+
 DEFAULT_CHUNK_STEPS = 2_000_000
 # the local executor's chunks when it can be interrupted, per kernel thread: about 50 ms
 # of a core's work in joint mode (18 M steps/s), a few kernel calls' overhead an iteration
