@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from pydantic import Field
+from pydantic import Field, field_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from sim.urdf import MAX_URDF_BYTES
@@ -32,6 +32,20 @@ class Settings(BaseSettings):
         "scenarios x duration x control rate x substeps, plus validation and margins)",
     )
     max_robots: int = Field(default=100, ge=1, description="uploaded robots per client")
+
+    @field_validator("max_job_steps", mode="before")
+    @classmethod
+    def _steps_in_e_notation(cls, value: object) -> object:
+        """`GAINTUNE_MAX_JOB_STEPS=1e10`, as the docs write it: a whole number in e notation."""
+        if isinstance(value, str):
+            try:
+                number = float(value)
+            except ValueError:
+                return value  # pydantic names the field and the bad value
+            if number.is_integer():
+                return int(number)
+        return value
+
     max_body_bytes: int = Field(default=256 * 1024, gt=0)
     max_urdf_bytes: int = Field(
         default=MAX_URDF_BYTES, gt=0, le=MAX_URDF_BYTES, description="a POST /robots body"

@@ -32,7 +32,7 @@ pytestmark = [
 ]
 
 # the request-side limits must let the large job through: what is hostile here is its size
-LIMITS = {"GAINTUNE_MAX_BUDGET": "1e9", "GAINTUNE_MAX_JOB_STEPS": "1e15"}
+LIMITS = {"GAINTUNE_MAX_JOB_STEPS": "1e15"}  # e notation, as the docs write it
 STEP = {"kind": "step", "amplitude_rad": 0.1}
 WARM_UP = {  # loads the pid kernel into the worker (compiled once, then from the cache)
     "controller": "pid",
