@@ -205,10 +205,24 @@ def joint_table(controller: str, study: str, joints: dict[str, Any]) -> Any:
 
 
 def study_files(target: Path) -> list[Path]:
+    """The study file, or the study files in a folder (its scenario and best-gain files,
+    which a folder of studies holds beside them, are passed over, with a note)."""
+    from sim.scenario import load_yaml
+    from tuner.study import file_kind
+
     if target.is_dir():
-        files = sorted(target.rglob("*.yaml"))
+        files: list[Path] = []
+        others: list[Path] = []
+        for path in sorted(target.rglob("*.yaml")):
+            (files if file_kind(load_yaml(path)) == "study" else others).append(path)
         if not files:
-            raise InputError(f"{target}: no study files (*.yaml) in this folder")
+            raise InputError(f"{target}: no study files (*.yaml with `scenarios:`) in this folder")
+        if others:
+            err_console.print(
+                f"[dim]{len(others)} file(s) in {target} are not studies (scenarios, "
+                "best gains): not tuned[/]",
+                highlight=False,
+            )
         return files
     if not target.exists():
         raise InputError(f"{target}: no such file or folder")

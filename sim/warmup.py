@@ -107,7 +107,7 @@ def build_missing(
     workers = min(processes or os.cpu_count() or 1, len(tasks))
     if workers < 2:
         return []
-    typical = max(TYPICAL_COMPILE_S[kind] for _, kind in tasks) * -(-len(tasks) // workers)
+    typical = typical_seconds(tasks, workers)
     log.info(
         "compiling %d kernels in %d processes (first run of this code on this machine, "
         "about %.0f s)...",
@@ -119,6 +119,17 @@ def build_missing(
     for kernel, seconds in (pair for b in built for pair in b.compiled):
         log.info("compiled the %s kernel in %.1f s", kernel, seconds)
     return built
+
+
+def typical_seconds(tasks: Sequence[tuple[str, str]], workers: int) -> float:
+    """About how long `workers` processes take to build these (controller, kind) tasks:
+    rounds of the slowest kind's typical compile time (`sim.compiling`)."""
+    per_kind = {
+        "joint": TYPICAL_COMPILE_S["joint"],
+        "arm": TYPICAL_COMPILE_S["arm start"] + TYPICAL_COMPILE_S["arm control"],
+    }
+    rounds = -(-len(tasks) // max(1, workers))
+    return max(per_kind[kind] for _, kind in tasks) * rounds
 
 
 def _build_all(

@@ -193,3 +193,27 @@ def test_dry_run_prints_the_jobs_cost_in_physics_steps_and_runs_nothing(tmp_path
     assert "1.300e+04 physics steps (tuning 1.200e+04, validation 1.000e+03" in text
     assert "GAINTUNE_MAX_JOB_STEPS" in text and "physics_substeps" in text
     assert not out.exists()
+
+
+def test_a_folder_or_a_file_of_the_wrong_kind_is_named_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    scenario = ROOT / "studies" / "scenarios" / "paper_nominal_square.yaml"
+    for target, said in [
+        (ROOT / "studies" / "examples", "a folder; give one study file"),
+        (scenario, "this is a scenario file, not a study"),
+    ]:
+        code = main(["tune", str(target), "--controller", "pid", "--out", str(tmp_path / "x")])
+        err = capsys.readouterr().err
+        assert code == 2 and said in err and "Traceback" not in err, err
+
+
+def test_batch_of_a_folder_tunes_its_studies_and_passes_over_its_scenarios(
+    tmp_path: Path, study_file: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    folder = study_file.parent
+    (folder / "scenario.yaml").write_text("name: extra\nduration_s: 0.5\n")
+    out = tmp_path / "results"
+    assert main(["batch", str(folder), "--out", str(out), "--iters", "1", "--particles", "4"]) == 0
+    assert "1 file(s)" in capsys.readouterr().err
+    assert json.loads((out / "summary.json").read_text()).keys() == {load_study(study_file).name}

@@ -148,3 +148,11 @@ def test_one_specialisation_per_kernel_whatever_the_batch_length_or_recording() 
     simulate(short.replace(duration_s=0.2, control_delay_steps=2), "pid", {"kp": [1e3] * 40})
     simulate(short.replace(physics_substeps=3), "pid", {"kp": [1e3] * 17}, record=[3, 16])
     assert len(kernel_for(get_controller("pid")).signatures) == 1
+
+
+def test_the_parallel_build_estimates_joint_and_arm_studies() -> None:
+    from sim.warmup import typical_seconds
+
+    joint = [("pid", "joint"), ("smc", "joint"), ("dosmc", "joint")]
+    assert typical_seconds(joint, 2) == 2 * typical_seconds(joint[:1], 1)
+    assert typical_seconds([*joint, ("pid", "arm")], 4) > typical_seconds(joint, 4)

@@ -388,12 +388,34 @@ def _check_search_space(spec: StudyFile, source: str, joints: tuple[str, ...] = 
             raise StudyError(f"{source}: {e}") from None
 
 
+def file_kind(data: Any) -> str:
+    """What a YAML document is: "study", "scenario", "best-gain" or "other"."""
+    if not isinstance(data, dict):
+        return "other"
+    if "scenarios" in data:
+        return "study"
+    if "format_version" in data:
+        return "best-gain"
+    return "scenario" if set(data) & set(Scenario.model_fields) else "other"
+
+
 def load_study(path: str | Path) -> Study:
     """Read and validate a study file and the scenario files it names."""
     path = Path(path)
+    if path.is_dir():
+        raise StudyError(
+            f"{path}: a folder; give one study file (`gaintune batch {path}` tunes every "
+            "study in it)"
+        )
     try:
         data = load_yaml(path)
     except ScenarioError as e:
         raise StudyError(str(e)) from None
+    kind = file_kind(data)
+    if kind in ("scenario", "best-gain"):
+        raise StudyError(
+            f"{path}: this is a {kind} file, not a study (a study lists its `scenarios:`, "
+            "e.g. studies/examples/quick.yaml)"
+        )
     study = study_from_mapping(data, str(path), path.parent)
     return Study(study.spec, list(study.scenarios), path, list(study.validation), list(study.bases))
