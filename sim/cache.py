@@ -126,7 +126,11 @@ def _constant_bytes(value: Any) -> bytes | None:
     """The bytes of a global that numba freezes into the code as a constant."""
     if isinstance(value, np.ndarray):
         return value.dtype.str.encode() + repr(value.shape).encode() + value.tobytes()
-    if isinstance(value, int | float | complex | bool | str | bytes | tuple | np.generic):
+    if isinstance(value, tuple):  # named tuples too; only if every item is a constant,
+        # since the repr of anything else may hold an address that differs per process
+        items = [_constant_bytes(item) for item in value]
+        return repr(value).encode() if all(b is not None for b in items) else None
+    if isinstance(value, int | float | complex | bool | str | bytes | np.generic):
         return repr(value).encode()
     return None
 

@@ -156,3 +156,13 @@ def test_the_parallel_build_estimates_joint_and_arm_studies() -> None:
     joint = [("pid", "joint"), ("smc", "joint"), ("dosmc", "joint")]
     assert typical_seconds(joint, 2) == 2 * typical_seconds(joint[:1], 1)
     assert typical_seconds([*joint, ("pid", "arm")], 4) > typical_seconds(joint, 4)
+
+
+def test_only_constants_go_into_a_fingerprint_by_value() -> None:
+    """A tuple counts by its repr only when all it holds is constant: the repr of a
+    function or an object names its address, which differs in every process."""
+    from sim.cache import _constant_bytes
+
+    assert _constant_bytes((16, (2.5, "a"))) == repr((16, (2.5, "a"))).encode()
+    assert _constant_bytes((16, object())) is None
+    assert _constant_bytes((1, test_only_constants_go_into_a_fingerprint_by_value)) is None
