@@ -4,10 +4,11 @@ kernel that releases the GIL on its own contiguous range of chunks.
 Why not numba's `parallel=True`: its parfor passes (copy propagation and hoisting over
 the fully inlined loop body, then lowering the body as a gufunc) were three quarters of
 every kernel's compile time. Measured on the 2-core machine of the README's figures,
-from an empty cache: the PID joint kernel took 60 s of CPU with `prange`, 19 s as a
-plain loop over chunks. The chunks of a run are independent (each owns its rows of the
-blocks, `sim.lanes`), so the threads need no synchronisation but the final join, and
-each thread runs the same vectorised lane loops the parfor body ran.
+from an empty cache (CPU time of its first `simulate`): the PID joint kernel took 43.8 s
+with `prange`, 12.6 s as a plain loop over chunks. The chunks of a run are independent
+(each owns its rows of the blocks, `sim.lanes`), so the threads need no synchronisation
+but the final join, and each thread runs the same vectorised lane loops the parfor body
+ran.
 """
 
 from __future__ import annotations
