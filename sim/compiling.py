@@ -22,9 +22,11 @@ import numba.core.event as numba_event
 KERNEL_LOGGER = "gaintune.kernels"
 log = logging.getLogger(KERNEL_LOGGER)
 
-# Compile times from an empty cache on the 2-core machine of the README's figures
-# (`benchmarks/cold_start.py`), by kind of kernel: what "about N s" says.
-TYPICAL_COMPILE_S = {"joint": 15.0, "arm start": 4.0, "arm control": 12.0, "metrics": 2.0}
+# Compile times from an empty cache on the 2-core machine of the README's figures, by
+# kind of kernel, the slowest controller's (`benchmarks/cold_start.py`, 2026-12-17: joint
+# 4.2-12.3 s, arm start 0.6-0.7 s, arm control 3.1-8.4 s): what "about N s" says.
+# The step-metrics kernel's is a guess (it is not in the benchmark).
+TYPICAL_COMPILE_S = {"joint": 12.0, "arm start": 1.0, "arm control": 9.0, "metrics": 2.0}
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,13 @@ from api.settings import Settings
 from api.store import JobStore
 from api.worker import Worker
 from gaintune.console import show_kernel_compiles
-from sim.compiling import KERNEL_LOGGER, Compile, on_compile, register_kernel
+from sim.compiling import (
+    KERNEL_LOGGER,
+    TYPICAL_COMPILE_S,
+    Compile,
+    on_compile,
+    register_kernel,
+)
 
 
 def toy_kernel() -> object:
@@ -38,7 +44,7 @@ def test_a_compile_is_announced_before_and_timed_after_and_a_loaded_kernel_says_
     assert seen[1].took_s is not None and seen[1].took_s > 0.0
     messages = [r.getMessage() for r in caplog.records if r.name == KERNEL_LOGGER]
     assert messages[0].startswith("compiling the toy kernel (first run of this code")
-    assert "about 15 s" in messages[0]
+    assert f"about {TYPICAL_COMPILE_S['joint']:.0f} s)" in messages[0]
     assert messages[1].startswith("compiled the toy kernel in ")
     assert len(messages) == 2
 
