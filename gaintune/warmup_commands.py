@@ -11,7 +11,7 @@ from rich.table import Table
 from gaintune.console import console, err_console, user_errors
 from sim.cache import kernel_cache_root
 from sim.controllers import CONTROLLERS, get_controller
-from sim.warmup import warm_up
+from sim.warmup import KINDS, warm_up
 
 
 def warmup(
@@ -35,10 +35,10 @@ def warmup(
     run it once)."""
     with user_errors():
         names = [get_controller(name).name for name in controllers or list(CONTROLLERS)]
-    kinds = ("joint", "arm") if arm else ("joint",)
+    kinds = KINDS if arm else ("joint",)
     root = kernel_cache_root()
     err_console.print(
-        f"building {len(names) * len(kinds)} kernel(s) into {root} "
+        f"building the {' and '.join(kinds)} kernels of {len(names)} controller(s) into {root} "
         "(each compiles once per version and machine)...",
         highlight=False,
     )

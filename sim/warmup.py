@@ -98,12 +98,13 @@ def build_missing(
     cache yet, when there are at least two to build and two cores to build them on: a
     first `gaintune batch` of four controllers then waits for the slowest kernel
     instead of the sum. Fewer compile where they are used, as before."""
-    tasks = [
-        (name, kind)
-        for kind in dict.fromkeys(kinds)
-        for name in dict.fromkeys(controllers)
-        if not all(is_cached(k) for k in kernels_of(name, kind))
-    ]
+    missing: dict[tuple[str, str], int] = {}  # task -> its kernels (arm mode has two)
+    for kind in dict.fromkeys(kinds):
+        for name in dict.fromkeys(controllers):
+            kernels = kernels_of(name, kind)
+            if not all(is_cached(k) for k in kernels):
+                missing[name, kind] = len(kernels)
+    tasks = list(missing)
     workers = min(processes or os.cpu_count() or 1, len(tasks))
     if workers < 2:
         return []
@@ -111,7 +112,7 @@ def build_missing(
     log.info(
         "compiling %d kernels in %d processes (first run of this code on this machine, "
         "about %.0f s)...",
-        len(tasks),
+        sum(missing.values()),
         workers,
         typical,
     )
