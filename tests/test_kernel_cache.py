@@ -151,11 +151,13 @@ def test_one_specialisation_per_kernel_whatever_the_batch_length_or_recording() 
 
 
 def test_the_parallel_build_estimates_joint_and_arm_studies() -> None:
+    from sim.compiling import TYPICAL_COMPILE_S
     from sim.warmup import typical_seconds
 
     joint = [("pid", "joint"), ("smc", "joint"), ("dosmc", "joint")]
     assert typical_seconds(joint, 2) == 2 * typical_seconds(joint[:1], 1)
-    assert typical_seconds([*joint, ("pid", "arm")], 4) > typical_seconds(joint, 4)
+    arm = TYPICAL_COMPILE_S["arm start"] + TYPICAL_COMPILE_S["arm control"]
+    assert typical_seconds([("pid", "arm")], 1) == arm  # an arm task builds both kernels
 
 
 def test_only_constants_go_into_a_fingerprint_by_value() -> None:
