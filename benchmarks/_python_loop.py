@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from sim.plant import JointPlant
+from gaintune.sim.plant import JointPlant
 
 
 def _sign(x: float) -> float:

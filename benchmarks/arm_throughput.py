@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -24,17 +23,16 @@ import numpy as np
 import pinocchio as pin
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 from benchmarks._previous import PREVIOUS_REF, previous_tree, run_script  # noqa: E402
-from sim.arm import arm_plant_of, friction_step, run_arm  # noqa: E402
-from sim.blocks import lane_blocks, metric_setup  # noqa: E402
-from sim.controllers import get_controller  # noqa: E402
-from sim.controllers._base import Nominal, Sensed  # noqa: E402
-from sim.robot import load_model  # noqa: E402
-from sim.runner import arm_gains  # noqa: E402
-from sim.runtime import configure_process  # noqa: E402
-from sim.scenario import Scenario, load_scenario  # noqa: E402
+from gaintune.sim.arm import arm_plant_of, friction_step, run_arm  # noqa: E402
+from gaintune.sim.blocks import lane_blocks, metric_setup  # noqa: E402
+from gaintune.sim.controllers import get_controller  # noqa: E402
+from gaintune.sim.controllers._base import Nominal, Sensed  # noqa: E402
+from gaintune.sim.robot import load_model  # noqa: E402
+from gaintune.sim.runner import arm_gains  # noqa: E402
+from gaintune.sim.runtime import configure_process  # noqa: E402
+from gaintune.sim.scenario import Scenario, load_scenario  # noqa: E402
 
 SCENARIO = ROOT / "studies" / "scenarios" / "paper_arm_square.yaml"
 

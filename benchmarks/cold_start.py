@@ -65,14 +65,14 @@ def timed(
 
 def kernel_rows(scratch: Path) -> list[dict[str, Any]]:
     """Each kernel compiled alone, in its own process, from an empty cache."""
-    from sim.controllers import CONTROLLERS
+    from gaintune.sim.controllers import CONTROLLERS
 
     rows = []
     for kind in ("joint", "arm"):
         for name in CONTROLLERS:
             cache = scratch / f"kernel-{name}-{kind}"
             code = (
-                "import json, sys; from sim.warmup import build; "
+                "import json, sys; from gaintune.sim.warmup import build; "
                 f"b = build({name!r}, {kind!r}, sys.argv[1]); print(json.dumps(b.compiled))"
             )
             out = subprocess.run(

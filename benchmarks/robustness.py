@@ -13,13 +13,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 import time
 from pathlib import Path
 from unittest import mock
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 SCENARIOS = (
     "paper_nominal_square",
@@ -36,13 +34,13 @@ def main() -> None:
     parser.add_argument("--controller", default="dosmc")
     args = parser.parse_args()
 
-    from sim.runtime import configure_process
+    from gaintune.sim.runtime import configure_process
 
     configure_process()
-    from sim.controllers import get_controller
-    from sim.scenario import load_scenario
-    from tuner import robustness
-    from tuner.gains_file import read_gains
+    from gaintune.sim.controllers import get_controller
+    from gaintune.sim.scenario import load_scenario
+    from gaintune.tuner import robustness
+    from gaintune.tuner.gains_file import read_gains
 
     gains = get_controller(args.controller).defaults()
     if args.gains is not None:

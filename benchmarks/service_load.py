@@ -34,7 +34,6 @@ import argparse
 import datetime as dt
 import json
 import statistics
-import sys
 import tempfile
 import time
 import uuid
@@ -45,12 +44,11 @@ from typing import Any
 import httpx
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
-from api.db import Database  # noqa: E402
-from api.launch import start_server  # noqa: E402
-from api.models import Job, JobState  # noqa: E402
-from api.settings import Settings  # noqa: E402
+from gaintune.api.db import Database  # noqa: E402
+from gaintune.api.launch import start_server  # noqa: E402
+from gaintune.api.models import Job, JobState  # noqa: E402
+from gaintune.api.settings import Settings  # noqa: E402
 
 LONG_JOB = {
     "controller": "dosmc",

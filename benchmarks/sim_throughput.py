@@ -28,14 +28,13 @@ from typing import Any
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
 
 from benchmarks._previous import PREVIOUS_REF, previous_tree, run_script  # noqa: E402
-from sim.controllers import get_controller  # noqa: E402
-from sim.plant import joint_plant_of  # noqa: E402
-from sim.runner import simulate  # noqa: E402
-from sim.runtime import configure_process  # noqa: E402
-from sim.scenario import Scenario, load_scenario  # noqa: E402
+from gaintune.sim.controllers import get_controller  # noqa: E402
+from gaintune.sim.plant import joint_plant_of  # noqa: E402
+from gaintune.sim.runner import simulate  # noqa: E402
+from gaintune.sim.runtime import configure_process  # noqa: E402
+from gaintune.sim.scenario import Scenario, load_scenario  # noqa: E402
 
 SCENARIO = ROOT / "studies" / "scenarios" / "paper_nominal_square.yaml"
 MEMORY_BATCH = 4096

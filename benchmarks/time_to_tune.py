@@ -34,18 +34,17 @@ ROOT = Path(__file__).resolve().parents[1]
 STUDY = ROOT / "studies" / "paper" / "nominal.yaml"
 ROBUST_STUDY = ROOT / "studies" / "paper_robust" / "nominal.yaml"
 ARM_STUDY = ROOT / "studies" / "examples" / "ur5_joint_by_joint.yaml"
-sys.path.insert(0, str(ROOT))
 
 from benchmarks._previous import PREVIOUS_REF, previous_tree, run_script  # noqa: E402
 
 
 def measure(study: Path) -> dict[str, object]:
     start = time.perf_counter()
-    from sim.runtime import configure_process
-    from tuner.loop import run_tuning
+    from gaintune.sim.runtime import configure_process
+    from gaintune.tuner.loop import run_tuning
 
     configure_process()
-    from tuner.study import load_study
+    from gaintune.tuner.study import load_study
 
     st = load_study(study)
     sim_seconds = robustness_seconds = 0.0

@@ -22,6 +22,7 @@ from gaintune import (
     report_commands,
     robustness_commands,
     service_commands,
+    studies_commands,
     tune_commands,
     warmup_commands,
 )
@@ -32,10 +33,11 @@ from gaintune.console import (
     show_kernel_compiles,
     user_errors,
 )
-from sim.errors import InputError
-from sim.objective import ObjectiveWeights
-from sim.runtime import configure_process
-from sim.scenario import Scenario, load_yaml
+from gaintune.sim.controllers import parse_assignments
+from gaintune.sim.errors import InputError
+from gaintune.sim.objective import ObjectiveWeights
+from gaintune.sim.runtime import configure_process
+from gaintune.sim.scenario import Scenario, load_yaml
 
 app = typer.Typer(
     add_completion=False,
@@ -51,19 +53,6 @@ def start() -> None:
     show_kernel_compiles()
 
 
-def parse_assignments(assignments: list[str]) -> dict[str, float]:
-    gains: dict[str, float] = {}
-    for item in assignments:
-        name, sep, value = item.partition("=")
-        if not sep or not name:
-            raise InputError(f"--set: expected name=value, got {item!r}")
-        try:
-            gains[name.strip()] = float(value)
-        except ValueError:
-            raise InputError(f"--set {name}: {value!r} is not a number") from None
-    return gains
-
-
 def refuse_other_controller(file_controller: str | None, controller: str) -> None:
     """A gains file that names its controller runs only that controller."""
     if file_controller is not None and file_controller != controller:
@@ -74,8 +63,8 @@ def load_gains_file(
     path: Path, joint: str | None
 ) -> tuple[str | None, dict[str, float], list[Scenario], ObjectiveWeights]:
     """(controller, gains, embedded scenarios, weights) of a best-gain or a plain gains file."""
-    from tuner.export import read_best_gains
-    from tuner.gains_file import read_gains
+    from gaintune.tuner.export import read_best_gains
+    from gaintune.tuner.gains_file import read_gains
 
     document = load_yaml(path)
     if isinstance(document, dict) and "format_version" in document:
@@ -123,9 +112,9 @@ def simulate(
     With a best-gain file and no --scenario, re-simulates every scenario the file was
     scored on: the metrics reproduce those written in the file.
     """
-    from sim.controllers import CONTROLLERS
-    from sim.runner import simulate as run
-    from sim.scenario import load_scenario
+    from gaintune.sim.controllers import CONTROLLERS
+    from gaintune.sim.runner import simulate as run
+    from gaintune.sim.scenario import load_scenario
 
     with user_errors():
         scenarios = [load_scenario(scenario)] if scenario is not None else []
@@ -233,7 +222,7 @@ def metrics(
     rise_high: Annotated[float, typer.Option(help="rise-time upper limit, fraction")] = 0.9,
 ) -> None:
     """Step metrics of a recorded response (e.g. a log from a real robot)."""
-    from sim.metrics import MetricsOptions, metrics_of_recording
+    from gaintune.sim.metrics import MetricsOptions, metrics_of_recording
 
     with user_errors():
         if not 0.0 < rise_high <= 1.0 or not 0.0 < settling_band < 1.0:
@@ -262,6 +251,7 @@ app.command()(remote_commands.jobs)
 app.command()(remote_commands.wait)
 app.command()(remote_commands.download)
 app.command()(warmup_commands.warmup)
+app.command()(studies_commands.studies)
 
 
 def main(argv: list[str] | None = None) -> int:

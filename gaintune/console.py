@@ -20,8 +20,8 @@ from rich.progress import (
 )
 from rich.table import Table
 
-from sim.compiling import KERNEL_LOGGER
-from sim.errors import InputError
+from gaintune.sim.compiling import KERNEL_LOGGER
+from gaintune.sim.errors import InputError
 
 err_console = Console(stderr=True)
 console = Console()

@@ -11,11 +11,11 @@ from typing import TYPE_CHECKING, Annotated, Any, cast
 import typer
 
 from gaintune.console import console, err_console, user_errors
-from sim.errors import InputError
-from sim.scenario import Scenario
+from gaintune.sim.errors import InputError
+from gaintune.sim.scenario import Scenario
 
 if TYPE_CHECKING:
-    from ident.fit import FitResult, Method
+    from gaintune.ident.fit import FitResult, Method
 
 ControllerOption = Annotated[
     str, typer.Option(help="the controller that runs on the robot (pid, ros2_pid, ...)")
@@ -34,8 +34,8 @@ def _controller_gains(
     controller: str, gains: Path | None, assignments: list[str] | None, scenario: Scenario
 ) -> tuple[str, dict[str, float]]:
     """The gains that run on the robot: the declared defaults, a file's, and --set."""
-    from gaintune.cli import load_gains_file, parse_assignments, refuse_other_controller
-    from sim.controllers import get_controller
+    from gaintune.cli import load_gains_file, refuse_other_controller
+    from gaintune.sim.controllers import get_controller, parse_assignments
 
     spec = get_controller(controller)
     values = spec.defaults()
@@ -88,8 +88,8 @@ def excite(
     The plan is simulated with the controller and gains: the amplitude is reduced until
     the simulated angle, speed and torque stay within 90 % of the joint's limits (the
     URDF's, or the scenario's torque_limit_nm)."""
-    from ident.excitation import KINDS, Kind, make_plan, write_plan
-    from sim.scenario import load_scenario
+    from gaintune.ident.excitation import KINDS, Kind, make_plan, write_plan
+    from gaintune.sim.scenario import load_scenario
 
     with user_errors():
         if kind not in KINDS:
@@ -151,11 +151,11 @@ def identify(
     recorded one. A log of the applied torque `tau`: the joint's inverse dynamics are
     fitted to it (no controller involved). Nothing is written when the log is unusable
     or the fit does not converge (exit code 2)."""
-    from ident.fit import identify as run_identify
-    from ident.log import TorqueLog, read_log
-    from ident.regression import TorqueFit, identify_torque
-    from sim.scenario import load_scenario
-    from tuner.export import dump_yaml
+    from gaintune.ident.fit import identify as run_identify
+    from gaintune.ident.log import TorqueLog, read_log
+    from gaintune.ident.regression import TorqueFit, identify_torque
+    from gaintune.sim.scenario import load_scenario
+    from gaintune.tuner.export import dump_yaml
 
     with user_errors():
         if method not in ("least_squares", "cmaes"):

@@ -13,12 +13,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 
-from sim.runner import SimResult
-from sim.scenario import robot_label
+from gaintune.sim.runner import SimResult
+from gaintune.sim.scenario import robot_label
 
 if TYPE_CHECKING:
-    from ident.fit import FitResult
-    from ident.regression import TorqueFit
+    from gaintune.ident.fit import FitResult
+    from gaintune.ident.regression import TorqueFit
 
 
 def _save(fig: Figure, path: str | Path, dpi: int = 110) -> Path:

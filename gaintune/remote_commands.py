@@ -19,7 +19,7 @@ from rich.table import Table
 
 from gaintune.client import Client, ServiceError
 from gaintune.console import console, tuning_progress, user_errors
-from sim.errors import InputError
+from gaintune.sim.errors import InputError
 
 # a typo'd URL should not hang: 4 retries from 0.25 s, about 4 s in all
 CLI_RETRIES, CLI_BACKOFF_S = 4, 0.25
@@ -53,7 +53,7 @@ def study_request(study: str) -> dict[str, Any]:
     path = Path(study)
     if not path.is_file():
         return {"study": study.removesuffix(".yaml")}
-    from tuner.study import load_study
+    from gaintune.tuner.study import load_study
 
     local = load_study(path)
     spec = local.spec
@@ -84,7 +84,7 @@ def inline_entries(entries: list[Any], spec: Any, path: Path) -> list[dict[str, 
     """A study's scenario entries as inline mappings (files read, `set` applied, the
     study's robot and joint written in), each with its `vary:` still unexpanded, so
     the server expands the matrix exactly as a local run does."""
-    from tuner.study import entry_data
+    from gaintune.tuner.study import entry_data
 
     out = []
     for i, entry in enumerate(entries):

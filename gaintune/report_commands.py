@@ -9,8 +9,8 @@ from typing import Annotated, Any
 import typer
 
 from gaintune.console import console, err_console, user_errors
-from report.case import Figure, Responses
-from sim.errors import InputError
+from gaintune.report.case import Figure, Responses
+from gaintune.sim.errors import InputError
 
 
 def draw(figure: Figure, out: Path) -> Path:
@@ -72,10 +72,10 @@ def report(
     ] = False,
 ) -> None:
     """Tune on the nominal case (or load gains), evaluate all cases, write the report."""
-    from report import run_report
-    from report.seeds import headline, seeds_markdown
-    from sim.controllers import PAPER_CONTROLLERS
-    from sim.warmup import build_missing
+    from gaintune.report import run_report
+    from gaintune.report.seeds import headline, seeds_markdown
+    from gaintune.sim.controllers import PAPER_CONTROLLERS
+    from gaintune.sim.warmup import build_missing
 
     with user_errors():
         if defaults and gains_from is not None:
@@ -121,8 +121,8 @@ def write_report(
     result: Any, out: Path, folder: str, provenance: dict[str, Any], quiet: bool = False
 ) -> None:
     """report.md, report.json, the figures and the tuned gains of one report."""
-    from report.document import json_document, markdown
-    from tuner.export import write_best_gains
+    from gaintune.report.document import json_document, markdown
+    from gaintune.tuner.export import write_best_gains
 
     out.mkdir(parents=True, exist_ok=True)
     for controller, tuned in result.tuning.items():

@@ -11,7 +11,7 @@ import typer
 from rich.table import Table
 
 from gaintune.console import console, err_console, user_errors
-from sim.errors import InputError
+from gaintune.sim.errors import InputError
 
 
 def robustness(
@@ -29,8 +29,8 @@ def robustness(
     """Delay margin, gain margins, inertia and payload tolerance, noise floor and gain
     sensitivity of one gain set, per scenario."""
     from gaintune.cli import load_gains_file
-    from sim.scenario import load_scenario
-    from tuner.robustness import scenario_robustness
+    from gaintune.sim.scenario import load_scenario
+    from gaintune.tuner.robustness import scenario_robustness
 
     with user_errors():
         given = [load_scenario(path) for path in scenario or []]
@@ -66,8 +66,8 @@ def measured_as(path: Path) -> tuple[list[str] | None, Any]:
     """The tuned gains and the "still works" definition a best-gain file's margins were
     measured with (the controller's defaults for any other gains file), so that the
     command measures again what tuning wrote."""
-    from sim.scenario import load_yaml
-    from tuner.robustness import Survival
+    from gaintune.sim.scenario import load_yaml
+    from gaintune.tuner.robustness import Survival
 
     document = load_yaml(path)
     if not isinstance(document, dict) or "format_version" not in document:
@@ -82,7 +82,7 @@ def measured_as(path: Path) -> tuple[list[str] | None, Any]:
 
 
 def margins_table(title: str, report: dict[str, dict[str, Any]], first: str = "scenario") -> Table:
-    from report.tables import MARGIN_HEADERS, margin_cells
+    from gaintune.report.tables import MARGIN_HEADERS, margin_cells
 
     table = Table(title=title)
     table.add_column(first)

@@ -17,17 +17,17 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from gaintune.console import console, user_errors
-from sim.errors import InputError
+from gaintune.sim.errors import InputError
 
 if TYPE_CHECKING:  # the service's modules load only when a service command runs
-    from api.settings import Settings
+    from gaintune.api.settings import Settings
 
 log = logging.getLogger("gaintune.serve")
 
 
 def settings_env(settings: object) -> dict[str, str]:
     """The settings as GAINTUNE_* variables, so worker processes share them."""
-    from api.settings import Settings
+    from gaintune.api.settings import Settings
 
     assert isinstance(settings, Settings)
     env = dict(os.environ)
@@ -36,6 +36,20 @@ def settings_env(settings: object) -> dict[str, str]:
             env[f"GAINTUNE_{name.upper()}"] = str(value)
     env["GAINTUNE_DB_URL"] = settings.database_url
     return env
+
+
+def worker_command(env: dict[str, str]) -> list[str]:
+    """`gaintune worker` on this process's interpreter and this process's package.
+
+    `python -m` would put the working folder first on the path, so a worker started from
+    another checkout's folder would run that checkout's code under this server: `-P`
+    leaves it out, and PYTHONPATH names the folder this server's `gaintune` came from
+    (`env` is changed in place)."""
+    import gaintune
+
+    source = str(Path(gaintune.__file__).resolve().parents[1])
+    env["PYTHONPATH"] = os.pathsep.join(filter(None, [source, env.get("PYTHONPATH")]))
+    return [sys.executable, "-P", "-m", "gaintune.cli", "worker"]
 
 
 class Supervisor:
@@ -50,7 +64,7 @@ class Supervisor:
 
     def _spawn(self) -> subprocess.Popen[bytes]:
         env = {**self.env, "GAINTUNE_SUPERVISOR_PID": str(os.getpid())}
-        return subprocess.Popen([sys.executable, "-m", "gaintune.cli", "worker"], env=env)
+        return subprocess.Popen(worker_command(env), env=env)
 
     def start(self) -> None:
         self.processes = [self._spawn() for _ in range(self.count)]
@@ -84,7 +98,7 @@ class Supervisor:
 
 def service_settings(db: str | None, data_dir: Path | None) -> Settings:
     """The environment's settings with --db and --data-dir applied."""
-    from api.settings import Settings
+    from gaintune.api.settings import Settings
 
     overrides: dict[str, object] = {}
     if db:
@@ -104,9 +118,9 @@ def serve(
     """Start the HTTP API and its worker processes (Ctrl-C stops both)."""
     import uvicorn
 
-    from api.db import upgrade_schema
-    from api.main import create_app
-    from api.observability import configure_logging
+    from gaintune.api.db import upgrade_schema
+    from gaintune.api.main import create_app
+    from gaintune.api.observability import configure_logging
 
     settings = service_settings(db, data_dir)
     if workers < 0:
@@ -141,9 +155,9 @@ def worker(
     db: Annotated[str | None, typer.Option(help="SQLAlchemy URL of the job queue")] = None,
 ) -> None:
     """Run one worker: claim jobs from the database until stopped."""
-    from api.observability import configure_logging
-    from api.settings import Settings
-    from api.worker import run_worker
+    from gaintune.api.observability import configure_logging
+    from gaintune.api.settings import Settings
+    from gaintune.api.worker import run_worker
 
     configure_logging()
     settings = Settings(db_url=db) if db else Settings()
@@ -173,8 +187,8 @@ def prune(
     data_dir: Annotated[Path | None, typer.Option(help="data directory (SQLite file)")] = None,
 ) -> None:
     """Delete finished jobs (succeeded, failed, cancelled) older than --older-than."""
-    from api.db import Database, upgrade_schema
-    from api.store import JobStore
+    from gaintune.api.db import Database, upgrade_schema
+    from gaintune.api.store import JobStore
 
     with user_errors():
         age = parse_duration(older_than)

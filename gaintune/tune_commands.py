@@ -20,7 +20,7 @@ import typer
 from rich.table import Table
 
 from gaintune.console import console, err_console, metrics_table, tuning_progress, user_errors
-from sim.errors import InputError
+from gaintune.sim.errors import InputError
 
 INTERRUPTED_EXIT = 130
 DaskOption = Annotated[
@@ -65,7 +65,7 @@ def stop_on_interrupt() -> Iterator[StopFlag]:
 
 def run_with_progress(spec: Any, checkpoint: Any, resume: bool, label: str, stop: StopFlag) -> Any:
     """run_tuning with a progress bar: iteration, best objective, ETA."""
-    from tuner.loop import IterationRecord, run_tuning
+    from gaintune.tuner.loop import IterationRecord, run_tuning
 
     with tuning_progress(err_console) as progress:
         task = progress.add_task(label, total=spec.total_iterations, best="-")
@@ -91,8 +91,8 @@ def on_executor(spec: Any, dask: str | None) -> Any:
     service's retry settings (GAINTUNE_DASK_RETRIES, _BACKOFF_SECONDS, _TIMEOUT_SECONDS)."""
     if dask is None:
         return spec
-    from api.settings import Settings
-    from tuner.executor import scheduler_address
+    from gaintune.api.settings import Settings
+    from gaintune.tuner.executor import scheduler_address
 
     executor = Settings().dask_executor(scheduler_address(dask), spec.executor.chunk_steps)
     return replace(spec, executor=executor)
@@ -101,7 +101,7 @@ def on_executor(spec: Any, dask: str | None) -> Any:
 @contextmanager
 def cluster_errors(then: str) -> Iterator[None]:
     """A cluster that cannot run the iterations: one line, exit 1, checkpoint kept."""
-    from tuner.executor import ExecutorError
+    from gaintune.tuner.executor import ExecutorError
 
     try:
         yield
@@ -138,9 +138,9 @@ def tune(
     ] = False,
 ) -> None:
     """Tune one controller's gains on a study and write the best-gain YAML."""
-    from tuner.checkpoint import FileCheckpoint
-    from tuner.export import write_best_gains
-    from tuner.study import load_study
+    from gaintune.tuner.checkpoint import FileCheckpoint
+    from gaintune.tuner.export import write_best_gains
+    from gaintune.tuner.study import load_study
 
     with user_errors():
         st = load_study(study)
@@ -180,8 +180,8 @@ def tune(
 
 def print_cost(spec: Any) -> None:
     """The run's physics steps by the service's formula, against its limit."""
-    from api.settings import Settings
-    from tuner.budget import FORMULA, job_cost
+    from gaintune.api.settings import Settings
+    from gaintune.tuner.budget import FORMULA, job_cost
 
     cost, limit = job_cost(spec), Settings().max_job_steps
     verdict = "within" if cost.total <= limit else "above"
@@ -207,8 +207,8 @@ def joint_table(controller: str, study: str, joints: dict[str, Any]) -> Any:
 def study_files(target: Path) -> list[Path]:
     """The study file, or the study files in a folder (its scenario and best-gain files,
     which a folder of studies holds beside them, are passed over, with a note)."""
-    from sim.scenario import load_yaml
-    from tuner.study import file_kind
+    from gaintune.sim.scenario import load_yaml
+    from gaintune.tuner.study import file_kind
 
     if target.is_dir():
         files: list[Path] = []
@@ -240,11 +240,11 @@ def batch(
 ) -> None:
     """Tune every controller of every study; write YAMLs, plots and summary.json."""
     from gaintune.plots import plot_convergence, plot_responses
-    from sim.runner import simulate as run
-    from sim.warmup import build_missing
-    from tuner.checkpoint import FileCheckpoint
-    from tuner.export import write_best_gains
-    from tuner.study import load_study
+    from gaintune.sim.runner import simulate as run
+    from gaintune.sim.warmup import build_missing
+    from gaintune.tuner.checkpoint import FileCheckpoint
+    from gaintune.tuner.export import write_best_gains
+    from gaintune.tuner.study import load_study
 
     summary: dict[str, Any] = {}
     with user_errors():
@@ -358,7 +358,7 @@ def export(
     ] = "joint_trajectory_controller",
 ) -> None:
     """Convert a best-gain YAML: ros2_control parameters (PID), or the native form."""
-    from tuner.export import ExportError, dump_yaml, read_best_gains, ros2_control_document
+    from gaintune.tuner.export import ExportError, dump_yaml, read_best_gains, ros2_control_document
 
     with user_errors():
         if format_ not in ("ros2_control", "native"):

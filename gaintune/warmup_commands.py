@@ -9,9 +9,9 @@ import typer
 from rich.table import Table
 
 from gaintune.console import console, err_console, user_errors
-from sim.cache import kernel_cache_root
-from sim.controllers import CONTROLLERS, get_controller
-from sim.warmup import KINDS, warm_up
+from gaintune.sim.cache import kernel_cache_root
+from gaintune.sim.controllers import CONTROLLERS, get_controller
+from gaintune.sim.warmup import KINDS, warm_up
 
 
 def warmup(

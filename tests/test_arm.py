@@ -6,11 +6,11 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from sim.arm import THREADS, arm_plant_of, physics_step
-from sim.controllers import CONTROLLERS
-from sim.robot import load_model
-from sim.runner import simulate
-from sim.scenario import Scenario, load_scenario
+from gaintune.sim.arm import THREADS, arm_plant_of, physics_step
+from gaintune.sim.controllers import CONTROLLERS
+from gaintune.sim.robot import load_model
+from gaintune.sim.runner import simulate
+from gaintune.sim.scenario import Scenario, load_scenario
 from tests.conftest import SCENARIOS, VERTICAL_HOME
 
 
@@ -147,7 +147,7 @@ def test_fixed_gains_drive_their_joint_and_the_objective_counts_the_others() -> 
 
 
 def test_arm_fields_need_arm_mode() -> None:
-    from sim.scenario import ScenarioError, scenario_from_mapping
+    from gaintune.sim.scenario import ScenarioError, scenario_from_mapping
 
     with pytest.raises(ScenarioError, match="need mode: arm"):
         scenario_from_mapping({"joints": ["elbow_joint"]})
@@ -162,8 +162,8 @@ def test_arm_fields_need_arm_mode() -> None:
 
 
 def test_tuning_in_arm_mode_tunes_one_joint_with_the_other_fixed() -> None:
-    from tuner.export import best_gain_document
-    from tuner.loop import TuneSpec, run_tuning
+    from gaintune.tuner.export import best_gain_document
+    from gaintune.tuner.loop import TuneSpec, run_tuning
 
     sc = Scenario(
         mode="arm",

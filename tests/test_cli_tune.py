@@ -14,10 +14,10 @@ import pytest
 import yaml
 
 from gaintune.cli import main
+from gaintune.tuner.loop import run_tuning
+from gaintune.tuner.study import load_study
 from tests.conftest import ROOT
 from tests.tuner.test_tuning import STUDY
-from tuner.loop import run_tuning
-from tuner.study import load_study
 
 
 @pytest.fixture

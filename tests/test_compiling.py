@@ -10,13 +10,13 @@ from pathlib import Path
 import numba as nb
 import pytest
 
-from api.db import Database, upgrade_schema
-from api.schemas import JobPublic
-from api.settings import Settings
-from api.store import JobStore
-from api.worker import Worker
+from gaintune.api.db import Database, upgrade_schema
+from gaintune.api.schemas import JobPublic
+from gaintune.api.settings import Settings
+from gaintune.api.store import JobStore
+from gaintune.api.worker import Worker
 from gaintune.console import show_kernel_compiles
-from sim.compiling import (
+from gaintune.sim.compiling import (
     KERNEL_LOGGER,
     TYPICAL_COMPILE_S,
     Compile,

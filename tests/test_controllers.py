@@ -6,17 +6,17 @@ import numpy as np
 import pytest
 from scipy.signal import cont2discrete
 
-from sim.controllers import CONTROLLERS, dosmc
-from sim.controllers._laws import (
+from gaintune.sim.controllers import CONTROLLERS, dosmc
+from gaintune.sim.controllers._laws import (
     fhan,
     observer_coefficients,
     observer_correct,
     observer_gains,
     observer_predict,
 )
-from sim.lanes import LANES, lane_plan
-from sim.runner import simulate
-from sim.scenario import Scenario
+from gaintune.sim.lanes import LANES, lane_plan
+from gaintune.sim.runner import simulate
+from gaintune.sim.scenario import Scenario
 from tests.conftest import SCENARIOS
 
 
@@ -171,7 +171,7 @@ def test_default_gains_track_the_nominal_step_stably(name: str, nominal_step: Sc
 
 def test_gpio_compensation_beats_plain_smc_under_disturbance() -> None:
     """Same surface and reaching gains: adding the GPIO estimate must reduce the error."""
-    from sim.scenario import load_scenario
+    from gaintune.sim.scenario import load_scenario
 
     sc = load_scenario(SCENARIOS / "paper_disturbance_step.yaml")
     smc = simulate(sc, "smc", {"c": 30.0, "xi": 1.0, "k": 30.0})
@@ -224,7 +224,7 @@ def test_dosmc_tracks_a_sine_on_an_exact_model_whatever_its_feedback_gains() -> 
 def test_default_gains_keep_the_papers_ordering_on_the_disturbance_step() -> None:
     """Fig. 9's ordering with moderate gains: the observers beat PID and plain SMC, the
     GPIO (which also estimates the disturbance's rate) beats the ESO."""
-    from sim.scenario import load_scenario
+    from gaintune.sim.scenario import load_scenario
 
     sc = load_scenario(SCENARIOS / "paper_disturbance_step.yaml")
     error_deg = {

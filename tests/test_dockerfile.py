@@ -40,5 +40,16 @@ def test_the_image_compiles_its_kernels_at_build_time_outside_the_data_volume() 
     assert "gaintune warmup --arm" in text  # `tests/test_kernel_cache.py`: loaded elsewhere
     cache = next(line for line in text.splitlines() if "GAINTUNE_CACHE_DIR=" in line)
     assert "/data" not in cache  # a mounted volume would hide the image's entries
-    for package in ("sim", "tuner", "api", "gaintune", "ident", "report"):
-        assert f"COPY {package} {package}" in text
+
+
+def test_the_image_installs_the_built_wheel_not_a_list_of_folders() -> None:
+    """What the image runs is the wheel `tests/test_wheel.py` installs and serves from (no
+    engine runs here to build the image itself)."""
+    text = (ROOT / "Dockerfile").read_text()
+    build, final = text.split("\nFROM python:3.11-slim\n")
+    assert "COPY . ." in build and "pip wheel --no-deps --wheel-dir /dist ." in build
+    copies = [line for line in final.splitlines() if line.startswith("COPY")]
+    assert all("--from=build" in line for line in copies), copies  # nothing from the context
+    assert "/tmp/dist/*.whl" in final and "-c /tmp/constraints.txt" in final
+    ignored = (ROOT / ".dockerignore").read_text().split()
+    assert {".venv", ".git", "results", "data"} <= set(ignored)

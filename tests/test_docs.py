@@ -18,6 +18,7 @@ import shlex
 import shutil
 import subprocess
 import sys
+import tempfile
 import tomllib
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -32,8 +33,8 @@ import typer
 from markdown.extensions.toc import slugify
 
 from gaintune.cli import app, main
-from sim.controllers import CONTROLLERS
-from tuner.optimizers import OPTIMIZERS
+from gaintune.sim.controllers import CONTROLLERS
+from gaintune.tuner.optimizers import OPTIMIZERS
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -168,6 +169,16 @@ def check_gaintune(command: Command, capsys: pytest.CaptureFixture[str]) -> None
         assert main(list(command.argv[1:])) == 0, str(command)
         assert "Usage" in capsys.readouterr().out
         return
+    if command.key == ("gaintune", "studies"):  # cheap: runs for real, in a scratch folder
+        with tempfile.TemporaryDirectory() as scratch:
+            cwd = Path.cwd()
+            os.chdir(scratch)
+            try:
+                assert main(list(command.argv[1:])) == 0, str(command)
+            finally:
+                os.chdir(cwd)
+        assert "examples/quick" in capsys.readouterr().out
+        return
     assert command.key in PARSED_ONLY, f"{command}: run it here or list it in PARSED_ONLY"
     gaintune_context(command.argv)
     check_gaintune_values(command)
@@ -279,8 +290,8 @@ NEEDS_A_RESULT = ("/result", "/gains.yaml", "/responses", "/ros2_control.yaml")
 def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Service]:
     from fastapi.testclient import TestClient
 
-    from api.main import create_app
-    from api.settings import Settings
+    from gaintune.api.main import create_app
+    from gaintune.api.settings import Settings
 
     data = tmp_path_factory.mktemp("docs-service")
     settings = Settings(data_dir=data, db_url=f"sqlite:///{data / 'jobs.sqlite'}")
@@ -503,7 +514,7 @@ def test_the_readme_tour_runs(tmp_path: Path, capsys: pytest.CaptureFixture[str]
 def test_the_identification_example_runs(tmp_path: Path) -> None:
     """docs/identification.md's worked example, exactly as shown, on a copy of its folder
     (its step 3 writes scenarios/calibrated.yaml, which the repository ships)."""
-    example = ROOT / "studies" / "examples" / "identify"
+    example = (ROOT / "studies" / "examples" / "identify").resolve()  # `cd` resolves the link
     shutil.copytree(example, tmp_path / "identify")
     shown = commands_of(DOCS / "identification.md")
     start = next(i for i, c in enumerate(shown) if c.argv == ("cd", "studies/examples/identify"))

@@ -6,9 +6,9 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from sim.feasibility import torque_budget
-from sim.robot import load_model
-from sim.scenario import load_scenario
+from gaintune.sim.feasibility import torque_budget
+from gaintune.sim.robot import load_model
+from gaintune.sim.scenario import load_scenario
 from tests.conftest import SCENARIOS
 
 

@@ -12,12 +12,12 @@ import yaml
 from typer.testing import CliRunner
 
 from gaintune.cli import app
-from ident.excitation import KINDS, ExcitationError, make_plan
-from ident.fit import FitError, identify
-from ident.log import LogError, RobotLog, read_log
-from ident.synthetic import synthetic_log
-from sim.runner import simulate
-from sim.scenario import Scenario, load_scenario, scenario_from_mapping
+from gaintune.ident.excitation import KINDS, ExcitationError, make_plan
+from gaintune.ident.fit import FitError, identify
+from gaintune.ident.log import LogError, RobotLog, read_log
+from gaintune.ident.synthetic import synthetic_log
+from gaintune.sim.runner import simulate
+from gaintune.sim.scenario import Scenario, load_scenario, scenario_from_mapping
 from tests.robots.two_link import TwoLink
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "studies" / "examples" / "identify"
@@ -147,7 +147,7 @@ def test_at_a_noisier_snr_the_intervals_widen_and_hold_the_truth(base: Scenario)
 def test_gains_tuned_on_the_calibrated_model_score_as_well_on_the_truth(base: Scenario) -> None:
     """Within 5 % of gains tuned on the true plant, both scored on the truth; the
     uncalibrated model's gains for comparison."""
-    from tuner.loop import TuneSpec, run_tuning
+    from gaintune.tuner.loop import TuneSpec, run_tuning
 
     truth, _ = _truth(base, np.random.default_rng(11))
     plan = make_plan(base, "multisine", 0.2, BAND_HZ, 4.0, "pid", ROBOT_GAINS)
@@ -340,8 +340,8 @@ TORQUE_FIT = ["coulomb", "viscous", "inertia_scale", "payload_mass"]
 def test_a_torque_log_is_fitted_by_inverse_dynamics(base: Scenario, draw: int, kind: str) -> None:
     """The applied torque and the angle, from hidden parameters at the paper's SNR: each
     within 5 % by the regression (no simulation; the delay and actuator cannot be)."""
-    from ident.regression import identify_torque
-    from ident.synthetic import synthetic_torque_log
+    from gaintune.ident.regression import identify_torque
+    from gaintune.ident.synthetic import synthetic_torque_log
 
     ideal = base.replace(actuator="ideal")
     truth, hidden = _truth(ideal, np.random.default_rng(draw))
@@ -359,7 +359,7 @@ def test_a_torque_log_is_fitted_by_inverse_dynamics(base: Scenario, draw: int, k
 
 
 def test_a_torque_log_through_the_command_line(tmp_path: Path, base: Scenario) -> None:
-    from ident.synthetic import synthetic_torque_log
+    from gaintune.ident.synthetic import synthetic_torque_log
 
     ideal = base.replace(actuator="ideal")
     truth, _ = _truth(ideal, np.random.default_rng(4))

@@ -2,9 +2,9 @@
 share one cache folder, an edit to a file no kernel reaches compiles nothing, an edit
 to one controller recompiles that controller's kernels only.
 
-The checkouts are copies of `sim/` in temporary folders, each imported by a child process
-of its own. What was compiled is read from numba's own record (the kernel dispatcher's
-`stats.cache_hits` and `stats.cache_misses`), not from a time.
+The checkouts are copies of the `gaintune` package in temporary folders, each imported
+by a child process of its own. What was compiled is read from numba's own record (the
+kernel dispatcher's `stats.cache_hits` and `stats.cache_misses`), not from a time.
 """
 
 from __future__ import annotations
@@ -21,9 +21,10 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 FINGERPRINTS = """
-import json, sim
-from sim.controllers import CONTROLLERS
-from sim.runner import kernel_for
+import json
+import gaintune.sim as sim
+from gaintune.sim.controllers import CONTROLLERS
+from gaintune.sim.runner import kernel_for
 kernels = {name: kernel_for(spec) for name, spec in CONTROLLERS.items()}
 print(json.dumps({
     "sim": sim.__file__,
@@ -32,10 +33,11 @@ print(json.dumps({
 """
 
 RUN_PID = """
-import json, sim
-from sim.controllers import get_controller
-from sim.runner import kernel_for, simulate
-from sim.scenario import Scenario
+import json
+import gaintune.sim as sim
+from gaintune.sim.controllers import get_controller
+from gaintune.sim.runner import kernel_for, simulate
+from gaintune.sim.scenario import Scenario
 simulate(Scenario(duration_s=0.01), "pid", None)
 stats = kernel_for(get_controller("pid")).stats
 print(json.dumps({
@@ -47,9 +49,10 @@ print(json.dumps({
 
 
 def checkout(parent: Path) -> Path:
-    """A copy of the simulator's sources at another path (without compiled files)."""
+    """A copy of the package's sources at another path (without compiled files)."""
     tree = parent / "checkout"
-    shutil.copytree(ROOT / "sim", tree / "sim", ignore=shutil.ignore_patterns("__pycache__"))
+    ignored = shutil.ignore_patterns("__pycache__", "studies")
+    shutil.copytree(ROOT / "gaintune", tree / "gaintune", ignore=ignored)
     return tree
 
 
@@ -76,13 +79,13 @@ def test_fingerprints_ignore_the_path_and_follow_the_files_each_kernel_reaches(
     first = child(a, FINGERPRINTS, cache)["fingerprints"]
     assert child(b, FINGERPRINTS, cache)["fingerprints"] == first
     assert isinstance(first, dict) and len(set(first.values())) == len(first)
-    append_comment(b / "sim" / "urdf.py")  # no kernel reaches the URDF checks
+    append_comment(b / "gaintune" / "sim" / "urdf.py")  # no kernel reaches the URDF checks
     assert child(b, FINGERPRINTS, cache)["fingerprints"] == first
-    append_comment(b / "sim" / "controllers" / "smc.py")
+    append_comment(b / "gaintune" / "sim" / "controllers" / "smc.py")
     after = child(b, FINGERPRINTS, cache)["fingerprints"]
     assert isinstance(after, dict)
     assert [name for name in first if after[name] != first[name]] == ["smc"]
-    append_comment(b / "sim" / "loop.py")  # the control stage every kernel inlines
+    append_comment(b / "gaintune" / "sim" / "loop.py")  # the control stage every kernel inlines
     shared = child(b, FINGERPRINTS, cache)["fingerprints"]
     assert isinstance(shared, dict)
     assert all(shared[name] != after[name] for name in first)
@@ -95,10 +98,10 @@ def test_a_second_checkout_loads_the_kernels_the_first_compiled(tmp_path: Path) 
     cache = tmp_path / "cache"
     assert child(a, RUN_PID, cache) | {"sim": None} == {"sim": None, "hits": 0, "misses": 1}
     assert child(b, RUN_PID, cache) | {"sim": None} == {"sim": None, "hits": 1, "misses": 0}
-    append_comment(b / "sim" / "urdf.py")
-    append_comment(b / "sim" / "controllers" / "dosmc.py")
+    append_comment(b / "gaintune" / "sim" / "urdf.py")
+    append_comment(b / "gaintune" / "sim" / "controllers" / "dosmc.py")
     assert child(b, RUN_PID, cache)["misses"] == 0  # neither reaches the PID kernel
-    append_comment(b / "sim" / "controllers" / "pid.py")
+    append_comment(b / "gaintune" / "sim" / "controllers" / "pid.py")
     assert child(b, RUN_PID, cache) | {"sim": None} == {"sim": None, "hits": 0, "misses": 1}
     # both versions' entries stay side by side: the first checkout still loads its own
     assert child(a, RUN_PID, cache)["misses"] == 0
@@ -139,9 +142,9 @@ def test_warmup_writes_the_entries_a_process_elsewhere_then_loads(tmp_path: Path
 def test_one_specialisation_per_kernel_whatever_the_batch_length_or_recording() -> None:
     """Batch size, scenario length, recording, noise, delay and sub-steps are values, not
     types: a kernel compiles once for all of them."""
-    from sim.controllers import get_controller
-    from sim.runner import kernel_for, simulate
-    from sim.scenario import Scenario
+    from gaintune.sim.controllers import get_controller
+    from gaintune.sim.runner import kernel_for, simulate
+    from gaintune.sim.scenario import Scenario
 
     short = Scenario(duration_s=0.05)
     simulate(short, "pid", None)
@@ -151,8 +154,8 @@ def test_one_specialisation_per_kernel_whatever_the_batch_length_or_recording() 
 
 
 def test_the_parallel_build_estimates_joint_and_arm_studies() -> None:
-    from sim.compiling import TYPICAL_COMPILE_S
-    from sim.warmup import typical_seconds
+    from gaintune.sim.compiling import TYPICAL_COMPILE_S
+    from gaintune.sim.warmup import typical_seconds
 
     joint = [("pid", "joint"), ("smc", "joint"), ("dosmc", "joint")]
     assert typical_seconds(joint, 2) == 2 * typical_seconds(joint[:1], 1)
@@ -163,7 +166,7 @@ def test_the_parallel_build_estimates_joint_and_arm_studies() -> None:
 def test_only_constants_go_into_a_fingerprint_by_value() -> None:
     """A tuple counts by its repr only when all it holds is constant: the repr of a
     function or an object names its address, which differs in every process."""
-    from sim.cache import _constant_bytes
+    from gaintune.sim.cache import _constant_bytes
 
     assert _constant_bytes((16, (2.5, "a"))) == repr((16, (2.5, "a"))).encode()
     assert _constant_bytes((16, object())) is None

@@ -10,15 +10,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim.arm import arm_plant_of
-from sim.blocks import metrics_options
-from sim.cache import configure_kernel_cache, source_hash
-from sim.controllers import CONTROLLERS, get_controller
-from sim.lanes import LANES, Layout, lane_plan, mark_lanes_share
-from sim.metrics import tracking_metrics
-from sim.plant import joint_plant_of
-from sim.runner import simulate
-from sim.scenario import Scenario, load_scenario
+from gaintune.sim.arm import arm_plant_of
+from gaintune.sim.blocks import metrics_options
+from gaintune.sim.cache import configure_kernel_cache, source_hash
+from gaintune.sim.controllers import CONTROLLERS, get_controller
+from gaintune.sim.lanes import LANES, Layout, lane_plan, mark_lanes_share
+from gaintune.sim.metrics import tracking_metrics
+from gaintune.sim.plant import joint_plant_of
+from gaintune.sim.runner import simulate
+from gaintune.sim.scenario import Scenario, load_scenario
 from tests.conftest import ROOT, SCENARIOS, VERTICAL_HOME
 
 
@@ -177,7 +177,7 @@ def test_a_failed_run_records_nothing_after_it_failed(quiet_step: Scenario) -> N
 
 def test_importing_the_simulator_writes_nothing(tmp_path: Path) -> None:
     cache = tmp_path / "cache"
-    code = "import sim.runner, tuner.loop, api.main; print('imported')"
+    code = "import gaintune.sim.runner, gaintune.tuner.loop, gaintune.api.main; print('imported')"
     env = {**os.environ, "GAINTUNE_CACHE_DIR": str(cache)}
     out = subprocess.run(
         [sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True
@@ -189,11 +189,11 @@ def test_importing_the_simulator_writes_nothing(tmp_path: Path) -> None:
 def test_the_program_chooses_the_kernel_cache_root(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import sim.cache
+    import gaintune.sim.cache
 
-    monkeypatch.setattr(sim.cache, "_chosen", [])  # the rest of the session keeps its own
+    monkeypatch.setattr(gaintune.sim.cache, "_chosen", [])  # the rest of the session keeps its own
     assert configure_kernel_cache(tmp_path) == tmp_path
-    assert sim.cache.kernel_cache_root() == tmp_path
+    assert gaintune.sim.cache.kernel_cache_root() == tmp_path
     assert len(source_hash()) == 16
 
 

@@ -6,7 +6,7 @@ import control
 import numpy as np
 import pytest
 
-from sim.metrics import (
+from gaintune.sim.metrics import (
     MetricsOptions,
     edges_of_recording,
     metrics_of_recording,

@@ -11,14 +11,14 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.signal import cont2discrete, lsim
 
-from sim import actuators, robot
-from sim.controllers import ControllerSpec, Gain
-from sim.controllers._base import Nominal, Sensed
-from sim.kernel import interpolate_periodic
-from sim.lanes import Layout
-from sim.plant import joint_plant_of
-from sim.runner import simulate
-from sim.scenario import Scenario
+from gaintune.sim import actuators, robot
+from gaintune.sim.controllers import ControllerSpec, Gain
+from gaintune.sim.controllers._base import Nominal, Sensed
+from gaintune.sim.kernel import interpolate_periodic
+from gaintune.sim.lanes import Layout
+from gaintune.sim.plant import joint_plant_of
+from gaintune.sim.runner import simulate
+from gaintune.sim.scenario import Scenario
 
 HOME = np.array([0.3, -1.2, 0.4, -0.8, 1.1, 0.2])
 

@@ -12,10 +12,10 @@ import math
 
 import pytest
 
-from sim.actuators import two_mass
-from sim.plant import joint_plant_of
-from sim.runner import simulate
-from sim.scenario import Scenario, ScenarioError, scenario_from_mapping
+from gaintune.sim.actuators import two_mass
+from gaintune.sim.plant import joint_plant_of
+from gaintune.sim.runner import simulate
+from gaintune.sim.scenario import Scenario, ScenarioError, scenario_from_mapping
 
 KP, KD = 1000.0, 100.0
 PD = {"kp": KP, "kd": KD, "ki": 0.1, "i_clamp_nm": 0.0, "derivative_filter_s": 0.0}

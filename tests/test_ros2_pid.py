@@ -14,12 +14,12 @@ import pytest
 import yaml
 
 from gaintune.cli import main
-from sim.controllers import get_controller
-from sim.controllers._base import Nominal, Sensed
-from sim.controllers.ros2_pid import EPSILON, STRATEGIES
-from sim.lanes import LANES, lane_plan
-from sim.runner import simulate
-from sim.scenario import Scenario
+from gaintune.sim.controllers import get_controller
+from gaintune.sim.controllers._base import Nominal, Sensed
+from gaintune.sim.controllers.ros2_pid import EPSILON, STRATEGIES
+from gaintune.sim.lanes import LANES, lane_plan
+from gaintune.sim.runner import simulate
+from gaintune.sim.scenario import Scenario
 
 SPEC = get_controller("ros2_pid")
 TAU_MAX = 30.0

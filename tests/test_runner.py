@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim.controllers import GainError, get_controller
-from sim.robot import RobotError
-from sim.runner import simulate
-from sim.scenario import Scenario, ScenarioError, load_scenario, scenario_from_mapping
+from gaintune.sim.controllers import GainError, get_controller
+from gaintune.sim.robot import RobotError
+from gaintune.sim.runner import simulate
+from gaintune.sim.scenario import Scenario, ScenarioError, load_scenario, scenario_from_mapping
 from tests.conftest import SCENARIOS
 
 
@@ -42,7 +42,7 @@ def test_same_seed_same_result_and_other_seed_other_noise(nominal_step: Scenario
 
 def test_noise_level_follows_the_snr(nominal_step: Scenario) -> None:
     """SNR relative to the power of the reference (relative to home, as scenarios state it)."""
-    from sim.plant import joint_plant_of
+    from gaintune.sim.plant import joint_plant_of
 
     sc = nominal_step.replace(noise={"position_snr_db": 40.0, "velocity_snr_db": 20.0, "seed": 1})
     plant = joint_plant_of(sc).inputs
@@ -136,7 +136,7 @@ def test_stale_kernel_caches_are_pruned_and_the_used_ones_kept(tmp_path: Path) -
     import os
     import time
 
-    from sim.cache import prune_stale_caches
+    from gaintune.sim.cache import prune_stale_caches
 
     used, fresh, stale = (tmp_path / name for name in ("used", "fresh", "stale"))
     for folder in (used, fresh, stale):

@@ -13,11 +13,11 @@ import yaml
 from typer.testing import CliRunner
 
 from gaintune.cli import app
-from sim import robot
-from sim.plant import joint_plant_of
-from sim.runner import simulate
-from sim.scenario import UrdfRobot, load_scenario, scenario_from_mapping
-from sim.urdf import MAX_URDF_BYTES, UrdfError, check_urdf, sha256_of
+from gaintune.sim import robot
+from gaintune.sim.plant import joint_plant_of
+from gaintune.sim.runner import simulate
+from gaintune.sim.scenario import UrdfRobot, load_scenario, scenario_from_mapping
+from gaintune.sim.urdf import MAX_URDF_BYTES, UrdfError, check_urdf, sha256_of
 from tests.robots.two_link import TwoLink
 
 ARM = TwoLink()
@@ -200,7 +200,7 @@ def _literal(text: str) -> str:
 def test_a_tuned_pid_on_the_urdf_arm_tracks_a_step(urdf: Path) -> None:
     """End to end on the user's robot: the default gains are not for this arm, tuned
     ones settle the elbow within a degree."""
-    from tuner.study import study_from_mapping
+    from gaintune.tuner.study import study_from_mapping
 
     study = study_from_mapping(
         {
@@ -223,7 +223,7 @@ def test_a_tuned_pid_on_the_urdf_arm_tracks_a_step(urdf: Path) -> None:
         "test",
         urdf.parent,
     )
-    from tuner.loop import run_tuning
+    from gaintune.tuner.loop import run_tuning
 
     result = run_tuning(study.tune_spec("pid"))
     metrics = result.scenario_metrics["step"]

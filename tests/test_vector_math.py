@@ -9,8 +9,8 @@ import numba as nb
 import numpy as np
 import pytest
 
-from sim import vector_math
-from sim.controllers import dosmc
+from gaintune.sim import vector_math
+from gaintune.sim.controllers import dosmc
 
 ULP_TOLERANCE = 4  # glibc's documented bound for libmvec's exp (3 against libm measured)
 

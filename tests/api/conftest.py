@@ -13,11 +13,11 @@ import httpx
 import pytest
 from fastapi.testclient import TestClient
 
-from api.db import Database, upgrade_schema
-from api.launch import ServerProcess
-from api.main import create_app
-from api.settings import Settings
-from api.store import JobStore
+from gaintune.api.db import Database, upgrade_schema
+from gaintune.api.launch import ServerProcess
+from gaintune.api.main import create_app
+from gaintune.api.settings import Settings
+from gaintune.api.store import JobStore
 
 POSTGRES_ADMIN = os.environ.get(
     "GAINTUNE_TEST_POSTGRES", "postgresql+psycopg://127.0.0.1:5432/test"

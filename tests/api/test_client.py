@@ -16,7 +16,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from api.launch import start_server
+from gaintune.api.launch import ServerProcess, start_server
 from gaintune.client import Client, ServiceError
 from tests.api.conftest import wait_for
 from tests.conftest import ROOT
@@ -118,6 +118,26 @@ def test_submit_wait_jobs_and_download_against_a_real_server(tmp_path: Path) -> 
         server.stop()
 
 
+def where_it_stood(
+    server: ServerProcess, job_id: str, servers: list[ServerProcess], waited: str
+) -> str:
+    """The job as the server has it, what `wait` printed and the end of each server's log."""
+    try:
+        with server.client() as client:
+            job = client.get(f"/jobs/{job_id}").json()
+        job.pop("history", None)
+        state = json.dumps(job)
+    except httpx.HTTPError as e:
+        state = f"the server did not answer: {e!r}"
+    logs = []
+    for s in servers:  # the requests' lines are the polls: the rest says what happened
+        lines = [line for line in s.log_path.read_text().splitlines() if '"request"' not in line]
+        logs.append(f"--- {s.log_path}:\n" + "\n".join(lines[-40:]))
+    return "\n".join(
+        [f"`wait` did not return; the job: {state}", f"`wait`: {waited[-2000:]}", *logs]
+    )
+
+
 @pytest.mark.slow
 def test_wait_follows_a_job_through_a_server_restart(tmp_path: Path) -> None:
     data = tmp_path / "serve"
@@ -161,7 +181,12 @@ def test_wait_follows_a_job_through_a_server_restart(tmp_path: Path) -> None:
     time.sleep(1.0)
     second = start_server(data, workers=1, port=port)
     try:
-        _, errors = waiting.communicate(timeout=240)
+        try:
+            _, errors = waiting.communicate(timeout=240)
+        except subprocess.TimeoutExpired:  # say where it stood, not only that it timed out
+            waiting.kill()
+            output, errors = waiting.communicate()
+            pytest.fail(where_it_stood(second, job_id, [first, second], output + errors))
         assert waiting.returncode == 0, errors
         with second.client() as client:
             job = wait_for(client, job_id, {"succeeded", "failed"})

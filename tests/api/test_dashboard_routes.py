@@ -17,13 +17,13 @@ import pytest
 import yaml
 from fastapi.testclient import TestClient
 
-from api.main import create_app
-from api.schemas import WeightsOverride
-from api.settings import Settings
-from api.worker import Worker
-from sim.objective import ObjectiveWeights
-from sim.runner import simulate
-from sim.scenario import scenario_from_mapping
+from gaintune.api.main import create_app
+from gaintune.api.schemas import WeightsOverride
+from gaintune.api.settings import Settings
+from gaintune.api.worker import Worker
+from gaintune.sim.objective import ObjectiveWeights
+from gaintune.sim.runner import simulate
+from gaintune.sim.scenario import scenario_from_mapping
 
 ROOT = Path(__file__).resolve().parents[2]
 STEP = {"name": "step", "duration_s": 0.4, "reference": {"kind": "step", "amplitude_rad": 0.2}}
@@ -182,7 +182,7 @@ def test_the_pages_and_their_scripts_are_served_from_the_package(client: TestCli
     for script in ("common.js", "charts.js", "jobs.js", "job.js", "compare.js", "submit.js"):
         served = client.get(f"/ui/static/{script}")
         assert served.status_code == 200
-        assert served.text == (ROOT / "api/dashboard/static" / script).read_text()
+        assert served.text == (ROOT / "gaintune/api/dashboard/static" / script).read_text()
     plotly = client.get("/ui/vendor/plotly.min.js")
     assert plotly.status_code == 200 and plotly.text.lstrip().startswith("/**\n* plotly.js v")
     assert client.get("/ui/static/../main.py").status_code == 404

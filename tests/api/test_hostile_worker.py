@@ -20,10 +20,10 @@ from pathlib import Path
 
 import pytest
 
-from api.db import Database
-from api.launch import ServerProcess, start_server
-from api.models import Job, JobState
-from api.store import JobStore
+from gaintune.api.db import Database
+from gaintune.api.launch import ServerProcess, start_server
+from gaintune.api.models import Job, JobState
+from gaintune.api.store import JobStore
 from tests.api.conftest import wait_for
 
 pytestmark = [

@@ -6,10 +6,10 @@ from __future__ import annotations
 import yaml
 from fastapi.testclient import TestClient
 
-from api.models import JobState
-from api.settings import Settings
-from api.store import JobStore
-from api.worker import Worker
+from gaintune.api.models import JobState
+from gaintune.api.settings import Settings
+from gaintune.api.store import JobStore
+from gaintune.api.worker import Worker
 from tests.tuner.test_joints import ARM, JOINTS
 
 

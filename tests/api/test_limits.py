@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from api.limits import TokenBuckets, address_key
+from gaintune.api.limits import TokenBuckets, address_key
 
 
 class Clock:

@@ -10,11 +10,11 @@ import pytest
 import yaml
 from fastapi.testclient import TestClient
 
-from api.launch import start_server
-from api.models import JobState
-from api.settings import Settings
-from api.store import JobStore
-from api.worker import Worker
+from gaintune.api.launch import start_server
+from gaintune.api.models import JobState
+from gaintune.api.settings import Settings
+from gaintune.api.store import JobStore
+from gaintune.api.worker import Worker
 from tests.api.conftest import wait_for
 from tests.robots.two_link import TwoLink
 from tests.test_urdf import HOSTILE
@@ -117,7 +117,7 @@ def test_a_job_on_an_uploaded_robot_is_tuned_by_a_worker(
 
 
 def test_the_upload_needs_the_token_when_one_is_set(settings: Settings) -> None:
-    from api.main import create_app
+    from gaintune.api.main import create_app
 
     guarded = settings.model_copy(update={"api_token": "s3cret"})
     with TestClient(create_app(guarded)) as c:

@@ -14,10 +14,10 @@ import pytest
 import yaml
 from fastapi.testclient import TestClient
 
-from api.main import create_app
-from api.routes.jobs import MAX_OFFSET
-from api.settings import Settings
-from api.worker import Worker
+from gaintune.api.main import create_app
+from gaintune.api.routes.jobs import MAX_OFFSET
+from gaintune.api.settings import Settings
+from gaintune.api.worker import Worker
 
 TINY_JOB = {
     "controller": "pid",
@@ -224,7 +224,7 @@ def test_every_answer_carries_a_request_id_and_logs_are_json_lines(
 ) -> None:
     import logging
 
-    from api.observability import JsonLogFormatter
+    from gaintune.api.observability import JsonLogFormatter
 
     given = client.get("/healthz", headers={"X-Request-ID": "trace-42"})
     assert given.headers["x-request-id"] == "trace-42"
@@ -311,10 +311,10 @@ def test_a_local_robust_study_is_tuned_on_the_server_as_it_would_be_locally(
 ) -> None:
     """`gaintune submit my_study.yaml` sends the matrix unexpanded, the constraints, the
     validation scenarios and the survival definition; the server builds the same run."""
-    from api.schemas import JobCreate
-    from api.specs import build_spec
+    from gaintune.api.schemas import JobCreate
+    from gaintune.api.specs import build_spec
     from gaintune.remote_commands import study_request
-    from tuner.study import load_study
+    from gaintune.tuner.study import load_study
 
     (tmp_path / "base.yaml").write_text(yaml.safe_dump({"duration_s": 0.3}))
     study = tmp_path / "robust.yaml"

@@ -13,14 +13,14 @@ from pathlib import Path
 import httpx
 import pytest
 
-from api.launch import start_server
-from api.schemas import JobCreate
-from api.specs import build_spec
-from sim.runner import simulate
+from gaintune.api.launch import start_server
+from gaintune.api.schemas import JobCreate
+from gaintune.api.specs import build_spec
+from gaintune.sim.runner import simulate
+from gaintune.tuner.export import read_best_gains
+from gaintune.tuner.loop import run_tuning
 from tests.api.conftest import Server, wait_for
 from tests.conftest import ROOT
-from tuner.export import read_best_gains
-from tuner.loop import run_tuning
 
 pytestmark = pytest.mark.slow
 

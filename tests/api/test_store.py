@@ -7,8 +7,8 @@ import time
 
 import pytest
 
-from api.models import JobState
-from api.store import (
+from gaintune.api.models import JobState
+from gaintune.api.store import (
     IdempotencyConflictError,
     JobNotFoundError,
     JobStateError,
@@ -17,7 +17,7 @@ from api.store import (
     Progress,
     QuotaExceededError,
 )
-from sim.errors import InputError
+from gaintune.sim.errors import InputError
 
 
 def submit(store: JobStore, n: int = 1) -> list[str]:
@@ -177,7 +177,7 @@ def test_finished_jobs_are_deleted_and_pruned_by_age_never_live_ones(store: JobS
 
     from sqlalchemy import update
 
-    from api.models import Job
+    from gaintune.api.models import Job
 
     old, recent, live = submit(store, 3)
     for job_id in (old, recent):

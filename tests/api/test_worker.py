@@ -10,14 +10,14 @@ from pathlib import Path
 import pytest
 from sqlalchemy import update
 
-from api.db import Database, upgrade_schema
-from api.models import JobState
-from api.schemas import JobCreate
-from api.settings import Settings
-from api.specs import build_spec
-from api.store import JobStore, LeaseLostError, Progress
-from api.worker import Worker
-from tuner.loop import run_tuning
+from gaintune.api.db import Database, upgrade_schema
+from gaintune.api.models import JobState
+from gaintune.api.schemas import JobCreate
+from gaintune.api.settings import Settings
+from gaintune.api.specs import build_spec
+from gaintune.api.store import JobStore, LeaseLostError, Progress
+from gaintune.api.worker import Worker
+from gaintune.tuner.loop import run_tuning
 
 REQUEST = {
     "controller": "pid",
@@ -134,8 +134,8 @@ def test_a_worker_whose_lease_was_taken_over_leaves_inside_the_iteration(
     candidates simulated)."""
     import threading
 
-    import tuner.executor
-    from api.models import Job
+    import gaintune.tuner.executor
+    from gaintune.api.models import Job
 
     url = f"sqlite:///{tmp_path / 'jobs.sqlite'}"
     upgrade_schema(url)
@@ -144,7 +144,7 @@ def test_a_worker_whose_lease_was_taken_over_leaves_inside_the_iteration(
     settings = Settings(db_url=url, data_dir=tmp_path, heartbeat_seconds=0.05)
     worker = Worker(settings, "w")
     assert store.claim("w", 30, 3) is not None
-    monkeypatch.setattr(tuner.executor, "interruptible_chunk_steps", lambda work: 1)
+    monkeypatch.setattr(gaintune.tuner.executor, "interruptible_chunk_steps", lambda work: 1)
     refused = threading.Event()
     heartbeat = JobStore.heartbeat
 
@@ -157,7 +157,7 @@ def test_a_worker_whose_lease_was_taken_over_leaves_inside_the_iteration(
 
     monkeypatch.setattr(JobStore, "heartbeat", watched)
     ran: list[int] = []
-    score_chunk = tuner.executor.score_chunk
+    score_chunk = gaintune.tuner.executor.score_chunk
 
     def first_chunk_taken_over(*args: object) -> object:
         ran.append(len(args[2]))  # type: ignore[arg-type]  # the chunk's candidates
@@ -167,7 +167,7 @@ def test_a_worker_whose_lease_was_taken_over_leaves_inside_the_iteration(
             assert refused.wait(30), "no heartbeat noticed the takeover"
         return score_chunk(*args)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(tuner.executor, "score_chunk", first_chunk_taken_over)
+    monkeypatch.setattr(gaintune.tuner.executor, "score_chunk", first_chunk_taken_over)
     worker.process(store.get(job.id))
     assert ran == [16]
     left = store.get(job.id)

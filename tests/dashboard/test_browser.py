@@ -16,7 +16,7 @@ from urllib.parse import unquote, urlparse
 import httpx
 import pytest
 
-from api.launch import ServerProcess, start_server
+from gaintune.api.launch import ServerProcess, start_server
 from tests.api.conftest import wait_for
 from tests.dashboard.conftest import screenshot
 

@@ -9,7 +9,7 @@ from typing import Any
 
 import pytest
 
-from api.launch import ServerProcess, start_server
+from gaintune.api.launch import ServerProcess, start_server
 from tests.robots.two_link import TwoLink
 
 HOSTILE_URDF = (

@@ -10,13 +10,13 @@ from typing import Any
 import numpy as np
 import pytest
 
-import tuner.evaluate
-import tuner.executor
+import gaintune.tuner.evaluate
+import gaintune.tuner.executor
+from gaintune.tuner.constraints import INFEASIBLE, ranked
+from gaintune.tuner.loop import run_tuning
+from gaintune.tuner.optimizers import get_optimizer
+from gaintune.tuner.study import StudyError
 from tests.tuner.test_tuning import tiny
-from tuner.constraints import INFEASIBLE, ranked
-from tuner.loop import run_tuning
-from tuner.optimizers import get_optimizer
-from tuner.study import StudyError
 
 ENGINES = ["pso", "tpe", "cmaes", "gp", "nsga2"]
 
@@ -113,14 +113,14 @@ def test_bad_constraints_name_the_constraint(constraints: dict[str, Any], messag
 
 def test_validation_scenarios_never_reach_the_optimiser(monkeypatch: pytest.MonkeyPatch) -> None:
     calls: Counter[str] = Counter()
-    real = tuner.evaluate.simulate
+    real = gaintune.tuner.evaluate.simulate
 
     def counting(scenario: Any, *args: Any, **kwargs: Any) -> Any:
         calls[scenario.name] += 1
         return real(scenario, *args, **kwargs)
 
-    monkeypatch.setattr(tuner.evaluate, "simulate", counting)  # the best gains, held out
-    monkeypatch.setattr(tuner.executor, "simulate", counting)  # the iterations' chunks
+    monkeypatch.setattr(gaintune.tuner.evaluate, "simulate", counting)  # the best gains, held out
+    monkeypatch.setattr(gaintune.tuner.executor, "simulate", counting)  # the iterations' chunks
     study = tiny(
         optimizer={"name": "pso", "particles": 4, "iterations": 3},
         validation=[{"name": "held-out", "duration_s": 1.0, "control_delay_steps": 1}],

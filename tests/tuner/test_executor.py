@@ -22,12 +22,12 @@ from typing import Any
 import numpy as np
 import pytest
 
-import tuner.executor
-from api.launch import free_port
-from sim.controllers import get_controller
-from sim.errors import InputError
-from tuner.evaluate import Evaluation, Evaluator
-from tuner.executor import (
+import gaintune.tuner.executor
+from gaintune.api.launch import free_port
+from gaintune.sim.controllers import get_controller
+from gaintune.sim.errors import InputError
+from gaintune.tuner.evaluate import Evaluation, Evaluator
+from gaintune.tuner.executor import (
     LANES,
     DaskExecutor,
     ExecutorConfig,
@@ -38,10 +38,10 @@ from tuner.executor import (
     dask_config,
     plan_chunks,
 )
-from tuner.loop import TuneResult, TuneSpec, run_tuning
-from tuner.robustness import Survival
-from tuner.space import search_space
-from tuner.study import StudyError, study_from_mapping
+from gaintune.tuner.loop import TuneResult, TuneSpec, run_tuning
+from gaintune.tuner.robustness import Survival
+from gaintune.tuner.space import search_space
+from gaintune.tuner.study import StudyError, study_from_mapping
 
 ROOT = Path(__file__).resolve().parents[2]
 NOISY_STEP = {
@@ -126,13 +126,13 @@ def test_an_interrupt_after_the_first_chunk_runs_no_other_chunk(
     """The local executor asks before every chunk; the answer True stops the iteration
     there, so no chunk after it runs, and asked nothing the scores are the one batch's."""
     ran: list[int] = []
-    score_chunk = tuner.executor.score_chunk
+    score_chunk = gaintune.tuner.executor.score_chunk
 
     def counted(*args: Any) -> Any:
         ran.append(len(args[2]))  # the chunk's candidates
         return score_chunk(*args)
 
-    monkeypatch.setattr(tuner.executor, "score_chunk", counted)
+    monkeypatch.setattr(gaintune.tuner.executor, "score_chunk", counted)
     chunked = evaluator(LocalExecutor(chunk_steps=9_000))
     unit = points(37, chunked.space.dims)
     work = Work("dosmc", chunked.scenarios, unit, chunked.weights, chunked.constraints, Survival())
@@ -152,16 +152,16 @@ def test_an_interruptible_batch_is_cut_into_chunks_of_whole_lanes_for_each_threa
     """Without `chunk_steps`, an interrupt is asked every INTERRUPT_CHUNK_STEPS control
     steps a thread, however many candidates an iteration has, and each slice of a
     scenario keeps every kernel thread busy (LANES candidates each)."""
-    from sim.parallel import kernel_threads
+    from gaintune.sim.parallel import kernel_threads
 
-    monkeypatch.setattr(tuner.executor, "INTERRUPT_CHUNK_STEPS", 1_000)
+    monkeypatch.setattr(gaintune.tuner.executor, "INTERRUPT_CHUNK_STEPS", 1_000)
     asked: list[int] = []
     whole = evaluator(LocalExecutor())
     unit = points(200, whole.space.dims)
     reference = whole.evaluate(unit)
     assert_same(whole.evaluate(unit, interrupt=lambda: bool(asked.append(1))), reference)
     work = Work("dosmc", whole.scenarios, unit, whole.weights, whole.constraints, Survival())
-    chunks = plan_chunks(work, tuner.executor.interruptible_chunk_steps(work))
+    chunks = plan_chunks(work, gaintune.tuner.executor.interruptible_chunk_steps(work))
     assert len(asked) == len(chunks) > 2
     for chunk in chunks:
         width = chunk.stop - chunk.start
@@ -170,7 +170,7 @@ def test_an_interruptible_batch_is_cut_into_chunks_of_whole_lanes_for_each_threa
 
 def test_interruptible_chunks_are_measured_in_physics_steps() -> None:
     """Ten physics substeps a control step: chunks of a tenth of the control steps."""
-    from sim.scenario import Scenario
+    from gaintune.sim.scenario import Scenario
 
     def chunk_steps(substeps: int) -> int:
         scenario = Scenario(name="s", duration_s=0.1, physics_substeps=substeps)
@@ -182,7 +182,7 @@ def test_interruptible_chunks_are_measured_in_physics_steps() -> None:
             (),
             Survival(),
         )
-        return tuner.executor.interruptible_chunk_steps(work)
+        return gaintune.tuner.executor.interruptible_chunk_steps(work)
 
     assert chunk_steps(1) == 10 * chunk_steps(10)
 
@@ -260,15 +260,15 @@ def cluster() -> Iterator[Any]:
 
 
 def worker_chose_its_cache() -> bool:
-    import sim.cache
+    import gaintune.sim.cache
 
-    return bool(sim.cache._chosen)
+    return bool(gaintune.sim.cache._chosen)
 
 
 def kernels_built() -> int:
-    import sim.runner
+    import gaintune.sim.runner
 
-    return int(sim.runner.kernel_for.cache_info().misses)
+    return int(gaintune.sim.runner.kernel_for.cache_info().misses)
 
 
 def tuned(spec: TuneSpec, executor: ExecutorConfig | None = None) -> TuneResult:
@@ -378,11 +378,11 @@ def test_a_lost_scheduler_fails_the_attempt_and_the_queue_resumes_the_job(
     pytest.importorskip("distributed")
     from fastapi.testclient import TestClient
 
-    from api.main import create_app
-    from api.schemas import JobCreate
-    from api.settings import Settings
-    from api.specs import build_spec
-    from api.worker import Worker
+    from gaintune.api.main import create_app
+    from gaintune.api.schemas import JobCreate
+    from gaintune.api.settings import Settings
+    from gaintune.api.specs import build_spec
+    from gaintune.api.worker import Worker
 
     port = free_port()
     cluster = Scheduler(port)
@@ -437,9 +437,9 @@ def test_a_scheduler_that_never_answers_fails_the_job_once_its_attempts_are_spen
     pytest.importorskip("distributed")
     from fastapi.testclient import TestClient
 
-    from api.main import create_app
-    from api.settings import Settings
-    from api.worker import Worker
+    from gaintune.api.main import create_app
+    from gaintune.api.settings import Settings
+    from gaintune.api.worker import Worker
 
     address = f"tcp://127.0.0.1:{free_port()}"
     settings = Settings(

@@ -9,13 +9,18 @@ from typing import Any
 import numpy as np
 import pytest
 
-from sim.errors import InputError
-from sim.runner import simulate
-from sim.scenario import Scenario
-from tuner.checkpoint import MemoryCheckpoint
-from tuner.export import best_gain_document, dump_yaml, parse_best_gains, ros2_control_document
-from tuner.loop import TuneResult, TuneSpec, run_tuning
-from tuner.study import StudyError, study_from_mapping
+from gaintune.sim.errors import InputError
+from gaintune.sim.runner import simulate
+from gaintune.sim.scenario import Scenario
+from gaintune.tuner.checkpoint import MemoryCheckpoint
+from gaintune.tuner.export import (
+    best_gain_document,
+    dump_yaml,
+    parse_best_gains,
+    ros2_control_document,
+)
+from gaintune.tuner.loop import TuneResult, TuneSpec, run_tuning
+from gaintune.tuner.study import StudyError, study_from_mapping
 
 JOINTS = ["shoulder_lift_joint", "elbow_joint"]
 ARM = {
@@ -153,7 +158,7 @@ def per_joint_spec(**changes: Any) -> TuneSpec:
 def test_per_joint_gains_simulate_as_each_joint_holding_its_own() -> None:
     """(B, J, n_gains) in one batch against the same gains given as `fixed_gains` (one
     run per candidate), joint by joint to the bit."""
-    from sim.controllers import get_controller
+    from gaintune.sim.controllers import get_controller
 
     pid = get_controller("pid")
     rng = np.random.default_rng(0)

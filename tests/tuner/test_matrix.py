@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from tuner.matrix import MAX_MATRIX, Vary, combinations, cvar, matrix_size
-from tuner.study import StudyError, study_from_mapping
+from gaintune.tuner.matrix import MAX_MATRIX, Vary, combinations, cvar, matrix_size
+from gaintune.tuner.study import StudyError, study_from_mapping
 
 ROOT = Path(__file__).resolve().parents[2]
 STUDIES = ROOT / "studies" / "examples"

@@ -7,7 +7,7 @@ import pickle
 import numpy as np
 import pytest
 
-from tuner.optimizers import OPTIMIZERS, OptimizerError, get_optimizer
+from gaintune.tuner.optimizers import OPTIMIZERS, OptimizerError, get_optimizer
 
 TARGET = np.array([0.3, 0.7, 0.55])
 

@@ -14,9 +14,9 @@ import control as ct
 import numpy as np
 import pytest
 
-from sim.plant import joint_plant_of
-from sim.scenario import Scenario, scenario_from_mapping
-from tuner.robustness import (
+from gaintune.sim.plant import joint_plant_of
+from gaintune.sim.scenario import Scenario, scenario_from_mapping
+from gaintune.tuner.robustness import (
     Ranges,
     Survival,
     geometric_grid,

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sim.controllers import GainError, get_controller
-from tuner.space import GainOverride, search_space
+from gaintune.sim.controllers import GainError, get_controller
+from gaintune.tuner.space import GainOverride, search_space
 
 
 def test_unit_box_maps_onto_declared_bounds_and_back() -> None:

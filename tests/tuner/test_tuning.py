@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 import yaml
 
-import tuner.executor
-from sim.runner import simulate
+import gaintune.tuner.executor
+from gaintune.sim.runner import simulate
+from gaintune.tuner.checkpoint import CheckpointError, FileCheckpoint, MemoryCheckpoint
+from gaintune.tuner.export import read_best_gains, ros2_control_document, write_best_gains
+from gaintune.tuner.loop import IterationRecord, NothingTunedError, TuneSpec, run_tuning
+from gaintune.tuner.study import Study, StudyError, load_study, study_from_mapping
 from tests.conftest import ROOT
-from tuner.checkpoint import CheckpointError, FileCheckpoint, MemoryCheckpoint
-from tuner.export import read_best_gains, ros2_control_document, write_best_gains
-from tuner.loop import IterationRecord, NothingTunedError, TuneSpec, run_tuning
-from tuner.study import Study, StudyError, load_study, study_from_mapping
 
 STUDY = {
     "name": "tiny",
@@ -97,15 +97,15 @@ def test_an_interrupt_inside_an_iteration_abandons_it_and_the_resume_is_exact(
     """Interrupted after the first chunk of the third iteration: no other chunk of it
     runs, it is neither kept nor checkpointed, the result is the best of two iterations
     (without margins), and the resume ends exactly where an uninterrupted run does."""
-    monkeypatch.setattr(tuner.executor, "interruptible_chunk_steps", lambda work: 5_000)
+    monkeypatch.setattr(gaintune.tuner.executor, "interruptible_chunk_steps", lambda work: 5_000)
     ran: list[int] = []
-    score_chunk = tuner.executor.score_chunk
+    score_chunk = gaintune.tuner.executor.score_chunk
 
     def counted(*args: object) -> object:
         ran.append(1)
         return score_chunk(*args)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(tuner.executor, "score_chunk", counted)
+    monkeypatch.setattr(gaintune.tuner.executor, "score_chunk", counted)
     spec = tiny().tune_spec("pid", iterations=4, particles=40)  # 3 slices a scenario
     whole = run_tuning(spec, interrupt=lambda: False)  # in chunks, never interrupted
     chunks_per_iteration = len(ran) // 4
@@ -219,8 +219,8 @@ def test_spec_refuses_a_zero_budget() -> None:
     ids=lambda p: str(p.relative_to(ROOT / "studies")),
 )
 def test_every_shipped_study_and_scenario_file_loads(path: Path) -> None:
-    from sim.runner import check_scenario
-    from sim.scenario import load_scenario
+    from gaintune.sim.runner import check_scenario
+    from gaintune.sim.scenario import load_scenario
 
     if path.parent.name == "scenarios":
         check_scenario(load_scenario(path))
@@ -234,7 +234,7 @@ def test_a_checkpoint_of_the_dict_format_is_read_and_anything_else_refused(
 ) -> None:
     import pickle
 
-    from tuner.checkpoint import CheckpointError, FileCheckpoint, RunState
+    from gaintune.tuner.checkpoint import CheckpointError, FileCheckpoint, RunState
 
     state = {
         "fingerprint": "abc",

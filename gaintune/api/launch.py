@@ -1,0 +1,97 @@
+"""Start `gaintune serve` as a child process and wait until it answers (tests, benchmarks)."""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import httpx
+
+ROOT = Path(__file__).resolve().parents[2]  # the checkout (tests and benchmarks run from it)
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@dataclass
+class ServerProcess:
+    url: str
+    process: subprocess.Popen[bytes]
+    data_dir: Path
+    log_path: Path
+
+    def client(self, token: str | None = None) -> httpx.Client:
+        headers = {"Authorization": f"Bearer {token}"} if token else {}
+        return httpx.Client(base_url=self.url, timeout=30.0, headers=headers)
+
+    def kill(self) -> None:
+        """SIGKILL the serving process; its workers notice and stop by themselves."""
+        self.process.kill()
+        self.process.wait(10)
+
+    def stop(self) -> None:
+        if self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(30)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+
+
+def start_server(
+    data_dir: Path,
+    workers: int = 1,
+    db: str | None = None,
+    timeout_s: float = 60.0,
+    port: int | None = None,
+    **env: str,
+) -> ServerProcess:
+    """`gaintune serve` on a loopback port (a free one unless given), with short leases
+    for quick takeovers."""
+    port = port or free_port()
+    args = [
+        sys.executable,
+        "-m",
+        "gaintune.cli",
+        "serve",
+        "--port",
+        str(port),
+        "--workers",
+        str(workers),
+        "--data-dir",
+        str(data_dir),
+    ]
+    if db:
+        args += ["--db", db]
+    environment = {
+        **os.environ,
+        "GAINTUNE_LEASE_SECONDS": "3",
+        "GAINTUNE_HEARTBEAT_SECONDS": "0.5",
+        "GAINTUNE_POLL_SECONDS": "0.1",
+        **env,
+    }
+    data_dir.mkdir(parents=True, exist_ok=True)
+    log_path = data_dir / f"serve-{port}.log"
+    with log_path.open("wb") as log:
+        process = subprocess.Popen(args, cwd=ROOT, env=environment, stdout=log, stderr=log)
+    server = ServerProcess(f"http://127.0.0.1:{port}", process, data_dir, log_path)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if process.poll() is not None:
+            raise RuntimeError(f"gaintune serve exited; see {log_path}")
+        try:
+            if httpx.get(f"{server.url}/healthz", timeout=1.0).status_code == 200:
+                return server
+        except httpx.HTTPError:
+            pass
+        time.sleep(0.2)
+    server.stop()
+    raise RuntimeError(f"gaintune serve did not answer within {timeout_s:.0f} s")

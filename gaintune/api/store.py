@@ -1,0 +1,410 @@
+"""The job queue in the database: submit, claim with a lease, heartbeat, checkpoint, finish.
+
+Every write a worker makes is guarded by its lease (`lease_owner = me AND state =
+running`): a worker whose lease was taken over can no longer touch the job, so a job is
+never finished twice or by a worker that was presumed dead. Claims are atomic: a
+candidate is picked (PostgreSQL: `FOR UPDATE SKIP LOCKED`) and taken by a conditional
+UPDATE whose row count says whether this worker won it. A cancel is final: a job whose
+cancel was requested is never claimed again, so a worker lost after the request (or one
+that gave the job back meanwhile) cannot make it run another iteration.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import hashlib
+import json
+import uuid
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from sqlalchemy import and_, delete, func, or_, select, update
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session, defer
+from sqlalchemy.sql.elements import ColumnElement
+
+from gaintune.api.db import Database, StorageError
+from gaintune.api.models import Job, JobState, Robot, utcnow
+from gaintune.sim.errors import InputError
+
+
+class JobNotFoundError(LookupError):
+    """No job with that id (HTTP 404)."""
+
+
+class JobStateError(RuntimeError):
+    """The job is not in a state that allows the operation (HTTP 409)."""
+
+
+class IdempotencyConflictError(RuntimeError):
+    """An Idempotency-Key already used with another request (HTTP 409)."""
+
+
+class QuotaExceededError(RuntimeError):
+    """The client has its quota of queued or running jobs (HTTP 429)."""
+
+
+class LeaseLostError(RuntimeError):
+    """Another worker holds the job now; this worker must stop touching it."""
+
+
+@dataclass(frozen=True)
+class Progress:
+    iteration: int
+    best_objective: float
+    history_entry: dict[str, Any]
+    checkpoint: bytes
+
+
+FINISHED = [state for state in JobState if state.is_finished()]
+
+
+def request_digest(request: dict[str, Any]) -> str:
+    """sha256 of the request's canonical JSON: equal requests, equal digests."""
+    canonical = json.dumps(request, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(canonical.encode()).hexdigest()
+
+
+def _unowned(now: dt.datetime) -> ColumnElement[bool]:
+    """Queued, or running under a lease that expired (its worker is gone)."""
+    return or_(
+        Job.state == JobState.QUEUED,
+        and_(Job.state == JobState.RUNNING, Job.lease_expires_at < now),
+    )
+
+
+def _claimable(now: dt.datetime) -> ColumnElement[bool]:
+    return and_(_unowned(now), Job.cancel_requested.is_(False))
+
+
+class JobStore:
+    def __init__(self, db: Database) -> None:
+        self.db = db
+
+    # -- the API side -------------------------------------------------------------------
+
+    def create(
+        self,
+        request: dict[str, Any],
+        controller: str,
+        optimizer: str,
+        total_iterations: int,
+        idempotency_key: str | None = None,
+        client: str | None = None,
+        particles: int | None = None,
+        quota: int | None = None,
+        robot_id: str | None = None,
+    ) -> tuple[Job, bool]:
+        """Store a queued job; returns (job, created). With an idempotency key already
+        stored for the same request, that job instead (created False); for another
+        request, IdempotencyConflictError. The unique index on the key decides: an insert
+        of a stored key fails, and the stored job is read instead, so racing submissions
+        of one key store one job. With a `quota`, a client with that many queued or
+        running jobs gets QuotaExceededError: counted and inserted in one transaction
+        under the client's lock, so concurrent submissions cannot all pass the count.
+        With a `robot_id`, the uploaded robot must still be there (under its lock, which
+        `RobotStore.delete` takes too): InputError if it was deleted meanwhile."""
+        digest = request_digest(request)
+        job = Job(
+            id=str(uuid.uuid4()),
+            state=JobState.QUEUED,
+            controller=controller,
+            optimizer=optimizer,
+            request=request,
+            created_at=utcnow(),
+            attempts=0,
+            cancel_requested=False,
+            iteration=0,
+            total_iterations=total_iterations,
+            particles=particles,
+            history=[],
+            idempotency_key=idempotency_key,
+            request_sha256=digest,
+            client=client,
+        )
+        try:
+            with self.db.session() as s:
+                if quota is not None and client is not None:
+                    self.db.lock(s, f"quota:{client}")
+                    if idempotency_key is not None and (
+                        stored := s.scalar(
+                            select(Job).where(Job.idempotency_key == idempotency_key)
+                        )
+                    ):
+                        if stored.request_sha256 != digest:
+                            raise IdempotencyConflictError(
+                                f"Idempotency-Key: {idempotency_key!r} was used for another "
+                                f"request (job {stored.id})"
+                            )
+                        return stored, False
+                    if self._active(s, client) >= quota:
+                        raise QuotaExceededError(
+                            f"quota: {quota} queued or running jobs for this client; "
+                            "wait for one to finish or cancel one"
+                        )
+                if robot_id is not None:
+                    self.db.lock(s, f"robot:{robot_id}")
+                    if s.get(Robot, robot_id) is None:
+                        raise InputError(f"robot: robot {robot_id} was deleted; see GET /robots")
+                s.add(job)
+        except StorageError as e:
+            if idempotency_key is None or not isinstance(e.__cause__, IntegrityError):
+                raise
+            winner = self._by_key(idempotency_key, digest)
+            if winner is None:
+                raise
+            return winner, False
+        return job, True
+
+    def replay(self, key: str, request: dict[str, Any]) -> Job | None:
+        """The job an Idempotency-Key created for this request, if any (a conflict for
+        another request raises IdempotencyConflictError)."""
+        return self._by_key(key, request_digest(request))
+
+    def _by_key(self, key: str, digest: str) -> Job | None:
+        with self.db.session() as s:
+            job = s.scalar(select(Job).where(Job.idempotency_key == key))
+        if job is not None and job.request_sha256 != digest:
+            raise IdempotencyConflictError(
+                f"Idempotency-Key: {key!r} was used for another request (job {job.id})"
+            )
+        return job
+
+    def get(self, job_id: str) -> Job:
+        with self.db.session() as s:
+            job = s.get(Job, job_id)
+            if job is None:
+                raise JobNotFoundError(f"job {job_id} not found")
+            return job
+
+    def list(
+        self, state: JobState | None = None, offset: int = 0, limit: int = 50
+    ) -> tuple[Sequence[Job], int]:
+        with self.db.session() as s:
+            # a list shows no checkpoint, history or result: leave them in the database
+            query = select(Job).options(
+                defer(Job.checkpoint), defer(Job.history), defer(Job.result), defer(Job.gains_yaml)
+            )
+            counter = select(func.count()).select_from(Job)
+            if state is not None:
+                query = query.where(Job.state == state)
+                counter = counter.where(Job.state == state)
+            jobs = s.scalars(
+                query.order_by(Job.created_at.desc(), Job.id).offset(offset).limit(limit)
+            ).all()
+            return jobs, int(s.scalar(counter) or 0)
+
+    def counts(self) -> dict[str, int]:
+        """Jobs per state, every state listed."""
+        with self.db.session() as s:
+            rows = s.execute(select(Job.state, func.count()).group_by(Job.state)).all()
+        found = {str(state): int(count) for state, count in rows}
+        return {state.value: found.get(state.value, 0) for state in JobState}
+
+    def cancel(self, job_id: str) -> Job:
+        """Queued: cancelled now. Running: the worker stops within a chunk of its
+        iteration, or, lost meanwhile, the next claim marks the job cancelled."""
+        with self.db.session() as s:
+            state = s.scalar(select(Job.state).where(Job.id == job_id))
+            if state is None:
+                raise JobNotFoundError(f"job {job_id} not found")
+            if JobState(state).is_finished():
+                raise JobStateError(f"job {job_id} is already {state}")
+            dropped = s.execute(
+                update(Job)
+                .where(Job.id == job_id, Job.state == JobState.QUEUED)
+                .values(state=JobState.CANCELLED, finished_at=utcnow())
+            )
+            if dropped.rowcount == 0:  # type: ignore[attr-defined]  # claimed meanwhile
+                s.execute(update(Job).where(Job.id == job_id).values(cancel_requested=True))
+        return self.get(job_id)
+
+    def active_count(self, client: str) -> int:
+        """Queued or running jobs a client submitted."""
+        with self.db.session() as s:
+            return self._active(s, client)
+
+    @staticmethod
+    def _active(s: Session, client: str) -> int:
+        count = s.scalar(
+            select(func.count())
+            .select_from(Job)
+            .where(Job.client == client, Job.state.in_([JobState.QUEUED, JobState.RUNNING]))
+        )
+        return int(count or 0)
+
+    def timings(self) -> tuple[Sequence[float], Sequence[float]]:
+        """Seconds from submission to first claim of every started job, and seconds per
+        iteration of every finished job that ran (for the metrics)."""
+        with self.db.session() as s:
+            rows = s.execute(
+                select(Job.created_at, Job.started_at, Job.finished_at, Job.iteration).where(
+                    Job.started_at.is_not(None)
+                )
+            ).all()
+        waits, per_iteration = [], []
+        for created, started, finished, iterations in rows:
+            if started is None:
+                continue
+            waits.append((started - created).total_seconds())
+            if finished is not None and iterations > 0:
+                per_iteration.append((finished - started).total_seconds() / iterations)
+        return waits, per_iteration
+
+    def delete(self, job_id: str) -> None:
+        """Remove a finished job and everything stored with it; a queued or running job
+        must be cancelled first (JobStateError)."""
+        with self.db.session() as s:
+            state = s.scalar(select(Job.state).where(Job.id == job_id))
+            if state is None:
+                raise JobNotFoundError(f"job {job_id} not found")
+            if not JobState(state).is_finished():
+                raise JobStateError(f"job {job_id} is {state}: cancel it before deleting it")
+            s.execute(delete(Job).where(Job.id == job_id, Job.state.in_(FINISHED)))
+
+    def prune(self, older_than: dt.timedelta) -> int:
+        """Delete the jobs that finished more than `older_than` ago; returns how many."""
+        cutoff = utcnow() - older_than
+        with self.db.session() as s:
+            removed = s.execute(
+                delete(Job).where(Job.state.in_(FINISHED), Job.finished_at < cutoff)
+            )
+            return int(removed.rowcount)  # type: ignore[attr-defined]
+
+    # -- the worker side ----------------------------------------------------------------
+
+    def claim(self, worker: str, lease_s: float, max_attempts: int) -> Job | None:
+        """Take the oldest queued job, or one whose worker's lease expired."""
+        now = utcnow()
+        self._end_unowned(now, max_attempts)
+        with self.db.session() as s:
+            pick = select(Job.id).where(_claimable(now)).order_by(Job.created_at).limit(1)
+            if not self.db.is_sqlite:
+                pick = pick.with_for_update(skip_locked=True)
+            job_id = s.scalar(pick)
+            if job_id is None:
+                return None
+            taken = s.execute(
+                update(Job)
+                .where(Job.id == job_id, _claimable(now))
+                .values(
+                    state=JobState.RUNNING,
+                    lease_owner=worker,
+                    lease_expires_at=now + dt.timedelta(seconds=lease_s),
+                    attempts=Job.attempts + 1,
+                    started_at=func.coalesce(Job.started_at, now),
+                )
+            )
+            if taken.rowcount != 1:  # type: ignore[attr-defined]
+                return None  # another worker won the race
+        return self.get(job_id)
+
+    def _end_unowned(self, now: dt.datetime, max_attempts: int) -> None:
+        """In one transaction, the jobs no worker holds that must not run again: those
+        whose cancel was requested end cancelled, with the history and best objective
+        their worker saved (no result: nobody computed one); those that lost their
+        worker `max_attempts` times end failed."""
+        with self.db.session() as s:
+            s.execute(
+                update(Job)
+                .where(_unowned(now), Job.cancel_requested.is_(True))
+                .values(
+                    state=JobState.CANCELLED,
+                    finished_at=now,
+                    lease_owner=None,
+                    lease_expires_at=None,
+                )
+            )
+            s.execute(
+                update(Job)
+                .where(
+                    Job.state == JobState.RUNNING,
+                    Job.lease_expires_at < now,
+                    Job.attempts >= max_attempts,
+                )
+                .values(
+                    state=JobState.FAILED,
+                    finished_at=now,
+                    lease_owner=None,
+                    error=f"the worker running this job was lost {max_attempts} times "
+                    "(killed or out of memory); giving up",
+                )
+            )
+
+    def _owned(self, job_id: str, worker: str) -> ColumnElement[bool]:
+        return and_(Job.id == job_id, Job.lease_owner == worker, Job.state == JobState.RUNNING)
+
+    def heartbeat(self, job_id: str, worker: str, lease_s: float) -> bool:
+        """Renew the lease; True if a cancel was requested. Raises LeaseLostError."""
+        expires = utcnow() + dt.timedelta(seconds=lease_s)
+        with self.db.session() as s:
+            renewed = s.execute(
+                update(Job).where(self._owned(job_id, worker)).values(lease_expires_at=expires)
+            )
+            if renewed.rowcount != 1:  # type: ignore[attr-defined]
+                raise LeaseLostError(job_id)
+            return bool(s.scalar(select(Job.cancel_requested).where(Job.id == job_id)))
+
+    def set_phase(self, job_id: str, worker: str, phase: str | None) -> None:
+        """What the worker holding the lease is doing now (None: iterating)."""
+        with self.db.session() as s:
+            s.execute(update(Job).where(self._owned(job_id, worker)).values(phase=phase))
+
+    def cancel_requested(self, job_id: str) -> bool:
+        """Whether a cancel of the job was requested (False for an unknown job)."""
+        with self.db.session() as s:
+            return bool(s.scalar(select(Job.cancel_requested).where(Job.id == job_id)))
+
+    def save_progress(self, job_id: str, worker: str, lease_s: float, progress: Progress) -> None:
+        """Checkpoint and progress of one finished iteration, under the lease."""
+        with self.db.session() as s:
+            job = s.scalar(select(Job).where(self._owned(job_id, worker)))
+            if job is None:
+                raise LeaseLostError(job_id)
+            history = [h for h in job.history if h["iteration"] < progress.iteration]
+            job.history = [*history, progress.history_entry]
+            job.iteration = progress.iteration
+            job.best_objective = progress.best_objective
+            job.checkpoint = progress.checkpoint
+            job.lease_expires_at = utcnow() + dt.timedelta(seconds=lease_s)
+
+    def load_checkpoint(self, job_id: str) -> bytes | None:
+        with self.db.session() as s:
+            return s.scalar(select(Job.checkpoint).where(Job.id == job_id))
+
+    def finish(
+        self,
+        job_id: str,
+        worker: str,
+        state: JobState,
+        result: dict[str, Any] | None = None,
+        gains_yaml: str | None = None,
+        error: str | None = None,
+    ) -> None:
+        with self.db.session() as s:
+            done = s.execute(
+                update(Job)
+                .where(self._owned(job_id, worker))
+                .values(
+                    state=state,
+                    result=result,
+                    gains_yaml=gains_yaml,
+                    error=error,
+                    finished_at=utcnow(),
+                    lease_owner=None,
+                    lease_expires_at=None,
+                )
+            )
+            if done.rowcount != 1:  # type: ignore[attr-defined]
+                raise LeaseLostError(job_id)
+
+    def release(self, job_id: str, worker: str) -> None:
+        """Give a running job back to the queue (its worker shutting down, or its Dask
+        cluster unreachable); its checkpoint stays for the next claim."""
+        with self.db.session() as s:
+            s.execute(
+                update(Job)
+                .where(self._owned(job_id, worker))
+                .values(state=JobState.QUEUED, lease_owner=None, lease_expires_at=None)
+            )

@@ -1,0 +1,136 @@
+"""A robot's log for identification: time, the measured angle, and what drove the joint.
+
+CSV with a header naming the columns: `t` (s), `q` (rad, measured) and either `r` (rad,
+the reference the robot's controller followed) or `tau` (Nm, the torque applied at the
+joint); `t_s`, `q_rad`, `r_rad` and `tau_nm` are accepted too.
+Checked before any fit: every value a finite number, time strictly increasing on the
+scenario's control period, long enough, and the reference moving.
+"""
+
+from __future__ import annotations
+
+import csv
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gaintune.sim.errors import InputError
+
+ALIASES = {
+    "t": ("t", "t_s", "time", "time_s"),
+    "q": ("q", "q_rad", "position", "position_rad"),
+    "r": ("r", "r_rad", "reference", "reference_rad"),
+    "tau": ("tau", "tau_nm", "effort", "effort_nm"),
+}
+MIN_SAMPLES = 200
+MIN_DURATION_S = 0.5
+MIN_EXCITATION_RAD = 1e-3  # the reference's peak-to-peak: below it, nothing to learn
+PERIOD_TOLERANCE = 0.01  # of the control period, for each step of `t`
+
+
+class LogError(InputError):
+    """A log that cannot be fitted; the message names the column and the row."""
+
+
+@dataclass(frozen=True)
+class RobotLog:
+    path: str
+    time_s: np.ndarray
+    position_rad: np.ndarray
+    reference_rad: np.ndarray
+
+    @property
+    def samples(self) -> int:
+        return int(self.time_s.size)
+
+
+@dataclass(frozen=True)
+class TorqueLog:
+    """A log of the torque applied at the joint and the angle it produced."""
+
+    path: str
+    time_s: np.ndarray
+    position_rad: np.ndarray
+    torque_nm: np.ndarray
+
+    @property
+    def samples(self) -> int:
+        return int(self.time_s.size)
+
+
+def _columns(header: list[str], source: str) -> dict[str, int]:
+    names = [h.strip().lower() for h in header]
+    found: dict[str, int] = {}
+    for key, aliases in ALIASES.items():
+        for alias in aliases:
+            if alias in names:
+                found[key] = names.index(alias)
+                break
+    for key in ("t", "q"):
+        if key not in found:
+            raise LogError(f"{source}: no column {key!r} (columns: {', '.join(names)})")
+    if "r" not in found and "tau" not in found:
+        raise LogError(
+            f"{source}: no column 'r' (the reference the controller followed) or 'tau' "
+            "(the torque applied at the joint)"
+        )
+    return found
+
+
+def _values(rows: list[list[str]], column: int, name: str, source: str) -> np.ndarray:
+    out = np.empty(len(rows))
+    for i, row in enumerate(rows):
+        line = i + 2  # the header is line 1
+        try:
+            out[i] = float(row[column])
+        except (IndexError, ValueError):
+            raise LogError(f"{source}: line {line}: column {name!r} is not a number") from None
+        if not np.isfinite(out[i]):
+            raise LogError(f"{source}: line {line}: column {name!r} is {row[column].strip()}")
+    return out
+
+
+def read_log(path: str | Path, step_s: float) -> RobotLog | TorqueLog:
+    """The log at `path`, checked against the scenario's control period `step_s`: with
+    a reference column a `RobotLog`, else with a torque column a `TorqueLog`."""
+    source = str(path)
+    try:
+        with open(path, newline="") as f:
+            rows = [row for row in csv.reader(f) if row and not row[0].startswith("#")]
+    except OSError as e:
+        raise LogError(f"{source}: cannot read: {e.strerror}") from None
+    except (UnicodeDecodeError, csv.Error) as e:
+        raise LogError(f"{source}: not a CSV file: {e}") from None
+    if not rows:
+        raise LogError(f"{source}: empty")
+    columns = _columns(rows[0], source)
+    body = rows[1:]
+    driven_by = "r" if "r" in columns else "tau"
+    t, q, r = (_values(body, columns[k], k, source) for k in ("t", "q", driven_by))
+    if t.size < MIN_SAMPLES or t[-1] - t[0] < MIN_DURATION_S:
+        raise LogError(
+            f"{source}: too short: {t.size} samples over {t[-1] - t[0] if t.size else 0:.3g} s; "
+            f"a fit needs at least {MIN_SAMPLES} samples and {MIN_DURATION_S} s"
+        )
+    dt = np.diff(t)
+    if np.any(dt <= 0.0):
+        line = int(np.flatnonzero(dt <= 0.0)[0]) + 3
+        raise LogError(f"{source}: line {line}: time 't' does not increase")
+    off = np.abs(dt - step_s) > PERIOD_TOLERANCE * step_s
+    if np.any(off):
+        line = int(np.flatnonzero(off)[0]) + 3
+        raise LogError(
+            f"{source}: line {line}: 't' steps by {dt[off][0]:.6g} s, not the scenario's "
+            f"control period {step_s:.6g} s (set control_rate_hz, or resample the log)"
+        )
+    moved = np.ptp(r) if driven_by == "r" else np.ptp(q)
+    if moved < MIN_EXCITATION_RAD:
+        what = "the reference" if driven_by == "r" else "the joint"
+        raise LogError(
+            f"{source}: no excitation: {what} moves by {moved:.3g} rad; run an "
+            "excitation plan (gaintune excite) and record that"
+        )
+    if driven_by == "tau":
+        return TorqueLog(source, t - t[0], q, r)
+    return RobotLog(source, t - t[0], q, r)

@@ -1,0 +1,180 @@
+"""Identification from a torque log: the joint's inverse dynamics, linear in its
+parameters, fitted by bounded linear least squares.
+
+With the torque applied at the joint logged, eq. (1) for one joint with the friction of
+eq. (27), while the joint moves, is linear in the parameters:
+
+    tau - G0(q) = s D0 q'' + m (d1 q'' + g1(q)) + f_c sgn(q') + f_v q'
+
+D0 and G0 are the model's inertia and gravity (the scenario's URDF), s its inertia scale,
+m a point mass at the payload frame with d1 and g1 its unit-mass inertia and gravity
+torque (exact: D and G are linear in a point mass), f_c and f_v the Coulomb and viscous
+friction. The angle is smoothed by a Savitzky-Golay filter (zero phase) over about
+20 ms and differenced; samples where the joint is nearly at rest are left out (there the friction
+is whatever holds it, eq. (27) does not apply). `scipy.optimize.lsq_linear` keeps the
+values physical (s > 0, the rest >= 0); the 95 % intervals are 1.96 sigma of the
+regression (s^2 (X^T X)^-1, white residuals assumed). The delay and the actuator act on
+the command, which such a log does not hold: fit those from a reference log.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import lsq_linear
+from scipy.signal import savgol_filter
+
+from gaintune.ident.fit import (
+    MIN_R_SQUARED,
+    Z95,
+    FitError,
+    calibrated_scenario,
+    r_squared_of,
+    simulated_friction,
+    with_friction,
+    with_payload_mass,
+)
+from gaintune.ident.log import TorqueLog
+from gaintune.sim.robot import cached_joint_dynamics, home_configuration
+from gaintune.sim.scenario import Calibration, FittedValue, Scenario
+
+TORQUE_PARAMETERS = {
+    "inertia_scale": "",
+    "payload_mass": "kg",
+    "coulomb": "Nm",
+    "viscous": "Nm s/rad",
+}
+DERIVATIVE_WINDOW_S = 0.02
+AT_REST_RAD_S = 0.01  # below this speed a sample is left out
+
+
+@dataclass(frozen=True)
+class TorqueFit:
+    scenario: Scenario  # the base with the fitted values
+    fitted: dict[str, FittedValue]
+    rms_residual_nm: float
+    r_squared: float  # of the torque, over the samples used
+    predicted_nm: np.ndarray  # (N,) the fitted model's torque, NaN where left out
+    log: TorqueLog
+    samples_used: int
+
+
+def _regressors(
+    base: Scenario, log: TorqueLog
+) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray]:
+    """The columns per parameter, G0(q) and the mask of the samples used."""
+    if base.payload is not None and base.payload.t_s > 0.0:
+        raise FitError("payload: a payload that arrives during the log cannot be fitted")
+    home = home_configuration(base.robot, base.home)
+    key = tuple(float(x) for x in home)
+    frame = base.payload.frame if base.payload is not None else "tool0"
+    nominal = cached_joint_dynamics(base.robot, base.joint, key, 0.0, "")
+    unit = cached_joint_dynamics(base.robot, base.joint, key, 1.0, frame)
+    h = base.step_s
+    window = max(7, 2 * round(DERIVATIVE_WINDOW_S / h / 2) + 1)
+    if log.samples < 3 * window:
+        raise FitError(f"log: {log.samples} samples, too few for a {window}-sample derivative")
+    # the angle smoothed (zero phase), then differenced the way a time-stepping joint
+    # moves: v_{k+1} = (q_{k+1} - q_k) / h and a_k = (v_{k+1} - v_k) / h, with the
+    # friction at the velocity the step ends with (as eq. (27) is integrated here)
+    q = savgol_filter(log.position_rad, window, 3)
+    v_next = np.append(np.diff(q), 0.0) / h
+    v_before = np.insert(np.diff(q), 0, 0.0) / h
+    qdd = (v_next - v_before) / h
+    qd = v_next
+    used = np.abs(qd) > AT_REST_RAD_S
+    used[: window // 2 + 1] = used[-(window // 2 + 1) :] = False  # the filter's edges
+    g0 = nominal.gravity(q)
+    columns = {
+        "inertia_scale": nominal.inertia_kgm2 * qdd,
+        "payload_mass": (unit.inertia_kgm2 - nominal.inertia_kgm2) * qdd + unit.gravity(q) - g0,
+        "coulomb": np.sign(qd),
+        "viscous": qd,
+    }
+    return columns, g0, used
+
+
+def identify_torque(base: Scenario, log: TorqueLog, fit: Sequence[str]) -> TorqueFit:
+    """Fit the named parameters of `base` to a torque log; the others keep the base's."""
+    if base.mode != "joint":
+        raise FitError("mode: identification fits one joint (mode: joint)")
+    for name in fit:
+        if name in ("delay", "actuator"):
+            raise FitError(
+                f"--fit {name}: a torque log cannot determine it (it acts on the command, "
+                "and the log holds the applied torque); fit it from a log of the reference r"
+            )
+        if name not in TORQUE_PARAMETERS:
+            raise FitError(
+                f"--fit: unknown parameter {name!r}; from a torque log: "
+                f"{', '.join(TORQUE_PARAMETERS)}"
+            )
+    if not fit:
+        raise FitError("--fit: name at least one parameter")
+    names = [n for n in TORQUE_PARAMETERS if n in fit]
+    columns, g0, used = _regressors(base, log)
+    coulomb, viscous = simulated_friction(base)
+    known = {
+        "inertia_scale": base.inertia_scale,
+        "payload_mass": base.payload.mass_kg if base.payload is not None else 0.0,
+        "coulomb": coulomb,
+        "viscous": viscous,
+    }
+    target = log.torque_nm - g0
+    for name, value in known.items():
+        if name not in names:
+            target = target - value * columns[name]
+    x = np.column_stack([columns[n] for n in names])[used]
+    y = target[used]
+    if used.sum() < 10 * len(names):
+        raise FitError("log: the joint hardly moves; excite it (gaintune excite)")
+    lower = [1e-3 if n == "inertia_scale" else 0.0 for n in names]
+    solution = lsq_linear(x, y, bounds=(lower, np.inf))
+    theta = solution.x
+    residual = y - x @ theta
+    ss_res = float(residual @ residual)
+    torque = log.torque_nm[used]
+    r_squared = r_squared_of(ss_res, torque)
+    if not r_squared >= MIN_R_SQUARED:
+        raise FitError(
+            f"fit: did not converge: the fitted model explains R^2 = {r_squared:.3g} < "
+            f"{MIN_R_SQUARED} of the torque; check the base scenario, or fit more parameters"
+        )
+    xtx = x.T @ x
+    if np.linalg.cond(xtx) > 1e14:
+        raise FitError("fit: the log does not determine the parameters apart; excite more")
+    sigma = np.sqrt(np.diag(np.linalg.inv(xtx)) * ss_res / max(y.size - len(names), 1))
+    fitted = {
+        n: FittedValue(
+            value=float(v),
+            ci95_low=float(v - Z95 * s),
+            ci95_high=float(v + Z95 * s),
+            unit=TORQUE_PARAMETERS[n],
+        )
+        for n, v, s in zip(names, theta, sigma, strict=True)
+    }
+    values = {**known, **{n: float(v) for n, v in zip(names, theta, strict=True)}}
+    fitted_scenario = _with_values(base, values)
+    predicted = np.full(log.samples, np.nan)
+    predicted[used] = torque - residual
+    rms = math.sqrt(ss_res / y.size)
+    record = Calibration(
+        log=log.path,
+        samples=log.samples,
+        matched="torque",
+        rms_residual_nm=rms,
+        r_squared=r_squared,
+        fitted=fitted,
+    )
+    calibrated = calibrated_scenario(base, fitted_scenario, fitted, record)
+    return TorqueFit(calibrated, fitted, rms, r_squared, predicted, log, int(used.sum()))
+
+
+def _with_values(base: Scenario, values: dict[str, float]) -> Scenario:
+    frame = base.payload.frame if base.payload is not None else "tool0"
+    sc = with_friction(base, coulomb_nm=values["coulomb"], viscous_nm_s=values["viscous"])
+    sc = sc.model_copy(update={"inertia_scale": values["inertia_scale"]})
+    return with_payload_mass(sc, values["payload_mass"], frame)

@@ -1,0 +1,305 @@
+"""Full-arm mode: the moving joints integrated with pinocchio's multibody dynamics.
+
+Each joint runs its own controller instance (decentralised, as in the paper) through
+the control stage the joint mode runs (`sim.loop`), compiled over chunks of lanes with
+one joint per chunk. Forward dynamics for the whole batch is one `pin.abaInParallel`
+call per physics step on arrays (nv, batch); the batch axis stays first everywhere else
+and is transposed only at that call. Joints that do not move are locked at home by
+`pin.buildReducedModel`, so with one moving joint this is the joint mode's plant.
+
+Friction, eq. (27), is applied implicitly per joint after the rigid-body step, with the
+joint's own inertia at home as its scale: exact for one joint, a diagonal approximation
+of the coupled stick-slip problem otherwise (stable, no creep at rest).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass
+from functools import cache, lru_cache
+from typing import Any
+
+import numpy as np
+import pinocchio as pin
+
+from gaintune.sim import robot
+from gaintune.sim.actuators import actuator_step
+from gaintune.sim.blocks import LaneRun, lane_run, prepare_run
+from gaintune.sim.controllers import CONTROLLERS, ControllerSpec
+from gaintune.sim.lanes import LANES, LanePlan
+from gaintune.sim.loop import (
+    LANE,
+    Drives,
+    Signals,
+    WorkRows,
+    bind,
+    compile_kernel,
+    control_stages,
+    measured_position,
+    run_over_chunks,
+    sense_chunk,
+)
+from gaintune.sim.metrics import Holds, Limits
+from gaintune.sim.plant import PlantInputs, plant_inputs
+from gaintune.sim.scenario import Scenario
+
+THREADS = max(1, min(os.cpu_count() or 1, 8))
+
+# -- the controllers of all joints of all samples, one compiled call per control step ----
+
+start_chunk: Any = None  # bound per controller (`arm_kernels`)
+control_chunk: Any = None
+
+
+def _arm_start(
+    params: np.ndarray,
+    state: np.ndarray,
+    buffer: np.ndarray,
+    work: np.ndarray,
+    recorded: np.ndarray,
+    record_row: np.ndarray,
+    signals: Signals,
+    drives: Drives,
+    chunks_per_joint: int,
+    first_chunk: int,
+) -> None:
+    for c in range(params.shape[0]):
+        j = (first_chunk + c) // chunks_per_joint
+        start_chunk(params, state, buffer, work, signals, drives, c, j)
+
+
+def _arm_control(
+    params: np.ndarray,
+    state: np.ndarray,
+    buffer: np.ndarray,
+    work: np.ndarray,
+    recorded: np.ndarray,
+    record_row: np.ndarray,
+    signals: Signals,
+    holds: Holds,
+    drives: Drives,
+    limits: Limits,
+    rows: WorkRows,
+    h: float,
+    k: int,
+    chunks_per_joint: int,
+    first_chunk: int,
+) -> None:
+    """Control step k of a range of chunks from `first_chunk` on; the blocks
+    (`sim.loop.Blocks`) of the range come first, in order."""
+    for c in range(params.shape[0]):
+        j = (first_chunk + c) // chunks_per_joint
+        sense_chunk(work, signals, drives, c, j, k)
+        control_chunk(
+            params,
+            state,
+            buffer,
+            work,
+            recorded,
+            record_row,
+            signals,
+            holds,
+            drives,
+            limits,
+            rows,
+            h,
+            c,
+            j,
+            k,
+        )
+
+
+@cache
+def arm_kernels(spec: ControllerSpec) -> tuple[Any, Any]:
+    """(start, control) compiled for one controller, cached on disk like the joint kernel."""
+    start, control = control_stages(spec)
+    bound = {"start_chunk": start, "control_chunk": control}
+    cached = CONTROLLERS.get(spec.name) is spec  # see `sim.runner.kernel_for`
+    return (
+        compile_kernel(
+            bind(_arm_start, spec.name, **bound), f"{spec.name} arm start", "arm start", cached
+        ),
+        compile_kernel(
+            bind(_arm_control, spec.name, **bound), f"{spec.name} arm", "arm control", cached
+        ),
+    )
+
+
+# -- the plant ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ArmPlant:
+    inputs: PlantInputs
+    pools: tuple[Any, Any]  # ModelPool without (also the controllers' model) and with payload
+    inertia_home: np.ndarray  # (2, J) D_jj at home without and with the payload: friction scale
+
+    @property
+    def joints(self) -> tuple[str, ...]:
+        return self.inputs.joints
+
+    @property
+    def initial_rad(self) -> np.ndarray:
+        return self.inputs.initial_rad
+
+
+def _reduced(model: pin.Model, moving: list[int], home: np.ndarray) -> pin.Model:
+    locked = [jid for jid in range(1, model.njoints) if jid not in moving]
+    return pin.buildReducedModel(model, locked, home) if locked else model.copy()
+
+
+def build_arm_plant(sc: Scenario) -> ArmPlant:
+    model, _ = robot.load_model(sc.robot)
+    home = robot.home_configuration(sc.robot, sc.home)
+    names = robot.moving_joint_names(sc.robot, sc.joints)
+    ids = [robot.joint_id(model, n) for n in names]
+    focus_name = robot.joint_name(sc.robot, sc.joint)
+    if focus_name not in names:
+        raise robot.RobotError(f"joint: {focus_name!r} is not among the moving joints")
+    reduced = _reduced(model, ids, home)
+    loaded = (
+        _reduced(robot.with_payload(model, sc.payload.mass_kg, sc.payload.frame), ids, home)
+        if sc.payload is not None
+        else reduced
+    )
+    q_home = np.array([home[model.joints[jid].idx_q] for jid in ids])
+    q_reduced_home = pin.neutral(reduced)
+    q_reduced_home[:] = q_home
+    inertia_home = np.stack(
+        [np.diag(pin.crba(m, m.createData(), q_reduced_home)).copy() for m in (reduced, loaded)]
+    )
+    nominal_inertia = inertia_home[0].copy()  # the controllers' D, before the plant's error
+    if sc.inertia_scale != 1.0:
+        # the plant's inertia error as armature on each moving joint: D_jj at home scaled
+        armature = (sc.inertia_scale - 1.0) * nominal_inertia
+        reduced, loaded = reduced.copy(), loaded.copy()
+        for m in (reduced, loaded):
+            m.armature = m.armature + armature
+        inertia_home = inertia_home + armature
+    return ArmPlant(
+        inputs=plant_inputs(sc, names, [jid - 1 for jid in ids], q_home, nominal_inertia),
+        pools=(pin.ModelPool(reduced, THREADS), pin.ModelPool(loaded, THREADS)),
+        inertia_home=inertia_home,
+    )
+
+
+@lru_cache(maxsize=16)
+def _arm_plant_from_json(scenario_json: str) -> ArmPlant:
+    return build_arm_plant(Scenario.model_validate_json(scenario_json))
+
+
+def arm_plant_of(scenario: Scenario) -> ArmPlant:
+    return _arm_plant_from_json(scenario.model_dump_json())
+
+
+# -- the closed loop ------------------------------------------------------------------------
+
+
+def friction_step(
+    v_free: np.ndarray, inertia: np.ndarray, h: float, coulomb: np.ndarray, viscous: np.ndarray
+) -> np.ndarray:
+    """Implicit eq. (27) per joint on the rigid-body velocity; sticks below breakaway."""
+    impulse = inertia * v_free / h
+    slip = (impulse - coulomb * np.sign(impulse)) / (inertia / h + viscous)
+    return np.where(np.abs(impulse) <= coulomb, 0.0, slip)
+
+
+def physics_step(
+    plant: ArmPlant,
+    q: np.ndarray,
+    v: np.ndarray,
+    link_nm: np.ndarray,
+    i: int,
+    h: float,
+    accel: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One physics step of (B, J) states: ABA for the batch, implicit friction, then q."""
+    inputs = plant.inputs
+    loaded = 1 if i >= inputs.payload_step else 0
+    pin.abaInParallel(THREADS, plant.pools[loaded], q.T, v.T, link_nm.T, accel)  # (nv, batch)
+    v = friction_step(
+        v + h * accel.T, plant.inertia_home[loaded], h, inputs.coulomb_nm, inputs.viscous_nm_s
+    )
+    return q + h * v, v
+
+
+class LaneRows:
+    """(B, J) arrays to and from one row of the joint-major lane block."""
+
+    def __init__(self, lanes: np.ndarray, plan: LanePlan, joints: int) -> None:
+        self.view = lanes.reshape(joints, plan.n_chunks, -1, LANES)
+        self.plan = plan
+
+    def put(self, row: str, values: np.ndarray) -> None:
+        """values (B, J): each lane gets its sample's value."""
+        lanes = values.T[:, self.plan.sample]
+        self.view[:, :, LANE.rows[row], :] = lanes.reshape(self.view.shape[0], -1, LANES)
+
+    def get(self, row: str) -> np.ndarray:
+        lanes = self.view[:, :, LANE.rows[row], :].reshape(self.view.shape[0], -1)
+        return np.ascontiguousarray(lanes[:, self.plan.first_lane].T)
+
+
+def run_arm(
+    plant: ArmPlant,
+    spec: ControllerSpec,
+    gains: np.ndarray,
+    scenario: Scenario,
+    recorded: np.ndarray | None = None,
+    timings: dict[str, float] | None = None,
+) -> LaneRun:
+    """B closed loops of all moving joints, gains (B, J, n_gains).
+
+    `timings`, when given, receives the seconds spent in the controllers (with the
+    nominal model terms) and in the dynamics."""
+    inputs = plant.inputs
+    recorded = np.zeros(0, dtype=np.int64) if recorded is None else recorded
+    batch, joints = gains.shape[0], gains.shape[1]
+    n, substeps, h = inputs.time_s.size, inputs.substeps, inputs.step_s
+    h_p = h / substeps
+    run = prepare_run(spec, gains, scenario, inputs, recorded)
+    blocks, plan = run.blocks, run.plan
+    rows = LaneRows(blocks.work, plan, joints)
+    kernel_start, kernel_control = arm_kernels(spec)
+    run_over_chunks(kernel_start, blocks, run.signals, run.drives, plan.n_chunks)
+    q = np.tile(inputs.initial_rad, (batch, 1))
+    v = np.zeros((batch, joints))
+    x1, x2 = np.zeros((batch, joints)), np.zeros((batch, joints))
+    zeros = np.zeros((joints, batch), order="F")
+    accel = np.zeros((joints, batch), order="F")
+    fail = np.full(batch, -1, dtype=np.int64)
+    alive = np.ones(batch, dtype=bool)
+    cfg = scenario.metrics
+    control_s = dynamics_s = 0.0
+    for k in range(n):
+        clock = time.perf_counter()
+        rows.put("q", q)
+        rows.put("v", v)
+        if spec.uses_model:  # C0 q' + G0 of the nominal model at the measured state
+            y = measured_position(q, inputs.noise_q[:, k], inputs.encoder_step_rad)
+            vm = v + inputs.noise_v[:, k]
+            nle = pin.rneaInParallel(THREADS, plant.pools[0], y.T, vm.T, zeros)
+            rows.put("tau_model", np.reshape(nle, (joints, batch)).T)
+        run_over_chunks(kernel_control, blocks, *run.inputs(h), k, plan.n_chunks)
+        applied = rows.get("applied")
+        control_s += time.perf_counter() - clock
+        clock = time.perf_counter()
+        for j in range(substeps):
+            i = k * substeps + j
+            link, x1, x2 = actuator_step(inputs.actuator, x1, x2, applied)  # eq. (26)
+            q, v = physics_step(plant, q, v, link - inputs.external_nm[:, i], i, h_p, accel)
+        dynamics_s += time.perf_counter() - clock
+        r = run.signals.r[:, k]
+        bad = alive & ~(
+            np.all(np.abs(r - q) <= cfg.divergence_error_rad, axis=1)
+            & np.all(np.abs(v) <= cfg.divergence_velocity_rad_s, axis=1)
+        )
+        if bad.any():
+            fail[bad] = k
+            alive &= ~bad
+            q[bad], v[bad], x1[bad], x2[bad] = inputs.initial_rad, 0.0, 0.0, 0.0  # park it
+    if timings is not None:
+        timings["control_s"] = timings.get("control_s", 0.0) + control_s
+        timings["dynamics_s"] = timings.get("dynamics_s", 0.0) + dynamics_s
+    return lane_run(blocks, plan, run.rows, joints, fail, recorded)

@@ -1,0 +1,173 @@
+"""PID as ros2_control runs it: control_toolbox's `Pid::compute_command(error, error_dot,
+dt)` (release 6.3.0, `control_toolbox/src/pid.cpp`), so that the gains tuned here mean
+on the robot what they meant in the simulation.
+
+Per call, with e = q_d - q and e' = q_d' - q'_meas as joint_trajectory_controller passes
+them (the velocity error, unfiltered):
+
+    cmd_unsat = p e + i_term + d e'          (i_term of the previous call)
+    cmd = clamp(cmd_unsat, u_clamp_min, u_clamp_max)
+    unless |e| <= error_deadband, i_term grows by
+        none:                     dt i e
+        conditional_integration:  dt i e, unless cmd saturated and e cmd_unsat > 0
+        back_calculation:         dt (i e + (cmd - cmd_unsat) / tracking_time_constant)
+                                  (nothing when i is 0)
+    i_term = clamp(i_term, i_clamp_min, i_clamp_max)
+
+A zero tracking_time_constant takes control_toolbox's default, sqrt(d / i), or p / i
+when d is 0. The command clamp is the joint's command limit (the scenario's torque
+limit), which `gaintune export --format ros2_control` writes as u_clamp_max/-min. There
+is no friction feedforward: control_toolbox has none.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from gaintune.sim.controllers._base import ControllerSpec, Gain, GainError, Nominal, Sensed
+from gaintune.sim.controllers._laws import jit_inline
+from gaintune.sim.lanes import Layout
+
+EPSILON = float(np.finfo(float).eps)  # control_toolbox's is_zero tolerance
+STRATEGIES = ("none", "conditional_integration", "back_calculation")
+
+GAINS = (
+    Gain("p", 1.0, 1e5, 500.0, "Nm/rad", "log", doc="proportional gain"),
+    Gain("i", 0.1, 1e6, 500.0, "Nm/(rad s)", "log", doc="integral gain"),
+    Gain("d", 0.1, 1e4, 30.0, "Nm s/rad", "log", doc="derivative gain (on e')"),
+    Gain("i_clamp_max", 0.0, 1e4, 30.0, "Nm", tune=False, doc="upper bound of i_term"),
+    Gain("i_clamp_min", -1e4, 0.0, -30.0, "Nm", tune=False, doc="lower bound of i_term"),
+    Gain(
+        "antiwindup_strategy",
+        0.0,
+        2.0,
+        1.0,
+        "",
+        tune=False,
+        doc="0 none, 1 conditional_integration, 2 back_calculation",
+    ),
+    Gain(
+        "tracking_time_constant",
+        0.0,
+        100.0,
+        0.0,
+        "s",
+        tune=False,
+        doc="back_calculation's time constant; 0: sqrt(d / i), or p / i when d is 0",
+    ),
+    Gain(
+        "error_deadband",
+        0.0,
+        1.0,
+        EPSILON,
+        "rad",
+        tune=False,
+        doc="no integration while |e| is within it",
+    ),
+)
+PARAMS = Layout(
+    "ros2_pid params",
+    ["p", "i", "d", "i_max", "i_min", "strategy", "inverse_tracking", "deadband"],
+)
+STATE = Layout("ros2_pid state", ["i_term"])
+P, S = PARAMS.at, STATE.at
+
+
+def tracking_time_constant(
+    p: np.ndarray, i: np.ndarray, d: np.ndarray, given: np.ndarray
+) -> np.ndarray:
+    """control_toolbox's `set_gains` default for a zero tracking time constant."""
+    zero = np.abs(given) <= EPSILON
+    integrating = np.abs(i) > EPSILON
+    with np.errstate(divide="ignore", invalid="ignore"):
+        from_d = np.sqrt(d / i)
+        from_p = p / i
+    derivative = np.abs(d) > EPSILON
+    default = np.where(derivative, from_d, from_p)
+    return np.where(zero & integrating, default, given)
+
+
+def prepare(gains: Mapping[str, np.ndarray], step_s: float) -> dict[str, np.ndarray]:
+    strategy = gains["antiwindup_strategy"]
+    if np.any(strategy != np.round(strategy)):
+        raise GainError(
+            "ros2_pid.antiwindup_strategy: use 0 (none), 1 (conditional_integration) "
+            "or 2 (back_calculation)"
+        )
+    tracking = tracking_time_constant(
+        gains["p"], gains["i"], gains["d"], gains["tracking_time_constant"]
+    )
+    with np.errstate(divide="ignore"):
+        inverse = np.where(tracking > 0.0, 1.0 / tracking, 0.0)
+    return {
+        "p": gains["p"],
+        "i": gains["i"],
+        "d": gains["d"],
+        "i_max": gains["i_clamp_max"],
+        "i_min": gains["i_clamp_min"],
+        "strategy": strategy,
+        "inverse_tracking": inverse,
+        "deadband": gains["error_deadband"],
+    }
+
+
+@jit_inline
+def init(p: np.ndarray, s: np.ndarray, w: np.ndarray, c: int, b: int, y0: float) -> None:
+    s[c, S.i_term + b] = 0.0
+
+
+@jit_inline
+def clamp(x: float, low: float, high: float) -> float:
+    """std::clamp: low if x < low, else high if high < x, else x."""
+    return low if x < low else (high if high < x else x)
+
+
+@jit_inline
+def step(
+    p: np.ndarray,
+    s: np.ndarray,
+    w: np.ndarray,
+    c: int,
+    b: int,
+    shared: tuple[bool],
+    shared_by_lanes: bool,
+    t: float,
+    h: float,
+    x: Sensed,
+    m: Nominal,
+) -> float:
+    error = x.r_rad - x.y_rad
+    error_dot = x.rd_rad_s - x.v_rad_s
+    i_gain = p[c, P.i + b]
+    i_term = s[c, S.i_term + b]
+    cmd_unsat = p[c, P.p + b] * error + i_term + p[c, P.d + b] * error_dot
+    cmd = clamp(cmd_unsat, -m.tau_max_nm, m.tau_max_nm)
+    strategy = p[c, P.strategy + b]
+    plain = h * i_gain * error
+    back = h * (i_gain * error + p[c, P.inverse_tracking + b] * (cmd - cmd_unsat))
+    saturated_outward = abs(cmd_unsat - cmd) > 2.220446049250313e-16 and error * cmd_unsat > 0.0
+    if strategy == 2.0:
+        grow = back if abs(i_gain) > 2.220446049250313e-16 else 0.0
+    elif strategy == 1.0:
+        grow = 0.0 if saturated_outward else plain
+    else:
+        grow = plain
+    grow = 0.0 if abs(error) <= p[c, P.deadband + b] else grow
+    i_term = i_term + grow
+    s[c, S.i_term + b] = clamp(i_term, p[c, P.i_min + b], p[c, P.i_max + b])
+    return cmd
+
+
+SPEC = ControllerSpec(
+    "ros2_pid",
+    "PID (ros2_control)",
+    GAINS,
+    PARAMS,
+    STATE,
+    prepare,
+    init,
+    step,
+    uses_observer_velocity=False,
+)

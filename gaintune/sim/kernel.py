@@ -1,0 +1,196 @@
+"""The fused, compiled closed loop of the single-joint plant: one kernel per controller.
+
+Batch-inner: threads take ranges of chunks of LANES samples (`sim.parallel`); within a chunk time
+is the outer loop and each stage is a loop over the chunk's lanes that LLVM vectorises
+(`sim.lanes`). Per control step: the measurement, the nominal model, the shared control
+stage (`sim.loop`), the physics sub-steps, the divergence check.
+
+Plant per physics step h_p (eq. (1) for one joint, eq. (27) friction):
+    D q'' = T_L - G(q) - d1 - f_c1 sgn(q') - f_c2 q'
+integrated semi-implicitly: viscous and Coulomb friction are implicit (a time-stepping
+stick-slip treatment: the velocity sticks at 0 while the other torques stay below the
+Coulomb level), so friction neither chatters nor creeps at rest; then q += h_p q'.
+The actuator receives the command of `delay_steps` control periods before (0 before that).
+A run that leaves the error or velocity bound fails at that step; its lanes are parked
+at rest so that they stay finite, and its metrics are discarded.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from gaintune.sim.actuators import actuator_step
+from gaintune.sim.controllers._laws import jit_inline, sign
+from gaintune.sim.lanes import LANES
+from gaintune.sim.loop import (
+    LANE,
+    Drives,
+    Signals,
+    WorkRows,
+    bind,
+    compile_kernel,
+    control_stages,
+    sense_chunk,
+)
+from gaintune.sim.metrics import Holds, Limits
+
+compiled_actuator_step = jit_inline(actuator_step)
+L = LANE.at
+
+
+class JointBody(NamedTuple):
+    """The single joint's rigid body and friction, and the physics grid."""
+
+    inertia: np.ndarray  # (2,) D_jj before, after the payload
+    gravity: np.ndarray  # (2 * table,) G_j over one period, before then after the payload
+    nominal_gravity: np.ndarray  # (table,) the controllers' G0
+    gravity_start_rad: float
+    gravity_step_rad: float
+    coulomb_nm: float
+    viscous_nm_s: float
+    external_nm: np.ndarray  # (N * substeps,) d1
+    actuator: np.ndarray  # packed actuator coefficients of one physics step
+    substeps: int
+    payload_step: int
+    error_limit_rad: float  # divergence bounds
+    velocity_limit_rad_s: float
+
+
+@jit_inline
+def interpolate_periodic(
+    table: np.ndarray, base: np.uint64, n: int, start: float, step: float, q: float
+) -> float:
+    """Linear interpolation in table[base : base + n], one period sampled from `start`
+    every `step`.
+
+    The wrap is done in floating point and the indices are unsigned: Python's integer
+    `%` and numba's negative-index handling would keep the lane loop from vectorising.
+    A non-finite angle reads entry 0 instead of memory outside the table.
+    """
+    x = (q - start) / step
+    i0 = np.floor(x)
+    frac = x - i0
+    # i0 * (1 / n) has the floor of i0 / n except where i0 is a multiple of n: there it
+    # may be one lower, `wrapped` is then n and the select below makes it 0, the index
+    # i0 / n gives. The same index without a division per lane (bit-identical results).
+    wrapped = i0 - n * np.floor(i0 * (1.0 / n))
+    wrapped = wrapped if (wrapped >= 0.0 and wrapped < n) else 0.0
+    i = np.uint64(wrapped)
+    following = i + np.uint64(1)
+    following = following if following < n else np.uint64(0)
+    return (1.0 - frac) * table[base + i] + frac * table[base + following]
+
+
+@jit_inline
+def friction_step(
+    v: float, tau_net: float, inertia: float, h: float, coulomb: float, viscous: float
+) -> float:
+    """Velocity after one implicit step of D v' = tau_net - coulomb sgn(v') - viscous v'."""
+    impulse = inertia * v / h + tau_net
+    slip = (impulse - coulomb * sign(impulse)) / (inertia / h + viscous)
+    return 0.0 if abs(impulse) <= coulomb else slip  # stick: static friction balances
+
+
+start_chunk: Any = None  # bound per controller (`make_joint_kernel`)
+control_chunk: Any = None
+
+
+def _joint_kernel(
+    params: np.ndarray,
+    state: np.ndarray,
+    buffer: np.ndarray,
+    work: np.ndarray,
+    recorded: np.ndarray,
+    record_row: np.ndarray,
+    signals: Signals,
+    holds: Holds,
+    drives: Drives,
+    limits: Limits,
+    rows: WorkRows,
+    h: float,
+    body: JointBody,
+    first_chunk: int,
+) -> None:
+    """The blocks (`sim.loop.Blocks`, in order) of a range of chunks, the plant's inputs,
+    the joint's body; every chunk drives the one joint, whatever `first_chunk` is."""
+    h_p = h / body.substeps
+    n_steps = signals.r.shape[1]
+    # The gravity tables are read at each lane's own angle (a gather). LLVM vectorises a
+    # gather in a loop of its own, whose only store is the result's row; inside the
+    # physics loop it cannot tell the table apart from the rows the loop writes.
+    gravity_table, nominal_table = body.gravity, body.nominal_gravity
+    points = nominal_table.size
+    actuator, external = body.actuator, body.external_nm
+    start_rad, step_rad = body.gravity_start_rad, body.gravity_step_rad
+    for c in range(params.shape[0]):
+        start_chunk(params, state, buffer, work, signals, drives, c, 0)
+        for k in range(n_steps):
+            sense_chunk(work, signals, drives, c, 0, k)
+            for b in range(LANES):  # the controllers' nominal G0 at the measured angle
+                work[c, L.tau_model + b] = interpolate_periodic(
+                    nominal_table, np.uint64(0), points, start_rad, step_rad, work[c, L.y + b]
+                )
+            control_chunk(
+                params,
+                state,
+                buffer,
+                work,
+                recorded,
+                record_row,
+                signals,
+                holds,
+                drives,
+                limits,
+                rows,
+                h,
+                c,
+                0,
+                k,
+            )
+            for sub in range(body.substeps):
+                i = k * body.substeps + sub
+                loaded = 1 if i >= body.payload_step else 0
+                inertia, d_ext = body.inertia[loaded], external[i]
+                table = np.uint64(loaded * points)
+                for b in range(LANES):  # G_j at the joint angle
+                    work[c, L.gravity + b] = interpolate_periodic(
+                        gravity_table, table, points, start_rad, step_rad, work[c, L.q + b]
+                    )
+                for b in range(LANES):
+                    link, x1, x2 = compiled_actuator_step(  # eq. (26)
+                        actuator,
+                        work[c, L.x1 + b],
+                        work[c, L.x2 + b],
+                        work[c, L.applied + b],
+                    )
+                    q = work[c, L.q + b]
+                    v = friction_step(
+                        work[c, L.v + b],
+                        link - work[c, L.gravity + b] - d_ext,
+                        inertia,
+                        h_p,
+                        body.coulomb_nm,
+                        body.viscous_nm_s,
+                    )
+                    work[c, L.x1 + b], work[c, L.x2 + b] = x1, x2
+                    work[c, L.v + b] = v
+                    work[c, L.q + b] = q + h_p * v
+            r = signals.r[0, k]
+            for b in range(LANES):
+                q, v = work[c, L.q + b], work[c, L.v + b]
+                ok = (abs(r - q) <= body.error_limit_rad) & (abs(v) <= body.velocity_limit_rad_s)
+                fail = work[c, L.fail + b]
+                work[c, L.fail + b] = float(k) if (fail < 0.0 and not ok) else fail
+                work[c, L.q + b] = q if ok else signals.initial[0]  # park a failed run
+                work[c, L.v + b] = v if ok else 0.0
+                work[c, L.x1 + b] = work[c, L.x1 + b] if ok else 0.0
+                work[c, L.x2 + b] = work[c, L.x2 + b] if ok else 0.0
+
+
+def make_joint_kernel(spec: Any, cache: bool = True) -> Any:
+    """Compile the single-joint closed loop around one controller (its own cache entry)."""
+    start, control = control_stages(spec)
+    kernel = bind(_joint_kernel, spec.name, start_chunk=start, control_chunk=control)
+    return compile_kernel(kernel, f"{spec.name} joint", "joint", cache=cache)

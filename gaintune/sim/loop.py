@@ -1,0 +1,329 @@
+"""The control stage that joint mode and arm mode share, compiled once per controller.
+
+Per control step k and chunk c of LANES lanes: sense (the joint angle and velocity plus
+the measurement noise), run the controller's step, account the torque (total variation,
+time at the limit), fold the tracking error into the on-the-fly metrics (closing a hold
+at its last step), record the lanes that were asked for, and pass the command through
+the delay ring to the actuator. What follows, the physics, is the mode's own: the
+compiled single-joint plant of `sim.kernel`, or pinocchio's multibody dynamics in
+`sim.arm`. A measurement or command effect added here therefore acts in both modes.
+
+Every array a chunk touches is a block of rows (`sim.lanes`); `LANE` names the rows of
+the plant's own per-lane state.
+"""
+
+from __future__ import annotations
+
+import types
+from collections.abc import Callable
+from typing import Any, NamedTuple
+
+import numba as nb
+import numpy as np
+
+from gaintune.sim.compiling import register_kernel
+from gaintune.sim.controllers import ControllerSpec
+from gaintune.sim.controllers._base import Nominal, Sensed, no_tick
+from gaintune.sim.controllers._laws import jit_inline
+from gaintune.sim.lanes import LANES, Layout
+from gaintune.sim.metrics import (
+    ACCUMULATORS,
+    Holds,
+    Limits,
+    account_torque,
+    close_hold,
+    open_run,
+    track,
+)
+from gaintune.sim.parallel import over_chunks
+
+# The work block of a run, per chunk: the metric accumulators, then the plant's state per
+# lane (joint angle and velocity, the angle the controller reads, the actuator's two
+# states, the nominal model torque
+# C0 q' + G0, the plant's gravity torque, the command, the command reaching the actuator,
+# the control step at which
+# the run failed or -1), then the delay ring (delay_steps + 1 rows: the commands not yet
+# applied), then the figures of every hold (5 rows each, `sim.metrics.close_hold`).
+LANE = Layout(
+    "plant lanes",
+    ["q", "v", "y", "x1", "x2", "tau_model", "gravity", "tau", "applied", "fail"],
+    start=ACCUMULATORS.end,
+)
+L = LANE.at
+RING_ROW = LANE.end
+
+
+class Blocks(NamedTuple):
+    """The blocks of one run; (n_chunks, rows * LANES) each unless noted.
+
+    The compiled loops take them as separate arguments, in this order (the kernels were
+    parallel loops once, and numba lost the writes made inside a `prange` through a
+    tuple of arrays; `run_over_chunks` slices them one by one).
+    """
+
+    params: np.ndarray  # the controller's parameters (`spec.params`)
+    state: np.ndarray  # the controller's state (`spec.state`)
+    buffer: np.ndarray  # the controller's buffer rows (DOSMC's window)
+    work: np.ndarray  # accumulators, `LANE`, delay ring, hold figures
+    recorded: np.ndarray  # (2, R, N) float32: error and torque of recorded lanes
+    record_row: np.ndarray  # (n_chunks, LANES) int64: row of the recording, -1 for none
+
+
+class WorkRows(NamedTuple):
+    """Where the rows of a run's work block that depend on the scenario start."""
+
+    ring: int  # offset of the delay ring
+    depth: int  # its rows: delay_steps + 1
+    holds: int  # offset of the hold figures
+
+
+class Signals(NamedTuple):
+    """Per moving joint (J) and control step (N): reference and measurement noise."""
+
+    r: np.ndarray  # (J, N) rad
+    rd: np.ndarray  # (J, N) rad/s
+    rdd: np.ndarray  # (J, N) rad/s^2
+    noise_q: np.ndarray  # (J, N) rad
+    noise_v: np.ndarray  # (J, N) rad/s
+    initial: np.ndarray  # (J,) rad
+
+
+class Drives(NamedTuple):
+    """Per moving joint (J): what the controllers know of it, its command limit, its
+    encoder and the gain error of its actuator. Each field is the `PlantInputs` field
+    of the same name (`sim.blocks.drives_of`)."""
+
+    inertia0_kgm2: np.ndarray  # nominal D, mismatch applied
+    ff_coulomb_nm: np.ndarray
+    ff_viscous_nm_s: np.ndarray
+    tau_max_nm: np.ndarray
+    encoder_step_rad: np.ndarray  # rad per count; 0: exact
+    actuator_gain: np.ndarray  # scale on the delivered torque
+
+
+# Templates: `bind` compiles one copy per controller with `init`, `step` and `tick` bound
+# as globals (not closures: numba keys a cached closure on its cell contents, which for
+# a compiled function differ in every process, so a closure would compile at every start).
+init: Any = None
+step: Any = None
+tick: Any = None
+ticks = True  # whether `tick` may share anything (`no_tick` never does)
+NOTHING_SHARED = (False,)  # what `no_tick` returns
+
+
+def measured_position(q: Any, noise_rad: Any, encoder_step_rad: float) -> Any:
+    """The joint angle the controller reads: the encoder's nearest whole count (q itself
+    for an exact measurement) plus the measurement noise. Floats in the compiled loops,
+    arrays in arm mode; the one place a measurement effect goes, for both modes and for
+    the nominal model evaluated at the measured angle."""
+    if encoder_step_rad > 0.0:
+        return encoder_step_rad * np.floor(q / encoder_step_rad + 0.5) + noise_rad
+    return q + noise_rad
+
+
+compiled_measured_position = jit_inline(measured_position)
+
+
+@jit_inline
+def sense_chunk(work: np.ndarray, signals: Signals, drives: Drives, c: int, j: int, k: int) -> None:
+    """Row `y` of chunk c at control step k: the angle each lane's controller reads
+    (`measured_position`). Both modes call it before their nominal model and the control
+    stage. Two copies of the loop, one per side of the encoder test, so that in each the
+    test folds away and the loop vectorises (a division per lane for exact encoders
+    cost DOSMC about 10 %)."""
+    noise, encoder = signals.noise_q[j, k], drives.encoder_step_rad[j]
+    if encoder > 0.0:
+        for b in range(LANES):
+            work[c, L.y + b] = compiled_measured_position(work[c, L.q + b], noise, encoder)
+    else:
+        for b in range(LANES):
+            work[c, L.y + b] = compiled_measured_position(work[c, L.q + b], noise, encoder)
+
+
+def _start_chunk(
+    params: np.ndarray,
+    state: np.ndarray,
+    buffer: np.ndarray,
+    work: np.ndarray,
+    signals: Signals,
+    drives: Drives,
+    c: int,
+    j: int,
+) -> None:
+    """Lanes at rest at the initial angle, the controller initialised, metrics opened."""
+    encoder = drives.encoder_step_rad[j]
+    y0 = compiled_measured_position(signals.initial[j], signals.noise_q[j, 0], encoder)
+    for b in range(LANES):
+        work[c, L.q + b] = signals.initial[j]
+        work[c, L.v + b] = 0.0
+        work[c, L.x1 + b] = 0.0
+        work[c, L.x2 + b] = 0.0
+        work[c, L.fail + b] = -1.0
+        init(params, state, buffer, c, b, y0)
+        open_run(work, c, b)
+
+
+class StepScalars(NamedTuple):
+    """What every lane of a chunk reads at one control step of its joint."""
+
+    k: int
+    t: float
+    h: float
+    r: float  # reference position, velocity, acceleration
+    rd: float
+    rdd: float
+    noise_v: float
+    inertia0: float
+    tau_max: float
+    ff_coulomb: float
+    ff_viscous: float
+    before: float  # the hold's level before its edge, and the edge's size
+    span: float
+    stepping: bool  # in a hold with an edge: the step metrics run
+    windowed: bool  # in the hold's steady window
+
+
+def _control_lanes(
+    params: np.ndarray,
+    state: np.ndarray,
+    buffer: np.ndarray,
+    work: np.ndarray,
+    c: int,
+    u: StepScalars,
+    limits: Limits,
+    shared: Any,
+    shared_by_lanes: bool,
+) -> None:
+    for b in range(LANES):
+        q = work[c, L.q + b]
+        sensed = Sensed(work[c, L.y + b], work[c, L.v + b] + u.noise_v, u.r, u.rd, u.rdd)
+        model = work[c, L.tau_model + b]
+        nominal = Nominal(u.inertia0, model, u.ff_coulomb, u.ff_viscous, u.tau_max)
+        tau = step(params, state, buffer, c, b, shared, shared_by_lanes, u.t, u.h, sensed, nominal)
+        work[c, L.tau + b] = tau
+        account_torque(work, c, b, u.k, tau, u.tau_max)
+        error = float(np.float32(u.r - q))  # the error as a recording stores it
+        x = (u.r - error - u.before) / u.span
+        track(work, c, b, u.k, error, x, u.stepping, u.windowed, limits)
+
+
+def _control_chunk(
+    params: np.ndarray,
+    state: np.ndarray,
+    buffer: np.ndarray,
+    work: np.ndarray,
+    recorded: np.ndarray,
+    record_row: np.ndarray,
+    signals: Signals,
+    holds: Holds,
+    drives: Drives,
+    limits: Limits,
+    rows: WorkRows,
+    h: float,
+    c: int,
+    j: int,
+    k: int,
+) -> None:
+    """Control step k of chunk c, whose lanes all drive moving joint j.
+
+    The blocks come one by one and the read-only inputs as groups of arrays (as
+    `Blocks` says; numba also rejects a tuple of such tuples as a parameter)."""
+    hold = holds.of_step[j, k]
+    before = holds.before[j, hold] if hold >= 0 else 0.0
+    u = StepScalars(
+        k,
+        k * h,
+        h,
+        signals.r[j, k],
+        signals.rd[j, k],
+        signals.rdd[j, k],
+        signals.noise_v[j, k],
+        drives.inertia0_kgm2[j],
+        drives.tau_max_nm[j],
+        drives.ff_coulomb_nm[j],
+        drives.ff_viscous_nm_s[j],
+        before,
+        holds.after[j, hold] - before if hold >= 0 else 1.0,
+        holds.with_steps[j] > 0 and hold >= 0,
+        holds.windowed[j, k] > 0,
+    )
+    if ticks:  # bound per controller; False (folded away) where `tick` shares nothing
+        shared = tick(params, c, k, u.t)  # first item: whether the lanes may share the rest
+        # two copies of the lane loop, each with a constant flag, rather than one loop
+        # branching on it: LLVM then drops the path a copy does not take instead of
+        # computing both and selecting
+        if shared[0]:
+            _control_lanes(params, state, buffer, work, c, u, limits, shared, True)
+        else:
+            _control_lanes(params, state, buffer, work, c, u, limits, shared, False)
+    else:  # one copy: the controllers without a tick never share (half the compiling)
+        _control_lanes(params, state, buffer, work, c, u, limits, NOTHING_SHARED, False)
+    if holds.closing[j, k] > 0:
+        close_hold(work, rows.holds, c, j, hold, holds)
+    if recorded.shape[1] > 0:
+        for b in range(LANES):
+            row = record_row[c, b]
+            if row >= 0:
+                recorded[0, row, k] = np.float32(u.r - work[c, L.q + b])
+                recorded[1, row, k] = np.float32(work[c, L.tau + b])
+    # the command delay: tau(k) goes into the ring, tau(k - delay) (0 before) comes out,
+    # and the actuator delivers it times its gain error
+    slot_in = rows.ring + (k % rows.depth) * LANES
+    slot_out = rows.ring + ((k + 1) % rows.depth) * LANES
+    gain = drives.actuator_gain[j]
+    for b in range(LANES):
+        work[c, slot_in + b] = work[c, L.tau + b]
+        work[c, L.applied + b] = work[c, slot_out + b] * gain
+
+
+def bind(template: Callable[..., Any], name: str, **bound: Any) -> types.FunctionType:
+    """A copy of `template` named for `name` whose globals include `bound`."""
+    namespace = {**template.__globals__, **bound}
+    function = types.FunctionType(template.__code__, namespace, f"{template.__name__}_{name}")
+    function.__qualname__ = function.__name__
+    function.__doc__ = template.__doc__
+    return function
+
+
+def control_stages(spec: ControllerSpec) -> tuple[Any, Any]:
+    """(start_chunk, control_chunk) of one controller, compiled inline into its callers."""
+    bound = {"init": spec.init, "step": spec.step, "tick": spec.tick}
+    lanes = jit_inline(bind(_control_lanes, spec.name, **bound))
+    ticks = spec.tick is not no_tick
+    return (
+        jit_inline(bind(_start_chunk, spec.name, **bound)),
+        jit_inline(bind(_control_chunk, spec.name, _control_lanes=lanes, ticks=ticks, **bound)),
+    )
+
+
+def compile_kernel(function: types.FunctionType, name: str, kind: str, cache: bool = True) -> Any:
+    """A kernel over a range of chunks, compiled without numba's parfors
+    (`sim.parallel` says why) and releasing the GIL, so that `run_over_chunks` can
+    spread a run's chunks over threads. Cached by content (`sim.cache`); its compiles
+    are announced as the `name` kernel (`sim.compiling`)."""
+    kernel = nb.njit(cache=cache, nogil=True, error_model="numpy")(function)
+    return register_kernel(kernel, name, kind)
+
+
+def chunk_slice(blocks: Blocks, first: int, stop: int) -> Blocks:
+    """The blocks of chunks [first, stop): views of their rows. The recording is shared,
+    each lane writes its own row of it."""
+    b = blocks
+    return Blocks(
+        b.params[first:stop],
+        b.state[first:stop],
+        b.buffer[first:stop],
+        b.work[first:stop],
+        b.recorded,
+        b.record_row[first:stop],
+    )
+
+
+def run_over_chunks(kernel: Any, blocks: Blocks, *inputs: Any) -> None:
+    """kernel(*blocks of a range of chunks, *inputs, first chunk of the range), the
+    ranges spread over `sim.parallel.kernel_threads()` threads."""
+
+    def run(first: int, stop: int) -> None:
+        kernel(*chunk_slice(blocks, first, stop), *inputs, first)
+
+    over_chunks(run, blocks.params.shape[0])

@@ -1,0 +1,194 @@
+"""The plant of a scenario, assembled from parts that joint mode and arm mode share.
+
+`plant_inputs` builds, for the moving joints of either mode, every part that is not the
+rigid body: the references, the measurement noise and the encoder's resolution, the
+external torques on the physics grid, each joint's drive (friction of eq. (27), torque
+limit on the command or at the link, friction feedforward), the controllers' nominal
+inertia, the actuator of eq. (26) and its gain error, the payload instant and the command
+delay. The rigid body is the mode's own: `JointPlant` (the paper's single joint,
+D_jj and a gravity table) here, `ArmPlant` (pinocchio's multibody dynamics) in `sim.arm`.
+
+Adding a plant effect: its scenario field (`sim/scenario.py`), its part here, and where
+the closed loop applies it: a signal in `sim/signals.py` (an external torque), or a step
+of the shared control stage in `sim/loop.py` (a measurement or command effect), which
+joint and arm mode both run.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+
+from gaintune.sim import robot, signals
+from gaintune.sim.actuators import actuator
+from gaintune.sim.scenario import Scenario
+
+
+@dataclass(frozen=True)
+class PlantInputs:
+    """Everything about a scenario's plant but the rigid body, per moving joint (J)."""
+
+    joints: tuple[str, ...]
+    time_s: np.ndarray  # (N,) control instants
+    step_s: float
+    substeps: int  # physics steps per control step
+    references: tuple[signals.Reference, ...]  # absolute joint angles
+    initial_rad: np.ndarray  # (J,) home + the reference's level before its start
+    noise_q: np.ndarray  # (J, N)
+    noise_v: np.ndarray  # (J, N)
+    external_nm: np.ndarray  # (J, N * substeps): d1 of eq. (28) on the scenario's joint
+    coulomb_nm: np.ndarray  # (J,) friction of eq. (27)
+    viscous_nm_s: np.ndarray
+    ff_coulomb_nm: np.ndarray  # (J,) the controllers' friction feedforward
+    ff_viscous_nm_s: np.ndarray
+    tau_max_nm: np.ndarray  # (J,) the limit of the controllers' command
+    actuator_gain: float  # scale on the torque the actuator delivers
+    encoder_step_rad: float  # one count of the position measurement; 0: exact
+    inertia0_kgm2: np.ndarray  # (J,) the controllers' nominal D, mismatch applied
+    actuator: np.ndarray  # packed `ActuatorCoefficients` of one physics step
+    payload_step: int  # first physics step that carries the payload
+    delay_steps: int  # control periods between command and actuator
+    focus: int  # index of the scenario's `joint` among the moving joints
+
+
+def plant_inputs(
+    sc: Scenario,
+    names: Sequence[str],
+    indices: Sequence[int],
+    home_rad: np.ndarray,
+    nominal_inertia_kgm2: np.ndarray,
+) -> PlantInputs:
+    """The shared parts for the moving joints `names` (0-based actuated `indices`, home
+    angles `home_rad`, nominal inertias at home)."""
+    h, n, substeps = sc.step_s, sc.n_steps, sc.physics_substeps
+    t = np.arange(n) * h
+    specs = [sc.references.get(name, sc.reference) for name in names]
+    relative = [signals.reference_signal(spec, t) for spec in specs]
+    references = tuple(
+        signals.Reference(
+            r.position + home_rad[j],
+            r.velocity,
+            r.acceleration,
+            [(a, b, lo + home_rad[j], hi + home_rad[j]) for a, b, lo, hi in r.edges],
+        )
+        for j, r in enumerate(relative)
+    )
+    joints = len(names)
+    noise_q, noise_v = np.zeros((joints, n)), np.zeros((joints, n))
+    if sc.noise is not None:
+        noise_q, noise_v = signals.measurement_noise(
+            sc.noise.seed,
+            sc.noise.position_snr_db,
+            sc.noise.velocity_snr_db,
+            [r.position for r in relative],
+            n,
+        )
+    focus = list(names).index(robot.joint_name(sc.robot, sc.joint))
+    external = np.zeros((joints, n * substeps))
+    if sc.external_disturbance is not None:
+        d = sc.external_disturbance
+        t_phys = np.arange(n * substeps) * (h / substeps)
+        external[focus] = signals.external_disturbance(
+            t_phys, d.sine_nm, d.triangle_nm, d.offset_nm, d.t0_s, d.t1_s
+        )
+    drives = np.array(
+        [
+            robot.joint_drive(
+                sc.robot, i, sc.friction.coulomb_nm, sc.friction.viscous_nm_s, sc.torque_limit_nm
+            )
+            for i in indices
+        ],
+        dtype=float,
+    ).reshape(joints, 3)
+    coulomb, viscous = drives[:, 0], drives[:, 1]
+    fraction = sc.friction.feedforward_fraction
+    coefficients = actuator(sc.actuator, h / substeps)
+    # a rated torque at the link is a command limit of that over the actuator's DC gain
+    tau_max = drives[:, 2] / (coefficients.dc_gain if sc.torque_limit_at == "link" else 1.0)
+    return PlantInputs(
+        joints=tuple(names),
+        time_s=t,
+        step_s=h,
+        substeps=substeps,
+        references=references,
+        initial_rad=np.asarray(home_rad, dtype=float)
+        + np.array([spec.offset_rad for spec in specs]),
+        noise_q=noise_q,
+        noise_v=noise_v,
+        external_nm=external,
+        coulomb_nm=coulomb,
+        viscous_nm_s=viscous,
+        ff_coulomb_nm=fraction * coulomb,
+        ff_viscous_nm_s=fraction * viscous,
+        tau_max_nm=tau_max,
+        actuator_gain=sc.actuator_gain,
+        encoder_step_rad=sc.encoder_step_rad,
+        inertia0_kgm2=np.asarray(nominal_inertia_kgm2, dtype=float) / sc.inertia_mismatch,
+        actuator=coefficients.packed(),
+        payload_step=sc.payload_physics_step,
+        delay_steps=sc.control_delay_steps,
+        focus=focus,
+    )
+
+
+@dataclass(frozen=True)
+class JointPlant:
+    """The paper's setup: one joint moves, the others are held (`sim.robot`).
+
+    D_jj and G_j(q_j) before and after the payload; the controllers' C0 q' + G0 is the
+    nominal gravity table at the measured angle.
+    """
+
+    inputs: PlantInputs  # J = 1
+    inertia_kgm2: np.ndarray  # (2,): before, after the payload
+    gravity_nm: np.ndarray  # (2, table)
+    nominal_gravity_nm: np.ndarray  # (table,)
+    gravity_start_rad: float
+    gravity_step_rad: float
+
+    @property
+    def reference(self) -> signals.Reference:
+        return self.inputs.references[0]
+
+
+def build_joint_plant(sc: Scenario) -> JointPlant:
+    model, _ = robot.load_model(sc.robot)
+    jid = robot.joint_id(model, sc.joint)
+    home = robot.home_configuration(sc.robot, sc.home)
+    home_key = tuple(float(x) for x in home)
+    nominal = robot.cached_joint_dynamics(sc.robot, sc.joint, home_key, 0.0, "")
+    loaded = nominal
+    if sc.payload is not None:
+        loaded = robot.cached_joint_dynamics(
+            sc.robot, sc.joint, home_key, sc.payload.mass_kg, sc.payload.frame
+        )
+    inputs = plant_inputs(
+        sc,
+        [str(model.names[jid])],
+        [jid - 1],
+        np.array([home[model.joints[jid].idx_q]]),
+        np.array([nominal.inertia_kgm2]),
+    )
+    # the plant's inertia error: the controllers' nominal (in `inputs`) stays the model's
+    excess = (sc.inertia_scale - 1.0) * nominal.inertia_kgm2
+    return JointPlant(
+        inputs=inputs,
+        inertia_kgm2=np.array([nominal.inertia_kgm2, loaded.inertia_kgm2]) + excess,
+        gravity_nm=np.stack([nominal.gravity_nm, loaded.gravity_nm]),
+        nominal_gravity_nm=nominal.gravity_nm,
+        gravity_start_rad=nominal.q_start_rad,
+        gravity_step_rad=nominal.dq_rad,
+    )
+
+
+@lru_cache(maxsize=64)
+def _joint_plant_from_json(scenario_json: str) -> JointPlant:
+    return build_joint_plant(Scenario.model_validate_json(scenario_json))
+
+
+def joint_plant_of(scenario: Scenario) -> JointPlant:
+    """The joint plant of a scenario, cached per process by the scenario's content."""
+    return _joint_plant_from_json(scenario.model_dump_json())

@@ -1,0 +1,284 @@
+"""Batched closed-loop simulation: `simulate(scenario, controller, gains)`.
+
+`gains` holds B gain sets; the B closed loops run at once in the controller's compiled
+kernel and come back as one `SimResult` (python-control style: a result object, and a
+failed run is data, `success=False`, not an exception). Metrics are computed inside the
+loop; trajectories are kept only for the samples `record` asks for.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from functools import cache
+from typing import Any
+
+import numpy as np
+
+from gaintune.sim import robot
+from gaintune.sim.arm import arm_plant_of, run_arm
+from gaintune.sim.blocks import (
+    LaneRun,
+    Record,
+    lane_run,
+    prepare_run,
+    recorded_samples,
+)
+from gaintune.sim.controllers import CONTROLLERS, ControllerSpec, GainError, get_controller
+from gaintune.sim.kernel import JointBody, make_joint_kernel
+from gaintune.sim.loop import run_over_chunks
+from gaintune.sim.metrics import holds_of, summarise_holds
+from gaintune.sim.objective import ObjectiveWeights, scenario_objective
+from gaintune.sim.plant import JointPlant, PlantInputs, joint_plant_of
+from gaintune.sim.scenario import Scenario
+
+DEFAULT_WEIGHTS = ObjectiveWeights()
+
+
+@cache
+def kernel_for(spec: ControllerSpec) -> Any:
+    """The joint kernel of a controller. Only registered controllers use the disk cache:
+    it is keyed on `sim/`'s sources, which do not include a controller defined elsewhere."""
+    return make_joint_kernel(spec, cache=CONTROLLERS.get(spec.name) is spec)
+
+
+@dataclass
+class SimResult:
+    """B closed-loop runs of one scenario. Per-sample arrays have the batch axis first.
+
+    `error_rad` and `torque_nm` are (R, N) for the R samples in `recorded` (None when
+    nothing was recorded); row i is sample `recorded[i]`.
+    """
+
+    controller: str
+    scenario: Scenario
+    gains: np.ndarray
+    time_s: np.ndarray
+    reference_rad: np.ndarray
+    error_rad: np.ndarray | None
+    torque_nm: np.ndarray | None
+    metrics: dict[str, np.ndarray]
+    success: np.ndarray
+    fail_time_s: np.ndarray
+    objective: np.ndarray
+    has_steps: bool = True  # the reference has step edges (step metrics are defined)
+    message: list[str] = field(default_factory=list)
+    joints: dict[str, SimResult] | None = None  # arm mode: every moving joint
+    recorded: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+
+    @property
+    def position_rad(self) -> np.ndarray:
+        """(R, N) joint angle of the recorded samples."""
+        if self.error_rad is None:
+            raise ValueError("no trajectory was recorded: simulate(..., record=True)")
+        return self.reference_rad[None, :] - self.error_rad
+
+    def row(self, sample: int) -> int:
+        """The row of `error_rad`, `torque_nm` and `position_rad` that holds a sample."""
+        rows = np.flatnonzero(self.recorded == sample)
+        if rows.size == 0:
+            raise ValueError(f"sample {sample} was not recorded: simulate(..., record=[{sample}])")
+        return int(rows[0])
+
+    def sample(self, i: int = 0) -> dict[str, Any]:
+        """Metrics of sample i under the stable JSON key names (NaN becomes None)."""
+        out: dict[str, Any] = {}
+        for key, values in self.metrics.items():
+            value = float(values[i])
+            out[key] = value if np.isfinite(value) else None
+        out["objective"] = float(self.objective[i])
+        out["success"] = bool(self.success[i])
+        return out
+
+    def to_json(self, i: int = 0) -> str:
+        return json.dumps(self.sample(i), indent=2)
+
+
+def run_joint(
+    spec: ControllerSpec, matrix: np.ndarray, scenario: Scenario, recorded: np.ndarray
+) -> tuple[JointPlant, LaneRun]:
+    """B closed loops of the single-joint plant in the controller's compiled kernel."""
+    plant = joint_plant_of(scenario)
+    inputs = plant.inputs
+    run = prepare_run(spec, matrix[:, None, :], scenario, inputs, recorded)
+    cfg = scenario.metrics
+    body = JointBody(
+        plant.inertia_kgm2,
+        plant.gravity_nm.ravel(),
+        plant.nominal_gravity_nm,
+        plant.gravity_start_rad,
+        plant.gravity_step_rad,
+        float(inputs.coulomb_nm[0]),
+        float(inputs.viscous_nm_s[0]),
+        inputs.external_nm[0],
+        inputs.actuator,
+        inputs.substeps,
+        inputs.payload_step,
+        cfg.divergence_error_rad,
+        cfg.divergence_velocity_rad_s,
+    )
+    run_over_chunks(kernel_for(spec), run.blocks, *run.inputs(scenario.step_s), body)
+    return plant, lane_run(run.blocks, run.plan, run.rows, 1, None, recorded)
+
+
+def simulate(
+    scenario: Scenario,
+    controller: str | ControllerSpec,
+    gains: Mapping[str, Any] | np.ndarray | None = None,
+    *,
+    record: Record = False,
+    weights: ObjectiveWeights = DEFAULT_WEIGHTS,
+) -> SimResult:
+    """Run B closed loops of `controller` on `scenario`, B = number of gain sets.
+
+    Args:
+        scenario: the validated scenario.
+        controller: a registered name ("pid", "smc", "ladrc", "dosmc") or its spec.
+        gains: (B, n_gains) in the controller's gain order, or a mapping name -> scalar or
+            (B,) array; missing names take their defaults. In arm mode also (B, J, n_gains):
+            each moving joint its own gains, in the arm's joint order (`fixed_gains`
+            still hold their joints).
+        record: keep the error and the commanded torque (R, N) of every sample (True) or
+            of the given sample indices, for plots; metrics never need it.
+        weights: objective weights for `result.objective`.
+
+    Example:
+        >>> from gaintune.sim.scenario import Scenario
+        >>> r = simulate(Scenario(duration_s=1.0), "pid", {"kp": [200.0, 400.0]})
+        >>> r.metrics["rise_time_s"].shape
+        (2,)
+    """
+    spec = get_controller(controller) if isinstance(controller, str) else controller
+    if isinstance(gains, np.ndarray) and gains.ndim == 3:
+        matrix = per_joint_matrix(spec, gains, scenario)
+    else:
+        matrix = spec.gain_matrix(gains)
+    recorded = recorded_samples(record, matrix.shape[0])
+    if scenario.mode == "arm":
+        arm = arm_plant_of(scenario)
+        gains = arm_gains(scenario, spec, matrix, arm.joints)
+        inputs, run = arm.inputs, run_arm(arm, spec, gains, scenario, recorded)
+    else:
+        plant, run = run_joint(spec, matrix, scenario, recorded)
+        inputs = plant.inputs
+    return finish(scenario, spec, matrix, inputs, run, weights)
+
+
+def finish(
+    scenario: Scenario,
+    spec: ControllerSpec,
+    matrix: np.ndarray,
+    inputs: PlantInputs,
+    run: LaneRun,
+    weights: ObjectiveWeights,
+) -> SimResult:
+    """The result of a run in either mode: metrics, failures, objective, recordings.
+
+    In arm mode the result is the scenario's `joint`, with every moving joint in
+    `joints`, and its objective is the mean J over the joints whose gains are simulated.
+    """
+    n = inputs.time_s.size
+    success = run.fail_step < 0
+    fail_time = np.where(success, scenario.duration_s, run.fail_step * scenario.step_s)
+    message = [
+        "ok" if ok else f"diverged at t = {ft:.3f} s"
+        for ok, ft in zip(success, fail_time, strict=True)
+    ]
+    per_joint: dict[str, SimResult] = {}
+    for j, name in enumerate(inputs.joints):
+        reference = inputs.references[j]
+        holds = len(holds_of(reference.edges, n))
+        figures = np.ascontiguousarray(run.holds[j][:, :holds])
+        metrics = summarise_holds(figures, np.sqrt(run.sum_sq[j] / n))
+        metrics["chattering_nm"] = run.variation_nm[j]
+        metrics["saturated_fraction"] = run.saturated_steps[j] / n
+        for key in metrics:
+            metrics[key] = np.where(success, metrics[key], np.nan)
+        objective = scenario_objective(
+            metrics, success, fail_time, scenario.duration_s, bool(reference.edges), weights
+        )
+        error = torque = None
+        if run.error_rad is not None and run.torque_nm is not None:
+            error, torque = run.error_rad[j].copy(), run.torque_nm[j].copy()
+            for row, sample in enumerate(run.recorded):  # nothing after the failure
+                if run.fail_step[sample] >= 0:
+                    error[row, run.fail_step[sample] + 1 :] = np.nan
+                    torque[row, run.fail_step[sample] + 1 :] = np.nan
+        per_joint[name] = SimResult(
+            spec.name,
+            scenario,
+            matrix,
+            inputs.time_s,
+            reference.position,
+            error,
+            torque,
+            metrics,
+            success,
+            fail_time,
+            objective,
+            bool(reference.edges),
+            message,
+            recorded=run.recorded,
+        )
+    focus = per_joint[inputs.joints[inputs.focus]]
+    if scenario.mode == "joint":
+        return focus
+    tuned = [name for name in inputs.joints if name not in scenario.fixed_gains]
+    overall = np.mean([per_joint[name].objective for name in tuned or inputs.joints], axis=0)
+    return SimResult(
+        spec.name,
+        scenario,
+        matrix,
+        inputs.time_s,
+        focus.reference_rad,
+        focus.error_rad,
+        focus.torque_nm,
+        focus.metrics,
+        success,
+        fail_time,
+        overall,
+        focus.has_steps,
+        message,
+        joints=per_joint,
+        recorded=run.recorded,
+    )
+
+
+def per_joint_matrix(spec: ControllerSpec, gains: np.ndarray, scenario: Scenario) -> np.ndarray:
+    """(B, J, n_gains) per-joint gains, each joint's checked like a gain matrix."""
+    if scenario.mode != "arm":
+        raise GainError(f"{spec.name}: gains per joint (B, J, n_gains) need mode: arm")
+    for j in range(gains.shape[1]):
+        spec.gain_matrix(gains[:, j, :])
+    return np.asarray(gains, dtype=float)
+
+
+def arm_gains(
+    scenario: Scenario, spec: ControllerSpec, matrix: np.ndarray, joints: tuple[str, ...]
+) -> np.ndarray:
+    """(B, J, n_gains): the simulated gains on every joint but those in `fixed_gains`."""
+    if matrix.ndim == 3:
+        if matrix.shape[1] != len(joints):
+            raise GainError(
+                f"{spec.name}: gains for {matrix.shape[1]} joints, the arm moves {len(joints)}"
+            )
+        gains = matrix.copy()
+    else:
+        gains = np.repeat(matrix[:, None, :], len(joints), axis=1)
+    for name, fixed in scenario.fixed_gains.items():
+        row = spec.gain_matrix({**spec.defaults(), **fixed})[0]
+        gains[:, joints.index(name), :] = row
+    return gains
+
+
+def check_scenario(scenario: Scenario) -> None:
+    """Raise the InputError a simulation of this scenario would raise about its robot:
+    unknown robot, joint or payload frame, a home of the wrong size (cheap; no run)."""
+    model, _ = robot.load_model(scenario.robot)
+    robot.joint_id(model, scenario.joint)
+    robot.home_configuration(scenario.robot, scenario.home)
+    for name in scenario.joints or []:
+        robot.joint_id(model, name)
+    if scenario.payload is not None and not model.existFrame(scenario.payload.frame):
+        raise robot.RobotError(f"payload.frame: unknown frame {scenario.payload.frame!r}")

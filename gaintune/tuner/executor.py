@@ -1,0 +1,461 @@
+"""Where an iteration's closed loops run: in this process (`local`) or on a Dask cluster.
+
+The evaluate step hands its candidates x scenarios to an executor as chunks (a run of
+scenarios for a slice of the candidates). A chunk is scored by `score_chunk`, the same
+compiled kernels as ever, and comes back as a few numbers per candidate and scenario
+(`ScenarioScore`: J, success, the three normalised objectives' metrics, the constraint
+misses), never a trajectory. Every closed loop of a batch is computed lane by lane,
+independently of the others (`sim/lanes.py`), so a chunk's numbers are the rows of the
+whole batch's to the bit (tested): neither the executor nor the chunking nor the number
+of workers changes a result.
+
+`local` scores one chunk per scenario with every candidate, in this process: exactly
+what the evaluate step always did. `dask` sends chunks of about `chunk_steps` control
+steps (candidates x steps, the margin checks included) to a Dask scheduler; Dask
+recomputes the chunks of a worker that dies, and a scheduler that goes away makes the
+iteration retry with backoff and then fail with `ExecutorError`, so that the tuning
+loop's checkpoint resumes it later (the service's queue does).
+
+Given an `interrupt` callback, an executor asks it between pieces of an iteration (the
+local one between chunks of `interruptible_chunk_steps`, the Dask one while it waits
+for its chunks) and abandons the iteration with `IterationInterruptedError` when it answers
+True: a cancel or a deadline stops the work within a chunk, whatever the iteration's
+size. Chunking changes no number, so an uninterrupted run is the same to the bit.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import pickle
+import re
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal, Protocol
+
+import numpy as np
+
+from gaintune.sim.controllers import CONTROLLERS, ControllerSpec
+from gaintune.sim.errors import InputError
+from gaintune.sim.lanes import LANES  # a kernel chunk: candidate slices are multiples of it
+from gaintune.sim.objective import ObjectiveWeights
+from gaintune.sim.parallel import kernel_threads
+from gaintune.sim.runner import simulate
+from gaintune.sim.scenario import Scenario
+from gaintune.tuner.constraints import Constraint, check_constraints, margin_points
+from gaintune.tuner.robustness import Survival
+
+log = logging.getLogger("gaintune.executor")
+
+# the metrics NSGA-II's objectives and the failure count need, per candidate
+SCORED_METRICS = ("rise_time_s", "overshoot_pct", "steady_state_error_deg")
+
+DEFAULT_CHUNK_STEPS = 2_000_000
+# the local executor's chunks when it can be interrupted, per kernel thread: about 50 ms
+# of a core's work in joint mode (18 M steps/s), a few kernel calls' overhead an iteration
+INTERRUPT_CHUNK_STEPS = 1_000_000
+INTERRUPT_POLL_S = 0.2  # the Dask executor asks at least this often while chunks are out
+Interrupt = Callable[[], bool]  # True: abandon the iteration
+
+
+class ExecutorError(RuntimeError):
+    """The cluster could not run an iteration (scheduler unreachable after retries)."""
+
+
+class IterationInterruptedError(Exception):
+    """The `interrupt` callback answered True between two chunks: the iteration was
+    abandoned, none of its scores exist."""
+
+
+@dataclass(frozen=True)
+class ScenarioScore:
+    """One scenario's run of a slice of candidates: per candidate, (n,) arrays."""
+
+    objective: np.ndarray
+    success: np.ndarray
+    metrics: dict[str, np.ndarray]  # SCORED_METRICS
+    misses: dict[str, np.ndarray]  # per constraint, in the evaluator's order
+    has_steps: bool  # the scenario's reference has step edges (step metrics exist)
+
+    @staticmethod
+    def concat(parts: Sequence[ScenarioScore]) -> ScenarioScore:
+        """The slices of one scenario, in candidate order, as one score."""
+        if len(parts) == 1:
+            return parts[0]
+        return ScenarioScore(
+            np.concatenate([p.objective for p in parts]),
+            np.concatenate([p.success for p in parts]),
+            {k: np.concatenate([p.metrics[k] for p in parts]) for k in parts[0].metrics},
+            {k: np.concatenate([p.misses[k] for p in parts]) for k in parts[0].misses},
+            parts[0].has_steps,
+        )
+
+
+@dataclass(frozen=True)
+class Work:
+    """What an iteration scores: every candidate on every scenario."""
+
+    controller: ControllerSpec | str
+    scenarios: tuple[Scenario, ...]
+    gains: np.ndarray  # (n, n_gains)
+    weights: ObjectiveWeights
+    constraints: tuple[Constraint, ...]
+    survival: Survival
+
+
+@dataclass(frozen=True)
+class Chunk:
+    scenarios: tuple[int, ...]  # indices into Work.scenarios
+    start: int  # candidate rows [start, stop)
+    stop: int
+
+
+def score_chunk(
+    controller: ControllerSpec | str,
+    scenarios: Sequence[Scenario],
+    gains: np.ndarray,
+    weights: ObjectiveWeights,
+    constraints: Sequence[Constraint],
+    survival: Survival,
+) -> list[ScenarioScore]:
+    """Score candidates on scenarios: what a chunk runs, on a Dask worker or here."""
+    scores = []
+    for scenario in scenarios:
+        result = simulate(scenario, controller, gains, weights=weights)
+        report = check_constraints(constraints, [result], survival)
+        scores.append(
+            ScenarioScore(
+                result.objective,
+                result.success,
+                {key: result.metrics[key] for key in SCORED_METRICS},
+                {name: per[scenario.name] for name, per in report.misses.items()},
+                result.has_steps,
+            )
+        )
+    return scores
+
+
+def control_steps(scenario: Scenario, constraints: Sequence[Constraint]) -> int:
+    """One candidate's control steps on a scenario, with its margin checks' runs."""
+    runs = 1 + sum(len(margin_points(c, scenario)) for c in constraints if c.is_margin)
+    return runs * math.ceil(scenario.duration_s / scenario.step_s)
+
+
+def interruptible_chunk_steps(work: Work) -> int:
+    """The local executor's chunk size when it may be interrupted: INTERRUPT_CHUNK_STEPS
+    physics steps a kernel thread (control steps x the most physics substeps), and never
+    fewer than LANES candidates a thread of the longest scenario (the kernel's threads
+    take whole lane chunks: narrower slices would leave threads idle, `sim.parallel`)."""
+    longest = max(control_steps(scenario, work.constraints) for scenario in work.scenarios)
+    substeps = max(scenario.physics_substeps for scenario in work.scenarios)
+    per_thread = max(INTERRUPT_CHUNK_STEPS // substeps, LANES * longest)
+    return kernel_threads() * per_thread
+
+
+def plan_chunks(work: Work, chunk_steps: int) -> list[Chunk]:
+    """Chunks of about `chunk_steps` control steps: consecutive scenarios grouped for
+    all candidates while they fit, a scenario too large split into slices of whole
+    lane chunks. Together they cover every (scenario, candidate) once."""
+    n = work.gains.shape[0]
+    chunks: list[Chunk] = []
+    group: list[int] = []
+    group_steps = 0
+    for i, scenario in enumerate(work.scenarios):
+        steps = n * control_steps(scenario, work.constraints)
+        if steps > chunk_steps:
+            if group:
+                chunks.append(Chunk(tuple(group), 0, n))
+                group, group_steps = [], 0
+            slices = math.ceil(steps / chunk_steps)
+            width = LANES * math.ceil(n / slices / LANES)
+            chunks += [Chunk((i,), a, min(a + width, n)) for a in range(0, n, width)]
+            continue
+        if group and group_steps + steps > chunk_steps:
+            chunks.append(Chunk(tuple(group), 0, n))
+            group, group_steps = [], 0
+        group.append(i)
+        group_steps += steps
+    if group:
+        chunks.append(Chunk(tuple(group), 0, n))
+    return chunks
+
+
+def assemble(
+    work: Work, chunks: Sequence[Chunk], outcomes: Sequence[list[ScenarioScore]]
+) -> list[ScenarioScore]:
+    """Per scenario, its slices joined in candidate order."""
+    parts: list[list[tuple[int, ScenarioScore]]] = [[] for _ in work.scenarios]
+    for chunk, scores in zip(chunks, outcomes, strict=True):
+        for index, score in zip(chunk.scenarios, scores, strict=True):
+            parts[index].append((chunk.start, score))
+    return [ScenarioScore.concat([s for _, s in sorted(p, key=lambda x: x[0])]) for p in parts]
+
+
+class Executor(Protocol):
+    def score(self, work: Work, interrupt: Interrupt | None = None) -> list[ScenarioScore]:
+        """Every candidate's scores on every scenario; raises IterationInterruptedError when
+        `interrupt` answers True before the last chunk has run."""
+        ...
+
+    def close(self) -> None: ...
+
+
+@dataclass
+class LocalExecutor:
+    """In this process; by default one chunk per scenario with every candidate (the
+    largest batches, what the evaluate step always ran). `chunk_steps` splits it as the
+    Dask executor would, for the tests that show chunking changes nothing; an
+    `interrupt` callback is asked before each chunk, of `interruptible_chunk_steps`
+    unless `chunk_steps` says otherwise."""
+
+    chunk_steps: int | None = None
+
+    def score(self, work: Work, interrupt: Interrupt | None = None) -> list[ScenarioScore]:
+        chunk_steps = self.chunk_steps
+        if interrupt is not None and chunk_steps is None:
+            chunk_steps = interruptible_chunk_steps(work)
+        if chunk_steps is None:
+            return score_chunk(
+                work.controller,
+                work.scenarios,
+                work.gains,
+                work.weights,
+                work.constraints,
+                work.survival,
+            )
+        chunks = plan_chunks(work, chunk_steps)
+        outcomes: list[list[ScenarioScore]] = []
+        for c in chunks:
+            if interrupt is not None and interrupt():
+                raise IterationInterruptedError(f"after {len(outcomes)} of {len(chunks)} chunks")
+            outcomes.append(
+                score_chunk(
+                    work.controller,
+                    [work.scenarios[i] for i in c.scenarios],
+                    work.gains[c.start : c.stop],
+                    work.weights,
+                    work.constraints,
+                    work.survival,
+                )
+            )
+        return assemble(work, chunks, outcomes)
+
+    def close(self) -> None:
+        pass
+
+
+@dataclass
+class ChunkStats:
+    """What the last iteration moved: chunks, bytes out and back (pickled), seconds."""
+
+    chunks: int = 0
+    bytes_sent: int = 0
+    bytes_received: int = 0
+    seconds: float = 0.0
+
+
+@dataclass
+class DaskExecutor:
+    """Chunks on a Dask cluster (`distributed`); this process is the Dask client.
+
+    A chunk carries its scenarios (about 1.6 kB each, pickled) and its gains slice, and
+    returns its scores: nothing lives only on a worker, so a worker lost mid-iteration
+    costs only its chunks, which Dask runs elsewhere. The scheduler lost: the iteration is
+    retried `retries` times with a doubling backoff (a new connection each time), then
+    ExecutorError."""
+
+    scheduler: str
+    chunk_steps: int = DEFAULT_CHUNK_STEPS
+    retries: int = 3
+    backoff_s: float = 1.0
+    connect_timeout_s: float = 10.0
+    stats: ChunkStats = field(default_factory=ChunkStats)
+    _client: Any = None
+
+    def client(self) -> Any:
+        if self._client is None:
+            from distributed import Client
+
+            self._client = Client(
+                self.scheduler, timeout=self.connect_timeout_s, set_as_default=False
+            )
+            self._client.register_plugin(kernel_cache_plugin(), name="gaintune-kernel-cache")
+        return self._client
+
+    def score(self, work: Work, interrupt: Interrupt | None = None) -> list[ScenarioScore]:
+        controller = work.controller
+        name = controller if isinstance(controller, str) else controller.name
+        if CONTROLLERS.get(name) is None or (
+            not isinstance(controller, str) and CONTROLLERS[name] is not controller
+        ):
+            raise InputError(
+                f"executor: {name!r} is not a registered controller; a Dask worker can "
+                "only run the controllers it has installed"
+            )
+        chunks = plan_chunks(work, self.chunk_steps)
+        last: Exception | None = None
+        for attempt in range(self.retries + 1):
+            if attempt:
+                wait = self.backoff_s * 2 ** (attempt - 1)
+                log.warning(
+                    "dask scheduler %s: %s; retry %d of %d in %.1f s",
+                    self.scheduler,
+                    last,
+                    attempt,
+                    self.retries,
+                    wait,
+                )
+                time.sleep(wait)
+            try:
+                return self._score(work, name, chunks, interrupt)
+            except Exception as e:
+                if type(e).__name__ == "KilledWorker":  # not the scheduler: a chunk's fault
+                    raise ExecutorError(
+                        f"executor: a chunk's workers kept dying on {self.scheduler} ({e}); "
+                        "see the Dask workers' logs (memory?)"
+                    ) from e
+                if not lost_connection(e):
+                    raise  # the simulation's own error, raised on the worker: not the cluster
+                last = e
+                self._drop_client()
+        raise ExecutorError(
+            f"executor: the Dask scheduler at {self.scheduler} is unreachable after "
+            f"{self.retries + 1} attempts ({type(last).__name__}: {last})"
+        )
+
+    def _score(
+        self, work: Work, controller: str, chunks: Sequence[Chunk], interrupt: Interrupt | None
+    ) -> list[ScenarioScore]:
+        client = self.client()
+        start = time.perf_counter()
+        futures, sent = [], 0
+        for c in chunks:
+            gains = work.gains[c.start : c.stop]
+            scenarios = [work.scenarios[i] for i in c.scenarios]
+            sent += len(pickle.dumps((scenarios, gains)))
+            futures.append(
+                client.submit(
+                    _score_remote,
+                    controller,
+                    scenarios,
+                    gains,
+                    work.weights,
+                    work.constraints,
+                    work.survival,
+                    pure=False,
+                )
+            )
+        if interrupt is not None:
+            self._wait(client, futures, interrupt)
+        outcomes = client.gather(futures)
+        self.stats = ChunkStats(
+            len(chunks),
+            sent,
+            sum(len(pickle.dumps(o)) for o in outcomes),
+            time.perf_counter() - start,
+        )
+        return assemble(work, chunks, outcomes)
+
+    def _wait(self, client: Any, futures: list[Any], interrupt: Interrupt) -> None:
+        """Until every chunk is back, asking `interrupt` whenever one comes back (and at
+        least every INTERRUPT_POLL_S): True cancels the chunks still pending (Dask stops
+        those not started) and abandons the iteration."""
+        returned = threading.Event()
+        for future in futures:
+            future.add_done_callback(lambda _: returned.set())
+        while True:
+            returned.clear()
+            pending = sum(not f.done() for f in futures)
+            if not pending:
+                return
+            if interrupt():
+                client.cancel(futures)
+                raise IterationInterruptedError(f"{pending} of {len(futures)} chunks cancelled")
+            returned.wait(INTERRUPT_POLL_S)
+
+    def _drop_client(self) -> None:
+        client, self._client = self._client, None
+        if client is not None:
+            with contextlib.suppress(Exception):  # already broken: nothing left to close
+                client.close(timeout=1)
+
+    def close(self) -> None:
+        self._drop_client()
+
+
+def lost_connection(error: Exception) -> bool:
+    """A connection to the cluster failed (refused, timed out, closed by distributed)."""
+    package = type(error).__module__.split(".")[0]
+    return isinstance(error, OSError | TimeoutError) or package in ("distributed", "tornado")
+
+
+def _score_remote(
+    controller: str,
+    scenarios: list[Scenario],
+    gains: np.ndarray,
+    weights: ObjectiveWeights,
+    constraints: tuple[Constraint, ...],
+    survival: Survival,
+) -> list[ScenarioScore]:
+    return score_chunk(controller, scenarios, gains, weights, constraints, survival)
+
+
+def kernel_cache_plugin() -> Any:
+    """A Dask worker plugin: on each worker, the kernel cache folder of that machine,
+    chosen once, and one BLAS thread (`sim.runtime.configure_process`); each worker
+    process then compiles or loads a controller's kernel once (`sim.runner.kernel_for`)
+    for every later chunk."""
+    from distributed import WorkerPlugin
+
+    class KernelCache(WorkerPlugin):
+        idempotent = True
+
+        def setup(self, worker: Any) -> None:
+            from gaintune.sim.runtime import configure_process
+
+            configure_process()
+
+    return KernelCache()
+
+
+SCHEDULER_ADDRESS = re.compile(r"^(tcp|tls|inproc|ws|wss)://\S+$")
+
+
+def scheduler_address(scheduler: str) -> str:
+    """`--dask ADDRESS`, checked here (its reachability by the first iteration)."""
+    if not SCHEDULER_ADDRESS.match(scheduler):
+        raise InputError(f"--dask: {scheduler!r} is not a scheduler address (tcp://host:8786)")
+    return scheduler
+
+
+def dask_config(scheduler: str, chunk_steps: int = DEFAULT_CHUNK_STEPS) -> ExecutorConfig:
+    """A Dask executor on a checked address, with the default retries."""
+    return ExecutorConfig("dask", scheduler_address(scheduler), chunk_steps)
+
+
+@dataclass(frozen=True)
+class ExecutorConfig:
+    """A study's `executor:` block, `--dask` or GAINTUNE_DASK_SCHEDULER."""
+
+    kind: Literal["local", "dask"] = "local"
+    scheduler: str | None = None
+    chunk_steps: int = DEFAULT_CHUNK_STEPS
+    retries: int = 3
+    backoff_s: float = 1.0
+    connect_timeout_s: float = 10.0
+
+    def build(self) -> Executor:
+        if self.kind == "local":
+            return LocalExecutor()
+        if not self.scheduler:
+            raise InputError("executor.scheduler: a Dask scheduler address (tcp://host:8786)")
+        return DaskExecutor(
+            self.scheduler,
+            self.chunk_steps,
+            retries=self.retries,
+            backoff_s=self.backoff_s,
+            connect_timeout_s=self.connect_timeout_s,
+        )

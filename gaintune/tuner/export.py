@@ -1,0 +1,291 @@
+"""The best-gain YAML (SPEC section 9) and its ros2_control form.
+
+The file is self-contained: besides the gains it holds every scenario it was scored on,
+so `gaintune simulate --gains best.yaml` re-simulates them and reproduces the metrics
+written here (floats are written with full precision).
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from gaintune.sim.controllers import get_controller
+from gaintune.sim.errors import InputError
+from gaintune.sim.objective import ObjectiveWeights
+from gaintune.sim.scenario import Scenario, ScenarioError, load_yaml, scenario_from_mapping
+from gaintune.tuner.loop import TuneResult
+
+FORMAT_VERSION = 1
+
+
+def package_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("gaintune")
+    except PackageNotFoundError:
+        return "0.0.0+unknown"
+
+
+class ExportError(InputError):
+    """A best-gain file that cannot be read or converted; the message says why."""
+
+
+def best_gain_document(result: TuneResult, study: str | None = None) -> dict[str, Any]:
+    spec = result.spec
+    controller = get_controller(spec.controller)
+    per_joint = joint_gains(result)
+    joints = list(per_joint)
+    robots: list[Any] = []  # a name, or a URDF's mapping, once each
+    for sc in spec.scenarios:
+        dumped = sc.model_dump(mode="json")["robot"]
+        if dumped not in robots:
+            robots.append(dumped)
+    document: dict[str, Any] = {
+        "format_version": FORMAT_VERSION,
+        "controller": controller.name,
+        "robot": robots[0] if len(robots) == 1 else robots,
+        "joints": joints,
+        "gains": per_joint,
+        "units": {g.name: g.unit for g in controller.gains},
+        "tuned": result.space.names,
+        "objective": float(result.best_objective),
+        "aggregate": spec.aggregate,
+        "weights": dict(spec.weights.__dict__),
+        "scenarios": {
+            sc.name: {
+                "metrics": result.scenario_metrics[sc.name],
+                "definition": sc.model_dump(mode="json"),
+            }
+            for sc in spec.scenarios
+        },
+        "provenance": {
+            "optimizer": spec.optimizer,
+            "options": {k: v for k, v in spec.options.items() if k != "storage"},
+            "seed": spec.seed,
+            "particles": spec.particles,
+            "iterations": spec.iterations,
+            "iterations_done": result.iterations_done,
+            "stopped_early": result.stopped_early,
+            "package": "gaintune",
+            "package_version": package_version(),
+            "scenario_hash": spec.scenario_hash(),
+            "study": study,
+            "created": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+        },
+        "history": [
+            {
+                "iteration": h.iteration,
+                "best_objective": h.best_objective,
+                "mean_objective": h.mean_objective,
+                "failed": h.failed,
+            }
+            for h in result.history
+        ],
+    }
+    if result.constraints is not None:
+        document["constraints"] = {
+            "bounds": {c.name: {"min": c.low, "max": c.high} for c in spec.constraints},
+            **result.constraints,
+        }
+    if result.validation is not None:
+        document["validation"] = {
+            **result.validation,
+            "definitions": {sc.name: sc.model_dump(mode="json") for sc in spec.validation},
+        }
+    if result.robustness is not None:
+        document["robustness"] = {
+            "survival": dict(spec.survival.__dict__),
+            "scenarios": result.robustness,
+        }
+    if result.pareto:
+        document["pareto_front"] = result.pareto
+    if result.space.joints:
+        document["strategy"] = "per_joint"  # one search space of joints x gains
+    elif result.joint_results is not None:
+        # each joint's own run, in tuning order; `gains` holds every joint's final gains
+        document["strategy"] = "joint_by_joint"
+        document["joint_by_joint"] = result.joint_results
+    return document
+
+
+def joint_gains(result: TuneResult) -> dict[str, dict[str, float]]:
+    """Gains per joint: the tuned ones on every joint they drive (in arm mode every moving
+    joint without `fixed_gains`), and the fixed ones where a scenario holds them."""
+    from gaintune.sim.robot import joint_name, moving_joint_names
+
+    controller = get_controller(result.spec.controller)
+    own = {j: r["best_gains"] for j, r in (result.joint_results or {}).items()}
+    gains: dict[str, dict[str, float]] = {}
+    for sc in result.spec.scenarios:
+        if sc.mode != "arm":
+            gains.setdefault(joint_name(sc.robot, sc.joint), dict(result.best_gains))
+            continue
+        for name in moving_joint_names(sc.robot, sc.joints):
+            fixed = sc.fixed_gains.get(name)
+            values = {**controller.defaults(), **fixed} if fixed else dict(result.best_gains)
+            if name in own:  # joint by joint, or per joint: the joint's own
+                values = dict(own[name])
+            gains.setdefault(name, {k: float(v) for k, v in values.items()})
+    return gains
+
+
+def write_best_gains(result: TuneResult, path: str | Path, study: str | None = None) -> Path:
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(dump_yaml(best_gain_document(result, study)))
+    return out
+
+
+def dump_yaml(document: dict[str, Any]) -> str:
+    return yaml.safe_dump(document, sort_keys=False, default_flow_style=False, width=100)
+
+
+@dataclass(frozen=True)
+class BestGains:
+    controller: str
+    gains: dict[str, dict[str, float]]  # per joint
+    scenarios: dict[str, Scenario]
+    metrics: dict[str, dict[str, Any]]
+    document: dict[str, Any]
+
+    @property
+    def weights(self) -> ObjectiveWeights:
+        """The objective weights the metrics' `objective` values were scored with."""
+        try:
+            return ObjectiveWeights(**(self.document.get("weights") or {}))
+        except TypeError as e:
+            raise ExportError(f"weights: {e}") from None
+
+    def joint_gains(self, joint: str | None = None) -> dict[str, float]:
+        if joint is not None and joint in self.gains:
+            return self.gains[joint]
+        return next(iter(self.gains.values()))
+
+
+def read_best_gains(path: str | Path) -> BestGains:
+    """Load a best-gain YAML written by `write_best_gains`."""
+    path = Path(path)
+    return best_gains_of(load_yaml(path), str(path))  # ScenarioError names the file
+
+
+def parse_best_gains(text: str, source: str) -> BestGains:
+    """A best-gain YAML held as text (the service keeps each job's as a column)."""
+    try:
+        document = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise ExportError(f"{source}: not valid YAML: {e}") from None
+    return best_gains_of(document, source)
+
+
+def best_gains_of(document: Any, path: str) -> BestGains:
+    """A best-gain document, checked: its version, its scenarios' definitions."""
+    if not isinstance(document, dict) or "controller" not in document:
+        raise ExportError(f"{path}: not a best-gain file (no controller)")
+    version = document.get("format_version")
+    if version != FORMAT_VERSION:
+        raise ExportError(
+            f"{path}: format_version {version!r}; this gaintune reads {FORMAT_VERSION}"
+        )
+    scenarios = {}
+    for name, entry in (document.get("scenarios") or {}).items():
+        try:
+            scenarios[name] = scenario_from_mapping(
+                entry.get("definition"), f"{path}: scenarios.{name}"
+            )
+        except (ScenarioError, AttributeError) as e:
+            raise ExportError(str(e)) from None
+    metrics = {name: entry.get("metrics", {}) for name, entry in document["scenarios"].items()}
+    return BestGains(str(document["controller"]), document["gains"], scenarios, metrics, document)
+
+
+ROS2_NODES = ("joint_trajectory_controller", "pid_controller")
+
+
+def ros2_control_document(
+    best: BestGains, node: str = "joint_trajectory_controller"
+) -> dict[str, Any]:
+    """ros2_control parameters of PID gains: `joint_trajectory_controller`'s `gains` or
+    `pid_controller`'s (`dof_names`, effort command, position and velocity reference and
+    state, so that its error rate is the velocity error as simulated).
+
+    `ros2_pid` gains are control_toolbox's own law: every parameter is written under
+    control_toolbox's name, and u_clamp is the joint's command limit in the scenarios
+    the gains were scored on. `pid` gains (this project's PID: a filtered derivative and
+    friction feedforward) map to p, i, d and the integral clamp only."""
+    if best.controller not in ("pid", "ros2_pid"):
+        raise ExportError(
+            f"ros2_control has no standard parameters for {best.controller.upper()} gains; "
+            "use the native YAML"
+        )
+    if node not in ROS2_NODES:
+        raise ExportError(f"--node: {node!r}; use {' or '.join(ROS2_NODES)}")
+    if best.controller == "ros2_pid":
+        limits = command_limits(best.scenarios.values())
+        gains = {
+            joint: ros2_pid_parameters(g, limits.get(joint)) for joint, g in best.gains.items()
+        }
+    else:
+        gains = {joint: legacy_pid_parameters(g) for joint, g in best.gains.items()}
+    joints = list(best.gains)
+    if node == "pid_controller":
+        parameters: dict[str, Any] = {
+            "dof_names": joints,
+            "command_interface": "effort",
+            "reference_and_state_interfaces": ["position", "velocity"],
+            "gains": gains,
+        }
+    else:
+        parameters = {"joints": joints, "gains": gains}
+    return {node: {"ros__parameters": parameters}}
+
+
+def legacy_pid_parameters(g: dict[str, float]) -> dict[str, Any]:
+    clamp = float(g["i_clamp_nm"])
+    return {
+        "p": float(g["kp"]),
+        "i": float(g["ki"]),
+        "d": float(g["kd"]),
+        "i_clamp_max": clamp,
+        "i_clamp_min": -clamp,
+    }
+
+
+def ros2_pid_parameters(g: dict[str, float], u_clamp_nm: float | None) -> dict[str, Any]:
+    from gaintune.sim.controllers.ros2_pid import STRATEGIES
+
+    if u_clamp_nm is None:
+        raise ExportError("gains: a joint without a scenario gives no command limit (u_clamp)")
+    return {
+        "p": float(g["p"]),
+        "i": float(g["i"]),
+        "d": float(g["d"]),
+        "i_clamp_max": float(g["i_clamp_max"]),
+        "i_clamp_min": float(g["i_clamp_min"]),
+        "u_clamp_max": u_clamp_nm,
+        "u_clamp_min": -u_clamp_nm,
+        "antiwindup_strategy": STRATEGIES[int(g["antiwindup_strategy"])],
+        "tracking_time_constant": float(g["tracking_time_constant"]),
+        "error_deadband": float(g["error_deadband"]),
+    }
+
+
+def command_limits(scenarios: Any) -> dict[str, float]:
+    """The command limit (Nm) of every moving joint of the scenarios, as their plants
+    simulate it (`sim.plant.plant_inputs`: the torque limit, or the link's rated torque
+    over the actuator's DC gain); the smallest where scenarios differ."""
+    from gaintune.sim.arm import arm_plant_of
+    from gaintune.sim.plant import joint_plant_of
+
+    limits: dict[str, float] = {}
+    for sc in scenarios:
+        inputs = (arm_plant_of(sc) if sc.mode == "arm" else joint_plant_of(sc)).inputs
+        for name, limit in zip(inputs.joints, inputs.tau_max_nm, strict=True):
+            limits[name] = min(limits.get(name, np.inf), float(limit))
+    return limits

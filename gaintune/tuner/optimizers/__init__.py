@@ -1,0 +1,30 @@
+"""Optimiser registry: engines are looked up by name and imported lazily."""
+
+from __future__ import annotations
+
+import importlib
+
+from gaintune.tuner.optimizers._base import Optimizer, OptimizerError, iteration_seed
+
+_REGISTRY: dict[str, tuple[str, str]] = {
+    "pso": ("gaintune.tuner.optimizers.pso", "ParticleSwarm"),
+    "tpe": ("gaintune.tuner.optimizers.optuna_engines", "TPE"),
+    "cmaes": ("gaintune.tuner.optimizers.optuna_engines", "CmaEs"),
+    "gp": ("gaintune.tuner.optimizers.optuna_engines", "GaussianProcess"),
+    "nsga2": ("gaintune.tuner.optimizers.optuna_engines", "NsgaII"),
+}
+OPTIMIZERS = tuple(_REGISTRY)
+
+
+def get_optimizer(name: str) -> type[Optimizer]:
+    """The optimiser class registered under `name`."""
+    if name not in _REGISTRY:
+        raise OptimizerError(
+            f"optimizer: {name!r} is not registered; optimizers: {', '.join(OPTIMIZERS)}"
+        )
+    module, attribute = _REGISTRY[name]
+    engine: type[Optimizer] = getattr(importlib.import_module(module), attribute)
+    return engine
+
+
+__all__ = ["OPTIMIZERS", "Optimizer", "OptimizerError", "get_optimizer", "iteration_seed"]

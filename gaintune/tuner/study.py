@@ -1,0 +1,436 @@
+"""Study files: robot, joint, scenarios, controllers, optimiser, budget, objective, seed.
+
+    name: quick
+    robot: ur5                  # optional: applied to every scenario
+    joint: elbow_joint          # optional: applied to every scenario
+    scenarios:
+      - ../scenarios/paper_nominal_square.yaml       # a file, relative to this one
+      - file: ../scenarios/paper_nominal_sine.yaml   # a file with changes
+        set: {duration_s: 4.0}
+      - {name: short-step, reference: {kind: step}}  # inline
+      - file: ../scenarios/paper_nominal_square.yaml # a matrix (`tuner.matrix`)
+        set: {name: square-varied}
+        vary: {inertia_mismatch: [0.5, 2.0], control_delay_steps: [0, 1]}
+    validation:                 # scored on the best gains only, never optimised on
+      - {name: held-out, control_delay_steps: 2}
+    controllers: [pid, smc, ladrc, dosmc]
+    optimizer: {name: pso, particles: 16, iterations: 10, options: {c1: 0.5}}
+    objective: {weights: {rise_time: 1.0}, aggregate: cvar, cvar_fraction: 0.2}
+    constraints: {delay_margin_steps: {min: 2}, saturated_fraction: {max: 0.05}}
+    survival: {variation_factor: 3.0}   # when perturbed gains still work
+    robustness: true            # measure the best gains' margins (the default)
+    seed: 1
+    search_space: {dosmc: {wo: {fixed: 200.0}}}
+
+Validation errors name the file and the field.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from importlib.resources import files
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+from gaintune.sim.controllers import CONTROLLERS, PAPER_CONTROLLERS
+from gaintune.sim.errors import InputError
+from gaintune.sim.objective import ObjectiveWeights
+from gaintune.sim.scenario import (
+    Scenario,
+    ScenarioError,
+    format_validation_error,
+    load_yaml,
+    resolve_robot_paths,
+    scenario_from_mapping,
+)
+from gaintune.tuner.constraints import Bound, constraint_list
+from gaintune.tuner.executor import DEFAULT_CHUNK_STEPS, SCHEDULER_ADDRESS, ExecutorConfig
+from gaintune.tuner.loop import TuneSpec
+from gaintune.tuner.matrix import MAX_MATRIX, Vary, expand, matrix_size
+from gaintune.tuner.optimizers import OPTIMIZERS
+from gaintune.tuner.robustness import Survival
+from gaintune.tuner.space import GainOverride
+
+NonNegative = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
+Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
+
+# the studies that ship with the package (`gaintune studies` lists and copies them; the
+# service names jobs' studies relative to it by default); in a checkout `studies/` links here
+SHIPPED_STUDIES = Path(str(files("gaintune") / "studies"))
+
+
+class StudyError(InputError):
+    """A study file that does not validate; the message names the file and the field."""
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class ScenarioFile(_Strict):
+    file: str
+    set: dict[str, Any] = Field(default_factory=dict)
+    vary: Vary | None = None
+
+
+class ExecutorSpec(_Strict):
+    """Where the iterations' closed loops run (`tuner.executor`); never changes a result."""
+
+    kind: Literal["local", "dask"] = "local"
+    scheduler: str | None = Field(default=None, pattern=SCHEDULER_ADDRESS.pattern)
+    chunk_steps: Annotated[int, Field(ge=1000)] = DEFAULT_CHUNK_STEPS
+
+    @model_validator(mode="after")
+    def _address_for_dask(self) -> ExecutorSpec:
+        if self.kind == "dask" and self.scheduler is None:
+            raise ValueError("scheduler: a Dask scheduler address, e.g. tcp://host:8786")
+        return self
+
+    def config(self) -> ExecutorConfig:
+        return ExecutorConfig(self.kind, self.scheduler, self.chunk_steps)
+
+
+class OptimizerSpec(_Strict):
+    name: str = "pso"
+    particles: Annotated[int, Field(ge=1, le=10_000)] = 16
+    iterations: Annotated[int, Field(ge=1, le=100_000)] = 10
+    options: dict[str, Any] = Field(default_factory=dict)
+
+    @field_validator("name")
+    @classmethod
+    def _registered(cls, name: str) -> str:
+        if name not in OPTIMIZERS:
+            raise ValueError(f"{name!r} is not registered; optimizers: {', '.join(OPTIMIZERS)}")
+        return name
+
+
+class Weights(_Strict):
+    rise_time: NonNegative = 1.0
+    overshoot: NonNegative = 1.0
+    steady_state_error: NonNegative = 1.0
+    settling_time: NonNegative = 0.0
+    saturation: NonNegative = 0.0
+    chattering: NonNegative = 0.0
+    rise_time_scale_s: Positive = 0.1
+    overshoot_scale_pct: Positive = 1.0
+    steady_state_error_scale_deg: Positive = 0.01
+    settling_time_scale_s: Positive = 0.1
+    chattering_scale_nm_per_s: Positive = 1000.0
+
+
+class ObjectiveSpec(_Strict):
+    weights: Weights = Field(default_factory=Weights)
+    aggregate: Literal["mean", "worst", "cvar"] = "mean"
+    # cvar: the mean of the worst fraction of the scenarios' J
+    cvar_fraction: Annotated[float, Field(gt=0.0, le=1.0)] = 0.2
+
+
+class SurvivalSpec(_Strict):
+    """When perturbed gains still work (`tuner.robustness.Survival`)."""
+
+    saturation_factor: NonNegative = 2.0
+    saturation_slack: NonNegative = 0.02
+    variation_factor: NonNegative = 3.0
+    max_steady_error_deg: NonNegative = 1.0
+    steady_error_factor: NonNegative = 2.0
+
+
+class Sweep(_Strict):
+    """Evaluate the scenarios at each value of one field (dotted for nested fields)."""
+
+    field: Literal[
+        "inertia_mismatch",
+        "control_delay_steps",
+        "noise.position_snr_db",
+        "noise.velocity_snr_db",
+    ]
+    values: list[Annotated[float, Field(allow_inf_nan=False)]] = Field(min_length=1)
+
+
+ScenarioEntry = str | ScenarioFile | dict[str, Any]
+
+
+class StudyFile(_Strict):
+    name: str | None = None
+    # an example-robot-data name or a URDF mapping (`sim.scenario.UrdfRobot`)
+    robot: str | dict[str, Any] | None = None
+    joint: str | int | None = None
+    scenarios: list[ScenarioEntry] = Field(min_length=1)
+    # scored on the best gains only, never seen by the optimiser
+    validation: list[ScenarioEntry] = Field(default_factory=list)
+    constraints: dict[str, Bound] = Field(default_factory=dict)
+    survival: SurvivalSpec = Field(default_factory=SurvivalSpec)
+    # measure the best gains' margins on each scenario (`gaintune robustness`)
+    robustness: bool = True
+    controllers: list[str] = Field(default_factory=lambda: list(PAPER_CONTROLLERS), min_length=1)
+    # arm mode: one gain set for all simulated joints, or each moving joint its own,
+    # tuned one at a time with the others held (`tuner.joints`)
+    strategy: Literal["shared", "joint_by_joint", "per_joint"] = "shared"
+    optimizer: OptimizerSpec = Field(default_factory=OptimizerSpec)
+    executor: ExecutorSpec = Field(default_factory=ExecutorSpec)
+    objective: ObjectiveSpec = Field(default_factory=ObjectiveSpec)
+    seed: Annotated[int, Field(ge=0)] = 0
+    search_space: dict[str, dict[str, GainOverride]] = Field(default_factory=dict)
+    # for `gaintune report`: which of the paper's cases (or `delay`, a robustness check
+    # of ours), where its gains come from
+    case: Literal["nominal", "disturbance", "mismatch", "noise", "delay", "robustness"] | None = (
+        None
+    )
+    gains_from: str | None = None
+    sweep: Sweep | None = None
+    stability_bound_deg: Positive = 1.0
+
+    @field_validator("constraints")
+    @classmethod
+    def _known_constraints(cls, constraints: dict[str, Bound]) -> dict[str, Bound]:
+        constraint_list(constraints)
+        return constraints
+
+    @field_validator("controllers")
+    @classmethod
+    def _known_controllers(cls, names: list[str]) -> list[str]:
+        for name in names:
+            if name not in CONTROLLERS:
+                raise ValueError(
+                    f"{name!r} is not registered; controllers: {', '.join(CONTROLLERS)}"
+                )
+        return names
+
+
+class Study:
+    """A validated study with its scenarios loaded."""
+
+    def __init__(
+        self,
+        spec: StudyFile,
+        scenarios: list[Scenario],
+        path: Path | None,
+        validation: list[Scenario] | None = None,
+        bases: list[Scenario] | None = None,
+    ) -> None:
+        self.spec = spec
+        self.scenarios = tuple(scenarios)
+        self.validation = tuple(validation or [])
+        # one scenario per entry, a matrix's unvaried base: where margins are measured
+        self.bases = tuple(bases or scenarios)
+        self.path = path
+        self.name = spec.name or (path.stem if path else "study")
+
+    def tune_spec(
+        self,
+        controller: str,
+        *,
+        optimizer: str | None = None,
+        iterations: int | None = None,
+        particles: int | None = None,
+        seed: int | None = None,
+    ) -> TuneSpec:
+        """The run of one controller, with command-line overrides of the budget."""
+        if controller not in CONTROLLERS:
+            raise StudyError(
+                f"controller: {controller!r} is not registered; controllers: "
+                f"{', '.join(CONTROLLERS)}"
+            )
+        o = self.spec.optimizer
+        name = optimizer or o.name
+        if name not in OPTIMIZERS:
+            raise StudyError(
+                f"optimizer: {name!r} is not registered; optimizers: {', '.join(OPTIMIZERS)}"
+            )
+        options = o.options if name == o.name else {}
+        if iterations is not None and iterations < 1:
+            raise StudyError("iterations: must be at least 1")
+        if particles is not None and particles < 1:
+            raise StudyError("particles: must be at least 1")
+        return TuneSpec(
+            controller=controller,
+            scenarios=self.scenarios,
+            optimizer=name,
+            options=options,
+            particles=particles or o.particles,
+            iterations=iterations or o.iterations,
+            seed=self.spec.seed if seed is None else seed,
+            weights=ObjectiveWeights(**self.spec.objective.weights.model_dump()),
+            aggregate=self.spec.objective.aggregate,
+            cvar_fraction=self.spec.objective.cvar_fraction,
+            search_space=self.spec.search_space.get(controller, {}),
+            constraints=constraint_list(self.spec.constraints),
+            survival=Survival(**self.spec.survival.model_dump()),
+            validation=self.validation,
+            robustness=self.spec.robustness,
+            robustness_scenarios=self.bases,
+            executor=self.spec.executor.config(),
+            strategy=self.spec.strategy,
+        )
+
+
+def study_from_mapping(data: Any, source: str, base_dir: Path) -> Study:
+    if not isinstance(data, dict):
+        raise StudyError(f"{source}: expected a mapping of study fields")
+    try:
+        spec = StudyFile.model_validate(data)
+    except ValidationError as e:
+        raise StudyError(format_validation_error(e, source)) from None
+    entries = [*spec.scenarios, *spec.validation]
+    expanded = sum(_entry_size(entry) for entry in entries)
+    if expanded > MAX_MATRIX:  # counted before any is built
+        raise StudyError(
+            f"{source}: scenarios: {expanded} in all once expanded, above {MAX_MATRIX}"
+        )
+    bases: list[Scenario] = []
+    scenarios = _scenario_list(spec.scenarios, "scenarios", spec, source, base_dir, bases)
+    validation = _scenario_list(spec.validation, "validation", spec, source, base_dir, [])
+    names = [sc.name for sc in [*scenarios, *validation]]
+    duplicates = sorted(n for n, count in Counter(names).items() if count > 1)
+    if duplicates:
+        raise StudyError(
+            f"{source}: scenarios: names must be unique across scenarios and validation "
+            f"({', '.join(duplicates)})"
+        )
+    if spec.strategy != "per_joint":  # a per-joint space is checked with its joints
+        _check_search_space(spec, source)
+    if spec.strategy != "shared":
+        from gaintune.tuner.joints import moving_joints, per_joint_joints
+
+        try:
+            if spec.strategy == "joint_by_joint":
+                moving_joints(tuple(scenarios))
+            else:
+                _check_search_space(spec, source, per_joint_joints(tuple(scenarios)))
+        except InputError as e:
+            raise StudyError(f"{source}: {e}") from None
+    return Study(spec, scenarios, None, validation, bases)
+
+
+def _entry_size(entry: ScenarioEntry) -> int:
+    """The scenarios one entry expands to (its matrix's size, else 1)."""
+    if isinstance(entry, ScenarioFile) and entry.vary is not None:
+        return matrix_size({**(entry.vary.model_extra or {}), "sample": entry.vary.sample})
+    if isinstance(entry, dict) and isinstance(entry.get("vary"), dict):
+        return matrix_size(entry["vary"])
+    return 1
+
+
+def _scenario_list(
+    entries: list[ScenarioEntry],
+    key: str,
+    spec: StudyFile,
+    source: str,
+    base_dir: Path,
+    bases: list[Scenario],
+) -> list[Scenario]:
+    """The scenarios of a list of entries, `vary:` expanded; a draw's stream depends on
+    the entry's position (validation entries count after the training ones). `bases`
+    receives each entry's scenario before expansion."""
+    offset = 0 if key == "scenarios" else len(spec.scenarios)
+    out: list[Scenario] = []
+    for i, entry in enumerate(entries):
+        data, vary, label = entry_data(entry, f"{source}: {key}.{i}", base_dir)
+        data.setdefault("name", f"{key}-{i}" if key != "scenarios" else f"scenario-{i}")
+        if spec.robot is not None:
+            data["robot"] = spec.robot
+        if spec.joint is not None:
+            data["joint"] = spec.joint
+        data = resolve_robot_paths(data, base_dir)
+        try:
+            base = scenario_from_mapping(data, label)
+            bases.append(base)
+            if vary is None:
+                out.append(base)
+            else:
+                out.extend(expand(data, vary, spec.seed, offset + i, label))
+        except ScenarioError as e:
+            raise StudyError(str(e)) from None
+    return out
+
+
+def entry_data(
+    entry: ScenarioEntry, where: str, base_dir: Path
+) -> tuple[dict[str, Any], Vary | None, str]:
+    """(scenario fields, its `vary:` if any, the label errors name)."""
+    if isinstance(entry, str):
+        entry = ScenarioFile(file=entry)
+    if isinstance(entry, dict):
+        data = dict(entry)
+        vary = data.pop("vary", None)
+        try:
+            return data, (None if vary is None else Vary.model_validate(vary)), where
+        except ValidationError as e:
+            raise StudyError(format_validation_error(e, f"{where}: vary")) from None
+    path = (base_dir / entry.file).resolve()
+    try:
+        data = load_yaml(path)
+    except ScenarioError as e:
+        raise StudyError(f"{where}: {e}") from None
+    if not isinstance(data, dict):
+        raise StudyError(f"{where}: {path}: expected a mapping of scenario fields")
+    data = resolve_robot_paths({**data, **entry.set}, path.parent)
+    return data, entry.vary, f"{where} ({entry.file})"
+
+
+def _check_search_space(spec: StudyFile, source: str, joints: tuple[str, ...] = ()) -> None:
+    from gaintune.sim.controllers import GainError
+    from gaintune.tuner.space import search_space
+
+    for controller, overrides in spec.search_space.items():
+        if controller not in CONTROLLERS:
+            raise StudyError(
+                f"{source}: search_space.{controller}: unknown controller; "
+                f"controllers: {', '.join(CONTROLLERS)}"
+            )
+        try:
+            search_space(CONTROLLERS[controller], overrides, joints)
+        except GainError as e:
+            raise StudyError(f"{source}: {e}") from None
+
+
+def file_kind(data: Any) -> str:
+    """What a YAML document is: "study", "scenario", "best-gain" or "other"."""
+    if not isinstance(data, dict):
+        return "other"
+    if "scenarios" in data:
+        return "study"
+    if "format_version" in data:
+        return "best-gain"
+    return "scenario" if set(data) & set(Scenario.model_fields) else "other"
+
+
+def study_names(root: Path) -> list[str]:
+    """The studies under `root` as jobs name them: `examples/quick` for
+    `root/examples/quick.yaml` (the scenario files beside them are not studies)."""
+    return sorted(
+        path.relative_to(root).with_suffix("").as_posix()
+        for path in root.rglob("*.yaml")
+        if file_kind(load_yaml(path)) == "study"
+    )
+
+
+def load_study(path: str | Path) -> Study:
+    """Read and validate a study file and the scenario files it names."""
+    path = Path(path)
+    if path.is_dir():
+        raise StudyError(
+            f"{path}: a folder; give one study file (`gaintune batch {path}` tunes every "
+            "study in it)"
+        )
+    try:
+        data = load_yaml(path)
+    except ScenarioError as e:
+        raise StudyError(str(e)) from None
+    kind = file_kind(data)
+    if kind in ("scenario", "best-gain"):
+        raise StudyError(
+            f"{path}: this is a {kind} file, not a study (a study lists its `scenarios:`, "
+            "e.g. studies/examples/quick.yaml)"
+        )
+    study = study_from_mapping(data, str(path), path.parent)
+    return Study(study.spec, list(study.scenarios), path, list(study.validation), list(study.bases))

@@ -1,0 +1,179 @@
+"""Installed = tested: the wheel, installed into a fresh environment outside the checkout,
+serves a job from the studies it ships, and claims no top-level name but `gaintune`.
+
+The image installs this same wheel (Dockerfile: a build stage, then `pip install` of the
+wheel); no container engine runs here, so this test stands in for the image's smoke test.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import sysconfig
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import httpx
+import pytest
+import yaml
+
+from gaintune.api.launch import free_port
+from tests.conftest import ROOT
+
+pytestmark = pytest.mark.slow
+
+# a `gaintune` package in the folder the service starts from: a worker that imported
+# the working folder's code (`python -m` puts it first on the path) would die on it
+PIP = [sys.executable, "-m", "pip"]  # this environment's pip, for the wheel and the fresh one
+DECOY = 'raise ImportError("the decoy gaintune in the working folder was imported")\n'
+
+
+@dataclass(frozen=True)
+class Installed:
+    venv: Path
+    site_packages: Path
+    added: set[str]  # what installing the wheel put at site-packages' top level
+    workdir: Path  # outside the checkout, with the decoy package
+
+    def run(self, *args: str) -> subprocess.CompletedProcess[str]:
+        return subprocess.run(
+            [str(self.venv / "bin" / args[0]), *args[1:]],
+            cwd=self.workdir,
+            capture_output=True,
+            text=True,
+            timeout=300,
+            env=clean_environment(),
+        )
+
+
+def clean_environment() -> dict[str, str]:
+    """This process's environment without what would point at the checkout."""
+    return {k: v for k, v in os.environ.items() if k not in {"PYTHONPATH", "VIRTUAL_ENV"}}
+
+
+def dependencies_path_file() -> str:
+    """This environment's packages for the fresh one: installing them anew would take
+    minutes. A path entry, then the import lines of this environment's own .pth files
+    (pinocchio's cmeel prefix is one), but for the editable `gaintune`'s: the wheel's is
+    the only `gaintune` the fresh environment may see."""
+    ours = Path(sysconfig.get_paths()["purelib"])
+    lines = [str(ours)]
+    for path_file in sorted(ours.glob("*.pth")):
+        if not path_file.name.startswith("__editable__"):
+            lines += [
+                line for line in path_file.read_text().splitlines() if line.startswith("import")
+            ]
+    return "\n".join(lines) + "\n"
+
+
+@pytest.fixture(scope="module")
+def installed(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Installed]:
+    work = tmp_path_factory.mktemp("installed")
+    dist = work / "dist"
+    subprocess.run(
+        [*PIP, "wheel", "--quiet", "--no-deps", "--no-build-isolation", "-w", str(dist), str(ROOT)],
+        check=True,
+        capture_output=True,
+        timeout=300,
+    )
+    (wheel,) = dist.glob("gaintune-*.whl")
+    venv = work / "venv"
+    subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)
+    purelib = sysconfig.get_paths(vars={"base": str(venv), "platbase": str(venv)})["purelib"]
+    site_packages = Path(purelib)
+    before = set(os.listdir(site_packages))
+    (site_packages / "dependencies.pth").write_text(dependencies_path_file())
+    subprocess.run(
+        [
+            *PIP,
+            "--python",
+            str(venv / "bin" / "python"),
+            "install",
+            "--quiet",
+            "--no-deps",
+            str(wheel),
+        ],
+        check=True,
+        capture_output=True,
+        timeout=300,
+    )
+    added = set(os.listdir(site_packages)) - before - {"dependencies.pth"}
+    workdir = work / "elsewhere"
+    (workdir / "gaintune").mkdir(parents=True)
+    (workdir / "gaintune" / "__init__.py").write_text(DECOY)
+    yield Installed(venv, site_packages, added, workdir)
+
+
+def test_the_wheel_adds_one_top_level_name(installed: Installed) -> None:
+    packages = {name for name in installed.added if not name.endswith(".dist-info")}
+    assert packages == {"gaintune"}, installed.added
+    assert (installed.site_packages / "gaintune" / "studies" / "examples" / "quick.yaml").is_file()
+    assert (installed.site_packages / "gaintune" / "api" / "migrations" / "env.py").is_file()
+    imported = installed.run("python", "-c", "import sim")
+    assert imported.returncode != 0 and "No module named 'sim'" in imported.stderr
+
+
+def test_the_installed_command_line_lists_the_shipped_studies(installed: Installed) -> None:
+    helped = installed.run("gaintune", "--help")
+    assert helped.returncode == 0 and "studies" in helped.stdout, helped.stderr
+    listed = installed.run("gaintune", "studies")
+    assert listed.returncode == 0, listed.stderr
+    assert {"examples/quick", "paper/nominal"} <= set(listed.stdout.split())
+
+
+def test_the_installed_service_tunes_a_shipped_study(installed: Installed, tmp_path: Path) -> None:
+    port = free_port()
+    log_path = tmp_path / "serve.log"
+    serve_options = ["--port", str(port), "--workers", "1", "--data-dir", str(tmp_path / "data")]
+    with log_path.open("wb") as log:
+        serving = subprocess.Popen(
+            [str(installed.venv / "bin" / "gaintune"), "serve", *serve_options],
+            cwd=installed.workdir,
+            env={**clean_environment(), "GAINTUNE_POLL_SECONDS": "0.1"},
+            stdout=log,
+            stderr=log,
+        )
+    try:
+        with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30.0) as client:
+            until(lambda: answers(client, "/healthz"), f"the service to start; {log_path}")
+            assert "examples/quick" in client.get("/scenarios").json()["studies"]
+            request = {"controller": "pid", "study": "examples/quick", "iterations": 2}
+            created = client.post("/jobs", json=request | {"particles": 4, "seed": 1})
+            assert created.status_code == 201, created.text
+            job_url = f"/jobs/{created.json()['id']}"
+            until(  # a worker that imported the decoy dies at once: say so, not a timeout
+                lambda: finished(client, job_url) or "decoy" in log_path.read_text(),
+                f"the job to finish; {log_path}",
+            )
+            assert "decoy" not in log_path.read_text(), "a worker ran the working folder's code"
+            job = client.get(job_url).json()
+            assert job["state"] == "succeeded", (job.get("error"), log_path.read_text()[-3000:])
+            gains = yaml.safe_load(client.get(f"{job_url}/gains.yaml").text)
+        assert gains["controller"] == "pid"
+        assert set(gains["gains"]["elbow_joint"]) >= {"kp", "ki", "kd"}  # the study's joint
+    finally:
+        serving.terminate()
+        serving.wait(30)
+
+
+def answers(client: httpx.Client, path: str) -> bool:
+    try:
+        return client.get(path).status_code == 200
+    except httpx.HTTPError:
+        return False
+
+
+def finished(client: httpx.Client, job_url: str) -> bool:
+    return client.get(job_url).json()["state"] in {"succeeded", "failed", "cancelled"}
+
+
+def until(condition: object, what: str, timeout_s: float = 300.0) -> None:
+    """Poll a condition (a guard against a hang, not a speed test)."""
+    assert callable(condition)
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, f"timed out waiting for {what}"
+        time.sleep(0.2)
