@@ -46,8 +46,8 @@ docs: $(VENV)/.stamp-dev
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs serve
 
 bench: $(VENV)/.stamp-run
-	$(BIN)/python benchmarks/sim_throughput.py
-	$(BIN)/python benchmarks/time_to_tune.py
+	$(BIN)/python -m benchmarks.sim_throughput
+	$(BIN)/python -m benchmarks.time_to_tune
 
 clean:
 	rm -rf $(VENV) $(RESULTS) site .pytest_cache .mypy_cache .ruff_cache

@@ -43,10 +43,12 @@ def previous_tree(ref: str = PREVIOUS_REF) -> Iterator[Path | None]:
 
 
 def run_script(tree: Path, script: str, *args: str) -> str:
-    """stdout of `python tree/script args` with the tree's packages imported first."""
+    """stdout of the tree's `python -m benchmarks.NAME args` (`script` is its path,
+    benchmarks/NAME.py), with the tree's packages imported first."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
+    module = Path(script).with_suffix("").as_posix().replace("/", ".")
     child = subprocess.run(
-        [sys.executable, str(tree / script), *args],
+        [sys.executable, "-m", module, *args],
         cwd=tree,
         env=env,
         check=True,

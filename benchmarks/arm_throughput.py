@@ -1,6 +1,6 @@
 """Robot-steps per second of the closed-loop arm (all six UR5 joints), against a Python loop.
 
-    python benchmarks/arm_throughput.py [--json] [--controller pid] [--batches 64 256 1024]
+    python -m benchmarks.arm_throughput [--json] [--controller pid] [--batches 64 256 1024]
 
 Robot-steps = batch x control steps (each step: six decentralised controllers and one
 forward-dynamics solve per sample). The runner calls the compiled controllers once per
@@ -22,17 +22,18 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from benchmarks._previous import PREVIOUS_REF, previous_tree, run_script
+from gaintune.sim.arm import arm_plant_of, friction_step, run_arm
+from gaintune.sim.blocks import lane_blocks, metric_setup
+from gaintune.sim.controllers import get_controller
+from gaintune.sim.controllers._base import Nominal, Sensed
+from gaintune.sim.robot import load_model
+from gaintune.sim.runner import arm_gains
+from gaintune.sim.runtime import configure_process
+from gaintune.sim.scenario import Scenario, load_scenario
+
 ROOT = Path(__file__).resolve().parents[1]
 
-from benchmarks._previous import PREVIOUS_REF, previous_tree, run_script  # noqa: E402
-from gaintune.sim.arm import arm_plant_of, friction_step, run_arm  # noqa: E402
-from gaintune.sim.blocks import lane_blocks, metric_setup  # noqa: E402
-from gaintune.sim.controllers import get_controller  # noqa: E402
-from gaintune.sim.controllers._base import Nominal, Sensed  # noqa: E402
-from gaintune.sim.robot import load_model  # noqa: E402
-from gaintune.sim.runner import arm_gains  # noqa: E402
-from gaintune.sim.runtime import configure_process  # noqa: E402
-from gaintune.sim.scenario import Scenario, load_scenario  # noqa: E402
 
 SCENARIO = ROOT / "studies" / "scenarios" / "paper_arm_square.yaml"
 

@@ -1,6 +1,6 @@
 """Cold start: what compiling costs a new user, and what the kernel cache saves.
 
-    python benchmarks/cold_start.py [--json] [--skip-kernels] [--skip-service]
+    python -m benchmarks.cold_start [--json] [--skip-kernels] [--skip-service]
 
 Everything runs in subprocesses with a fresh, empty kernel cache folder
 (`GAINTUNE_CACHE_DIR`), so nothing is warm that a new user's machine would not have:

@@ -1,6 +1,6 @@
 """One robust study's iteration on the local executor and on a 2-process Dask LocalCluster.
 
-    python benchmarks/dask_scaling.py [--json] [--repeats 5] [--controller dosmc]
+    python -m benchmarks.dask_scaling [--json] [--repeats 5] [--controller dosmc]
 
 The iteration: 30 candidates x the 64 scenarios of studies/examples/robust_matrix.yaml
 (the disturbance step drawn over inertia, payload, friction, actuator gain and noise,

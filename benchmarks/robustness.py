@@ -1,6 +1,6 @@
 """Wall time of `gaintune robustness` work: every margin of one gain set on four scenarios.
 
-    python benchmarks/robustness.py [--json] [--gains FILE] [--controller NAME]
+    python -m benchmarks.robustness [--json] [--gains FILE] [--controller NAME]
 
 The paper's nominal square and sine and its disturbance step and sine, each the full set
 of sweeps (`tuner.robustness.scenario_robustness`: delay, actuator gain low and high,

@@ -1,6 +1,6 @@
 """Latency of the API while both cores are busy tuning, and small-job throughput.
 
-    python benchmarks/service_load.py [--json] [--reads 400] [--writes 60]
+    python -m benchmarks.service_load [--json] [--reads 400] [--writes 60]
 
 Starts `gaintune serve --workers 2` on a loopback port with a fresh SQLite database.
 Phase 1 (baseline, same run): p50/p95 of GET /jobs/{id} and POST /jobs while the workers
@@ -43,12 +43,13 @@ from typing import Any
 
 import httpx
 
+from gaintune.api.db import Database
+from gaintune.api.launch import start_server
+from gaintune.api.models import Job, JobState
+from gaintune.api.settings import Settings
+
 ROOT = Path(__file__).resolve().parents[1]
 
-from gaintune.api.db import Database  # noqa: E402
-from gaintune.api.launch import start_server  # noqa: E402
-from gaintune.api.models import Job, JobState  # noqa: E402
-from gaintune.api.settings import Settings  # noqa: E402
 
 LONG_JOB = {
     "controller": "dosmc",

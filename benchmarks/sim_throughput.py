@@ -1,7 +1,7 @@
 """Control-steps per second of the DOSMC joint loop, against a plain Python loop and
 against the previous (batch-outer) kernel, and the memory of a tuning-sized run.
 
-    python benchmarks/sim_throughput.py [--json] [--batches 1 64 1024 4096]
+    python -m benchmarks.sim_throughput [--json] [--batches 1 64 1024 4096]
         [--previous REF | --no-previous] [--durations 4 16]
 
 Each measurement runs in a fresh process (so `peak_rss_mb` is that run's own peak), on
@@ -27,14 +27,15 @@ from typing import Any
 
 import numpy as np
 
+from benchmarks._previous import PREVIOUS_REF, previous_tree, run_script
+from gaintune.sim.controllers import get_controller
+from gaintune.sim.plant import joint_plant_of
+from gaintune.sim.runner import simulate
+from gaintune.sim.runtime import configure_process
+from gaintune.sim.scenario import Scenario, load_scenario
+
 ROOT = Path(__file__).resolve().parents[1]
 
-from benchmarks._previous import PREVIOUS_REF, previous_tree, run_script  # noqa: E402
-from gaintune.sim.controllers import get_controller  # noqa: E402
-from gaintune.sim.plant import joint_plant_of  # noqa: E402
-from gaintune.sim.runner import simulate  # noqa: E402
-from gaintune.sim.runtime import configure_process  # noqa: E402
-from gaintune.sim.scenario import Scenario, load_scenario  # noqa: E402
 
 SCENARIO = ROOT / "studies" / "scenarios" / "paper_nominal_square.yaml"
 MEMORY_BATCH = 4096
@@ -97,7 +98,11 @@ def measure_baseline(seconds_of_sim: float = 1.0) -> tuple[float, float]:
 
 def child(*args: str) -> dict[str, Any]:
     out = subprocess.run(
-        [sys.executable, __file__, *args], check=True, capture_output=True, text=True
+        [sys.executable, "-m", "benchmarks.sim_throughput", *args],
+        cwd=ROOT,
+        check=True,
+        capture_output=True,
+        text=True,
     ).stdout
     row: dict[str, Any] = json.loads(out.strip().splitlines()[-1])
     return row

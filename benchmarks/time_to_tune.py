@@ -1,6 +1,6 @@
 """Wall time to PSO-tune all four controllers on the paper's nominal study.
 
-    python benchmarks/time_to_tune.py [--json] [--study studies/paper/nominal.yaml]
+    python -m benchmarks.time_to_tune [--json] [--study studies/paper/nominal.yaml]
         [--robust-study studies/paper_robust/nominal.yaml | --no-robust]
         [--arm-study studies/examples/ur5_joint_by_joint.yaml | --no-arm]
         [--previous REF | --no-previous]
@@ -30,12 +30,12 @@ import time
 from pathlib import Path
 from typing import Any
 
+from benchmarks._previous import PREVIOUS_REF, previous_tree, run_script
+
 ROOT = Path(__file__).resolve().parents[1]
 STUDY = ROOT / "studies" / "paper" / "nominal.yaml"
 ROBUST_STUDY = ROOT / "studies" / "paper_robust" / "nominal.yaml"
 ARM_STUDY = ROOT / "studies" / "examples" / "ur5_joint_by_joint.yaml"
-
-from benchmarks._previous import PREVIOUS_REF, previous_tree, run_script  # noqa: E402
 
 
 def measure(study: Path) -> dict[str, object]:
@@ -76,7 +76,8 @@ def measure(study: Path) -> dict[str, object]:
 def timed_child(study: Path) -> dict[str, Any]:
     start = time.perf_counter()
     child = subprocess.run(
-        [sys.executable, __file__, "--child", "--study", str(study)],
+        [sys.executable, "-m", "benchmarks.time_to_tune", "--child", "--study", str(study)],
+        cwd=ROOT,
         check=True,
         capture_output=True,
         text=True,

@@ -215,6 +215,13 @@ def parse_script(script: Path, args: list[str]) -> argparse.Namespace:
 
 
 def check_python(command: Command) -> None:
+    if command.argv[1] == "-m":  # python -m benchmarks.NAME: the script benchmarks/NAME.py
+        module, *args = command.argv[2:]
+        assert module.startswith("benchmarks."), f"{command}: only the benchmarks are checked"
+        script = command.cwd / (module.replace(".", "/") + ".py")
+        assert script.is_file(), f"{command}: no {script.relative_to(command.cwd)}"
+        parse_script(script, args)
+        return
     script, *args = command.argv[1:]
     assert not script.startswith("-"), f"{command}: only `python SCRIPT ...` is checked"
     parse_script(command.cwd / script, args)
@@ -364,7 +371,8 @@ def test_command_shown_in_the_docs(
         "gaintune tune studies/examples/quik.yaml --controller pid --out best.yaml",
         "gaintune tunes studies/examples/quick.yaml",
         "gaintune submit examples/quik --controller pid",
-        "python benchmarks/sim_throughput.py --jsn",
+        "python -m benchmarks.sim_throughput --jsn",
+        "python -m benchmarks.no_such_benchmark",
         "make nosuchtarget",
         "dask worker --no-such-option 1",
         "pip install -e .[nosuchextra]",

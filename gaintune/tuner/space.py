@@ -55,7 +55,9 @@ class Dimension:
         u = np.clip(unit, 0.0, 1.0)
         lo, hi = self.gain.low, self.gain.high
         if self.gain.scale == "log":
-            return np.exp(np.log(lo) + u * (np.log(hi) - np.log(lo)))
+            # exp(log(1e5)) is 100000.00000000001: the corners of the box would land just
+            # outside the gain's bounds (and be refused) without the clip
+            return np.clip(np.exp(np.log(lo) + u * (np.log(hi) - np.log(lo))), lo, hi)
         return lo + u * (hi - lo)
 
     def to_unit(self, value: np.ndarray) -> np.ndarray:

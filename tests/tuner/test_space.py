@@ -26,6 +26,20 @@ def test_unit_box_maps_onto_declared_bounds_and_back() -> None:
     )
 
 
+@pytest.mark.parametrize("controller", ["pid", "smc", "ladrc", "dosmc", "ros2_pid"])
+def test_the_corners_of_the_box_are_gains_the_controller_accepts(controller: str) -> None:
+    """exp(log(high)) can be a rounding above `high` (1e5 gives 100000.00000000001): the
+    gp optimiser proposed that corner, and the run stopped on "outside its bounds"."""
+    spec = get_controller(controller)
+    space = search_space(spec)
+    corners = space.to_gains(np.array([[0.0] * space.dims, [1.0] * space.dims]))
+    spec.check_bounds(corners)  # the simulator's own check, exact: raises GainError
+    for dimension in space.dimensions:
+        gain = dimension.gain
+        assert corners[0, dimension.column] == pytest.approx(gain.low, rel=1e-12)
+        assert corners[1, dimension.column] == pytest.approx(gain.high, rel=1e-12)
+
+
 def test_overrides_fix_narrow_and_add_gains() -> None:
     space = search_space(
         get_controller("ladrc"),
