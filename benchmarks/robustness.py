@@ -40,7 +40,7 @@ def main() -> None:
     from gaintune.sim.controllers import get_controller
     from gaintune.sim.scenario import load_scenario
     from gaintune.tuner import robustness
-    from gaintune.tuner.gains_file import read_gains
+    from gaintune.tuner.best_gains import read_gains
 
     gains = get_controller(args.controller).defaults()
     if args.gains is not None:

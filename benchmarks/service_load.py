@@ -44,9 +44,9 @@ from typing import Any
 import httpx
 
 from gaintune.api.db import Database
-from gaintune.api.launch import start_server
 from gaintune.api.models import Job, JobState
 from gaintune.api.settings import Settings
+from tests.server import start_server
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -41,7 +41,7 @@ ARM_STUDY = ROOT / "studies" / "examples" / "ur5_joint_by_joint.yaml"
 def measure(study: Path) -> dict[str, object]:
     start = time.perf_counter()
     from gaintune.sim.runtime import configure_process
-    from gaintune.tuner.loop import run_tuning
+    from gaintune.tuner.tuning import run_tuning
 
     configure_process()
     from gaintune.tuner.study import load_study

@@ -63,8 +63,7 @@ def load_gains_file(
     path: Path, joint: str | None
 ) -> tuple[str | None, dict[str, float], list[Scenario], ObjectiveWeights]:
     """(controller, gains, embedded scenarios, weights) of a best-gain or a plain gains file."""
-    from gaintune.tuner.export import read_best_gains
-    from gaintune.tuner.gains_file import read_gains
+    from gaintune.tuner.best_gains import read_best_gains, read_gains
 
     document = load_yaml(path)
     if isinstance(document, dict) and "format_version" in document:

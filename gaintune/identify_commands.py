@@ -155,7 +155,7 @@ def identify(
     from gaintune.ident.log import TorqueLog, read_log
     from gaintune.ident.regression import TorqueFit, identify_torque
     from gaintune.sim.scenario import load_scenario
-    from gaintune.tuner.export import dump_yaml
+    from gaintune.tuner.best_gains import dump_yaml
 
     with user_errors():
         if method not in ("least_squares", "cmaes"):

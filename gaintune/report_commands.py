@@ -122,7 +122,7 @@ def write_report(
 ) -> None:
     """report.md, report.json, the figures and the tuned gains of one report."""
     from gaintune.report.document import json_document, markdown
-    from gaintune.tuner.export import write_best_gains
+    from gaintune.tuner.best_gains import write_best_gains
 
     out.mkdir(parents=True, exist_ok=True)
     for controller, tuned in result.tuning.items():

@@ -65,7 +65,7 @@ def stop_on_interrupt() -> Iterator[StopFlag]:
 
 def run_with_progress(spec: Any, checkpoint: Any, resume: bool, label: str, stop: StopFlag) -> Any:
     """run_tuning with a progress bar: iteration, best objective, ETA."""
-    from gaintune.tuner.loop import IterationRecord, run_tuning
+    from gaintune.tuner.tuning import IterationRecord, run_tuning
 
     with tuning_progress(err_console) as progress:
         task = progress.add_task(label, total=spec.total_iterations, best="-")
@@ -138,8 +138,8 @@ def tune(
     ] = False,
 ) -> None:
     """Tune one controller's gains on a study and write the best-gain YAML."""
+    from gaintune.tuner.best_gains import write_best_gains
     from gaintune.tuner.checkpoint import FileCheckpoint
-    from gaintune.tuner.export import write_best_gains
     from gaintune.tuner.study import load_study
 
     with user_errors():
@@ -242,8 +242,8 @@ def batch(
     from gaintune.plots import plot_convergence, plot_responses
     from gaintune.sim.runner import simulate as run
     from gaintune.sim.warmup import build_missing
+    from gaintune.tuner.best_gains import write_best_gains
     from gaintune.tuner.checkpoint import FileCheckpoint
-    from gaintune.tuner.export import write_best_gains
     from gaintune.tuner.study import load_study
 
     summary: dict[str, Any] = {}
@@ -358,7 +358,12 @@ def export(
     ] = "joint_trajectory_controller",
 ) -> None:
     """Convert a best-gain YAML: ros2_control parameters (PID), or the native form."""
-    from gaintune.tuner.export import ExportError, dump_yaml, read_best_gains, ros2_control_document
+    from gaintune.tuner.best_gains import (
+        ExportError,
+        dump_yaml,
+        read_best_gains,
+        ros2_control_document,
+    )
 
     with user_errors():
         if format_ not in ("ros2_control", "native"):

@@ -162,8 +162,8 @@ def test_arm_fields_need_arm_mode() -> None:
 
 
 def test_tuning_in_arm_mode_tunes_one_joint_with_the_other_fixed() -> None:
-    from gaintune.tuner.export import best_gain_document
-    from gaintune.tuner.loop import TuneSpec, run_tuning
+    from gaintune.tuner.best_gains import best_gain_document
+    from gaintune.tuner.tuning import TuneSpec, run_tuning
 
     sc = Scenario(
         mode="arm",

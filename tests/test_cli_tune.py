@@ -14,8 +14,8 @@ import pytest
 import yaml
 
 from gaintune.cli import main
-from gaintune.tuner.loop import run_tuning
 from gaintune.tuner.study import load_study
+from gaintune.tuner.tuning import run_tuning
 from tests.conftest import ROOT
 from tests.tuner.test_tuning import STUDY
 

@@ -85,7 +85,9 @@ def test_fingerprints_ignore_the_path_and_follow_the_files_each_kernel_reaches(
     after = child(b, FINGERPRINTS, cache)["fingerprints"]
     assert isinstance(after, dict)
     assert [name for name in first if after[name] != first[name]] == ["smc"]
-    append_comment(b / "gaintune" / "sim" / "loop.py")  # the control stage every kernel inlines
+    append_comment(
+        b / "gaintune" / "sim" / "control_stage.py"
+    )  # the control stage every kernel inlines
     shared = child(b, FINGERPRINTS, cache)["fingerprints"]
     assert isinstance(shared, dict)
     assert all(shared[name] != after[name] for name in first)

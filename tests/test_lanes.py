@@ -177,7 +177,7 @@ def test_a_failed_run_records_nothing_after_it_failed(quiet_step: Scenario) -> N
 
 def test_importing_the_simulator_writes_nothing(tmp_path: Path) -> None:
     cache = tmp_path / "cache"
-    code = "import gaintune.sim.runner, gaintune.tuner.loop, gaintune.api.main; print('imported')"
+    code = "import gaintune.sim.runner, gaintune.tuner.tuning, gaintune.api.main; print('imported')"
     env = {**os.environ, "GAINTUNE_CACHE_DIR": str(cache)}
     out = subprocess.run(
         [sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True

@@ -223,7 +223,7 @@ def test_a_tuned_pid_on_the_urdf_arm_tracks_a_step(urdf: Path) -> None:
         "test",
         urdf.parent,
     )
-    from gaintune.tuner.loop import run_tuning
+    from gaintune.tuner.tuning import run_tuning
 
     result = run_tuning(study.tune_spec("pid"))
     metrics = result.scenario_metrics["step"]

@@ -8,6 +8,7 @@ wheel); no container engine runs here, so this test stands in for the image's sm
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import sysconfig
@@ -20,8 +21,8 @@ import httpx
 import pytest
 import yaml
 
-from gaintune.api.launch import free_port
 from tests.conftest import ROOT
+from tests.server import free_port
 
 pytestmark = pytest.mark.slow
 
@@ -54,6 +55,16 @@ def clean_environment() -> dict[str, str]:
     return {k: v for k, v in os.environ.items() if k not in {"PYTHONPATH", "VIRTUAL_ENV"}}
 
 
+def source_copy(folder: Path) -> Path:
+    """What the wheel is built from, copied: setuptools writes its build/ folder beside the
+    sources, and a stale one in the checkout would put removed modules into the wheel."""
+    ignored = shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info", "build", "dist")
+    shutil.copytree(ROOT / "gaintune", folder / "gaintune", ignore=ignored)
+    for name in ("pyproject.toml", "README.md"):
+        shutil.copy(ROOT / name, folder / name)
+    return folder
+
+
 def dependencies_path_file() -> str:
     """This environment's packages for the fresh one: installing them anew would take
     minutes. A path entry, then the import lines of this environment's own .pth files
@@ -73,12 +84,15 @@ def dependencies_path_file() -> str:
 def installed(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Installed]:
     work = tmp_path_factory.mktemp("installed")
     dist = work / "dist"
-    subprocess.run(
-        [*PIP, "wheel", "--quiet", "--no-deps", "--no-build-isolation", "-w", str(dist), str(ROOT)],
-        check=True,
-        capture_output=True,
-        timeout=300,
+    source = source_copy(work / "source")
+    options = ["--no-deps", "--no-build-isolation", "-w", str(dist), str(source)]
+    built = subprocess.run(
+        [*PIP, "wheel", *options], check=True, capture_output=True, text=True, timeout=300
     )
+    # no warning from the build backend (setuptools' deprecation banners among them); the
+    # lines of pip's own about this machine's package index locations are not the build's
+    said = [line for line in (built.stdout + built.stderr).splitlines() if "arning" in line]
+    assert not [line for line in said if "Location 'file:" not in line], said
     (wheel,) = dist.glob("gaintune-*.whl")
     venv = work / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True)

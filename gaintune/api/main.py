@@ -20,10 +20,10 @@ from gaintune.api.db import Database, StorageError, upgrade_schema
 from gaintune.api.headers import SecurityHeaders
 from gaintune.api.limits import RateLimit
 from gaintune.api.observability import RequestContext, make_registry
-from gaintune.api.responses import ResponseCache
 from gaintune.api.robots import RobotInUseError, RobotNotFoundError, RobotQuotaError, RobotStore
 from gaintune.api.routes import catalogue, health, jobs, robots
 from gaintune.api.settings import Settings
+from gaintune.api.step_responses import ResponseCache
 from gaintune.api.store import (
     IdempotencyConflictError,
     JobNotFoundError,
@@ -192,6 +192,6 @@ def create_app(
 
 
 def _version() -> str:
-    from gaintune.tuner.export import package_version
+    from gaintune.tuner.best_gains import package_version
 
     return package_version()

@@ -35,10 +35,10 @@ from gaintune.api.specs import build_spec
 from gaintune.api.store import JobStore, LeaseLostError, Progress
 from gaintune.sim.compiling import Compile, on_compile
 from gaintune.sim.errors import InputError
+from gaintune.tuner.best_gains import best_gain_document, dump_yaml
 from gaintune.tuner.checkpoint import CheckpointError, RunState, run_state
 from gaintune.tuner.executor import ExecutorError
-from gaintune.tuner.export import best_gain_document, dump_yaml
-from gaintune.tuner.loop import NothingTunedError, TuneResult, run_tuning
+from gaintune.tuner.tuning import NothingTunedError, TuneResult, run_tuning
 
 log = logging.getLogger("gaintune.worker")
 CANCEL_POLL_S = 1.0  # how often a running job's cancel flag is read (at most)

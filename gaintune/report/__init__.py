@@ -23,9 +23,9 @@ from gaintune.report import delay, disturbance, mismatch, noise, nominal, robust
 from gaintune.report.case import Case, Context, Summary, with_fixed
 from gaintune.sim.controllers import get_controller
 from gaintune.sim.errors import InputError
-from gaintune.tuner.export import read_best_gains
-from gaintune.tuner.loop import TuneResult, run_tuning
+from gaintune.tuner.best_gains import read_best_gains
 from gaintune.tuner.study import Study, load_study
+from gaintune.tuner.tuning import TuneResult, run_tuning
 
 CASES: dict[str, Case] = {
     case.name: case

@@ -1,7 +1,7 @@
 """Full-arm mode: the moving joints integrated with pinocchio's multibody dynamics.
 
 Each joint runs its own controller instance (decentralised, as in the paper) through
-the control stage the joint mode runs (`sim.loop`), compiled over chunks of lanes with
+the control stage the joint mode runs (`sim.control_stage`), compiled over chunks of lanes with
 one joint per chunk. Forward dynamics for the whole batch is one `pin.abaInParallel`
 call per physics step on arrays (nv, batch); the batch axis stays first everywhere else
 and is transposed only at that call. Joints that do not move are locked at home by
@@ -26,9 +26,7 @@ import pinocchio as pin
 from gaintune.sim import robot
 from gaintune.sim.actuators import actuator_step
 from gaintune.sim.blocks import LaneRun, lane_run, prepare_run
-from gaintune.sim.controllers import CONTROLLERS, ControllerSpec
-from gaintune.sim.lanes import LANES, LanePlan
-from gaintune.sim.loop import (
+from gaintune.sim.control_stage import (
     LANE,
     Drives,
     Signals,
@@ -40,6 +38,8 @@ from gaintune.sim.loop import (
     run_over_chunks,
     sense_chunk,
 )
+from gaintune.sim.controllers import CONTROLLERS, ControllerSpec
+from gaintune.sim.lanes import LANES, LanePlan
 from gaintune.sim.metrics import Holds, Limits
 from gaintune.sim.plant import PlantInputs, plant_inputs
 from gaintune.sim.scenario import Scenario
@@ -87,7 +87,7 @@ def _arm_control(
     first_chunk: int,
 ) -> None:
     """Control step k of a range of chunks from `first_chunk` on; the blocks
-    (`sim.loop.Blocks`) of the range come first, in order."""
+    (`sim.control_stage.Blocks`) of the range come first, in order."""
     for c in range(params.shape[0]):
         j = (first_chunk + c) // chunks_per_joint
         sense_chunk(work, signals, drives, c, j, k)

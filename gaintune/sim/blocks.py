@@ -1,4 +1,4 @@
-"""The blocks of one run (`sim.loop.Blocks`): built from the gains and a plant's inputs,
+"""The blocks of one run (`sim.control_stage.Blocks`): built from the gains and a plant's inputs,
 and read back per sample when the run is over. Joint mode and arm mode share them."""
 
 from __future__ import annotations
@@ -8,9 +8,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from gaintune.sim.control_stage import LANE, RING_ROW, Blocks, Drives, Signals, WorkRows
 from gaintune.sim.controllers import ControllerSpec
 from gaintune.sim.lanes import LANES, LanePlan, lane_plan, mark_lanes_share
-from gaintune.sim.loop import LANE, RING_ROW, Blocks, Drives, Signals, WorkRows
 from gaintune.sim.metrics import (
     ACCUMULATORS,
     HOLD_FIGURES,

@@ -3,7 +3,7 @@
 Batch-inner: threads take ranges of chunks of LANES samples (`sim.parallel`); within a chunk time
 is the outer loop and each stage is a loop over the chunk's lanes that LLVM vectorises
 (`sim.lanes`). Per control step: the measurement, the nominal model, the shared control
-stage (`sim.loop`), the physics sub-steps, the divergence check.
+stage (`sim.control_stage`), the physics sub-steps, the divergence check.
 
 Plant per physics step h_p (eq. (1) for one joint, eq. (27) friction):
     D q'' = T_L - G(q) - d1 - f_c1 sgn(q') - f_c2 q'
@@ -22,9 +22,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from gaintune.sim.actuators import actuator_step
-from gaintune.sim.controllers._laws import jit_inline, sign
-from gaintune.sim.lanes import LANES
-from gaintune.sim.loop import (
+from gaintune.sim.control_stage import (
     LANE,
     Drives,
     Signals,
@@ -34,6 +32,8 @@ from gaintune.sim.loop import (
     control_stages,
     sense_chunk,
 )
+from gaintune.sim.controllers._laws import jit_inline, sign
+from gaintune.sim.lanes import LANES
 from gaintune.sim.metrics import Holds, Limits
 
 compiled_actuator_step = jit_inline(actuator_step)
@@ -113,7 +113,7 @@ def _joint_kernel(
     body: JointBody,
     first_chunk: int,
 ) -> None:
-    """The blocks (`sim.loop.Blocks`, in order) of a range of chunks, the plant's inputs,
+    """The blocks (`sim.control_stage.Blocks`, in order) of a range of chunks, the plant's inputs,
     the joint's body; every chunk drives the one joint, whatever `first_chunk` is."""
     h_p = h / body.substeps
     n_steps = signals.r.shape[1]

@@ -10,7 +10,7 @@ D_jj and a gravity table) here, `ArmPlant` (pinocchio's multibody dynamics) in `
 
 Adding a plant effect: its scenario field (`sim/scenario.py`), its part here, and where
 the closed loop applies it: a signal in `sim/signals.py` (an external torque), or a step
-of the shared control stage in `sim/loop.py` (a measurement or command effect), which
+of the shared control stage in `sim/control_stage.py` (a measurement or command effect), which
 joint and arm mode both run.
 """
 

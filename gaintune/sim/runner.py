@@ -25,9 +25,9 @@ from gaintune.sim.blocks import (
     prepare_run,
     recorded_samples,
 )
+from gaintune.sim.control_stage import run_over_chunks
 from gaintune.sim.controllers import CONTROLLERS, ControllerSpec, GainError, get_controller
 from gaintune.sim.kernel import JointBody, make_joint_kernel
-from gaintune.sim.loop import run_over_chunks
 from gaintune.sim.metrics import holds_of, summarise_holds
 from gaintune.sim.objective import ObjectiveWeights, scenario_objective
 from gaintune.sim.plant import JointPlant, PlantInputs, joint_plant_of

@@ -26,7 +26,7 @@ class RunState:
     fingerprint: str  # the run it belongs to (spec, scenarios, simulator's sources)
     iteration: int  # iterations done
     optimizer: dict[str, Any]  # the optimiser's own state (`Optimizer.state()`)
-    history: list[Any]  # `tuner.loop.IterationRecord` per iteration
+    history: list[Any]  # `tuner.tuning.IterationRecord` per iteration
     best_unit: np.ndarray  # the best point so far, in the unit box
     best_objective: float
     elapsed_s: float

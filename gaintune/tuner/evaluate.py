@@ -31,7 +31,7 @@ from gaintune.tuner.robustness import Survival
 from gaintune.tuner.space import SearchSpace
 
 if TYPE_CHECKING:
-    from gaintune.tuner.loop import TuneSpec
+    from gaintune.tuner.tuning import TuneSpec
 
 Aggregate = Literal["mean", "worst", "cvar"]
 # NSGA-II's three objectives, each normalised by the weights' scales

@@ -3,12 +3,12 @@ others holding theirs, the usual practice on real arms), or all at once in one s
 space of joints x gains (`strategy: per_joint`, `tuner.space`), whose candidates are
 (J, n_gains) gain sets that the arm simulates as given.
 
-Joint k's run is an ordinary tuning run (`tuner.loop`) on the study's arm scenarios
+Joint k's run is an ordinary tuning run (`tuner.tuning`) on the study's arm scenarios
 with `joint` set to it and `fixed_gains` holding every other moving joint at its gains
 so far: the tuned gains of the joints before it, the defaults (with the study's fixed
 values) of those after it. Its objective is joint k's response. The last run's scenarios
 therefore hold every joint's final gains, and its best-gain document has one gain block
-per joint (`tuner.export.joint_gains`).
+per joint (`tuner.best_gains.joint_gains`).
 
 Checkpoints: the state of the joint in progress goes to the run's store with the
 joints finished so far (`RunState.stage`), so a killed run resumes at that joint and
@@ -28,7 +28,7 @@ from gaintune.tuner.checkpoint import CheckpointStore, RunState
 from gaintune.tuner.space import search_space
 
 if TYPE_CHECKING:
-    from gaintune.tuner.loop import TuneSpec
+    from gaintune.tuner.tuning import TuneSpec
 
 Gains = dict[str, float]
 

@@ -54,11 +54,11 @@ from gaintune.sim.scenario import (
 )
 from gaintune.tuner.constraints import Bound, constraint_list
 from gaintune.tuner.executor import DEFAULT_CHUNK_STEPS, SCHEDULER_ADDRESS, ExecutorConfig
-from gaintune.tuner.loop import TuneSpec
 from gaintune.tuner.matrix import MAX_MATRIX, Vary, expand, matrix_size
 from gaintune.tuner.optimizers import OPTIMIZERS
 from gaintune.tuner.robustness import Survival
 from gaintune.tuner.space import GainOverride
+from gaintune.tuner.tuning import TuneSpec
 
 NonNegative = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]

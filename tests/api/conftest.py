@@ -1,5 +1,5 @@
 """Databases and servers for the service tests: real SQLite files, real PostgreSQL, real
-`gaintune serve` processes on free loopback ports (`api.launch`)."""
+`gaintune serve` processes on free loopback ports (`tests.server`)."""
 
 from __future__ import annotations
 
@@ -14,10 +14,10 @@ import pytest
 from fastapi.testclient import TestClient
 
 from gaintune.api.db import Database, upgrade_schema
-from gaintune.api.launch import ServerProcess
 from gaintune.api.main import create_app
 from gaintune.api.settings import Settings
 from gaintune.api.store import JobStore
+from tests.server import ServerProcess
 
 POSTGRES_ADMIN = os.environ.get(
     "GAINTUNE_TEST_POSTGRES", "postgresql+psycopg://127.0.0.1:5432/test"

@@ -16,10 +16,10 @@ from pathlib import Path
 import httpx
 import pytest
 
-from gaintune.api.launch import ServerProcess, start_server
 from gaintune.client import Client, ServiceError
 from tests.api.conftest import wait_for
 from tests.conftest import ROOT
+from tests.server import ServerProcess, start_server
 
 QUICK = ["--controller", "pid", "--iterations", "3", "--particles", "4", "--seed", "1"]
 

@@ -23,7 +23,7 @@ from hypothesis import strategies as st
 from hypothesis.errors import Unsatisfiable
 from schemathesis import GenerationMode
 
-from gaintune.api.launch import ServerProcess, start_server
+from tests.server import ServerProcess, start_server
 
 EXAMPLES_PER_OPERATION = 150
 

@@ -23,12 +23,12 @@ import pytest
 from pydantic import BaseModel
 
 from gaintune.api.inline import MAX_DEPTH, MAX_EXPANDED_VALUES, MAX_NAME_CHARS
-from gaintune.api.launch import ServerProcess, start_server
 from gaintune.api.robots import MAX_URDF_JOINTS, MAX_URDF_LINKS
 from gaintune.api.schemas import STUDY_NAME_CHARS, JobCreate
 from gaintune.sim.scenario import Scenario
 from gaintune.sim.urdf import MAX_URDF_BYTES
 from tests.robots.two_link import TwoLink
+from tests.server import ServerProcess, start_server
 
 pytestmark = pytest.mark.slow
 

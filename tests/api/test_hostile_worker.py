@@ -21,10 +21,10 @@ from pathlib import Path
 import pytest
 
 from gaintune.api.db import Database
-from gaintune.api.launch import ServerProcess, start_server
 from gaintune.api.models import Job, JobState
 from gaintune.api.store import JobStore
 from tests.api.conftest import wait_for
+from tests.server import ServerProcess, start_server
 
 pytestmark = [
     pytest.mark.slow,

@@ -10,13 +10,13 @@ import pytest
 import yaml
 from fastapi.testclient import TestClient
 
-from gaintune.api.launch import start_server
 from gaintune.api.models import JobState
 from gaintune.api.settings import Settings
 from gaintune.api.store import JobStore
 from gaintune.api.worker import Worker
 from tests.api.conftest import wait_for
 from tests.robots.two_link import TwoLink
+from tests.server import start_server
 from tests.test_urdf import HOSTILE
 
 ARM = TwoLink()

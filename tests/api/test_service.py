@@ -13,14 +13,14 @@ from pathlib import Path
 import httpx
 import pytest
 
-from gaintune.api.launch import start_server
 from gaintune.api.schemas import JobCreate
 from gaintune.api.specs import build_spec
 from gaintune.sim.runner import simulate
-from gaintune.tuner.export import read_best_gains
-from gaintune.tuner.loop import run_tuning
+from gaintune.tuner.best_gains import read_best_gains
+from gaintune.tuner.tuning import run_tuning
 from tests.api.conftest import Server, wait_for
 from tests.conftest import ROOT
+from tests.server import start_server
 
 pytestmark = pytest.mark.slow
 

@@ -17,7 +17,7 @@ from gaintune.api.settings import Settings
 from gaintune.api.specs import build_spec
 from gaintune.api.store import JobStore, LeaseLostError, Progress
 from gaintune.api.worker import Worker
-from gaintune.tuner.loop import run_tuning
+from gaintune.tuner.tuning import run_tuning
 
 REQUEST = {
     "controller": "pid",

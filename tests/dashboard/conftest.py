@@ -16,7 +16,7 @@ from typing import Any
 import httpx
 import pytest
 
-from gaintune.api.launch import ServerProcess, start_server
+from tests.server import ServerProcess, start_server
 
 ROOT = Path(__file__).resolve().parents[2]
 SCREENSHOTS = Path(os.environ.get("GAINTUNE_SCREENSHOTS", ROOT / "results" / "screenshots"))

@@ -16,9 +16,9 @@ from urllib.parse import unquote, urlparse
 import httpx
 import pytest
 
-from gaintune.api.launch import ServerProcess, start_server
 from tests.api.conftest import wait_for
 from tests.dashboard.conftest import screenshot
+from tests.server import ServerProcess, start_server
 
 pytestmark = pytest.mark.slow
 

@@ -14,7 +14,7 @@ from urllib.parse import urlparse
 
 import httpx
 
-from gaintune.api.launch import ServerProcess
+from tests.server import ServerProcess
 
 PHASE = "compiling the pid joint kernel (first run of this code on this machine, about 15 s)..."
 SMALL = {"controller": "pid", "study": "examples/quick", "iterations": 1, "particles": 8}

@@ -9,8 +9,8 @@ from typing import Any
 
 import pytest
 
-from gaintune.api.launch import ServerProcess, start_server
 from tests.robots.two_link import TwoLink
+from tests.server import ServerProcess, start_server
 
 HOSTILE_URDF = (
     TwoLink()

@@ -13,9 +13,9 @@ import pytest
 import gaintune.tuner.evaluate
 import gaintune.tuner.executor
 from gaintune.tuner.constraints import INFEASIBLE, ranked
-from gaintune.tuner.loop import run_tuning
 from gaintune.tuner.optimizers import get_optimizer
 from gaintune.tuner.study import StudyError
+from gaintune.tuner.tuning import run_tuning
 from tests.tuner.test_tuning import tiny
 
 ENGINES = ["pso", "tpe", "cmaes", "gp", "nsga2"]

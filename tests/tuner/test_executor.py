@@ -23,7 +23,6 @@ import numpy as np
 import pytest
 
 import gaintune.tuner.executor
-from gaintune.api.launch import free_port
 from gaintune.sim.controllers import get_controller
 from gaintune.sim.errors import InputError
 from gaintune.tuner.evaluate import Evaluation, Evaluator
@@ -38,10 +37,11 @@ from gaintune.tuner.executor import (
     dask_config,
     plan_chunks,
 )
-from gaintune.tuner.loop import TuneResult, TuneSpec, run_tuning
 from gaintune.tuner.robustness import Survival
 from gaintune.tuner.space import search_space
 from gaintune.tuner.study import StudyError, study_from_mapping
+from gaintune.tuner.tuning import TuneResult, TuneSpec, run_tuning
+from tests.server import free_port
 
 ROOT = Path(__file__).resolve().parents[2]
 NOISY_STEP = {

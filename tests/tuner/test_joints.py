@@ -12,15 +12,15 @@ import pytest
 from gaintune.sim.errors import InputError
 from gaintune.sim.runner import simulate
 from gaintune.sim.scenario import Scenario
-from gaintune.tuner.checkpoint import MemoryCheckpoint
-from gaintune.tuner.export import (
+from gaintune.tuner.best_gains import (
     best_gain_document,
     dump_yaml,
     parse_best_gains,
     ros2_control_document,
 )
-from gaintune.tuner.loop import TuneResult, TuneSpec, run_tuning
+from gaintune.tuner.checkpoint import MemoryCheckpoint
 from gaintune.tuner.study import StudyError, study_from_mapping
+from gaintune.tuner.tuning import TuneResult, TuneSpec, run_tuning
 
 JOINTS = ["shoulder_lift_joint", "elbow_joint"]
 ARM = {

@@ -10,7 +10,6 @@ from fastapi import APIRouter, Header, HTTPException, Query, Request, Response, 
 from gaintune.api.deps import Reader, RobotsDep, SettingsDep, StoreDep, Writer
 from gaintune.api.limits import client_of
 from gaintune.api.models import JobState
-from gaintune.api.responses import DEFAULT_MAX_POINTS, job_responses
 from gaintune.api.robots import is_robot_id
 from gaintune.api.schemas import (
     HistoryEntry,
@@ -23,7 +22,8 @@ from gaintune.api.schemas import (
     ResultPublic,
 )
 from gaintune.api.specs import build_spec, check_budget
-from gaintune.tuner.export import dump_yaml, parse_best_gains, ros2_control_document
+from gaintune.api.step_responses import DEFAULT_MAX_POINTS, job_responses
+from gaintune.tuner.best_gains import dump_yaml, parse_best_gains, ros2_control_document
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 MAX_OFFSET = 2**31 - 1

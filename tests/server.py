@@ -12,7 +12,7 @@ from pathlib import Path
 
 import httpx
 
-ROOT = Path(__file__).resolve().parents[2]  # the checkout (tests and benchmarks run from it)
+ROOT = Path(__file__).resolve().parents[1]  # the checkout: servers run from it
 
 
 def free_port() -> int:

@@ -20,7 +20,7 @@ from gaintune.api.schemas import ResponsesPublic, ScenarioResponse, Trace
 from gaintune.sim.robot import joint_name
 from gaintune.sim.runner import SimResult, simulate
 from gaintune.sim.scenario import robot_label, scenario_from_mapping
-from gaintune.tuner.export import BestGains, parse_best_gains
+from gaintune.tuner.best_gains import BestGains, parse_best_gains
 
 DEFAULT_MAX_POINTS = 2000
 Role = Literal["training", "validation"]

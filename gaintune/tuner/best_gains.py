@@ -1,4 +1,4 @@
-"""The best-gain YAML (SPEC section 9) and its ros2_control form.
+"""The best-gain YAML (SPEC section 9), plain gain files, and the ros2_control form.
 
 The file is self-contained: besides the gains it holds every scenario it was scored on,
 so `gaintune simulate --gains best.yaml` re-simulates them and reproduces the metrics
@@ -19,7 +19,7 @@ from gaintune.sim.controllers import get_controller
 from gaintune.sim.errors import InputError
 from gaintune.sim.objective import ObjectiveWeights
 from gaintune.sim.scenario import Scenario, ScenarioError, load_yaml, scenario_from_mapping
-from gaintune.tuner.loop import TuneResult
+from gaintune.tuner.tuning import TuneResult
 
 FORMAT_VERSION = 1
 
@@ -289,3 +289,42 @@ def command_limits(scenarios: Any) -> dict[str, float]:
         for name, limit in zip(inputs.joints, inputs.tau_max_nm, strict=True):
             limits[name] = min(limits.get(name, np.inf), float(limit))
     return limits
+
+
+# -- plain gain files ----------------------------------------------------------------
+
+
+class GainsFileError(InputError):
+    """A gains file that cannot be read; the message names the file and the field."""
+
+
+def read_gains(path: str | Path, joint: str | None = None) -> tuple[str | None, dict[str, float]]:
+    """(controller or None, gains) from a YAML file.
+
+    Accepts `{gains: {name: value}}`, `{gains: {joint: {name: value}}}` (the best-gain
+    YAML; `joint` picks one, or the only one) or a bare `{name: value}` mapping.
+    """
+    path = Path(path)
+    data = load_yaml(path)  # ScenarioError (an InputError) names the file
+    if not isinstance(data, dict):
+        raise GainsFileError(f"{path}: expected a mapping")
+    controller = data.get("controller")
+    gains: Any = data.get("gains", data if controller is None else None)
+    if not isinstance(gains, dict) or not gains:
+        raise GainsFileError(f"{path}: gains: expected a mapping of gain names to numbers")
+    if all(isinstance(v, dict) for v in gains.values()):
+        if joint is not None and joint in gains:
+            gains = gains[joint]
+        elif len(gains) == 1:
+            gains = next(iter(gains.values()))
+        else:
+            raise GainsFileError(
+                f"{path}: gains: several joints ({', '.join(gains)}); the scenario's joint "
+                f"{joint!r} is not among them"
+            )
+    values: dict[str, float] = {}
+    for name, value in gains.items():
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise GainsFileError(f"{path}: gains.{name}: expected a number, got {value!r}")
+        values[str(name)] = float(value)
+    return (str(controller) if controller is not None else None), values
