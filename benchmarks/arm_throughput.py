@@ -23,10 +23,11 @@ import numpy as np
 import pinocchio as pin
 
 from benchmarks._previous import PREVIOUS_REF, previous_tree, run_script
-from gaintune.sim.arm import arm_plant_of, friction_step, run_arm
+from gaintune.sim.arm import arm_plant_of, run_arm
 from gaintune.sim.blocks import lane_blocks, metric_setup
 from gaintune.sim.controllers import get_controller
 from gaintune.sim.controllers._base import Nominal, Sensed
+from gaintune.sim.physics import friction_step
 from gaintune.sim.robot import load_model
 from gaintune.sim.runner import arm_gains
 from gaintune.sim.runtime import configure_process
@@ -106,7 +107,7 @@ def baseline(controller: str, batch: int = 4, seconds: float = 0.1) -> float:
                 tau[j] = spec.step(p, s, w, j, 0, shared, False, k * h, h, sensed, nominal)
             accel = pin.aba(full, data, q, v, tau)
             v = friction_step(
-                v + h * accel, plant.inertia_home[0], h, inputs.coulomb_nm, inputs.viscous_nm_s
+                v + h * accel, 0.0, plant.inertia_home[0], h, inputs.coulomb_nm, inputs.viscous_nm_s
             )
             q = q + h * v
     return batch * sc.n_steps / (time.perf_counter() - start)

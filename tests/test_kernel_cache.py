@@ -91,6 +91,10 @@ def test_fingerprints_ignore_the_path_and_follow_the_files_each_kernel_reaches(
     shared = child(b, FINGERPRINTS, cache)["fingerprints"]
     assert isinstance(shared, dict)
     assert all(shared[name] != after[name] for name in first)
+    append_comment(b / "gaintune" / "sim" / "physics.py")  # friction and the guard, shared
+    physics = child(b, FINGERPRINTS, cache)["fingerprints"]
+    assert isinstance(physics, dict)
+    assert all(physics[name] != shared[name] for name in first)
     assert not cache.exists()  # deciding where an entry goes writes nothing
 
 

@@ -41,6 +41,7 @@ from gaintune.sim.control_stage import (
 from gaintune.sim.controllers import CONTROLLERS, ControllerSpec
 from gaintune.sim.lanes import LANES, LanePlan
 from gaintune.sim.metrics import Holds, Limits
+from gaintune.sim.physics import first_failure, friction_step, parked, within_bounds
 from gaintune.sim.plant import PlantInputs, plant_inputs
 from gaintune.sim.scenario import Scenario
 
@@ -196,15 +197,6 @@ def arm_plant_of(scenario: Scenario) -> ArmPlant:
 # -- the closed loop ------------------------------------------------------------------------
 
 
-def friction_step(
-    v_free: np.ndarray, inertia: np.ndarray, h: float, coulomb: np.ndarray, viscous: np.ndarray
-) -> np.ndarray:
-    """Implicit eq. (27) per joint on the rigid-body velocity; sticks below breakaway."""
-    impulse = inertia * v_free / h
-    slip = (impulse - coulomb * np.sign(impulse)) / (inertia / h + viscous)
-    return np.where(np.abs(impulse) <= coulomb, 0.0, slip)
-
-
 def physics_step(
     plant: ArmPlant,
     q: np.ndarray,
@@ -218,8 +210,9 @@ def physics_step(
     inputs = plant.inputs
     loaded = 1 if i >= inputs.payload_step else 0
     pin.abaInParallel(THREADS, plant.pools[loaded], q.T, v.T, link_nm.T, accel)  # (nv, batch)
+    v_free = v + h * accel.T  # the rigid body's velocity after the step, before friction
     v = friction_step(
-        v + h * accel.T, plant.inertia_home[loaded], h, inputs.coulomb_nm, inputs.viscous_nm_s
+        v_free, 0.0, plant.inertia_home[loaded], h, inputs.coulomb_nm, inputs.viscous_nm_s
     )
     return q + h * v, v
 
@@ -269,7 +262,6 @@ def run_arm(
     zeros = np.zeros((joints, batch), order="F")
     accel = np.zeros((joints, batch), order="F")
     fail = np.full(batch, -1, dtype=np.int64)
-    alive = np.ones(batch, dtype=bool)
     cfg = scenario.metrics
     control_s = dynamics_s = 0.0
     for k in range(n):
@@ -291,14 +283,13 @@ def run_arm(
             q, v = physics_step(plant, q, v, link - inputs.external_nm[:, i], i, h_p, accel)
         dynamics_s += time.perf_counter() - clock
         r = run.signals.r[:, k]
-        bad = alive & ~(
-            np.all(np.abs(r - q) <= cfg.divergence_error_rad, axis=1)
-            & np.all(np.abs(v) <= cfg.divergence_velocity_rad_s, axis=1)
-        )
-        if bad.any():
-            fail[bad] = k
-            alive &= ~bad
-            q[bad], v[bad], x1[bad], x2[bad] = inputs.initial_rad, 0.0, 0.0, 0.0  # park it
+        within = within_bounds(r - q, v, cfg.divergence_error_rad, cfg.divergence_velocity_rad_s)
+        ok = np.all(within, axis=1)  # a sample fails as a whole: any of its joints
+        if not ok.all():
+            fail = first_failure(fail, ok, k)
+            sample_ok = ok[:, None]
+            q = parked(sample_ok, q, inputs.initial_rad)
+            v, x1, x2 = (parked(sample_ok, state, 0.0) for state in (v, x1, x2))
     if timings is not None:
         timings["control_s"] = timings.get("control_s", 0.0) + control_s
         timings["dynamics_s"] = timings.get("dynamics_s", 0.0) + dynamics_s

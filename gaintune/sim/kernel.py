@@ -32,11 +32,17 @@ from gaintune.sim.control_stage import (
     control_stages,
     sense_chunk,
 )
-from gaintune.sim.controllers._laws import jit_inline, sign
+from gaintune.sim.controllers._laws import jit_inline
 from gaintune.sim.lanes import LANES
 from gaintune.sim.metrics import Holds, Limits
+from gaintune.sim.physics import first_failure, friction_step, parked, within_bounds
 
 compiled_actuator_step = jit_inline(actuator_step)
+# the plant's update, shared with the arm loop (`sim.physics`)
+compiled_friction_step = jit_inline(friction_step)
+compiled_within_bounds = jit_inline(within_bounds)
+compiled_first_failure = jit_inline(first_failure)
+compiled_parked = jit_inline(parked)
 L = LANE.at
 
 
@@ -81,16 +87,6 @@ def interpolate_periodic(
     following = i + np.uint64(1)
     following = following if following < n else np.uint64(0)
     return (1.0 - frac) * table[base + i] + frac * table[base + following]
-
-
-@jit_inline
-def friction_step(
-    v: float, tau_net: float, inertia: float, h: float, coulomb: float, viscous: float
-) -> float:
-    """Velocity after one implicit step of D v' = tau_net - coulomb sgn(v') - viscous v'."""
-    impulse = inertia * v / h + tau_net
-    slip = (impulse - coulomb * sign(impulse)) / (inertia / h + viscous)
-    return 0.0 if abs(impulse) <= coulomb else slip  # stick: static friction balances
 
 
 start_chunk: Any = None  # bound per controller (`make_joint_kernel`)
@@ -166,7 +162,7 @@ def _joint_kernel(
                         work[c, L.applied + b],
                     )
                     q = work[c, L.q + b]
-                    v = friction_step(
+                    v = compiled_friction_step(  # eq. (27)
                         work[c, L.v + b],
                         link - work[c, L.gravity + b] - d_ext,
                         inertia,
@@ -180,13 +176,14 @@ def _joint_kernel(
             r = signals.r[0, k]
             for b in range(LANES):
                 q, v = work[c, L.q + b], work[c, L.v + b]
-                ok = (abs(r - q) <= body.error_limit_rad) & (abs(v) <= body.velocity_limit_rad_s)
-                fail = work[c, L.fail + b]
-                work[c, L.fail + b] = float(k) if (fail < 0.0 and not ok) else fail
-                work[c, L.q + b] = q if ok else signals.initial[0]  # park a failed run
-                work[c, L.v + b] = v if ok else 0.0
-                work[c, L.x1 + b] = work[c, L.x1 + b] if ok else 0.0
-                work[c, L.x2 + b] = work[c, L.x2 + b] if ok else 0.0
+                ok = compiled_within_bounds(
+                    r - q, v, body.error_limit_rad, body.velocity_limit_rad_s
+                )
+                work[c, L.fail + b] = compiled_first_failure(work[c, L.fail + b], ok, float(k))
+                work[c, L.q + b] = compiled_parked(ok, q, signals.initial[0])
+                work[c, L.v + b] = compiled_parked(ok, v, 0.0)
+                work[c, L.x1 + b] = compiled_parked(ok, work[c, L.x1 + b], 0.0)
+                work[c, L.x2 + b] = compiled_parked(ok, work[c, L.x2 + b], 0.0)
 
 
 def make_joint_kernel(spec: Any, cache: bool = True) -> Any:
