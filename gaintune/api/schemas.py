@@ -8,10 +8,11 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal, TypeAlias
 from pydantic import BaseModel, ConfigDict, Field, create_model, field_validator, model_validator
 
 from gaintune.api.models import Job, JobState, Robot
-from gaintune.sim.controllers import CONTROLLERS
+from gaintune.sim.controllers import CONTROLLERS, Gain
 from gaintune.tuner.optimizers import OPTIMIZERS
 from gaintune.tuner.space import GainOverride
 from gaintune.tuner.study import Weights
+from gaintune.tuner.tuning import IterationRecord
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 # a study's name: folders and a file under the studies folder, no `..`, no control bytes
@@ -225,19 +226,8 @@ class ResultPublic(JobResult):
     controller: str
 
 
-class HistoryEntry(BaseModel):
-    """One iteration of a job, as the worker records it (the job row's `history`)."""
-
-    iteration: int
-    best_objective: float
-    iteration_best: float
-    mean_objective: float
-    failed: int
-    elapsed_s: float
-
-
 class HistoryPublic(BaseModel):
-    data: list[HistoryEntry]
+    data: list[IterationRecord]  # the tuner's own record of each iteration
     count: int
 
 
@@ -269,21 +259,10 @@ class ResponsesPublic(BaseModel):
     scenarios: list[ScenarioResponse]
 
 
-class GainPublic(BaseModel):
-    name: str
-    low: float
-    high: float
-    default: float
-    unit: str
-    scale: str
-    tune: bool
-    doc: str
-
-
 class ControllerPublic(BaseModel):
     name: str
     title: str
-    gains: list[GainPublic]
+    gains: list[Gain]  # the controller's own declarations
 
 
 class Health(BaseModel):

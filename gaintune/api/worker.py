@@ -23,13 +23,13 @@ import time
 import traceback
 import uuid
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import asdict, replace
 from typing import Any
 
 from gaintune.api.db import Database
 from gaintune.api.models import Job, JobState
 from gaintune.api.robots import RobotStore
-from gaintune.api.schemas import HistoryEntry, JobCreate, JobResult
+from gaintune.api.schemas import JobCreate, JobResult
 from gaintune.api.settings import Settings
 from gaintune.api.specs import build_spec
 from gaintune.api.store import JobStore, LeaseLostError, Progress
@@ -52,14 +52,8 @@ class DatabaseCheckpoint:
 
     def save(self, state: RunState) -> None:
         last = state.history[-1]
-        entry = HistoryEntry(
-            iteration=state.offset + last.iteration,
-            best_objective=last.best_objective,
-            iteration_best=last.iteration_best,
-            mean_objective=last.mean_objective,
-            failed=last.failed,
-            elapsed_s=last.elapsed_s,
-        ).model_dump()
+        # the job's iterations count on from the stages before this one (`tuner.joints`)
+        entry = asdict(replace(last, iteration=state.offset + last.iteration))
         self.store.save_progress(
             self.job_id,
             self.worker,

@@ -126,6 +126,8 @@ class NothingTunedError(RuntimeError):
 
 @dataclass(frozen=True)
 class IterationRecord:
+    """One finished iteration: the tuner's record, a job's history entry in the API."""
+
     iteration: int  # 1-based
     best_objective: float  # best so far
     iteration_best: float

@@ -7,7 +7,7 @@ from typing import Any
 from fastapi import APIRouter
 
 from gaintune.api.deps import Reader, SettingsDep
-from gaintune.api.schemas import ControllerPublic, GainPublic
+from gaintune.api.schemas import ControllerPublic
 from gaintune.sim.controllers import CONTROLLERS
 from gaintune.sim.objective import ObjectiveWeights
 from gaintune.sim.scenario import Scenario, load_yaml
@@ -24,19 +24,7 @@ def list_controllers() -> list[ControllerPublic]:
         ControllerPublic(
             name=spec.name,
             title=spec.title,
-            gains=[
-                GainPublic(
-                    name=g.name,
-                    low=g.low,
-                    high=g.high,
-                    default=g.default,
-                    unit=g.unit,
-                    scale=g.scale,
-                    tune=g.tune,
-                    doc=g.doc,
-                )
-                for g in spec.gains
-            ],
+            gains=list(spec.gains),
         )
         for spec in CONTROLLERS.values()
     ]

@@ -12,7 +12,6 @@ from gaintune.api.limits import client_of
 from gaintune.api.models import JobState
 from gaintune.api.robots import is_robot_id
 from gaintune.api.schemas import (
-    HistoryEntry,
     HistoryPublic,
     JobCreate,
     JobPublic,
@@ -24,6 +23,7 @@ from gaintune.api.schemas import (
 from gaintune.api.specs import build_spec, check_budget
 from gaintune.api.step_responses import DEFAULT_MAX_POINTS, job_responses
 from gaintune.tuner.best_gains import dump_yaml, parse_best_gains, ros2_control_document
+from gaintune.tuner.tuning import IterationRecord
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 MAX_OFFSET = 2**31 - 1
@@ -155,7 +155,7 @@ def download_gains(job_id: str, store: StoreDep) -> Response:
 @router.get("/{job_id}/history", dependencies=[Reader])
 def get_history(job_id: str, store: StoreDep) -> HistoryPublic:
     """Best and mean objective per iteration so far."""
-    history = [HistoryEntry.model_validate(entry) for entry in store.get(job_id).history]
+    history = [IterationRecord(**entry) for entry in store.get(job_id).history]
     return HistoryPublic(data=history, count=len(history))
 
 
