@@ -4,6 +4,7 @@ calibrated model as good on the truth as gains tuned on the truth."""
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +18,8 @@ from gaintune.ident.fit import FitError, identify
 from gaintune.ident.log import LogError, RobotLog, read_log
 from gaintune.ident.synthetic import synthetic_log
 from gaintune.sim.runner import simulate
-from gaintune.sim.scenario import Scenario, load_scenario, scenario_from_mapping
+from gaintune.sim.scenario import Scenario, UrdfRobot, load_scenario, scenario_from_mapping
+from tests.conftest import ROOT
 from tests.robots.two_link import TwoLink
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "studies" / "examples" / "identify"
@@ -387,3 +389,41 @@ def test_a_torque_log_through_the_command_line(tmp_path: Path, base: Scenario) -
         app, ["identify", str(path), "--scenario", str(scenario), "--fit", "delay"]
     )
     assert refused.exit_code == 2 and "cannot determine it" in refused.output
+
+
+@pytest.mark.parametrize("urdf_written", ["absolute", "beside"])
+def test_a_calibrated_scenario_finds_its_robot_after_its_folder_moved(
+    tmp_path: Path, urdf_written: str
+) -> None:
+    """An absolute URDF path stays absolute; a robot beside the scenario stays beside it
+    (relative). Either way the moved file's robot is a file that exists, and its log is
+    the one that moved with it."""
+    from gaintune.identify_commands import absolute_paths_written, portable
+    from gaintune.tuner.best_gains import dump_yaml
+
+    example = ROOT / "studies" / "examples" / "identify"
+    robots, work = tmp_path / "robots", tmp_path / "work"
+    robots.mkdir()
+    work.mkdir()
+    shutil.copy(example / "arm.urdf", robots / "arm.urdf")
+    shutil.copy(example / "log.csv", work / "log.csv")
+    urdf = str(robots / "arm.urdf")
+    if urdf_written == "beside":
+        shutil.copy(example / "arm.urdf", work / "arm.urdf")
+        urdf = "arm.urdf"
+    text = (example / "scenarios" / "calibrated.yaml").read_text()
+    text = text.replace("urdf: ../arm.urdf", f"urdf: {urdf}").replace("../log.csv", "log.csv")
+    (work / "fitted.yaml").write_text(text)
+    written = absolute_paths_written(work / "fitted.yaml", Path("log.csv"))  # as given
+    fitted = load_scenario(work / "fitted.yaml")
+    assert fitted.calibration is not None  # identify records the log as the user named it
+    log = fitted.calibration.model_copy(update={"log": str(work / "log.csv")})
+    document = portable(fitted.replace(calibration=log), work, written)
+    (work / "calibrated.yaml").write_text(dump_yaml(document))
+    (tmp_path / "moved" / "deeper").mkdir(parents=True)  # a relative ../robots would miss
+    moved = Path(shutil.move(work, tmp_path / "moved" / "deeper" / "work"))
+    again = load_scenario(moved / "calibrated.yaml")
+    assert isinstance(again.robot, UrdfRobot)
+    expected = robots / "arm.urdf" if urdf_written == "absolute" else moved / "arm.urdf"
+    assert Path(again.robot.urdf) == expected.resolve() and expected.is_file()
+    assert document["calibration"]["log"] == "log.csv"  # relative: it moved along
