@@ -163,7 +163,8 @@ def test_arm_fields_need_arm_mode() -> None:
 
 def test_tuning_in_arm_mode_tunes_one_joint_with_the_other_fixed() -> None:
     from gaintune.tuner.best_gains import best_gain_document
-    from gaintune.tuner.tuning import TuneSpec, run_tuning
+    from gaintune.tuner.spec import TuneSpec
+    from gaintune.tuner.tuning import run_tuning
 
     sc = Scenario(
         mode="arm",

@@ -149,7 +149,8 @@ def test_at_a_noisier_snr_the_intervals_widen_and_hold_the_truth(base: Scenario)
 def test_gains_tuned_on_the_calibrated_model_score_as_well_on_the_truth(base: Scenario) -> None:
     """Within 5 % of gains tuned on the true plant, both scored on the truth; the
     uncalibrated model's gains for comparison."""
-    from gaintune.tuner.tuning import TuneSpec, run_tuning
+    from gaintune.tuner.spec import TuneSpec
+    from gaintune.tuner.tuning import run_tuning
 
     truth, _ = _truth(base, np.random.default_rng(11))
     plan = make_plan(base, "multisine", 0.2, BAND_HZ, 4.0, "pid", ROBOT_GAINS)

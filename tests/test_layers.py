@@ -1,6 +1,7 @@
-"""The layers contract of pyproject.toml ([tool.importlinter], run by `make lint`): the
-command line -> api -> report -> tuner | ident -> sim, nothing upward. Checked here on a
-copy of the package, as it stands and with one upward import planted in the simulator."""
+"""The contracts of pyproject.toml ([tool.importlinter], run by `make lint`): the layers
+command line -> api -> report -> tuner | ident -> sim, nothing upward, and no cycle among
+the modules of each layer. Checked on a copy of the package, as it stands, with one upward
+import planted in the simulator, and with one cycle planted in the tuner."""
 
 from __future__ import annotations
 
@@ -39,7 +40,7 @@ def copy_of_the_package(tmp_path: Path) -> Path:
 def test_the_package_keeps_its_layers(copy_of_the_package: Path) -> None:
     checked = lint_imports(copy_of_the_package)
     assert checked.returncode == 0, checked.stdout + checked.stderr
-    assert "1 kept, 0 broken" in checked.stdout
+    assert "2 kept, 0 broken" in checked.stdout
 
 
 def test_an_upward_import_breaks_the_contract(copy_of_the_package: Path) -> None:
@@ -49,3 +50,13 @@ def test_an_upward_import_breaks_the_contract(copy_of_the_package: Path) -> None
     assert checked.returncode == 1, checked.stdout + checked.stderr
     assert "BROKEN" in checked.stdout
     assert "gaintune.sim.errors -> gaintune.api.store" in checked.stdout
+
+
+def test_an_import_cycle_breaks_the_contract(copy_of_the_package: Path) -> None:
+    """The record a run's stages read (`tuner.spec`) importing the run itself: the cycle
+    that TYPE_CHECKING imports used to hide."""
+    planted = copy_of_the_package / "gaintune" / "tuner" / "spec.py"
+    planted.write_text(planted.read_text() + "\nimport gaintune.tuner.tuning  # a cycle\n")
+    checked = lint_imports(copy_of_the_package)
+    assert checked.returncode == 1, checked.stdout + checked.stderr
+    assert "no import cycles" in checked.stdout and "1 kept, 1 broken" in checked.stdout

@@ -13,8 +13,8 @@ from gaintune.sim.runner import check_scenario
 from gaintune.sim.scenario import load_yaml
 from gaintune.tuner.budget import FORMULA, job_cost
 from gaintune.tuner.optimizers import get_optimizer
+from gaintune.tuner.spec import TuneSpec
 from gaintune.tuner.study import study_from_mapping
-from gaintune.tuner.tuning import TuneSpec
 
 
 class BudgetError(InputError):

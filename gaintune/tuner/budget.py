@@ -21,7 +21,7 @@ from gaintune.sim.controllers import CONTROLLERS
 from gaintune.sim.scenario import Scenario
 from gaintune.tuner.constraints import margin_points
 from gaintune.tuner.robustness import SENSITIVITY_FACTORS, Ranges, geometric_grid
-from gaintune.tuner.tuning import TuneSpec
+from gaintune.tuner.spec import TuneSpec
 
 BISECTIONS = 3  # `sweep_margin`'s refine steps
 SNR_TOP_DB = 200.0  # above any scenario's noise: the noise floor's longest grid

@@ -15,7 +15,6 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
@@ -29,11 +28,8 @@ from gaintune.tuner.executor import Executor, Interrupt, LocalExecutor, Scenario
 from gaintune.tuner.matrix import cvar
 from gaintune.tuner.robustness import Survival
 from gaintune.tuner.space import SearchSpace
+from gaintune.tuner.spec import Aggregate, TuneSpec
 
-if TYPE_CHECKING:
-    from gaintune.tuner.tuning import TuneSpec
-
-Aggregate = Literal["mean", "worst", "cvar"]
 # NSGA-II's three objectives, each normalised by the weights' scales
 OBJECTIVE_NAMES = ("rise_time", "overshoot", "steady_state_error")
 

@@ -18,7 +18,7 @@ iteration and gives the result an uninterrupted run gives.
 from __future__ import annotations
 
 from dataclasses import replace
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from gaintune.sim.controllers import get_controller
 from gaintune.sim.errors import InputError
@@ -26,9 +26,7 @@ from gaintune.sim.robot import joint_name, moving_joint_names
 from gaintune.sim.scenario import Scenario
 from gaintune.tuner.checkpoint import CheckpointStore, RunState
 from gaintune.tuner.space import search_space
-
-if TYPE_CHECKING:
-    from gaintune.tuner.tuning import TuneSpec
+from gaintune.tuner.spec import TuneSpec, arm_only
 
 Gains = dict[str, float]
 
@@ -48,26 +46,6 @@ class StagedCheckpoint:
         if state is None or (state.stage or {}).get("joint") != self.stage["joint"]:
             return None
         return state
-
-
-def arm_only(scenarios: tuple[Scenario, ...], strategy: str) -> None:
-    """Every joint its own gains needs the arm: joint mode moves one joint."""
-    if any(sc.mode != "arm" for sc in scenarios):
-        raise InputError(f"strategy: {strategy} tunes arm scenarios (mode: arm) only")
-
-
-def moving_joints(scenarios: tuple[Scenario, ...]) -> list[str]:
-    """The joints a joint-by-joint run tunes, in the first scenario's order: moving in
-    every scenario and not held by a scenario's own `fixed_gains`."""
-    arm_only(scenarios, "joint_by_joint")
-    per_scenario = [
-        [n for n in moving_joint_names(sc.robot, sc.joints) if n not in sc.fixed_gains]
-        for sc in scenarios
-    ]
-    order = [n for n in per_scenario[0] if all(n in other for other in per_scenario)]
-    if not order:
-        raise InputError("strategy: joint_by_joint: no joint moves in every scenario")
-    return order
 
 
 def per_joint_joints(scenarios: tuple[Scenario, ...]) -> tuple[str, ...]:

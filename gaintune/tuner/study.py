@@ -58,7 +58,7 @@ from gaintune.tuner.matrix import MAX_MATRIX, Vary, expand, matrix_size
 from gaintune.tuner.optimizers import OPTIMIZERS
 from gaintune.tuner.robustness import Survival
 from gaintune.tuner.space import GainOverride
-from gaintune.tuner.tuning import TuneSpec
+from gaintune.tuner.spec import TuneSpec
 
 NonNegative = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 Positive = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
@@ -299,7 +299,8 @@ def study_from_mapping(data: Any, source: str, base_dir: Path) -> Study:
     if spec.strategy != "per_joint":  # a per-joint space is checked with its joints
         _check_search_space(spec, source)
     if spec.strategy != "shared":
-        from gaintune.tuner.joints import moving_joints, per_joint_joints
+        from gaintune.tuner.joints import per_joint_joints
+        from gaintune.tuner.spec import moving_joints
 
         try:
             if spec.strategy == "joint_by_joint":

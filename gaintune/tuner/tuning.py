@@ -9,115 +9,30 @@ neither kept nor checkpointed (a resume runs it again, so the result is still ex
 
 from __future__ import annotations
 
-import hashlib
-import json
 import time
-from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field, replace
-from typing import Any, Literal
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
-from gaintune.sim.cache import source_hash
 from gaintune.sim.controllers import get_controller
-from gaintune.sim.errors import InputError
-from gaintune.sim.objective import FAILURE_PENALTY, ObjectiveWeights
+from gaintune.sim.objective import FAILURE_PENALTY
 from gaintune.sim.robot import joint_name
 from gaintune.sim.scenario import Scenario
 from gaintune.tuner.checkpoint import CheckpointError, CheckpointStore, RunState
-from gaintune.tuner.constraints import Constraint
-from gaintune.tuner.evaluate import Aggregate, Evaluator
-from gaintune.tuner.executor import Executor, ExecutorConfig, IterationInterruptedError
+from gaintune.tuner.evaluate import Evaluator
+from gaintune.tuner.executor import Executor, IterationInterruptedError
 from gaintune.tuner.joints import (
     StagedCheckpoint,
     held_run,
-    moving_joints,
     per_joint_joints,
     starting_gains,
 )
 from gaintune.tuner.optimizers import get_optimizer
-from gaintune.tuner.robustness import Survival, scenario_robustness
-from gaintune.tuner.space import GainOverride, SearchSpace, search_space
-
-
-@dataclass(frozen=True)
-class TuneSpec:
-    """What to tune, on what, with which engine and budget."""
-
-    controller: str
-    scenarios: tuple[Scenario, ...]
-    optimizer: str = "pso"
-    options: Mapping[str, Any] = field(default_factory=dict)
-    particles: int = 16
-    iterations: int = 10
-    seed: int = 0
-    weights: ObjectiveWeights = field(default_factory=ObjectiveWeights)
-    aggregate: Aggregate = "mean"
-    search_space: Mapping[str, GainOverride] = field(default_factory=dict)
-    cvar_fraction: float = 0.2
-    constraints: tuple[Constraint, ...] = ()
-    survival: Survival = field(default_factory=Survival)
-    validation: tuple[Scenario, ...] = ()  # scored on the best gains only
-    # measure the best gains' margins on these scenarios (a study gives one per entry:
-    # a matrix's base scenario), or on every training scenario if empty
-    robustness: bool = False
-    robustness_scenarios: tuple[Scenario, ...] = ()
-    # where the closed loops run; not in the fingerprint: it never changes a result
-    executor: ExecutorConfig = field(default_factory=ExecutorConfig)
-    # one gain set for every simulated joint, or each moving joint its own, tuned one
-    # joint at a time with the others held (`tuner.joints`)
-    strategy: Literal["shared", "joint_by_joint", "per_joint"] = "shared"
-
-    def __post_init__(self) -> None:
-        if self.particles < 1:
-            raise InputError("particles: must be at least 1")
-        if self.iterations < 1:
-            raise InputError("iterations: must be at least 1")
-        if self.aggregate not in ("mean", "worst", "cvar"):
-            raise InputError(f"objective.aggregate: {self.aggregate!r}; use mean, worst or cvar")
-        if not 0.0 < self.cvar_fraction <= 1.0:
-            raise InputError("objective.cvar_fraction: must lie in (0, 1]")
-
-    @property
-    def total_iterations(self) -> int:
-        """Iterations of the whole run: per joint in a joint-by-joint run."""
-        if self.strategy == "joint_by_joint":
-            return self.iterations * len(moving_joints(self.scenarios))
-        return self.iterations
-
-    def scenario_hash(self) -> str:
-        """sha256 of the scenarios' full content, in order."""
-        payload = json.dumps([sc.model_dump(mode="json") for sc in self.scenarios], sort_keys=True)
-        return hashlib.sha256(payload.encode()).hexdigest()
-
-    def ranking(self) -> dict[str, Any] | None:
-        """What, besides the scenarios and weights, orders candidates (None: plain J)."""
-        if self.aggregate != "cvar" and not self.constraints:
-            return None  # so that the runs of earlier versions keep their fingerprint
-        return {
-            "cvar_fraction": self.cvar_fraction if self.aggregate == "cvar" else None,
-            "constraints": [[c.name, c.low, c.high] for c in self.constraints],
-            "survival": self.survival.__dict__ if self.constraints else None,
-        }
-
-    def fingerprint(self) -> str:
-        """Identifies a run for resuming; the iteration budget may grow on resume."""
-        payload = {
-            "controller": self.controller,
-            "optimizer": self.optimizer,
-            "options": {k: repr(v) for k, v in sorted(self.options.items())},
-            "particles": self.particles,
-            "seed": self.seed,
-            "weights": self.weights.__dict__,
-            "aggregate": self.aggregate,
-            "space": {k: v.model_dump() for k, v in sorted(self.search_space.items())},
-            "scenarios": self.scenario_hash(),
-            "ranking": self.ranking(),
-            "simulator": source_hash(),  # other physics: the history would not continue
-        }
-        if self.strategy != "shared":  # so that shared runs keep their fingerprint
-            payload["strategy"] = self.strategy
-        return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
+from gaintune.tuner.robustness import scenario_robustness
+from gaintune.tuner.space import SearchSpace, search_space
+from gaintune.tuner.spec import TuneSpec, moving_joints
 
 
 class NothingTunedError(RuntimeError):

@@ -39,8 +39,9 @@ from gaintune.tuner.executor import (
 )
 from gaintune.tuner.robustness import Survival
 from gaintune.tuner.space import search_space
+from gaintune.tuner.spec import TuneSpec
 from gaintune.tuner.study import StudyError, study_from_mapping
-from gaintune.tuner.tuning import TuneResult, TuneSpec, run_tuning
+from gaintune.tuner.tuning import TuneResult, run_tuning
 from tests.server import free_port
 
 ROOT = Path(__file__).resolve().parents[2]

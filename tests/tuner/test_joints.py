@@ -19,8 +19,9 @@ from gaintune.tuner.best_gains import (
     ros2_control_document,
 )
 from gaintune.tuner.checkpoint import MemoryCheckpoint
+from gaintune.tuner.spec import TuneSpec
 from gaintune.tuner.study import StudyError, study_from_mapping
-from gaintune.tuner.tuning import TuneResult, TuneSpec, run_tuning
+from gaintune.tuner.tuning import TuneResult, run_tuning
 
 JOINTS = ["shoulder_lift_joint", "elbow_joint"]
 ARM = {
