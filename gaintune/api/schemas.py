@@ -247,6 +247,9 @@ class Trace(BaseModel):
     reference_rad: list[float | None]
     position_rad: list[float | None]
     torque_nm: list[float | None]
+    torque_limit_nm: float = Field(
+        description="the symmetric limit on the torque command (+-), as the simulation applied it"
+    )
 
 
 class ScenarioResponse(BaseModel):

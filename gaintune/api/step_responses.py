@@ -17,6 +17,7 @@ from typing import Any, Literal
 import numpy as np
 
 from gaintune.api.schemas import ResponsesPublic, ScenarioResponse, Trace
+from gaintune.sim.plant import command_torque_limit_nm
 from gaintune.sim.robot import joint_name
 from gaintune.sim.runner import SimResult, simulate
 from gaintune.sim.scenario import robot_label, scenario_from_mapping
@@ -38,13 +39,14 @@ def _values(array: np.ndarray) -> list[float | None]:
     return [float(v) if np.isfinite(v) else None for v in array]
 
 
-def _trace(result: SimResult, keep: np.ndarray) -> Trace:
+def _trace(result: SimResult, keep: np.ndarray, joint: str | int) -> Trace:
     row = result.row(0)
     torque = result.torque_nm[row] if result.torque_nm is not None else np.full(keep.size, np.nan)
     return Trace(
         reference_rad=_values(result.reference_rad[keep]),
         position_rad=_values(result.position_rad[row][keep]),
         torque_nm=_values(torque[keep]),
+        torque_limit_nm=command_torque_limit_nm(result.scenario, joint),
     )
 
 
@@ -55,7 +57,7 @@ def _scenario_response(
     keep = thinned(result.time_s.size, max_points)
     joints = None
     if result.joints:
-        joints = {name: _trace(joint, keep) for name, joint in result.joints.items()}
+        joints = {name: _trace(joint, keep, name) for name, joint in result.joints.items()}
     return ScenarioResponse(
         name=scenario.name,
         role=role,
@@ -63,7 +65,7 @@ def _scenario_response(
         robot=robot_label(scenario.robot),
         joint=joint_name(scenario.robot, scenario.joint),
         time_s=[float(t) for t in result.time_s[keep]],
-        trace=_trace(result, keep),
+        trace=_trace(result, keep, scenario.joint),
         joints=joints,
         metrics=result.sample(0),
     )

@@ -106,8 +106,7 @@ def plant_inputs(
     coulomb, viscous = drives[:, 0], drives[:, 1]
     fraction = sc.friction.feedforward_fraction
     coefficients = actuator(sc.actuator, h / substeps)
-    # a rated torque at the link is a command limit of that over the actuator's DC gain
-    tau_max = drives[:, 2] / (coefficients.dc_gain if sc.torque_limit_at == "link" else 1.0)
+    tau_max = drives[:, 2] / _command_limit_divisor(sc, coefficients.dc_gain)
     return PlantInputs(
         joints=tuple(names),
         time_s=t,
@@ -132,6 +131,21 @@ def plant_inputs(
         delay_steps=sc.control_delay_steps,
         focus=focus,
     )
+
+
+def _command_limit_divisor(sc: Scenario, dc_gain: float) -> float:
+    # a rated torque at the link is a command limit of that over the actuator's DC gain
+    return dc_gain if sc.torque_limit_at == "link" else 1.0
+
+
+def command_torque_limit_nm(sc: Scenario, joint: str | int) -> float:
+    """The limit (Nm, symmetric) on one joint's torque command, as `plant_inputs` sets it:
+    the scenario's `torque_limit_nm` or the robot's rated torque, over the actuator's DC
+    gain when the limit holds at the link."""
+    index = robot.joint_index(sc.robot, joint)
+    rated = robot.joint_drive(sc.robot, index, 0.0, 0.0, sc.torque_limit_nm)[2]
+    dc_gain = actuator(sc.actuator, sc.step_s / sc.physics_substeps).dc_gain
+    return float(rated / _command_limit_divisor(sc, dc_gain))
 
 
 @dataclass(frozen=True)

@@ -21,6 +21,7 @@ from gaintune.api.main import create_app
 from gaintune.api.schemas import WeightsOverride
 from gaintune.api.settings import Settings
 from gaintune.api.worker import Worker
+from gaintune.sim.actuators import actuator
 from gaintune.sim.objective import ObjectiveWeights
 from gaintune.sim.runner import simulate
 from gaintune.sim.scenario import scenario_from_mapping
@@ -77,6 +78,25 @@ def test_the_responses_reproduce_the_jobs_metrics_and_thin_without_moving_sample
         assert np.array_equal(np.asarray(fine["time_s"])[at], coarse["time_s"])
         for signal in ("reference_rad", "position_rad", "torque_nm"):
             assert np.array_equal(np.asarray(fine["trace"][signal])[at], coarse["trace"][signal])
+
+
+def test_each_trace_carries_the_torque_limit_the_simulation_applied(
+    client: TestClient, settings: Settings
+) -> None:
+    # a 0.2 rad step saturates a 2 Nm limit: the peak command is the limit itself
+    scenarios = [
+        {**STEP, "name": "rated"},  # the paper's rated torque of the UR5's elbow
+        {**STEP, "name": "command", "torque_limit_nm": 2.0},
+        {**STEP, "name": "link", "torque_limit_nm": 2.0, "torque_limit_at": "link"},
+    ]
+    job_id = finished(client, settings, {**PID_JOB, "scenarios": scenarios})
+    responses = client.get(f"/jobs/{job_id}/responses", params={"max_points": 100_000}).json()
+    limits = {s["name"]: s["trace"]["torque_limit_nm"] for s in responses["scenarios"]}
+    dc_gain = actuator("two_mass", 1e-3).dc_gain  # the link passes this much of the command
+    assert limits == pytest.approx({"rated": 30.0, "command": 2.0, "link": 2.0 / dc_gain})
+    for response in responses["scenarios"][1:]:
+        peak = max(abs(t) for t in response["trace"]["torque_nm"])
+        assert peak == pytest.approx(response["trace"]["torque_limit_nm"])
 
 
 def test_responses_refuse_unknown_unfinished_jobs_and_bad_sizes_and_forget_deleted_ones(
