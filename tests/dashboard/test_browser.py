@@ -8,6 +8,7 @@ the downloads byte for byte against GET .../gains.yaml and .../ros2_control.yaml
 from __future__ import annotations
 
 import math
+import re
 import time
 from pathlib import Path
 from typing import Any
@@ -67,6 +68,11 @@ def same(drawn: list[Any], served: list[Any]) -> bool:
         (a is None and b is None) or (a is not None and b is not None and a == b)
         for a, b in zip(drawn, served, strict=True)
     )
+
+
+def degrees(values: list[float | None]) -> list[float | None]:
+    """The API's rad as the dashboard draws them (the same double operations as its JS)."""
+    return [None if v is None else v * (180 / math.pi) for v in values]
 
 
 def wait_until_asked(page: Any, held: list[Any], what: str) -> Any:
@@ -146,10 +152,14 @@ def test_a_job_submitted_through_the_form_is_watched_to_the_end_and_its_result_r
     assert [r["name"] for r in responses] == scenario_names
     for i, response in enumerate(responses):
         traces = chart(page, f"response-{i}")
-        for name in ("reference_rad", "position_rad", "torque_nm"):
+        for name, served in [
+            ("reference_deg", degrees(response["trace"]["reference_rad"])),
+            ("position_deg", degrees(response["trace"]["position_rad"])),
+            ("torque_nm", response["trace"]["torque_nm"]),
+        ]:
             drawn = signal(traces, job_id, name)
             assert drawn["x"] == response["time_s"]
-            assert same(drawn["y"], response["trace"][name]), name
+            assert same(drawn["y"], served), name
     rows = page.locator("#robustness-table tbody tr")
     assert rows.count() == len(result["robustness"])
     delay = result["robustness"][scenario_names[0]]["delay_margin"]
@@ -253,8 +263,8 @@ def test_two_jobs_compared_side_by_side_and_overlaid(
         traces = chart(page, f"compare-response-{i}")
         assert page.get_attribute(f"#compare-response-{i}", "data-scenario") == scenario["name"]
         for job_id, served in zip(ids, responses, strict=True):
-            drawn = signal(traces, job_id, "position_rad")
-            assert same(drawn["y"], served[i]["trace"]["position_rad"])
+            drawn = signal(traces, job_id, "position_deg")
+            assert same(drawn["y"], degrees(served[i]["trace"]["position_rad"]))
     screenshot(page, "compare")
 
 
@@ -354,3 +364,96 @@ def test_with_a_token_the_pages_ask_once_and_show_nothing_before(
         context.close()
     finally:
         guarded.stop()
+
+
+# every axis of a chart div: its title, type, the range plotly settled on (log10 units on
+# a log axis) and, for y axes, what it overlays
+AXES = """(id) => {
+  const full = document.getElementById(id)._fullLayout;
+  return Object.fromEntries(Object.keys(full).filter((k) => /^[xy]axis\\d*$/.test(k)).map((k) =>
+    [k, {title: full[k].title.text, type: full[k].type, range: full[k].range,
+         overlaying: full[k].overlaying || null, side: full[k].side}]));
+}"""
+TRACE_AXES = """(id) => document.getElementById(id)._fullData.map((t) =>
+  ({signal: t.meta.signal, yaxis: t.yaxis, name: t.name}))"""
+UNIT = re.compile(r"\((s|deg|Nm|%|count|dimensionless)\b")
+
+
+def axes(page: Any, div_id: str) -> dict[str, dict[str, Any]]:
+    found: dict[str, dict[str, Any]] = page.evaluate(AXES, div_id)
+    return found
+
+
+def within(values: list[float], axis: dict[str, Any]) -> bool:
+    low, high = axis["range"]
+    if axis["type"] == "log":
+        values = [math.log10(v) for v in values]
+    return low <= min(values) and max(values) <= high
+
+
+def test_the_job_page_draws_best_and_mean_apart_in_degrees_with_error_and_limits(
+    page: Any, server: ServerProcess, api: httpx.Client
+) -> None:
+    job_id = finished_job(api, {**SMALL, "particles": 24, "robustness": False})
+    page.goto(f"{server.url}/ui/jobs/{job_id}")
+    page.wait_for_selector("#responses .chart[data-scenario] .main-svg")
+    history = api.get(f"/jobs/{job_id}/history").json()["data"]
+    best = [h["best_objective"] for h in history]
+    mean = [h["mean_objective"] for h in history]
+
+    # best-so-far alone on the left log axis, the mean on its own log axis at the right
+    convergence = axes(page, "convergence")
+    on = {t["signal"]: t["yaxis"] for t in page.evaluate(TRACE_AXES, "convergence")}
+    assert on == {"best_objective": "y", "mean_objective": "y2"}
+    assert convergence["yaxis"]["type"] == convergence["yaxis2"]["type"] == "log"
+    assert convergence["yaxis2"]["overlaying"] == "y" and convergence["yaxis2"]["side"] == "right"
+    assert within(best, convergence["yaxis"]) and within(mean, convergence["yaxis2"])
+    # the left axis is fitted to the best values only (plotly pads a log range, by a
+    # decade each way when the best stays put): the mean reaches far above it, so on one
+    # axis it would have stretched it and flattened the best
+    low, high = convergence["yaxis"]["range"]
+    assert low >= math.log10(min(best)) - 1.01 and high <= math.log10(max(best)) + 1.01
+    assert max(mean) > 10**high, (convergence["yaxis"]["range"], mean)
+
+    responses = api.get(f"/jobs/{job_id}/responses").json()["scenarios"]
+    for i, response in enumerate(responses):
+        div = f"response-{i}"
+        trace = response["trace"]
+        drawn = chart(page, div)
+        panels = axes(page, div)
+        on = {t["signal"]: t["yaxis"] for t in page.evaluate(TRACE_AXES, div)}
+        assert on == {
+            "reference_deg": "y",
+            "position_deg": "y",
+            "abs_error_deg": "y2",
+            "torque_nm": "y3",
+            "torque_limit_nm": "y3",
+        }
+        # degrees, the unit in every axis title, rad nowhere
+        for name, axis in [*panels.items(), *convergence.items()]:
+            assert UNIT.search(axis["title"]), (name, axis["title"])
+            assert "rad" not in axis["title"], (name, axis["title"])
+        assert panels["yaxis"]["title"] == "angle (deg)"
+        position = degrees(trace["position_rad"])
+        assert same(signal(drawn, job_id, "position_deg")["y"], position)
+
+        # the error's magnitude in its own (log) panel: the step's transient and the
+        # settled error, far below 1 % of the step, are both inside the drawn range
+        error = [
+            abs(r - q) * (180 / math.pi)
+            for r, q in zip(trace["reference_rad"], trace["position_rad"], strict=True)
+        ]
+        assert same(signal(drawn, job_id, "abs_error_deg")["y"], error)
+        assert panels["yaxis2"]["type"] == "log"
+        settled = [e for e in error[-len(error) // 10 :] if e > 0]
+        assert settled and max(settled) < 0.01 * max(error), (max(settled), max(error))
+        assert within([min(settled), max(error)], panels["yaxis2"])
+
+        # the limit of the torque command, both signs, as the API says the run had it
+        limit = trace["torque_limit_nm"]
+        lines = signal(drawn, job_id, "torque_limit_nm")
+        assert lines["y"] == [limit, limit, None, -limit, -limit]
+        assert lines["x"][0] == response["time_s"][0] and lines["x"][1] == response["time_s"][-1]
+        assert within([-limit, limit], panels["yaxis3"])
+        assert panels["yaxis3"]["title"] == "torque (Nm)"
+    screenshot(page, "job-panels")
