@@ -239,10 +239,43 @@ def test_a_bad_budget_and_a_bad_field_are_shown_beside_them(
     assert api.get("/jobs").json()["count"] == before  # nothing was queued
 
 
-def test_two_jobs_compared_side_by_side_and_overlaid(
-    page: Any, server: ServerProcess, api: httpx.Client
-) -> None:
-    picked = [finished_job(api, SMALL), finished_job(api, {**SMALL, "controller": "ladrc"})]
+# the better side of each margin row of the compare page, and how to read it from a result
+MARGINS: dict[str, tuple[str, Any]] = {
+    "delay": ("higher", lambda m: m["delay_margin"]["steps"]),
+    "gain_low": ("lower", lambda m: m["gain_margin"]["low"]),
+    "gain_high": ("higher", lambda m: m["gain_margin"]["high"]),
+    "b0_low": ("lower", lambda m: m["inertia_mismatch"]["low"]),
+    "b0_high": ("higher", lambda m: m["inertia_mismatch"]["high"]),
+    "payload": ("higher", lambda m: m["payload_kg"]),
+    "snr_floor": ("lower", lambda m: m["noise_floor_snr_db"]),
+}
+
+
+def as_shown(value: Any) -> float | None:
+    """A value as the page compares it: 4 significant digits (`number()`), a margin's
+    value, None (the worst) when missing."""
+    if isinstance(value, dict):
+        value = value["value"]
+    return None if value is None else float(f"{value:.3e}")
+
+
+def better(values: list[Any], side: str) -> list[int]:
+    shown = [as_shown(v) for v in values]
+    if all(v == shown[0] for v in shown):
+        return []
+    present = [v for v in shown if v is not None]
+    best = max(present) if side == "higher" else min(present)
+    return [i for i, v in enumerate(shown) if v == best]
+
+
+def marked(page: Any, row: str, columns: int) -> list[int]:
+    cells = page.locator(f'#compare-metrics tr[data-row="{row}"] td')
+    assert cells.count() == columns, row
+    return [i for i in range(columns) if "best" in (cells.nth(i).get_attribute("class") or "")]
+
+
+def compared(page: Any, server: ServerProcess, picked: list[str]) -> list[str]:
+    """Compare the jobs through the form; their ids in the columns' order."""
     page.goto(f"{server.url}/ui/compare")
     for job_id in picked:
         page.check(f'input[name="job"][value="{job_id}"]')
@@ -250,14 +283,44 @@ def test_two_jobs_compared_side_by_side_and_overlaid(
     page.wait_for_selector("#compare-responses .chart")
     ids = unquote(page.url.split("?ids=", 1)[1]).split(",")  # columns in the list's order
     assert sorted(ids) == sorted(picked)
+    return ids
+
+
+def test_two_jobs_compared_side_by_side_and_overlaid(
+    page: Any, server: ServerProcess, api: httpx.Client
+) -> None:
+    picked = [finished_job(api, SMALL), finished_job(api, {**SMALL, "controller": "ladrc"})]
+    ids = compared(page, server, picked)
     results = [api.get(f"/jobs/{i}/result").json() for i in ids]
+    columns = len(ids)
+    # the gains of both controllers side by side, none ranked
+    names = {name for r in results for name in r["best_gains"]}
+    assert "kp" in names and "wc" in names
+    for name in names:
+        assert marked(page, f"gain/{name}", columns) == []
+        cells = page.locator(f'#compare-metrics tr[data-row="gain/{name}"] td')
+        for i, result in enumerate(results):
+            text = cells.nth(i).text_content()
+            if name in result["best_gains"]:
+                value = float(text.split()[0])
+                assert math.isclose(value, result["best_gains"][name], rel_tol=1e-5), name
+            else:
+                assert text == "—", (name, text)
+    # the metrics, lower is better, marked only where the jobs differ
     for scenario in results[0]["scenarios"]:
-        for metric in ("rise_time_s", "max_steady_error_deg", "objective"):
-            cells = page.locator(f'tr[data-row="{scenario}/{metric}"] td')
+        for metric in ("rise_time_s", "overshoot_pct", "max_steady_error_deg", "objective"):
             values = [r["scenarios"][scenario][metric] for r in results]
-            best = values.index(min(values))
-            marked = [i for i in range(len(ids)) if "best" in cells.nth(i).get_attribute("class")]
-            assert marked == [best], (scenario, metric, values)
+            assert marked(page, f"{scenario}/{metric}", columns) == better(values, "lower")
+    # the margins, each with its better side
+    for scenario in results[0]["robustness"]:
+        for key, (side, pick) in MARGINS.items():
+            values = [pick(r["robustness"][scenario]) for r in results]
+            assert marked(page, f"margin/{scenario}/{key}", columns) == better(values, side), (
+                scenario,
+                key,
+                values,
+            )
+    assert page.locator("#compare-metrics td.best").count() > 0
     responses = [api.get(f"/jobs/{i}/responses").json()["scenarios"] for i in ids]
     for i, scenario in enumerate(responses[0]):
         traces = chart(page, f"compare-response-{i}")
@@ -266,6 +329,22 @@ def test_two_jobs_compared_side_by_side_and_overlaid(
             drawn = signal(traces, job_id, "position_deg")
             assert same(drawn["y"], degrees(served[i]["trace"]["position_rad"]))
     screenshot(page, "compare")
+
+
+def test_two_equal_jobs_compared_mark_nothing(
+    page: Any, server: ServerProcess, api: httpx.Client
+) -> None:
+    # the same request twice: the same gains, metrics and margins, every row a tie
+    twins = [finished_job(api, SMALL), finished_job(api, SMALL)]
+    ids = compared(page, server, twins)
+    first, second = (api.get(f"/jobs/{i}/result").json() for i in ids)
+    assert first["best_gains"] == second["best_gains"]
+    assert first["robustness"] and first["scenarios"] == second["scenarios"]
+    rows = page.locator("#compare-metrics tr[data-row]")
+    keys = [rows.nth(i).get_attribute("data-row") for i in range(rows.count())]
+    assert any(k.startswith("gain/") for k in keys) and any(k.startswith("margin/") for k in keys)
+    assert page.locator("#compare-metrics td.best").count() == 0
+    assert "★" not in page.text_content("#compare-metrics")
 
 
 def test_the_jobs_table_refreshes_by_itself_filters_and_cancels(

@@ -84,7 +84,7 @@ export function responseChart(div, runs, title) {
     data.push({
       x: [span[0], span[1], null, span[0], span[1]], y: [limit, limit, null, -limit, -limit],
       name: `torque limit ±${limit.toPrecision(3)} Nm`, mode: "lines", yaxis: "y3", hoverinfo: "name",
-      line: { color: limits.size > 1 ? shade : "#b42318", dash: "dash", width: 1 },
+      line: { color: limits.size > 1 ? shade : "#b54708", dash: "dashdot", width: 1 },
       meta: { job, joint, signal: "torque_limit_nm", limit_nm: limit },
     });
   }

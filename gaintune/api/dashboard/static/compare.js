@@ -1,5 +1,6 @@
-// Two or more finished jobs: metrics side by side (the best of each row marked) and
-// their responses overlaid, one chart per scenario they share.
+// Two or more finished jobs: gains, metrics and robustness margins side by side (the
+// better value of a row marked where they differ) and their responses overlaid, one
+// chart per scenario they share.
 
 import { METRICS, el, getJson, jobLabel, number, showError, studyOf } from "./common.js";
 import { responseChart } from "./charts.js";
@@ -20,24 +21,82 @@ async function loadChoices() {
   if (jobs.length === 0) $("compare-choices").append(el("p", { class: "muted" }, "no finished jobs yet"));
 }
 
-// The best (lowest) value of a row; every metric here is better when smaller.
-function bestIndex(values) {
-  let best = -1;
-  values.forEach((v, i) => {
-    if (typeof v === "number" && Number.isFinite(v) && (best < 0 || v < values[best])) best = i;
-  });
-  return best;
+// The rows' better value, marked only where the jobs differ: each metric is better when
+// lower; a margin better when it reaches further (a higher delay, gain-high, b0-high
+// or payload margin; a lower gain-low, b0-low or SNR floor); gains have no better side.
+// Values are compared as shown (4 significant digits), a missing one (a rise never
+// reached, a nominal failure) as the worst.
+const shown = (v) => (typeof v === "number" && Number.isFinite(v) ? Number(number(v)) : null);
+
+function betterIndices(values, better) {
+  if (!better) return [];
+  const keys = values.map(shown);
+  if (keys.every((k) => k === keys[0])) return []; // a tie: nothing is better
+  const present = keys.filter((k) => k !== null);
+  const best = better === "higher" ? Math.max(...present) : Math.min(...present);
+  return keys.flatMap((k, i) => (k === best ? [i] : []));
 }
 
-function metricsTable(entries) {
+// A margin as `gaintune robustness` prints it (report/tables.py: margin_cells).
+function marginText(entry) {
+  if (!entry) return "-";
+  const text = number(entry.value, 3);
+  return entry.at_limit ? `>=${text}` : text;
+}
+
+const MARGINS = [
+  ["delay", "delay margin (control periods)", "higher", (r) => r.delay_margin],
+  ["gain_low", "gain margin low (x)", "lower", (r) => r.gain_margin.low],
+  ["gain_high", "gain margin high (x)", "higher", (r) => r.gain_margin.high],
+  ["b0_low", "b0 (inertia) low (x)", "lower", (r) => r.inertia_mismatch.low],
+  ["b0_high", "b0 (inertia) high (x)", "higher", (r) => r.inertia_mismatch.high],
+  ["payload", "payload (kg)", "higher", (r) => r.payload_kg],
+  ["snr_floor", "SNR floor (dB)", "lower", (r) => r.noise_floor_snr_db],
+];
+
+function marginCell(key, entry) {
+  if (!entry) return { value: null, text: "-" };
+  if (key !== "delay") return { value: entry.value, text: marginText(entry) };
+  if (entry.steps === null) return { value: null, text: "fails nominally" };
+  const at = entry.at_limit ? ">=" : "";
+  return { value: entry.steps, text: `${at}${entry.steps} (${at}${number(entry.ms, 3)} ms)` };
+}
+
+function group(title, width) {
+  return el("tr", { class: "group" }, el("th", { colspan: width + 1 }, title));
+}
+
+function comparisonTable(entries, declared) {
+  const width = entries.length;
+  const rows = [group("Best gains", width)];
+  const units = Object.fromEntries(declared.flatMap((c) => c.gains.map((g) => [`${c.name}/${g.name}`, g.unit])));
+  const gains = [...new Set(entries.flatMap((e) => Object.keys(e.result.best_gains)))];
+  for (const gain of gains) {
+    const cells = entries.map((e) => {
+      const value = e.result.best_gains[gain];
+      const unit = units[`${e.job.controller}/${gain}`];
+      return { value: value ?? null, text: value === undefined ? "—" : `${number(value, 6)}${unit ? ` ${unit}` : ""}` };
+    });
+    rows.push(row(`gain/${gain}`, gain, cells, null));
+  }
+  rows.push(group("Metrics", width));
+  rows.push(row("objective", "J (aggregate)", entries.map((e) => cell(e.result.best_objective)), "lower"));
   const scenarios = [...new Set(entries.flatMap((e) => Object.keys(e.result.scenarios)))];
-  const rows = [];
-  const overall = entries.map((e) => e.result.best_objective);
-  rows.push(row("objective", "J (aggregate)", overall));
   for (const scenario of scenarios) {
-    rows.push(el("tr", { class: "group" }, el("th", { colspan: entries.length + 1 }, scenario)));
+    rows.push(group(scenario, width));
     for (const [key, label] of METRICS) {
-      rows.push(row(`${scenario}/${key}`, label, entries.map((e) => e.result.scenarios[scenario]?.[key] ?? null)));
+      rows.push(row(`${scenario}/${key}`, label, entries.map((e) => cell(e.result.scenarios[scenario]?.[key] ?? null)), "lower"));
+    }
+  }
+  const measured = [...new Set(entries.flatMap((e) => Object.keys(e.result.robustness || {})))];
+  for (const scenario of measured) {
+    rows.push(group(`Robustness margins: ${scenario}`, width));
+    for (const [key, label, better, pick] of MARGINS) {
+      const cells = entries.map((e) => {
+        const margins = e.result.robustness?.[scenario];
+        return margins ? marginCell(key, pick(margins)) : { value: null, text: "not measured" };
+      });
+      rows.push(row(`margin/${scenario}/${key}`, label, cells, better));
     }
   }
   $("compare-metrics").replaceChildren(
@@ -45,10 +104,14 @@ function metricsTable(entries) {
     el("tbody", {}, rows));
 }
 
-function row(key, label, values) {
-  const best = bestIndex(values);
+function cell(value) {
+  return { value, text: number(value) };
+}
+
+function row(key, label, cells, better) {
+  const marked = new Set(betterIndices(cells.map((c) => c.value), better));
   return el("tr", { "data-row": key }, el("th", {}, label),
-    values.map((v, i) => el("td", { class: i === best ? "num best" : "num", title: i === best ? "best" : null }, number(v), i === best ? " ★" : "")));
+    cells.map((c, i) => el("td", { class: marked.has(i) ? "num best" : "num", title: marked.has(i) ? "better" : null }, c.text, marked.has(i) ? " ★" : "")));
 }
 
 function overlays(entries) {
@@ -77,8 +140,9 @@ async function compare(ids) {
     ]);
     return { job, result, responses };
   }));
+  const declared = await getJson("/controllers");
   $("comparison").hidden = false;
-  metricsTable(entries);
+  comparisonTable(entries, declared);
   overlays(entries);
   showError(null);
 }
