@@ -272,6 +272,19 @@ class ResponsesPublic(BaseModel):
     scenarios: list[ScenarioResponse]
 
 
+class StudySettings(BaseModel):
+    """What a job on a study runs with where its request leaves a field out."""
+
+    optimizer: str
+    iterations: int = Field(description="per tuned joint when the strategy tunes one at a time")
+    particles: int
+    seed: int
+    strategy: str
+    weights: dict[str, float]
+    controllers: list[str]
+    robustness: bool
+
+
 class GainPublic(BaseModel):
     name: str
     low: float

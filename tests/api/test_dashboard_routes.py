@@ -174,6 +174,37 @@ def test_a_job_shows_its_population_size_and_the_catalogue_the_weights(
     assert weights == json.loads(json.dumps(ObjectiveWeights().__dict__))
 
 
+def test_the_catalogue_gives_each_study_the_settings_a_job_on_it_runs_with(
+    client: TestClient,
+) -> None:
+    catalogue = client.get("/scenarios").json()
+    settings = catalogue["study_settings"]
+    assert set(settings) == set(catalogue["studies"])
+    quick = yaml.safe_load((ROOT / "studies/examples/quick.yaml").read_text())
+    assert settings["examples/quick"] == {
+        "optimizer": quick["optimizer"]["name"],
+        "iterations": quick["optimizer"]["iterations"],
+        "particles": quick["optimizer"]["particles"],
+        "seed": quick["seed"],
+        "strategy": "shared",
+        "weights": {**catalogue["weights"], **quick["objective"]["weights"]},
+        "controllers": quick["controllers"],
+        "robustness": True,
+    }
+    assert len({(s["iterations"], s["particles"]) for s in settings.values()}) > 1
+    for name, study in settings.items():  # what the queue makes of a request without them
+        job = client.post("/jobs", json={"controller": study["controllers"][0], "study": name})
+        assert job.status_code == 201, (name, job.text)
+        queued = job.json()
+        assert queued["optimizer"] == study["optimizer"], name
+        assert queued["particles"] == study["particles"], name
+        total = queued["progress"]["total"]
+        if study["strategy"] == "shared":
+            assert total == study["iterations"], name
+        else:  # the iterations of each joint, one joint after another
+            assert total % study["iterations"] == 0 and total > study["iterations"], name
+
+
 def test_the_request_names_every_objective_weight_and_a_bad_one_by_its_field(
     client: TestClient,
 ) -> None:

@@ -536,3 +536,52 @@ def test_the_job_page_draws_best_and_mean_apart_in_degrees_with_error_and_limits
         assert within([-limit, limit], panels["yaxis3"])
         assert panels["yaxis3"]["title"] == "torque (Nm)"
     screenshot(page, "job-panels")
+
+
+PLACEHOLDERS = """() => Object.fromEntries([...document.querySelectorAll("#submit-form input")]
+  .map((input) => [input.name, input.placeholder]))"""
+
+
+def test_the_submit_form_shows_the_chosen_studys_values(
+    page: Any, server: ServerProcess, api: httpx.Client
+) -> None:
+    catalogue = api.get("/scenarios").json()
+    settings = catalogue["study_settings"]
+    quick = settings["examples/quick"]
+    budget = ("iterations", "particles", "seed")
+    # another study whose budget, seed and weights all differ from the first one's
+    other = next(
+        name
+        for name, s in settings.items()
+        if all(s[k] != quick[k] for k in budget) and s["weights"] != quick["weights"]
+    )
+
+    def expected(study: dict[str, Any]) -> dict[str, str]:
+        per_joint = "" if study["strategy"] == "shared" else " per joint"
+        shown = {"iterations": f"{study['iterations']}{per_joint}"}
+        shown |= {k: str(study[k]) for k in ("particles", "seed")}
+        # as JS prints a number: 1.0 is "1"
+        weights = {f"weights.{k}": f"{v:g}" for k, v in study["weights"].items()}
+        return shown | weights
+
+    page.goto(f"{server.url}/ui/submit")
+    page.wait_for_function("() => document.getElementById('study-settings').textContent !== ''")
+    assert page.input_value("#study") == "examples/quick"
+    assert page.evaluate(PLACEHOLDERS) == expected(quick)
+    assert page.text_content('#optimizer option[value=""]') == f"the study's ({quick['optimizer']})"
+    assert page.text_content("#study-settings").startswith(
+        f"{quick['optimizer']}, {quick['particles']} particles × {quick['iterations']} iterations"
+    )
+
+    page.select_option("#study", other)
+    page.wait_for_function(
+        "(n) => document.getElementById('particles').placeholder === n",
+        arg=str(settings[other]["particles"]),
+    )
+    assert page.evaluate(PLACEHOLDERS) == expected(settings[other])
+    assert page.text_content('#optimizer option[value=""]') == (
+        f"the study's ({settings[other]['optimizer']})"
+    )
+    # and back: nothing of the other study is left over
+    page.select_option("#study", "examples/quick")
+    assert page.evaluate(PLACEHOLDERS) == expected(quick)

@@ -2,17 +2,19 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 from fastapi import APIRouter
+from pydantic import ValidationError
 
 from gaintune.api.deps import Reader, SettingsDep
-from gaintune.api.schemas import ControllerPublic, GainPublic
+from gaintune.api.schemas import ControllerPublic, GainPublic, StudySettings
 from gaintune.sim.controllers import CONTROLLERS
 from gaintune.sim.objective import ObjectiveWeights
-from gaintune.sim.scenario import Scenario, load_yaml
+from gaintune.sim.scenario import Scenario, ScenarioError, load_yaml
 from gaintune.tuner.optimizers import OPTIMIZERS, get_optimizer
-from gaintune.tuner.study import study_names
+from gaintune.tuner.study import StudyFile, study_names
 
 router = APIRouter(tags=["catalogue"])
 
@@ -42,17 +44,42 @@ def list_controllers() -> list[ControllerPublic]:
     ]
 
 
+def study_settings(root: Path, name: str) -> StudySettings | None:
+    """The budget, optimiser, seed and weights a study gives a job (None: the file does
+    not validate; POST /jobs says why)."""
+    try:
+        study = StudyFile.model_validate(load_yaml(root / f"{name}.yaml"))
+    except (ValidationError, ScenarioError):
+        return None
+    return StudySettings(
+        optimizer=study.optimizer.name,
+        iterations=study.optimizer.iterations,
+        particles=study.optimizer.particles,
+        seed=study.seed,
+        strategy=study.strategy,
+        weights=study.objective.weights.model_dump(),
+        controllers=study.controllers,
+        robustness=study.robustness,
+    )
+
+
 @router.get("/scenarios", dependencies=[Reader])
 def list_scenarios(settings: SettingsDep) -> dict[str, Any]:
-    """Scenario files, study names for POST /jobs, the scenario schema, the optimisers
-    with their options, and the objective's weights with their defaults."""
+    """Scenario files, study names for POST /jobs with the settings each gives a job
+    (`study_settings`), the scenario schema, the optimisers with their options, and the
+    objective's weights with their defaults."""
     root = settings.studies_dir
     scenarios = {}
     for path in sorted((root / "scenarios").glob("*.yaml")):
         scenarios[path.stem] = load_yaml(path)
+    names = study_names(root)
+    defaults = {name: study_settings(root, name) for name in names}
     return {
         "scenarios": scenarios,
-        "studies": study_names(root),
+        "studies": names,
+        "study_settings": {
+            name: found.model_dump() for name, found in defaults.items() if found is not None
+        },
         "scenario_schema": Scenario.model_json_schema(),
         "optimizers": {name: dict(get_optimizer(name).OPTIONS) for name in OPTIMIZERS},
         "weights": dict(ObjectiveWeights().__dict__),

@@ -16,11 +16,31 @@ async function build() {
   options($("controller"), controllers.map((c) => [c.name, `${c.name}: ${c.title}`]), "pid");
   options($("study"), catalogue.studies.map((s) => [s, s]), DEFAULT_STUDY);
   options($("optimizer"), [["", "the study's"], ...Object.keys(catalogue.optimizers).map((o) => [o, o])], "");
-  $("weights").replaceChildren(...Object.entries(catalogue.weights).map(([name, value]) =>
+  $("weights").replaceChildren(...Object.keys(catalogue.weights).map((name) =>
     el("div", { class: "field", "data-field": `weights.${name}` },
       el("label", { for: `weight-${name}` }, name),
-      el("input", { id: `weight-${name}`, name: `weights.${name}`, type: "number", step: "any", min: 0, placeholder: String(value) }),
+      el("input", { id: `weight-${name}`, name: `weights.${name}`, type: "number", step: "any", min: 0 }),
       el("span", { class: "field-error" }))));
+  const showStudy = () => showStudySettings(catalogue.study_settings?.[$("study").value], catalogue.weights);
+  $("study").addEventListener("change", showStudy);
+  showStudy();
+}
+
+// A blank field keeps the chosen study's value: the placeholders show those values (the
+// objective's own defaults for a weight the study does not set), and follow the study.
+function showStudySettings(study, defaultWeights) {
+  const perJoint = study && study.strategy !== "shared" ? " per joint" : "";
+  $("iterations").placeholder = study ? `${study.iterations}${perJoint}` : "the study's";
+  $("particles").placeholder = study ? String(study.particles) : "the study's";
+  $("seed").placeholder = study ? String(study.seed) : "the study's";
+  $("optimizer").querySelector('option[value=""]').textContent = study ? `the study's (${study.optimizer})` : "the study's";
+  for (const [name, value] of Object.entries(defaultWeights)) {
+    $(`weight-${name}`).placeholder = String(study?.weights[name] ?? value);
+  }
+  $("study-settings").textContent = study
+    ? `${study.optimizer}, ${study.particles} particles × ${study.iterations} iterations${perJoint}, seed ${study.seed}` +
+      `, for ${study.controllers.join(", ")}${study.robustness ? "" : ", no margins measured"}`
+    : "";
 }
 
 function request() {
