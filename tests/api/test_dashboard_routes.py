@@ -99,6 +99,27 @@ def test_each_trace_carries_the_torque_limit_the_simulation_applied(
         assert peak == pytest.approx(response["trace"]["torque_limit_nm"])
 
 
+def test_in_arm_mode_each_joint_carries_its_own_torque_limit(
+    client: TestClient, settings: Settings
+) -> None:
+    arm = {
+        "name": "arm",
+        "mode": "arm",
+        "joints": ["shoulder_lift_joint", "elbow_joint"],
+        "joint": "elbow_joint",
+        "duration_s": 0.2,
+        "reference": {"kind": "step", "amplitude_rad": 0.1},
+    }
+    job_id = finished(client, settings, {**PID_JOB, "scenarios": [arm], "particles": 2})
+    response = client.get(f"/jobs/{job_id}/responses").json()["scenarios"][0]
+    # the paper's rated torques of the UR5's shoulder lift and elbow
+    assert {name: t["torque_limit_nm"] for name, t in response["joints"].items()} == {
+        "shoulder_lift_joint": 85.0,
+        "elbow_joint": 30.0,
+    }
+    assert response["trace"]["torque_limit_nm"] == 30.0
+
+
 def test_responses_refuse_unknown_unfinished_jobs_and_bad_sizes_and_forget_deleted_ones(
     client: TestClient, settings: Settings
 ) -> None:
