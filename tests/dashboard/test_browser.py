@@ -325,6 +325,8 @@ def test_two_jobs_compared_side_by_side_and_overlaid(
     for i, scenario in enumerate(responses[0]):
         traces = chart(page, f"compare-response-{i}")
         assert page.get_attribute(f"#compare-response-{i}", "data-scenario") == scenario["name"]
+        for name, axis in axes(page, f"compare-response-{i}").items():
+            assert UNIT.search(axis["title"]) and "rad" not in axis["title"], (name, axis)
         for job_id, served in zip(ids, responses, strict=True):
             drawn = signal(traces, job_id, "position_deg")
             assert same(drawn["y"], degrees(served[i]["trace"]["position_rad"]))
@@ -388,6 +390,8 @@ def test_an_nsga2_front_point_clicked_shows_its_gains(
     page.goto(f"{server.url}/ui/jobs/{job_id}")
     page.wait_for_selector("#pareto .scatterlayer .point")
     drawn = signal(chart(page, "pareto"), None, "pareto_front")
+    for name, axis in axes(page, "pareto").items():
+        assert UNIT.search(axis["title"]), (name, axis["title"])
     assert drawn["x"] == [p["rise_time_s"] for p in front]
     assert drawn["y"] == [p["overshoot_pct"] for p in front]
     point = page.locator("#pareto .scatterlayer .point").nth(0)
@@ -455,7 +459,7 @@ AXES = """(id) => {
 }"""
 TRACE_AXES = """(id) => document.getElementById(id)._fullData.map((t) =>
   ({signal: t.meta.signal, yaxis: t.yaxis, name: t.name}))"""
-UNIT = re.compile(r"\((s|deg|Nm|%|count|dimensionless)\b")
+UNIT = re.compile(r"\((s|deg|Nm|%|count|dimensionless)[,)]")
 
 
 def axes(page: Any, div_id: str) -> dict[str, dict[str, Any]]:
