@@ -237,6 +237,9 @@ class Trace(BaseModel):
     reference_rad: list[float | None]
     position_rad: list[float | None]
     torque_nm: list[float | None]
+    torque_limit_nm: float = Field(
+        description="the symmetric limit on the torque command (+-), as the simulation applied it"
+    )
 
 
 class ScenarioResponse(BaseModel):
@@ -257,6 +260,19 @@ class ResponsesPublic(BaseModel):
     gains: dict[str, float]
     max_points: int
     scenarios: list[ScenarioResponse]
+
+
+class StudySettings(BaseModel):
+    """What a job on a study runs with where its request leaves a field out."""
+
+    optimizer: str
+    iterations: int = Field(description="per tuned joint when the strategy tunes one at a time")
+    particles: int
+    seed: int
+    strategy: str
+    weights: dict[str, float]
+    controllers: list[str]
+    robustness: bool
 
 
 class ControllerPublic(BaseModel):

@@ -21,6 +21,7 @@ from gaintune.api.main import create_app
 from gaintune.api.schemas import WeightsOverride
 from gaintune.api.settings import Settings
 from gaintune.api.worker import Worker
+from gaintune.sim.actuators import actuator
 from gaintune.sim.objective import ObjectiveWeights
 from gaintune.sim.runner import simulate
 from gaintune.sim.scenario import scenario_from_mapping
@@ -77,6 +78,46 @@ def test_the_responses_reproduce_the_jobs_metrics_and_thin_without_moving_sample
         assert np.array_equal(np.asarray(fine["time_s"])[at], coarse["time_s"])
         for signal in ("reference_rad", "position_rad", "torque_nm"):
             assert np.array_equal(np.asarray(fine["trace"][signal])[at], coarse["trace"][signal])
+
+
+def test_each_trace_carries_the_torque_limit_the_simulation_applied(
+    client: TestClient, settings: Settings
+) -> None:
+    # a 0.2 rad step saturates a 2 Nm limit: the peak command is the limit itself
+    scenarios = [
+        {**STEP, "name": "rated"},  # the paper's rated torque of the UR5's elbow
+        {**STEP, "name": "command", "torque_limit_nm": 2.0},
+        {**STEP, "name": "link", "torque_limit_nm": 2.0, "torque_limit_at": "link"},
+    ]
+    job_id = finished(client, settings, {**PID_JOB, "scenarios": scenarios})
+    responses = client.get(f"/jobs/{job_id}/responses", params={"max_points": 100_000}).json()
+    limits = {s["name"]: s["trace"]["torque_limit_nm"] for s in responses["scenarios"]}
+    dc_gain = actuator("two_mass", 1e-3).dc_gain  # the link passes this much of the command
+    assert limits == pytest.approx({"rated": 30.0, "command": 2.0, "link": 2.0 / dc_gain})
+    for response in responses["scenarios"][1:]:
+        peak = max(abs(t) for t in response["trace"]["torque_nm"])
+        assert peak == pytest.approx(response["trace"]["torque_limit_nm"])
+
+
+def test_in_arm_mode_each_joint_carries_its_own_torque_limit(
+    client: TestClient, settings: Settings
+) -> None:
+    arm = {
+        "name": "arm",
+        "mode": "arm",
+        "joints": ["shoulder_lift_joint", "elbow_joint"],
+        "joint": "elbow_joint",
+        "duration_s": 0.2,
+        "reference": {"kind": "step", "amplitude_rad": 0.1},
+    }
+    job_id = finished(client, settings, {**PID_JOB, "scenarios": [arm], "particles": 2})
+    response = client.get(f"/jobs/{job_id}/responses").json()["scenarios"][0]
+    # the paper's rated torques of the UR5's shoulder lift and elbow
+    assert {name: t["torque_limit_nm"] for name, t in response["joints"].items()} == {
+        "shoulder_lift_joint": 85.0,
+        "elbow_joint": 30.0,
+    }
+    assert response["trace"]["torque_limit_nm"] == 30.0
 
 
 def test_responses_refuse_unknown_unfinished_jobs_and_bad_sizes_and_forget_deleted_ones(
@@ -152,6 +193,37 @@ def test_a_job_shows_its_population_size_and_the_catalogue_the_weights(
     assert listed[inline["id"]]["particles"] == 4
     weights = client.get("/scenarios").json()["weights"]
     assert weights == json.loads(json.dumps(ObjectiveWeights().__dict__))
+
+
+def test_the_catalogue_gives_each_study_the_settings_a_job_on_it_runs_with(
+    client: TestClient,
+) -> None:
+    catalogue = client.get("/scenarios").json()
+    settings = catalogue["study_settings"]
+    assert set(settings) == set(catalogue["studies"])
+    quick = yaml.safe_load((ROOT / "studies/examples/quick.yaml").read_text())
+    assert settings["examples/quick"] == {
+        "optimizer": quick["optimizer"]["name"],
+        "iterations": quick["optimizer"]["iterations"],
+        "particles": quick["optimizer"]["particles"],
+        "seed": quick["seed"],
+        "strategy": "shared",
+        "weights": {**catalogue["weights"], **quick["objective"]["weights"]},
+        "controllers": quick["controllers"],
+        "robustness": True,
+    }
+    assert len({(s["iterations"], s["particles"]) for s in settings.values()}) > 1
+    for name, study in settings.items():  # what the queue makes of a request without them
+        job = client.post("/jobs", json={"controller": study["controllers"][0], "study": name})
+        assert job.status_code == 201, (name, job.text)
+        queued = job.json()
+        assert queued["optimizer"] == study["optimizer"], name
+        assert queued["particles"] == study["particles"], name
+        total = queued["progress"]["total"]
+        if study["strategy"] == "shared":
+            assert total == study["iterations"], name
+        else:  # the iterations of each joint, one joint after another
+            assert total % study["iterations"] == 0 and total > study["iterations"], name
 
 
 def test_the_request_names_every_objective_weight_and_a_bad_one_by_its_field(

@@ -8,6 +8,7 @@ the downloads byte for byte against GET .../gains.yaml and .../ros2_control.yaml
 from __future__ import annotations
 
 import math
+import re
 import time
 from pathlib import Path
 from typing import Any
@@ -67,6 +68,11 @@ def same(drawn: list[Any], served: list[Any]) -> bool:
         (a is None and b is None) or (a is not None and b is not None and a == b)
         for a, b in zip(drawn, served, strict=True)
     )
+
+
+def degrees(values: list[float | None]) -> list[float | None]:
+    """The API's rad as the dashboard draws them (the same double operations as its JS)."""
+    return [None if v is None else v * (180 / math.pi) for v in values]
 
 
 def wait_until_asked(page: Any, held: list[Any], what: str) -> Any:
@@ -146,10 +152,14 @@ def test_a_job_submitted_through_the_form_is_watched_to_the_end_and_its_result_r
     assert [r["name"] for r in responses] == scenario_names
     for i, response in enumerate(responses):
         traces = chart(page, f"response-{i}")
-        for name in ("reference_rad", "position_rad", "torque_nm"):
+        for name, served in [
+            ("reference_deg", degrees(response["trace"]["reference_rad"])),
+            ("position_deg", degrees(response["trace"]["position_rad"])),
+            ("torque_nm", response["trace"]["torque_nm"]),
+        ]:
             drawn = signal(traces, job_id, name)
             assert drawn["x"] == response["time_s"]
-            assert same(drawn["y"], response["trace"][name]), name
+            assert same(drawn["y"], served), name
     rows = page.locator("#robustness-table tbody tr")
     assert rows.count() == len(result["robustness"])
     delay = result["robustness"][scenario_names[0]]["delay_margin"]
@@ -229,10 +239,43 @@ def test_a_bad_budget_and_a_bad_field_are_shown_beside_them(
     assert api.get("/jobs").json()["count"] == before  # nothing was queued
 
 
-def test_two_jobs_compared_side_by_side_and_overlaid(
-    page: Any, server: ServerProcess, api: httpx.Client
-) -> None:
-    picked = [finished_job(api, SMALL), finished_job(api, {**SMALL, "controller": "ladrc"})]
+# the better side of each margin row of the compare page, and how to read it from a result
+MARGINS: dict[str, tuple[str, Any]] = {
+    "delay": ("higher", lambda m: m["delay_margin"]["steps"]),
+    "gain_low": ("lower", lambda m: m["gain_margin"]["low"]),
+    "gain_high": ("higher", lambda m: m["gain_margin"]["high"]),
+    "b0_low": ("lower", lambda m: m["inertia_mismatch"]["low"]),
+    "b0_high": ("higher", lambda m: m["inertia_mismatch"]["high"]),
+    "payload": ("higher", lambda m: m["payload_kg"]),
+    "snr_floor": ("lower", lambda m: m["noise_floor_snr_db"]),
+}
+
+
+def as_shown(value: Any) -> float | None:
+    """A value as the page compares it: 4 significant digits (`number()`), a margin's
+    value, None (the worst) when missing."""
+    if isinstance(value, dict):
+        value = value["value"]
+    return None if value is None else float(f"{value:.3e}")
+
+
+def better(values: list[Any], side: str) -> list[int]:
+    shown = [as_shown(v) for v in values]
+    if all(v == shown[0] for v in shown):
+        return []
+    present = [v for v in shown if v is not None]
+    best = max(present) if side == "higher" else min(present)
+    return [i for i, v in enumerate(shown) if v == best]
+
+
+def marked(page: Any, row: str, columns: int) -> list[int]:
+    cells = page.locator(f'#compare-metrics tr[data-row="{row}"] td')
+    assert cells.count() == columns, row
+    return [i for i in range(columns) if "best" in (cells.nth(i).get_attribute("class") or "")]
+
+
+def compared(page: Any, server: ServerProcess, picked: list[str]) -> list[str]:
+    """Compare the jobs through the form; their ids in the columns' order."""
     page.goto(f"{server.url}/ui/compare")
     for job_id in picked:
         page.check(f'input[name="job"][value="{job_id}"]')
@@ -240,22 +283,70 @@ def test_two_jobs_compared_side_by_side_and_overlaid(
     page.wait_for_selector("#compare-responses .chart")
     ids = unquote(page.url.split("?ids=", 1)[1]).split(",")  # columns in the list's order
     assert sorted(ids) == sorted(picked)
+    return ids
+
+
+def test_two_jobs_compared_side_by_side_and_overlaid(
+    page: Any, server: ServerProcess, api: httpx.Client
+) -> None:
+    picked = [finished_job(api, SMALL), finished_job(api, {**SMALL, "controller": "ladrc"})]
+    ids = compared(page, server, picked)
     results = [api.get(f"/jobs/{i}/result").json() for i in ids]
+    columns = len(ids)
+    # the gains of both controllers side by side, none ranked
+    names = {name for r in results for name in r["best_gains"]}
+    assert "kp" in names and "wc" in names
+    for name in names:
+        assert marked(page, f"gain/{name}", columns) == []
+        cells = page.locator(f'#compare-metrics tr[data-row="gain/{name}"] td')
+        for i, result in enumerate(results):
+            text = cells.nth(i).text_content()
+            if name in result["best_gains"]:
+                value = float(text.split()[0])
+                assert math.isclose(value, result["best_gains"][name], rel_tol=1e-5), name
+            else:
+                assert text == "—", (name, text)
+    # the metrics, lower is better, marked only where the jobs differ
     for scenario in results[0]["scenarios"]:
-        for metric in ("rise_time_s", "max_steady_error_deg", "objective"):
-            cells = page.locator(f'tr[data-row="{scenario}/{metric}"] td')
+        for metric in ("rise_time_s", "overshoot_pct", "max_steady_error_deg", "objective"):
             values = [r["scenarios"][scenario][metric] for r in results]
-            best = values.index(min(values))
-            marked = [i for i in range(len(ids)) if "best" in cells.nth(i).get_attribute("class")]
-            assert marked == [best], (scenario, metric, values)
+            assert marked(page, f"{scenario}/{metric}", columns) == better(values, "lower")
+    # the margins, each with its better side
+    for scenario in results[0]["robustness"]:
+        for key, (side, pick) in MARGINS.items():
+            values = [pick(r["robustness"][scenario]) for r in results]
+            assert marked(page, f"margin/{scenario}/{key}", columns) == better(values, side), (
+                scenario,
+                key,
+                values,
+            )
+    assert page.locator("#compare-metrics td.best").count() > 0
     responses = [api.get(f"/jobs/{i}/responses").json()["scenarios"] for i in ids]
     for i, scenario in enumerate(responses[0]):
         traces = chart(page, f"compare-response-{i}")
         assert page.get_attribute(f"#compare-response-{i}", "data-scenario") == scenario["name"]
+        for name, axis in axes(page, f"compare-response-{i}").items():
+            assert UNIT.search(axis["title"]) and "rad" not in axis["title"], (name, axis)
         for job_id, served in zip(ids, responses, strict=True):
-            drawn = signal(traces, job_id, "position_rad")
-            assert same(drawn["y"], served[i]["trace"]["position_rad"])
+            drawn = signal(traces, job_id, "position_deg")
+            assert same(drawn["y"], degrees(served[i]["trace"]["position_rad"]))
     screenshot(page, "compare")
+
+
+def test_two_equal_jobs_compared_mark_nothing(
+    page: Any, server: ServerProcess, api: httpx.Client
+) -> None:
+    # the same request twice: the same gains, metrics and margins, every row a tie
+    twins = [finished_job(api, SMALL), finished_job(api, SMALL)]
+    ids = compared(page, server, twins)
+    first, second = (api.get(f"/jobs/{i}/result").json() for i in ids)
+    assert first["best_gains"] == second["best_gains"]
+    assert first["robustness"] and first["scenarios"] == second["scenarios"]
+    rows = page.locator("#compare-metrics tr[data-row]")
+    keys = [rows.nth(i).get_attribute("data-row") for i in range(rows.count())]
+    assert any(k.startswith("gain/") for k in keys) and any(k.startswith("margin/") for k in keys)
+    assert page.locator("#compare-metrics td.best").count() == 0
+    assert "★" not in page.text_content("#compare-metrics")
 
 
 def test_the_jobs_table_refreshes_by_itself_filters_and_cancels(
@@ -299,6 +390,8 @@ def test_an_nsga2_front_point_clicked_shows_its_gains(
     page.goto(f"{server.url}/ui/jobs/{job_id}")
     page.wait_for_selector("#pareto .scatterlayer .point")
     drawn = signal(chart(page, "pareto"), None, "pareto_front")
+    for name, axis in axes(page, "pareto").items():
+        assert UNIT.search(axis["title"]), (name, axis["title"])
     assert drawn["x"] == [p["rise_time_s"] for p in front]
     assert drawn["y"] == [p["overshoot_pct"] for p in front]
     point = page.locator("#pareto .scatterlayer .point").nth(0)
@@ -354,3 +447,145 @@ def test_with_a_token_the_pages_ask_once_and_show_nothing_before(
         context.close()
     finally:
         guarded.stop()
+
+
+# every axis of a chart div: its title, type, the range plotly settled on (log10 units on
+# a log axis) and, for y axes, what it overlays
+AXES = """(id) => {
+  const full = document.getElementById(id)._fullLayout;
+  return Object.fromEntries(Object.keys(full).filter((k) => /^[xy]axis\\d*$/.test(k)).map((k) =>
+    [k, {title: full[k].title.text, type: full[k].type, range: full[k].range,
+         overlaying: full[k].overlaying || null, side: full[k].side}]));
+}"""
+TRACE_AXES = """(id) => document.getElementById(id)._fullData.map((t) =>
+  ({signal: t.meta.signal, yaxis: t.yaxis, name: t.name}))"""
+UNIT = re.compile(r"\((s|deg|Nm|%|count|dimensionless)[,)]")
+
+
+def axes(page: Any, div_id: str) -> dict[str, dict[str, Any]]:
+    found: dict[str, dict[str, Any]] = page.evaluate(AXES, div_id)
+    return found
+
+
+def within(values: list[float], axis: dict[str, Any]) -> bool:
+    low, high = axis["range"]
+    if axis["type"] == "log":
+        values = [math.log10(v) for v in values]
+    return low <= min(values) and max(values) <= high
+
+
+def test_the_job_page_draws_best_and_mean_apart_in_degrees_with_error_and_limits(
+    page: Any, server: ServerProcess, api: httpx.Client
+) -> None:
+    job_id = finished_job(api, {**SMALL, "particles": 24, "robustness": False})
+    page.goto(f"{server.url}/ui/jobs/{job_id}")
+    page.wait_for_selector("#responses .chart[data-scenario] .main-svg")
+    history = api.get(f"/jobs/{job_id}/history").json()["data"]
+    best = [h["best_objective"] for h in history]
+    mean = [h["mean_objective"] for h in history]
+
+    # best-so-far alone on the left log axis, the mean on its own log axis at the right
+    convergence = axes(page, "convergence")
+    on = {t["signal"]: t["yaxis"] for t in page.evaluate(TRACE_AXES, "convergence")}
+    assert on == {"best_objective": "y", "mean_objective": "y2"}
+    assert convergence["yaxis"]["type"] == convergence["yaxis2"]["type"] == "log"
+    assert convergence["yaxis2"]["overlaying"] == "y" and convergence["yaxis2"]["side"] == "right"
+    assert within(best, convergence["yaxis"]) and within(mean, convergence["yaxis2"])
+    # the left axis is fitted to the best values only (plotly pads a log range, by a
+    # decade each way when the best stays put): the mean reaches far above it, so on one
+    # axis it would have stretched it and flattened the best
+    low, high = convergence["yaxis"]["range"]
+    assert low >= math.log10(min(best)) - 1.01 and high <= math.log10(max(best)) + 1.01
+    assert max(mean) > 10**high, (convergence["yaxis"]["range"], mean)
+
+    responses = api.get(f"/jobs/{job_id}/responses").json()["scenarios"]
+    for i, response in enumerate(responses):
+        div = f"response-{i}"
+        trace = response["trace"]
+        drawn = chart(page, div)
+        panels = axes(page, div)
+        on = {t["signal"]: t["yaxis"] for t in page.evaluate(TRACE_AXES, div)}
+        assert on == {
+            "reference_deg": "y",
+            "position_deg": "y",
+            "abs_error_deg": "y2",
+            "torque_nm": "y3",
+            "torque_limit_nm": "y3",
+        }
+        # degrees, the unit in every axis title, rad nowhere
+        for name, axis in [*panels.items(), *convergence.items()]:
+            assert UNIT.search(axis["title"]), (name, axis["title"])
+            assert "rad" not in axis["title"], (name, axis["title"])
+        assert panels["yaxis"]["title"] == "angle (deg)"
+        position = degrees(trace["position_rad"])
+        assert same(signal(drawn, job_id, "position_deg")["y"], position)
+
+        # the error's magnitude in its own (log) panel: the step's transient and the
+        # settled error, far below 1 % of the step, are both inside the drawn range
+        error = [
+            abs(r - q) * (180 / math.pi)
+            for r, q in zip(trace["reference_rad"], trace["position_rad"], strict=True)
+        ]
+        assert same(signal(drawn, job_id, "abs_error_deg")["y"], error)
+        assert panels["yaxis2"]["type"] == "log"
+        settled = [e for e in error[-len(error) // 10 :] if e > 0]
+        assert settled and max(settled) < 0.01 * max(error), (max(settled), max(error))
+        assert within([min(settled), max(error)], panels["yaxis2"])
+
+        # the limit of the torque command, both signs, as the API says the run had it
+        limit = trace["torque_limit_nm"]
+        lines = signal(drawn, job_id, "torque_limit_nm")
+        assert lines["y"] == [limit, limit, None, -limit, -limit]
+        assert lines["x"][0] == response["time_s"][0] and lines["x"][1] == response["time_s"][-1]
+        assert within([-limit, limit], panels["yaxis3"])
+        assert panels["yaxis3"]["title"] == "torque (Nm)"
+    screenshot(page, "job-panels")
+
+
+PLACEHOLDERS = """() => Object.fromEntries([...document.querySelectorAll("#submit-form input")]
+  .map((input) => [input.name, input.placeholder]))"""
+
+
+def test_the_submit_form_shows_the_chosen_studys_values(
+    page: Any, server: ServerProcess, api: httpx.Client
+) -> None:
+    catalogue = api.get("/scenarios").json()
+    settings = catalogue["study_settings"]
+    quick = settings["examples/quick"]
+    budget = ("iterations", "particles", "seed")
+    # another study whose budget, seed and weights all differ from the first one's
+    other = next(
+        name
+        for name, s in settings.items()
+        if all(s[k] != quick[k] for k in budget) and s["weights"] != quick["weights"]
+    )
+
+    def expected(study: dict[str, Any]) -> dict[str, str]:
+        per_joint = "" if study["strategy"] == "shared" else " per joint"
+        shown = {"iterations": f"{study['iterations']}{per_joint}"}
+        shown |= {k: str(study[k]) for k in ("particles", "seed")}
+        # as JS prints a number: 1.0 is "1"
+        weights = {f"weights.{k}": f"{v:g}" for k, v in study["weights"].items()}
+        return shown | weights
+
+    page.goto(f"{server.url}/ui/submit")
+    page.wait_for_function("() => document.getElementById('study-settings').textContent !== ''")
+    assert page.input_value("#study") == "examples/quick"
+    assert page.evaluate(PLACEHOLDERS) == expected(quick)
+    assert page.text_content('#optimizer option[value=""]') == f"the study's ({quick['optimizer']})"
+    assert page.text_content("#study-settings").startswith(
+        f"{quick['optimizer']}, {quick['particles']} particles × {quick['iterations']} iterations"
+    )
+
+    page.select_option("#study", other)
+    page.wait_for_function(
+        "(n) => document.getElementById('particles').placeholder === n",
+        arg=str(settings[other]["particles"]),
+    )
+    assert page.evaluate(PLACEHOLDERS) == expected(settings[other])
+    assert page.text_content('#optimizer option[value=""]') == (
+        f"the study's ({settings[other]['optimizer']})"
+    )
+    # and back: nothing of the other study is left over
+    page.select_option("#study", "examples/quick")
+    assert page.evaluate(PLACEHOLDERS) == expected(quick)
