@@ -17,6 +17,7 @@ from typing import Annotated, Any
 import typer
 from rich.table import Table
 
+from gaintune.api.ids import ID_LENGTH, MIN_ID_PREFIX
 from gaintune.client import Client, ServiceError
 from gaintune.console import console, tuning_progress, user_errors
 from gaintune.sim.errors import InputError
@@ -24,6 +25,13 @@ from gaintune.sim.errors import InputError
 # a typo'd URL should not hang: 4 retries from 0.25 s, about 4 s in all
 CLI_RETRIES, CLI_BACKOFF_S = 4, 0.25
 
+JobIdArgument = Annotated[
+    str,
+    typer.Argument(
+        help=f"the job's id, or its first characters (at least {MIN_ID_PREFIX}) if no other "
+        "job's id starts with them"
+    ),
+]
 ServerOption = Annotated[
     str | None, typer.Option("--server", help="service URL (default: $GAINTUNE_SERVER)")
 ]
@@ -157,8 +165,16 @@ def jobs(
     """List the jobs of a remote service, newest first."""
     with remote(server) as client:
         listing = client.jobs(state, limit=limit)
+    console.print(jobs_table(listing))
+
+
+def jobs_table(listing: dict[str, Any]) -> Table:
+    """One row per job, its id whole: `wait`, `download` and every /jobs URL take it, or
+    a prefix of it that no other job's id starts with."""
     table = Table(title=f"{listing['count']} job(s)")
-    for column in ("id", "state", "controller", "optimizer", "progress", "best J", "created"):
+    # the id is what users copy: never cut; the other columns wrap or shrink instead
+    table.add_column("id", no_wrap=True, min_width=ID_LENGTH)
+    for column in ("state", "controller", "optimizer", "progress", "best J", "created"):
         table.add_column(column)
     for job in listing["data"]:
         best = job.get("best_objective")
@@ -171,11 +187,11 @@ def jobs(
             f"{best:.4g}" if best is not None else "-",
             str(job.get("created_at", "-")),
         )
-    console.print(table)
+    return table
 
 
 def wait(
-    job_id: Annotated[str, typer.Argument(help="the job's id")],
+    job_id: JobIdArgument,
     server: ServerOption = None,
     out: Annotated[Path | None, typer.Option(help="write the best gains when it succeeds")] = None,
 ) -> None:
@@ -185,7 +201,7 @@ def wait(
 
 
 def download(
-    job_id: Annotated[str, typer.Argument(help="the job's id")],
+    job_id: JobIdArgument,
     server: ServerOption = None,
     out: Annotated[Path | None, typer.Option(help="file to write (default: stdout)")] = None,
 ) -> None:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import hmac
 from typing import Annotated
 
-from fastapi import Depends, HTTPException, Request, status
+from fastapi import Depends, HTTPException, Path, Request, status
 
 from gaintune.api.robots import RobotStore
 from gaintune.api.settings import Settings
@@ -30,6 +30,17 @@ def get_robots(request: Request) -> RobotStore:
 SettingsDep = Annotated[Settings, Depends(get_settings)]
 StoreDep = Annotated[JobStore, Depends(get_store)]
 RobotsDep = Annotated[RobotStore, Depends(get_robots)]
+
+
+def get_job_id(
+    job_id: Annotated[str, Path(description="the job's id, or a prefix of it only it has")],
+    store: StoreDep,
+) -> str:
+    """The full id of the job a `/jobs/{job_id}` URL names (`JobStore.resolve`)."""
+    return store.resolve(job_id)
+
+
+JobIdDep = Annotated[str, Depends(get_job_id)]
 
 
 def _check_token(request: Request, settings: Settings) -> None:

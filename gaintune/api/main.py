@@ -25,6 +25,7 @@ from gaintune.api.routes import catalogue, health, jobs, robots
 from gaintune.api.settings import Settings
 from gaintune.api.step_responses import ResponseCache
 from gaintune.api.store import (
+    AmbiguousJobIdError,
     IdempotencyConflictError,
     JobNotFoundError,
     JobStateError,
@@ -147,6 +148,10 @@ def create_app(
     @app.exception_handler(JobNotFoundError)
     async def not_found(request: Request, exc: JobNotFoundError) -> JSONResponse:
         return JSONResponse({"detail": f"job_id: {exc}"}, status_code=status.HTTP_404_NOT_FOUND)
+
+    @app.exception_handler(AmbiguousJobIdError)
+    async def ambiguous(request: Request, exc: AmbiguousJobIdError) -> JSONResponse:
+        return JSONResponse({"detail": str(exc)}, status_code=status.HTTP_400_BAD_REQUEST)
 
     @app.exception_handler(RobotNotFoundError)
     async def robot_not_found(request: Request, exc: RobotNotFoundError) -> JSONResponse:

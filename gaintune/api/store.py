@@ -25,12 +25,17 @@ from sqlalchemy.orm import Session, defer
 from sqlalchemy.sql.elements import ColumnElement
 
 from gaintune.api.db import Database, StorageError
+from gaintune.api.ids import ID_TEXT, MIN_ID_PREFIX
 from gaintune.api.models import Job, JobState, Robot, utcnow
 from gaintune.sim.errors import InputError
 
 
 class JobNotFoundError(LookupError):
     """No job with that id (HTTP 404)."""
+
+
+class AmbiguousJobIdError(LookupError):
+    """A job id prefix that more than one job's id starts with (HTTP 400)."""
 
 
 class JobStateError(RuntimeError):
@@ -170,6 +175,34 @@ class JobStore:
                 f"Idempotency-Key: {key!r} was used for another request (job {job.id})"
             )
         return job
+
+    def resolve(self, job_id: str) -> str:
+        """The full id of the job that `job_id` names: its id, or a prefix of it that no
+        other job's id starts with (`gaintune jobs` prints ids; users copy their start).
+        Raises InputError for a prefix shorter than MIN_ID_PREFIX, JobNotFoundError when
+        no id starts with it, AmbiguousJobIdError when several do."""
+        prefix = job_id.lower()
+        if ID_TEXT.fullmatch(prefix) is None:
+            raise JobNotFoundError(f"job {job_id} not found")
+        if len(prefix) < MIN_ID_PREFIX:
+            raise InputError(
+                f"job_id: {job_id!r} is too short; give the id or at least its first "
+                f"{MIN_ID_PREFIX} characters"
+            )
+        with self.db.session() as s:
+            # a full id is a prefix of itself only: uuids all have the same length
+            matches = s.scalars(
+                select(Job.id).where(Job.id.startswith(prefix, autoescape=True)).limit(3)
+            ).all()
+        if not matches:
+            raise JobNotFoundError(f"job {job_id} not found")
+        if len(matches) > 1:
+            shown = ", ".join(matches[:2]) + (", ..." if len(matches) > 2 else "")
+            raise AmbiguousJobIdError(
+                f"job_id: {job_id!r} is ambiguous, the ids of several jobs start with it "
+                f"({shown}); give more characters"
+            )
+        return matches[0]
 
     def get(self, job_id: str) -> Job:
         with self.db.session() as s:

@@ -100,6 +100,13 @@ def test_submit_wait_jobs_and_download_against_a_real_server(tmp_path: Path) -> 
         assert listed.returncode == 0 and job_id in listed.stdout and "succeeded" in listed.stdout
         downloaded = gaintune("download", job_id, "--server", server.url)
         assert downloaded.stdout == out.read_text()
+        by_prefix = gaintune("download", job_id[:8], "--server", server.url)
+        assert by_prefix.returncode == 0 and by_prefix.stdout == out.read_text()
+        waited = gaintune("wait", job_id[:6], "--server", server.url)
+        assert waited.returncode == 0, waited.stderr
+        too_short = gaintune("wait", job_id[:3], "--server", server.url)
+        assert too_short.returncode == 2 and too_short.stderr.count("\n") == 1
+        assert "job_id" in too_short.stderr and "too short" in too_short.stderr
         local = gaintune(
             "submit",
             str(ROOT / "studies/examples/quick.yaml"),
@@ -116,6 +123,26 @@ def test_submit_wait_jobs_and_download_against_a_real_server(tmp_path: Path) -> 
         assert "controller" in refused.stderr and "Traceback" not in refused.stderr
     finally:
         server.stop()
+
+
+def test_the_jobs_table_shows_every_id_whole_on_a_narrow_terminal() -> None:
+    from rich.console import Console
+
+    from gaintune.remote_commands import jobs_table
+
+    job_id = "3f2a9c1e-1234-4abc-8def-0123456789ab"
+    job = {
+        "id": job_id,
+        "state": "succeeded",
+        "controller": "ros2_pid",
+        "optimizer": "nsga2",
+        "progress": {"iteration": 20, "total": 20},
+        "best_objective": 5.1234,
+        "created_at": "2026-12-17T17:40:01.123456Z",
+    }
+    narrow = Console(width=80, record=True)
+    narrow.print(jobs_table({"count": 1, "data": [job]}))
+    assert job_id in narrow.export_text()
 
 
 def where_it_stood(

@@ -52,6 +52,45 @@ def test_a_submitted_job_is_queued_listed_run_and_its_results_served(
     assert client.post(f"/jobs/{job_id}/cancel").status_code == 409  # already finished
 
 
+def test_every_job_url_takes_a_unique_prefix_of_the_id(
+    client: TestClient, settings: Settings
+) -> None:
+    job_id = client.post("/jobs", json=TINY_JOB).json()["id"]
+    assert Worker(settings, "test-worker").run_one()
+    prefix = job_id[:8]  # what a user copies from `gaintune jobs`
+    for path in ("", "/result", "/gains.yaml", "/history", "/ros2_control.yaml"):
+        assert client.get(f"/jobs/{prefix}{path}").status_code == 200, path
+    assert client.get(f"/jobs/{prefix}").json()["id"] == job_id
+    assert client.post(f"/jobs/{prefix}/cancel").status_code == 409  # found: already finished
+    assert client.delete(f"/jobs/{prefix}").status_code == 204
+    assert client.get(f"/jobs/{job_id}").status_code == 404
+
+
+def test_an_ambiguous_short_or_unknown_job_id_prefix_is_refused_naming_the_field(
+    client: TestClient, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import types
+    import uuid
+
+    # chosen ids: two random uuid4s rarely share a 4-digit prefix
+    ids = iter(uuid.UUID(f"abcd{n}000-0000-4000-8000-000000000000") for n in (1, 2))
+    monkeypatch.setattr("gaintune.api.store.uuid", types.SimpleNamespace(uuid4=lambda: next(ids)))
+    for _ in range(2):
+        assert client.post("/jobs", json=TINY_JOB).status_code == 201
+    monkeypatch.undo()
+    ambiguous = client.get("/jobs/abcd")
+    assert ambiguous.status_code == 400
+    assert ambiguous.json()["detail"].startswith("job_id: 'abcd' is ambiguous")
+    assert client.post("/jobs/abcd/cancel").status_code == 400
+    assert client.get("/jobs/abcd1").json()["state"] == "queued"
+    short = client.get("/jobs/abc")
+    assert short.status_code == 422 and short.json()["detail"].startswith(
+        "job_id: 'abc' is too short"
+    )
+    unknown = client.get("/jobs/abce/history")
+    assert unknown.status_code == 404 and unknown.json()["detail"].startswith("job_id:")
+
+
 def test_a_queued_job_is_cancelled_at_once(client: TestClient) -> None:
     job_id = client.post("/jobs", json=TINY_JOB).json()["id"]
     assert client.post(f"/jobs/{job_id}/cancel").json()["state"] == "cancelled"

@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import threading
 import time
+import types
+import uuid
 
 import pytest
 
+from gaintune.api.ids import MIN_ID_PREFIX
 from gaintune.api.models import JobState
 from gaintune.api.store import (
+    AmbiguousJobIdError,
     IdempotencyConflictError,
     JobNotFoundError,
     JobStateError,
@@ -227,3 +231,31 @@ def test_a_submission_naming_a_robot_deleted_meanwhile_is_refused(store: JobStor
     with pytest.raises(InputError, match="was deleted"):
         store.create({"robot": "0" * 64}, "pid", "pso", 4, robot_id="0" * 64)
     assert store.list()[1] == 0
+
+
+def submit_with_ids(store: JobStore, monkeypatch: pytest.MonkeyPatch, *ids: str) -> None:
+    """Jobs stored under chosen ids: two random uuid4s rarely share a 4-digit prefix."""
+    chosen = iter(uuid.UUID(i) for i in ids)
+    monkeypatch.setattr(
+        "gaintune.api.store.uuid", types.SimpleNamespace(uuid4=lambda: next(chosen))
+    )
+    submit(store, len(ids))
+    monkeypatch.undo()
+
+
+def test_a_job_is_found_by_its_id_or_a_prefix_only_it_has(
+    store: JobStore, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    first, second = "abcd1234-0000-4000-8000-000000000001", "abcd5678-0000-4000-8000-000000000002"
+    submit_with_ids(store, monkeypatch, first, second)
+    assert store.resolve(first) == first
+    assert store.resolve("abcd1") == first
+    assert store.resolve("ABCD5678") == second  # ids are printed lower case; either is fine
+    with pytest.raises(AmbiguousJobIdError, match=r"^job_id: 'abcd' is ambiguous"):
+        store.resolve("abcd")
+    with pytest.raises(JobNotFoundError):
+        store.resolve("abce")
+    with pytest.raises(JobNotFoundError):
+        store.resolve("abcd_%")  # no LIKE wildcards: not an id's characters at all
+    with pytest.raises(InputError, match=f"^job_id: 'abc' is too short.*{MIN_ID_PREFIX}"):
+        store.resolve("abc")

@@ -7,7 +7,7 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Header, HTTPException, Query, Request, Response, status
 
-from gaintune.api.deps import Reader, RobotsDep, SettingsDep, StoreDep, Writer
+from gaintune.api.deps import JobIdDep, Reader, RobotsDep, SettingsDep, StoreDep, Writer
 from gaintune.api.limits import client_of
 from gaintune.api.models import JobState
 from gaintune.api.robots import is_robot_id
@@ -99,19 +99,19 @@ def list_jobs(
 
 
 @router.get("/{job_id}", dependencies=[Reader])
-def get_job(job_id: str, store: StoreDep) -> JobPublic:
+def get_job(job_id: JobIdDep, store: StoreDep) -> JobPublic:
     """State, progress (iteration / total), best objective so far, timings, error."""
     return JobPublic.of(store.get(job_id))
 
 
 @router.post("/{job_id}/cancel", dependencies=[Writer])
-def cancel_job(job_id: str, store: StoreDep) -> JobPublic:
+def cancel_job(job_id: JobIdDep, store: StoreDep) -> JobPublic:
     """A queued job is cancelled at once; a running one after its current iteration."""
     return JobPublic.of(store.cancel(job_id))
 
 
 @router.delete("/{job_id}", status_code=status.HTTP_204_NO_CONTENT, dependencies=[Writer])
-def delete_job(job_id: str, store: StoreDep, request: Request) -> Response:
+def delete_job(job_id: JobIdDep, store: StoreDep, request: Request) -> Response:
     """Delete a finished job with its result and history (a 409 while it is queued or
     running: cancel it first)."""
     store.delete(job_id)
@@ -128,7 +128,7 @@ def _finished_job(store: StoreDep, job_id: str) -> tuple[JobPublic, dict[str, ob
 
 
 @router.get("/{job_id}/result", dependencies=[Reader])
-def get_result(job_id: str, store: StoreDep) -> ResultPublic:
+def get_result(job_id: JobIdDep, store: StoreDep) -> ResultPublic:
     """Best gains, per-scenario metrics and, for NSGA-II, the Pareto front."""
     job, result, _ = _finished_job(store, job_id)
     stored = JobResult.model_validate(result)
@@ -141,7 +141,7 @@ def get_result(job_id: str, store: StoreDep) -> ResultPublic:
     response_class=Response,
     responses={200: {"content": {"application/yaml": {}}}},
 )
-def download_gains(job_id: str, store: StoreDep) -> Response:
+def download_gains(job_id: JobIdDep, store: StoreDep) -> Response:
     """The best-gain YAML as a file download."""
     job, _, text = _finished_job(store, job_id)
     filename = f"gaintune-{job.controller}-{job.id[:8]}.yaml"
@@ -153,7 +153,7 @@ def download_gains(job_id: str, store: StoreDep) -> Response:
 
 
 @router.get("/{job_id}/history", dependencies=[Reader])
-def get_history(job_id: str, store: StoreDep) -> HistoryPublic:
+def get_history(job_id: JobIdDep, store: StoreDep) -> HistoryPublic:
     """Best and mean objective per iteration so far."""
     history = [HistoryEntry.model_validate(entry) for entry in store.get(job_id).history]
     return HistoryPublic(data=history, count=len(history))
@@ -169,7 +169,7 @@ def get_history(job_id: str, store: StoreDep) -> HistoryPublic:
     },
 )
 def download_ros2_control(
-    job_id: str,
+    job_id: JobIdDep,
     store: StoreDep,
     node: Literal["joint_trajectory_controller", "pid_controller"] = "joint_trajectory_controller",
 ) -> Response:
@@ -193,7 +193,7 @@ def download_ros2_control(
 
 @router.get("/{job_id}/responses", dependencies=[Reader])
 def get_responses(
-    job_id: str,
+    job_id: JobIdDep,
     store: StoreDep,
     request: Request,
     max_points: Annotated[int, Query(ge=2, le=100_000)] = DEFAULT_MAX_POINTS,
