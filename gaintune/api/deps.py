@@ -53,7 +53,10 @@ def _check_token(request: Request, settings: Settings) -> None:
     ):
         raise HTTPException(
             status.HTTP_401_UNAUTHORIZED,
-            detail="authorization: a valid 'Bearer <token>' header is required",
+            # say where the token lives: a user who meets the 401 has not set it yet
+            detail="authorization: send the server's GAINTUNE_API_TOKEN as the header "
+            "'Authorization: Bearer <token>' (gaintune's commands and Client send "
+            "$GAINTUNE_API_TOKEN when it is set)",
             headers={"WWW-Authenticate": "Bearer"},
         )
 

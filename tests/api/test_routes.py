@@ -163,7 +163,12 @@ def test_a_token_guards_mutations_and_optionally_reads(tmp_path: Path) -> None:
     url = f"sqlite:///{tmp_path / 'jobs.sqlite'}"
     settings = Settings(data_dir=tmp_path, db_url=url, api_token="s3cret")
     with TestClient(create_app(settings)) as c:
-        assert c.post("/jobs", json=TINY_JOB).status_code == 401
+        refused = c.post("/jobs", json=TINY_JOB)
+        assert refused.status_code == 401
+        # the answer says how to send the token, under the variable's name
+        assert refused.json()["detail"].startswith("authorization: send")
+        assert "GAINTUNE_API_TOKEN" in refused.json()["detail"]
+        assert "Authorization: Bearer" in refused.json()["detail"]
         wrong = {"Authorization": "Bearer wrong"}
         assert c.post("/jobs", json=TINY_JOB, headers=wrong).status_code == 401
         right = {"Authorization": "Bearer s3cret"}
@@ -172,6 +177,7 @@ def test_a_token_guards_mutations_and_optionally_reads(tmp_path: Path) -> None:
     guarded = Settings(data_dir=tmp_path, db_url=url, api_token="s3cret", protect_reads=True)
     with TestClient(create_app(guarded)) as c:
         assert c.get(f"/jobs/{job_id}").status_code == 401
+        assert c.get(f"/jobs/{job_id[:6]}").status_code == 401  # no probing ids by prefix
         assert c.get(f"/jobs/{job_id}", headers=right).status_code == 200
 
 
