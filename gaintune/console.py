@@ -14,11 +14,15 @@ from rich.progress import (
     BarColumn,
     MofNCompleteColumn,
     Progress,
+    ProgressColumn,
+    Task,
     TextColumn,
     TimeElapsedColumn,
     TimeRemainingColumn,
 )
+from rich.progress_bar import ProgressBar
 from rich.table import Table
+from rich.text import Text
 
 from gaintune.sim.compiling import KERNEL_LOGGER
 from gaintune.sim.errors import InputError
@@ -96,11 +100,52 @@ def metrics_table(
     return table
 
 
+# what the figures after the bar take at most: "9999/9999", "best J -1.234e+05",
+# "10:00:00", "ETA", "10:00:00" and the spaces between the columns
+FIGURES_WIDTH = 9 + 17 + 8 + 3 + 8 + 6
+BAR_WIDTH = (10, 40)  # the bar's narrowest and widest
+
+
+def bar_width(line_width: int) -> int:
+    """The bar takes a third of what the figures leave, within BAR_WIDTH."""
+    narrowest, widest = BAR_WIDTH
+    return max(narrowest, min(widest, (line_width - FIGURES_WIDTH) // 3))
+
+
+class FittedLabel(ProgressColumn):
+    """The task's label, cut with an ellipsis to the room the line leaves it: a long
+    label ("paper_nominal: dosmc: checking margins") never pushes the figures (best J,
+    ETA) off an 80-column terminal, as a rich table column would."""
+
+    def __init__(self, target: Console) -> None:
+        super().__init__()
+        self.target = target
+
+    def render(self, task: Task) -> Text:
+        width = self.target.width
+        room = max(4, width - FIGURES_WIDTH - bar_width(width) - 1)
+        label = Text(task.description, style="bold", no_wrap=True)
+        label.truncate(room, overflow="ellipsis")
+        return label
+
+
+class FittedBar(BarColumn):
+    """A bar as wide as `bar_width` says for the terminal's width now."""
+
+    def __init__(self, target: Console) -> None:
+        super().__init__()
+        self.target = target
+
+    def render(self, task: Task) -> ProgressBar:
+        self.bar_width = bar_width(self.target.width)
+        return super().render(task)
+
+
 def tuning_progress(target: Console) -> Progress:
     """The bar of a tuning run, local or remote: iterations, best objective, ETA."""
     return Progress(
-        TextColumn("[bold]{task.description}"),
-        BarColumn(),
+        FittedLabel(target),
+        FittedBar(target),
         MofNCompleteColumn(),
         TextColumn("best J {task.fields[best]}"),
         TimeElapsedColumn(),
