@@ -26,6 +26,7 @@ from gaintune import (
     tune_commands,
     warmup_commands,
 )
+from gaintune.choices import CONTROLLER_NAMES
 from gaintune.console import (
     console,
     err_console,
@@ -95,8 +96,7 @@ def simulate(
     controller: Annotated[
         list[str] | None,
         typer.Option(
-            help="controller (pid, smc, ladrc, dosmc) or 'all'; repeatable; "
-            "default: the gains file's"
+            help=f"controller ({CONTROLLER_NAMES}) or 'all'; repeatable; default: the gains file's"
         ),
     ] = None,
     gains: Annotated[Path | None, typer.Option(help="gains YAML (e.g. a best-gain file)")] = None,

@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Annotated, Any, cast
 
 import typer
 
+from gaintune.choices import CONTROLLER_NAMES
 from gaintune.console import console, err_console, user_errors
 from gaintune.sim.errors import InputError
 from gaintune.sim.scenario import Scenario
@@ -18,7 +19,7 @@ if TYPE_CHECKING:
     from gaintune.ident.fit import FitResult, Method
 
 ControllerOption = Annotated[
-    str, typer.Option(help="the controller that runs on the robot (pid, ros2_pid, ...)")
+    str, typer.Option(help=f"the controller that runs on the robot: {CONTROLLER_NAMES}")
 ]
 GainsOption = Annotated[
     Path | None,

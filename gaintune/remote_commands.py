@@ -18,6 +18,7 @@ import typer
 from rich.table import Table
 
 from gaintune.api.ids import ID_LENGTH, MIN_ID_PREFIX
+from gaintune.choices import CONTROLLER_NAMES, OPTIMIZER_NAMES
 from gaintune.client import Client, ServiceError
 from gaintune.console import console, tuning_progress, user_errors
 from gaintune.sim.errors import InputError
@@ -137,9 +138,9 @@ def _finish(client: Client, job: dict[str, Any], out: Path | None) -> None:
 
 def submit(
     study: Annotated[str, typer.Argument(help="study on the server, or a local study file")],
-    controller: Annotated[str, typer.Option(help="pid, smc, ladrc or dosmc")],
+    controller: Annotated[str, typer.Option(help=CONTROLLER_NAMES)],
     server: ServerOption = None,
-    optimizer: Annotated[str | None, typer.Option(help="pso, tpe, cmaes, gp, nsga2")] = None,
+    optimizer: Annotated[str | None, typer.Option(help=OPTIMIZER_NAMES)] = None,
     iterations: Annotated[int | None, typer.Option(help="iterations")] = None,
     particles: Annotated[int | None, typer.Option(help="particles (population)")] = None,
     seed: Annotated[int | None, typer.Option(help="random seed")] = None,

@@ -9,6 +9,7 @@ from typing import Annotated, Any
 import typer
 
 from gaintune.console import console, err_console, user_errors
+from gaintune.options import ItersAlias, either_spelling
 from gaintune.report.case import Figure, Responses
 from gaintune.sim.errors import InputError
 
@@ -55,7 +56,7 @@ def report(
         Path | None,
         typer.Option(help="load <controller>.yaml best-gain files from here instead of tuning"),
     ] = None,
-    iters: Annotated[int | None, typer.Option(help="override the nominal iterations")] = None,
+    iterations: Annotated[int | None, typer.Option(help="override the nominal iterations")] = None,
     particles: Annotated[int | None, typer.Option(help="override the particles")] = None,
     seed: Annotated[
         int | None, typer.Option(help="override the nominal study's seed", min=0)
@@ -70,6 +71,7 @@ def report(
     defaults: Annotated[
         bool, typer.Option(help="evaluate the controllers' default gains instead of tuning")
     ] = False,
+    iters: ItersAlias = None,
 ) -> None:
     """Tune on the nominal case (or load gains), evaluate all cases, write the report."""
     from gaintune.report import run_report
@@ -78,6 +80,7 @@ def report(
     from gaintune.sim.warmup import build_missing
 
     with user_errors():
+        iterations = either_spelling(iterations, iters, "--iterations", "--iters")
         if defaults and gains_from is not None:
             raise InputError("--defaults and --gains-from: give one of them")
         if seeds is not None and (seed is not None or gains_from is not None or defaults):
@@ -89,7 +92,7 @@ def report(
             result = run_report(
                 folder,
                 gains_from,
-                iters,
+                iterations,
                 particles,
                 progress=lambda msg: err_console.print(f"[dim]{msg}[/]"),
                 defaults=defaults,
@@ -99,7 +102,7 @@ def report(
             provenance = {
                 "folder": str(folder),
                 "gains_from": str(gains_from) if gains_from else None,
-                "iterations": iters,
+                "iterations": iterations,
                 "particles": particles,
                 "default_gains": defaults,
                 "seed": current,

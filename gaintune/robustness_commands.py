@@ -10,6 +10,7 @@ from typing import Annotated, Any
 import typer
 from rich.table import Table
 
+from gaintune.choices import CONTROLLER_NAMES
 from gaintune.console import console, err_console, user_errors
 from gaintune.sim.errors import InputError
 
@@ -21,7 +22,8 @@ def robustness(
         typer.Option(help="scenario YAML (repeatable; default: the best-gain file's)"),
     ] = None,
     controller: Annotated[
-        str | None, typer.Option(help="controller, if the gains file does not name it")
+        str | None,
+        typer.Option(help=f"controller ({CONTROLLER_NAMES}), if the gains file does not name it"),
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="print the margins as JSON")] = False,
     plot: Annotated[Path | None, typer.Option(help="save a PNG of the sensitivity table")] = None,

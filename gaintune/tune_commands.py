@@ -19,7 +19,14 @@ from typing import Annotated, Any
 import typer
 from rich.table import Table
 
+from gaintune.choices import (
+    CONTROLLER_NAMES,
+    EXPORT_FORMAT_NAMES,
+    OPTIMIZER_NAMES,
+    ROS2_NODE_NAMES,
+)
 from gaintune.console import console, err_console, metrics_table, tuning_progress, user_errors
+from gaintune.options import ItersAlias, either_spelling
 from gaintune.sim.errors import InputError
 
 INTERRUPTED_EXIT = 130
@@ -117,10 +124,14 @@ def default_checkpoint(out: Path) -> Path:
 
 def tune(
     study: Annotated[Path, typer.Argument(help="study YAML file")],
-    controller: Annotated[str, typer.Option(help="pid, smc, ladrc or dosmc")],
+    controller: Annotated[str, typer.Option(help=CONTROLLER_NAMES)],
     out: Annotated[Path, typer.Option(help="where to write the best-gain YAML")],
-    optimizer: Annotated[str | None, typer.Option(help="pso, tpe, cmaes, gp or nsga2")] = None,
-    iters: Annotated[int | None, typer.Option(help="iterations (default: the study's)")] = None,
+    optimizer: Annotated[
+        str | None, typer.Option(help=f"{OPTIMIZER_NAMES} (default: the study's)")
+    ] = None,
+    iterations: Annotated[
+        int | None, typer.Option(help="iterations (default: the study's)")
+    ] = None,
     particles: Annotated[
         int | None, typer.Option(help="particles / trials per iteration (default: the study's)")
     ] = None,
@@ -136,6 +147,7 @@ def tune(
             "--dry-run", help="print the job's cost in physics steps (as the service counts it)"
         ),
     ] = False,
+    iters: ItersAlias = None,
 ) -> None:
     """Tune one controller's gains on a study and write the best-gain YAML."""
     from gaintune.tuner.best_gains import write_best_gains
@@ -143,10 +155,15 @@ def tune(
     from gaintune.tuner.study import load_study
 
     with user_errors():
+        iterations = either_spelling(iterations, iters, "--iterations", "--iters")
         st = load_study(study)
         spec = on_executor(
             st.tune_spec(
-                controller, optimizer=optimizer, iterations=iters, particles=particles, seed=seed
+                controller,
+                optimizer=optimizer,
+                iterations=iterations,
+                particles=particles,
+                seed=seed,
             ),
             dask,
         )
@@ -232,11 +249,14 @@ def study_files(target: Path) -> list[Path]:
 def batch(
     target: Annotated[Path, typer.Argument(help="a study YAML file or a folder of them")],
     out: Annotated[Path, typer.Option(help="results folder")],
-    optimizer: Annotated[str | None, typer.Option(help="override the studies' optimiser")] = None,
-    iters: Annotated[int | None, typer.Option(help="override iterations")] = None,
+    optimizer: Annotated[
+        str | None, typer.Option(help=f"override the studies' optimiser: {OPTIMIZER_NAMES}")
+    ] = None,
+    iterations: Annotated[int | None, typer.Option(help="override iterations")] = None,
     particles: Annotated[int | None, typer.Option(help="override particles")] = None,
     seed: Annotated[int | None, typer.Option(help="override the seed")] = None,
     dask: DaskOption = None,
+    iters: ItersAlias = None,
 ) -> None:
     """Tune every controller of every study; write YAMLs, plots and summary.json."""
     from gaintune.plots import plot_convergence, plot_responses
@@ -248,6 +268,7 @@ def batch(
 
     summary: dict[str, Any] = {}
     with user_errors():
+        iterations = either_spelling(iterations, iters, "--iterations", "--iters")
         studies = [load_study(path) for path in study_files(target)]
         build_missing(
             [c for st in studies for c in st.spec.controllers],
@@ -258,7 +279,11 @@ def batch(
             specs = {
                 c: on_executor(
                     st.tune_spec(
-                        c, optimizer=optimizer, iterations=iters, particles=particles, seed=seed
+                        c,
+                        optimizer=optimizer,
+                        iterations=iterations,
+                        particles=particles,
+                        seed=seed,
                     ),
                     dask,
                 )
@@ -351,14 +376,15 @@ def constraint_cell(report: dict[str, Any] | None) -> str:
 
 def export(
     gains: Annotated[Path, typer.Argument(help="a best-gain YAML written by gaintune")],
-    format_: Annotated[str, typer.Option("--format", help="ros2_control or native")] = "native",
+    format_: Annotated[str, typer.Option("--format", help=EXPORT_FORMAT_NAMES)] = "native",
     out: Annotated[Path | None, typer.Option(help="write here instead of stdout")] = None,
     node: Annotated[
-        str, typer.Option(help="joint_trajectory_controller or pid_controller")
+        str, typer.Option(help=f"with --format ros2_control: {ROS2_NODE_NAMES}")
     ] = "joint_trajectory_controller",
 ) -> None:
     """Convert a best-gain YAML: ros2_control parameters (PID), or the native form."""
     from gaintune.tuner.best_gains import (
+        EXPORT_FORMATS,
         ExportError,
         dump_yaml,
         read_best_gains,
@@ -366,8 +392,8 @@ def export(
     )
 
     with user_errors():
-        if format_ not in ("ros2_control", "native"):
-            raise InputError(f"--format: {format_!r}; use ros2_control or native")
+        if format_ not in EXPORT_FORMATS:
+            raise InputError(f"--format: {format_!r}; use {EXPORT_FORMAT_NAMES}")
         best = read_best_gains(gains)
         document = best.document
         if format_ == "ros2_control":

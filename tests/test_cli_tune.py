@@ -32,7 +32,9 @@ def test_tune_writes_a_yaml_that_simulate_reproduces(
 ) -> None:
     out = tmp_path / "smc.yaml"
     assert (
-        main(["tune", str(study_file), "--controller", "smc", "--iters", "3", "--out", str(out)])
+        main(
+            ["tune", str(study_file), "--controller", "smc", "--iterations", "3", "--out", str(out)]
+        )
         == 0
     )
     document = yaml.safe_load(out.read_text())
@@ -51,7 +53,16 @@ def test_export_to_ros2_control(
     for name, path in (("pid", pid), ("smc", smc)):
         assert (
             main(
-                ["tune", str(study_file), "--controller", name, "--iters", "1", "--out", str(path)]
+                [
+                    "tune",
+                    str(study_file),
+                    "--controller",
+                    name,
+                    "--iterations",
+                    "1",
+                    "--out",
+                    str(path),
+                ]
             )
             == 0
         )
@@ -72,7 +83,7 @@ def test_export_to_ros2_control(
     [
         (["--controller", "lqr"], "not registered"),
         (["--controller", "pid", "--optimizer", "annealing"], "optimizers: pso"),
-        (["--controller", "pid", "--iters", "0"], "iterations"),
+        (["--controller", "pid", "--iterations", "0"], "iterations"),
         (["--controller", "pid", "--resume"], "no checkpoint"),
     ],
 )
@@ -111,7 +122,7 @@ def test_ctrl_c_stops_cleanly_and_resume_equals_an_uninterrupted_run(
         str(study_file),
         "--controller",
         "dosmc",
-        "--iters",
+        "--iterations",
         "150",
         "--particles",
         "48",
@@ -152,7 +163,7 @@ def test_ctrl_c_stops_cleanly_and_resume_equals_an_uninterrupted_run(
 @pytest.mark.slow
 def test_batch_writes_yamls_plots_and_summary(study_file: Path, tmp_path: Path) -> None:
     out = tmp_path / "results"
-    assert main(["batch", str(study_file), "--out", str(out), "--iters", "2"]) == 0
+    assert main(["batch", str(study_file), "--out", str(out), "--iterations", "2"]) == 0
     folder = out / "tiny"
     for controller in ("pid", "smc", "ladrc", "dosmc"):
         assert (
@@ -214,6 +225,9 @@ def test_batch_of_a_folder_tunes_its_studies_and_passes_over_its_scenarios(
     folder = study_file.parent
     (folder / "scenario.yaml").write_text("name: extra\nduration_s: 0.5\n")
     out = tmp_path / "results"
-    assert main(["batch", str(folder), "--out", str(out), "--iters", "1", "--particles", "4"]) == 0
+    assert (
+        main(["batch", str(folder), "--out", str(out), "--iterations", "1", "--particles", "4"])
+        == 0
+    )
     assert "1 file(s)" in capsys.readouterr().err
     assert json.loads((out / "summary.json").read_text()).keys() == {load_study(study_file).name}

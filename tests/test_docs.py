@@ -366,7 +366,7 @@ def test_command_shown_in_the_docs(
     [
         "gaintune tune studies/examples/quick.yaml --controler pid --out best.yaml",
         "gaintune tune studies/examples/quick.yaml --out best.yaml",
-        "gaintune tune studies/examples/quick.yaml --controller pid --iters many --out b.yaml",
+        "gaintune tune studies/examples/quick.yaml --controller pid --iterations many --out b.yaml",
         "gaintune tune studies/examples/quick.yaml --controller pdi --out best.yaml",
         "gaintune tune studies/examples/quik.yaml --controller pid --out best.yaml",
         "gaintune tunes studies/examples/quick.yaml",

@@ -300,7 +300,7 @@ def test_the_worked_example_reproduces_its_calibrated_scenario(tmp_path: Path) -
         app,
         [
             "tune", str(EXAMPLE / "tune.yaml"), "--controller", "pid", "--out", str(best),
-            "--iters", "5", "--particles", "8",
+            "--iterations", "5", "--particles", "8",
         ],
     )  # fmt: skip
     assert tuned.exit_code == 0, tuned.output

@@ -23,7 +23,7 @@ def report(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, ob
                 str(ROOT / "studies" / "paper"),
                 "--out",
                 str(out),
-                "--iters",
+                "--iterations",
                 "3",
                 "--particles",
                 "6",
@@ -119,7 +119,7 @@ def test_robust_paper_report_runs_its_constraints_both_limit_readings_and_margin
     margins on both of its scenarios; the link reading makes the sine feasible."""
     out = tmp_path / "robust"
     args = ["report", str(ROOT / "studies" / "paper_robust"), "--out", str(out)]
-    assert main([*args, "--iters", "2", "--particles", "4"]) == 0
+    assert main([*args, "--iterations", "2", "--particles", "4"]) == 0
     document = json.loads((out / "report.json").read_text())
     for controller in ("pid", "smc", "ladrc", "dosmc"):
         scenarios = document["disturbance"][controller]["scenarios"]

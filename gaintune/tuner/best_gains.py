@@ -206,6 +206,8 @@ def best_gains_of(document: Any, path: str) -> BestGains:
 
 
 ROS2_NODES = ("joint_trajectory_controller", "pid_controller")
+# what `gaintune export --format` writes: the best-gain YAML itself, or ros2_control's
+EXPORT_FORMATS = ("native", "ros2_control")
 
 
 def ros2_control_document(

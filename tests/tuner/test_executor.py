@@ -223,7 +223,17 @@ def test_the_command_line_on_an_unreachable_scheduler_says_so_and_keeps_the_chec
     out = tmp_path / "g.yaml"
     command = [sys.executable, "-m", "gaintune.cli", "tune", "studies/examples/quick.yaml"]
     done = subprocess.run(
-        [*command, "--controller", "pid", "--out", str(out), "--iters", "2", "--dask", address],
+        [
+            *command,
+            "--controller",
+            "pid",
+            "--out",
+            str(out),
+            "--iterations",
+            "2",
+            "--dask",
+            address,
+        ],
         capture_output=True,
         text=True,
         cwd=ROOT,
