@@ -83,17 +83,35 @@ class Supervisor:
                     self.processes[i] = self._spawn()
                     self.restarts += 1
 
-    def stop(self, timeout_s: float = 15.0) -> None:
+    def begin_stop(self) -> None:
+        """SIGTERM to every worker, once: each abandons its iteration at the next chunk
+        and gives its job back, while the API finishes its open requests."""
+        if self._stop.is_set():
+            return
         self._stop.set()
-        for proc in self.processes:
-            if proc.poll() is None:
-                proc.terminate()
-        deadline = time.monotonic() + timeout_s
-        for proc in self.processes:
+        live = [proc for proc in self.processes if proc.poll() is None]
+        log.info("stopping %d worker(s); each gives its job back to the queue", len(live))
+        for proc in live:
+            proc.terminate()
+
+    def stop(self, deadline: float) -> None:
+        """Stop the workers by `deadline` (time.monotonic()); one still busy then is
+        killed: its job goes back to the queue when its lease expires, and resumes from
+        its last checkpoint (the iteration it was in is done again)."""
+        self.begin_stop()
+        for i, proc in enumerate(self.processes):
             try:
-                proc.wait(max(0.1, deadline - time.monotonic()))
+                code = proc.wait(max(0.1, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
+                log.warning(
+                    "worker %d (pid %d) still busy at the shutdown deadline; killed, its "
+                    "job resumes from its checkpoint once its lease expires",
+                    i,
+                    proc.pid,
+                )
                 proc.kill()
+                code = proc.wait()
+            log.info("worker %d (pid %d) exited with %s", i, proc.pid, code)
 
 
 def service_settings(db: str | None, data_dir: Path | None) -> Settings:
@@ -121,6 +139,7 @@ def serve(
     from gaintune.api.db import upgrade_schema
     from gaintune.api.main import create_app
     from gaintune.api.observability import configure_logging
+    from gaintune.api.serving import DrainingServer
 
     settings = service_settings(db, data_dir)
     if workers < 0:
@@ -140,11 +159,25 @@ def serve(
     # handler it found: by default that ends the process on the spot, before the workers
     # are stopped and have given their jobs back. This handler makes it unwind instead.
     signal.signal(signal.SIGTERM, _exit_on_sigterm)
+    server: DrainingServer | None = None
     try:
-        app = create_app(settings, migrate=False, worker_restarts=lambda: supervisor.restarts)
-        uvicorn.run(app, host=host, port=port, log_level="warning")
+        server = DrainingServer(
+            uvicorn.Config(
+                create_app(settings, migrate=False, worker_restarts=lambda: supervisor.restarts),
+                host=host,
+                port=port,
+                log_level="warning",
+                # a share of the budget for open requests; the workers drain meanwhile
+                timeout_graceful_shutdown=math.ceil(settings.shutdown_seconds / 2),
+            ),
+            supervisor.begin_stop,
+        )
+        server.run()
     finally:
-        supervisor.stop()
+        signalled = server.stopping_since if server is not None else None
+        supervisor.stop((signalled or time.monotonic()) + settings.shutdown_seconds)
+        since = f", {time.monotonic() - signalled:.1f} s after the signal" if signalled else ""
+        log.info("stopped%s", since)
 
 
 def _exit_on_sigterm(signum: int, frame: object) -> None:

@@ -68,6 +68,12 @@ class Settings(BaseSettings):
     dask_retries: int = Field(default=3, ge=0, description="reconnections per iteration")
     dask_backoff_seconds: float = Field(default=1.0, ge=0, description="first retry's wait")
     dask_timeout_seconds: float = Field(default=10.0, gt=0, description="to connect")
+    shutdown_seconds: float = Field(
+        default=5.0,
+        gt=0,
+        description="SIGTERM to exit of serve: open requests finish and workers give their "
+        "jobs back meanwhile; a worker still busy then is killed",
+    )
     max_job_seconds: float = Field(
         default=6 * 3600.0,
         gt=0,

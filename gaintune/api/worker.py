@@ -174,6 +174,7 @@ class Worker:
                 worked = False
             if not worked:
                 stop.wait(self.settings.poll_seconds)
+        log.info("worker %s: stopped", self.id)
 
     def run_one(self) -> bool:
         """Claim and run one job; False if the queue was empty."""
@@ -277,6 +278,14 @@ class Worker:
             )
         elif stopped and not lease.cancel_requested:  # shutting down
             self.store.release(job.id, self.id)
+            log.info(
+                "worker %s: shutting down; job %s back to the queue, to resume after "
+                "iteration %d (its checkpoint)",
+                self.id,
+                job.id,
+                self.store.get(job.id).iteration,
+                extra={"job_id": job.id, "worker": self.id},
+            )
             return
         state = JobState.CANCELLED if lease.cancel_requested else JobState.SUCCEEDED
         state = JobState.FAILED if error else state

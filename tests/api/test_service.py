@@ -235,16 +235,29 @@ def test_killing_and_restarting_the_server_loses_nothing(tmp_path: Path) -> None
         last.stop()
 
 
-SHUTDOWN_BOUND_S = 20.0  # README: serve exits within this after SIGTERM
+# a hang guard, not a speed test: serve's own budget is GAINTUNE_SHUTDOWN_SECONDS (5 s),
+# after which it kills a busy worker; this bound only catches a serve that never exits
+SHUTDOWN_BOUND_S = 30.0
+
+
+def shutdown_steps(log_path: Path) -> list[str]:
+    """The messages serve and its workers logged from the signal on, in order."""
+    lines = [json.loads(line) for line in log_path.read_text().splitlines() if line[:1] == "{"]
+    messages = [
+        line["message"] for line in lines if line["logger"] in ("gaintune.serve", "gaintune.worker")
+    ]
+    first = next(i for i, m in enumerate(messages) if "stopping intake" in m)
+    return messages[first:]
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_a_signal_stops_serve_gracefully_and_the_next_start_resumes_exactly(
     tmp_path: Path, sig: signal.Signals
 ) -> None:
-    """SIGTERM (or Ctrl-C's SIGINT) to `serve`: the worker stops inside its iteration,
-    keeps the checkpoint and gives the job back (queued, no lease), all within the
-    bound; the next start finishes it with the result of an uninterrupted run."""
+    """SIGTERM (or Ctrl-C's SIGINT) to `serve`: it logs each step on the way down, the
+    worker stops inside its iteration, keeps the checkpoint, gives the job back (queued,
+    no lease) and exits cleanly; the next start finishes the job with the result of an
+    uninterrupted run."""
     # long enough that the signal always lands mid-run (about 20 iterations a second here)
     request = {**QUICK_JOB, "controller": "dosmc", "iterations": 100, "particles": 96, "seed": 9}
     first = start_server(tmp_path, workers=1)
@@ -254,10 +267,8 @@ def test_a_signal_stops_serve_gracefully_and_the_next_start_resumes_exactly(
         while client.get(f"/jobs/{job_id}").json()["progress"]["iteration"] < 3:
             assert time.monotonic() < deadline
             time.sleep(0.02)
-    started = time.monotonic()
     first.process.send_signal(sig)
-    first.process.wait(SHUTDOWN_BOUND_S + 10)
-    assert time.monotonic() - started < SHUTDOWN_BOUND_S
+    first.process.wait(SHUTDOWN_BOUND_S)
     idle = start_server(tmp_path, workers=0)
     try:
         with idle.client() as client:
@@ -266,6 +277,20 @@ def test_a_signal_stops_serve_gracefully_and_the_next_start_resumes_exactly(
         idle.stop()
     assert job["state"] == "queued" and job["worker"] is None, job
     assert 3 <= job["progress"]["iteration"] < 100 and job["attempts"] == 1
+    expected = [
+        f"{sig.name}: stopping intake",
+        "stopping 1 worker(s); each gives its job back to the queue",
+        f"job {job_id} back to the queue, to resume after iteration "
+        f"{job['progress']['iteration']} (its checkpoint)",
+        "stopped",  # the worker
+        "worker 0 (pid",  # its process, as serve saw it end
+        "stopped, ",  # serve itself
+    ]
+    steps = shutdown_steps(first.log_path)
+    assert len(steps) == len(expected), steps
+    for step, part in zip(steps, expected, strict=True):
+        assert part in step, steps
+    assert steps[4].endswith("exited with 0"), steps  # it gave its job back: not killed
     last = start_server(tmp_path, workers=1)
     try:
         with last.client() as client:

@@ -1,0 +1,33 @@
+"""uvicorn's server, told of the shutdown signal: `gaintune serve` starts its workers'
+shutdown at the signal, while uvicorn finishes the open requests, rather than after."""
+
+from __future__ import annotations
+
+import logging
+import signal
+import time
+from collections.abc import Callable
+from types import FrameType
+
+import uvicorn
+
+log = logging.getLogger("gaintune.serve")
+
+
+class DrainingServer(uvicorn.Server):
+    """A uvicorn server that logs the signal that stops it and calls `on_signal` once."""
+
+    def __init__(self, config: uvicorn.Config, on_signal: Callable[[], None]) -> None:
+        super().__init__(config)
+        self.on_signal = on_signal
+        self.stopping_since: float | None = None  # time.monotonic() at the first signal
+
+    def handle_exit(self, sig: int, frame: FrameType | None) -> None:
+        if self.stopping_since is None:
+            self.stopping_since = time.monotonic()
+            log.info(
+                "%s: stopping intake (no new connections; open requests may finish)",
+                signal.Signals(sig).name,
+            )
+            self.on_signal()
+        super().handle_exit(sig, frame)
