@@ -3,6 +3,7 @@ shutdown at the signal, while uvicorn finishes the open requests, rather than af
 
 from __future__ import annotations
 
+import contextvars
 import logging
 import signal
 import time
@@ -25,9 +26,11 @@ class DrainingServer(uvicorn.Server):
     def handle_exit(self, sig: int, frame: FrameType | None) -> None:
         if self.stopping_since is None:
             self.stopping_since = time.monotonic()
-            log.info(
-                "%s: stopping intake (no new connections; open requests may finish)",
-                signal.Signals(sig).name,
-            )
-            self.on_signal()
+            # the handler runs in whatever request the event loop was serving: log the
+            # shutdown in a fresh context, not under that request's id
+            contextvars.Context().run(self._begin_stop, signal.Signals(sig))
         super().handle_exit(sig, frame)
+
+    def _begin_stop(self, sig: signal.Signals) -> None:
+        log.info("%s: stopping intake (no new connections; open requests may finish)", sig.name)
+        self.on_signal()

@@ -240,14 +240,12 @@ def test_killing_and_restarting_the_server_loses_nothing(tmp_path: Path) -> None
 SHUTDOWN_BOUND_S = 30.0
 
 
-def shutdown_steps(log_path: Path) -> list[str]:
-    """The messages serve and its workers logged from the signal on, in order."""
+def shutdown_steps(log_path: Path) -> list[dict[str, str]]:
+    """What serve and its workers logged from the signal on, in order."""
     lines = [json.loads(line) for line in log_path.read_text().splitlines() if line[:1] == "{"]
-    messages = [
-        line["message"] for line in lines if line["logger"] in ("gaintune.serve", "gaintune.worker")
-    ]
-    first = next(i for i, m in enumerate(messages) if "stopping intake" in m)
-    return messages[first:]
+    ours = [line for line in lines if line["logger"] in ("gaintune.serve", "gaintune.worker")]
+    first = next(i for i, line in enumerate(ours) if "stopping intake" in line["message"])
+    return ours[first:]
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
@@ -286,7 +284,9 @@ def test_a_signal_stops_serve_gracefully_and_the_next_start_resumes_exactly(
         "worker 0 (pid",  # its process, as serve saw it end
         "stopped, ",  # serve itself
     ]
-    steps = shutdown_steps(first.log_path)
+    logged = shutdown_steps(first.log_path)
+    assert not any("request_id" in line for line in logged)  # no request's doing
+    steps = [line["message"] for line in logged]
     assert len(steps) == len(expected), steps
     for step, part in zip(steps, expected, strict=True):
         assert part in step, steps
