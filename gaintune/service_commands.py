@@ -104,8 +104,8 @@ class Supervisor:
                 code = proc.wait(max(0.1, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
                 log.warning(
-                    "worker %d (pid %d) still busy at the shutdown deadline; killed, its "
-                    "job resumes from its checkpoint once its lease expires",
+                    "worker %d (pid %d) still busy at the shutdown deadline; killed (a job "
+                    "it still held resumes from its checkpoint once its lease expires)",
                     i,
                     proc.pid,
                 )
