@@ -5,7 +5,7 @@ from __future__ import annotations
 import hmac
 from typing import Annotated
 
-from fastapi import Depends, HTTPException, Request, status
+from fastapi import Depends, HTTPException, Path, Request, status
 
 from gaintune.api.robots import RobotStore
 from gaintune.api.settings import Settings
@@ -32,6 +32,17 @@ StoreDep = Annotated[JobStore, Depends(get_store)]
 RobotsDep = Annotated[RobotStore, Depends(get_robots)]
 
 
+def get_job_id(
+    job_id: Annotated[str, Path(description="the job's id, or a prefix of it only it has")],
+    store: StoreDep,
+) -> str:
+    """The full id of the job a `/jobs/{job_id}` URL names (`JobStore.resolve`)."""
+    return store.resolve(job_id)
+
+
+JobIdDep = Annotated[str, Depends(get_job_id)]
+
+
 def _check_token(request: Request, settings: Settings) -> None:
     if not settings.api_token:
         return
@@ -42,7 +53,10 @@ def _check_token(request: Request, settings: Settings) -> None:
     ):
         raise HTTPException(
             status.HTTP_401_UNAUTHORIZED,
-            detail="authorization: a valid 'Bearer <token>' header is required",
+            # say where the token lives: a user who meets the 401 has not set it yet
+            detail="authorization: send the server's GAINTUNE_API_TOKEN as the header "
+            "'Authorization: Bearer <token>' (gaintune's commands and Client send "
+            "$GAINTUNE_API_TOKEN when it is set)",
             headers={"WWW-Authenticate": "Bearer"},
         )
 
