@@ -7,8 +7,9 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 from gaintune.sim.controllers import CONTROLLERS
-from gaintune.tuner.best_gains import EXPORT_FORMATS, ROS2_NODES
+from gaintune.tuner.best_gains import EXPORT_FORMATS
 from gaintune.tuner.optimizers import OPTIMIZERS
+from gaintune.tuner.ros2_control import ROS2_NODES, ROS_DISTROS
 
 
 def one_of(names: Iterable[str]) -> str:
@@ -21,3 +22,4 @@ CONTROLLER_NAMES = one_of(CONTROLLERS)
 OPTIMIZER_NAMES = one_of(OPTIMIZERS)
 EXPORT_FORMAT_NAMES = one_of(EXPORT_FORMATS)
 ROS2_NODE_NAMES = one_of(ROS2_NODES)
+ROS_DISTRO_NAMES = one_of(ROS_DISTROS)

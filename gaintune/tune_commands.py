@@ -24,6 +24,7 @@ from gaintune.choices import (
     EXPORT_FORMAT_NAMES,
     OPTIMIZER_NAMES,
     ROS2_NODE_NAMES,
+    ROS_DISTRO_NAMES,
 )
 from gaintune.console import console, err_console, metrics_table, tuning_progress, user_errors
 from gaintune.options import ItersAlias, either_spelling
@@ -381,15 +382,13 @@ def export(
     node: Annotated[
         str, typer.Option(help=f"with --format ros2_control: {ROS2_NODE_NAMES}")
     ] = "joint_trajectory_controller",
+    ros_distro: Annotated[
+        str, typer.Option(help=f"with --format ros2_control: {ROS_DISTRO_NAMES}")
+    ] = "jazzy",
 ) -> None:
     """Convert a best-gain YAML: ros2_control parameters (PID), or the native form."""
-    from gaintune.tuner.best_gains import (
-        EXPORT_FORMATS,
-        ExportError,
-        dump_yaml,
-        read_best_gains,
-        ros2_control_document,
-    )
+    from gaintune.tuner.best_gains import EXPORT_FORMATS, ExportError, dump_yaml, read_best_gains
+    from gaintune.tuner.ros2_control import ros2_control_document
 
     with user_errors():
         if format_ not in EXPORT_FORMATS:
@@ -398,9 +397,9 @@ def export(
         document = best.document
         if format_ == "ros2_control":
             try:
-                document = ros2_control_document(best, node)
+                document = ros2_control_document(best, node, ros_distro)
             except ExportError as e:
-                if str(e).startswith(("--node", "gains:")):
+                if str(e).startswith(("--node", "--ros-distro", "gains:", "scenarios:")):
                     raise
                 err_console.print(f"[yellow]note:[/] {e}; writing the native YAML")
             if best.controller == "pid":

@@ -12,8 +12,9 @@ from typer.testing import CliRunner
 
 from gaintune.cli import app, main
 from gaintune.sim.controllers import CONTROLLERS
-from gaintune.tuner.best_gains import EXPORT_FORMATS, ROS2_NODES
+from gaintune.tuner.best_gains import EXPORT_FORMATS
 from gaintune.tuner.optimizers import OPTIMIZERS
+from gaintune.tuner.ros2_control import ROS2_NODES
 from tests.conftest import ROOT
 
 QUICK = str(ROOT / "studies/examples/quick.yaml")

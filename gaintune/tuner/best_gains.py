@@ -1,4 +1,5 @@
-"""The best-gain YAML (SPEC section 9), plain gain files, and the ros2_control form.
+"""The best-gain YAML (SPEC section 9) and plain gain files (`tuner.ros2_control`
+writes the ros2_control form).
 
 The file is self-contained: besides the gains it holds every scenario it was scored on,
 so `gaintune simulate --gains best.yaml` re-simulates them and reproduces the metrics
@@ -12,7 +13,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import yaml
 
 from gaintune.sim.controllers import get_controller
@@ -205,92 +205,8 @@ def best_gains_of(document: Any, path: str) -> BestGains:
     return BestGains(str(document["controller"]), document["gains"], scenarios, metrics, document)
 
 
-ROS2_NODES = ("joint_trajectory_controller", "pid_controller")
 # what `gaintune export --format` writes: the best-gain YAML itself, or ros2_control's
 EXPORT_FORMATS = ("native", "ros2_control")
-
-
-def ros2_control_document(
-    best: BestGains, node: str = "joint_trajectory_controller"
-) -> dict[str, Any]:
-    """ros2_control parameters of PID gains: `joint_trajectory_controller`'s `gains` or
-    `pid_controller`'s (`dof_names`, effort command, position and velocity reference and
-    state, so that its error rate is the velocity error as simulated).
-
-    `ros2_pid` gains are control_toolbox's own law: every parameter is written under
-    control_toolbox's name, and u_clamp is the joint's command limit in the scenarios
-    the gains were scored on. `pid` gains (this project's PID: a filtered derivative and
-    friction feedforward) map to p, i, d and the integral clamp only."""
-    if best.controller not in ("pid", "ros2_pid"):
-        raise ExportError(
-            f"ros2_control has no standard parameters for {best.controller.upper()} gains; "
-            "use the native YAML"
-        )
-    if node not in ROS2_NODES:
-        raise ExportError(f"--node: {node!r}; use {' or '.join(ROS2_NODES)}")
-    if best.controller == "ros2_pid":
-        limits = command_limits(best.scenarios.values())
-        gains = {
-            joint: ros2_pid_parameters(g, limits.get(joint)) for joint, g in best.gains.items()
-        }
-    else:
-        gains = {joint: legacy_pid_parameters(g) for joint, g in best.gains.items()}
-    joints = list(best.gains)
-    if node == "pid_controller":
-        parameters: dict[str, Any] = {
-            "dof_names": joints,
-            "command_interface": "effort",
-            "reference_and_state_interfaces": ["position", "velocity"],
-            "gains": gains,
-        }
-    else:
-        parameters = {"joints": joints, "gains": gains}
-    return {node: {"ros__parameters": parameters}}
-
-
-def legacy_pid_parameters(g: dict[str, float]) -> dict[str, Any]:
-    clamp = float(g["i_clamp_nm"])
-    return {
-        "p": float(g["kp"]),
-        "i": float(g["ki"]),
-        "d": float(g["kd"]),
-        "i_clamp_max": clamp,
-        "i_clamp_min": -clamp,
-    }
-
-
-def ros2_pid_parameters(g: dict[str, float], u_clamp_nm: float | None) -> dict[str, Any]:
-    from gaintune.sim.controllers.ros2_pid import STRATEGIES
-
-    if u_clamp_nm is None:
-        raise ExportError("gains: a joint without a scenario gives no command limit (u_clamp)")
-    return {
-        "p": float(g["p"]),
-        "i": float(g["i"]),
-        "d": float(g["d"]),
-        "i_clamp_max": float(g["i_clamp_max"]),
-        "i_clamp_min": float(g["i_clamp_min"]),
-        "u_clamp_max": u_clamp_nm,
-        "u_clamp_min": -u_clamp_nm,
-        "antiwindup_strategy": STRATEGIES[int(g["antiwindup_strategy"])],
-        "tracking_time_constant": float(g["tracking_time_constant"]),
-        "error_deadband": float(g["error_deadband"]),
-    }
-
-
-def command_limits(scenarios: Any) -> dict[str, float]:
-    """The command limit (Nm) of every moving joint of the scenarios, as their plants
-    simulate it (`sim.plant.plant_inputs`: the torque limit, or the link's rated torque
-    over the actuator's DC gain); the smallest where scenarios differ."""
-    from gaintune.sim.arm import arm_plant_of
-    from gaintune.sim.plant import joint_plant_of
-
-    limits: dict[str, float] = {}
-    for sc in scenarios:
-        inputs = (arm_plant_of(sc) if sc.mode == "arm" else joint_plant_of(sc)).inputs
-        for name, limit in zip(inputs.joints, inputs.tau_max_nm, strict=True):
-            limits[name] = min(limits.get(name, np.inf), float(limit))
-    return limits
 
 
 # -- plain gain files ----------------------------------------------------------------

@@ -179,6 +179,18 @@ def test_ros2_control_refuses_other_controllers_and_unknown_nodes(
     assert refused.status_code == 409 and refused.json()["detail"].startswith("controller:")
     bad = client.get(f"/jobs/{job_id}/ros2_control.yaml", params={"node": "moveit"})
     assert bad.status_code == 422 and bad.json()["detail"][0]["field"] == "query.node"
+    old = client.get(f"/jobs/{job_id}/ros2_control.yaml", params={"distro": "foxy"})
+    assert old.status_code == 422 and old.json()["detail"][0]["field"] == "query.distro"
+
+
+def test_ros2_pid_gains_for_humble_are_refused_saying_why(
+    client: TestClient, settings: Settings
+) -> None:
+    job_id = finished(client, settings, {**PID_JOB, "controller": "ros2_pid"})
+    refused = client.get(f"/jobs/{job_id}/ros2_control.yaml", params={"distro": "humble"})
+    assert refused.status_code == 409 and "no output clamp" in refused.json()["detail"]
+    kilted = client.get(f"/jobs/{job_id}/ros2_control.yaml", params={"distro": "kilted"})
+    assert kilted.status_code == 200 and "kilted" in kilted.headers["content-disposition"]
 
 
 def test_a_job_shows_its_population_size_and_the_catalogue_the_weights(

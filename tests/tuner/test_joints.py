@@ -12,13 +12,9 @@ import pytest
 from gaintune.sim.errors import InputError
 from gaintune.sim.runner import simulate
 from gaintune.sim.scenario import Scenario
-from gaintune.tuner.best_gains import (
-    best_gain_document,
-    dump_yaml,
-    parse_best_gains,
-    ros2_control_document,
-)
+from gaintune.tuner.best_gains import best_gain_document, dump_yaml, parse_best_gains
 from gaintune.tuner.checkpoint import MemoryCheckpoint
+from gaintune.tuner.ros2_control import ros2_control_document
 from gaintune.tuner.spec import TuneSpec
 from gaintune.tuner.study import StudyError, study_from_mapping
 from gaintune.tuner.tuning import TuneResult, run_tuning

@@ -10,8 +10,9 @@ import yaml
 
 import gaintune.tuner.executor
 from gaintune.sim.runner import simulate
-from gaintune.tuner.best_gains import read_best_gains, ros2_control_document, write_best_gains
+from gaintune.tuner.best_gains import read_best_gains, write_best_gains
 from gaintune.tuner.checkpoint import CheckpointError, FileCheckpoint, MemoryCheckpoint
+from gaintune.tuner.ros2_control import ros2_control_document
 from gaintune.tuner.spec import TuneSpec
 from gaintune.tuner.study import Study, StudyError, load_study, study_from_mapping
 from gaintune.tuner.tuning import IterationRecord, NothingTunedError, run_tuning

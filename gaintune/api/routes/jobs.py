@@ -22,7 +22,8 @@ from gaintune.api.schemas import (
 )
 from gaintune.api.specs import build_spec, check_budget
 from gaintune.api.step_responses import DEFAULT_MAX_POINTS, job_responses
-from gaintune.tuner.best_gains import dump_yaml, parse_best_gains, ros2_control_document
+from gaintune.tuner.best_gains import ExportError, dump_yaml, parse_best_gains
+from gaintune.tuner.ros2_control import ros2_control_document
 from gaintune.tuner.tuning import IterationRecord
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
@@ -172,6 +173,7 @@ def download_ros2_control(
     job_id: JobIdDep,
     store: StoreDep,
     node: Literal["joint_trajectory_controller", "pid_controller"] = "joint_trajectory_controller",
+    distro: Literal["jazzy", "kilted", "humble"] = "jazzy",
 ) -> Response:
     """The best gains as ros2_control parameters (`gaintune export --format ros2_control`):
     PID jobs only; `ros2_pid` gains under control_toolbox's names."""
@@ -183,9 +185,13 @@ def download_ros2_control(
             detail=f"controller: ros2_control has no standard parameters for "
             f"{best.controller.upper()} gains; download gains.yaml instead",
         )
-    filename = f"gaintune-{job.controller}-{job.id[:8]}-{node}.yaml"
+    try:
+        document = ros2_control_document(best, node, distro)
+    except ExportError as e:  # ros2_pid for humble: the distro's PID cannot run it
+        raise HTTPException(status.HTTP_409_CONFLICT, detail=str(e)) from None
+    filename = f"gaintune-{job.controller}-{job.id[:8]}-{node}-{distro}.yaml"
     return Response(
-        dump_yaml(ros2_control_document(best, node)),
+        dump_yaml(document),
         media_type="application/yaml",
         headers={"Content-Disposition": f'attachment; filename="{filename}"'},
     )

@@ -1,0 +1,184 @@
+"""A best-gain file as a ros2_control parameter file that loads: the controller manager's
+entry (the controller's type and the update rate the gains were tuned at), and the
+controller's own parameters, under the names each ROS 2 distribution's
+joint_trajectory_controller (or pid_controller) declares.
+
+Written against the parameter definitions of ros2_controllers
+(`joint_trajectory_controller/src/joint_trajectory_controller_parameters.yaml`): jazzy
+4.42 and kilted 5.17 take control_toolbox's PID with output clamps and anti-windup
+strategies (`ros2_pid`'s law, control_toolbox 6.x), humble 2.54 only p, i, d and a
+symmetric `i_clamp`. `tests/test_ros2_control.py` checks every name and type written
+against those definitions.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from gaintune.sim.scenario import Scenario
+from gaintune.tuner.best_gains import BestGains, ExportError
+
+ROS2_NODES = ("joint_trajectory_controller", "pid_controller")
+ROS_DISTROS = ("jazzy", "kilted", "humble")
+CONTROLLER_TYPES = {
+    "joint_trajectory_controller": "joint_trajectory_controller/JointTrajectoryController",
+    "pid_controller": "pid_controller/PidController",
+}
+# the JTC's default: a joint slower than this at the end of a trajectory counts as stopped
+STOPPED_VELOCITY_TOLERANCE_RAD_S = 0.01
+
+
+def ros2_control_document(
+    best: BestGains, node: str = "joint_trajectory_controller", distro: str = "jazzy"
+) -> dict[str, Any]:
+    """The parameter file: `controller_manager`'s entry for `node` (its type, the update
+    rate), then `node`'s parameters: the joints, effort command, position and velocity
+    state, the gains per joint and, for joint_trajectory_controller, the tolerances.
+
+    `ros2_pid` gains are control_toolbox's own law: every parameter is written under
+    control_toolbox's name, and u_clamp is the joint's command limit in the scenarios
+    the gains were scored on. `pid` gains (this project's PID: a filtered derivative and
+    friction feedforward) map to p, i, d and the integral clamp only."""
+    if best.controller not in ("pid", "ros2_pid"):
+        raise ExportError(
+            f"ros2_control has no standard parameters for {best.controller.upper()} gains; "
+            "use the native YAML"
+        )
+    if node not in ROS2_NODES:
+        raise ExportError(f"--node: {node!r}; use {' or '.join(ROS2_NODES)}")
+    if distro not in ROS_DISTROS:
+        raise ExportError(f"--ros-distro: {distro!r}; use {', '.join(ROS_DISTROS)}")
+    if distro == "humble" and (best.controller == "ros2_pid" or node == "pid_controller"):
+        raise ExportError(
+            "--ros-distro humble: its control_toolbox PID has no output clamp and no "
+            "anti-windup strategy, and it has no pid_controller; export ros2_pid gains for "
+            "jazzy or kilted"
+        )
+    joints = list(best.gains)
+    gains = {joint: _gains(best, joint, distro) for joint in joints}
+    if node == "pid_controller":
+        parameters: dict[str, Any] = {
+            "dof_names": joints,
+            "command_interface": "effort",
+            "reference_and_state_interfaces": ["position", "velocity"],
+            "gains": gains,
+        }
+    else:
+        parameters = {
+            "joints": joints,
+            "command_interfaces": ["effort"],
+            "state_interfaces": ["position", "velocity"],
+            "gains": gains,
+            "constraints": trajectory_constraints(best.scenarios.values(), joints),
+        }
+    manager = {
+        "update_rate": update_rate_hz(best.scenarios.values()),
+        node: {"type": CONTROLLER_TYPES[node]},
+    }
+    return {
+        "controller_manager": {"ros__parameters": manager},
+        node: {"ros__parameters": parameters},
+    }
+
+
+def _gains(best: BestGains, joint: str, distro: str) -> dict[str, Any]:
+    g = best.gains[joint]
+    if best.controller == "pid":
+        return legacy_pid_parameters(g, distro)
+    return ros2_pid_parameters(g, command_limits(best.scenarios.values()).get(joint))
+
+
+def legacy_pid_parameters(g: dict[str, float], distro: str = "jazzy") -> dict[str, Any]:
+    clamp = float(g["i_clamp_nm"])
+    gains = {"p": float(g["kp"]), "i": float(g["ki"]), "d": float(g["kd"])}
+    if distro == "humble":  # one symmetric clamp
+        return gains | {"i_clamp": clamp}
+    return gains | {"i_clamp_max": clamp, "i_clamp_min": -clamp}
+
+
+def ros2_pid_parameters(g: dict[str, float], u_clamp_nm: float | None) -> dict[str, Any]:
+    from gaintune.sim.controllers.ros2_pid import STRATEGIES
+
+    if u_clamp_nm is None:
+        raise ExportError("gains: a joint without a scenario gives no command limit (u_clamp)")
+    return {
+        "p": float(g["p"]),
+        "i": float(g["i"]),
+        "d": float(g["d"]),
+        "i_clamp_max": float(g["i_clamp_max"]),
+        "i_clamp_min": float(g["i_clamp_min"]),
+        "u_clamp_max": u_clamp_nm,
+        "u_clamp_min": -u_clamp_nm,
+        "antiwindup_strategy": STRATEGIES[int(g["antiwindup_strategy"])],
+        "tracking_time_constant": float(g["tracking_time_constant"]),
+        "error_deadband": float(g["error_deadband"]),
+    }
+
+
+def update_rate_hz(scenarios: Any) -> int:
+    """The controller manager's rate: the control rate the gains were tuned at (the
+    discrete laws' gains hold at that rate only)."""
+    rates = {round(1.0 / sc.step_s) for sc in scenarios}
+    if len(rates) != 1:
+        raise ExportError(f"scenarios: tuned at several control rates ({sorted(rates)} Hz)")
+    return int(rates.pop())
+
+
+def trajectory_constraints(scenarios: Any, joints: list[str]) -> dict[str, Any]:
+    """The JTC's tolerances from the scenarios the gains were scored on: along the path
+    the error bound past which the simulation counts a run as failed, at the goal the
+    settling band the settling time was measured with (of the reference's largest move);
+    the tightest over the scenarios. goal_time 0 leaves the goal's time unchecked."""
+    along: dict[str, float] = {}
+    goal: dict[str, float] = {}
+    for sc in scenarios:
+        for joint, move in _reference_moves(sc).items():
+            along[joint] = min(along.get(joint, np.inf), sc.metrics.divergence_error_rad)
+            band = sc.metrics.settling_band * move
+            if band > 0.0:
+                goal[joint] = min(goal.get(joint, np.inf), band)
+    constraints: dict[str, Any] = {
+        "stopped_velocity_tolerance": STOPPED_VELOCITY_TOLERANCE_RAD_S,
+        "goal_time": 0.0,
+    }
+    for joint in joints:
+        constraints[joint] = {
+            "trajectory": float(along.get(joint, 0.0)),
+            "goal": float(goal.get(joint, 0.0)),
+        }
+    return constraints
+
+
+def _reference_moves(sc: Scenario) -> dict[str, float]:
+    """Each moving joint's largest move of its reference (rad): its largest step (a step
+    at t = 0 included), or the span of a smooth reference."""
+    from gaintune.sim.arm import arm_plant_of
+    from gaintune.sim.plant import joint_plant_of
+
+    inputs = (arm_plant_of(sc) if sc.mode == "arm" else joint_plant_of(sc)).inputs
+    return {
+        name: _largest_move(ref) for name, ref in zip(inputs.joints, inputs.references, strict=True)
+    }
+
+
+def _largest_move(reference: Any) -> float:
+    if reference.edges:
+        return max(abs(after - before) for _, _, before, after in reference.edges)
+    return float(np.ptp(reference.position))
+
+
+def command_limits(scenarios: Any) -> dict[str, float]:
+    """The command limit (Nm) of every moving joint of the scenarios, as their plants
+    simulate it (`sim.plant.plant_inputs`: the torque limit, or the link's rated torque
+    over the actuator's DC gain); the smallest where scenarios differ."""
+    from gaintune.sim.arm import arm_plant_of
+    from gaintune.sim.plant import joint_plant_of
+
+    limits: dict[str, float] = {}
+    for sc in scenarios:
+        inputs = (arm_plant_of(sc) if sc.mode == "arm" else joint_plant_of(sc)).inputs
+        for name, limit in zip(inputs.joints, inputs.tau_max_nm, strict=True):
+            limits[name] = min(limits.get(name, np.inf), float(limit))
+    return limits

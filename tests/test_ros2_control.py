@@ -1,0 +1,119 @@
+"""The ros2_control export against the parameter definitions it must load under.
+
+What the export relies on, copied by hand from ros2_controllers'
+`joint_trajectory_controller/src/joint_trajectory_controller_parameters.yaml` (the
+generate_parameter_library definition the controller validates its parameters with) on
+the branches humble (2.54.0, ad559d9c8), jazzy (4.42.1, ed360c97d) and kilted (5.17.0,
+0f8eb14e1): each parameter's name and type, the interfaces `subset_of` allows, and the
+values `antiwindup_strategy`'s `one_of` allows.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from gaintune.sim.controllers import get_controller
+from gaintune.sim.plant import joint_plant_of
+from gaintune.sim.scenario import load_scenario
+from gaintune.tuner.best_gains import BestGains, ExportError
+from gaintune.tuner.ros2_control import ros2_control_document
+from tests.conftest import SCENARIOS
+
+DOUBLE, STRING, STRINGS, BOOL = float, str, list, bool
+COMMON_TOP = {"joints": STRINGS, "command_interfaces": STRINGS, "state_interfaces": STRINGS}
+COMMAND_INTERFACES = {"position", "velocity", "acceleration", "effort"}
+STATE_INTERFACES = {"position", "velocity", "acceleration"}
+PER_JOINT_CONSTRAINTS = {"trajectory": DOUBLE, "goal": DOUBLE}  # all three distros
+JTC = {
+    "humble": {
+        "gains": {"p": DOUBLE, "i": DOUBLE, "d": DOUBLE, "i_clamp": DOUBLE}
+        | {"ff_velocity_scale": DOUBLE, "normalize_error": BOOL, "angle_wraparound": BOOL},
+        "antiwindup": set(),
+        "constraints": {"stopped_velocity_tolerance": DOUBLE, "goal_time": DOUBLE},
+    },
+    "jazzy": {
+        "gains": {"p": DOUBLE, "i": DOUBLE, "d": DOUBLE, "i_clamp": DOUBLE}
+        | {"i_clamp_max": DOUBLE, "i_clamp_min": DOUBLE, "ff_velocity_scale": DOUBLE}
+        | {"u_clamp_max": DOUBLE, "u_clamp_min": DOUBLE, "antiwindup_strategy": STRING}
+        | {"tracking_time_constant": DOUBLE, "error_deadband": DOUBLE},
+        "antiwindup": {"back_calculation", "conditional_integration", "legacy", "none"},
+        "constraints": {"stopped_velocity_tolerance": DOUBLE, "goal_time": DOUBLE}
+        | {"decelerate_on_cancel": BOOL},
+    },
+    "kilted": {
+        "gains": {"p": DOUBLE, "i": DOUBLE, "d": DOUBLE, "ff_velocity_scale": DOUBLE}
+        | {"u_clamp_max": DOUBLE, "u_clamp_min": DOUBLE, "i_clamp_max": DOUBLE}
+        | {"i_clamp_min": DOUBLE, "antiwindup_strategy": STRING}
+        | {"tracking_time_constant": DOUBLE, "error_deadband": DOUBLE},
+        "antiwindup": {"back_calculation", "conditional_integration", "none"},
+        "constraints": {"stopped_velocity_tolerance": DOUBLE, "goal_time": DOUBLE}
+        | {"decelerate_on_cancel": BOOL},
+    },
+}
+
+
+def best_gains(controller: str) -> BestGains:
+    """A best-gain file of the declared defaults on the paper's nominal step."""
+    scenario = load_scenario(SCENARIOS / "paper_nominal_square.yaml")
+    gains = {g.name: g.default for g in get_controller(controller).gains}
+    joint = str(scenario.joint)
+    return BestGains(controller, {joint: gains}, {"nominal": scenario}, {"nominal": {}}, {})
+
+
+def check_types(values: dict[str, object], declared: dict[str, type], where: str) -> None:
+    for name, value in values.items():
+        assert name in declared, f"{where}.{name} is not a parameter of the controller"
+        assert isinstance(value, declared[name]), f"{where}.{name}: {value!r}"
+
+
+@pytest.mark.parametrize(
+    ("controller", "distro"),
+    [("ros2_pid", "jazzy"), ("ros2_pid", "kilted"), ("pid", "jazzy"), ("pid", "humble")],
+)
+def test_every_exported_name_and_type_is_the_distros_own(controller: str, distro: str) -> None:
+    document = ros2_control_document(best_gains(controller), distro=distro)
+    manager = document["controller_manager"]["ros__parameters"]
+    assert manager["joint_trajectory_controller"] == {
+        "type": "joint_trajectory_controller/JointTrajectoryController"
+    }
+    assert manager["update_rate"] == 1000  # the scenario's 1 kHz: the gains' own rate
+    parameters = document["joint_trajectory_controller"]["ros__parameters"]
+    definition = JTC[distro]
+    check_types({k: parameters[k] for k in COMMON_TOP}, COMMON_TOP, "ros__parameters")
+    assert set(parameters) == {*COMMON_TOP, "gains", "constraints"}
+    assert parameters["command_interfaces"] == ["effort"]
+    assert set(parameters["state_interfaces"]) <= STATE_INTERFACES
+    assert set(parameters["command_interfaces"]) <= COMMAND_INTERFACES
+    for joint in parameters["joints"]:
+        gains = parameters["gains"][joint]
+        check_types(gains, definition["gains"], f"gains.{joint}")
+        if "antiwindup_strategy" in gains:
+            assert gains["antiwindup_strategy"] in definition["antiwindup"]
+    constraints = dict(parameters["constraints"])
+    per_joint = {joint: constraints.pop(joint) for joint in parameters["joints"]}
+    check_types(constraints, definition["constraints"], "constraints")
+    assert constraints["goal_time"] >= 0.0  # validation: gt_eq [0.0]
+    for joint, tolerances in per_joint.items():
+        check_types(tolerances, PER_JOINT_CONSTRAINTS, f"constraints.{joint}")
+
+
+def test_the_tolerances_are_the_scenarios_own_bounds() -> None:
+    best = best_gains("ros2_pid")
+    scenario = best.scenarios["nominal"]
+    constraints = ros2_control_document(best)["joint_trajectory_controller"]["ros__parameters"][
+        "constraints"
+    ]
+    reference = joint_plant_of(scenario).inputs.references[0]
+    move = max(abs(after - before) for _, _, before, after in reference.edges)
+    assert move == pytest.approx(1.0)  # the paper's square wave: 1 rad steps
+    assert constraints[str(scenario.joint)] == {
+        "trajectory": scenario.metrics.divergence_error_rad,  # past it a run has failed
+        "goal": pytest.approx(scenario.metrics.settling_band * move),  # the settling band
+    }
+
+
+def test_ros2_pid_gains_are_refused_for_humble_whose_pid_cannot_run_them() -> None:
+    with pytest.raises(ExportError, match="humble: its control_toolbox PID has no output clamp"):
+        ros2_control_document(best_gains("ros2_pid"), distro="humble")
+    with pytest.raises(ExportError, match="--ros-distro: 'rolling'"):
+        ros2_control_document(best_gains("pid"), distro="rolling")
