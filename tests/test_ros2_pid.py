@@ -14,12 +14,15 @@ import pytest
 import yaml
 
 from gaintune.cli import main
-from gaintune.sim.controllers import get_controller
+from gaintune.sim.controllers import GainError, get_controller
 from gaintune.sim.controllers._base import Nominal, Sensed
 from gaintune.sim.controllers.ros2_pid import EPSILON, STRATEGIES
 from gaintune.sim.lanes import LANES, lane_plan
+from gaintune.sim.plant import joint_plant_of
 from gaintune.sim.runner import simulate
 from gaintune.sim.scenario import Scenario
+from gaintune.tuner.space import GainOverride, search_space
+from tests.conftest import ROOT
 
 SPEC = get_controller("ros2_pid")
 TAU_MAX = 30.0
@@ -193,3 +196,43 @@ def test_export_writes_control_toolbox_names(
         assert gains["u_clamp_max"] == 30.0 and gains["u_clamp_min"] == -30.0
         assert gains["antiwindup_strategy"] == "conditional_integration"
     assert main(["export", str(best), "--format", "ros2_control", "--node", "nope"]) == 2
+
+
+def test_i_and_d_may_be_zero_and_then_the_command_is_p_times_the_error() -> None:
+    """JTC's default gains are 0 and PD is common: `i: 0` and `d: 0` are allowed (the
+    declarations say so) and switch the terms off, so the command is clamp(p e)."""
+    spec = get_controller("ros2_pid")
+    assert spec.gain("i").zero and spec.gain("d").zero and not spec.gain("p").zero
+    quiet = Scenario(duration_s=0.5, actuator="ideal", noise=None, reference={"kind": "step"})
+    run = simulate(quiet, "ros2_pid", {"p": 40.0, "i": 0.0, "d": 0.0}, record=True)
+    assert run.error_rad is not None and run.torque_nm is not None
+    limit = float(joint_plant_of(quiet).inputs.tau_max_nm[0])
+    # recordings are float32: the same to their precision, the error times p, clamped
+    expected = np.clip(40.0 * run.error_rad[0].astype(float), -limit, limit)
+    np.testing.assert_allclose(run.torque_nm[0], expected, rtol=1e-6, atol=1e-6)
+    with pytest.raises(
+        GainError, match=r"ros2_pid.i: 0.05 is outside its bounds \[0.1, 1e\+06\] or 0"
+    ):
+        simulate(quiet, "ros2_pid", {"i": 0.05})
+    fixed = search_space(spec, {"i": GainOverride(fixed=0.0), "d": GainOverride(fixed=0.0)})
+    assert fixed.names == ["p"] and fixed.to_gains(np.array([[0.5]]))[0, 1] == 0.0
+
+
+def test_a_pd_tuned_with_i_fixed_at_zero_exports_i_zero(tmp_path: Path) -> None:
+    """End to end: a study fixes `i: 0` (PD), the tuned file and its ros2_control export
+    hold i = 0, as joint_trajectory_controller's own default has it."""
+    study = tmp_path / "pd.yaml"
+    scenarios = ROOT / "studies" / "scenarios"
+    study.write_text(
+        f"scenarios: [{scenarios / 'paper_nominal_square.yaml'}]\n"
+        "controllers: [ros2_pid]\n"
+        "optimizer: {name: pso, particles: 4, iterations: 2}\n"
+        "search_space: {ros2_pid: {i: {fixed: 0}}}\n"
+    )
+    best = tmp_path / "pd_best.yaml"
+    assert main(["tune", str(study), "--controller", "ros2_pid", "--out", str(best)]) == 0
+    assert yaml.safe_load(best.read_text())["gains"]["elbow_joint"]["i"] == 0.0
+    out = tmp_path / "pd_ros2.yaml"
+    assert main(["export", str(best), "--format", "ros2_control", "--out", str(out)]) == 0
+    exported = yaml.safe_load(out.read_text())["joint_trajectory_controller"]["ros__parameters"]
+    assert exported["gains"]["elbow_joint"]["i"] == 0.0

@@ -190,7 +190,5 @@ def _gain_dimensions(
 
 
 def _check_within(gain: Gain, value: float, where: str) -> None:
-    if not gain.low <= value <= gain.high:
-        raise GainError(
-            f"{where}: {value:g} is outside the gain's bounds [{gain.low:g}, {gain.high:g}]"
-        )
+    if not gain.allows(value):
+        raise GainError(f"{where}: {value:g} is outside the gain's bounds {gain.bounds_text}")

@@ -73,6 +73,18 @@ class Gain:
     scale: Literal["linear", "log"] = "linear"
     tune: bool = True
     doc: str = ""
+    # 0 is allowed besides [low, high]: the term switched off (a log-scale search never
+    # reaches it; a study fixes it, `search_space: {ros2_pid: {i: {fixed: 0}}}`)
+    zero: bool = False
+
+    def allows(self, value: Any) -> Any:
+        """Whether `value` (or each of an array) is a value this gain may take."""
+        within = (value >= self.low) & (value <= self.high)
+        return within | (self.zero & (value == 0.0)) if self.zero else within
+
+    @property
+    def bounds_text(self) -> str:
+        return f"[{self.low:g}, {self.high:g}]" + (" or 0" if self.zero else "")
 
     def __post_init__(self) -> None:
         if not self.low <= self.default <= self.high:
@@ -154,11 +166,11 @@ class ControllerSpec:
             column = matrix[:, j]
             if not np.all(np.isfinite(column)):
                 raise GainError(f"{self.name}.{g.name}: gain must be a finite number")
-            bad = (column < g.low) | (column > g.high)
+            bad = ~g.allows(column)
             if np.any(bad):
                 value = float(column[np.argmax(bad)])
                 raise GainError(
-                    f"{self.name}.{g.name}: {value:g} is outside its bounds [{g.low:g}, {g.high:g}]"
+                    f"{self.name}.{g.name}: {value:g} is outside its bounds {g.bounds_text}"
                 )
 
     def columns(self, matrix: np.ndarray) -> dict[str, np.ndarray]:
