@@ -34,11 +34,12 @@ from gaintune.console import (
     show_kernel_compiles,
     user_errors,
 )
+from gaintune.gain_files import load_gains_file, refuse_other_controller
 from gaintune.sim.controllers import parse_assignments
 from gaintune.sim.errors import InputError
 from gaintune.sim.objective import ObjectiveWeights
 from gaintune.sim.runtime import configure_process
-from gaintune.sim.scenario import Scenario, load_yaml
+from gaintune.sim.scenario import Scenario
 
 app = typer.Typer(
     add_completion=False,
@@ -52,31 +53,6 @@ def start() -> None:
     """Controller-gain tuning for robot manipulators."""
     configure_process()  # the program starts here: one BLAS thread, the kernel cache
     show_kernel_compiles()
-
-
-def refuse_other_controller(file_controller: str | None, controller: str) -> None:
-    """A gains file that names its controller runs only that controller."""
-    if file_controller is not None and file_controller != controller:
-        raise InputError(f"--gains: the file holds {file_controller} gains, not {controller} gains")
-
-
-def load_gains_file(
-    path: Path, joint: str | None
-) -> tuple[str | None, dict[str, float], list[Scenario], ObjectiveWeights]:
-    """(controller, gains, embedded scenarios, weights) of a best-gain or a plain gains file."""
-    from gaintune.tuner.best_gains import read_best_gains, read_gains
-
-    document = load_yaml(path)
-    if isinstance(document, dict) and "format_version" in document:
-        best = read_best_gains(path)
-        return (
-            best.controller,
-            best.joint_gains(joint),
-            list(best.scenarios.values()),
-            best.weights,
-        )
-    controller, gains = read_gains(path, joint)
-    return controller, gains, [], ObjectiveWeights()
 
 
 def sample_with_joints(result: Any) -> dict[str, Any]:

@@ -154,3 +154,15 @@ def tuning_progress(target: Console) -> Progress:
         console=target,
         transient=False,
     )
+
+
+def margins_table(title: str, report: dict[str, dict[str, Any]], first: str = "scenario") -> Table:
+    from gaintune.report.tables import MARGIN_HEADERS, margin_cells
+
+    table = Table(title=title)
+    table.add_column(first)
+    for header in MARGIN_HEADERS:
+        table.add_column(header, justify="right")
+    for name, entry in report.items():
+        table.add_row(name, *margin_cells(entry))
+    return table

@@ -35,7 +35,7 @@ def _controller_gains(
     controller: str, gains: Path | None, assignments: list[str] | None, scenario: Scenario
 ) -> tuple[str, dict[str, float]]:
     """The gains that run on the robot: the declared defaults, a file's, and --set."""
-    from gaintune.cli import load_gains_file, refuse_other_controller
+    from gaintune.gain_files import load_gains_file, refuse_other_controller
     from gaintune.sim.controllers import get_controller, parse_assignments
 
     spec = get_controller(controller)

@@ -8,10 +8,9 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
-from rich.table import Table
 
 from gaintune.choices import CONTROLLER_NAMES
-from gaintune.console import console, err_console, user_errors
+from gaintune.console import console, err_console, margins_table, user_errors
 from gaintune.sim.errors import InputError
 
 
@@ -30,7 +29,7 @@ def robustness(
 ) -> None:
     """Delay margin, gain margins, inertia and payload tolerance, noise floor and gain
     sensitivity of one gain set, per scenario."""
-    from gaintune.cli import load_gains_file
+    from gaintune.gain_files import load_gains_file
     from gaintune.sim.scenario import load_scenario
     from gaintune.tuner.robustness import scenario_robustness
 
@@ -81,15 +80,3 @@ def measured_as(path: Path) -> tuple[list[str] | None, Any]:
         raise InputError(f"{path}: robustness.survival: {e}") from None
     tuned = document.get("tuned")
     return (list(tuned) if isinstance(tuned, list) else None), survival
-
-
-def margins_table(title: str, report: dict[str, dict[str, Any]], first: str = "scenario") -> Table:
-    from gaintune.report.tables import MARGIN_HEADERS, margin_cells
-
-    table = Table(title=title)
-    table.add_column(first)
-    for header in MARGIN_HEADERS:
-        table.add_column(header, justify="right")
-    for name, entry in report.items():
-        table.add_row(name, *margin_cells(entry))
-    return table

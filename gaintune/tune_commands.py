@@ -332,7 +332,7 @@ def batch(
 
 
 def print_summary(study: str, results: dict[str, Any]) -> None:
-    from gaintune.robustness_commands import margins_table
+    from gaintune.console import margins_table
 
     first = next(iter(results.values()))
     for name in first.scenario_metrics:
