@@ -147,6 +147,10 @@ def plot_sensitivity(controller: str, report: dict[str, dict[str, Any]], path: s
             ]
             points.sort()
             ax.plot(*zip(*points, strict=True), marker="o", lw=1.2, label=gain)
+        missing = unsimulated(entry)
+        if missing:  # say which points are absent rather than draw a line without them
+            note = "outside the gain's bounds, not simulated: " + ", ".join(missing)
+            ax.text(0.02, 0.02, note, transform=ax.transAxes, fontsize=7, va="bottom")
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("gain scale factor")
@@ -156,6 +160,17 @@ def plot_sensitivity(controller: str, report: dict[str, dict[str, Any]], path: s
         ax.legend(fontsize=8)
     fig.tight_layout()
     return _save(fig, path, 110)
+
+
+def unsimulated(entry: dict[str, Any]) -> list[str]:
+    """The sensitivity points a scenario's report leaves out (`tuner.robustness`: a scaled
+    gain outside the controller's bounds is not simulated), as "c1 x2"."""
+    return [
+        f"{gain} {factor}"
+        for gain, factors in entry["sensitivity"].items()
+        for factor, value in factors.items()
+        if value is None
+    ]
 
 
 def save_fit_plot(result: FitResult, path: str | Path) -> Path:

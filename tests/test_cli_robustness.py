@@ -82,3 +82,30 @@ def test_bad_input_exits_2_with_one_line(
     assert main(args) == 2
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err
+
+
+def test_the_sensitivity_figure_names_the_points_it_could_not_simulate(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A tuned gain near its upper bound has no x2 point (it would leave the bounds): the
+    figure says so instead of drawing the line without it."""
+    from matplotlib.figure import Figure
+
+    from gaintune import plots
+
+    entry = {
+        "nominal": {"objective": 2.0},
+        "sensitivity": {
+            "c1": {"x0.5": {"objective": 3.0}, "x2": None},
+            "k": {"x0.5": {"objective": 2.5}, "x2": {"objective": 2.2}},
+        },
+    }
+    assert plots.unsimulated(entry) == ["c1 x2"]
+    drawn: list[Figure] = []
+    save = plots._save
+    monkeypatch.setattr(
+        plots, "_save", lambda fig, path, dpi=110: drawn.append(fig) or save(fig, path, dpi)
+    )
+    plots.plot_sensitivity("dosmc", {"step": entry}, tmp_path / "s.png")
+    texts = [text.get_text() for ax in drawn[0].axes for text in ax.texts]
+    assert texts == ["outside the gain's bounds, not simulated: c1 x2"]

@@ -322,7 +322,7 @@ def sensitivity(
         for factor in SENSITIVITY_FACTORS:
             scaled = row.copy()
             scaled[i] = row[i] * factor
-            if gain.low <= scaled[i] <= gain.high:
+            if gain.allows(scaled[i]):
                 cases.append((gain.name, f"x{factor:g}", scaled))
     table: dict[str, dict[str, dict[str, float | None] | None]] = {
         g.name: {f"x{factor:g}": None for factor in SENSITIVITY_FACTORS}
