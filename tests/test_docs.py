@@ -21,7 +21,7 @@ import sys
 import tempfile
 import tomllib
 from collections.abc import Iterator
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -35,10 +35,12 @@ from markdown.extensions.toc import slugify
 from gaintune.cli import app, main
 from gaintune.sim.controllers import CONTROLLERS
 from gaintune.tuner.optimizers import OPTIMIZERS
+from gaintune.tuner.study import SHIPPED_STUDIES
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 PAGES = [ROOT / "README.md", *sorted(DOCS.rglob("*.md"))]
+SHIPPED = SHIPPED_STUDIES.resolve()  # what `gaintune studies --copy-to` copies
 BASH_BLOCK = re.compile(r"^```bash\n(.*?)^```$", re.MULTILINE | re.DOTALL)
 
 # The commands that are only parsed, by program (and gaintune subcommand), and why they
@@ -86,6 +88,9 @@ class Command:
     cwd: Path
     env: dict[str, str] = field(default_factory=dict)
     text: str = ""  # the line as shown, continuations joined
+    # a `cd` into a copy that `gaintune studies --copy-to` made: the shipped folder it is
+    # a copy of (the copy exists only where the commands are run)
+    copy_of: Path | None = None
 
     @property
     def key(self) -> tuple[str, str | None]:
@@ -106,6 +111,7 @@ def commands_of(path: Path) -> list[Command]:
     for block in BASH_BLOCK.finditer(text):
         first_line = text.count("\n", 0, block.start(1)) + 1
         cwd = ROOT
+        copies: dict[Path, Path] = {}
         logical, start = "", first_line
         for offset, raw in enumerate(block.group(1).splitlines()):
             if not logical:
@@ -123,9 +129,15 @@ def commands_of(path: Path) -> list[Command]:
             if not words:
                 continue
             command = Command(str(path.relative_to(ROOT)), start, tuple(words), cwd, env, shown)
-            found.append(command)
+            if words[:2] == ["gaintune", "studies"] and "--copy-to" in words:
+                copies[(cwd / words[words.index("--copy-to") + 1]).resolve()] = SHIPPED
             if words[0] == "cd":
                 cwd = (cwd / words[1]).resolve()
+                for copy, shipped in copies.items():
+                    if cwd.is_relative_to(copy):
+                        cwd = shipped / cwd.relative_to(copy)
+                        command = replace(command, copy_of=cwd)
+            found.append(command)
     return found
 
 
@@ -339,7 +351,7 @@ def check(command: Command, capsys: pytest.CaptureFixture[str], service: Service
     if program == "gaintune":
         check_gaintune(command, capsys)
     elif program == "cd":
-        assert command.cwd.joinpath(command.argv[1]).is_dir(), str(command)
+        assert (command.copy_of or command.cwd.joinpath(command.argv[1])).is_dir(), str(command)
     elif program in ("export", "source"):
         check_shell(command)
     elif program == "curl":
@@ -520,12 +532,13 @@ def test_the_readme_tour_runs(tmp_path: Path, capsys: pytest.CaptureFixture[str]
 @pytest.mark.slow
 @pytest.mark.timeout(1800)
 def test_the_identification_example_runs(tmp_path: Path) -> None:
-    """docs/identification.md's worked example, exactly as shown, on a copy of its folder
-    (its step 3 writes scenarios/calibrated.yaml, which the repository ships)."""
-    example = (ROOT / "studies" / "examples" / "identify").resolve()  # `cd` resolves the link
+    """docs/identification.md's worked example, exactly as shown, on a copy of its folder,
+    as the page makes one (`gaintune studies --copy-to`: its step 3 writes
+    scenarios/calibrated.yaml, which the package ships)."""
+    example = SHIPPED / "examples" / "identify"
     shutil.copytree(example, tmp_path / "identify")
     shown = commands_of(DOCS / "identification.md")
-    start = next(i for i, c in enumerate(shown) if c.argv == ("cd", "studies/examples/identify"))
+    start = next(i for i, c in enumerate(shown) if c.copy_of == example)
     steps = [shown[start]]
     for command in shown[start + 1 :]:
         if command.argv[0] == "cd" or command.cwd != example:
