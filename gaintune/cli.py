@@ -227,6 +227,7 @@ app.command()(remote_commands.wait)
 app.command()(remote_commands.download)
 app.command()(warmup_commands.warmup)
 app.command()(studies_commands.studies)
+app.add_typer(service_commands.db_app, name="db")
 
 
 def main(argv: list[str] | None = None) -> int:

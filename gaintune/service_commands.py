@@ -145,7 +145,7 @@ def serve(
     if workers < 0:
         raise typer.BadParameter("must be >= 0", param_hint="--workers")
     configure_logging()
-    upgrade_schema(settings.database_url)
+    log.info("database schema at revision %s", upgrade_schema(settings.database_url))
     supervisor = Supervisor(workers, settings_env(settings))
     supervisor.start()
     log.info(
@@ -163,7 +163,7 @@ def serve(
     try:
         server = DrainingServer(
             uvicorn.Config(
-                create_app(settings, migrate=False, worker_restarts=lambda: supervisor.restarts),
+                create_app(settings, worker_restarts=lambda: supervisor.restarts),
                 host=host,
                 port=port,
                 log_level="warning",
@@ -210,6 +210,23 @@ def parse_duration(text: str) -> dt.timedelta:
     if unit not in DURATION_UNITS_S or not math.isfinite(value) or value < 0:
         raise InputError(f"--older-than: {text!r} is not an age such as 30d, 12h, 90m or 45s")
     return dt.timedelta(seconds=value * DURATION_UNITS_S[unit])
+
+
+db_app = typer.Typer(help="The service's database.", no_args_is_help=True)
+
+
+@db_app.command("upgrade")
+def db_upgrade(
+    db: Annotated[str | None, typer.Option(help="SQLAlchemy URL (default: SQLite file)")] = None,
+    data_dir: Annotated[Path | None, typer.Option(help="data directory (SQLite file)")] = None,
+) -> None:
+    """Create the database or bring it to this version's schema (Alembic migrations,
+    idempotent). `gaintune serve` and `gaintune worker` run it at their start; the app
+    itself never migrates."""
+    from gaintune.api.db import upgrade_schema
+
+    settings = service_settings(db, data_dir)
+    console.print(f"database schema at revision {upgrade_schema(settings.database_url)}")
 
 
 def prune(

@@ -9,6 +9,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import httpx
 
@@ -95,3 +96,13 @@ def start_server(
         time.sleep(0.2)
     server.stop()
     raise RuntimeError(f"gaintune serve did not answer within {timeout_s:.0f} s")
+
+
+def migrated_app(settings: Any) -> Any:
+    """The service's app in-process on a database brought to the current schema first, as
+    `gaintune db upgrade` (or `gaintune serve`'s start) does."""
+    from gaintune.api.db import upgrade_schema
+    from gaintune.api.main import create_app
+
+    upgrade_schema(settings.database_url)
+    return create_app(settings)

@@ -36,6 +36,7 @@ from gaintune.cli import app, main
 from gaintune.sim.controllers import CONTROLLERS
 from gaintune.tuner.optimizers import OPTIMIZERS
 from gaintune.tuner.study import SHIPPED_STUDIES
+from tests.server import migrated_app
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -309,12 +310,11 @@ NEEDS_A_RESULT = ("/result", "/gains.yaml", "/responses", "/ros2_control.yaml")
 def service(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Service]:
     from fastapi.testclient import TestClient
 
-    from gaintune.api.main import create_app
     from gaintune.api.settings import Settings
 
     data = tmp_path_factory.mktemp("docs-service")
     settings = Settings(data_dir=data, db_url=f"sqlite:///{data / 'jobs.sqlite'}")
-    with TestClient(create_app(settings)) as client:
+    with TestClient(migrated_app(settings)) as client:
         job = {"controller": "pid", "study": "examples/quick", "iterations": 1, "particles": 4}
         answer = client.post("/jobs", json=job)
         assert answer.status_code == 201, answer.text

@@ -93,10 +93,11 @@ class Database:
         self.engine.dispose()
 
 
-def upgrade_schema(url: str) -> None:
-    """Bring the schema to the newest Alembic revision (idempotent)."""
+def upgrade_schema(url: str) -> str:
+    """Bring the schema to the newest Alembic revision (idempotent); returns it."""
     from alembic import command
     from alembic.config import Config
+    from alembic.script import ScriptDirectory
 
     ensure_sqlite_folder(url)
     config = Config()
@@ -104,3 +105,4 @@ def upgrade_schema(url: str) -> None:
     config.set_main_option("sqlalchemy.url", url.replace("%", "%%"))
     config.attributes["configure_logger"] = False
     command.upgrade(config, "head")
+    return str(ScriptDirectory.from_config(config).get_current_head())

@@ -16,7 +16,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
 from gaintune.api import dashboard, docs
-from gaintune.api.db import Database, StorageError, upgrade_schema
+from gaintune.api.db import Database, StorageError
 from gaintune.api.headers import SecurityHeaders
 from gaintune.api.limits import RateLimit
 from gaintune.api.observability import RequestContext, make_registry
@@ -100,13 +100,12 @@ async def _no_receive() -> Message:
 def create_app(
     settings: Settings | None = None,
     *,
-    migrate: bool = True,
     worker_restarts: Callable[[], int] | None = None,
 ) -> FastAPI:
-    """The app; `worker_restarts` reports the supervisor's replaced workers in /metrics."""
+    """The app on a database whose schema is current (`gaintune db upgrade`, which
+    `gaintune serve` runs at its start); `worker_restarts` reports the supervisor's
+    replaced workers in /metrics."""
     settings = settings or Settings()
-    if migrate:
-        upgrade_schema(settings.database_url)
     app = FastAPI(
         title="gaintune",
         version=_version(),

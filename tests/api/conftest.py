@@ -14,10 +14,9 @@ import pytest
 from fastapi.testclient import TestClient
 
 from gaintune.api.db import Database, upgrade_schema
-from gaintune.api.main import create_app
 from gaintune.api.settings import Settings
 from gaintune.api.store import JobStore
-from tests.server import ServerProcess
+from tests.server import ServerProcess, migrated_app
 
 POSTGRES_ADMIN = os.environ.get(
     "GAINTUNE_TEST_POSTGRES", "postgresql+psycopg://127.0.0.1:5432/test"
@@ -77,7 +76,7 @@ def settings(tmp_path: Path) -> Settings:
 
 @pytest.fixture
 def client(settings: Settings) -> Iterator[TestClient]:
-    with TestClient(create_app(settings), raise_server_exceptions=False) as c:
+    with TestClient(migrated_app(settings), raise_server_exceptions=False) as c:
         yield c
 
 

@@ -17,7 +17,6 @@ import pytest
 import yaml
 from fastapi.testclient import TestClient
 
-from gaintune.api.main import create_app
 from gaintune.api.schemas import WeightsOverride
 from gaintune.api.settings import Settings
 from gaintune.api.worker import Worker
@@ -25,6 +24,7 @@ from gaintune.sim.actuators import actuator
 from gaintune.sim.objective import ObjectiveWeights
 from gaintune.sim.runner import simulate
 from gaintune.sim.scenario import scenario_from_mapping
+from tests.server import migrated_app
 
 ROOT = Path(__file__).resolve().parents[2]
 STEP = {"name": "step", "duration_s": 0.4, "reference": {"kind": "step", "amplitude_rad": 0.2}}
@@ -282,7 +282,7 @@ def test_pages_hold_no_data_so_a_protected_service_shows_nothing_without_the_tok
         api_token="s3cret",
         protect_reads=True,
     )
-    with TestClient(create_app(settings)) as c:
+    with TestClient(migrated_app(settings)) as c:
         job_id = c.post("/jobs", json=PID_JOB, headers={"Authorization": "Bearer s3cret"}).json()[
             "id"
         ]

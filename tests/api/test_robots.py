@@ -16,7 +16,7 @@ from gaintune.api.store import JobStore
 from gaintune.api.worker import Worker
 from tests.api.conftest import wait_for
 from tests.robots.two_link import TwoLink
-from tests.server import start_server
+from tests.server import migrated_app, start_server
 from tests.test_urdf import HOSTILE
 
 ARM = TwoLink()
@@ -117,10 +117,9 @@ def test_a_job_on_an_uploaded_robot_is_tuned_by_a_worker(
 
 
 def test_the_upload_needs_the_token_when_one_is_set(settings: Settings) -> None:
-    from gaintune.api.main import create_app
 
     guarded = settings.model_copy(update={"api_token": "s3cret"})
-    with TestClient(create_app(guarded)) as c:
+    with TestClient(migrated_app(guarded)) as c:
         assert c.post("/robots", content=ARM.urdf().encode(), headers=XML).status_code == 401
         ok = c.post(
             "/robots",

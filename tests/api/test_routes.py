@@ -14,10 +14,10 @@ import pytest
 import yaml
 from fastapi.testclient import TestClient
 
-from gaintune.api.main import create_app
 from gaintune.api.routes.jobs import MAX_OFFSET
 from gaintune.api.settings import Settings
 from gaintune.api.worker import Worker
+from tests.server import migrated_app
 
 TINY_JOB = {
     "controller": "pid",
@@ -162,7 +162,7 @@ def test_unknown_jobs_malformed_json_and_oversized_bodies(client: TestClient) ->
 def test_a_token_guards_mutations_and_optionally_reads(tmp_path: Path) -> None:
     url = f"sqlite:///{tmp_path / 'jobs.sqlite'}"
     settings = Settings(data_dir=tmp_path, db_url=url, api_token="s3cret")
-    with TestClient(create_app(settings)) as c:
+    with TestClient(migrated_app(settings)) as c:
         refused = c.post("/jobs", json=TINY_JOB)
         assert refused.status_code == 401
         # the answer says how to send the token, under the variable's name
@@ -175,7 +175,7 @@ def test_a_token_guards_mutations_and_optionally_reads(tmp_path: Path) -> None:
         job_id = c.post("/jobs", json=TINY_JOB, headers=right).json()["id"]
         assert c.get(f"/jobs/{job_id}").status_code == 200  # reads open by default
     guarded = Settings(data_dir=tmp_path, db_url=url, api_token="s3cret", protect_reads=True)
-    with TestClient(create_app(guarded)) as c:
+    with TestClient(migrated_app(guarded)) as c:
         assert c.get(f"/jobs/{job_id}").status_code == 401
         assert c.get(f"/jobs/{job_id[:6]}").status_code == 401  # no probing ids by prefix
         assert c.get(f"/jobs/{job_id}", headers=right).status_code == 200
@@ -302,7 +302,7 @@ def test_a_client_beyond_its_request_rate_gets_429_with_retry_after(tmp_path: Pa
     limited = Settings(
         data_dir=tmp_path, db_url=f"sqlite:///{tmp_path / 'j.sqlite'}", rate_limit_per_minute=5
     )
-    app = create_app(limited)
+    app = migrated_app(limited)
     with TestClient(app, client=("10.0.0.1", 5000)) as c:
         assert all(c.get("/controllers").status_code == 200 for _ in range(5))
         refused = c.get("/controllers")
@@ -320,7 +320,7 @@ def test_a_client_at_its_job_quota_gets_429_until_one_is_done(tmp_path: Path) ->
     quota = Settings(
         data_dir=tmp_path, db_url=f"sqlite:///{tmp_path / 'j.sqlite'}", max_queued_jobs=2
     )
-    with TestClient(create_app(quota)) as c:
+    with TestClient(migrated_app(quota)) as c:
         key = {"Idempotency-Key": "first"}
         first = c.post("/jobs", json=TINY_JOB, headers=key).json()["id"]
         c.post("/jobs", json=TINY_JOB)
@@ -336,7 +336,7 @@ def test_a_job_past_its_wall_clock_cap_fails_with_its_best_so_far(tmp_path: Path
     capped = Settings(
         data_dir=tmp_path, db_url=f"sqlite:///{tmp_path / 'j.sqlite'}", max_job_seconds=60
     )
-    with TestClient(create_app(capped)) as c:
+    with TestClient(migrated_app(capped)) as c:
         job_id = c.post("/jobs", json={**TINY_JOB, "iterations": 50}).json()["id"]
 
         def clock() -> float:  # still until the first iteration is saved, then past the cap

@@ -6,6 +6,7 @@ import threading
 import time
 import types
 import uuid
+from pathlib import Path
 
 import pytest
 
@@ -259,3 +260,29 @@ def test_a_job_is_found_by_its_id_or_a_prefix_only_it_has(
         store.resolve("abcd_%")  # no LIKE wildcards: not an id's characters at all
     with pytest.raises(InputError, match=f"^job_id: 'abc' is too short.*{MIN_ID_PREFIX}"):
         store.resolve("abc")
+
+
+def test_gaintune_db_upgrade_creates_the_schema_and_the_app_factory_does_not(
+    tmp_path: Path,
+) -> None:
+    """Migrations run by `gaintune db upgrade` (and serve's start), never by create_app."""
+    import sqlalchemy as sa
+
+    from gaintune.api.main import create_app
+    from gaintune.api.settings import Settings
+    from gaintune.cli import main
+
+    def tables(url: str) -> set[str]:
+        engine = sa.create_engine(url)
+        try:
+            return set(sa.inspect(engine).get_table_names())
+        finally:
+            engine.dispose()
+
+    upgraded = f"sqlite:///{tmp_path / 'upgraded.sqlite'}"
+    assert main(["db", "upgrade", "--db", upgraded]) == 0
+    assert main(["db", "upgrade", "--db", upgraded]) == 0  # idempotent
+    assert {"jobs", "robots", "alembic_version"} <= tables(upgraded)
+    untouched = f"sqlite:///{tmp_path / 'untouched.sqlite'}"
+    create_app(Settings(db_url=untouched, data_dir=tmp_path))
+    assert tables(untouched) == set()

@@ -42,7 +42,7 @@ from gaintune.tuner.space import search_space
 from gaintune.tuner.spec import TuneSpec
 from gaintune.tuner.study import StudyError, study_from_mapping
 from gaintune.tuner.tuning import TuneResult, run_tuning
-from tests.server import free_port
+from tests.server import free_port, migrated_app
 
 ROOT = Path(__file__).resolve().parents[2]
 NOISY_STEP = {
@@ -389,7 +389,6 @@ def test_a_lost_scheduler_fails_the_attempt_and_the_queue_resumes_the_job(
     pytest.importorskip("distributed")
     from fastapi.testclient import TestClient
 
-    from gaintune.api.main import create_app
     from gaintune.api.schemas import JobCreate
     from gaintune.api.settings import Settings
     from gaintune.api.specs import build_spec
@@ -415,7 +414,7 @@ def test_a_lost_scheduler_fails_the_attempt_and_the_queue_resumes_the_job(
         "robustness": False,
     }
     try:
-        with TestClient(create_app(settings)) as api:
+        with TestClient(migrated_app(settings)) as api:
             job_id = api.post("/jobs", json=body).json()["id"]
             worker = Worker(settings, "test-worker")
             attempt = threading.Thread(target=worker.run_one)
@@ -448,7 +447,6 @@ def test_a_scheduler_that_never_answers_fails_the_job_once_its_attempts_are_spen
     pytest.importorskip("distributed")
     from fastapi.testclient import TestClient
 
-    from gaintune.api.main import create_app
     from gaintune.api.settings import Settings
     from gaintune.api.worker import Worker
 
@@ -462,7 +460,7 @@ def test_a_scheduler_that_never_answers_fails_the_job_once_its_attempts_are_spen
         max_attempts=2,
     )
     body = {"controller": "pid", "scenarios": [SINE], "iterations": 2, "particles": 4}
-    with TestClient(create_app(settings)) as api:
+    with TestClient(migrated_app(settings)) as api:
         job_id = api.post("/jobs", json=body).json()["id"]
         worker = Worker(settings, "test-worker")
         assert worker.run_one()
