@@ -15,7 +15,7 @@ import datetime as dt
 import hashlib
 import json
 import uuid
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -84,8 +84,11 @@ def _claimable(now: dt.datetime) -> ColumnElement[bool]:
 
 
 class JobStore:
-    def __init__(self, db: Database) -> None:
-        self.db = db
+    """`clock` gives the time leases and job stamps are read against (naive UTC): a test
+    advances a fake one instead of sleeping past a lease."""
+
+    def __init__(self, db: Database, clock: Callable[[], dt.datetime] = utcnow) -> None:
+        self.db, self.clock = db, clock
 
     # -- the API side -------------------------------------------------------------------
 
@@ -117,7 +120,7 @@ class JobStore:
             controller=controller,
             optimizer=optimizer,
             request=request,
-            created_at=utcnow(),
+            created_at=self.clock(),
             attempts=0,
             cancel_requested=False,
             iteration=0,
@@ -247,7 +250,7 @@ class JobStore:
             dropped = s.execute(
                 update(Job)
                 .where(Job.id == job_id, Job.state == JobState.QUEUED)
-                .values(state=JobState.CANCELLED, finished_at=utcnow())
+                .values(state=JobState.CANCELLED, finished_at=self.clock())
             )
             if dropped.rowcount == 0:  # type: ignore[attr-defined]  # claimed meanwhile
                 s.execute(update(Job).where(Job.id == job_id).values(cancel_requested=True))
@@ -298,7 +301,7 @@ class JobStore:
 
     def prune(self, older_than: dt.timedelta) -> int:
         """Delete the jobs that finished more than `older_than` ago; returns how many."""
-        cutoff = utcnow() - older_than
+        cutoff = self.clock() - older_than
         with self.db.session() as s:
             removed = s.execute(
                 delete(Job).where(Job.state.in_(FINISHED), Job.finished_at < cutoff)
@@ -309,7 +312,7 @@ class JobStore:
 
     def claim(self, worker: str, lease_s: float, max_attempts: int) -> Job | None:
         """Take the oldest queued job, or one whose worker's lease expired."""
-        now = utcnow()
+        now = self.clock()
         self._end_unowned(now, max_attempts)
         with self.db.session() as s:
             pick = select(Job.id).where(_claimable(now)).order_by(Job.created_at).limit(1)
@@ -370,7 +373,7 @@ class JobStore:
 
     def heartbeat(self, job_id: str, worker: str, lease_s: float) -> bool:
         """Renew the lease; True if a cancel was requested. Raises LeaseLostError."""
-        expires = utcnow() + dt.timedelta(seconds=lease_s)
+        expires = self.clock() + dt.timedelta(seconds=lease_s)
         with self.db.session() as s:
             renewed = s.execute(
                 update(Job).where(self._owned(job_id, worker)).values(lease_expires_at=expires)
@@ -400,7 +403,7 @@ class JobStore:
             job.iteration = progress.iteration
             job.best_objective = progress.best_objective
             job.checkpoint = progress.checkpoint
-            job.lease_expires_at = utcnow() + dt.timedelta(seconds=lease_s)
+            job.lease_expires_at = self.clock() + dt.timedelta(seconds=lease_s)
 
     def load_checkpoint(self, job_id: str) -> bytes | None:
         with self.db.session() as s:
@@ -424,7 +427,7 @@ class JobStore:
                     result=result,
                     gains_yaml=gains_yaml,
                     error=error,
-                    finished_at=utcnow(),
+                    finished_at=self.clock(),
                     lease_owner=None,
                     lease_expires_at=None,
                 )

@@ -2,8 +2,8 @@
 
 from __future__ import annotations
 
+import datetime as dt
 import threading
-import time
 import types
 import uuid
 from pathlib import Path
@@ -67,11 +67,28 @@ def test_concurrent_claims_never_share_a_job(store: JobStore) -> None:
     assert sorted(claimed) == sorted(ids)  # each exactly once
 
 
+class FakeClock:
+    """The store's clock, moved by the test: a lease expires when the test says so."""
+
+    def __init__(self) -> None:
+        self.now = dt.datetime(2026, 1, 1, 12, 0, 0)
+
+    def __call__(self) -> dt.datetime:
+        return self.now
+
+    def advance(self, seconds: float) -> None:
+        self.now += dt.timedelta(seconds=seconds)
+
+
 def test_an_expired_lease_is_taken_over_and_the_old_worker_locked_out(store: JobStore) -> None:
+    clock = FakeClock()
+    store = JobStore(store.db, clock)
     (job_id,) = submit(store)
     assert store.claim("old", 0.2, 3) is not None
     store.save_progress(job_id, "old", 0.2, progress(1))
-    time.sleep(0.3)
+    clock.advance(0.1)
+    assert store.claim("new", 30, 3) is None  # still the old worker's
+    clock.advance(0.2)  # its lease, renewed at the progress, has now expired
     taken = store.claim("new", 30, 3)
     assert taken is not None and taken.id == job_id and taken.attempts == 2
     assert store.load_checkpoint(job_id) == b"state"  # the new worker resumes from it
@@ -87,10 +104,12 @@ def test_an_expired_lease_is_taken_over_and_the_old_worker_locked_out(store: Job
 
 
 def test_a_job_that_keeps_losing_its_worker_fails_with_the_reason(store: JobStore) -> None:
+    clock = FakeClock()
+    store = JobStore(store.db, clock)
     (job_id,) = submit(store)
     for attempt in range(2):
         assert store.claim(f"w{attempt}", 0.05, 2) is not None
-        time.sleep(0.1)
+        clock.advance(0.1)
     assert store.claim("w-last", 30, 2) is None
     job = store.get(job_id)
     assert job.state == JobState.FAILED and "lost 2 times" in (job.error or "")
