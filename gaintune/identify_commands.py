@@ -12,6 +12,7 @@ import typer
 
 from gaintune.choices import CONTROLLER_NAMES
 from gaintune.console import console, err_console, user_errors
+from gaintune.ident import ROBOT_CONTROLLER
 from gaintune.sim.errors import InputError
 from gaintune.sim.scenario import Scenario
 
@@ -107,7 +108,7 @@ def excite(
         tuple[float, float], typer.Option(help="LOW HIGH: the band to excite (Hz)")
     ] = (0.5, 5.0),
     duration_s: Annotated[float, typer.Option(help="length of the plan")] = 8.0,
-    controller: ControllerOption = "pid",
+    controller: ControllerOption = ROBOT_CONTROLLER,
     gains: GainsOption = None,
     set_: SetOption = None,
     seed: Annotated[int, typer.Option(help="the random steps' seed")] = 0,
@@ -163,7 +164,7 @@ def identify(
             help="comma-separated: coulomb, viscous, inertia_scale, payload_mass, delay, actuator"
         ),
     ] = "coulomb,viscous,inertia_scale",
-    controller: ControllerOption = "pid",
+    controller: ControllerOption = ROBOT_CONTROLLER,
     gains: GainsOption = None,
     set_: SetOption = None,
     out: Annotated[Path | None, typer.Option(help="calibrated scenario YAML to write")] = None,
@@ -180,6 +181,7 @@ def identify(
     recorded one. A log of the applied torque `tau`: the joint's inverse dynamics are
     fitted to it (no controller involved). Nothing is written when the log is unusable
     or the fit does not converge (exit code 2)."""
+    from gaintune.ident.fit import METHODS
     from gaintune.ident.fit import identify as run_identify
     from gaintune.ident.log import TorqueLog, read_log
     from gaintune.ident.regression import TorqueFit, identify_torque
@@ -187,8 +189,8 @@ def identify(
     from gaintune.tuner.best_gains import dump_yaml
 
     with user_errors():
-        if method not in ("least_squares", "cmaes"):
-            raise InputError(f"--method: {method!r} is not least_squares or cmaes")
+        if method not in METHODS:
+            raise InputError(f"--method: {method!r} is not {' or '.join(METHODS)}")
         base = load_scenario(scenario)
         name, values = _controller_gains(controller, gains, set_, base)
         recorded = read_log(log, base.step_s)

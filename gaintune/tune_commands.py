@@ -29,6 +29,7 @@ from gaintune.choices import (
 from gaintune.console import console, err_console, metrics_table, tuning_progress, user_errors
 from gaintune.options import ItersAlias, either_spelling
 from gaintune.sim.errors import InputError
+from gaintune.tuner.best_gains import NATIVE, ROS2_CONTROL
 
 INTERRUPTED_EXIT = 130
 DaskOption = Annotated[
@@ -377,7 +378,7 @@ def constraint_cell(report: dict[str, Any] | None) -> str:
 
 def export(
     gains: Annotated[Path, typer.Argument(help="a best-gain YAML written by gaintune")],
-    format_: Annotated[str, typer.Option("--format", help=EXPORT_FORMAT_NAMES)] = "native",
+    format_: Annotated[str, typer.Option("--format", help=EXPORT_FORMAT_NAMES)] = NATIVE,
     out: Annotated[Path | None, typer.Option(help="write here instead of stdout")] = None,
     node: Annotated[
         str, typer.Option(help=f"with --format ros2_control: {ROS2_NODE_NAMES}")
@@ -388,26 +389,23 @@ def export(
 ) -> None:
     """Convert a best-gain YAML: ros2_control parameters (PID), or the native form."""
     from gaintune.tuner.best_gains import EXPORT_FORMATS, ExportError, dump_yaml, read_best_gains
-    from gaintune.tuner.ros2_control import ros2_control_document
+    from gaintune.tuner.ros2_control import APPROXIMATE, ros2_control_document
 
     with user_errors():
         if format_ not in EXPORT_FORMATS:
             raise InputError(f"--format: {format_!r}; use {EXPORT_FORMAT_NAMES}")
         best = read_best_gains(gains)
         document = best.document
-        if format_ == "ros2_control":
+        if format_ == ROS2_CONTROL:
             try:
                 document = ros2_control_document(best, node, ros_distro)
             except ExportError as e:
                 if str(e).startswith(("--node", "--ros-distro", "gains:", "scenarios:")):
                     raise
                 err_console.print(f"[yellow]note:[/] {e}; writing the native YAML")
-            if best.controller == "pid":
+            if best.controller in APPROXIMATE:
                 err_console.print(
-                    "[yellow]note:[/] pid's law (a filtered derivative, friction feedforward) "
-                    "is not control_toolbox's; tune ros2_pid for gains that run on the robot "
-                    "exactly as simulated",
-                    soft_wrap=True,
+                    f"[yellow]note:[/] {APPROXIMATE[best.controller]}", soft_wrap=True
                 )
     text = dump_yaml(document)
     if out is None:

@@ -12,7 +12,7 @@ from gaintune.sim.errors import InputError
 from gaintune.sim.runner import check_scenario
 from gaintune.sim.scenario import load_yaml
 from gaintune.tuner.budget import FORMULA, job_cost
-from gaintune.tuner.optimizers import get_optimizer
+from gaintune.tuner.optimizers import DEFAULT_OPTIMIZER, get_optimizer
 from gaintune.tuner.spec import TuneSpec
 from gaintune.tuner.study import study_from_mapping
 
@@ -54,7 +54,7 @@ def build_spec(request: JobCreate, studies_dir: Path, robots: RobotStore | None 
     """The TuneSpec a request describes; InputError naming the field if it is invalid.
     `robots` resolves a request's uploaded robot."""
     if request.options:
-        engine = get_optimizer(request.optimizer or "pso")
+        engine = get_optimizer(request.optimizer or DEFAULT_OPTIMIZER)
         unknown = sorted(set(request.options) - set(engine.OPTIONS))
         if unknown:
             raise InputError(

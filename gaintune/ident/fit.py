@@ -40,6 +40,7 @@ from gaintune.sim.scenario import (
 )
 
 Method = Literal["least_squares", "cmaes"]
+METHODS: tuple[Method, ...] = ("least_squares", "cmaes")  # `identify --method`
 MIN_R_SQUARED = 0.9
 Z95 = 1.959963984540054
 

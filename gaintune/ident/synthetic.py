@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gaintune.ident import ROBOT_CONTROLLER
 from gaintune.ident.excitation import plan_scenario
 from gaintune.ident.log import RobotLog, TorqueLog
 from gaintune.sim.controllers import parse_assignments
@@ -93,7 +94,7 @@ def main() -> None:
     parser.add_argument("truth", type=Path)
     parser.add_argument("plan", type=Path)
     parser.add_argument("out", type=Path)
-    parser.add_argument("--controller", default="pid")
+    parser.add_argument("--controller", default=ROBOT_CONTROLLER)
     parser.add_argument("--set", dest="assignments", action="append", default=[])
     parser.add_argument("--snr-db", type=float, default=PAPER_POSITION_SNR_DB)
     parser.add_argument("--seed", type=int, default=0)

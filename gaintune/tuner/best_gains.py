@@ -206,7 +206,8 @@ def best_gains_of(document: Any, path: str) -> BestGains:
 
 
 # what `gaintune export --format` writes: the best-gain YAML itself, or ros2_control's
-EXPORT_FORMATS = ("native", "ros2_control")
+NATIVE, ROS2_CONTROL = "native", "ros2_control"
+EXPORT_FORMATS = (NATIVE, ROS2_CONTROL)
 
 
 # -- plain gain files ----------------------------------------------------------------

@@ -21,6 +21,13 @@ from gaintune.sim.scenario import Scenario
 from gaintune.tuner.best_gains import BestGains, ExportError
 
 ROS2_NODES = ("joint_trajectory_controller", "pid_controller")
+# the controllers whose gains have control_toolbox parameters: its own law, and our PID,
+# whose export is an approximation the user is told about
+ROS2_CONTROLLERS = ("ros2_pid", "pid")
+APPROXIMATE = {
+    "pid": "pid's law (a filtered derivative, friction feedforward) is not control_toolbox's; "
+    "tune ros2_pid for gains that run on the robot exactly as simulated"
+}
 ROS_DISTROS = ("jazzy", "kilted", "humble")
 CONTROLLER_TYPES = {
     "joint_trajectory_controller": "joint_trajectory_controller/JointTrajectoryController",
@@ -41,7 +48,7 @@ def ros2_control_document(
     control_toolbox's name, and u_clamp is the joint's command limit in the scenarios
     the gains were scored on. `pid` gains (this project's PID: a filtered derivative and
     friction feedforward) map to p, i, d and the integral clamp only."""
-    if best.controller not in ("pid", "ros2_pid"):
+    if best.controller not in ROS2_CONTROLLERS:
         raise ExportError(
             f"ros2_control has no standard parameters for {best.controller.upper()} gains; "
             "use the native YAML"
@@ -50,7 +57,7 @@ def ros2_control_document(
         raise ExportError(f"--node: {node!r}; use {' or '.join(ROS2_NODES)}")
     if distro not in ROS_DISTROS:
         raise ExportError(f"--ros-distro: {distro!r}; use {', '.join(ROS_DISTROS)}")
-    if distro == "humble" and (best.controller == "ros2_pid" or node == "pid_controller"):
+    if distro == "humble" and (best.controller not in APPROXIMATE or node == "pid_controller"):
         raise ExportError(
             "--ros-distro humble: its control_toolbox PID has no output clamp and no "
             "anti-windup strategy, and it has no pid_controller; export ros2_pid gains for "
@@ -85,7 +92,7 @@ def ros2_control_document(
 
 def _gains(best: BestGains, joint: str, distro: str) -> dict[str, Any]:
     g = best.gains[joint]
-    if best.controller == "pid":
+    if best.controller in APPROXIMATE:
         return legacy_pid_parameters(g, distro)
     return ros2_pid_parameters(g, command_limits(best.scenarios.values()).get(joint))
 

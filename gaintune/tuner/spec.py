@@ -17,6 +17,7 @@ from gaintune.sim.robot import moving_joint_names
 from gaintune.sim.scenario import Scenario
 from gaintune.tuner.constraints import Constraint
 from gaintune.tuner.executor import ExecutorConfig
+from gaintune.tuner.optimizers import DEFAULT_OPTIMIZER
 from gaintune.tuner.robustness import Survival
 from gaintune.tuner.space import GainOverride
 
@@ -29,7 +30,7 @@ class TuneSpec:
 
     controller: str
     scenarios: tuple[Scenario, ...]
-    optimizer: str = "pso"
+    optimizer: str = DEFAULT_OPTIMIZER
     options: Mapping[str, Any] = field(default_factory=dict)
     particles: int = 16
     iterations: int = 10

@@ -55,7 +55,7 @@ from gaintune.sim.scenario import (
 from gaintune.tuner.constraints import Bound, constraint_list
 from gaintune.tuner.executor import DEFAULT_CHUNK_STEPS, SCHEDULER_ADDRESS, ExecutorConfig
 from gaintune.tuner.matrix import MAX_MATRIX, Vary, expand, matrix_size
-from gaintune.tuner.optimizers import OPTIMIZERS
+from gaintune.tuner.optimizers import DEFAULT_OPTIMIZER, OPTIMIZERS
 from gaintune.tuner.robustness import Survival
 from gaintune.tuner.space import GainOverride
 from gaintune.tuner.spec import TuneSpec
@@ -100,7 +100,7 @@ class ExecutorSpec(_Strict):
 
 
 class OptimizerSpec(_Strict):
-    name: str = "pso"
+    name: str = DEFAULT_OPTIMIZER
     particles: Annotated[int, Field(ge=1, le=10_000)] = 16
     iterations: Annotated[int, Field(ge=1, le=100_000)] = 10
     options: dict[str, Any] = Field(default_factory=dict)

@@ -23,7 +23,7 @@ from gaintune.api.schemas import (
 from gaintune.api.specs import build_spec, check_budget
 from gaintune.api.step_responses import DEFAULT_MAX_POINTS, job_responses
 from gaintune.tuner.best_gains import ExportError, dump_yaml, parse_best_gains
-from gaintune.tuner.ros2_control import ros2_control_document
+from gaintune.tuner.ros2_control import ROS2_CONTROLLERS, ros2_control_document
 from gaintune.tuner.tuning import IterationRecord
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
@@ -179,7 +179,7 @@ def download_ros2_control(
     PID jobs only; `ros2_pid` gains under control_toolbox's names."""
     job, _, text = _finished_job(store, job_id)
     best = parse_best_gains(text, f"job {job_id}: gains.yaml")
-    if best.controller not in ("pid", "ros2_pid"):
+    if best.controller not in ROS2_CONTROLLERS:
         raise HTTPException(
             status.HTTP_409_CONFLICT,
             detail=f"controller: ros2_control has no standard parameters for "

@@ -14,6 +14,8 @@ _REGISTRY: dict[str, tuple[str, str]] = {
     "nsga2": ("gaintune.tuner.optimizers.optuna_engines", "NsgaII"),
 }
 OPTIMIZERS = tuple(_REGISTRY)
+# what a study, a job or a run that names no optimiser uses
+DEFAULT_OPTIMIZER = "pso"
 
 
 def get_optimizer(name: str) -> type[Optimizer]:
@@ -27,4 +29,11 @@ def get_optimizer(name: str) -> type[Optimizer]:
     return engine
 
 
-__all__ = ["OPTIMIZERS", "Optimizer", "OptimizerError", "get_optimizer", "iteration_seed"]
+__all__ = [
+    "DEFAULT_OPTIMIZER",
+    "OPTIMIZERS",
+    "Optimizer",
+    "OptimizerError",
+    "get_optimizer",
+    "iteration_seed",
+]
