@@ -99,22 +99,7 @@ def _regressors(
 
 def identify_torque(base: Scenario, log: TorqueLog, fit: Sequence[str]) -> TorqueFit:
     """Fit the named parameters of `base` to a torque log; the others keep the base's."""
-    if base.mode != "joint":
-        raise FitError("mode: identification fits one joint (mode: joint)")
-    for name in fit:
-        if name in ("delay", "actuator"):
-            raise FitError(
-                f"--fit {name}: a torque log cannot determine it (it acts on the command, "
-                "and the log holds the applied torque); fit it from a log of the reference r"
-            )
-        if name not in TORQUE_PARAMETERS:
-            raise FitError(
-                f"--fit: unknown parameter {name!r}; from a torque log: "
-                f"{', '.join(TORQUE_PARAMETERS)}"
-            )
-    if not fit:
-        raise FitError("--fit: name at least one parameter")
-    names = [n for n in TORQUE_PARAMETERS if n in fit]
+    names = _fitted_names(base, fit)
     columns, g0, used = _regressors(base, log)
     coulomb, viscous = simulated_friction(base)
     known = {
@@ -143,19 +128,7 @@ def identify_torque(base: Scenario, log: TorqueLog, fit: Sequence[str]) -> Torqu
             f"fit: did not converge: the fitted model explains R^2 = {r_squared:.3g} < "
             f"{MIN_R_SQUARED} of the torque; check the base scenario, or fit more parameters"
         )
-    xtx = x.T @ x
-    if np.linalg.cond(xtx) > 1e14:
-        raise FitError("fit: the log does not determine the parameters apart; excite more")
-    sigma = np.sqrt(np.diag(np.linalg.inv(xtx)) * ss_res / max(y.size - len(names), 1))
-    fitted = {
-        n: FittedValue(
-            value=float(v),
-            ci95_low=float(v - Z95 * s),
-            ci95_high=float(v + Z95 * s),
-            unit=TORQUE_PARAMETERS[n],
-        )
-        for n, v, s in zip(names, theta, sigma, strict=True)
-    }
+    fitted = _intervals(names, theta, x, ss_res)
     values = {**known, **{n: float(v) for n, v in zip(names, theta, strict=True)}}
     fitted_scenario = _with_values(base, values)
     predicted = np.full(log.samples, np.nan)
@@ -171,6 +144,47 @@ def identify_torque(base: Scenario, log: TorqueLog, fit: Sequence[str]) -> Torqu
     )
     calibrated = calibrated_scenario(base, fitted_scenario, fitted, record)
     return TorqueFit(calibrated, fitted, rms, r_squared, predicted, log, int(used.sum()))
+
+
+def _fitted_names(base: Scenario, fit: Sequence[str]) -> list[str]:
+    """The parameters to fit, in TORQUE_PARAMETERS' order; one a torque log cannot
+    determine, or an unknown one, is refused naming it."""
+    if base.mode != "joint":
+        raise FitError("mode: identification fits one joint (mode: joint)")
+    for name in fit:
+        if name in ("delay", "actuator"):
+            raise FitError(
+                f"--fit {name}: a torque log cannot determine it (it acts on the command, "
+                "and the log holds the applied torque); fit it from a log of the reference r"
+            )
+        if name not in TORQUE_PARAMETERS:
+            raise FitError(
+                f"--fit: unknown parameter {name!r}; from a torque log: "
+                f"{', '.join(TORQUE_PARAMETERS)}"
+            )
+    if not fit:
+        raise FitError("--fit: name at least one parameter")
+    return [n for n in TORQUE_PARAMETERS if n in fit]
+
+
+def _intervals(
+    names: list[str], theta: np.ndarray, x: np.ndarray, ss_res: float
+) -> dict[str, FittedValue]:
+    """The fitted values with 95 % intervals from the regressors' normal matrix (white
+    residuals assumed); a log whose regressors are nearly collinear is refused."""
+    xtx = x.T @ x
+    if np.linalg.cond(xtx) > 1e14:
+        raise FitError("fit: the log does not determine the parameters apart; excite more")
+    sigma = np.sqrt(np.diag(np.linalg.inv(xtx)) * ss_res / max(x.shape[0] - len(names), 1))
+    return {
+        n: FittedValue(
+            value=float(v),
+            ci95_low=float(v - Z95 * s),
+            ci95_high=float(v + Z95 * s),
+            unit=TORQUE_PARAMETERS[n],
+        )
+        for n, v, s in zip(names, theta, sigma, strict=True)
+    }
 
 
 def _with_values(base: Scenario, values: dict[str, float]) -> Scenario:

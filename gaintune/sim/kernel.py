@@ -93,6 +93,10 @@ start_chunk: Any = None  # bound per controller (`make_joint_kernel`)
 control_chunk: Any = None
 
 
+# Longer than 60 lines on purpose: the compiled loop nest (chunks, control steps, physics
+# sub-steps, lanes) is one function so that numba sees every lane loop at once and LLVM
+# vectorises each; its stages are already the inlined calls (`sense_chunk`,
+# `control_chunk`, `sim.physics`), and what is left is the order they run in.
 def _joint_kernel(
     params: np.ndarray,
     state: np.ndarray,

@@ -67,33 +67,9 @@ def plant_inputs(
     t = np.arange(n) * h
     specs = [sc.references.get(name, sc.reference) for name in names]
     relative = [signals.reference_signal(spec, t) for spec in specs]
-    references = tuple(
-        signals.Reference(
-            r.position + home_rad[j],
-            r.velocity,
-            r.acceleration,
-            [(a, b, lo + home_rad[j], hi + home_rad[j]) for a, b, lo, hi in r.edges],
-        )
-        for j, r in enumerate(relative)
-    )
-    joints = len(names)
-    noise_q, noise_v = np.zeros((joints, n)), np.zeros((joints, n))
-    if sc.noise is not None:
-        noise_q, noise_v = signals.measurement_noise(
-            sc.noise.seed,
-            sc.noise.position_snr_db,
-            sc.noise.velocity_snr_db,
-            [r.position for r in relative],
-            n,
-        )
+    references = tuple(_absolute(r, home_rad[j]) for j, r in enumerate(relative))
+    noise_q, noise_v = _noise(sc, relative, n)
     focus = list(names).index(robot.joint_name(sc.robot, sc.joint))
-    external = np.zeros((joints, n * substeps))
-    if sc.external_disturbance is not None:
-        d = sc.external_disturbance
-        t_phys = np.arange(n * substeps) * (h / substeps)
-        external[focus] = signals.external_disturbance(
-            t_phys, d.sine_nm, d.triangle_nm, d.offset_nm, d.t0_s, d.t1_s
-        )
     drives = np.array(
         [
             robot.joint_drive(
@@ -102,7 +78,7 @@ def plant_inputs(
             for i in indices
         ],
         dtype=float,
-    ).reshape(joints, 3)
+    ).reshape(len(names), 3)
     coulomb, viscous = drives[:, 0], drives[:, 1]
     fraction = sc.friction.feedforward_fraction
     coefficients = actuator(sc.actuator, h / substeps)
@@ -117,7 +93,7 @@ def plant_inputs(
         + np.array([spec.offset_rad for spec in specs]),
         noise_q=noise_q,
         noise_v=noise_v,
-        external_nm=external,
+        external_nm=_external_torques(sc, len(names), focus),
         coulomb_nm=coulomb,
         viscous_nm_s=viscous,
         ff_coulomb_nm=fraction * coulomb,
@@ -131,6 +107,46 @@ def plant_inputs(
         delay_steps=sc.control_delay_steps,
         focus=focus,
     )
+
+
+def _absolute(reference: signals.Reference, home_rad: float) -> signals.Reference:
+    """A reference relative to home, as absolute joint angles."""
+    return signals.Reference(
+        reference.position + home_rad,
+        reference.velocity,
+        reference.acceleration,
+        [(a, b, lo + home_rad, hi + home_rad) for a, b, lo, hi in reference.edges],
+    )
+
+
+def _noise(
+    sc: Scenario, relative: list[signals.Reference], n: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The position and velocity noise of every moving joint, (J, N) each (zeros without
+    a noise spec), scaled to each joint's own reference."""
+    if sc.noise is None:
+        return np.zeros((len(relative), n)), np.zeros((len(relative), n))
+    return signals.measurement_noise(
+        sc.noise.seed,
+        sc.noise.position_snr_db,
+        sc.noise.velocity_snr_db,
+        [r.position for r in relative],
+        n,
+    )
+
+
+def _external_torques(sc: Scenario, joints: int, focus: int) -> np.ndarray:
+    """The external disturbance on the physics grid, (J, N x substeps): on the scenario's
+    own joint only."""
+    n, substeps = sc.n_steps, sc.physics_substeps
+    external = np.zeros((joints, n * substeps))
+    if sc.external_disturbance is not None:
+        d = sc.external_disturbance
+        t_phys = np.arange(n * substeps) * (sc.step_s / substeps)
+        external[focus] = signals.external_disturbance(
+            t_phys, d.sine_nm, d.triangle_nm, d.offset_nm, d.t0_s, d.t1_s
+        )
+    return external
 
 
 def _command_limit_divisor(sc: Scenario, dc_gain: float) -> float:

@@ -165,6 +165,19 @@ def simulate(
     return finish(scenario, spec, matrix, inputs, run, weights)
 
 
+def _recordings(run: LaneRun, j: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Joint j's recorded error and torque of the recorded samples, NaN after a sample's
+    failure step (nothing after a failure is a measurement), or (None, None)."""
+    if run.error_rad is None or run.torque_nm is None:
+        return None, None
+    error, torque = run.error_rad[j].copy(), run.torque_nm[j].copy()
+    for row, sample in enumerate(run.recorded):
+        if run.fail_step[sample] >= 0:
+            error[row, run.fail_step[sample] + 1 :] = np.nan
+            torque[row, run.fail_step[sample] + 1 :] = np.nan
+    return error, torque
+
+
 def finish(
     scenario: Scenario,
     spec: ControllerSpec,
@@ -198,13 +211,7 @@ def finish(
         objective = scenario_objective(
             metrics, success, fail_time, scenario.duration_s, bool(reference.edges), weights
         )
-        error = torque = None
-        if run.error_rad is not None and run.torque_nm is not None:
-            error, torque = run.error_rad[j].copy(), run.torque_nm[j].copy()
-            for row, sample in enumerate(run.recorded):  # nothing after the failure
-                if run.fail_step[sample] >= 0:
-                    error[row, run.fail_step[sample] + 1 :] = np.nan
-                    torque[row, run.fail_step[sample] + 1 :] = np.nan
+        error, torque = _recordings(run, j)
         per_joint[name] = SimResult(
             spec.name,
             scenario,
