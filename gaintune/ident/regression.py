@@ -10,11 +10,15 @@ D0 and G0 are the model's inertia and gravity (the scenario's URDF), s its inert
 m a point mass at the payload frame with d1 and g1 its unit-mass inertia and gravity
 torque (exact: D and G are linear in a point mass), f_c and f_v the Coulomb and viscous
 friction. The angle is smoothed by a Savitzky-Golay filter (zero phase) over about
-20 ms and differenced; samples where the joint is nearly at rest are left out (there the friction
-is whatever holds it, eq. (27) does not apply). `scipy.optimize.lsq_linear` keeps the
-values physical (s > 0, the rest >= 0); the 95 % intervals are 1.96 sigma of the
-regression (s^2 (X^T X)^-1, white residuals assumed). The delay and the actuator act on
-the command, which such a log does not hold: fit those from a reference log.
+20 ms and differenced, then every regressor column and the torque pass through the same
+zero-phase low-pass (10 Hz, `both_sides_filter`): the same filter on both sides keeps the
+equation, and the acceleration's noise, which would bias the inertia scale low, is cut
+(`benchmarks/torque_bias.py` measures what remains). Samples where the joint is nearly at
+rest are left out (there the friction is whatever holds it, eq. (27) does not apply).
+`scipy.optimize.lsq_linear` keeps the values physical (s > 0, the rest >= 0); the 95 %
+intervals are 1.96 sigma of the regression (s^2 (X^T X)^-1, white residuals assumed).
+The delay and the actuator act on the command, which such a log does not hold: fit those
+from a reference log.
 """
 
 from __future__ import annotations
@@ -22,10 +26,11 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy.optimize import lsq_linear
-from scipy.signal import savgol_filter
+from scipy.signal import butter, savgol_filter, sosfiltfilt
 
 from gaintune.ident.fit import (
     MIN_R_SQUARED,
@@ -49,6 +54,7 @@ TORQUE_PARAMETERS = {
 }
 DERIVATIVE_WINDOW_S = 0.02
 AT_REST_RAD_S = 0.01  # below this speed a sample is left out
+BOTH_SIDES_CUTOFF_HZ = 10.0  # above the band `gaintune excite` plans (0.5-5 Hz by default)
 
 
 @dataclass(frozen=True)
@@ -94,7 +100,18 @@ def _regressors(
         "coulomb": np.sign(qd),
         "viscous": qd,
     }
-    return columns, g0, used
+    smooth = both_sides_filter(h)
+    return {name: smooth(column) for name, column in columns.items()}, g0, used
+
+
+def both_sides_filter(step_s: float) -> Any:
+    """The zero-phase low-pass applied to every regressor column and to the torque alike:
+    the equation stays linear in the parameters (the same filter on both sides), while
+    the acceleration's noise, which grows as frequency squared, is cut above the band a
+    plan excites; without it that noise in a regressor biases its parameter (the inertia
+    scale) towards zero."""
+    sos = butter(4, BOTH_SIDES_CUTOFF_HZ, fs=1.0 / step_s, output="sos")
+    return lambda signal: sosfiltfilt(sos, signal)
 
 
 def identify_torque(base: Scenario, log: TorqueLog, fit: Sequence[str]) -> TorqueFit:
@@ -108,7 +125,8 @@ def identify_torque(base: Scenario, log: TorqueLog, fit: Sequence[str]) -> Torqu
         "coulomb": coulomb,
         "viscous": viscous,
     }
-    target = log.torque_nm - g0
+    smooth = both_sides_filter(base.step_s)
+    target = smooth(log.torque_nm) - smooth(g0)
     for name, value in known.items():
         if name not in names:
             target = target - value * columns[name]
@@ -121,7 +139,7 @@ def identify_torque(base: Scenario, log: TorqueLog, fit: Sequence[str]) -> Torqu
     theta = solution.x
     residual = y - x @ theta
     ss_res = float(residual @ residual)
-    torque = log.torque_nm[used]
+    torque = smooth(log.torque_nm)[used]  # the torque as the regression sees it
     r_squared = r_squared_of(ss_res, torque)
     if not r_squared >= MIN_R_SQUARED:
         raise FitError(
