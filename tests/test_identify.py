@@ -428,3 +428,20 @@ def test_a_calibrated_scenario_finds_its_robot_after_its_folder_moved(
     expected = robots / "arm.urdf" if urdf_written == "absolute" else moved / "arm.urdf"
     assert Path(again.robot.urdf) == expected.resolve() and expected.is_file()
     assert document["calibration"]["log"] == "log.csv"  # relative: it moved along
+
+
+def test_a_noisy_torque_log_does_not_bias_the_inertia_low(base: Scenario) -> None:
+    """At 70 dB of position noise the twice-differenced angle is mostly noise above the
+    band: unfiltered, the regression put the inertia scale 40 % low; with the same
+    low-pass on both sides it lands within 3 % (`benchmarks/torque_bias.py`)."""
+    from gaintune.ident.regression import identify_torque
+    from gaintune.ident.synthetic import synthetic_torque_log
+
+    ideal = base.replace(actuator="ideal")
+    truth, hidden = _truth(ideal, np.random.default_rng(21))
+    truth = truth.replace(control_delay_steps=0)
+    plan = make_plan(ideal, "multisine", 0.2, BAND_HZ, 6.0, "pid", ROBOT_GAINS)
+    log = synthetic_torque_log(truth, plan.reference_rad, "pid", ROBOT_GAINS, snr_db=70.0)
+    fit = identify_torque(ideal, log, TORQUE_FIT)
+    assert fit.fitted["inertia_scale"].value == pytest.approx(hidden["inertia_scale"], rel=0.03)
+    assert fit.fitted["payload_mass"].value == pytest.approx(hidden["payload_mass"], rel=0.03)
