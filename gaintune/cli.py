@@ -17,6 +17,7 @@ import numpy as np
 import typer
 
 from gaintune import (
+    batch_commands,
     identify_commands,
     remote_commands,
     report_commands,
@@ -87,48 +88,83 @@ def simulate(
     With a best-gain file and no --scenario, re-simulates every scenario the file was
     scored on: the metrics reproduce those written in the file.
     """
+    with user_errors():
+        scenarios, names, runs = _simulation_runs(
+            scenario, controller, gains, set_, plot is not None
+        )
+    _print_metrics(scenarios, names, runs, scenario_given=scenario is not None, as_json=as_json)
+    if plot is not None:
+        from gaintune.plots import plot_arm, plot_responses
+
+        for i, (name, results) in enumerate(runs.items()):
+            target = plot if i == 0 else plot.with_name(f"{plot.stem}_{name}{plot.suffix}")
+            out = (plot_arm if results[0].joints else plot_responses)(results, target)
+            (err_console if as_json else console).print(f"plot written to {out}")
+
+
+def _simulation_runs(
+    scenario: Path | None,
+    controller: list[str] | None,
+    gains: Path | None,
+    set_: list[str] | None,
+    record: bool,
+) -> tuple[list[Scenario], list[str], dict[str, list[Any]]]:
+    """`simulate`'s scenarios, controller names and results (by scenario name, one per
+    controller in order); InputError for a combination of options that names none."""
     from gaintune.sim.controllers import CONTROLLERS
     from gaintune.sim.runner import simulate as run
     from gaintune.sim.scenario import load_scenario
 
-    with user_errors():
-        scenarios = [load_scenario(scenario)] if scenario is not None else []
-        joint = str(scenarios[0].joint) if scenarios else None
-        overrides = parse_assignments(set_ or [])
-        file_controller: str | None = None
-        file_gains: dict[str, float] = {}
-        embedded: list[Scenario] = []
-        weights = ObjectiveWeights()
-        if gains is not None:
-            file_controller, file_gains, embedded, weights = load_gains_file(gains, joint)
-        scenarios = scenarios or embedded
-        if not scenarios:
-            raise InputError("--scenario: give a scenario file (or a best-gain file with --gains)")
-        names = controller or ([file_controller] if file_controller else [])
-        names = list(CONTROLLERS) if names == ["all"] else names
-        if not names:
-            raise InputError("--controller: give a controller name or 'all'")
-        if (gains is not None or overrides) and len(names) != 1:
-            raise InputError("--gains/--set: give exactly one --controller")
-        refuse_other_controller(file_controller, names[0])
-        runs = {
-            sc.name: [
-                run(
-                    sc,
-                    name,
-                    {**file_gains, **overrides},
-                    record=plot is not None,
-                    weights=weights,
-                )
-                for name in names
-            ]
-            for sc in scenarios
-        }
+    scenarios = [load_scenario(scenario)] if scenario is not None else []
+    joint = str(scenarios[0].joint) if scenarios else None
+    overrides = parse_assignments(set_ or [])
+    file_controller: str | None = None
+    file_gains: dict[str, float] = {}
+    embedded: list[Scenario] = []
+    weights = ObjectiveWeights()
+    if gains is not None:
+        file_controller, file_gains, embedded, weights = load_gains_file(gains, joint)
+    scenarios = scenarios or embedded
+    if not scenarios:
+        raise InputError("--scenario: give a scenario file (or a best-gain file with --gains)")
+    names = controller or ([file_controller] if file_controller else [])
+    names = list(CONTROLLERS) if names == ["all"] else names
+    if not names:
+        raise InputError("--controller: give a controller name or 'all'")
+    if (gains is not None or overrides) and len(names) != 1:
+        raise InputError("--gains/--set: give exactly one --controller")
+    refuse_other_controller(file_controller, names[0])
+    runs = {
+        sc.name: [
+            run(
+                sc,
+                name,
+                {**file_gains, **overrides},
+                record=record,
+                weights=weights,
+            )
+            for name in names
+        ]
+        for sc in scenarios
+    }
+    return scenarios, names, runs
+
+
+def _print_metrics(
+    scenarios: list[Scenario],
+    names: list[str],
+    runs: dict[str, list[Any]],
+    *,
+    scenario_given: bool,
+    as_json: bool,
+) -> None:
+    """`simulate`'s metrics: JSON (one controller's alone; one scenario's alone when
+    --scenario named it), or a table per scenario and one per arm result's joints."""
     by_scenario = {
         sc: {r.controller: sample_with_joints(r) for r in results} for sc, results in runs.items()
     }
     if as_json:
-        if scenario is not None:
+        if scenario_given:
             rows = by_scenario[scenarios[0].name]
             print(json.dumps(rows[names[0]] if len(names) == 1 else rows, indent=2))
         else:
@@ -139,26 +175,19 @@ def simulate(
                     indent=2,
                 )
             )
-    else:
-        for sc in scenarios:
-            console.print(metrics_table(f"{sc.name} ({sc.duration_s:g} s)", by_scenario[sc.name]))
-            for result in runs[sc.name]:
-                if result.joints:
-                    rows = {n: j.sample() for n, j in result.joints.items()}
-                    console.print(
-                        metrics_table(
-                            f"{sc.name}: {result.controller}, every joint",
-                            rows,
-                            first_column="joint",
-                        )
+        return
+    for sc in scenarios:
+        console.print(metrics_table(f"{sc.name} ({sc.duration_s:g} s)", by_scenario[sc.name]))
+        for result in runs[sc.name]:
+            if result.joints:
+                rows = {n: j.sample() for n, j in result.joints.items()}
+                console.print(
+                    metrics_table(
+                        f"{sc.name}: {result.controller}, every joint",
+                        rows,
+                        first_column="joint",
                     )
-    if plot is not None:
-        from gaintune.plots import plot_arm, plot_responses
-
-        for i, (name, results) in enumerate(runs.items()):
-            target = plot if i == 0 else plot.with_name(f"{plot.stem}_{name}{plot.suffix}")
-            out = (plot_arm if results[0].joints else plot_responses)(results, target)
-            (err_console if as_json else console).print(f"plot written to {out}")
+                )
 
 
 def read_recording(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -212,7 +241,7 @@ def metrics(
 
 
 app.command()(tune_commands.tune)
-app.command()(tune_commands.batch)
+app.command()(batch_commands.batch)
 app.command()(tune_commands.export)
 app.command()(report_commands.report)
 app.command()(service_commands.serve)

@@ -18,6 +18,7 @@ from gaintune.sim.scenario import Scenario
 
 if TYPE_CHECKING:
     from gaintune.ident.fit import FitResult, Method
+    from gaintune.ident.regression import TorqueFit
 
 ControllerOption = Annotated[
     str, typer.Option(help=f"the controller that runs on the robot: {CONTROLLER_NAMES}")
@@ -184,9 +185,8 @@ def identify(
     from gaintune.ident.fit import METHODS
     from gaintune.ident.fit import identify as run_identify
     from gaintune.ident.log import TorqueLog, read_log
-    from gaintune.ident.regression import TorqueFit, identify_torque
+    from gaintune.ident.regression import identify_torque
     from gaintune.sim.scenario import load_scenario
-    from gaintune.tuner.best_gains import dump_yaml
 
     with user_errors():
         if method not in METHODS:
@@ -223,6 +223,23 @@ def identify(
                 f"{result.rms_residual_rad:.3g} rad, R^2 of the tracking error "
                 f"{result.r_squared:.6f}"
             )
+    _show_fit(result, summary, log, scenario, out=out, plot=plot)
+
+
+def _show_fit(
+    result: FitResult | TorqueFit,
+    summary: str,
+    log: Path,
+    scenario: Path,
+    *,
+    out: Path | None,
+    plot: Path | None,
+) -> None:
+    """`identify`'s summary and fitted values, then the calibrated scenario (`--out`) and
+    the plot of recorded against simulated (`--plot`) if asked for."""
+    from gaintune.ident.regression import TorqueFit
+    from gaintune.tuner.best_gains import dump_yaml
+
     console.print(f"{log}: {summary}", soft_wrap=True, highlight=False)
     for key, value in result.fitted.items():
         console.print(

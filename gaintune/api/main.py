@@ -1,4 +1,5 @@
-"""The FastAPI application: routers, error translation, body size cap.
+"""The FastAPI application: routers, body size cap, middleware (the error translation is
+`api.error_handlers`).
 
 Every error a client can cause becomes a 4xx whose `detail` names the field; the
 routes are plain `def` functions, so FastAPI runs them in its thread pool and the event
@@ -11,28 +12,21 @@ import contextlib
 from collections.abc import Awaitable, Callable, MutableMapping
 from typing import Any
 
-from fastapi import FastAPI, Request, status
-from fastapi.exceptions import RequestValidationError
+from fastapi import FastAPI, status
 from fastapi.responses import JSONResponse
+from prometheus_client import Histogram
 
 from gaintune.api import dashboard, docs
-from gaintune.api.db import Database, StorageError
+from gaintune.api.db import Database
+from gaintune.api.error_handlers import add_exception_handlers
 from gaintune.api.headers import SecurityHeaders
 from gaintune.api.limits import RateLimit
 from gaintune.api.observability import RequestContext, make_registry
-from gaintune.api.robots import RobotInUseError, RobotNotFoundError, RobotQuotaError, RobotStore
+from gaintune.api.robots import RobotStore
 from gaintune.api.routes import catalogue, health, jobs, robots
 from gaintune.api.settings import Settings
 from gaintune.api.step_responses import ResponseCache
-from gaintune.api.store import (
-    AmbiguousJobIdError,
-    IdempotencyConflictError,
-    JobNotFoundError,
-    JobStateError,
-    JobStore,
-    QuotaExceededError,
-)
-from gaintune.sim.errors import InputError
+from gaintune.api.store import JobStore
 
 Scope = MutableMapping[str, Any]
 Message = MutableMapping[str, Any]
@@ -125,65 +119,14 @@ def create_app(
     app.include_router(health.router)
     dashboard.mount(app)
     docs.mount(app)
+    add_exception_handlers(app)
+    _add_middleware(app, settings, latency)
+    return app
 
-    @app.exception_handler(RequestValidationError)
-    async def request_error(request: Request, exc: RequestValidationError) -> JSONResponse:
-        # Not FastAPI's default: that echoes the input, and a NaN in it cannot be JSON.
-        detail = [
-            {
-                "field": ".".join(str(p) for p in e["loc"] if p != "body") or "body",
-                "msg": e["msg"],
-                "type": e["type"],
-            }
-            for e in exc.errors()
-        ]
-        return JSONResponse({"detail": detail}, status_code=status.HTTP_422_UNPROCESSABLE_CONTENT)
 
-    @app.exception_handler(InputError)
-    async def input_error(request: Request, exc: InputError) -> JSONResponse:
-        return JSONResponse({"detail": str(exc)}, status_code=status.HTTP_422_UNPROCESSABLE_CONTENT)
-
-    # the store's refusals, translated here once for every route
-    @app.exception_handler(JobNotFoundError)
-    async def not_found(request: Request, exc: JobNotFoundError) -> JSONResponse:
-        return JSONResponse({"detail": f"job_id: {exc}"}, status_code=status.HTTP_404_NOT_FOUND)
-
-    @app.exception_handler(AmbiguousJobIdError)
-    async def ambiguous(request: Request, exc: AmbiguousJobIdError) -> JSONResponse:
-        return JSONResponse({"detail": str(exc)}, status_code=status.HTTP_400_BAD_REQUEST)
-
-    @app.exception_handler(RobotNotFoundError)
-    async def robot_not_found(request: Request, exc: RobotNotFoundError) -> JSONResponse:
-        return JSONResponse({"detail": f"robot_id: {exc}"}, status_code=status.HTTP_404_NOT_FOUND)
-
-    @app.exception_handler(JobStateError)
-    async def wrong_state(request: Request, exc: JobStateError) -> JSONResponse:
-        return JSONResponse({"detail": str(exc)}, status_code=status.HTTP_409_CONFLICT)
-
-    @app.exception_handler(IdempotencyConflictError)
-    async def key_reused(request: Request, exc: IdempotencyConflictError) -> JSONResponse:
-        return JSONResponse({"detail": str(exc)}, status_code=status.HTTP_409_CONFLICT)
-
-    @app.exception_handler(RobotInUseError)
-    async def robot_in_use(request: Request, exc: RobotInUseError) -> JSONResponse:
-        return JSONResponse({"detail": str(exc)}, status_code=status.HTTP_409_CONFLICT)
-
-    @app.exception_handler(QuotaExceededError)
-    @app.exception_handler(RobotQuotaError)
-    async def over_quota(request: Request, exc: Exception) -> JSONResponse:
-        return JSONResponse(
-            {"detail": str(exc)},
-            status_code=status.HTTP_429_TOO_MANY_REQUESTS,
-            headers={"Retry-After": "30"},
-        )
-
-    @app.exception_handler(StorageError)
-    async def storage_error(request: Request, exc: StorageError) -> JSONResponse:
-        return JSONResponse(
-            {"detail": "the database is unavailable; try again"},
-            status_code=status.HTTP_503_SERVICE_UNAVAILABLE,
-        )
-
+def _add_middleware(app: FastAPI, settings: Settings, latency: Histogram) -> None:
+    """The body size cap, the rate limit, the security headers and the request context,
+    added innermost first."""
     app.add_middleware(
         BodySizeLimit,
         limit=settings.max_body_bytes,
@@ -192,7 +135,6 @@ def create_app(
     app.add_middleware(RateLimit, per_minute=settings.rate_limit_per_minute)
     app.add_middleware(SecurityHeaders)  # on every answer, a 413 and a 429 too
     app.add_middleware(RequestContext, latency=latency)  # outermost: sees every answer
-    return app
 
 
 def _version() -> str:

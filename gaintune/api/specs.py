@@ -53,6 +53,29 @@ def robot_of(name: str, robots: RobotStore | None) -> str | dict[str, str]:
 def build_spec(request: JobCreate, studies_dir: Path, robots: RobotStore | None = None) -> TuneSpec:
     """The TuneSpec a request describes; InputError naming the field if it is invalid.
     `robots` resolves a request's uploaded robot."""
+    _check_options(request)
+    data, source, base = _study_data(request, studies_dir, robots)
+    _apply_overrides(data, request)
+    study = study_from_mapping(data, source, base)
+    for i, defined in enumerate(study.scenarios):
+        try:
+            check_scenario(defined)
+        except InputError as e:
+            raise InputError(f"scenarios.{i}: {e}") from None
+    spec = study.tune_spec(
+        request.controller,
+        optimizer=request.optimizer,
+        iterations=request.iterations,
+        particles=request.particles,
+        seed=request.seed,
+    )
+    if request.options is not None and request.optimizer is None:
+        spec = TuneSpec(**{**spec.__dict__, "options": request.options})
+    return spec
+
+
+def _check_options(request: JobCreate) -> None:
+    """The request's optimiser options are ones its optimiser has, and not `storage`."""
     if request.options:
         engine = get_optimizer(request.optimizer or DEFAULT_OPTIMIZER)
         unknown = sorted(set(request.options) - set(engine.OPTIONS))
@@ -65,6 +88,13 @@ def build_spec(request: JobCreate, studies_dir: Path, robots: RobotStore | None 
         raise InputError(
             "options.storage: not allowed through the API (the service stores every job itself)"
         )
+
+
+def _study_data(
+    request: JobCreate, studies_dir: Path, robots: RobotStore | None
+) -> tuple[dict[str, Any], str, Path]:
+    """The study mapping the request starts from (its study file, or its inline
+    scenarios), with its robot and controller; and where it came from (source, folder)."""
     if request.study is not None:
         path = study_path(request.study, studies_dir)
         data: dict[str, Any] = dict(load_yaml(path))
@@ -75,6 +105,12 @@ def build_spec(request: JobCreate, studies_dir: Path, robots: RobotStore | None 
     if request.robot is not None:
         data["robot"] = robot_of(request.robot, robots)
     data["controllers"] = [request.controller]
+    return data, source, base
+
+
+def _apply_overrides(data: dict[str, Any], request: JobCreate) -> None:
+    """Write the request's objective, constraints, validation, search space and
+    optimiser over the study's, in `data`."""
     if request.weights is not None or request.aggregate is not None:
         objective = dict(data.get("objective") or {})
         if request.weights is not None:
@@ -105,22 +141,6 @@ def build_spec(request: JobCreate, studies_dir: Path, robots: RobotStore | None 
             "name": request.optimizer,
             "options": request.options,
         }
-    study = study_from_mapping(data, source, base)
-    for i, defined in enumerate(study.scenarios):
-        try:
-            check_scenario(defined)
-        except InputError as e:
-            raise InputError(f"scenarios.{i}: {e}") from None
-    spec = study.tune_spec(
-        request.controller,
-        optimizer=request.optimizer,
-        iterations=request.iterations,
-        particles=request.particles,
-        seed=request.seed,
-    )
-    if request.options is not None and request.optimizer is None:
-        spec = TuneSpec(**{**spec.__dict__, "options": request.options})
-    return spec
 
 
 def check_budget(spec: TuneSpec, max_job_steps: int) -> None:

@@ -16,16 +16,15 @@ import hashlib
 import json
 import uuid
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
 from typing import Any
 
-from sqlalchemy import and_, delete, func, or_, select, update
+from sqlalchemy import delete, func, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, defer
-from sqlalchemy.sql.elements import ColumnElement
 
 from gaintune.api.db import Database, StorageError
 from gaintune.api.ids import ID_TEXT, MIN_ID_PREFIX
+from gaintune.api.leased_jobs import LeasedJobs
 from gaintune.api.models import Job, JobState, Robot, utcnow
 from gaintune.sim.errors import InputError
 
@@ -50,18 +49,6 @@ class QuotaExceededError(RuntimeError):
     """The client has its quota of queued or running jobs (HTTP 429)."""
 
 
-class LeaseLostError(RuntimeError):
-    """Another worker holds the job now; this worker must stop touching it."""
-
-
-@dataclass(frozen=True)
-class Progress:
-    iteration: int
-    best_objective: float
-    history_entry: dict[str, Any]
-    checkpoint: bytes
-
-
 FINISHED = [state for state in JobState if state.is_finished()]
 
 
@@ -71,20 +58,9 @@ def request_digest(request: dict[str, Any]) -> str:
     return hashlib.sha256(canonical.encode()).hexdigest()
 
 
-def _unowned(now: dt.datetime) -> ColumnElement[bool]:
-    """Queued, or running under a lease that expired (its worker is gone)."""
-    return or_(
-        Job.state == JobState.QUEUED,
-        and_(Job.state == JobState.RUNNING, Job.lease_expires_at < now),
-    )
-
-
-def _claimable(now: dt.datetime) -> ColumnElement[bool]:
-    return and_(_unowned(now), Job.cancel_requested.is_(False))
-
-
-class JobStore:
-    """`clock` gives the time leases and job stamps are read against (naive UTC): a test
+class JobStore(LeasedJobs):
+    """The job queue; its worker side (claim, and the writes under a lease) is `LeasedJobs`.
+    `clock` gives the time leases and job stamps are read against (naive UTC): a test
     advances a fake one instead of sleeping past a lease."""
 
     def __init__(self, db: Database, clock: Callable[[], dt.datetime] = utcnow) -> None:
@@ -98,6 +74,7 @@ class JobStore:
         controller: str,
         optimizer: str,
         total_iterations: int,
+        *,
         idempotency_key: str | None = None,
         client: str | None = None,
         particles: int | None = None,
@@ -133,28 +110,9 @@ class JobStore:
         )
         try:
             with self.db.session() as s:
-                if quota is not None and client is not None:
-                    self.db.lock(s, f"quota:{client}")
-                    if idempotency_key is not None and (
-                        stored := s.scalar(
-                            select(Job).where(Job.idempotency_key == idempotency_key)
-                        )
-                    ):
-                        if stored.request_sha256 != digest:
-                            raise IdempotencyConflictError(
-                                f"Idempotency-Key: {idempotency_key!r} was used for another "
-                                f"request (job {stored.id})"
-                            )
-                        return stored, False
-                    if self._active(s, client) >= quota:
-                        raise QuotaExceededError(
-                            f"quota: {quota} queued or running jobs for this client; "
-                            "wait for one to finish or cancel one"
-                        )
-                if robot_id is not None:
-                    self.db.lock(s, f"robot:{robot_id}")
-                    if s.get(Robot, robot_id) is None:
-                        raise InputError(f"robot: robot {robot_id} was deleted; see GET /robots")
+                stored = self._admit(s, job, quota=quota, robot_id=robot_id)
+                if stored is not None:
+                    return stored, False
                 s.add(job)
         except StorageError as e:
             if idempotency_key is None or not isinstance(e.__cause__, IntegrityError):
@@ -164,6 +122,34 @@ class JobStore:
                 raise
             return winner, False
         return job, True
+
+    def _admit(
+        self, s: Session, job: Job, *, quota: int | None, robot_id: str | None
+    ) -> Job | None:
+        """The checks `create` makes in its transaction before it adds `job`: the job
+        already stored under its idempotency key (returned), the client's quota, the
+        uploaded robot still there."""
+        client, key = job.client, job.idempotency_key
+        if quota is not None and client is not None:
+            self.db.lock(s, f"quota:{client}")
+            if key is not None and (
+                stored := s.scalar(select(Job).where(Job.idempotency_key == key))
+            ):
+                if stored.request_sha256 != job.request_sha256:
+                    raise IdempotencyConflictError(
+                        f"Idempotency-Key: {key!r} was used for another request (job {stored.id})"
+                    )
+                return stored
+            if self._active(s, client) >= quota:
+                raise QuotaExceededError(
+                    f"quota: {quota} queued or running jobs for this client; "
+                    "wait for one to finish or cancel one"
+                )
+        if robot_id is not None:
+            self.db.lock(s, f"robot:{robot_id}")
+            if s.get(Robot, robot_id) is None:
+                raise InputError(f"robot: robot {robot_id} was deleted; see GET /robots")
+        return None
 
     def replay(self, key: str, request: dict[str, Any]) -> Job | None:
         """The job an Idempotency-Key created for this request, if any (a conflict for
@@ -307,140 +293,3 @@ class JobStore:
                 delete(Job).where(Job.state.in_(FINISHED), Job.finished_at < cutoff)
             )
             return int(removed.rowcount)  # type: ignore[attr-defined]
-
-    # -- the worker side ----------------------------------------------------------------
-
-    def claim(self, worker: str, lease_s: float, max_attempts: int) -> Job | None:
-        """Take the oldest queued job, or one whose worker's lease expired."""
-        now = self.clock()
-        self._end_unowned(now, max_attempts)
-        with self.db.session() as s:
-            pick = select(Job.id).where(_claimable(now)).order_by(Job.created_at).limit(1)
-            if not self.db.is_sqlite:
-                pick = pick.with_for_update(skip_locked=True)
-            job_id = s.scalar(pick)
-            if job_id is None:
-                return None
-            taken = s.execute(
-                update(Job)
-                .where(Job.id == job_id, _claimable(now))
-                .values(
-                    state=JobState.RUNNING,
-                    lease_owner=worker,
-                    lease_expires_at=now + dt.timedelta(seconds=lease_s),
-                    attempts=Job.attempts + 1,
-                    started_at=func.coalesce(Job.started_at, now),
-                )
-            )
-            if taken.rowcount != 1:  # type: ignore[attr-defined]
-                return None  # another worker won the race
-        return self.get(job_id)
-
-    def _end_unowned(self, now: dt.datetime, max_attempts: int) -> None:
-        """In one transaction, the jobs no worker holds that must not run again: those
-        whose cancel was requested end cancelled, with the history and best objective
-        their worker saved (no result: nobody computed one); those that lost their
-        worker `max_attempts` times end failed."""
-        with self.db.session() as s:
-            s.execute(
-                update(Job)
-                .where(_unowned(now), Job.cancel_requested.is_(True))
-                .values(
-                    state=JobState.CANCELLED,
-                    finished_at=now,
-                    lease_owner=None,
-                    lease_expires_at=None,
-                )
-            )
-            s.execute(
-                update(Job)
-                .where(
-                    Job.state == JobState.RUNNING,
-                    Job.lease_expires_at < now,
-                    Job.attempts >= max_attempts,
-                )
-                .values(
-                    state=JobState.FAILED,
-                    finished_at=now,
-                    lease_owner=None,
-                    error=f"the worker running this job was lost {max_attempts} times "
-                    "(killed or out of memory); giving up",
-                )
-            )
-
-    def _owned(self, job_id: str, worker: str) -> ColumnElement[bool]:
-        return and_(Job.id == job_id, Job.lease_owner == worker, Job.state == JobState.RUNNING)
-
-    def heartbeat(self, job_id: str, worker: str, lease_s: float) -> bool:
-        """Renew the lease; True if a cancel was requested. Raises LeaseLostError."""
-        expires = self.clock() + dt.timedelta(seconds=lease_s)
-        with self.db.session() as s:
-            renewed = s.execute(
-                update(Job).where(self._owned(job_id, worker)).values(lease_expires_at=expires)
-            )
-            if renewed.rowcount != 1:  # type: ignore[attr-defined]
-                raise LeaseLostError(job_id)
-            return bool(s.scalar(select(Job.cancel_requested).where(Job.id == job_id)))
-
-    def set_phase(self, job_id: str, worker: str, phase: str | None) -> None:
-        """What the worker holding the lease is doing now (None: iterating)."""
-        with self.db.session() as s:
-            s.execute(update(Job).where(self._owned(job_id, worker)).values(phase=phase))
-
-    def cancel_requested(self, job_id: str) -> bool:
-        """Whether a cancel of the job was requested (False for an unknown job)."""
-        with self.db.session() as s:
-            return bool(s.scalar(select(Job.cancel_requested).where(Job.id == job_id)))
-
-    def save_progress(self, job_id: str, worker: str, lease_s: float, progress: Progress) -> None:
-        """Checkpoint and progress of one finished iteration, under the lease."""
-        with self.db.session() as s:
-            job = s.scalar(select(Job).where(self._owned(job_id, worker)))
-            if job is None:
-                raise LeaseLostError(job_id)
-            history = [h for h in job.history if h["iteration"] < progress.iteration]
-            job.history = [*history, progress.history_entry]
-            job.iteration = progress.iteration
-            job.best_objective = progress.best_objective
-            job.checkpoint = progress.checkpoint
-            job.lease_expires_at = self.clock() + dt.timedelta(seconds=lease_s)
-
-    def load_checkpoint(self, job_id: str) -> bytes | None:
-        with self.db.session() as s:
-            return s.scalar(select(Job.checkpoint).where(Job.id == job_id))
-
-    def finish(
-        self,
-        job_id: str,
-        worker: str,
-        state: JobState,
-        result: dict[str, Any] | None = None,
-        gains_yaml: str | None = None,
-        error: str | None = None,
-    ) -> None:
-        with self.db.session() as s:
-            done = s.execute(
-                update(Job)
-                .where(self._owned(job_id, worker))
-                .values(
-                    state=state,
-                    result=result,
-                    gains_yaml=gains_yaml,
-                    error=error,
-                    finished_at=self.clock(),
-                    lease_owner=None,
-                    lease_expires_at=None,
-                )
-            )
-            if done.rowcount != 1:  # type: ignore[attr-defined]
-                raise LeaseLostError(job_id)
-
-    def release(self, job_id: str, worker: str) -> None:
-        """Give a running job back to the queue (its worker shutting down, or its Dask
-        cluster unreachable); its checkpoint stays for the next claim."""
-        with self.db.session() as s:
-            s.execute(
-                update(Job)
-                .where(self._owned(job_id, worker))
-                .values(state=JobState.QUEUED, lease_owner=None, lease_expires_at=None)
-            )

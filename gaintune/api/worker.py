@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import logging
 import os
-import pickle
 import socket
 import sys
 import threading
@@ -23,107 +22,27 @@ import time
 import traceback
 import uuid
 from collections.abc import Callable
-from dataclasses import asdict, replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 from gaintune.api.db import Database
+from gaintune.api.lease import DatabaseCheckpoint, Lease
+from gaintune.api.leased_jobs import LeaseLostError
 from gaintune.api.models import Job, JobState
 from gaintune.api.robots import RobotStore
 from gaintune.api.schemas import JobCreate, JobResult
 from gaintune.api.settings import Settings
 from gaintune.api.specs import build_spec
-from gaintune.api.store import JobStore, LeaseLostError, Progress
+from gaintune.api.store import JobStore
 from gaintune.sim.compiling import Compile, on_compile
 from gaintune.sim.errors import InputError
 from gaintune.tuner.best_gains import best_gain_document, dump_yaml
-from gaintune.tuner.checkpoint import CheckpointError, RunState, run_state
+from gaintune.tuner.checkpoint import CheckpointError
 from gaintune.tuner.executor import ExecutorError
+from gaintune.tuner.spec import TuneSpec
 from gaintune.tuner.tuning import NothingTunedError, TuneResult, run_tuning
 
 log = logging.getLogger("gaintune.worker")
-CANCEL_POLL_S = 1.0  # how often a running job's cancel flag is read (at most)
-
-
-class DatabaseCheckpoint:
-    """The tuner's CheckpointStore on the job row, written under the worker's lease."""
-
-    def __init__(self, store: JobStore, job_id: str, worker: str, lease_s: float) -> None:
-        self.store, self.job_id, self.worker, self.lease_s = store, job_id, worker, lease_s
-
-    def save(self, state: RunState) -> None:
-        last = state.history[-1]
-        # the job's iterations count on from the stages before this one (`tuner.joints`)
-        entry = asdict(replace(last, iteration=state.offset + last.iteration))
-        self.store.save_progress(
-            self.job_id,
-            self.worker,
-            self.lease_s,
-            Progress(
-                state.offset + state.iteration,
-                float(state.best_objective),
-                entry,
-                pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL),
-            ),
-        )
-
-    def load(self) -> RunState | None:
-        blob = self.store.load_checkpoint(self.job_id)
-        if blob is None:
-            return None
-        try:
-            loaded = pickle.loads(blob)
-        except Exception as e:  # written by another version of the code
-            raise CheckpointError(f"checkpoint: cannot be read ({type(e).__name__})") from e
-        return run_state(loaded, f"job {self.job_id}'s checkpoint")
-
-
-class Lease:
-    """Renews the lease every heartbeat in a thread and reads the cancel flag every
-    second (and once on entry: a job cancelled as it was claimed runs nothing). The
-    lease counts as lost when another worker holds it, or when no renewal got through
-    for a whole lease period (the database unreachable: someone else may hold it now)."""
-
-    def __init__(self, store: JobStore, job_id: str, worker: str, settings: Settings) -> None:
-        self.store, self.job_id, self.worker, self.settings = store, job_id, worker, settings
-        self.cancel_requested = store.cancel_requested(job_id)
-        self.lost = False
-        self._renewed = time.monotonic()  # the claim took the lease
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True, name="lease")
-
-    def __enter__(self) -> Lease:
-        self._thread.start()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self._stop.set()
-        self._thread.join()
-
-    def _run(self) -> None:
-        heartbeat_s = self.settings.heartbeat_seconds
-        next_beat = time.monotonic() + heartbeat_s
-        while not self._stop.wait(min(heartbeat_s, CANCEL_POLL_S)):
-            try:
-                if time.monotonic() >= next_beat:
-                    next_beat = time.monotonic() + heartbeat_s
-                    self.cancel_requested = self.store.heartbeat(
-                        self.job_id, self.worker, self.settings.lease_seconds
-                    )
-                    self._renewed = time.monotonic()
-                else:
-                    self.cancel_requested = self.store.cancel_requested(self.job_id)
-            except LeaseLostError:
-                self.lost = True
-                return
-            except Exception:
-                log.exception("heartbeat failed for job %s", self.job_id)
-            if time.monotonic() - self._renewed > self.settings.lease_seconds:
-                log.warning("job %s: no renewal for a lease period; leaving it", self.job_id)
-                self.lost = True
-                return
-
-    def should_stop(self) -> bool:
-        return self.cancel_requested or self.lost
 
 
 def result_payload(result: TuneResult) -> dict[str, Any]:
@@ -139,6 +58,16 @@ def result_payload(result: TuneResult) -> dict[str, Any]:
         validation=result.validation,
         robustness=result.robustness,
     ).model_dump(mode="json")
+
+
+@dataclass(frozen=True)
+class _Attempt:
+    """How an attempt under the lease ended: its result (None if no iteration finished),
+    whether the job was cancelled, and whether it ran past GAINTUNE_MAX_JOB_SECONDS."""
+
+    result: TuneResult | None
+    cancelled: bool
+    capped: bool
 
 
 class Worker:
@@ -186,19 +115,36 @@ class Worker:
         return True
 
     def process(self, job: Job) -> None:
+        """Run a claimed job in three stages: its spec, an attempt under its lease, the
+        ending that attempt calls for (finished, failed, cancelled or given back)."""
+        spec = self._spec(job)
+        if spec is None:
+            return
+        attempt = self._attempt(job, spec)
+        if attempt is not None:
+            self._conclude(job, spec, attempt)
+
+    def _spec(self, job: Job) -> TuneSpec | None:
+        """The job's TuneSpec on this worker's executor; None (and the job failed) if its
+        request no longer describes one."""
         try:
             spec = build_spec(
                 JobCreate.model_validate(job.request), self.settings.studies_dir, self.robots
             )
         except InputError as e:  # validated at submit, but the study file may have changed
             self._finish(job, JobState.FAILED, error=str(e))
-            return
+            return None
         if self.settings.dask_scheduler:
             # this process becomes the Dask client; the results are the local ones
             executor = self.settings.dask_executor(
                 self.settings.dask_scheduler, spec.executor.chunk_steps
             )
             spec = replace(spec, executor=executor)
+        return spec
+
+    def _attempt(self, job: Job, spec: TuneSpec) -> _Attempt | None:
+        """Tune under the job's lease; None when the job is already dealt with (failed,
+        back to the queue, or its lease lost)."""
         checkpoint = DatabaseCheckpoint(self.store, job.id, self.id, self.settings.lease_seconds)
         started = self.clock()
         capped = threading.Event()  # this attempt ran past GAINTUNE_MAX_JOB_SECONDS
@@ -210,38 +156,7 @@ class Worker:
                         capped.set()
                     return lease.should_stop() or self.stopping.is_set() or capped.is_set()
 
-                def on_phase(what: str) -> None:
-                    log.info(
-                        "job %s: %s",
-                        job.id,
-                        what,
-                        extra={"job_id": job.id, "worker": self.id},
-                    )
-
-                def tune(resume: bool) -> TuneResult:
-                    with on_compile(self._compile_phase(job)):
-                        return run_tuning(
-                            spec,
-                            checkpoint,
-                            resume=resume,
-                            should_stop=should_stop,
-                            on_phase=on_phase,
-                            interrupt=should_stop,
-                        )
-
-                try:
-                    result: TuneResult | None = tune(resume=True)
-                except CheckpointError as e:
-                    # e.g. the service was upgraded while the job ran: it cannot continue
-                    # exactly, so it starts again rather than fail (its request is intact)
-                    log.warning(
-                        "worker %s: job %s starts over: %s",
-                        self.id,
-                        job.id,
-                        e,
-                        extra={"job_id": job.id, "worker": self.id},
-                    )
-                    result = tune(resume=False)
+                result: TuneResult | None = self._tune(job, spec, checkpoint, should_stop)
         except NothingTunedError:  # stopped in its first iteration: no best gains to keep
             result = None
         except LeaseLostError:
@@ -251,26 +166,74 @@ class Worker:
                 job.id,
                 extra={"job_id": job.id, "worker": self.id},
             )
-            return
+            return None
         except ExecutorError as e:
             self._cluster_lost(job, e)
-            return
+            return None
         except Exception as e:
             detail = "".join(traceback.format_exception_only(type(e), e)).strip()
             self._finish(job, JobState.FAILED, error=f"tuning failed: {detail}")
-            return
+            return None
         if lease.lost:
-            return
+            return None
+        return _Attempt(result, cancelled=lease.cancel_requested, capped=capped.is_set())
+
+    def _tune(
+        self,
+        job: Job,
+        spec: TuneSpec,
+        checkpoint: DatabaseCheckpoint,
+        should_stop: Callable[[], bool],
+    ) -> TuneResult:
+        """Resume from the job's checkpoint, or start over if it cannot be read."""
+
+        def on_phase(what: str) -> None:
+            log.info(
+                "job %s: %s",
+                job.id,
+                what,
+                extra={"job_id": job.id, "worker": self.id},
+            )
+
+        def tune(resume: bool) -> TuneResult:
+            with on_compile(self._compile_phase(job)):
+                return run_tuning(
+                    spec,
+                    checkpoint,
+                    resume=resume,
+                    should_stop=should_stop,
+                    on_phase=on_phase,
+                    interrupt=should_stop,
+                )
+
+        try:
+            return tune(resume=True)
+        except CheckpointError as e:
+            # e.g. the service was upgraded while the job ran: it cannot continue
+            # exactly, so it starts again rather than fail (its request is intact)
+            log.warning(
+                "worker %s: job %s starts over: %s",
+                self.id,
+                job.id,
+                e,
+                extra={"job_id": job.id, "worker": self.id},
+            )
+            return tune(resume=False)
+
+    def _conclude(self, job: Job, spec: TuneSpec, attempt: _Attempt) -> None:
+        """Finish the job as its attempt ended, or give it back to the queue when the
+        worker is shutting down."""
+        result = attempt.result
         stopped = result is None or result.stopped_early
         error = None
-        if stopped and capped.is_set() and not lease.cancel_requested:
+        if stopped and attempt.capped and not attempt.cancelled:
             done = 0 if result is None else len(result.history)
             kept = "no iteration finished" if result is None else "the best gains so far are kept"
             error = (
                 f"wall-clock cap GAINTUNE_MAX_JOB_SECONDS = {self.settings.max_job_seconds:g} s "
                 f"reached after {done} of {spec.total_iterations} iterations; {kept}"
             )
-        elif stopped and not lease.cancel_requested:  # shutting down
+        elif stopped and not attempt.cancelled:  # shutting down
             self.store.release(job.id, self.id)
             log.info(
                 "worker %s: shutting down; job %s back to the queue, to resume after "
@@ -281,7 +244,7 @@ class Worker:
                 extra={"job_id": job.id, "worker": self.id},
             )
             return
-        state = JobState.CANCELLED if lease.cancel_requested else JobState.SUCCEEDED
+        state = JobState.CANCELLED if attempt.cancelled else JobState.SUCCEEDED
         state = JobState.FAILED if error else state
         if result is None:
             self._finish(job, state, error=error)

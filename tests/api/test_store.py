@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from gaintune.api.ids import MIN_ID_PREFIX
+from gaintune.api.leased_jobs import LeaseLostError, Progress
 from gaintune.api.models import JobState
 from gaintune.api.store import (
     AmbiguousJobIdError,
@@ -18,8 +19,6 @@ from gaintune.api.store import (
     JobNotFoundError,
     JobStateError,
     JobStore,
-    LeaseLostError,
-    Progress,
     QuotaExceededError,
 )
 from gaintune.sim.errors import InputError

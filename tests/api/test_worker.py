@@ -11,11 +11,12 @@ import pytest
 from sqlalchemy import update
 
 from gaintune.api.db import Database, upgrade_schema
+from gaintune.api.leased_jobs import LeaseLostError, Progress
 from gaintune.api.models import JobState
 from gaintune.api.schemas import JobCreate
 from gaintune.api.settings import Settings
 from gaintune.api.specs import build_spec
-from gaintune.api.store import JobStore, LeaseLostError, Progress
+from gaintune.api.store import JobStore
 from gaintune.api.worker import Worker
 from gaintune.tuner.tuning import run_tuning
 
