@@ -37,8 +37,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 if TYPE_CHECKING:
+    from gaintune.tuner.dask_executor import DaskExecutor
     from gaintune.tuner.evaluate import Evaluation, Evaluator
-    from gaintune.tuner.executor import DaskExecutor, Executor
+    from gaintune.tuner.executor import Executor
 
 # The project's modules are imported inside the functions: the LocalCluster's worker
 # processes import this file again when they start, before their NUMBA_NUM_THREADS=1 is
@@ -121,7 +122,8 @@ def main() -> None:
 
     from gaintune.sim.parallel import kernel_threads, set_kernel_threads
     from gaintune.sim.runtime import configure_process
-    from gaintune.tuner.executor import DaskExecutor, LocalExecutor, control_steps
+    from gaintune.tuner.dask_executor import DaskExecutor
+    from gaintune.tuner.executor import LocalExecutor, control_steps
 
     configure_process()
 

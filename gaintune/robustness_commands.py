@@ -68,7 +68,7 @@ def measured_as(path: Path) -> tuple[list[str] | None, Any]:
     measured with (the controller's defaults for any other gains file), so that the
     command measures again what tuning wrote."""
     from gaintune.sim.scenario import load_yaml
-    from gaintune.tuner.robustness import Survival
+    from gaintune.tuner.survival import Survival
 
     document = load_yaml(path)
     if not isinstance(document, dict) or "format_version" not in document:

@@ -101,7 +101,7 @@ def on_executor(spec: Any, dask: str | None) -> Any:
     if dask is None:
         return spec
     from gaintune.api.settings import Settings
-    from gaintune.tuner.executor import scheduler_address
+    from gaintune.tuner.executor_config import scheduler_address
 
     executor = Settings().dask_executor(scheduler_address(dask), spec.executor.chunk_steps)
     return replace(spec, executor=executor)

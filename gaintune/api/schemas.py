@@ -11,7 +11,7 @@ from gaintune.api.models import Job, JobState, Robot
 from gaintune.sim.controllers import CONTROLLERS, Gain
 from gaintune.tuner.optimizers import OPTIMIZERS
 from gaintune.tuner.space import GainOverride
-from gaintune.tuner.study import Weights
+from gaintune.tuner.study_file import Weights
 from gaintune.tuner.tuning import IterationRecord
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
@@ -32,7 +32,7 @@ def _overrides(model: type[BaseModel]) -> type[BaseModel]:
     )
 
 
-# the study file's weights and scales (tuner.study.Weights), any of them
+# the study file's weights and scales (tuner.study_file.Weights), any of them
 if TYPE_CHECKING:
     WeightsOverride: TypeAlias = BaseModel
 else:

@@ -12,7 +12,7 @@ from gaintune.sim.urdf import MAX_URDF_BYTES
 from gaintune.tuner.study import SHIPPED_STUDIES
 
 if TYPE_CHECKING:
-    from gaintune.tuner.executor import ExecutorConfig
+    from gaintune.tuner.executor_config import ExecutorConfig
 
 DEFAULT_MAX_JOB_STEPS = 10_000_000_000  # the shipped studies cost at most a few 1e8
 
@@ -94,7 +94,7 @@ class Settings(BaseSettings):
     def dask_executor(self, scheduler: str, chunk_steps: int) -> ExecutorConfig:
         """A Dask executor on `scheduler` with these retry settings (the service's
         GAINTUNE_DASK_SCHEDULER, or the command line's `--dask`)."""
-        from gaintune.tuner.executor import ExecutorConfig
+        from gaintune.tuner.executor_config import ExecutorConfig
 
         return ExecutorConfig(
             "dask",

@@ -9,8 +9,10 @@ from typing import Any
 
 from gaintune.report.case import Context, Figure, Sweep, fmt
 from gaintune.sim.controllers import get_controller
-from gaintune.tuner.robustness import SENSITIVITY_FACTORS, Survival, scenario_robustness
+from gaintune.tuner.robustness import scenario_robustness
+from gaintune.tuner.sensitivity import SENSITIVITY_FACTORS
 from gaintune.tuner.space import search_space
+from gaintune.tuner.survival import Survival
 
 FACTOR_KEYS = [f"x{f:g}" for f in SENSITIVITY_FACTORS]
 

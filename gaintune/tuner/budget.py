@@ -20,7 +20,8 @@ from dataclasses import dataclass
 from gaintune.sim.controllers import CONTROLLERS
 from gaintune.sim.scenario import Scenario
 from gaintune.tuner.constraints import margin_points
-from gaintune.tuner.robustness import SENSITIVITY_FACTORS, Ranges, geometric_grid
+from gaintune.tuner.robustness import Ranges, geometric_grid
+from gaintune.tuner.sensitivity import SENSITIVITY_FACTORS
 from gaintune.tuner.spec import TuneSpec
 
 BISECTIONS = 3  # `sweep_margin`'s refine steps

@@ -31,7 +31,8 @@ from gaintune.sim.metrics import METRIC_KEYS
 from gaintune.sim.objective import FAILURE_PENALTY
 from gaintune.sim.runner import SimResult
 from gaintune.sim.scenario import Scenario
-from gaintune.tuner.robustness import PERTURBATIONS, Probe, Survival
+from gaintune.tuner.probe import PERTURBATIONS, Probe
+from gaintune.tuner.survival import Survival
 
 INFEASIBLE = 10.0 * FAILURE_PENALTY
 

@@ -26,9 +26,9 @@ from gaintune.sim.scenario import Scenario
 from gaintune.tuner.constraints import Constraint, ConstraintReport, check_constraints, ranked
 from gaintune.tuner.executor import Executor, Interrupt, LocalExecutor, ScenarioScore, Work
 from gaintune.tuner.matrix import cvar
-from gaintune.tuner.robustness import Survival
 from gaintune.tuner.space import SearchSpace
 from gaintune.tuner.spec import Aggregate, TuneSpec
+from gaintune.tuner.survival import Survival
 
 # NSGA-II's three objectives, each normalised by the weights' scales
 OBJECTIVE_NAMES = ("rise_time", "overshoot", "steady_state_error")

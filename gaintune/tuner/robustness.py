@@ -1,18 +1,19 @@
 """Robustness of a gain set: how much delay, actuator gain error, inertia error, payload
-and measurement noise it survives on a scenario, and how sensitive it is to each gain.
+and measurement noise it survives on a scenario, and how sensitive it is to each gain
+(`tuner.sensitivity`).
 
-"Still works" (`Survival`) compares a perturbed run with the nominal run of the same
-gains on the same scenario: it did not diverge, it spends at most `saturation_factor`
-times the nominal fraction of the run at the torque limit (or the nominal plus
-`saturation_slack`, whichever is larger), its torque total variation is at most
-`variation_factor` times the nominal, and its largest steady-state error stays below
-`max_steady_error_deg` (or `steady_error_factor` times the nominal, if larger).
+"Still works" (`tuner.survival.Survival`) compares a perturbed run with the nominal run
+of the same gains on the same scenario: it did not diverge, it spends at most
+`saturation_factor` times the nominal fraction of the run at the torque limit (or the
+nominal plus `saturation_slack`, whichever is larger), its torque total variation is at
+most `variation_factor` times the nominal, and its largest steady-state error stays
+below `max_steady_error_deg` (or `steady_error_factor` times the nominal, if larger).
 
 Each margin is a sweep of one scenario field away from its nominal value: a grid that
 stops at the first value that fails, then a bisection between the last value that
 worked and that one. Every point is one batched simulation over all the gain sets asked
-about (`survival_at`, which the tuning constraints use too); the margin searches take one
-gain set. A margin at the end of its grid is reported as reaching it (`at_limit`).
+about (`tuner.probe`, which the tuning constraints use too); the margin searches take
+one gain set. A margin at the end of its grid is reported as reaching it (`at_limit`).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -29,163 +30,10 @@ from gaintune.sim.controllers import ControllerSpec, get_controller
 from gaintune.sim.errors import InputError
 from gaintune.sim.objective import ObjectiveWeights
 from gaintune.sim.parallel import kernel_threads
-from gaintune.sim.runner import SimResult, simulate
-from gaintune.sim.scenario import Noise, Payload, Scenario, ScenarioError
-
-SENSITIVITY_FACTORS = (0.5, 0.8, 1.25, 2.0)
-DEFAULT_WEIGHTS = ObjectiveWeights()
-
-
-@dataclass(frozen=True)
-class Survival:
-    """When a perturbed run still works, relative to the nominal run of the same gains."""
-
-    saturation_factor: float = 2.0
-    saturation_slack: float = 0.02
-    variation_factor: float = 3.0
-    max_steady_error_deg: float = 1.0
-    steady_error_factor: float = 2.0
-
-    def __post_init__(self) -> None:
-        for name, value in asdict(self).items():
-            if not math.isfinite(value) or value < 0.0:
-                raise InputError(f"survival.{name}: must be a finite number >= 0, got {value}")
-
-
-@dataclass(frozen=True)
-class Nominal:
-    """The figures a perturbed run is held to, per gain set (B,)."""
-
-    saturated_fraction: np.ndarray
-    chattering_nm: np.ndarray
-    max_steady_error_deg: np.ndarray
-    success: np.ndarray
-
-    @classmethod
-    def of(cls, result: SimResult) -> Nominal:
-        m = result.metrics
-        return cls(
-            m["saturated_fraction"], m["chattering_nm"], m["max_steady_error_deg"], result.success
-        )
-
-
-def shortfall(result: SimResult, nominal: Nominal, survival: Survival) -> np.ndarray:
-    """How far each run (B,) is from still working: 0 where it works, else the sum of the
-    relative excess over each allowance, plus 10 (and up to 10 more the earlier it
-    failed) for a run that diverged. A nominal run that failed has nothing to hold to:
-    every perturbed run of it falls short by 20."""
-    m = result.metrics
-    allowed_saturation = np.maximum(
-        survival.saturation_factor * nominal.saturated_fraction,
-        nominal.saturated_fraction + survival.saturation_slack,
-    )
-    allowed_variation = survival.variation_factor * nominal.chattering_nm + 1e-9
-    allowed_error = np.maximum(
-        survival.max_steady_error_deg, survival.steady_error_factor * nominal.max_steady_error_deg
-    )
-
-    def excess(value: np.ndarray, allowed: np.ndarray) -> np.ndarray:
-        ratio = np.nan_to_num(value, nan=0.0) / np.maximum(allowed, 1e-12)
-        return np.maximum(ratio - 1.0, 0.0)
-
-    gap = (
-        excess(m["saturated_fraction"], allowed_saturation)
-        + excess(m["chattering_nm"], allowed_variation)
-        + excess(m["max_steady_error_deg"], allowed_error)
-    )
-    early = 1.0 - np.clip(result.fail_time_s / result.scenario.duration_s, 0.0, 1.0)
-    gap = np.where(result.success, gap, 10.0 + 10.0 * early)
-    return np.where(nominal.success, np.nan_to_num(gap, nan=20.0, posinf=20.0), 20.0)
-
-
-# -- the perturbations a margin sweeps --------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class Perturbation:
-    """One scenario field moved away from its nominal value, by a number `x`."""
-
-    name: str
-    apply: Callable[[Scenario, float], Scenario]
-    nominal: Callable[[Scenario], float]
-
-
-def _extra_delay(sc: Scenario, steps: float) -> Scenario:
-    return sc.replace(control_delay_steps=sc.control_delay_steps + round(steps))
-
-
-def _payload(sc: Scenario, mass_kg: float) -> Scenario:
-    if mass_kg <= 0.0:
-        return sc.replace(payload=None)
-    payload = sc.payload or Payload(t_s=0.0)
-    return sc.replace(payload={**payload.model_dump(), "mass_kg": mass_kg})
-
-
-def _position_snr(sc: Scenario, snr_db: float) -> Scenario:
-    noise = sc.noise or Noise(position_snr_db=None, velocity_snr_db=None)
-    return sc.replace(noise={**noise.model_dump(), "position_snr_db": snr_db})
-
-
-PERTURBATIONS = {
-    "delay": Perturbation("control_delay_steps", _extra_delay, lambda sc: 0.0),
-    "actuator_gain": Perturbation(
-        "actuator_gain", lambda sc, g: sc.replace(actuator_gain=g), lambda sc: sc.actuator_gain
-    ),
-    "inertia_mismatch": Perturbation(
-        "inertia_mismatch",
-        lambda sc, m: sc.replace(inertia_mismatch=m),
-        lambda sc: sc.inertia_mismatch,
-    ),
-    "payload": Perturbation(
-        "payload.mass_kg", _payload, lambda sc: sc.payload.mass_kg if sc.payload else 0.0
-    ),
-    "position_snr": Perturbation(
-        "noise.position_snr_db",
-        _position_snr,
-        lambda sc: (
-            sc.noise.position_snr_db
-            if sc.noise is not None and sc.noise.position_snr_db is not None
-            else math.inf
-        ),
-    ),
-}
-
-
-class Probe:
-    """Simulates gain sets (B, n_gains) on perturbed copies of one scenario and holds
-    them to their nominal run (simulated once, or given: the tuner has it already)."""
-
-    def __init__(
-        self,
-        scenario: Scenario,
-        controller: ControllerSpec,
-        gains: np.ndarray,
-        survival: Survival = Survival(),
-        weights: ObjectiveWeights = DEFAULT_WEIGHTS,
-        nominal_result: SimResult | None = None,
-    ) -> None:
-        self.scenario, self.controller, self.gains = scenario, controller, gains
-        self.survival, self.weights = survival, weights
-        self.result = nominal_result if nominal_result is not None else self.run(scenario)
-        self.nominal = Nominal.of(self.result)
-
-    @classmethod
-    def of(cls, result: SimResult, survival: Survival) -> Probe:
-        """A probe around a run already made (its scenario, controller and gains)."""
-        spec = get_controller(result.controller)
-        return cls(result.scenario, spec, result.gains, survival, nominal_result=result)
-
-    def run(self, scenario: Scenario, gains: np.ndarray | None = None) -> SimResult:
-        chosen = self.gains if gains is None else gains
-        return simulate(scenario, self.controller, chosen, weights=self.weights)
-
-    def shortfall_at(self, perturbation: Perturbation, x: float) -> np.ndarray:
-        """(B,) shortfall of every gain set with the field at x (0: still works)."""
-        try:
-            perturbed = perturbation.apply(self.scenario, x)
-        except ScenarioError as e:
-            raise InputError(f"{perturbation.name} = {x:g}: {e}") from None
-        return shortfall(self.run(perturbed), self.nominal, self.survival)
+from gaintune.sim.scenario import Scenario
+from gaintune.tuner.probe import DEFAULT_WEIGHTS, PERTURBATIONS, Probe
+from gaintune.tuner.sensitivity import finite, sensitivity
+from gaintune.tuner.survival import DEFAULT_SURVIVAL, Survival
 
 
 @dataclass(frozen=True)
@@ -286,10 +134,6 @@ class ScenarioRobustness:
         }
 
 
-def _finite(value: float) -> float | None:
-    return float(value) if math.isfinite(value) else None
-
-
 def delay_margin(probe: Probe, ranges: Ranges) -> tuple[int, bool]:
     """The largest extra delay (whole control periods) survived at every delay up to it."""
     perturbation = PERTURBATIONS["delay"]
@@ -307,45 +151,11 @@ def field_margin(probe: Probe, key: str, grid: Sequence[float], geometric: bool 
     )
 
 
-def sensitivity(
-    probe: Probe, tuned: Sequence[str] | None = None
-) -> dict[str, dict[str, dict[str, float | None] | None]]:
-    """J and the largest steady-state error with each tuned gain scaled by each factor
-    (the paper's claim 3, that DOSMC is insensitive to its parameters), in one batch. A
-    scaled gain outside the controller's bounds is not simulated (None)."""
-    spec, row = probe.controller, probe.gains[0]
-    names = [g.name for g in spec.gains if g.tune] if tuned is None else list(tuned)
-    cases: list[tuple[str, str, np.ndarray]] = []
-    for i, gain in enumerate(spec.gains):
-        if gain.name not in names:
-            continue
-        for factor in SENSITIVITY_FACTORS:
-            scaled = row.copy()
-            scaled[i] = row[i] * factor
-            if gain.allows(scaled[i]):
-                cases.append((gain.name, f"x{factor:g}", scaled))
-    table: dict[str, dict[str, dict[str, float | None] | None]] = {
-        g.name: {f"x{factor:g}": None for factor in SENSITIVITY_FACTORS}
-        for g in spec.gains
-        if g.name in names
-    }
-    if not cases:
-        return table
-    result = probe.run(probe.scenario, np.array([case[2] for case in cases]))
-    errors = result.metrics["max_steady_error_deg"]
-    for sample, (name, factor_key, _) in enumerate(cases):
-        table[name][factor_key] = {
-            "objective": float(result.objective[sample]),
-            "max_steady_error_deg": _finite(float(errors[sample])),
-        }
-    return table
-
-
 def scenario_robustness(
     scenario: Scenario,
     controller: str | ControllerSpec,
     gains: Mapping[str, float],
-    survival: Survival = Survival(),
+    survival: Survival = DEFAULT_SURVIVAL,
     ranges: Ranges = Ranges(),
     weights: ObjectiveWeights = DEFAULT_WEIGHTS,
     tuned: Sequence[str] | None = None,
@@ -358,9 +168,9 @@ def scenario_robustness(
     figures: dict[str, float | bool | None] = {
         "objective": float(result.objective[0]),
         "success": bool(result.success[0]),
-        "saturated_fraction": _finite(float(nominal.saturated_fraction[0])),
-        "chattering_nm": _finite(float(nominal.chattering_nm[0])),
-        "max_steady_error_deg": _finite(float(nominal.max_steady_error_deg[0])),
+        "saturated_fraction": finite(float(nominal.saturated_fraction[0])),
+        "chattering_nm": finite(float(nominal.chattering_nm[0])),
+        "max_steady_error_deg": finite(float(nominal.max_steady_error_deg[0])),
     }
     if not result.success[0]:
         return ScenarioRobustness(

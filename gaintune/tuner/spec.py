@@ -16,10 +16,10 @@ from gaintune.sim.objective import ObjectiveWeights
 from gaintune.sim.robot import moving_joint_names
 from gaintune.sim.scenario import Scenario
 from gaintune.tuner.constraints import Constraint
-from gaintune.tuner.executor import ExecutorConfig
+from gaintune.tuner.executor_config import ExecutorConfig
 from gaintune.tuner.optimizers import DEFAULT_OPTIMIZER
-from gaintune.tuner.robustness import Survival
 from gaintune.tuner.space import GainOverride
+from gaintune.tuner.survival import Survival
 
 Aggregate = Literal["mean", "worst", "cvar"]
 

@@ -9,8 +9,8 @@ from fastapi.testclient import TestClient
 
 from gaintune.sim.controllers import CONTROLLERS
 from gaintune.sim.objective import ObjectiveWeights
-from gaintune.tuner.robustness import Survival
-from gaintune.tuner.study import SurvivalSpec, Weights
+from gaintune.tuner.study_file import SurvivalSpec, Weights
+from gaintune.tuner.survival import Survival
 from gaintune.tuner.tuning import IterationRecord
 
 

@@ -25,22 +25,21 @@ import pytest
 import gaintune.tuner.executor
 from gaintune.sim.controllers import get_controller
 from gaintune.sim.errors import InputError
+from gaintune.tuner.dask_executor import DaskExecutor
 from gaintune.tuner.evaluate import Evaluation, Evaluator
 from gaintune.tuner.executor import (
     LANES,
-    DaskExecutor,
-    ExecutorConfig,
     ExecutorError,
     IterationInterruptedError,
     LocalExecutor,
     Work,
-    dask_config,
     plan_chunks,
 )
-from gaintune.tuner.robustness import Survival
+from gaintune.tuner.executor_config import ExecutorConfig, dask_config
 from gaintune.tuner.space import search_space
 from gaintune.tuner.spec import TuneSpec
 from gaintune.tuner.study import StudyError, study_from_mapping
+from gaintune.tuner.survival import Survival
 from gaintune.tuner.tuning import TuneResult, run_tuning
 from tests.server import free_port, migrated_app
 

@@ -18,11 +18,11 @@ from gaintune.sim.plant import joint_plant_of
 from gaintune.sim.scenario import Scenario, scenario_from_mapping
 from gaintune.tuner.robustness import (
     Ranges,
-    Survival,
     geometric_grid,
     scenario_robustness,
     sweep_margin,
 )
+from gaintune.tuner.survival import Survival
 
 # survival reduced to stability: diverged, or still ringing by more than 5 deg at the end
 STABILITY = Survival(

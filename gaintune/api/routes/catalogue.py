@@ -14,7 +14,8 @@ from gaintune.sim.controllers import CONTROLLERS
 from gaintune.sim.objective import ObjectiveWeights
 from gaintune.sim.scenario import Scenario, ScenarioError, load_yaml
 from gaintune.tuner.optimizers import OPTIMIZERS, get_optimizer
-from gaintune.tuner.study import StudyFile, study_names
+from gaintune.tuner.study import study_names
+from gaintune.tuner.study_file import StudyFile
 
 router = APIRouter(tags=["catalogue"])
 
