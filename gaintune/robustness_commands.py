@@ -50,7 +50,7 @@ def robustness(
         for sc in scenarios:
             err_console.print(f"measuring margins on {sc.name} ...", highlight=False)
             report[sc.name] = scenario_robustness(
-                sc, name, values, survival, weights=weights, tuned=tuned
+                sc, name, values, survival=survival, weights=weights, tuned=tuned
             ).to_dict()
     if as_json:
         print(json.dumps({"controller": name, "scenarios": report}, indent=2))

@@ -107,7 +107,7 @@ def evaluate(ctx: Context) -> RobustnessSummary:
                 sc,
                 controller,
                 ctx.case_gains(controller),
-                survival,
+                survival=survival,
                 weights=ctx.weights,
                 tuned=tuned,
             ).to_dict()

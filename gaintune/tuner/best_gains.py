@@ -9,6 +9,7 @@ written here (floats are written with full precision).
 from __future__ import annotations
 
 import datetime as dt
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -42,11 +43,7 @@ def best_gain_document(result: TuneResult, study: str | None = None) -> dict[str
     controller = get_controller(spec.controller)
     per_joint = joint_gains(result)
     joints = list(per_joint)
-    robots: list[Any] = []  # a name, or a URDF's mapping, once each
-    for sc in spec.scenarios:
-        dumped = sc.model_dump(mode="json")["robot"]
-        if dumped not in robots:
-            robots.append(dumped)
+    robots = _robots(spec.scenarios)
     document: dict[str, Any] = {
         "format_version": FORMAT_VERSION,
         "controller": controller.name,
@@ -65,20 +62,7 @@ def best_gain_document(result: TuneResult, study: str | None = None) -> dict[str
             }
             for sc in spec.scenarios
         },
-        "provenance": {
-            "optimizer": spec.optimizer,
-            "options": {k: v for k, v in spec.options.items() if k != "storage"},
-            "seed": spec.seed,
-            "particles": spec.particles,
-            "iterations": spec.iterations,
-            "iterations_done": result.iterations_done,
-            "stopped_early": result.stopped_early,
-            "package": "gaintune",
-            "package_version": package_version(),
-            "scenario_hash": spec.scenario_hash(),
-            "study": study,
-            "created": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
-        },
+        "provenance": _provenance(result, study),
         "history": [
             {
                 "iteration": h.iteration,
@@ -89,6 +73,43 @@ def best_gain_document(result: TuneResult, study: str | None = None) -> dict[str
             for h in result.history
         ],
     }
+    _add_sections(document, result)
+    return document
+
+
+def _robots(scenarios: Sequence[Scenario]) -> list[Any]:
+    """The scenarios' robots, a name or a URDF's mapping, once each in order."""
+    robots: list[Any] = []
+    for sc in scenarios:
+        dumped = sc.model_dump(mode="json")["robot"]
+        if dumped not in robots:
+            robots.append(dumped)
+    return robots
+
+
+def _provenance(result: TuneResult, study: str | None) -> dict[str, Any]:
+    """How the gains were found: the optimiser, its budget, the package, the scenarios."""
+    spec = result.spec
+    return {
+        "optimizer": spec.optimizer,
+        "options": {k: v for k, v in spec.options.items() if k != "storage"},
+        "seed": spec.seed,
+        "particles": spec.particles,
+        "iterations": spec.iterations,
+        "iterations_done": result.iterations_done,
+        "stopped_early": result.stopped_early,
+        "package": "gaintune",
+        "package_version": package_version(),
+        "scenario_hash": spec.scenario_hash(),
+        "study": study,
+        "created": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+    }
+
+
+def _add_sections(document: dict[str, Any], result: TuneResult) -> None:
+    """The sections a run has only sometimes: constraints, validation, margins, the
+    Pareto front and a joint-wise strategy."""
+    spec = result.spec
     if result.constraints is not None:
         document["constraints"] = {
             "bounds": {c.name: {"min": c.low, "max": c.high} for c in spec.constraints},
@@ -112,7 +133,6 @@ def best_gain_document(result: TuneResult, study: str | None = None) -> dict[str
         # each joint's own run, in tuning order; `gains` holds every joint's final gains
         document["strategy"] = "joint_by_joint"
         document["joint_by_joint"] = result.joint_results
-    return document
 
 
 def joint_gains(result: TuneResult) -> dict[str, dict[str, float]]:

@@ -25,7 +25,7 @@ from gaintune.sim.errors import InputError
 from gaintune.sim.robot import joint_name, moving_joint_names
 from gaintune.sim.scenario import Scenario
 from gaintune.tuner.checkpoint import CheckpointStore, RunState
-from gaintune.tuner.space import search_space
+from gaintune.tuner.space import SearchSpace, search_space
 from gaintune.tuner.spec import TuneSpec, arm_only
 
 Gains = dict[str, float]
@@ -92,3 +92,11 @@ def held_run(spec: TuneSpec, held: dict[str, Gains], joint: str | None = None) -
         validation=at(spec.validation),
         robustness_scenarios=at(spec.robustness_scenarios),
     )
+
+
+def space_of(spec: TuneSpec) -> SearchSpace:
+    """The run's search space: one gain set, or per joint (`strategy: per_joint`)."""
+    joints: tuple[str, ...] = ()
+    if spec.strategy == "per_joint":
+        joints = per_joint_joints(spec.scenarios)
+    return search_space(get_controller(spec.controller), spec.search_space, joints)

@@ -78,6 +78,7 @@ class Probe:
         scenario: Scenario,
         controller: ControllerSpec,
         gains: np.ndarray,
+        *,
         survival: Survival = DEFAULT_SURVIVAL,
         weights: ObjectiveWeights = DEFAULT_WEIGHTS,
         nominal_result: SimResult | None = None,
@@ -91,7 +92,7 @@ class Probe:
     def of(cls, result: SimResult, survival: Survival) -> Probe:
         """A probe around a run already made (its scenario, controller and gains)."""
         spec = get_controller(result.controller)
-        return cls(result.scenario, spec, result.gains, survival, nominal_result=result)
+        return cls(result.scenario, spec, result.gains, survival=survival, nominal_result=result)
 
     def run(self, scenario: Scenario, gains: np.ndarray | None = None) -> SimResult:
         chosen = self.gains if gains is None else gains

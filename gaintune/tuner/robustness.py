@@ -155,6 +155,7 @@ def scenario_robustness(
     scenario: Scenario,
     controller: str | ControllerSpec,
     gains: Mapping[str, float],
+    *,
     survival: Survival = DEFAULT_SURVIVAL,
     ranges: Ranges = Ranges(),
     weights: ObjectiveWeights = DEFAULT_WEIGHTS,
@@ -163,7 +164,7 @@ def scenario_robustness(
     """Every margin of one gain set on one scenario; the sensitivity table scales the
     gains in `tuned` (default: those the controller tunes by default)."""
     spec = get_controller(controller) if isinstance(controller, str) else controller
-    probe = Probe(scenario, spec, spec.gain_matrix(dict(gains)), survival, weights)
+    probe = Probe(scenario, spec, spec.gain_matrix(dict(gains)), survival=survival, weights=weights)
     result, nominal = probe.result, probe.nominal
     figures: dict[str, float | bool | None] = {
         "objective": float(result.objective[0]),
@@ -187,8 +188,30 @@ def scenario_robustness(
             noise_floor_snr_db=None,
             sensitivity=sensitivity(probe, tuned),
         )
-    gain0, inertia0 = scenario.actuator_gain, scenario.inertia_mismatch
-    tasks: dict[str, Callable[[], Any]] = {
+    done = run_all(_margin_tasks(probe, ranges, tuned))
+    steps, delay_limit = done["delay"]
+    return ScenarioRobustness(
+        scenario=scenario.name,
+        nominal=figures,
+        delay_margin_steps=steps,
+        delay_margin_ms=steps * 1e3 / scenario.control_rate_hz,
+        delay_at_limit=delay_limit,
+        gain_margin_low=done["gain_low"],
+        gain_margin_high=done["gain_high"],
+        inertia_mismatch_low=done["inertia_low"],
+        inertia_mismatch_high=done["inertia_high"],
+        payload_kg=done["payload"],
+        noise_floor_snr_db=done["noise"],
+        sensitivity=done["sensitivity"],
+    )
+
+
+def _margin_tasks(
+    probe: Probe, ranges: Ranges, tuned: Sequence[str] | None
+) -> dict[str, Callable[[], Any]]:
+    """The independent sweeps of a gain set that works nominally, by name."""
+    gain0, inertia0 = probe.scenario.actuator_gain, probe.scenario.inertia_mismatch
+    return {
         "delay": lambda: delay_margin(probe, ranges),
         "gain_low": lambda: field_margin(
             probe, "actuator_gain", geometric_grid(gain0, ranges.gain_factor_max, False)
@@ -206,22 +229,6 @@ def scenario_robustness(
         "noise": lambda: noise_floor(probe, ranges),
         "sensitivity": lambda: sensitivity(probe, tuned),
     }
-    done = run_all(tasks)
-    steps, delay_limit = done["delay"]
-    return ScenarioRobustness(
-        scenario=scenario.name,
-        nominal=figures,
-        delay_margin_steps=steps,
-        delay_margin_ms=steps * 1e3 / scenario.control_rate_hz,
-        delay_at_limit=delay_limit,
-        gain_margin_low=done["gain_low"],
-        gain_margin_high=done["gain_high"],
-        inertia_mismatch_low=done["inertia_low"],
-        inertia_mismatch_high=done["inertia_high"],
-        payload_kg=done["payload"],
-        noise_floor_snr_db=done["noise"],
-        sensitivity=done["sensitivity"],
-    )
 
 
 def payload_margin(probe: Probe, ranges: Ranges) -> Margin | None:

@@ -11,27 +11,30 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
-from gaintune.sim.controllers import get_controller
 from gaintune.sim.objective import FAILURE_PENALTY
-from gaintune.sim.robot import joint_name
-from gaintune.sim.scenario import Scenario
+from gaintune.tuner.best_measures import (
+    gains_at,
+    margins_of,
+    pareto_of,
+    pinned_metrics,
+    validation_of,
+)
 from gaintune.tuner.checkpoint import CheckpointError, CheckpointStore, RunState
-from gaintune.tuner.evaluate import Evaluator
+from gaintune.tuner.evaluate import Evaluation, Evaluator
 from gaintune.tuner.executor import Executor, IterationInterruptedError
 from gaintune.tuner.joints import (
     StagedCheckpoint,
     held_run,
-    per_joint_joints,
+    space_of,
     starting_gains,
 )
-from gaintune.tuner.optimizers import get_optimizer
-from gaintune.tuner.robustness import scenario_robustness
-from gaintune.tuner.space import SearchSpace, search_space
+from gaintune.tuner.optimizers import Optimizer, get_optimizer
+from gaintune.tuner.space import SearchSpace
 from gaintune.tuner.spec import TuneSpec, moving_joints
 
 
@@ -39,7 +42,7 @@ class NothingTunedError(RuntimeError):
     """The run was interrupted before its first iteration finished: no best gains."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class IterationRecord:
     """One finished iteration: the tuner's record, a job's history entry in the API."""
 
@@ -51,7 +54,7 @@ class IterationRecord:
     elapsed_s: float
 
 
-@dataclass
+@dataclass(kw_only=True)
 class TuneResult:
     spec: TuneSpec
     space: SearchSpace
@@ -106,29 +109,26 @@ def run_tuning(
     """
     executor = spec.executor.build()
     try:
-        if spec.strategy == "joint_by_joint":
-            return _tune_joints(
-                spec, checkpoint, executor, resume, on_iteration, should_stop, on_phase, interrupt
-            )
-        return _tune(
-            spec, checkpoint, executor, resume, on_iteration, should_stop, on_phase, interrupt
+        tune = _tune_joints if spec.strategy == "joint_by_joint" else _tune
+        return tune(
+            spec,
+            checkpoint,
+            executor,
+            resume=resume,
+            on_iteration=on_iteration,
+            should_stop=should_stop,
+            on_phase=on_phase,
+            interrupt=interrupt,
         )
     finally:
         executor.close()
-
-
-def space_of(spec: TuneSpec) -> SearchSpace:
-    """The run's search space: one gain set, or per joint (`strategy: per_joint`)."""
-    joints: tuple[str, ...] = ()
-    if spec.strategy == "per_joint":
-        joints = per_joint_joints(spec.scenarios)
-    return search_space(get_controller(spec.controller), spec.search_space, joints)
 
 
 def _tune_joints(
     spec: TuneSpec,
     checkpoint: CheckpointStore | None,
     executor: Executor,
+    *,
     resume: bool,
     on_iteration: ProgressCallback | None,
     should_stop: StopCallback | None,
@@ -138,15 +138,8 @@ def _tune_joints(
     """Each moving joint in turn (`tuner.joints`); iterations are numbered across the
     joints, so the run's progress goes from 1 to `spec.total_iterations`."""
     order = moving_joints(spec.scenarios)
-    held = {name: starting_gains(spec.controller, spec.search_space) for name in order}
-    per_joint: dict[str, Any] = {}
-    history: list[IterationRecord] = []
-    start = 0
     saved = checkpoint.load() if (checkpoint is not None and resume) else None
-    if saved is not None and saved.stage is not None and saved.stage.get("joint") in order:
-        start = order.index(saved.stage["joint"])
-        held.update(saved.stage["held"])
-        per_joint, history = dict(saved.stage["per_joint"]), list(saved.stage["history"])
+    start, held, per_joint, history = _joints_so_far(spec, order, saved)
     result: TuneResult | None = None
     started, sim_seconds = time.perf_counter(), 0.0
     for k in range(start, len(order)):
@@ -160,11 +153,6 @@ def _tune_joints(
             "per_joint": dict(per_joint),
             "history": before,
         }
-
-        def renumbered(record: IterationRecord, offset: int = offset) -> None:
-            if on_iteration is not None:
-                on_iteration(replace(record, iteration=record.iteration + offset))
-
         # each joint's swarm its own start
         run = replace(held_run(spec, held, joint), seed=spec.seed + k)
         store = None if checkpoint is None else StagedCheckpoint(checkpoint, stage)
@@ -173,11 +161,11 @@ def _tune_joints(
                 run,
                 store,
                 executor,
-                resume and k == start,
-                renumbered,
-                should_stop,
-                on_phase,
-                interrupt,
+                resume=resume and k == start,
+                on_iteration=_renumbered(on_iteration, offset),
+                should_stop=should_stop,
+                on_phase=on_phase,
+                interrupt=interrupt,
             )
         except NothingTunedError:
             if result is None:
@@ -188,12 +176,7 @@ def _tune_joints(
         history = before + [replace(h, iteration=h.iteration + offset) for h in result.history]
         sim_seconds += result.sim_seconds
         held[joint] = dict(result.best_gains)
-        per_joint[joint] = {
-            "best_gains": dict(result.best_gains),
-            "objective": result.best_objective,
-            "scenarios": result.scenario_metrics,
-            "iterations_done": result.iterations_done,
-        }
+        per_joint[joint] = _joint_summary(result)
         if result.stopped_early:
             break
     assert result is not None
@@ -204,10 +187,110 @@ def _tune_joints(
     return result
 
 
+def _joints_so_far(
+    spec: TuneSpec, order: list[str], saved: RunState | None
+) -> tuple[int, dict[str, dict[str, float]], dict[str, Any], list[IterationRecord]]:
+    """Where a joint-by-joint run starts: the first joint, every joint's held gains, the
+    results and history of the joints before it (from the checkpoint's stage)."""
+    held = {name: starting_gains(spec.controller, spec.search_space) for name in order}
+    per_joint: dict[str, Any] = {}
+    history: list[IterationRecord] = []
+    start = 0
+    if saved is not None and saved.stage is not None and saved.stage.get("joint") in order:
+        start = order.index(saved.stage["joint"])
+        held.update(saved.stage["held"])
+        per_joint, history = dict(saved.stage["per_joint"]), list(saved.stage["history"])
+    return start, held, per_joint, history
+
+
+def _joint_summary(result: TuneResult) -> dict[str, Any]:
+    """One joint's run as the joint-by-joint result holds it."""
+    return {
+        "best_gains": dict(result.best_gains),
+        "objective": result.best_objective,
+        "scenarios": result.scenario_metrics,
+        "iterations_done": result.iterations_done,
+    }
+
+
+def _renumbered(on_iteration: ProgressCallback | None, offset: int) -> ProgressCallback:
+    """A joint's iteration records as the run numbers them, after the joints before."""
+
+    def renumbered(record: IterationRecord) -> None:
+        if on_iteration is not None:
+            on_iteration(replace(record, iteration=record.iteration + offset))
+
+    return renumbered
+
+
+@dataclass
+class _Progress:
+    """A run between two iterations: what its checkpoint holds, and the simulated time."""
+
+    best_unit: np.ndarray
+    best_objective: float
+    history: list[IterationRecord] = field(default_factory=list)
+    done: int = 0
+    elapsed_before: float = 0.0  # the runs before a resume
+    sim_seconds: float = 0.0
+
+    def add(self, points: np.ndarray, evaluation: Evaluation, started: float) -> IterationRecord:
+        """The next iteration, evaluated: the best so far updated, its record kept."""
+        self.sim_seconds += evaluation.sim_seconds
+        i = int(np.argmin(evaluation.objective))
+        if evaluation.objective[i] < self.best_objective:
+            self.best_objective, self.best_unit = float(evaluation.objective[i]), points[i].copy()
+        record = IterationRecord(
+            iteration=self.done + 1,
+            best_objective=self.best_objective,
+            iteration_best=float(evaluation.objective[i]),
+            mean_objective=float(np.mean(evaluation.objective)),
+            failed=int(np.sum(evaluation.aggregated >= FAILURE_PENALTY)),
+            elapsed_s=self.elapsed_before + time.perf_counter() - started,
+        )
+        self.history.append(record)
+        self.done += 1
+        return record
+
+    def state(self, fingerprint: str, optimizer: dict[str, Any], elapsed_s: float) -> RunState:
+        """What a checkpoint holds after the iterations done."""
+        return RunState(
+            fingerprint=fingerprint,
+            iteration=self.done,
+            optimizer=optimizer,
+            history=self.history,
+            best_unit=self.best_unit,
+            best_objective=self.best_objective,
+            elapsed_s=elapsed_s,
+        )
+
+
+def _resumed(
+    state: RunState | None, fingerprint: str, optimizer: Optimizer, dims: int
+) -> _Progress:
+    """A fresh run's progress, or the checkpoint's (the optimiser restored to it)."""
+    if state is None:
+        return _Progress(np.full(dims, np.nan), np.inf)
+    if state.fingerprint != fingerprint:
+        raise CheckpointError(
+            "checkpoint: it belongs to another run (study, controller, optimizer, particles or "
+            "seed differ, or another version of the simulator wrote it)"
+        )
+    optimizer.restore(state.optimizer)
+    return _Progress(
+        state.best_unit,
+        state.best_objective,
+        list(state.history),
+        done=state.iteration,
+        elapsed_before=state.elapsed_s,
+    )
+
+
 def _tune(
     spec: TuneSpec,
     checkpoint: CheckpointStore | None,
     executor: Executor,
+    *,
     resume: bool,
     on_iteration: ProgressCallback | None,
     should_stop: StopCallback | None,
@@ -221,25 +304,11 @@ def _tune(
     optimizer = engine(
         space.names, spec.particles, spec.seed, spec.options, constrained=bool(spec.constraints)
     )
-    history: list[IterationRecord] = []
-    best_unit = np.full(space.dims, np.nan)
-    best_objective = np.inf
-    done, sim_seconds, elapsed_before = 0, 0.0, 0.0
     fingerprint = spec.fingerprint()  # hashes every scenario: once per run, not per save
     state = checkpoint.load() if (checkpoint is not None and resume) else None
-    if state is not None:
-        if state.fingerprint != fingerprint:
-            raise CheckpointError(
-                "checkpoint: it belongs to another run (study, controller, "
-                "optimizer, particles or seed differ, or another version of the simulator "
-                "wrote it)"
-            )
-        optimizer.restore(state.optimizer)
-        history = list(state.history)
-        best_unit, best_objective = state.best_unit, state.best_objective
-        done, elapsed_before = state.iteration, state.elapsed_s
+    progress = _resumed(state, fingerprint, optimizer, space.dims)
     stopped = interrupted = False
-    for iteration in range(done, spec.iterations):
+    for _ in range(progress.done, spec.iterations):
         points = optimizer.ask()
         try:
             evaluation = evaluator.evaluate(points, interrupt)
@@ -247,32 +316,10 @@ def _tune(
             stopped = interrupted = True
             break
         optimizer.tell(points, evaluation.objective, evaluation.components, evaluation.violation)
-        sim_seconds += evaluation.sim_seconds
-        i = int(np.argmin(evaluation.objective))
-        if evaluation.objective[i] < best_objective:
-            best_objective, best_unit = float(evaluation.objective[i]), points[i].copy()
-        record = IterationRecord(
-            iteration + 1,
-            best_objective,
-            float(evaluation.objective[i]),
-            float(np.mean(evaluation.objective)),
-            int(np.sum(evaluation.aggregated >= FAILURE_PENALTY)),
-            elapsed_before + time.perf_counter() - started,
-        )
-        history.append(record)
-        done = iteration + 1
+        record = progress.add(points, evaluation, started)
+        done = progress.done
         if checkpoint is not None:
-            checkpoint.save(
-                RunState(
-                    fingerprint,
-                    done,
-                    optimizer.state(),
-                    history,
-                    best_unit,
-                    best_objective,
-                    record.elapsed_s,
-                )
-            )
+            checkpoint.save(progress.state(fingerprint, optimizer.state(), record.elapsed_s))
         if on_iteration is not None:
             on_iteration(record)
         if done < spec.iterations and interrupt is not None and interrupt():
@@ -281,55 +328,40 @@ def _tune(
         if should_stop is not None and should_stop() and done < spec.iterations:
             stopped = True
             break
-    if done == 0:
+    if progress.done == 0:
         raise NothingTunedError("interrupted before its first iteration finished")
     return _result(
-        spec,
-        space,
-        evaluator,
-        optimizer.pareto(),
-        best_unit,
-        best_objective,
-        history,
-        done,
-        stopped,
-        sim_seconds,
-        time.perf_counter() - started,
-        on_phase,
+        spec=spec,
+        space=space,
+        evaluator=evaluator,
+        pareto_points=optimizer.pareto(),
+        progress=progress,
+        stopped=stopped,
+        wall_seconds=time.perf_counter() - started,
+        on_phase=on_phase,
         margins=not interrupted,
     )
 
 
 def _result(
+    *,
     spec: TuneSpec,
     space: SearchSpace,
     evaluator: Evaluator,
     pareto_points: list[tuple[np.ndarray, np.ndarray]],
-    best_unit: np.ndarray,
-    best_objective: float,
-    history: list[IterationRecord],
-    done: int,
+    progress: _Progress,
     stopped: bool,
-    sim_seconds: float,
     wall_seconds: float,
     on_phase: PhaseCallback | None = None,
     margins: bool = True,
 ) -> TuneResult:
-    best_row = space.to_gains(best_unit[None, :])[0]
+    """The run's result: its best gains simulated again on every scenario, checked
+    against the constraints, scored on the held-out scenarios and (`margins`) measured."""
+    best_row = space.to_gains(progress.best_unit[None, :])[0]
     results = evaluator.simulate_all(best_row[None, :])
     scenario_metrics = {sc.name: r.sample(0) for sc, r in zip(spec.scenarios, results, strict=True)}
     constraints = evaluator.check(results).of(0) if spec.constraints else None
-    validation = None
-    if spec.validation:
-        held_out = Evaluator(
-            space, spec.validation, spec.weights, spec.aggregate, spec.cvar_fraction
-        )
-        scored = held_out.simulate_all(best_row[None, :])
-        per_scenario = np.column_stack([r.objective for r in scored])
-        validation = {
-            "objective": float(held_out.aggregated(per_scenario)[0]),
-            "scenarios": {r.scenario.name: r.sample(0) for r in scored},
-        }
+    validation = validation_of(spec, space, best_row) if spec.validation else None
     # a per-joint result is held as its file holds it: each scenario's joint simulated,
     # the other joints pinned at their gains (`tuner.joints.held_run`)
     per_joint = space.joint_gains_dict(best_row) if space.joints else None
@@ -341,83 +373,27 @@ def _result(
         measured = source.robustness_scenarios or source.scenarios
         if on_phase is not None:
             on_phase(f"measuring the best gains' margins on {len(measured)} scenario(s)")
-        tuned = list(dict.fromkeys(d.gain.name for d in space.dimensions))
-        robustness = {
-            sc.name: scenario_robustness(
-                sc,
-                spec.controller,
-                gains_at(space, best_row, sc, per_joint),
-                spec.survival,
-                weights=spec.weights,
-                tuned=tuned,
-            ).to_dict()
-            for sc in measured
-        }
-    w = spec.weights
-    pareto = []
-    for unit, values in pareto_points:
-        pareto.append(
-            {
-                "gains": gains_of(space, space.to_gains(unit[None, :])[0]),
-                "rise_time_s": float(values[0] * w.rise_time_scale_s),
-                "overshoot_pct": float(values[1] * w.overshoot_scale_pct),
-                "steady_state_error_deg": float(values[2] * w.steady_state_error_scale_deg),
-            }
-        )
+        robustness = margins_of(spec, measured, space, best_row, per_joint)
+    pareto = pareto_of(space, spec.weights, pareto_points)
     if held is not None and per_joint is not None:
-        spec, scenario_metrics = held, _pinned_metrics(held, per_joint, scenario_metrics)
-    focus_gains = gains_at(space, best_row, spec.scenarios[0], per_joint)
+        spec, scenario_metrics = held, pinned_metrics(held, per_joint, scenario_metrics)
     return TuneResult(
-        spec,
-        space,
-        focus_gains,
-        best_objective,
-        scenario_metrics,
-        history,
-        pareto,
-        done,
-        stopped,
-        sim_seconds,
-        wall_seconds,
-        constraints,
-        validation,
-        robustness,
-        time.perf_counter() - clock,
-        None if per_joint is None else {j: {"best_gains": g} for j, g in per_joint.items()},
+        spec=spec,
+        space=space,
+        best_gains=gains_at(space, best_row, spec.scenarios[0], per_joint),
+        best_objective=progress.best_objective,
+        scenario_metrics=scenario_metrics,
+        history=progress.history,
+        pareto=pareto,
+        iterations_done=progress.done,
+        stopped_early=stopped,
+        sim_seconds=progress.sim_seconds,
+        wall_seconds=wall_seconds,
+        constraints=constraints,
+        validation=validation,
+        robustness=robustness,
+        robustness_seconds=time.perf_counter() - clock,
+        joint_results=(
+            None if per_joint is None else {j: {"best_gains": g} for j, g in per_joint.items()}
+        ),
     )
-
-
-def _pinned_metrics(
-    held: TuneSpec, per_joint: dict[str, dict[str, float]], metrics: dict[str, dict[str, Any]]
-) -> dict[str, dict[str, Any]]:
-    """A per-joint run's metrics as its best-gain file reproduces them: each scenario of
-    the held run (its joint simulated, the others at their gains) with the joint's gains;
-    the objective there is that joint's J (the run's is the mean over joints)."""
-    from gaintune.sim.runner import simulate
-
-    rerun = {
-        sc.name: simulate(
-            sc, held.controller, per_joint[joint_name(sc.robot, sc.joint)], weights=held.weights
-        ).sample(0)
-        for sc in held.scenarios
-    }
-    assert set(rerun) == set(metrics)
-    return rerun
-
-
-def gains_at(
-    space: SearchSpace,
-    row: np.ndarray,
-    scenario: Scenario,
-    per_joint: dict[str, dict[str, float]] | None,
-) -> dict[str, float]:
-    """The gains by name that drive a scenario's joint: the one gain set, or in a
-    per-joint space that joint's own."""
-    if per_joint is None:
-        return space.gains_dict(row)
-    return per_joint[joint_name(scenario.robot, scenario.joint)]
-
-
-def gains_of(space: SearchSpace, row: np.ndarray) -> dict[str, Any]:
-    """A gain set by name, per joint in a per-joint space."""
-    return space.joint_gains_dict(row) if space.joints else space.gains_dict(row)

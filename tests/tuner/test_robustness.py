@@ -71,7 +71,7 @@ def test_margins_match_the_discrete_loop(kp: float, kd: float) -> None:
     assert not closed_loop_stable(loop * ct.tf([1], [1] + [0] * (delay_margin_steps + 1), dt=h))
 
     gains = {"kp": kp, "kd": kd, "ki": 0.1, "i_clamp_nm": 0.0, "derivative_filter_s": 0.0}
-    stability = scenario_robustness(sc, "pid", gains, STABILITY, WIDE)
+    stability = scenario_robustness(sc, "pid", gains, survival=STABILITY, ranges=WIDE)
     assert stability.delay_margin_steps == delay_margin_steps
     assert stability.gain_margin_high is not None
     # within one bisection step (2^(1/32), 2.2 %) of the crossing, on either side: that
