@@ -143,8 +143,12 @@ def study_from_mapping(data: Any, source: str, base_dir: Path) -> Study:
             f"{source}: scenarios: {expanded} in all once expanded, above {MAX_MATRIX}"
         )
     bases: list[Scenario] = []
-    scenarios = _scenario_list(spec.scenarios, "scenarios", spec, source, base_dir, bases)
-    validation = _scenario_list(spec.validation, "validation", spec, source, base_dir, [])
+    scenarios = _scenario_list(
+        spec.scenarios, "scenarios", spec=spec, source=source, base_dir=base_dir, bases=bases
+    )
+    validation = _scenario_list(
+        spec.validation, "validation", spec=spec, source=source, base_dir=base_dir, bases=[]
+    )
     names = [sc.name for sc in [*scenarios, *validation]]
     duplicates = sorted(n for n, count in Counter(names).items() if count > 1)
     if duplicates:
@@ -180,6 +184,7 @@ def _entry_size(entry: ScenarioEntry) -> int:
 def _scenario_list(
     entries: list[ScenarioEntry],
     key: str,
+    *,
     spec: StudyFile,
     source: str,
     base_dir: Path,
