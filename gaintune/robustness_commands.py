@@ -50,7 +50,7 @@ def robustness(
         for sc in scenarios:
             err_console.print(f"measuring margins on {sc.name} ...", highlight=False)
             report[sc.name] = scenario_robustness(
-                sc, name, values, survival, weights=weights, tuned=tuned
+                sc, name, values, survival=survival, weights=weights, tuned=tuned
             ).to_dict()
     if as_json:
         print(json.dumps({"controller": name, "scenarios": report}, indent=2))
@@ -68,7 +68,7 @@ def measured_as(path: Path) -> tuple[list[str] | None, Any]:
     measured with (the controller's defaults for any other gains file), so that the
     command measures again what tuning wrote."""
     from gaintune.sim.scenario import load_yaml
-    from gaintune.tuner.robustness import Survival
+    from gaintune.tuner.survival import Survival
 
     document = load_yaml(path)
     if not isinstance(document, dict) or "format_version" not in document:
