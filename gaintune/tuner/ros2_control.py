@@ -13,12 +13,15 @@ against those definitions.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from gaintune.sim.scenario import Scenario
 from gaintune.tuner.best_gains import BestGains, ExportError
+
+if TYPE_CHECKING:  # the plants (pinocchio) load only when an export needs them
+    from gaintune.sim.plant import PlantInputs
 
 ROS2_NODES = ("joint_trajectory_controller", "pid_controller")
 # the controllers whose gains have control_toolbox parameters: its own law, and our PID,
@@ -64,7 +67,7 @@ def ros2_control_document(
             "jazzy or kilted"
         )
     joints = list(best.gains)
-    gains = {joint: _gains(best, joint, distro) for joint in joints}
+    gains = _gains(best, distro)
     if node == "pid_controller":
         parameters: dict[str, Any] = {
             "dof_names": joints,
@@ -90,11 +93,13 @@ def ros2_control_document(
     }
 
 
-def _gains(best: BestGains, joint: str, distro: str) -> dict[str, Any]:
-    g = best.gains[joint]
+def _gains(best: BestGains, distro: str) -> dict[str, dict[str, Any]]:
+    """Each joint's gains under control_toolbox's names (the command limits, which only
+    ros2_pid's u_clamp needs, read once from the scenarios)."""
     if best.controller in APPROXIMATE:
-        return legacy_pid_parameters(g, distro)
-    return ros2_pid_parameters(g, command_limits(best.scenarios.values()).get(joint))
+        return {joint: legacy_pid_parameters(g, distro) for joint, g in best.gains.items()}
+    limits = command_limits(best.scenarios.values())
+    return {joint: ros2_pid_parameters(g, limits.get(joint)) for joint, g in best.gains.items()}
 
 
 def legacy_pid_parameters(g: dict[str, float], distro: str = "jazzy") -> dict[str, Any]:
@@ -161,10 +166,7 @@ def trajectory_constraints(scenarios: Any, joints: list[str]) -> dict[str, Any]:
 def _reference_moves(sc: Scenario) -> dict[str, float]:
     """Each moving joint's largest move of its reference (rad): its largest step (a step
     at t = 0 included), or the span of a smooth reference."""
-    from gaintune.sim.arm import arm_plant_of
-    from gaintune.sim.plant import joint_plant_of
-
-    inputs = (arm_plant_of(sc) if sc.mode == "arm" else joint_plant_of(sc)).inputs
+    inputs = _plant_inputs(sc)
     return {
         name: _largest_move(ref) for name, ref in zip(inputs.joints, inputs.references, strict=True)
     }
@@ -180,12 +182,17 @@ def command_limits(scenarios: Any) -> dict[str, float]:
     """The command limit (Nm) of every moving joint of the scenarios, as their plants
     simulate it (`sim.plant.plant_inputs`: the torque limit, or the link's rated torque
     over the actuator's DC gain); the smallest where scenarios differ."""
-    from gaintune.sim.arm import arm_plant_of
-    from gaintune.sim.plant import joint_plant_of
-
     limits: dict[str, float] = {}
     for sc in scenarios:
-        inputs = (arm_plant_of(sc) if sc.mode == "arm" else joint_plant_of(sc)).inputs
+        inputs = _plant_inputs(sc)
         for name, limit in zip(inputs.joints, inputs.tau_max_nm, strict=True):
             limits[name] = min(limits.get(name, np.inf), float(limit))
     return limits
+
+
+def _plant_inputs(sc: Scenario) -> PlantInputs:
+    """The scenario's plant inputs in its own mode (both plants are cached per process)."""
+    from gaintune.sim.arm import arm_plant_of
+    from gaintune.sim.plant import joint_plant_of
+
+    return (arm_plant_of(sc) if sc.mode == "arm" else joint_plant_of(sc)).inputs
