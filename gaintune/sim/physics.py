@@ -15,6 +15,8 @@ from typing import Any
 import numpy as np
 from numba.extending import overload
 
+from gaintune.sim.controllers._laws import sign as scalar_sign
+
 
 def select(condition: Any, if_true: Any, if_false: Any) -> Any:
     """`if_true` where `condition` holds, else `if_false` (element-wise on arrays)."""
@@ -37,7 +39,7 @@ def _select_compiled(condition: Any, if_true: Any, if_false: Any) -> Any:
 @overload(sign)
 def _sign_compiled(x: Any) -> Any:
     def compiled(x: Any) -> Any:
-        return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+        return scalar_sign(x)  # the controllers' own, written as selects
 
     return compiled
 

@@ -80,7 +80,7 @@ class Gain:
     def allows(self, value: Any) -> Any:
         """Whether `value` (or each of an array) is a value this gain may take."""
         within = (value >= self.low) & (value <= self.high)
-        return within | (self.zero & (value == 0.0)) if self.zero else within
+        return within | (value == 0.0) if self.zero else within
 
     @property
     def bounds_text(self) -> str:
