@@ -266,14 +266,19 @@ def file_kind(data: Any) -> str:
     return "scenario" if set(data) & set(Scenario.model_fields) else "other"
 
 
+def study_documents(root: Path) -> dict[str, Any]:
+    """The study files under `root`, read, by the names jobs give them: `examples/quick`
+    for `root/examples/quick.yaml` (the scenario files beside them are not studies)."""
+    documents = {
+        path.relative_to(root).with_suffix("").as_posix(): load_yaml(path)
+        for path in sorted(root.rglob("*.yaml"))
+    }
+    return {name: data for name, data in sorted(documents.items()) if file_kind(data) == "study"}
+
+
 def study_names(root: Path) -> list[str]:
-    """The studies under `root` as jobs name them: `examples/quick` for
-    `root/examples/quick.yaml` (the scenario files beside them are not studies)."""
-    return sorted(
-        path.relative_to(root).with_suffix("").as_posix()
-        for path in root.rglob("*.yaml")
-        if file_kind(load_yaml(path)) == "study"
-    )
+    """The studies under `root` as jobs name them (`study_documents`)."""
+    return list(study_documents(root))
 
 
 def load_study(path: str | Path) -> Study:

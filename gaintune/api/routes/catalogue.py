@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any
 
 from fastapi import APIRouter
@@ -14,7 +13,7 @@ from gaintune.sim.controllers import CONTROLLERS
 from gaintune.sim.objective import ObjectiveWeights
 from gaintune.sim.scenario import Scenario, ScenarioError, load_yaml
 from gaintune.tuner.optimizers import OPTIMIZERS, get_optimizer
-from gaintune.tuner.study import study_names
+from gaintune.tuner.study import study_documents
 from gaintune.tuner.study_file import StudyFile
 
 router = APIRouter(tags=["catalogue"])
@@ -33,11 +32,11 @@ def list_controllers() -> list[ControllerPublic]:
     ]
 
 
-def study_settings(root: Path, name: str) -> StudySettings | None:
-    """The budget, optimiser, seed and weights a study gives a job (None: the file does
-    not validate; POST /jobs says why)."""
+def study_settings(document: Any) -> StudySettings | None:
+    """The budget, optimiser, seed and weights a study file gives a job (None: the file
+    does not validate; POST /jobs says why)."""
     try:
-        study = StudyFile.model_validate(load_yaml(root / f"{name}.yaml"))
+        study = StudyFile.model_validate(document)
     except (ValidationError, ScenarioError):
         return None
     return StudySettings(
@@ -61,11 +60,11 @@ def list_scenarios(settings: SettingsDep) -> dict[str, Any]:
     scenarios = {}
     for path in sorted((root / "scenarios").glob("*.yaml")):
         scenarios[path.stem] = load_yaml(path)
-    names = study_names(root)
-    defaults = {name: study_settings(root, name) for name in names}
+    studies = study_documents(root)  # each file read once, for its name and its settings
+    defaults = {name: study_settings(document) for name, document in studies.items()}
     return {
         "scenarios": scenarios,
-        "studies": names,
+        "studies": list(studies),
         "study_settings": {
             name: found.model_dump() for name, found in defaults.items() if found is not None
         },
