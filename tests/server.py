@@ -7,6 +7,7 @@ import socket
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -58,20 +59,9 @@ def start_server(
     """`gaintune serve` on a loopback port (a free one unless given), with short leases
     for quick takeovers."""
     port = port or free_port()
-    args = [
-        sys.executable,
-        "-m",
-        "gaintune.cli",
-        "serve",
-        "--port",
-        str(port),
-        "--workers",
-        str(workers),
-        "--data-dir",
-        str(data_dir),
-    ]
+    options = ["--port", str(port), "--workers", str(workers), "--data-dir", str(data_dir)]
     if db:
-        args += ["--db", db]
+        options += ["--db", db]
     environment = {
         **os.environ,
         "GAINTUNE_LEASE_SECONDS": "3",
@@ -79,10 +69,25 @@ def start_server(
         "GAINTUNE_POLL_SECONDS": "0.1",
         **env,
     }
+    command = [sys.executable, "-m", "gaintune.cli", "serve", *options]
+    return launch(command, data_dir, port, cwd=ROOT, env=environment, timeout_s=timeout_s)
+
+
+def launch(
+    command: list[str],
+    data_dir: Path,
+    port: int,
+    *,
+    cwd: Path,
+    env: dict[str, str],
+    timeout_s: float = 60.0,
+) -> ServerProcess:
+    """A `gaintune serve` command line (serving on `port`, its data in `data_dir`) started
+    and waited for until /healthz answers; its output goes to DATA_DIR/serve-PORT.log."""
     data_dir.mkdir(parents=True, exist_ok=True)
     log_path = data_dir / f"serve-{port}.log"
     with log_path.open("wb") as log:
-        process = subprocess.Popen(args, cwd=ROOT, env=environment, stdout=log, stderr=log)
+        process = subprocess.Popen(command, cwd=cwd, env=env, stdout=log, stderr=log)
     server = ServerProcess(f"http://127.0.0.1:{port}", process, data_dir, log_path)
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
@@ -96,6 +101,17 @@ def start_server(
         time.sleep(0.2)
     server.stop()
     raise RuntimeError(f"gaintune serve did not answer within {timeout_s:.0f} s")
+
+
+def wait_until(
+    condition: Callable[[], bool], what: str, timeout_s: float, poll_s: float = 0.05
+) -> None:
+    """Poll a condition; fail naming what did not happen (a guard against a hang, not a
+    speed test)."""
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        assert time.monotonic() < deadline, f"not within {timeout_s:.0f} s: {what}"
+        time.sleep(poll_s)
 
 
 def migrated_app(settings: Any) -> Any:

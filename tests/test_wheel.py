@@ -12,7 +12,6 @@ import shutil
 import subprocess
 import sys
 import sysconfig
-import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,7 +21,7 @@ import pytest
 import yaml
 
 from tests.conftest import ROOT
-from tests.server import free_port
+from tests.server import free_port, launch, wait_until
 
 pytestmark = pytest.mark.slow
 
@@ -139,55 +138,34 @@ def test_the_installed_command_line_lists_the_shipped_studies(installed: Install
 
 
 def test_the_installed_service_tunes_a_shipped_study(installed: Installed, tmp_path: Path) -> None:
-    port = free_port()
-    log_path = tmp_path / "serve.log"
-    serve_options = ["--port", str(port), "--workers", "1", "--data-dir", str(tmp_path / "data")]
-    with log_path.open("wb") as log:
-        serving = subprocess.Popen(
-            [str(installed.venv / "bin" / "gaintune"), "serve", *serve_options],
-            cwd=installed.workdir,
-            env={**clean_environment(), "GAINTUNE_POLL_SECONDS": "0.1"},
-            stdout=log,
-            stderr=log,
-        )
+    port, data = free_port(), tmp_path / "data"
+    command = [str(installed.venv / "bin" / "gaintune"), "serve", "--port", str(port)]
+    command += ["--workers", "1", "--data-dir", str(data)]
+    environment = {**clean_environment(), "GAINTUNE_POLL_SECONDS": "0.1"}
+    serving = launch(command, data, port, cwd=installed.workdir, env=environment)
+    log = serving.log_path
     try:
-        with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30.0) as client:
-            until(lambda: answers(client, "/healthz"), f"the service to start; {log_path}")
+        with serving.client() as client:
             assert "examples/quick" in client.get("/scenarios").json()["studies"]
             request = {"controller": "pid", "study": "examples/quick", "iterations": 2}
             created = client.post("/jobs", json=request | {"particles": 4, "seed": 1})
             assert created.status_code == 201, created.text
             job_url = f"/jobs/{created.json()['id']}"
-            until(  # a worker that imported the decoy dies at once: say so, not a timeout
-                lambda: finished(client, job_url) or "decoy" in log_path.read_text(),
-                f"the job to finish; {log_path}",
+            wait_until(  # a worker that imported the decoy dies at once: say so, not a timeout
+                lambda: finished(client, job_url) or "decoy" in log.read_text(),
+                f"the job to finish; {log}",
+                timeout_s=300.0,
+                poll_s=0.2,
             )
-            assert "decoy" not in log_path.read_text(), "a worker ran the working folder's code"
+            assert "decoy" not in log.read_text(), "a worker ran the working folder's code"
             job = client.get(job_url).json()
-            assert job["state"] == "succeeded", (job.get("error"), log_path.read_text()[-3000:])
+            assert job["state"] == "succeeded", (job.get("error"), log.read_text()[-3000:])
             gains = yaml.safe_load(client.get(f"{job_url}/gains.yaml").text)
         assert gains["controller"] == "pid"
         assert set(gains["gains"]["elbow_joint"]) >= {"kp", "ki", "kd"}  # the study's joint
     finally:
-        serving.terminate()
-        serving.wait(30)
-
-
-def answers(client: httpx.Client, path: str) -> bool:
-    try:
-        return client.get(path).status_code == 200
-    except httpx.HTTPError:
-        return False
+        serving.stop()
 
 
 def finished(client: httpx.Client, job_url: str) -> bool:
     return client.get(job_url).json()["state"] in {"succeeded", "failed", "cancelled"}
-
-
-def until(condition: object, what: str, timeout_s: float = 300.0) -> None:
-    """Poll a condition (a guard against a hang, not a speed test)."""
-    assert callable(condition)
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        assert time.monotonic() < deadline, f"timed out waiting for {what}"
-        time.sleep(0.2)

@@ -14,7 +14,6 @@ import contextlib
 import os
 import signal
 import sys
-import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -25,6 +24,7 @@ from gaintune.api.models import Job, JobState
 from gaintune.api.store import JobStore
 from tests.api.conftest import wait_for
 from tests.server import ServerProcess, start_server
+from tests.server import wait_until as poll_until
 
 pytestmark = [
     pytest.mark.slow,
@@ -58,10 +58,7 @@ BOUND_S = 30.0  # a stop takes a chunk (well under a second) plus a cancel poll 
 
 
 def wait_until(condition: Callable[[], bool], what: str, timeout_s: float = BOUND_S) -> None:
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        assert time.monotonic() < deadline, f"not within {timeout_s:.0f} s: {what}"
-        time.sleep(0.05)
+    poll_until(condition, what, timeout_s)
 
 
 def exited(pid: int) -> bool:
