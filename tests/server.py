@@ -34,6 +34,12 @@ class ServerProcess:
         headers = {"Authorization": f"Bearer {token}"} if token else {}
         return httpx.Client(base_url=self.url, timeout=30.0, headers=headers)
 
+    def log_tail(self, lines: int = 40) -> str:
+        """The end of this server's log without the request lines (the polls): what
+        happened, for a failure's message."""
+        kept = [line for line in self.log_path.read_text().splitlines() if '"request"' not in line]
+        return f"--- {self.log_path}:\n" + "\n".join(kept[-lines:])
+
     def kill(self) -> None:
         """SIGKILL the serving process; its workers notice and stop by themselves."""
         self.process.kill()
@@ -104,13 +110,18 @@ def launch(
 
 
 def wait_until(
-    condition: Callable[[], bool], what: str, timeout_s: float, poll_s: float = 0.05
+    condition: Callable[[], bool],
+    what: str,
+    timeout_s: float,
+    poll_s: float = 0.05,
+    explain: Callable[[], str] = lambda: "",
 ) -> None:
-    """Poll a condition; fail naming what did not happen (a guard against a hang, not a
-    speed test)."""
+    """Poll a condition; fail naming what did not happen, and what `explain` says of why
+    (a guard against a hang, not a speed test)."""
     deadline = time.monotonic() + timeout_s
     while not condition():
-        assert time.monotonic() < deadline, f"not within {timeout_s:.0f} s: {what}"
+        if time.monotonic() >= deadline:
+            raise AssertionError(f"not within {timeout_s:.0f} s: {what}\n{explain()}")
         time.sleep(poll_s)
 
 

@@ -156,10 +156,7 @@ def where_it_stood(
         state = json.dumps(job)
     except httpx.HTTPError as e:
         state = f"the server did not answer: {e!r}"
-    logs = []
-    for s in servers:  # the requests' lines are the polls: the rest says what happened
-        lines = [line for line in s.log_path.read_text().splitlines() if '"request"' not in line]
-        logs.append(f"--- {s.log_path}:\n" + "\n".join(lines[-40:]))
+    logs = [s.log_tail() for s in servers]
     return "\n".join(
         [f"`wait` did not return; the job: {state}", f"`wait`: {waited[-2000:]}", *logs]
     )

@@ -57,8 +57,13 @@ MANY_SMALL_ITERATIONS = {
 BOUND_S = 30.0  # a stop takes a chunk (well under a second) plus a cancel poll (1 s)
 
 
-def wait_until(condition: Callable[[], bool], what: str, timeout_s: float = BOUND_S) -> None:
-    poll_until(condition, what, timeout_s)
+def wait_until(
+    condition: Callable[[], bool],
+    what: str,
+    timeout_s: float = BOUND_S,
+    explain: Callable[[], str] = lambda: "",
+) -> None:
+    poll_until(condition, what, timeout_s, explain=explain)
 
 
 def exited(pid: int) -> bool:
@@ -68,6 +73,17 @@ def exited(pid: int) -> bool:
     except FileNotFoundError:
         return True
     return stat.rsplit(")", 1)[1].split()[0] in ("Z", "X")
+
+
+def threads(pid: int) -> str:
+    """Each thread of a process: its name, state and the kernel function it waits in."""
+    rows = []
+    for task in sorted(Path(f"/proc/{pid}/task").glob("*")):
+        with contextlib.suppress(OSError):
+            state = (task / "stat").read_text().rsplit(")", 1)[1].split()[0]
+            wchan = (task / "wchan").read_text() or "-"
+            rows.append(f"{task.name} {(task / 'comm').read_text().strip()} {state} {wchan}")
+    return f"threads of {pid}:\n" + "\n".join(rows)
 
 
 def children(pid: int) -> list[int]:
@@ -179,7 +195,11 @@ def test_workers_of_a_killed_server_exit_and_give_their_job_back(tmp_path: Path)
         assert busy in started
         server.kill()
         for pid in started:
-            wait_until(lambda pid=pid: exited(pid), f"worker {pid} exited")  # type: ignore[misc]
+            wait_until(
+                lambda pid=pid: exited(pid),  # type: ignore[misc]
+                f"worker {pid} exited ({'busy' if pid == busy else 'idle'})",
+                explain=lambda pid=pid: f"{threads(pid)}\n{server.log_tail(80)}",  # type: ignore[misc]
+            )
         row = job_row(server, job_id)
         assert row.state == JobState.QUEUED and row.lease_owner is None
         assert row.iteration == 0 and row.checkpoint is None
