@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 
+from gaintune.sim.physics import link_coefficients
 from gaintune.sim.plant import JointPlant
 
 
@@ -53,11 +54,13 @@ def run_dosmc(plant: JointPlant, params: dict[str, np.ndarray], h: float) -> lis
     external = inputs.external_nm[0].tolist()
     nominal = plant.nominal_gravity_nm.tolist()
     gravity = [plant.gravity_nm[0].tolist(), plant.gravity_nm[1].tolist()]
-    inertia = plant.inertia_kgm2.tolist()
+    links = [
+        link_coefficients(d, float(inputs.viscous_nm_s[0]), h).tolist() for d in plant.inertia_kgm2
+    ]
     a = inputs.actuator.tolist()
     start, dq = plant.gravity_start_rad, plant.gravity_step_rad
     d0, tau_max = float(inputs.inertia0_kgm2[0]), float(inputs.tau_max_nm[0])
-    coulomb, viscous = float(inputs.coulomb_nm[0]), float(inputs.viscous_nm_s[0])
+    coulomb = float(inputs.coulomb_nm[0])
     ff_coulomb, ff_viscous = float(inputs.ff_coulomb_nm[0]), float(inputs.ff_viscous_nm_s[0])
     q, v, x1, x2 = float(inputs.initial_rad[0]), 0.0, 0.0, 0.0
     z = [q + noise_q[0], 0.0, 0.0, 0.0]
@@ -94,13 +97,40 @@ def run_dosmc(plant: JointPlant, params: dict[str, np.ndarray], h: float) -> lis
         z = [sum(phi_obs[4 * i + j] * z[j] for j in range(4)) + g_u[i] * u for i in range(4)]
         positions.append(q)
         link = a[6] * x1 + a[7] * x2 + a[8] * tau
+        ripple = a[9] * x1 + a[10] * x2 + a[11] * tau - link
         x1, x2 = a[0] * x1 + a[1] * x2 + a[4] * tau, a[2] * x1 + a[3] * x2 + a[5] * tau
         loaded = 1 if k >= inputs.payload_step else 0
-        net = link - _interp(gravity[loaded], start, dq, q) - external[k]
-        impulse = inertia[loaded] * v / h + net
-        if abs(impulse) <= coulomb:
-            v = 0.0
-        else:
-            v = (impulse - coulomb * _sign(impulse)) / (inertia[loaded] / h + viscous)
-        q += h * v
+        net = link - _interp(gravity[loaded], start, dq, q + 0.5 * h * v) - external[k]
+        q, v = _link_step(q, v, net, ripple, links[loaded], h, coulomb)
     return positions
+
+
+def _link_step(
+    q: float, v: float, net: float, ripple: float, link: list[float], h: float, coulomb: float
+) -> tuple[float, float]:
+    """`sim.physics.link_step` with branches: slide on, or stop and stick or break away."""
+    inverse_inertia, decay, fade, p1, p2 = link
+    direction = _sign(v)
+    accel = (net - coulomb * direction) * inverse_inertia
+    v_on = fade * v + p1 * accel
+    if v_on * direction > 0.0:
+        return q + p1 * v + p2 * (accel + ripple * inverse_inertia), v_on
+    t_stop = 0.0
+    if direction != 0.0:  # the instant the velocity reaches zero: ln(1 + a z) / a
+        z = -v / accel
+        t_stop = min(h, math.log1p(decay * z) / decay if decay > 0.0 else z)
+    q += _integrals(decay, t_stop)[0] * v + _integrals(decay, t_stop)[1] * accel
+    if abs(net) <= coulomb:
+        return q, 0.0
+    away = (net - coulomb * _sign(net)) * inverse_inertia
+    rest1, rest2 = _integrals(decay, h - t_stop)
+    return q + rest2 * away, rest1 * away
+
+
+def _integrals(decay: float, t: float) -> tuple[float, float]:
+    """P1(t), P2(t) of `sim.physics`, from exp: the velocity and position of a unit
+    acceleration against viscous decay."""
+    if decay == 0.0:
+        return t, 0.5 * t * t
+    p1 = -math.expm1(-decay * t) / decay
+    return p1, (t - p1) / decay

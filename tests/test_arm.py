@@ -51,13 +51,15 @@ def test_accelerations_satisfy_pinocchios_rnea() -> None:
     tau = rng.uniform(-20, 20, (5, 6))
     accel = np.zeros((6, 5), order="F")
     h = 1e-4
-    q_next, v_next = physics_step(plant, q, v, tau, 0, h, accel)
+    q_next, v_next = physics_step(plant, q, v, tau, np.zeros_like(tau), 0, h, accel)
     model, _ = load_model("ur5")
     data = model.createData()
+    midpoint = q + 0.5 * h * v  # the rigid body is evaluated at the step's midpoint angle
     for b in range(5):
-        assert np.allclose(pin.rnea(model, data, q[b], v[b], accel[:, b]), tau[b], atol=1e-9)
-    np.testing.assert_allclose(v_next, v + h * accel.T)  # no friction: plain Euler velocity
-    np.testing.assert_allclose(q_next, q + h * v_next)  # semi-implicit position
+        assert np.allclose(pin.rnea(model, data, midpoint[b], v[b], accel[:, b]), tau[b], atol=1e-9)
+    # no friction: the acceleration held over the step, exactly integrated
+    np.testing.assert_allclose(v_next, v + h * accel.T, rtol=1e-13)
+    np.testing.assert_allclose(q_next, q + h * v + 0.5 * h * h * accel.T, rtol=1e-13)
     assert THREADS >= 1
 
 
@@ -85,7 +87,7 @@ def test_a_frictionless_unactuated_swing_conserves_energy() -> None:
     h = 1e-4
     energies = []
     for i in range(10_000):  # 1 s of free swing under gravity
-        q, v = physics_step(plant, q, v, np.zeros((1, 6)), i, h, accel)
+        q, v = physics_step(plant, q, v, np.zeros((1, 6)), np.zeros((1, 6)), i, h, accel)
         energies.append(energy(q[0], v[0]))
     swing = max(abs(float(np.max(v))), abs(float(np.min(v))))
     assert swing > 1.0  # it really fell

@@ -1,5 +1,6 @@
 """The plant's update written once (`sim.physics`): its compiled form (the joint kernel)
-and its NumPy form (the arm loop) agree to the bit, against analytic friction, and the
+and its NumPy form (the arm loop) agree to the bit, the step against the analytic
+solutions of eq. (27) (a held torque, a reversal that sticks or breaks away), and the
 divergence guard fails a run at the same step in both modes."""
 
 from __future__ import annotations
@@ -9,7 +10,13 @@ import numpy as np
 import pytest
 
 from gaintune.sim.controllers._laws import jit_inline
-from gaintune.sim.physics import first_failure, friction_step, parked, within_bounds
+from gaintune.sim.physics import (
+    first_failure,
+    link_coefficients,
+    link_step,
+    parked,
+    within_bounds,
+)
 from gaintune.sim.runner import simulate
 from gaintune.sim.scenario import load_scenario
 from tests.conftest import SCENARIOS
@@ -17,45 +24,71 @@ from tests.conftest import SCENARIOS
 H_S = 1e-3
 INERTIA = 0.35  # kg m^2
 COULOMB_NM, VISCOUS_NM_S = 2.0, 0.8
+LINK = link_coefficients(INERTIA, VISCOUS_NM_S, H_S)
+DECAY = VISCOUS_NM_S / INERTIA  # 1/s
 
-compiled_friction = jit_inline(friction_step)
+compiled_link_step = jit_inline(link_step)
 
 
 @nb.njit
-def friction_in_a_kernel(
-    v: np.ndarray, tau: np.ndarray, inertia: float, h: float, coulomb: float, viscous: float
-) -> np.ndarray:
-    out = np.empty_like(v)
+def link_step_in_a_kernel(
+    q: np.ndarray, v: np.ndarray, net: np.ndarray, link: np.ndarray, h: float, coulomb: float
+) -> tuple[np.ndarray, np.ndarray]:
+    q_out, v_out = np.empty_like(q), np.empty_like(v)
     for i in range(v.size):
-        out[i] = compiled_friction(v[i], tau[i], inertia, h, coulomb, viscous)
-    return out
+        q_out[i], v_out[i] = compiled_link_step(q[i], v[i], net[i], 0.0, link, h, coulomb)
+    return q_out, v_out
 
 
-def test_the_compiled_and_the_array_friction_step_agree_to_the_bit() -> None:
+def steps(q: float, v: float, net_nm: float, n: int) -> tuple[float, float]:
+    for _ in range(n):
+        q, v = link_step(q, v, net_nm, 0.0, LINK, H_S, COULOMB_NM)
+    return float(q), float(v)
+
+
+def test_the_compiled_and_the_array_link_step_agree_to_the_bit() -> None:
     rng = np.random.default_rng(0)
-    v = np.concatenate([rng.normal(0.0, 0.05, 500), [0.0, -0.0, 1e-12, -1e-12]])
-    tau = np.concatenate([rng.normal(0.0, 3.0, 500), [COULOMB_NM, -COULOMB_NM, 0.0, 2.0001]])
-    arrays = friction_step(v, tau, INERTIA, H_S, COULOMB_NM, VISCOUS_NM_S)
-    compiled = friction_in_a_kernel(v, tau, INERTIA, H_S, COULOMB_NM, VISCOUS_NM_S)
-    np.testing.assert_array_equal(compiled, arrays)
-    assert np.any(arrays == 0.0) and np.any(arrays != 0.0)  # both stick and slip were hit
+    v = np.concatenate([rng.normal(0.0, 0.05, 500), [0.0, -0.0, 1e-12, -1e-12, 0.0]])
+    net = np.concatenate([rng.normal(0.0, 3.0, 500), [COULOMB_NM, -COULOMB_NM, 0.0, 2.0001, 0.0]])
+    q = rng.normal(0.0, 1.0, v.size)
+    arrays = link_step(q, v, net, 0.0 * net, LINK, H_S, COULOMB_NM)
+    compiled = link_step_in_a_kernel(q, v, net, LINK, H_S, COULOMB_NM)
+    np.testing.assert_array_equal(compiled[0], arrays[0])
+    np.testing.assert_array_equal(compiled[1], arrays[1])
+    stopped = (arrays[1] == 0.0) & (v != 0.0)
+    assert stopped.any() and (arrays[1] != 0.0).any()  # both stick and slip were hit
 
 
-def test_friction_holds_below_breakaway_and_reaches_the_viscous_speed_above() -> None:
-    """D v' = tau - c sgn(v) - b v from rest: below c the link never moves; above, it
-    approaches (tau - c) / b with the time constant D / b (implicit Euler: from below)."""
-    held = 0.0
-    for _ in range(2000):
-        held = friction_step(held, 0.99 * COULOMB_NM, INERTIA, H_S, COULOMB_NM, VISCOUS_NM_S)
-    assert held == 0.0
-    tau = 3.0 * COULOMB_NM
-    v, t = 0.0, 0.0
-    steady = (tau - COULOMB_NM) / VISCOUS_NM_S
-    for _ in range(5000):
-        v = friction_step(v, tau, INERTIA, H_S, COULOMB_NM, VISCOUS_NM_S)
-        t += H_S
-    analytic = steady * (1.0 - np.exp(-VISCOUS_NM_S * t / INERTIA))
-    assert v == pytest.approx(analytic, rel=2e-3) and v < steady
+def test_a_held_torque_from_rest_gives_the_exact_viscous_response() -> None:
+    """D v' = tau - c - b v from rest: v = (tau - c)/b (1 - exp(-a t)) and its integral,
+    to rounding (the step is exact for a held torque), and below c no motion at all."""
+    assert steps(0.3, 0.0, 0.99 * COULOMB_NM, 2000) == (0.3, 0.0)
+    tau, n = 3.0 * COULOMB_NM, 500
+    q, v = steps(0.0, 0.0, tau, n)
+    t = n * H_S
+    terminal = (tau - COULOMB_NM) / VISCOUS_NM_S
+    assert v == pytest.approx(terminal * -np.expm1(-DECAY * t), rel=1e-12)
+    assert q == pytest.approx(terminal * (t + np.expm1(-DECAY * t) / DECAY), rel=1e-11)
+
+
+def test_a_reversal_stops_at_the_analytic_instant_then_sticks_or_breaks_away() -> None:
+    """Sliding forwards at v0 under a backward torque: the link stops within the step at
+    t* = ln(1 - a v0 / w) / a (w = (tau - c) / D, its deceleration) and stays (|tau| < c)
+    or breaks away backwards for the rest of the step (|tau| > c), as the piecewise
+    solution of eq. (27) says."""
+    v0 = 0.2 * H_S * (0.5 * COULOMB_NM) / INERTIA  # stops a fifth of the way into the step
+    for tau in (-0.5 * COULOMB_NM, -3.0 * COULOMB_NM):
+        accel = (tau - COULOMB_NM) / INERTIA  # while it still slides forwards
+        t_stop = np.log1p(-DECAY * v0 / accel) / DECAY
+        p1 = -np.expm1(-DECAY * t_stop) / DECAY
+        q_stop = p1 * v0 + (t_stop - p1) / DECAY * accel
+        rest = H_S - t_stop
+        away = (tau + COULOMB_NM) / INERTIA if tau < -COULOMB_NM else 0.0
+        r1 = -np.expm1(-DECAY * rest) / DECAY
+        q, v = link_step(0.0, v0, tau, 0.0, LINK, H_S, COULOMB_NM)
+        assert v == pytest.approx(r1 * away, rel=1e-9, abs=1e-15)
+        assert q == pytest.approx(q_stop + (rest - r1) / DECAY * away, rel=1e-9)
+        assert 0.0 < t_stop < H_S
 
 
 def test_the_guard_parks_a_failed_run_and_keeps_its_first_failure_step() -> None:

@@ -132,7 +132,6 @@ def test_joint_plant_matches_solve_ivp_with_pinocchio_gravity(
         duration_s=1.5,
         actuator="ideal",
         noise=None,
-        physics_substeps=20,
         control_delay_steps=delay_steps,
         reference={"kind": "step", "amplitude_rad": 0.0},
         friction={"coulomb_nm": 0.0, "viscous_nm_s": 2.0},
@@ -157,7 +156,9 @@ def test_joint_plant_matches_solve_ivp_with_pinocchio_gravity(
         rhs, (0.0, t[-1]), [HOME[jid - 1], 0.0], t_eval=t, max_step=h / 4, rtol=1e-10, atol=1e-12
     )
     assert np.ptp(ref.y[0]) > 0.3  # the joint really moved
-    assert np.max(np.abs(q - ref.y[0])) < 2e-3
+    # one physics step per period: the step is exact for the held torque and reads gravity at
+    # its midpoint (semi-implicit Euler needed 20 sub-steps for 2e-3 rad)
+    assert np.max(np.abs(q - ref.y[0])) < 1e-5
 
 
 def test_coulomb_friction_holds_a_joint_at_rest_without_creep_or_chatter() -> None:
@@ -195,6 +196,10 @@ def test_two_mass_actuator_dc_gain_boundedness_and_step_average() -> None:
     fine = np.linspace(0.0, h, 200_001)
     _, y, _ = lsim((A, B[:, None], C[None, :], np.zeros((1, 1))), np.ones_like(fine), fine)
     assert coeff.D == pytest.approx(np.trapezoid(y, fine) / h, rel=1e-4)
+    # and the time-weighted average, what the link's angle integrates: 2/h^2 int (h - s) y
+    weighted = 2.0 / h**2 * np.trapezoid((h - fine) * y, fine)
+    assert coeff.D_q == pytest.approx(weighted, rel=1e-4)
+    assert abs(coeff.D_q - coeff.D) > 1e-3  # a unit command step's ripple: 2e-3 of it
     # and the state update is scipy's exact ZOH discretisation
     Ad, Bd, *_ = cont2discrete((A, B[:, None], C[None, :], np.zeros((1, 1))), h, method="zoh")
     np.testing.assert_allclose(coeff.A, Ad, rtol=1e-8, atol=1e-12)

@@ -97,7 +97,10 @@ def test_encoder_quantisation_parks_the_joint_on_the_count_boundary() -> None:
     """A stiff PD that reads whole counts cannot rest where the reference lies between
     two counts: its torque changes sign where the reading steps, so the joint hovers at
     the count boundary next to the reference; the error is the reference's distance to
-    that boundary (about 0.31 counts of 1.53 mrad here)."""
+    that boundary (about 0.31 counts of 1.53 mrad here). Only about: the hover is a limit
+    cycle that is not centred on the boundary, and the continuous plant's error (scipy,
+    `tests/continuous_plant.py`) is 0.02644 deg against the boundary's 0.02726, 3 % off;
+    `tests/test_discretisation.py` holds the kernel to the continuous figure itself."""
     counts = 4096
     sc = pure_inertia(encoder_counts_per_rev=counts)
     count_rad = 2.0 * math.pi / counts
@@ -109,7 +112,7 @@ def test_encoder_quantisation_parks_the_joint_on_the_count_boundary() -> None:
     quantised = simulate(sc, "pid", stiff)
     exact = simulate(pure_inertia(), "pid", stiff)
     expected_deg = math.degrees(abs(target - boundary))
-    assert quantised.metrics["steady_state_error_deg"][0] == pytest.approx(expected_deg, rel=0.02)
+    assert quantised.metrics["steady_state_error_deg"][0] == pytest.approx(expected_deg, rel=0.04)
     assert quantised.metrics["max_steady_error_deg"][0] < math.degrees(count_rad)
     assert exact.metrics["steady_state_error_deg"][0] < 1e-3 * expected_deg
 

@@ -2,8 +2,12 @@
 
 `two_mass` is the motor/driver model of eq. (26). Its resonance is near 9 kHz with a
 damping ratio of about 1e-5, so it is discretised exactly (zero-order hold) and the link
-is fed the torque averaged over the physics step: the state is augmented with the
-integral of the output, whose increment over a step divided by the step is that average.
+is fed two weightings of its torque over the physics step: the average, which is what
+the link's velocity integrates, and the average weighted by the time left in the step,
+2/h^2 times the integral of (h - s) T_L(s), which is what its angle integrates. The state
+is augmented with the output's integral and double integral to get both exactly: the
+9 kHz ripple inside a step moves the angle by up to about 5e-7 rad a step, which the
+plain average would leave as an error (`sim.physics.link_step` takes both).
 """
 
 from __future__ import annotations
@@ -25,16 +29,19 @@ STIFFNESS_NM = 3.78e6
 
 @dataclass(frozen=True)
 class ActuatorCoefficients:
-    """One physics step: x+ = A x + B u, step-average output = C x + D u (x has 2 states)."""
+    """One physics step: x+ = A x + B u, step-average output = C x + D u (x has 2 states),
+    and the output weighted by the time left in the step = C_q x + D_q u."""
 
     A: np.ndarray  # (2, 2)
     B: np.ndarray  # (2,)
     C: np.ndarray  # (2,)
     D: float
+    C_q: np.ndarray  # (2,)
+    D_q: float
 
     def packed(self) -> np.ndarray:
-        """[A00, A01, A10, A11, B0, B1, C0, C1, D] for the compiled kernel."""
-        return np.concatenate([self.A.ravel(), self.B, self.C, [self.D]])
+        """[A00, A01, A10, A11, B0, B1, C0, C1, D, Cq0, Cq1, Dq] for the compiled kernel."""
+        return np.concatenate([self.A.ravel(), self.B, self.C, [self.D], self.C_q, [self.D_q]])
 
     @property
     def dc_gain(self) -> float:
@@ -53,7 +60,7 @@ def dc_gain(packed: np.ndarray) -> float:
 
 def ideal() -> ActuatorCoefficients:
     """T_L = T_E."""
-    return ActuatorCoefficients(np.zeros((2, 2)), np.zeros(2), np.zeros(2), 1.0)
+    return ActuatorCoefficients(np.zeros((2, 2)), np.zeros(2), np.zeros(2), 1.0, np.zeros(2), 1.0)
 
 
 def two_mass_state_space(
@@ -76,26 +83,32 @@ def two_mass_state_space(
 
 
 def two_mass(step_s: float) -> ActuatorCoefficients:
-    """Exact ZOH discretisation of eq. (26) with the step-averaged output."""
+    """Exact ZOH discretisation of eq. (26) with the step-averaged and the time-weighted
+    outputs."""
     A, B, C = two_mass_state_space()
-    # Augmented continuous system [x; w], w' = C x: exp of [[A, B, 0], [C, 0, 0], 0].
-    M = np.zeros((4, 4))
+    # Augmented continuous system [x; w1; w2; u], w1' = C x, w2' = w1 (u held): after a
+    # step from w1 = w2 = 0, w1 is the output's integral and w2 the integral of (h - s)
+    # times the output
+    M = np.zeros((5, 5))
     M[:2, :2] = A
-    M[:2, 3] = B
+    M[:2, 4] = B
     M[2, :2] = C
+    M[3, 2] = 1.0
     E = expm(M * step_s)
-    Ad, Bd = E[:2, :2], E[:2, 3]
-    C_avg, D_avg = E[2, :2] / step_s, float(E[2, 3]) / step_s
-    return ActuatorCoefficients(Ad, Bd, C_avg, D_avg)
+    Ad, Bd = E[:2, :2], E[:2, 4]
+    C_avg, D_avg = E[2, :2] / step_s, float(E[2, 4]) / step_s
+    weight = 2.0 / step_s**2  # a held output gives w2 = h^2 / 2
+    return ActuatorCoefficients(Ad, Bd, C_avg, D_avg, weight * E[3, :2], weight * float(E[3, 4]))
 
 
-def actuator_step(act: Any, x1: Any, x2: Any, command: Any) -> tuple[Any, Any, Any]:
+def actuator_step(act: Any, x1: Any, x2: Any, command: Any) -> tuple[Any, Any, Any, Any]:
     """One physics step of a packed actuator (`ActuatorCoefficients.packed`) under a held
-    command: (step-averaged link torque, x1 after, x2 after). Floats in the compiled joint
-    kernel, arrays of every joint of every sample in arm mode."""
-    link = act[6] * x1 + act[7] * x2 + act[8] * command
+    command: (step-averaged link torque, its time-weighted average, x1 after, x2 after).
+    Floats in the compiled joint kernel, arrays of every joint of every sample in arm
+    mode."""
     return (
-        link,
+        act[6] * x1 + act[7] * x2 + act[8] * command,
+        act[9] * x1 + act[10] * x2 + act[11] * command,
         act[0] * x1 + act[1] * x2 + act[4] * command,
         act[2] * x1 + act[3] * x2 + act[5] * command,
     )

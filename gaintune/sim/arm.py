@@ -7,9 +7,11 @@ call per physics step on arrays (nv, batch); the batch axis stays first everywhe
 and is transposed only at that call. Joints that do not move are locked at home by
 `pin.buildReducedModel`, so with one moving joint this is the joint mode's plant.
 
-Friction, eq. (27), is applied implicitly per joint after the rigid-body step, with the
-joint's own inertia at home as its scale: exact for one joint, a diagonal approximation
-of the coupled stick-slip problem otherwise (stable, no creep at rest).
+Each physics step takes the rigid body's acceleration (at the step's midpoint angle) as a
+torque on each joint's own inertia at home and advances every joint by the joint mode's
+step (`sim.physics.link_step`: friction of eq. (27) exact over the step, stick-slip at the
+instant the velocity reaches zero): the joint kernel's step for one joint, a diagonal
+approximation of the coupled stick-slip problem otherwise (stable, no creep at rest).
 """
 
 from __future__ import annotations
@@ -41,7 +43,13 @@ from gaintune.sim.control_stage import (
 from gaintune.sim.controllers import CONTROLLERS, ControllerSpec
 from gaintune.sim.lanes import LANES, LanePlan
 from gaintune.sim.metrics import Holds, Limits
-from gaintune.sim.physics import first_failure, friction_step, parked, within_bounds
+from gaintune.sim.physics import (
+    first_failure,
+    link_coefficients,
+    link_step,
+    parked,
+    within_bounds,
+)
 from gaintune.sim.plant import PlantInputs, plant_inputs
 from gaintune.sim.scenario import Scenario
 
@@ -136,6 +144,23 @@ class ArmPlant:
     pools: tuple[Any, Any]  # ModelPool without (also the controllers' model) and with payload
     inertia_home: np.ndarray  # (2, J) D_jj at home without and with the payload: friction scale
 
+    def link(self, h_s: float) -> np.ndarray:
+        """(2, 5, J): each joint's `link_coefficients` on its D_jj at home, without and
+        with the payload, over physics steps of h_s (computed once per step length)."""
+        by_step: dict[float, np.ndarray] = self.__dict__.setdefault("_link_by_step", {})
+        if h_s not in by_step:
+            viscous = self.inputs.viscous_nm_s
+            by_step[h_s] = np.array(
+                [
+                    np.stack(
+                        [link_coefficients(d, f, h_s) for d, f in zip(row, viscous, strict=True)],
+                        axis=1,
+                    )
+                    for row in self.inertia_home
+                ]
+            )
+        return by_step[h_s]
+
     @property
     def joints(self) -> tuple[str, ...]:
         return self.inputs.joints
@@ -202,19 +227,22 @@ def physics_step(
     q: np.ndarray,
     v: np.ndarray,
     link_nm: np.ndarray,
+    ripple_nm: np.ndarray,
     i: int,
     h: float,
     accel: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """One physics step of (B, J) states: ABA for the batch, implicit friction, then q."""
+    """One physics step of (B, J) states: the rigid body's acceleration (ABA, at the step's
+    midpoint angle) as a torque on each joint's own D_jj, then the joint mode's step
+    (`sim.physics.link_step`) with each joint's friction and the actuator's ripple
+    (`ripple_nm`) on its own joint; on one moving joint this is the joint kernel's step,
+    with pinocchio's gravity for its table."""
     inputs = plant.inputs
     loaded = 1 if i >= inputs.payload_step else 0
-    pin.abaInParallel(THREADS, plant.pools[loaded], q.T, v.T, link_nm.T, accel)  # (nv, batch)
-    v_free = v + h * accel.T  # the rigid body's velocity after the step, before friction
-    v = friction_step(
-        v_free, 0.0, plant.inertia_home[loaded], h, inputs.coulomb_nm, inputs.viscous_nm_s
-    )
-    return q + h * v, v
+    midpoint = q + 0.5 * h * v
+    pin.abaInParallel(THREADS, plant.pools[loaded], midpoint.T, v.T, link_nm.T, accel)
+    net = plant.inertia_home[loaded] * accel.T  # (batch, nv)
+    return link_step(q, v, net, ripple_nm, plant.link(h)[loaded], h, inputs.coulomb_nm)
 
 
 class LaneRows:
@@ -279,8 +307,9 @@ def run_arm(
         clock = time.perf_counter()
         for j in range(substeps):
             i = k * substeps + j
-            link, x1, x2 = actuator_step(inputs.actuator, x1, x2, applied)  # eq. (26)
-            q, v = physics_step(plant, q, v, link - inputs.external_nm[:, i], i, h_p, accel)
+            link, weighted, x1, x2 = actuator_step(inputs.actuator, x1, x2, applied)  # eq. (26)
+            net = link - inputs.external_nm[:, i]
+            q, v = physics_step(plant, q, v, net, weighted - link, i, h_p, accel)
         dynamics_s += time.perf_counter() - clock
         r = run.signals.r[:, k]
         within = within_bounds(r - q, v, cfg.divergence_error_rad, cfg.divergence_velocity_rad_s)

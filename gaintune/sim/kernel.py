@@ -7,9 +7,13 @@ stage (`sim.control_stage`), the physics sub-steps, the divergence check.
 
 Plant per physics step h_p (eq. (1) for one joint, eq. (27) friction):
     D q'' = T_L - G(q) - d1 - f_c1 sgn(q') - f_c2 q'
-integrated semi-implicitly: viscous and Coulomb friction are implicit (a time-stepping
-stick-slip treatment: the velocity sticks at 0 while the other torques stay below the
-Coulomb level), so friction neither chatters nor creeps at rest; then q += h_p q'.
+advanced by `sim.physics.link_step`: with the other torques held over the step (gravity
+at the step's midpoint angle, d1 at its midpoint instant, the actuator's step average),
+the motion is exact while the velocity keeps its sign, and a velocity that reaches zero
+stops at that instant and sticks unless the other torques exceed the Coulomb level (then
+it breaks away for the rest of the step). Against a continuous-time integration of the
+same plant in the same closed loop (scipy's DOP853, `tests/test_discretisation.py`) the
+angle differs by about 1e-7 rad RMS at 1 ms; semi-implicit Euler differed by 2e-4.
 The actuator receives the command of `delay_steps` control periods before (0 before that).
 A run that leaves the error or velocity bound fails at that step; its lanes are parked
 at rest so that they stay finite, and its metrics are discarded.
@@ -35,11 +39,11 @@ from gaintune.sim.control_stage import (
 from gaintune.sim.controllers._laws import jit_inline
 from gaintune.sim.lanes import LANES
 from gaintune.sim.metrics import Holds, Limits
-from gaintune.sim.physics import first_failure, friction_step, parked, within_bounds
+from gaintune.sim.physics import first_failure, link_step, parked, within_bounds
 
 compiled_actuator_step = jit_inline(actuator_step)
 # the plant's update, shared with the arm loop (`sim.physics`)
-compiled_friction_step = jit_inline(friction_step)
+compiled_link_step = jit_inline(link_step)
 compiled_within_bounds = jit_inline(within_bounds)
 compiled_first_failure = jit_inline(first_failure)
 compiled_parked = jit_inline(parked)
@@ -49,13 +53,12 @@ L = LANE.at
 class JointBody(NamedTuple):
     """The single joint's rigid body and friction, and the physics grid."""
 
-    inertia: np.ndarray  # (2,) D_jj before, after the payload
+    link: np.ndarray  # (2, 5) `sim.physics.link_coefficients` before, after the payload
     gravity: np.ndarray  # (2 * table,) G_j over one period, before then after the payload
     nominal_gravity: np.ndarray  # (table,) the controllers' G0
     gravity_start_rad: float
     gravity_step_rad: float
     coulomb_nm: float
-    viscous_nm_s: float
     external_nm: np.ndarray  # (N * substeps,) d1
     actuator: np.ndarray  # packed actuator coefficients of one physics step
     substeps: int
@@ -152,31 +155,32 @@ def _joint_kernel(
             for sub in range(body.substeps):
                 i = k * body.substeps + sub
                 loaded = 1 if i >= body.payload_step else 0
-                inertia, d_ext = body.inertia[loaded], external[i]
+                link, d_ext = body.link[loaded], external[i]
                 table = np.uint64(loaded * points)
-                for b in range(LANES):  # G_j at the joint angle
+                for b in range(LANES):  # G_j at the step's midpoint angle (second order)
+                    midpoint = work[c, L.q + b] + 0.5 * h_p * work[c, L.v + b]
                     work[c, L.gravity + b] = interpolate_periodic(
-                        gravity_table, table, points, start_rad, step_rad, work[c, L.q + b]
+                        gravity_table, table, points, start_rad, step_rad, midpoint
                     )
                 for b in range(LANES):
-                    link, x1, x2 = compiled_actuator_step(  # eq. (26)
+                    torque, weighted, x1, x2 = compiled_actuator_step(  # eq. (26)
                         actuator,
                         work[c, L.x1 + b],
                         work[c, L.x2 + b],
                         work[c, L.applied + b],
                     )
-                    q = work[c, L.q + b]
-                    v = compiled_friction_step(  # eq. (27)
+                    q, v = compiled_link_step(  # eq. (27)
+                        work[c, L.q + b],
                         work[c, L.v + b],
-                        link - work[c, L.gravity + b] - d_ext,
-                        inertia,
+                        torque - work[c, L.gravity + b] - d_ext,
+                        weighted - torque,
+                        link,
                         h_p,
                         body.coulomb_nm,
-                        body.viscous_nm_s,
                     )
                     work[c, L.x1 + b], work[c, L.x2 + b] = x1, x2
                     work[c, L.v + b] = v
-                    work[c, L.q + b] = q + h_p * v
+                    work[c, L.q + b] = q
             r = signals.r[0, k]
             for b in range(LANES):
                 q, v = work[c, L.q + b], work[c, L.v + b]

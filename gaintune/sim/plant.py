@@ -137,12 +137,14 @@ def _noise(
 
 def _external_torques(sc: Scenario, joints: int, focus: int) -> np.ndarray:
     """The external disturbance on the physics grid, (J, N x substeps): on the scenario's
-    own joint only."""
+    own joint only, each physics step's value at its midpoint (the physics holds it over
+    the step: the midpoint makes that second order in the step, the start first)."""
     n, substeps = sc.n_steps, sc.physics_substeps
     external = np.zeros((joints, n * substeps))
     if sc.external_disturbance is not None:
         d = sc.external_disturbance
-        t_phys = np.arange(n * substeps) * (sc.step_s / substeps)
+        h_p = sc.step_s / substeps
+        t_phys = (np.arange(n * substeps) + 0.5) * h_p
         external[focus] = signals.external_disturbance(
             t_phys, d.sine_nm, d.triangle_nm, d.offset_nm, d.t0_s, d.t1_s
         )

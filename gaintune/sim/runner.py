@@ -30,6 +30,7 @@ from gaintune.sim.controllers import CONTROLLERS, ControllerSpec, GainError, get
 from gaintune.sim.kernel import JointBody, make_joint_kernel
 from gaintune.sim.metrics import holds_of, summarise_holds
 from gaintune.sim.objective import ObjectiveWeights, scenario_objective
+from gaintune.sim.physics import link_coefficients
 from gaintune.sim.plant import JointPlant, PlantInputs, joint_plant_of
 from gaintune.sim.scenario import Scenario
 
@@ -103,14 +104,15 @@ def run_joint(
     inputs = plant.inputs
     run = prepare_run(spec, matrix[:, None, :], scenario, inputs, recorded)
     cfg = scenario.metrics
+    h_p = scenario.step_s / inputs.substeps
+    viscous = float(inputs.viscous_nm_s[0])
     body = JointBody(
-        plant.inertia_kgm2,
+        np.stack([link_coefficients(d, viscous, h_p) for d in plant.inertia_kgm2]),
         plant.gravity_nm.ravel(),
         plant.nominal_gravity_nm,
         plant.gravity_start_rad,
         plant.gravity_step_rad,
         float(inputs.coulomb_nm[0]),
-        float(inputs.viscous_nm_s[0]),
         inputs.external_nm[0],
         inputs.actuator,
         inputs.substeps,
