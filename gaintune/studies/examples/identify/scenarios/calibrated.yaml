@@ -14,41 +14,41 @@ reference:
   start_s: 0.1
   offset_rad: 0.0
 friction:
-  coulomb_nm: 0.9000002662734491
-  viscous_nm_s: 0.34999953083230945
+  coulomb_nm: 0.9000002669606623
+  viscous_nm_s: 0.34999952343160473
   feedforward_fraction: 0.0
 payload:
-  mass_kg: 0.5999999395954901
+  mass_kg: 0.5999999402301136
   t_s: 0.0
   frame: tool0
-inertia_scale: 1.3999999216395722
+inertia_scale: 1.3999999172671598
 calibration:
   log: ../log.csv
   samples: 6000
   matched: angle
-  rms_residual_rad: 3.8434840996369126e-08
+  rms_residual_rad: 3.8442470586598306e-08
   rms_residual_nm: null
-  r_squared: 0.9999999999723698
+  r_squared: 0.999999999972358
   fitted:
     coulomb:
-      value: 0.9000002662734491
-      ci95_low: 0.8999999294745032
-      ci95_high: 0.9000006030723949
+      value: 0.9000002669606623
+      ci95_low: 0.8999999300990191
+      ci95_high: 0.9000006038223054
       unit: Nm
     viscous:
-      value: 0.34999953083230945
-      ci95_low: 0.3499988363146645
-      ci95_high: 0.35000022534995434
+      value: 0.34999952343160473
+      ci95_low: 0.3499988288267504
+      ci95_high: 0.3500002180364591
       unit: Nm s/rad
     inertia_scale:
-      value: 1.3999999216395722
-      ci95_low: 1.399998927718867
-      ci95_high: 1.4000009155609827
+      value: 1.3999999172671598
+      ci95_low: 1.3999989231472942
+      ci95_high: 1.4000009113877305
       unit: ''
     payload_mass:
-      value: 0.5999999395954901
-      ci95_low: 0.5999998364206027
-      ci95_high: 0.6000000427703776
+      value: 0.5999999402301136
+      ci95_low: 0.5999998370356394
+      ci95_high: 0.6000000434245878
       unit: kg
     delay:
       value: 2.0
