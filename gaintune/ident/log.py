@@ -10,12 +10,20 @@ scenario's control period, long enough, and the reference moving.
 from __future__ import annotations
 
 import csv
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from gaintune.sim.errors import InputError
+from gaintune.ident.log_records import (
+    DrivenBy,
+    LogError,
+    RobotLog,
+    TorqueLog,
+    check_length,
+    fitted_log,
+)
+
+__all__ = ["LogError", "RobotLog", "TorqueLog", "read_log"]
 
 ALIASES = {
     "t": ("t", "t_s", "time", "time_s"),
@@ -23,40 +31,7 @@ ALIASES = {
     "r": ("r", "r_rad", "reference", "reference_rad"),
     "tau": ("tau", "tau_nm", "effort", "effort_nm"),
 }
-MIN_SAMPLES = 200
-MIN_DURATION_S = 0.5
-MIN_EXCITATION_RAD = 1e-3  # the reference's peak-to-peak: below it, nothing to learn
 PERIOD_TOLERANCE = 0.01  # of the control period, for each step of `t`
-
-
-class LogError(InputError):
-    """A log that cannot be fitted; the message names the column and the row."""
-
-
-@dataclass(frozen=True)
-class RobotLog:
-    path: str
-    time_s: np.ndarray
-    position_rad: np.ndarray
-    reference_rad: np.ndarray
-
-    @property
-    def samples(self) -> int:
-        return int(self.time_s.size)
-
-
-@dataclass(frozen=True)
-class TorqueLog:
-    """A log of the torque applied at the joint and the angle it produced."""
-
-    path: str
-    time_s: np.ndarray
-    position_rad: np.ndarray
-    torque_nm: np.ndarray
-
-    @property
-    def samples(self) -> int:
-        return int(self.time_s.size)
 
 
 def _columns(header: list[str], source: str) -> dict[str, int]:
@@ -94,6 +69,10 @@ def _values(rows: list[list[str]], column: int, name: str, source: str) -> np.nd
 def read_log(path: str | Path, step_s: float) -> RobotLog | TorqueLog:
     """The log at `path`, checked against the scenario's control period `step_s`: with
     a reference column a `RobotLog`, else with a torque column a `TorqueLog`."""
+    return _read_csv_log(path, step_s)
+
+
+def _read_csv_log(path: str | Path, step_s: float) -> RobotLog | TorqueLog:
     source = str(path)
     try:
         with open(path, newline="") as f:
@@ -106,13 +85,9 @@ def read_log(path: str | Path, step_s: float) -> RobotLog | TorqueLog:
         raise LogError(f"{source}: empty")
     columns = _columns(rows[0], source)
     body = rows[1:]
-    driven_by = "r" if "r" in columns else "tau"
+    driven_by: DrivenBy = "r" if "r" in columns else "tau"
     t, q, r = (_values(body, columns[k], k, source) for k in ("t", "q", driven_by))
-    if t.size < MIN_SAMPLES or t[-1] - t[0] < MIN_DURATION_S:
-        raise LogError(
-            f"{source}: too short: {t.size} samples over {t[-1] - t[0] if t.size else 0:.3g} s; "
-            f"a fit needs at least {MIN_SAMPLES} samples and {MIN_DURATION_S} s"
-        )
+    check_length(source, t)
     dt = np.diff(t)
     if np.any(dt <= 0.0):
         line = int(np.flatnonzero(dt <= 0.0)[0]) + 3
@@ -124,13 +99,4 @@ def read_log(path: str | Path, step_s: float) -> RobotLog | TorqueLog:
             f"{source}: line {line}: 't' steps by {dt[off][0]:.6g} s, not the scenario's "
             f"control period {step_s:.6g} s (set control_rate_hz, or resample the log)"
         )
-    moved = np.ptp(r) if driven_by == "r" else np.ptp(q)
-    if moved < MIN_EXCITATION_RAD:
-        what = "the reference" if driven_by == "r" else "the joint"
-        raise LogError(
-            f"{source}: no excitation: {what} moves by {moved:.3g} rad; run an "
-            "excitation plan (gaintune excite) and record that"
-        )
-    if driven_by == "tau":
-        return TorqueLog(source, t - t[0], q, r)
-    return RobotLog(source, t - t[0], q, r)
+    return fitted_log(source, t, q, r, driven_by)
