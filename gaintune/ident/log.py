@@ -2,7 +2,8 @@
 
 CSV with a header naming the columns: `t` (s), `q` (rad, measured) and either `r` (rad,
 the reference the robot's controller followed) or `tau` (Nm, the torque applied at the
-joint); `t_s`, `q_rad`, `r_rad` and `tau_nm` are accepted too.
+joint); `t_s`, `q_rad`, `r_rad` and `tau_nm` are accepted too. A rosbag2 recording (a
+folder, or its `.db3` or `.mcap` file) is read by `rosbag_log` instead.
 Checked before any fit: every value a finite number, time strictly increasing on the
 scenario's control period, long enough, and the reference moving.
 """
@@ -22,8 +23,9 @@ from gaintune.ident.log_records import (
     check_length,
     fitted_log,
 )
+from gaintune.ident.rosbag_log import BagTopics, is_bag, read_bag_log
 
-__all__ = ["LogError", "RobotLog", "TorqueLog", "read_log"]
+__all__ = ["BagTopics", "LogError", "RobotLog", "TorqueLog", "read_log"]
 
 ALIASES = {
     "t": ("t", "t_s", "time", "time_s"),
@@ -66,9 +68,15 @@ def _values(rows: list[list[str]], column: int, name: str, source: str) -> np.nd
     return out
 
 
-def read_log(path: str | Path, step_s: float) -> RobotLog | TorqueLog:
+def read_log(
+    path: str | Path, step_s: float, topics: BagTopics | None = None
+) -> RobotLog | TorqueLog:
     """The log at `path`, checked against the scenario's control period `step_s`: with
-    a reference column a `RobotLog`, else with a torque column a `TorqueLog`."""
+    a reference a `RobotLog`, else with a torque a `TorqueLog`. A rosbag2 recording is
+    read from the topics and joint of `topics` (default: `BagTopics()`), a CSV file from
+    its columns."""
+    if is_bag(path):
+        return read_bag_log(path, step_s, topics or BagTopics())
     return _read_csv_log(path, step_s)
 
 
