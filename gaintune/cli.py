@@ -220,24 +220,42 @@ def read_recording(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 @app.command()
 def metrics(
-    csv_path: Annotated[Path, typer.Option("--csv", help="CSV with columns t,ref,y (rad)")],
+    csv_path: Annotated[
+        Path | None, typer.Option("--csv", help="CSV with columns t,ref,y (rad)")
+    ] = None,
+    bag: Annotated[
+        Path | None,
+        typer.Option(
+            help="or a rosbag2 folder, .db3 or .mcap file: the joint's reference and "
+            "feedback in the trajectory controller's state"
+        ),
+    ] = None,
+    joint: identify_commands.BagJointOption = None,
+    controller_state_topic: identify_commands.ControllerStateTopicOption = None,
     as_json: Annotated[bool, typer.Option("--json", help="print metrics as JSON")] = False,
     settling_band: Annotated[float, typer.Option(help="settling band, fraction")] = 0.01,
     rise_high: Annotated[float, typer.Option(help="rise-time upper limit, fraction")] = 0.9,
 ) -> None:
     """Step metrics of a recorded response (e.g. a log from a real robot)."""
+    from gaintune.ident.rosbag_log import BagTopics, read_bag_recording
     from gaintune.sim.metrics import MetricsOptions, metrics_of_recording
 
     with user_errors():
         if not 0.0 < rise_high <= 1.0 or not 0.0 < settling_band < 1.0:
             raise InputError("--rise-high must be in (0, 1] and --settling-band in (0, 1)")
-        t, ref, y = read_recording(csv_path)
+        if (csv_path is None) == (bag is None):
+            raise InputError("give the recording as --csv FILE or --bag BAG (one of them)")
+        if bag is not None:
+            t, ref, y = read_bag_recording(bag, BagTopics(joint, controller_state_topic))
+        else:
+            assert csv_path is not None
+            t, ref, y = read_recording(csv_path)
         values = metrics_of_recording(t, ref, y, MetricsOptions((0.0, rise_high), settling_band))
     clean = {k: (v if math.isfinite(v) else None) for k, v in values.items()}
     if as_json:
         print(json.dumps(clean, indent=2))
     else:
-        console.print(metrics_table(str(csv_path), {"recording": clean}))
+        console.print(metrics_table(str(csv_path or bag), {"recording": clean}))
 
 
 app.command()(tune_commands.tune)

@@ -13,11 +13,18 @@ import typer
 from gaintune.choices import CONTROLLER_NAMES
 from gaintune.console import console, err_console, user_errors
 from gaintune.ident import ROBOT_CONTROLLER
+from gaintune.ident.rosbag_log import (
+    CONTROLLER_STATE_TOPIC,
+    JOINT_STATES_TOPIC,
+    MAX_GAP_PERIODS,
+    BagTopics,
+)
 from gaintune.sim.errors import InputError
 from gaintune.sim.scenario import Scenario
 
 if TYPE_CHECKING:
     from gaintune.ident.fit import FitResult, Method
+    from gaintune.ident.log import RobotLog, TorqueLog
     from gaintune.ident.regression import TorqueFit
 
 ControllerOption = Annotated[
@@ -30,6 +37,35 @@ GainsOption = Annotated[
 SetOption = Annotated[
     list[str] | None,
     typer.Option("--set", help="one of its gains: name=value (repeatable; over --gains)"),
+]
+
+# where a rosbag2 log's joint is (`ident.rosbag_log`); identify and metrics take them
+BagJointOption = Annotated[
+    str | None,
+    typer.Option(
+        "--joint", help="rosbag2: the joint's name in the messages (default: the scenario's joint)"
+    ),
+]
+ControllerStateTopicOption = Annotated[
+    str | None,
+    typer.Option(
+        help="rosbag2: the joint trajectory controller's state topic, read for a reference "
+        f"log (default: {CONTROLLER_STATE_TOPIC}, if the bag has it)"
+    ),
+]
+JointStatesTopicOption = Annotated[
+    str | None,
+    typer.Option(
+        help=f"rosbag2: the joint states topic, read for a torque log (default: "
+        f"{JOINT_STATES_TOPIC}, if the bag has no controller state)"
+    ),
+]
+MaxGapOption = Annotated[
+    float,
+    typer.Option(
+        min=1.0,
+        help="rosbag2: the widest gap between two stamps resampled over, in control periods",
+    ),
 ]
 
 
@@ -157,7 +193,13 @@ def excite(
 
 
 def identify(
-    log: Annotated[Path, typer.Argument(help="CSV log: t (s), q (rad), and r (rad) or tau (Nm)")],
+    log: Annotated[
+        Path,
+        typer.Argument(
+            help="CSV log: t (s), q (rad), and r (rad) or tau (Nm); or a rosbag2 folder, "
+            ".db3 or .mcap file"
+        ),
+    ],
     scenario: Annotated[Path, typer.Option(help="the base scenario YAML of the joint")],
     fit: Annotated[
         str,
@@ -174,18 +216,23 @@ def identify(
     starts: Annotated[int, typer.Option(min=1, max=50, help="least-squares starts")] = 3,
     max_delay_steps: Annotated[int, typer.Option(min=0, max=100)] = 5,
     seed: Annotated[int, typer.Option(help="seed of the random starts")] = 0,
+    joint: BagJointOption = None,
+    controller_state_topic: ControllerStateTopicOption = None,
+    joint_states_topic: JointStatesTopicOption = None,
+    max_gap_periods: MaxGapOption = MAX_GAP_PERIODS,
 ) -> None:
     """Fit the plant's parameters to a log of the robot.
 
     A log of the reference `r`: the reference drives the base scenario with the
     controller and gains that ran on the robot, and the simulated angle is fitted to the
     recorded one. A log of the applied torque `tau`: the joint's inverse dynamics are
-    fitted to it (no controller involved). Nothing is written when the log is unusable
-    or the fit does not converge (exit code 2)."""
+    fitted to it (no controller involved). A rosbag2 recording gives the reference and
+    the measured angle from the trajectory controller's state, else the angle and the
+    effort from the joint states, resampled onto the control period. Nothing is written
+    when the log is unusable or the fit does not converge (exit code 2)."""
     from gaintune.ident.fit import METHODS
-    from gaintune.ident.fit import identify as run_identify
-    from gaintune.ident.log import TorqueLog, read_log
-    from gaintune.ident.regression import identify_torque
+    from gaintune.ident.log import read_log
+    from gaintune.sim.robot import joint_name
     from gaintune.sim.scenario import load_scenario
 
     with user_errors():
@@ -193,37 +240,69 @@ def identify(
             raise InputError(f"--method: {method!r} is not {' or '.join(METHODS)}")
         base = load_scenario(scenario)
         name, values = _controller_gains(controller, gains, set_, base)
-        recorded = read_log(log, base.step_s)
+        topics = BagTopics(
+            joint or joint_name(base.robot, base.joint),
+            controller_state_topic,
+            joint_states_topic,
+            max_gap_periods,
+        )
+        recorded = read_log(log, base.step_s, topics)
         names = [n.strip() for n in fit.split(",") if n.strip()]
-        started = time.monotonic()
-        result: FitResult | TorqueFit
-        if isinstance(recorded, TorqueLog):
-            result = identify_torque(base, recorded, names)
-            summary = (
-                f"{result.samples_used} of {recorded.samples} samples (the joint moving), "
-                f"inverse dynamics; RMS residual {result.rms_residual_nm:.3g} Nm, R^2 of the "
-                f"torque {result.r_squared:.6f}"
-            )
-        else:
-            result = run_identify(
-                base,
-                recorded,
-                name,
-                values,
-                names,
-                method=cast("Method", method),
-                starts=starts,
-                max_delay_steps=max_delay_steps,
-                seed=seed,
-                progress=lambda what: err_console.print(f"identify: {what}", highlight=False),
-            )
-            summary = (
-                f"{recorded.samples} samples, {result.evaluations} simulations in "
-                f"{time.monotonic() - started:.1f} s; RMS residual "
-                f"{result.rms_residual_rad:.3g} rad, R^2 of the tracking error "
-                f"{result.r_squared:.6f}"
-            )
+        result, summary = _fit_log(
+            base,
+            recorded,
+            (name, values),
+            names,
+            method=cast("Method", method),
+            starts=starts,
+            max_delay_steps=max_delay_steps,
+            seed=seed,
+        )
     _show_fit(result, summary, log, scenario, out=out, plot=plot)
+
+
+def _fit_log(
+    base: Scenario,
+    recorded: RobotLog | TorqueLog,
+    controller: tuple[str, dict[str, float]],
+    names: list[str],
+    *,
+    method: Method,
+    starts: int,
+    max_delay_steps: int,
+    seed: int,
+) -> tuple[FitResult | TorqueFit, str]:
+    """The fit of the log and its summary line: a torque log by inverse dynamics, a
+    reference log by simulating the robot's `controller` (name, gains) along it."""
+    from gaintune.ident.fit import identify as run_identify
+    from gaintune.ident.log import TorqueLog
+    from gaintune.ident.regression import identify_torque
+
+    if isinstance(recorded, TorqueLog):
+        torque_fit = identify_torque(base, recorded, names)
+        return torque_fit, (
+            f"{torque_fit.samples_used} of {recorded.samples} samples (the joint moving), "
+            f"inverse dynamics; RMS residual {torque_fit.rms_residual_nm:.3g} Nm, R^2 of the "
+            f"torque {torque_fit.r_squared:.6f}"
+        )
+    started = time.monotonic()
+    result = run_identify(
+        base,
+        recorded,
+        *controller,
+        names,
+        method=method,
+        starts=starts,
+        max_delay_steps=max_delay_steps,
+        seed=seed,
+        progress=lambda what: err_console.print(f"identify: {what}", highlight=False),
+    )
+    return result, (
+        f"{recorded.samples} samples, {result.evaluations} simulations in "
+        f"{time.monotonic() - started:.1f} s; RMS residual "
+        f"{result.rms_residual_rad:.3g} rad, R^2 of the tracking error "
+        f"{result.r_squared:.6f}"
+    )
 
 
 def _show_fit(

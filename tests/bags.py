@@ -1,0 +1,126 @@
+"""rosbag2 recordings written by the tests with rosbags' own writer, from the project's
+logs: a reference log as the joint trajectory controller's state, a torque log as joint
+states. Nothing binary is committed; every bag is written into the test's tmp_path."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.typesys.store import Typestore
+
+from gaintune.ident.log import RobotLog, TorqueLog
+from gaintune.ident.ros_types import CONTROLLER_STATE, JOINT_STATE, distro_typestore
+from gaintune.ident.rosbag_log import CONTROLLER_STATE_TOPIC, JOINT_STATES_TOPIC
+
+STORAGES = {"sqlite3": StoragePlugin.SQLITE3, "mcap": StoragePlugin.MCAP}
+FIRST_STAMP_NS = 1_700_000_000_123_456_789  # a robot's clock: far from zero, not round
+OTHER_JOINT = "shoulder"  # a second joint in every message, before the logged one
+
+
+@dataclass(frozen=True)
+class Recording:
+    """How the bag is written: the stamps (default: the log's times), the order the
+    recorder stored the messages in (default: by stamp), the joint's name."""
+
+    storage: str = "sqlite3"
+    joint: str = "elbow"
+    stamp_ns: np.ndarray | None = None
+    stored_order: np.ndarray | None = None
+    topic: str | None = None
+    distro: str = "jazzy"
+
+
+def stamps_of(log: RobotLog | TorqueLog) -> np.ndarray:
+    """The log's times as header stamps (integer ns)."""
+    return FIRST_STAMP_NS + np.round(log.time_s * 1e9).astype(np.int64)
+
+
+def _header(store: Typestore, stamp_ns: int) -> Any:
+    types = store.types
+    stamp = types["builtin_interfaces/msg/Time"](
+        sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000
+    )
+    return types["std_msgs/msg/Header"](stamp=stamp, frame_id="")
+
+
+def _point(store: Typestore, positions: Sequence[float]) -> Any:
+    types = store.types
+    zero = types["builtin_interfaces/msg/Duration"](sec=0, nanosec=0)
+    return types["trajectory_msgs/msg/JointTrajectoryPoint"](
+        positions=np.array(positions, dtype=float),
+        velocities=np.zeros(len(positions)),
+        accelerations=np.zeros(0),
+        effort=np.zeros(0),
+        time_from_start=zero,
+    )
+
+
+def _multi_dof_point(store: Typestore) -> Any:
+    zero = store.types["builtin_interfaces/msg/Duration"](sec=0, nanosec=0)
+    return store.types["trajectory_msgs/msg/MultiDOFJointTrajectoryPoint"](
+        transforms=[], velocities=[], accelerations=[], time_from_start=zero
+    )
+
+
+def controller_state(
+    store: Typestore, stamp_ns: int, joint: str, measured: float, reference: float
+) -> Any:
+    """A JTC state message of two joints, `joint` second (the other at rest at 0)."""
+    fields: dict[str, Any] = {
+        "header": _header(store, stamp_ns),
+        "joint_names": [OTHER_JOINT, joint],
+        "reference": _point(store, [0.0, reference]),
+        "feedback": _point(store, [0.0, measured]),
+        "error": _point(store, [0.0, reference - measured]),
+        "output": _point(store, [0.0, 0.0]),
+        "multi_dof_joint_names": [],
+    }
+    for name in ("reference", "feedback", "error", "output"):
+        fields[f"multi_dof_{name}"] = _multi_dof_point(store)
+    cls = store.types[CONTROLLER_STATE]
+    if "speed_scaling_factor" in cls.__dataclass_fields__:
+        fields["speed_scaling_factor"] = 1.0
+    else:  # humble's deprecated copies
+        fields |= {"desired": fields["reference"], "actual": fields["feedback"]}
+        fields |= {"multi_dof_desired": _multi_dof_point(store)}
+        fields |= {"multi_dof_actual": _multi_dof_point(store)}
+    return cls(**fields)
+
+
+def joint_state(store: Typestore, stamp_ns: int, joint: str, position: float, effort: float) -> Any:
+    return store.types[JOINT_STATE](
+        header=_header(store, stamp_ns),
+        name=[OTHER_JOINT, joint],
+        position=np.array([0.0, position]),
+        velocity=np.zeros(2),
+        effort=np.array([0.0, effort]),
+    )
+
+
+def write_bag(path: Path, log: RobotLog | TorqueLog, how: Recording = Recording()) -> Path:
+    """The log as a bag at `path` (a folder): a RobotLog on the controller state topic,
+    a TorqueLog on the joint states topic."""
+    store = distro_typestore(how.distro)
+    stamp_ns = stamps_of(log) if how.stamp_ns is None else how.stamp_ns
+    order = np.arange(stamp_ns.size) if how.stored_order is None else how.stored_order
+    if isinstance(log, RobotLog):
+        msgtype, topic, driver = CONTROLLER_STATE, CONTROLLER_STATE_TOPIC, log.reference_rad
+        make = controller_state
+    else:
+        msgtype, topic, driver = JOINT_STATE, JOINT_STATES_TOPIC, log.torque_nm
+        make = joint_state
+    with Writer(path, version=9, storage_plugin=STORAGES[how.storage]) as writer:
+        connection = writer.add_connection(how.topic or topic, msgtype, typestore=store)
+        for arrival, i in enumerate(order):
+            message = make(
+                store, int(stamp_ns[i]), how.joint, float(log.position_rad[i]), float(driver[i])
+            )
+            # the recorder's receive time: in storage order, 0.3 ms after the first stamp
+            received_ns = int(stamp_ns[0]) + 300_000 + arrival * 1_000_000
+            writer.write(connection, received_ns, store.serialize_cdr(message, msgtype))
+    return path
