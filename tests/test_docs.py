@@ -74,6 +74,8 @@ PARSED_ONLY: dict[tuple[str, str | None], str] = {
     "command parses the arguments",
     ("pip", None): "installs packages; the files it names must exist and the extras be "
     "declared in pyproject.toml",
+    ("ros2", None): "runs on the robot, with ROS 2: `ros2 bag record`'s options are parsed "
+    "and its topics must be those gaintune identify reads by default",
 }
 # Run for real: `gaintune ... --help`, `cd`, `export`, `source` (the file must exist)
 # and `curl` (sent to the app in-process, on a temporary SQLite database, no worker).
@@ -272,6 +274,20 @@ def check_pip(command: Command) -> None:
             assert set(match.group(1).split(",")) <= set(extras), f"{command}: unknown extra"
 
 
+def check_ros2(command: Command) -> None:
+    """`ros2 bag record` with the options of rosbag2's CLI the docs use (humble to
+    kilted: topics as arguments, -o, -s), recording the topics a bag is read from."""
+    from gaintune.ident.rosbag_log import CONTROLLER_STATE_TOPIC, JOINT_STATES_TOPIC
+
+    assert command.argv[1:3] == ("bag", "record"), f"{command}: only ros2 bag record is checked"
+    parser = argparse.ArgumentParser(prog="ros2 bag record")
+    parser.add_argument("topics", nargs="+")
+    parser.add_argument("-o", "--output")
+    parser.add_argument("-s", "--storage", choices=["sqlite3", "mcap"])
+    recorded = parser.parse_args(command.argv[3:]).topics
+    assert {CONTROLLER_STATE_TOPIC, JOINT_STATES_TOPIC} <= set(recorded), str(command)
+
+
 def curl_request(command: Command) -> tuple[str, str, dict[str, str], str | None]:
     """(method, path, headers, body) of a curl command line."""
     method, url, headers, body = None, None, {}, None
@@ -358,9 +374,8 @@ def check(command: Command, capsys: pytest.CaptureFixture[str], service: Service
         check_curl(command, service)
     else:
         assert command.key in PARSED_ONLY, f"{command}: no check for {program}"
-        {"python": check_python, "make": check_make, "dask": check_dask, "pip": check_pip}[program](
-            command
-        )
+        checks = {"python": check_python, "make": check_make, "dask": check_dask}
+        {**checks, "pip": check_pip, "ros2": check_ros2}[program](command)
 
 
 # ---------------------------------------------------------------- the tests
@@ -388,6 +403,8 @@ def test_command_shown_in_the_docs(
         "make nosuchtarget",
         "dask worker --no-such-option 1",
         "pip install -e .[nosuchextra]",
+        "ros2 bag record -o run /joint_states",
+        "ros2 bag record -s rosbag1 /joint_states /joint_trajectory_controller/controller_state",
         "curl -s http://127.0.0.1:8000/nosuch",
         'curl -s -X POST localhost:8000/jobs -d \'{"controller": "pid"}\'',
         "gaintune tune --hepl",

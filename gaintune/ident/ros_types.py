@@ -1,7 +1,7 @@
 """The ROS 2 message types a bag's messages are decoded with.
 
-A bag recorded by rosbag2 since iron (and any MCAP file) carries the definitions of its
-messages: those are used, so a bag decodes as its robot wrote it. A bag without them
+A bag recorded by rosbag2 since iron carries the definitions of its messages (an MCAP
+file, in its schemas): those are used, so a bag decodes as its robot wrote it. A bag without them
 (a humble sqlite3 bag) is decoded with rosbags' store of the distro the bag names; a
 bag that names none is humble's (rosbag2 writes `ros_distro` into metadata.yaml since
 iron, metadata version 8).
