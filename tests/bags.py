@@ -33,6 +33,9 @@ class Recording:
     stored_order: np.ndarray | None = None
     topic: str | None = None
     distro: str = "jazzy"
+    # humble's legacy ~/state topic: only the deprecated desired and actual filled
+    legacy_state: bool = False
+    effort: bool = True  # joint states with an effort interface
 
 
 def stamps_of(log: RobotLog | TorqueLog) -> np.ndarray:
@@ -68,12 +71,12 @@ def _multi_dof_point(store: Typestore) -> Any:
 
 
 def controller_state(
-    store: Typestore, stamp_ns: int, joint: str, measured: float, reference: float
+    store: Typestore, stamp_ns: int, measured: float, reference: float, how: Recording
 ) -> Any:
-    """A JTC state message of two joints, `joint` second (the other at rest at 0)."""
+    """A JTC state message of two joints, `how.joint` second (the other at rest at 0)."""
     fields: dict[str, Any] = {
         "header": _header(store, stamp_ns),
-        "joint_names": [OTHER_JOINT, joint],
+        "joint_names": [OTHER_JOINT, how.joint],
         "reference": _point(store, [0.0, reference]),
         "feedback": _point(store, [0.0, measured]),
         "error": _point(store, [0.0, reference - measured]),
@@ -89,16 +92,21 @@ def controller_state(
         fields |= {"desired": fields["reference"], "actual": fields["feedback"]}
         fields |= {"multi_dof_desired": _multi_dof_point(store)}
         fields |= {"multi_dof_actual": _multi_dof_point(store)}
+        if how.legacy_state:
+            for name in ("reference", "feedback", "output"):
+                fields[name] = _point(store, [])
     return cls(**fields)
 
 
-def joint_state(store: Typestore, stamp_ns: int, joint: str, position: float, effort: float) -> Any:
+def joint_state(
+    store: Typestore, stamp_ns: int, position: float, effort: float, how: Recording
+) -> Any:
     return store.types[JOINT_STATE](
         header=_header(store, stamp_ns),
-        name=[OTHER_JOINT, joint],
+        name=[OTHER_JOINT, how.joint],
         position=np.array([0.0, position]),
         velocity=np.zeros(2),
-        effort=np.array([0.0, effort]),
+        effort=np.array([0.0, effort]) if how.effort else np.zeros(0),
     )
 
 
@@ -118,7 +126,7 @@ def write_bag(path: Path, log: RobotLog | TorqueLog, how: Recording = Recording(
         connection = writer.add_connection(how.topic or topic, msgtype, typestore=store)
         for arrival, i in enumerate(order):
             message = make(
-                store, int(stamp_ns[i]), how.joint, float(log.position_rad[i]), float(driver[i])
+                store, int(stamp_ns[i]), float(log.position_rad[i]), float(driver[i]), how
             )
             # the recorder's receive time: in storage order, 0.3 ms after the first stamp
             received_ns = int(stamp_ns[0]) + 300_000 + arrival * 1_000_000

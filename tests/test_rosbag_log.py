@@ -18,7 +18,7 @@ from typer.testing import CliRunner
 
 from gaintune.cli import app
 from gaintune.ident.excitation import make_plan
-from gaintune.ident.log import BagTopics, LogError, RobotLog, read_log
+from gaintune.ident.log import BagTopics, LogError, RobotLog, TorqueLog, read_log
 from gaintune.ident.ros_types import CONTROLLER_STATE, DISTROS, JOINT_STATE, distro_typestore
 from gaintune.ident.rosbag_log import MAX_GAP_PERIODS, read_bag_recording
 from gaintune.ident.synthetic import synthetic_log, synthetic_torque_log, write_log
@@ -268,6 +268,27 @@ def test_a_bag_without_definitions_is_decoded_as_its_distro_s(tmp_path: Path) ->
         read_log(bag, STEP_S, ELBOW_TOPICS)
     _without_definitions(bag, "foxy")
     with pytest.raises(LogError, match="recorded on 'foxy'"):
+        read_log(bag, STEP_S, ELBOW_TOPICS)
+
+
+def test_humble_s_legacy_state_topic_gives_desired_and_actual(tmp_path: Path) -> None:
+    """humble's JTC also publishes ~/state, the same type with only the deprecated
+    desired and actual filled: read from those."""
+    log = _sine_log(_grid_ns(1000))
+    legacy = Recording(distro="humble", legacy_state=True, topic="/arm/state")
+    bag = write_bag(tmp_path / "bag", log, legacy)
+    got = read_log(bag, STEP_S, BagTopics(joint="elbow", controller_state="/arm/state"))
+    assert isinstance(got, RobotLog)
+    assert np.array_equal(got.reference_rad, log.reference_rad)
+    assert np.array_equal(got.position_rad, log.position_rad)
+
+
+def test_joint_states_without_effort_are_refused_naming_the_joint(tmp_path: Path) -> None:
+    t = np.arange(1000) * STEP_S
+    log = TorqueLog("x", t, 0.1 * np.sin(4 * np.pi * t), np.ones(1000))
+    bag = write_bag(tmp_path / "bag", log, Recording(effort=False))
+    message = r"/joint_states at stamp 1700000000.123456789 s: no position or effort for 'elbow'"
+    with pytest.raises(LogError, match=message):
         read_log(bag, STEP_S, ELBOW_TOPICS)
 
 
