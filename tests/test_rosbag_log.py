@@ -20,7 +20,11 @@ from gaintune.cli import app
 from gaintune.ident.excitation import make_plan
 from gaintune.ident.log import BagTopics, LogError, RobotLog, TorqueLog, read_log
 from gaintune.ident.ros_types import CONTROLLER_STATE, DISTROS, JOINT_STATE, distro_typestore
-from gaintune.ident.rosbag_log import MAX_GAP_PERIODS, read_bag_recording
+from gaintune.ident.rosbag_log import (
+    CONTROLLER_STATE_TOPIC,
+    MAX_GAP_PERIODS,
+    read_bag_recording,
+)
 from gaintune.ident.synthetic import synthetic_log, synthetic_torque_log, write_log
 from gaintune.sim.scenario import Scenario, scenario_from_mapping
 from tests.bags import FIRST_STAMP_NS, STORAGES, Recording, write_bag
@@ -211,11 +215,11 @@ def test_a_gap_beyond_the_tolerance_exits_2_naming_the_topic_and_the_time(
     assert result.exit_code == 2, result.output
     lines = [line for line in result.output.splitlines() if line.strip()]
     assert len(lines) == 1, result.output
-    assert message in lines[0] and "/joint_trajectory_controller/controller_state" in lines[0]
-    assert "tolerance is 2.5 control periods" in lines[0]
+    assert message in lines[0] and CONTROLLER_STATE_TOPIC in lines[0]
+    assert f"tolerance is {MAX_GAP_PERIODS:g} control periods" in lines[0]
 
 
-BAG_HAS = "the bag has: /joint_trajectory_controller/controller_state"
+BAG_HAS = f"the bag has: {CONTROLLER_STATE_TOPIC} ({CONTROLLER_STATE})"
 
 
 @pytest.mark.parametrize(
