@@ -23,6 +23,7 @@ from gaintune.sim.errors import InputError
 from gaintune.sim.scenario import Scenario
 
 if TYPE_CHECKING:
+    from gaintune.ident.excitation import Plan
     from gaintune.ident.fit import FitResult, Method
     from gaintune.ident.log import RobotLog, TorqueLog
     from gaintune.ident.regression import TorqueFit
@@ -38,6 +39,7 @@ SetOption = Annotated[
     list[str] | None,
     typer.Option("--set", help="one of its gains: name=value (repeatable; over --gains)"),
 ]
+PLAN_FORMATS = ("csv", "rosbag2")  # how `excite` writes a plan
 
 # where a rosbag2 log's joint is (`ident.rosbag_log`); identify and metrics take them
 BagJointOption = Annotated[
@@ -138,7 +140,12 @@ def portable(
 
 def excite(
     scenario: Annotated[Path, typer.Argument(help="the joint's scenario YAML (mode: joint)")],
-    out: Annotated[Path, typer.Option(help="CSV to write: t_s, r_rad (absolute angle)")],
+    out: Annotated[
+        Path,
+        typer.Option(
+            help="CSV to write: t_s, r_rad (absolute angle); with --format rosbag2 a bag folder"
+        ),
+    ],
     kind: Annotated[str, typer.Option(help="chirp, multisine or steps")] = "multisine",
     amplitude_rad: Annotated[float, typer.Option(help="largest excursion from home")] = 0.2,
     band_hz: Annotated[
@@ -149,18 +156,28 @@ def excite(
     gains: GainsOption = None,
     set_: SetOption = None,
     seed: Annotated[int, typer.Option(help="the random steps' seed")] = 0,
+    plan_format: Annotated[
+        str,
+        typer.Option(
+            "--format",
+            help="csv, or rosbag2: one JointTrajectory for the joint trajectory controller "
+            "(ros2 bag play)",
+        ),
+    ] = "csv",
 ) -> None:
     """Write an excitation plan for the robot's controller to follow while q is logged.
 
     The plan is simulated with the controller and gains: the amplitude is reduced until
     the simulated angle, speed and torque stay within 90 % of the joint's limits (the
     URDF's, or the scenario's torque_limit_nm)."""
-    from gaintune.ident.excitation import KINDS, Kind, make_plan, write_plan
+    from gaintune.ident.excitation import KINDS, Kind, make_plan
     from gaintune.sim.scenario import load_scenario
 
     with user_errors():
         if kind not in KINDS:
             raise InputError(f"--kind: {kind!r} is not one of {', '.join(KINDS)}")
+        if plan_format not in PLAN_FORMATS:
+            raise InputError(f"--format: {plan_format!r} is not {' or '.join(PLAN_FORMATS)}")
         base = load_scenario(scenario)
         name, values = _controller_gains(controller, gains, set_, base)
         plan = make_plan(
@@ -173,8 +190,7 @@ def excite(
             values,
             seed,
         )
-        out.parent.mkdir(parents=True, exist_ok=True)
-        write_plan(plan, str(out))
+        _write_plan(plan, out, plan_format, base)
     limits = plan.limits
     if plan.amplitude_rad < plan.requested_amplitude_rad:
         err_console.print(
@@ -190,6 +206,22 @@ def excite(
         f"{plan.peak_velocity_rad_s:.3g} rad/s (limit {limits.velocity_rad_s:.3g}), torque "
         f"{plan.peak_torque_nm:.3g} Nm (limit {limits.torque_nm:.3g})"
     )
+
+
+def _write_plan(plan: Plan, out: Path, plan_format: str, base: Scenario) -> None:
+    """The plan as a CSV, or as a bag of one JointTrajectory of every joint of the
+    robot, the others held at home (`ident.rosbag_plan`)."""
+    from gaintune.ident.excitation import write_plan
+    from gaintune.ident.rosbag_plan import write_plan_bag
+    from gaintune.sim.robot import home_angle, joint_name, moving_joint_names
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    if plan_format == "csv":
+        write_plan(plan, str(out))
+        return
+    joints = moving_joint_names(base.robot, None)
+    home_rad = {n: home_angle(base.robot, base.home, n) for n in joints}
+    write_plan_bag(plan, out, joint_name(base.robot, base.joint), home_rad)
 
 
 def identify(

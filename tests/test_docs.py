@@ -74,8 +74,8 @@ PARSED_ONLY: dict[tuple[str, str | None], str] = {
     "command parses the arguments",
     ("pip", None): "installs packages; the files it names must exist and the extras be "
     "declared in pyproject.toml",
-    ("ros2", None): "runs on the robot, with ROS 2: `ros2 bag record`'s options are parsed "
-    "and its topics must be those gaintune identify reads by default",
+    ("ros2", None): "runs on the robot, with ROS 2: `ros2 bag record` and `play`'s options "
+    "are parsed, and a recording's topics must be those gaintune identify reads by default",
 }
 # Run for real: `gaintune ... --help`, `cd`, `export`, `source` (the file must exist)
 # and `curl` (sent to the app in-process, on a temporary SQLite database, no worker).
@@ -275,12 +275,19 @@ def check_pip(command: Command) -> None:
 
 
 def check_ros2(command: Command) -> None:
-    """`ros2 bag record` with the options of rosbag2's CLI the docs use (humble to
-    kilted: topics as arguments, -o, -s), recording the topics a bag is read from."""
+    """`ros2 bag record` and `ros2 bag play` with the options of rosbag2's CLI the docs
+    use (humble to kilted: topics as arguments, -o, -s; a bag, --remap); a recording
+    holds the topics a bag is read from."""
     from gaintune.ident.rosbag_log import CONTROLLER_STATE_TOPIC, JOINT_STATES_TOPIC
 
-    assert command.argv[1:3] == ("bag", "record"), f"{command}: only ros2 bag record is checked"
-    parser = argparse.ArgumentParser(prog="ros2 bag record")
+    verb = command.argv[1:3]
+    assert verb in (("bag", "record"), ("bag", "play")), f"{command}: {verb} is not checked"
+    parser = argparse.ArgumentParser(prog=f"ros2 bag {verb[1]}")
+    if verb[1] == "play":
+        parser.add_argument("bag")
+        parser.add_argument("--remap", nargs="+")
+        parser.parse_args(command.argv[3:])
+        return
     parser.add_argument("topics", nargs="+")
     parser.add_argument("-o", "--output")
     parser.add_argument("-s", "--storage", choices=["sqlite3", "mcap"])
@@ -404,6 +411,7 @@ def test_command_shown_in_the_docs(
         "dask worker --no-such-option 1",
         "pip install -e .[nosuchextra]",
         "ros2 bag record -o run /joint_states",
+        "ros2 bag play",
         "ros2 bag record -s rosbag1 /joint_states /joint_trajectory_controller/controller_state",
         "curl -s http://127.0.0.1:8000/nosuch",
         'curl -s -X POST localhost:8000/jobs -d \'{"controller": "pid"}\'',
