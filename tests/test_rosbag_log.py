@@ -199,6 +199,18 @@ def test_a_recording_at_half_the_control_rate_is_resampled(tmp_path: Path) -> No
     assert error.max() <= _interpolation_bound(2 * STEP_S)
 
 
+def test_a_recording_at_twice_the_control_rate_keeps_the_samples_on_the_period(
+    tmp_path: Path,
+) -> None:
+    stamps = FIRST_STAMP_NS + np.arange(2000, dtype=np.int64) * 500_000  # 2 kHz
+    recorded = _sine_log(stamps)
+    log = read_log(write_bag(tmp_path / "bag", recorded), STEP_S, ELBOW_TOPICS)
+    assert log.samples == 1000
+    assert isinstance(log, RobotLog)
+    assert np.array_equal(log.reference_rad, recorded.reference_rad[::2])
+    assert np.array_equal(log.position_rad, recorded.position_rad[::2])
+
+
 @pytest.mark.parametrize(
     ("stamps", "message"),
     [
