@@ -10,14 +10,18 @@ values `antiwindup_strategy`'s `one_of` allows.
 
 from __future__ import annotations
 
+from typing import Any
+
 import pytest
 
 from gaintune.sim.controllers import get_controller
 from gaintune.sim.plant import joint_plant_of
-from gaintune.sim.scenario import load_scenario
+from gaintune.sim.scenario import Scenario, load_scenario
 from gaintune.tuner.best_gains import BestGains, ExportError
 from gaintune.tuner.ros2_control import ros2_control_document
-from tests.conftest import SCENARIOS
+from tests.conftest import ROOT, SCENARIOS
+
+EXAMPLE = ROOT / "studies" / "examples" / "identify"  # the worked example's robot
 
 DOUBLE, STRING, STRINGS, BOOL = float, str, list, bool
 COMMON_TOP = {"joints": STRINGS, "command_interfaces": STRINGS, "state_interfaces": STRINGS}
@@ -64,6 +68,13 @@ def check_types(values: dict[str, object], declared: dict[str, type], where: str
     for name, value in values.items():
         assert name in declared, f"{where}.{name} is not a parameter of the controller"
         assert isinstance(value, declared[name]), f"{where}.{name}: {value!r}"
+
+
+def jtc_parameters(best: BestGains) -> dict[str, Any]:
+    parameters: dict[str, Any] = ros2_control_document(best)["joint_trajectory_controller"][
+        "ros__parameters"
+    ]
+    return parameters
 
 
 @pytest.mark.parametrize(
@@ -117,3 +128,27 @@ def test_ros2_pid_gains_are_refused_for_humble_whose_pid_cannot_run_them() -> No
         ros2_control_document(best_gains("ros2_pid"), distro="humble")
     with pytest.raises(ExportError, match="--ros-distro: 'rolling'"):
         ros2_control_document(best_gains("pid"), distro="rolling")
+
+
+def test_a_clamp_above_a_joint_s_limit_never_reaches_the_file() -> None:
+    """On the example's arm (URDF effort 40 Nm shoulder, 20 Nm elbow), one block per joint:
+    a clamp within the joint's limit is written as given, one beyond it as the limit, the
+    clamp the simulation applies (`sim.controllers.ros2_pid`)."""
+    arm = Scenario.model_validate(
+        {
+            "name": "arm",
+            "mode": "arm",
+            "robot": {"urdf": str(EXAMPLE / "arm.urdf")},
+            "joint": "elbow",
+            "home": [0.4, 0.0],
+            "reference": {"kind": "step", "amplitude_rad": 0.2},
+        }
+    )
+    given = {**get_controller("ros2_pid").defaults(), "i_clamp_max": 30.0, "i_clamp_min": -1e4}
+    best = BestGains("ros2_pid", {"shoulder": given, "elbow": given}, {"arm": arm}, {}, {})
+    parameters = jtc_parameters(best)
+    assert parameters["joints"] == ["shoulder", "elbow"]
+    shoulder, elbow = (parameters["gains"][joint] for joint in ("shoulder", "elbow"))
+    assert (shoulder["i_clamp_min"], shoulder["i_clamp_max"]) == (-40.0, 30.0)
+    assert (elbow["i_clamp_min"], elbow["i_clamp_max"]) == (-20.0, 20.0)
+    assert shoulder["u_clamp_max"] == 40.0 and elbow["u_clamp_max"] == 20.0

@@ -16,11 +16,12 @@ import yaml
 from gaintune.cli import main
 from gaintune.sim.controllers import GainError, get_controller
 from gaintune.sim.controllers._base import Nominal, Sensed
-from gaintune.sim.controllers.ros2_pid import EPSILON, STRATEGIES
+from gaintune.sim.controllers.ros2_pid import EPSILON
 from gaintune.sim.lanes import LANES, lane_plan
 from gaintune.sim.plant import joint_plant_of
 from gaintune.sim.runner import simulate
 from gaintune.sim.scenario import Scenario
+from gaintune.tuner.ros2_control import ros2_pid_parameters
 from gaintune.tuner.space import GainOverride, search_space
 from tests.conftest import ROOT
 
@@ -116,11 +117,14 @@ CASES = [
     {"antiwindup_strategy": 2.0},  # tracking time constant: sqrt(d / i)
     {"antiwindup_strategy": 2.0, "d": 0.1, "tracking_time_constant": 0.02},
     {"antiwindup_strategy": 1.0, "error_deadband": 0.01, "i_clamp_min": -5.0},
+    # clamps beyond the 30 Nm limit act as the limit: the clamps the export writes
+    {"antiwindup_strategy": 0.0, "i_clamp_max": 1e4, "i_clamp_min": -1e4},
 ]
 
 
 @pytest.mark.parametrize("changes", CASES)
 def test_step_is_control_toolbox_compute_command_to_the_bit(changes: dict[str, float]) -> None:
+    """The compiled step against control_toolbox given the parameters the export writes."""
     gains = {**SPEC.defaults(), "p": 2000.0, "i": 4000.0, "d": 40.0, **changes}
     matrix = SPEC.gain_matrix(gains)
     plan = lane_plan(1)
@@ -128,23 +132,27 @@ def test_step_is_control_toolbox_compute_command_to_the_bit(changes: dict[str, f
     state = np.zeros((plan.n_chunks, SPEC.state.size * LANES))
     errors, rates = recorded_errors()
     ours = drive(params, state, errors, rates, H, TAU_MAX)
+    exported = ros2_pid_parameters(gains, TAU_MAX)
     reference = ControlToolboxPid(
-        gains["p"],
-        gains["i"],
-        gains["d"],
-        TAU_MAX,
-        -TAU_MAX,
-        gains["i_clamp_max"],
-        gains["i_clamp_min"],
-        STRATEGIES[int(gains["antiwindup_strategy"])],
-        gains["tracking_time_constant"],
-        gains["error_deadband"],
+        exported["p"],
+        exported["i"],
+        exported["d"],
+        exported["u_clamp_max"],
+        exported["u_clamp_min"],
+        exported["i_clamp_max"],
+        exported["i_clamp_min"],
+        exported["antiwindup_strategy"],
+        exported["tracking_time_constant"],
+        exported["error_deadband"],
     )
     expected = []
     for e, rate in zip(errors, rates, strict=True):
         expected.append((reference.compute_command(float(e), float(rate), H), reference.i_term))
     expected_array = np.array(expected)
     assert np.abs(expected_array[:, 0]).max() == TAU_MAX  # the run saturates: anti-windup acts
+    if gains["i_clamp_max"] > TAU_MAX:  # the integral winds up to the limit, not beyond
+        assert exported["i_clamp_max"] == TAU_MAX
+        assert np.abs(expected_array[:, 1]).max() == TAU_MAX
     np.testing.assert_array_equal(ours, expected_array)
 
 
@@ -164,12 +172,15 @@ def test_export_writes_control_toolbox_names(
                 "controllers": ["ros2_pid"],
                 "optimizer": {"particles": 2, "iterations": 1},
                 "robustness": False,
+                # a clamp tuned above the 30 Nm limit
+                "search_space": {"ros2_pid": {"i_clamp_max": {"low": 100.0, "high": 1e4}}},
             }
         )
     )
     best = tmp_path / "best.yaml"
     assert main(["tune", str(study), "--controller", "ros2_pid", "--out", str(best)]) == 0
     tuned = yaml.safe_load(best.read_text())["gains"]["elbow_joint"]
+    assert tuned["i_clamp_max"] >= 100.0
     names = {
         "p",
         "i",
@@ -194,6 +205,7 @@ def test_export_writes_control_toolbox_names(
         assert set(gains) == names
         assert gains["p"] == tuned["p"] and gains["i"] == tuned["i"] and gains["d"] == tuned["d"]
         assert gains["u_clamp_max"] == 30.0 and gains["u_clamp_min"] == -30.0
+        assert gains["i_clamp_max"] == 30.0  # the clamp in effect, never the tuned one
         assert gains["antiwindup_strategy"] == "conditional_integration"
     assert main(["export", str(best), "--format", "ros2_control", "--node", "nope"]) == 2
 

@@ -111,6 +111,9 @@ def legacy_pid_parameters(g: dict[str, float], distro: str = "jazzy") -> dict[st
 
 
 def ros2_pid_parameters(g: dict[str, float], u_clamp_nm: float | None) -> dict[str, Any]:
+    """One joint's control_toolbox parameters. The integral clamp is the one in effect
+    (`sim.controllers.ros2_pid`): within the command limit, so that a clamp given or
+    tuned above the joint's limit never reaches the file, and the file runs as simulated."""
     from gaintune.sim.controllers.ros2_pid import STRATEGIES
 
     if u_clamp_nm is None:
@@ -119,8 +122,8 @@ def ros2_pid_parameters(g: dict[str, float], u_clamp_nm: float | None) -> dict[s
         "p": float(g["p"]),
         "i": float(g["i"]),
         "d": float(g["d"]),
-        "i_clamp_max": float(g["i_clamp_max"]),
-        "i_clamp_min": float(g["i_clamp_min"]),
+        "i_clamp_max": min(float(g["i_clamp_max"]), u_clamp_nm),
+        "i_clamp_min": max(float(g["i_clamp_min"]), -u_clamp_nm),
         "u_clamp_max": u_clamp_nm,
         "u_clamp_min": -u_clamp_nm,
         "antiwindup_strategy": STRATEGIES[int(g["antiwindup_strategy"])],

@@ -12,12 +12,15 @@ them (the velocity error, unfiltered):
         conditional_integration:  dt i e, unless cmd saturated and e cmd_unsat > 0
         back_calculation:         dt (i e + (cmd - cmd_unsat) / tracking_time_constant)
                                   (nothing when i is 0)
-    i_term = clamp(i_term, i_clamp_min, i_clamp_max)
+    i_term = clamp(i_term, max(i_clamp_min, -u_clamp), min(i_clamp_max, u_clamp))
 
 A zero tracking_time_constant takes control_toolbox's default, sqrt(d / i), or p / i
-when d is 0. The command clamp is the joint's command limit (the scenario's torque
-limit), which `gaintune export --format ros2_control` writes as u_clamp_max/-min. There
-is no friction feedforward: control_toolbox has none.
+when d is 0. The command clamp u_clamp is the joint's command limit (the scenario's
+torque limit), which `gaintune export --format ros2_control` writes as u_clamp_max/-min.
+The integral clamp acts inside it: an i_clamp beyond the joint's limit is the limit, and
+the export writes the clamp in effect, so that control_toolbox on the robot runs what
+was simulated (with i_clamp within u_clamp the two laws are the same). There is no
+friction feedforward: control_toolbox has none.
 """
 
 from __future__ import annotations
@@ -157,7 +160,11 @@ def step(
         grow = plain
     grow = 0.0 if abs(error) <= p[c, P.deadband + b] else grow
     i_term = i_term + grow
-    s[c, S.i_term + b] = clamp(i_term, p[c, P.i_min + b], p[c, P.i_max + b])
+    # the integral clamp in effect lies inside the command limit (an i_term past it only
+    # winds up beyond what the joint can apply): the clamp the export writes
+    i_max = min(p[c, P.i_max + b], m.tau_max_nm)
+    i_min = max(p[c, P.i_min + b], -m.tau_max_nm)
+    s[c, S.i_term + b] = clamp(i_term, i_min, i_max)
     return cmd
 
 
@@ -171,4 +178,5 @@ SPEC = ControllerSpec(
     init,
     step,
     uses_observer_velocity=False,
+    control_toolbox=True,
 )
