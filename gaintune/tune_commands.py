@@ -27,7 +27,7 @@ from gaintune.choices import (
 from gaintune.console import console, err_console, metrics_table, tuning_progress, user_errors
 from gaintune.options import ItersAlias, either_spelling
 from gaintune.sim.errors import InputError
-from gaintune.tuner.best_gains import NATIVE, ROS2_CONTROL
+from gaintune.tuner.best_gains import NATIVE, ROS2_CONTROL, BestGains
 
 INTERRUPTED_EXIT = 130
 DaskOption = Annotated[
@@ -232,9 +232,10 @@ def export(
         str, typer.Option(help=f"with --format ros2_control: {ROS_DISTRO_NAMES}")
     ] = "jazzy",
 ) -> None:
-    """Convert a best-gain YAML: ros2_control parameters (PID), or the native form."""
-    from gaintune.tuner.best_gains import EXPORT_FORMATS, ExportError, dump_yaml, read_best_gains
-    from gaintune.tuner.ros2_control import APPROXIMATE, ros2_control_document
+    """Convert a best-gain YAML: ros2_control parameters (ros2_pid gains), or the native
+    form. Gains of another law are refused (exit 2), saying what to tune instead."""
+    from gaintune.tuner.best_gains import EXPORT_FORMATS, dump_yaml, read_best_gains
+    from gaintune.tuner.ros2_control import NotControlToolboxError, ros2_control_document
 
     with user_errors():
         if format_ not in EXPORT_FORMATS:
@@ -244,17 +245,18 @@ def export(
         if format_ == ROS2_CONTROL:
             try:
                 document = ros2_control_document(best, node, ros_distro)
-            except ExportError as e:
-                if str(e).startswith(("--node", "--ros-distro", "gains:", "scenarios:")):
-                    raise
-                err_console.print(f"[yellow]note:[/] {e}; writing the native YAML")
-            if best.controller in APPROXIMATE:
-                err_console.print(
-                    f"[yellow]note:[/] {APPROXIMATE[best.controller]}", soft_wrap=True
-                )
+            except NotControlToolboxError as e:
+                raise InputError(f"{gains}: {e}: {retune_command(best, e.instead)}") from None
     text = dump_yaml(document)
     if out is None:
         print(text, end="")
     else:
         out.write_text(text)
         err_console.print(f"written to {out}")
+
+
+def retune_command(best: BestGains, controller: str) -> str:
+    """The command that tunes `controller` on the study a best-gain file was tuned on."""
+    study = (best.document.get("provenance") or {}).get("study")
+    on = f" (STUDY.yaml: the study {study!r})" if study else ""
+    return f"gaintune tune STUDY.yaml --controller {controller} --out {controller}.yaml{on}"

@@ -46,36 +46,32 @@ def test_tune_writes_a_yaml_that_simulate_reproduces(
     assert again == {name: entry["metrics"] for name, entry in document["scenarios"].items()}
 
 
-def test_export_to_ros2_control(
+def test_export_to_ros2_control_refuses_another_law_saying_what_to_tune(
     study_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
+    """pid (a filtered derivative, friction feedforward) and the other laws are not
+    control_toolbox's PID: exit 2, one line saying why and the command that tunes
+    ros2_pid, and no file written (ros2_pid's own export: tests/test_ros2_pid.py)."""
     pid, smc = tmp_path / "pid.yaml", tmp_path / "smc.yaml"
     for name, path in (("pid", pid), ("smc", smc)):
-        assert (
-            main(
-                [
-                    "tune",
-                    str(study_file),
-                    "--controller",
-                    name,
-                    "--iterations",
-                    "1",
-                    "--out",
-                    str(path),
-                ]
-            )
-            == 0
-        )
+        tune = ["tune", str(study_file), "--controller", name, "--iterations", "1"]
+        assert main([*tune, "--out", str(path)]) == 0
     capsys.readouterr()
-    assert main(["export", str(pid), "--format", "ros2_control"]) == 0
-    ros = yaml.safe_load(capsys.readouterr().out)
-    params = ros["joint_trajectory_controller"]["ros__parameters"]
-    assert params["joints"] == ["elbow_joint"]
-    assert set(params["gains"]["elbow_joint"]) == {"p", "i", "d", "i_clamp_max", "i_clamp_min"}
-    assert main(["export", str(smc), "--format", "ros2_control"]) == 0
+    out = tmp_path / "ros2.yaml"
+    assert main(["export", str(pid), "--format", "ros2_control", "--out", str(out)]) == 2
     captured = capsys.readouterr()
-    assert "no standard parameters for SMC" in captured.err
-    assert yaml.safe_load(captured.out)["controller"] == "smc"
+    assert captured.out == "" and not out.exists()
+    assert captured.err.count("\n") == 1  # one line, however long
+    assert captured.err == (
+        f"error: {pid}: pid gains do not export to ros2_control: pid's law (a filtered "
+        "derivative and friction feedforward) is not control_toolbox's PID, which ros2_control "
+        "runs; tune ros2_pid instead: gaintune tune STUDY.yaml --controller ros2_pid --out "
+        "ros2_pid.yaml (STUDY.yaml: the study 'tiny')\n"
+    )
+    assert main(["export", str(smc), "--format", "ros2_control", "--ros-distro", "kilted"]) == 2
+    assert "smc gains do not export to ros2_control" in capsys.readouterr().err
+    assert main(["export", str(pid)]) == 0  # the native YAML is still the file itself
+    assert yaml.safe_load(capsys.readouterr().out)["controller"] == "pid"
 
 
 @pytest.mark.parametrize(

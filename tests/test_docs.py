@@ -30,6 +30,7 @@ from unittest import mock
 import click
 import pytest
 import typer
+import yaml
 from markdown.extensions.toc import slugify
 
 from gaintune.cli import app, main
@@ -561,3 +562,8 @@ def test_the_identification_example_runs(tmp_path: Path) -> None:
         os.chdir(cwd)
     assert (tmp_path / "identify" / "fit.png").is_file()
     assert "calibration:" in (tmp_path / "identify" / "scenarios" / "calibrated.yaml").read_text()
+    # the exported ros2_pid's clamps lie inside the elbow's URDF effort limit, 20 Nm
+    exported = yaml.safe_load((tmp_path / "identify" / "ros2_pid_params.yaml").read_text())
+    elbow = exported["joint_trajectory_controller"]["ros__parameters"]["gains"]["elbow"]
+    for clamp in ("i_clamp", "u_clamp"):
+        assert (elbow[f"{clamp}_min"], elbow[f"{clamp}_max"]) == (-20.0, 20.0), clamp

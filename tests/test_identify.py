@@ -298,18 +298,20 @@ def test_the_worked_example_reproduces_its_calibrated_scenario(tmp_path: Path) -
         ("payload", "mass_kg"),
     ):
         assert written[key][field] == pytest.approx(shipped_calibrated[key][field], rel=1e-6)
-    best = tmp_path / "pid.yaml"
+    best = tmp_path / "ros2_pid.yaml"
     tuned = runner.invoke(
         app,
         [
-            "tune", str(EXAMPLE / "tune.yaml"), "--controller", "pid", "--out", str(best),
+            "tune", str(EXAMPLE / "tune.yaml"), "--controller", "ros2_pid", "--out", str(best),
             "--iterations", "5", "--particles", "8",
         ],
     )  # fmt: skip
     assert tuned.exit_code == 0, tuned.output
     exported = runner.invoke(app, ["export", str(best), "--format", "ros2_control"])
     assert exported.exit_code == 0, exported.output
-    assert "elbow" in exported.output
+    elbow = yaml.safe_load(exported.output)["joint_trajectory_controller"]["ros__parameters"]
+    clamps = elbow["gains"]["elbow"]
+    assert -20.0 <= clamps["i_clamp_min"] and clamps["i_clamp_max"] <= 20.0  # URDF: 20 Nm
 
 
 def test_the_robot_s_gains_come_from_a_file_or_set_and_a_wrong_file_is_named(

@@ -20,7 +20,6 @@ DECLARED = {
     "sim/controllers",  # each controller's module names itself; __init__ registers it
     "tuner/optimizers",  # the optimiser registry and its engines
     "tuner/best_gains.py",  # EXPORT_FORMATS
-    "tuner/ros2_control.py",  # ROS2_CONTROLLERS: the controllers with toolbox parameters
     "ident/__init__.py",  # ROBOT_CONTROLLER: what a robot's log ran under by default
     "ident/fit.py",  # METHODS: the fit's own least_squares and cmaes (not the optimiser)
 }

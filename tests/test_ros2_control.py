@@ -14,11 +14,15 @@ from typing import Any
 
 import pytest
 
-from gaintune.sim.controllers import get_controller
+from gaintune.sim.controllers import CONTROLLERS, get_controller
 from gaintune.sim.plant import joint_plant_of
 from gaintune.sim.scenario import Scenario, load_scenario
 from gaintune.tuner.best_gains import BestGains, ExportError
-from gaintune.tuner.ros2_control import ros2_control_document
+from gaintune.tuner.ros2_control import (
+    ROS2_CONTROLLERS,
+    NotControlToolboxError,
+    ros2_control_document,
+)
 from tests.conftest import ROOT, SCENARIOS
 
 EXAMPLE = ROOT / "studies" / "examples" / "identify"  # the worked example's robot
@@ -77,12 +81,9 @@ def jtc_parameters(best: BestGains) -> dict[str, Any]:
     return parameters
 
 
-@pytest.mark.parametrize(
-    ("controller", "distro"),
-    [("ros2_pid", "jazzy"), ("ros2_pid", "kilted"), ("pid", "jazzy"), ("pid", "humble")],
-)
-def test_every_exported_name_and_type_is_the_distros_own(controller: str, distro: str) -> None:
-    document = ros2_control_document(best_gains(controller), distro=distro)
+@pytest.mark.parametrize("distro", ["jazzy", "kilted"])
+def test_every_exported_name_and_type_is_the_distros_own(distro: str) -> None:
+    document = ros2_control_document(best_gains("ros2_pid"), distro=distro)
     manager = document["controller_manager"]["ros__parameters"]
     assert manager["joint_trajectory_controller"] == {
         "type": "joint_trajectory_controller/JointTrajectoryController"
@@ -111,9 +112,7 @@ def test_every_exported_name_and_type_is_the_distros_own(controller: str, distro
 def test_the_tolerances_are_the_scenarios_own_bounds() -> None:
     best = best_gains("ros2_pid")
     scenario = best.scenarios["nominal"]
-    constraints = ros2_control_document(best)["joint_trajectory_controller"]["ros__parameters"][
-        "constraints"
-    ]
+    constraints = jtc_parameters(best)["constraints"]
     reference = joint_plant_of(scenario).inputs.references[0]
     move = max(abs(after - before) for _, _, before, after in reference.edges)
     assert move == pytest.approx(1.0)  # the paper's square wave: 1 rad steps
@@ -124,10 +123,29 @@ def test_the_tolerances_are_the_scenarios_own_bounds() -> None:
 
 
 def test_ros2_pid_gains_are_refused_for_humble_whose_pid_cannot_run_them() -> None:
+    humble = set(JTC["humble"]["gains"])
+    assert not humble & {"u_clamp_max", "u_clamp_min", "antiwindup_strategy"}  # the reason
     with pytest.raises(ExportError, match="humble: its control_toolbox PID has no output clamp"):
         ros2_control_document(best_gains("ros2_pid"), distro="humble")
     with pytest.raises(ExportError, match="--ros-distro: 'rolling'"):
-        ros2_control_document(best_gains("pid"), distro="rolling")
+        ros2_control_document(best_gains("ros2_pid"), distro="rolling")
+
+
+def test_only_control_toolbox_s_law_exports() -> None:
+    assert ROS2_CONTROLLERS == ("ros2_pid",)
+    with pytest.raises(NotControlToolboxError) as refused:
+        ros2_control_document(best_gains("pid"))
+    assert str(refused.value) == (
+        "pid gains do not export to ros2_control: pid's law (a filtered derivative and friction "
+        "feedforward) is not control_toolbox's PID, which ros2_control runs; tune ros2_pid "
+        "instead"
+    )
+    assert refused.value.instead == "ros2_pid"
+    asked = [("pid_controller", "kilted"), ("joint_trajectory_controller", "humble")]
+    for name in set(CONTROLLERS) - {"ros2_pid"}:  # whatever the node or distro asked for
+        for node, distro in asked:
+            with pytest.raises(NotControlToolboxError, match=f"^{name} gains do not export"):
+                ros2_control_document(best_gains(name), node, distro)
 
 
 def test_a_clamp_above_a_joint_s_limit_never_reaches_the_file() -> None:

@@ -279,6 +279,8 @@ class ControllerPublic(BaseModel):
     name: str
     title: str
     gains: list[Gain]  # the controller's own declarations
+    # its law is control_toolbox's PID: its gains download as ros2_control parameters
+    ros2_control: bool
 
 
 class Health(BaseModel):

@@ -3,12 +3,16 @@ entry (the controller's type and the update rate the gains were tuned at), and t
 controller's own parameters, under the names each ROS 2 distribution's
 joint_trajectory_controller (or pid_controller) declares.
 
+Only gains of control_toolbox's PID law (`ros2_pid`) export: any other law's gains,
+written under control_toolbox's names, would be deployed for a law they were not tuned
+for, so they are refused, saying which controller to tune instead.
+
 Written against the parameter definitions of ros2_controllers
 (`joint_trajectory_controller/src/joint_trajectory_controller_parameters.yaml`): jazzy
 4.42 and kilted 5.17 take control_toolbox's PID with output clamps and anti-windup
-strategies (`ros2_pid`'s law, control_toolbox 6.x), humble 2.54 only p, i, d and a
-symmetric `i_clamp`. `tests/test_ros2_control.py` checks every name and type written
-against those definitions.
+strategies (`ros2_pid`'s law, control_toolbox 6.x); humble 2.54's has neither, so it is
+refused. `tests/test_ros2_control.py` checks every name and type written against those
+definitions.
 """
 
 from __future__ import annotations
@@ -17,6 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from gaintune.sim.controllers import CONTROLLERS, pid
 from gaintune.sim.scenario import Scenario
 from gaintune.tuner.best_gains import BestGains, ExportError
 
@@ -24,13 +29,11 @@ if TYPE_CHECKING:  # the plants (pinocchio) load only when an export needs them
     from gaintune.sim.plant import PlantInputs
 
 ROS2_NODES = ("joint_trajectory_controller", "pid_controller")
-# the controllers whose gains have control_toolbox parameters: its own law, and our PID,
-# whose export is an approximation the user is told about
-ROS2_CONTROLLERS = ("ros2_pid", "pid")
-APPROXIMATE = {
-    "pid": "pid's law (a filtered derivative, friction feedforward) is not control_toolbox's; "
-    "tune ros2_pid for gains that run on the robot exactly as simulated"
-}
+# the controllers whose law is control_toolbox's PID (their declaration says so): the
+# only ones whose gains mean on the robot what they meant in the simulation
+ROS2_CONTROLLERS = tuple(name for name, spec in CONTROLLERS.items() if spec.control_toolbox)
+# what a refused law has that control_toolbox's PID has not (the others are not PIDs)
+LAW_DIFFERENCES = {pid.SPEC.name: "a filtered derivative and friction feedforward"}
 ROS_DISTROS = ("jazzy", "kilted", "humble")
 CONTROLLER_TYPES = {
     "joint_trajectory_controller": "joint_trajectory_controller/JointTrajectoryController",
@@ -40,6 +43,21 @@ CONTROLLER_TYPES = {
 STOPPED_VELOCITY_TOLERANCE_RAD_S = 0.01
 
 
+class NotControlToolboxError(ExportError):
+    """Gains of a law that control_toolbox's PID does not run: written under its names they
+    would be deployed for another law. `instead` is the controller to tune."""
+
+    def __init__(self, controller: str) -> None:
+        self.controller = controller
+        self.instead = ROS2_CONTROLLERS[0]
+        difference = LAW_DIFFERENCES.get(controller)
+        law = f" ({difference})" if difference else ""
+        super().__init__(
+            f"{controller} gains do not export to ros2_control: {controller}'s law{law} is not "
+            f"control_toolbox's PID, which ros2_control runs; tune {self.instead} instead"
+        )
+
+
 def ros2_control_document(
     best: BestGains, node: str = "joint_trajectory_controller", distro: str = "jazzy"
 ) -> dict[str, Any]:
@@ -47,27 +65,26 @@ def ros2_control_document(
     rate), then `node`'s parameters: the joints, effort command, position and velocity
     state, the gains per joint and, for joint_trajectory_controller, the tolerances.
 
-    `ros2_pid` gains are control_toolbox's own law: every parameter is written under
-    control_toolbox's name, and u_clamp is the joint's command limit in the scenarios
-    the gains were scored on. `pid` gains (this project's PID: a filtered derivative and
-    friction feedforward) map to p, i, d and the integral clamp only."""
+    Only gains of control_toolbox's own law (`ros2_pid`) export: every parameter is
+    written under control_toolbox's name, u_clamp is the joint's command limit in the
+    scenarios the gains were scored on and the integral clamp the one in effect within
+    it. Other gains raise `NotControlToolboxError`, a node or distro that cannot take
+    them `ExportError`."""
     if best.controller not in ROS2_CONTROLLERS:
-        raise ExportError(
-            f"ros2_control has no standard parameters for {best.controller.upper()} gains; "
-            "use the native YAML"
-        )
+        raise NotControlToolboxError(best.controller)
     if node not in ROS2_NODES:
         raise ExportError(f"--node: {node!r}; use {' or '.join(ROS2_NODES)}")
     if distro not in ROS_DISTROS:
         raise ExportError(f"--ros-distro: {distro!r}; use {', '.join(ROS_DISTROS)}")
-    if distro == "humble" and (best.controller not in APPROXIMATE or node == "pid_controller"):
+    if distro == "humble":
         raise ExportError(
             "--ros-distro humble: its control_toolbox PID has no output clamp and no "
             "anti-windup strategy, and it has no pid_controller; export ros2_pid gains for "
             "jazzy or kilted"
         )
     joints = list(best.gains)
-    gains = _gains(best, distro)
+    limits = command_limits(best.scenarios.values())
+    gains = {joint: ros2_pid_parameters(g, limits.get(joint)) for joint, g in best.gains.items()}
     if node == "pid_controller":
         parameters: dict[str, Any] = {
             "dof_names": joints,
@@ -91,23 +108,6 @@ def ros2_control_document(
         "controller_manager": {"ros__parameters": manager},
         node: {"ros__parameters": parameters},
     }
-
-
-def _gains(best: BestGains, distro: str) -> dict[str, dict[str, Any]]:
-    """Each joint's gains under control_toolbox's names (the command limits, which only
-    ros2_pid's u_clamp needs, read once from the scenarios)."""
-    if best.controller in APPROXIMATE:
-        return {joint: legacy_pid_parameters(g, distro) for joint, g in best.gains.items()}
-    limits = command_limits(best.scenarios.values())
-    return {joint: ros2_pid_parameters(g, limits.get(joint)) for joint, g in best.gains.items()}
-
-
-def legacy_pid_parameters(g: dict[str, float], distro: str = "jazzy") -> dict[str, Any]:
-    clamp = float(g["i_clamp_nm"])
-    gains = {"p": float(g["kp"]), "i": float(g["ki"]), "d": float(g["kd"])}
-    if distro == "humble":  # one symmetric clamp
-        return gains | {"i_clamp": clamp}
-    return gains | {"i_clamp_max": clamp, "i_clamp_min": -clamp}
 
 
 def ros2_pid_parameters(g: dict[str, float], u_clamp_nm: float | None) -> dict[str, Any]:

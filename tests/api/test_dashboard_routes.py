@@ -176,11 +176,29 @@ def test_ros2_control_refuses_other_controllers_and_unknown_nodes(
 ) -> None:
     job_id = finished(client, settings, {**PID_JOB, "controller": "ladrc"})
     refused = client.get(f"/jobs/{job_id}/ros2_control.yaml")
-    assert refused.status_code == 409 and refused.json()["detail"].startswith("controller:")
+    assert refused.status_code == 409
+    assert refused.json()["detail"].startswith("controller: ladrc gains do not export")
     bad = client.get(f"/jobs/{job_id}/ros2_control.yaml", params={"node": "moveit"})
     assert bad.status_code == 422 and bad.json()["detail"][0]["field"] == "query.node"
     old = client.get(f"/jobs/{job_id}/ros2_control.yaml", params={"distro": "foxy"})
     assert old.status_code == 422 and old.json()["detail"][0]["field"] == "query.distro"
+
+
+@pytest.mark.parametrize("node", ["joint_trajectory_controller", "pid_controller"])
+def test_pid_gains_are_refused_naming_the_law_and_what_to_tune(
+    client: TestClient, settings: Settings, node: str
+) -> None:
+    """pid's law (a filtered derivative, friction feedforward) is not control_toolbox's:
+    its gains under control_toolbox's names would run another law on the robot."""
+    job_id = finished(client, settings, {**PID_JOB, "controller": "pid"})
+    refused = client.get(f"/jobs/{job_id}/ros2_control.yaml", params={"node": node})
+    assert refused.status_code == 409
+    assert refused.json()["detail"] == (
+        "controller: pid gains do not export to ros2_control: pid's law (a filtered derivative "
+        "and friction feedforward) is not control_toolbox's PID, which ros2_control runs; tune "
+        "ros2_pid instead: submit the job again with controller ros2_pid"
+    )
+    assert client.get(f"/jobs/{job_id}/gains.yaml").status_code == 200  # the native file
 
 
 def test_ros2_pid_gains_for_humble_are_refused_saying_why(

@@ -37,6 +37,7 @@ def test_a_joint_by_joint_job_reports_progress_over_all_joints(
     assert [h["iteration"] for h in done.history] == [1, 2, 3, 4]
     gains = yaml.safe_load(client.get(f"/jobs/{done.id}/gains.yaml").text)
     assert list(gains["gains"]) == JOINTS and gains["strategy"] == "joint_by_joint"
-    ros2 = yaml.safe_load(client.get(f"/jobs/{done.id}/ros2_control.yaml").text)
-    assert ros2["joint_trajectory_controller"]["ros__parameters"]["joints"] == JOINTS
+    # pid's law is not control_toolbox's (a ros2_pid file's blocks: tests/test_ros2_control.py)
+    ros2 = client.get(f"/jobs/{done.id}/ros2_control.yaml")
+    assert ros2.status_code == 409 and "tune ros2_pid instead" in ros2.json()["detail"]
     worker.db.dispose()

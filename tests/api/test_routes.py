@@ -184,6 +184,8 @@ def test_a_token_guards_mutations_and_optionally_reads(tmp_path: Path) -> None:
 def test_catalogue_and_health(client: TestClient) -> None:
     controllers = client.get("/controllers").json()
     assert [c["name"] for c in controllers] == ["pid", "smc", "ladrc", "dosmc", "ros2_pid"]
+    # the dashboard offers the ros2_control download for these only
+    assert [c["name"] for c in controllers if c["ros2_control"]] == ["ros2_pid"]
     catalogue = client.get("/scenarios").json()
     assert "examples/quick" in catalogue["studies"]
     assert "duration_s" in catalogue["scenario_schema"]["properties"]

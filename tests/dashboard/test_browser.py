@@ -25,7 +25,7 @@ pytestmark = pytest.mark.slow
 
 # long enough per iteration (about 0.3 s with warm kernels) for the page to see the
 # convergence chart grow while the job runs
-WATCHED = {"controller": "pid", "study": "examples/quick", "iterations": 10, "particles": 800}
+WATCHED = {"controller": "ros2_pid", "study": "examples/quick", "iterations": 10, "particles": 800}
 SMALL = {"controller": "pid", "study": "examples/quick", "iterations": 3, "particles": 8, "seed": 2}
 
 # the convergence chart's length and the job's state, read in one go: read in two calls,
@@ -139,7 +139,7 @@ def test_a_job_submitted_through_the_form_is_watched_to_the_end_and_its_result_r
     for name, value in result["best_gains"].items():
         cell = page.text_content(f'#gains-table tr[data-gain="{name}"] td.num')
         assert math.isclose(float(cell), value, rel_tol=1e-5), (name, cell, value)
-    assert page.text_content('#gains-table tr[data-gain="kp"] td:last-child') == "Nm/rad"
+    assert page.text_content('#gains-table tr[data-gain="p"] td:last-child') == "Nm/rad"
     objective_row = page.locator('#metrics-table tr[data-metric="objective"] td.num')
     scenario_names = list(result["scenarios"])
     for i, name in enumerate(scenario_names):
@@ -171,7 +171,7 @@ def test_a_job_submitted_through_the_form_is_watched_to_the_end_and_its_result_r
     with page.expect_download() as saved:
         page.click("#download-gains")
     assert Path(saved.value.path()).read_bytes() == api.get(f"/jobs/{job_id}/gains.yaml").content
-    assert saved.value.suggested_filename == f"gaintune-pid-{job_id[:8]}.yaml"
+    assert saved.value.suggested_filename == f"gaintune-ros2_pid-{job_id[:8]}.yaml"
     page.select_option("#ros2-node", "pid_controller")
     with page.expect_download() as saved:
         page.click("#download-ros2")
@@ -211,6 +211,13 @@ def test_a_job_seen_finished_shows_its_whole_history(
     drawn = signal(chart(page, "convergence"), None, "best_objective")
     every_iteration = list(range(1, SMALL["iterations"] + 1))
     assert drawn["x"] == [h["iteration"] for h in history] == every_iteration
+    # pid's law is not control_toolbox's: no ros2_control download, and the page says why
+    page.wait_for_function("() => document.getElementById('download-note').textContent !== ''")
+    assert page.is_disabled("#download-ros2")
+    assert page.text_content("#download-note") == (
+        "pid gains do not export to ros2_control (its law is not control_toolbox's PID): "
+        "tune ros2_pid"
+    )
 
 
 def test_a_bad_budget_and_a_bad_field_are_shown_beside_them(

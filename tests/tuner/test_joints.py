@@ -1,5 +1,5 @@
 """Joint by joint: every moving joint its own gains, each tuned with the others held;
-checkpointed across joints; one gain block per joint in the YAML and ros2_control."""
+checkpointed across joints; one gain block per joint in the YAML."""
 
 from __future__ import annotations
 
@@ -14,7 +14,6 @@ from gaintune.sim.runner import simulate
 from gaintune.sim.scenario import Scenario
 from gaintune.tuner.best_gains import best_gain_document, dump_yaml, parse_best_gains
 from gaintune.tuner.checkpoint import MemoryCheckpoint
-from gaintune.tuner.ros2_control import ros2_control_document
 from gaintune.tuner.spec import TuneSpec
 from gaintune.tuner.study import StudyError, study_from_mapping
 from gaintune.tuner.tuning import TuneResult, run_tuning
@@ -129,14 +128,14 @@ def test_a_run_stopped_in_the_second_joint_resumes_to_the_same_result(
     )
 
 
-def test_the_yaml_and_ros2_control_hold_one_block_per_joint(uninterrupted: TuneResult) -> None:
+def test_the_yaml_holds_one_block_per_joint(uninterrupted: TuneResult) -> None:
+    """(ros2_control's file of a ros2_pid block per joint: tests/test_ros2_control.py)"""
     document = best_gain_document(uninterrupted)
     assert document["strategy"] == "joint_by_joint"
     best = parse_best_gains(dump_yaml(document), "test")
-    ros2 = ros2_control_document(best)["joint_trajectory_controller"]["ros__parameters"]
-    assert ros2["joints"] == JOINTS
+    assert list(best.gains) == JOINTS
     for joint in JOINTS:
-        assert ros2["gains"][joint]["p"] == document["gains"][joint]["kp"]
+        assert best.gains[joint] == uninterrupted.joint_results[joint]["best_gains"]
 
 
 def test_joint_by_joint_needs_arm_scenarios() -> None:

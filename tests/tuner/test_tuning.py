@@ -12,7 +12,6 @@ import gaintune.tuner.executor
 from gaintune.sim.runner import simulate
 from gaintune.tuner.best_gains import read_best_gains, write_best_gains
 from gaintune.tuner.checkpoint import CheckpointError, FileCheckpoint, MemoryCheckpoint
-from gaintune.tuner.ros2_control import ros2_control_document
 from gaintune.tuner.spec import TuneSpec
 from gaintune.tuner.study import Study, StudyError, load_study, study_from_mapping
 from gaintune.tuner.tuning import IterationRecord, NothingTunedError, run_tuning
@@ -183,10 +182,6 @@ def test_yaml_round_trip_reproduces_the_metrics(tmp_path: Path) -> None:
             scenario, "pid", best.joint_gains(str(scenario.joint)), weights=spec.weights
         ).sample()
         assert again == best.metrics[name]
-    ros = ros2_control_document(best)
-    gains = ros["joint_trajectory_controller"]["ros__parameters"]["gains"]["elbow_joint"]
-    assert gains["p"] == best.joint_gains()["kp"]
-    assert gains["i_clamp_min"] == -gains["i_clamp_max"]
 
 
 @pytest.mark.parametrize(

@@ -27,6 +27,7 @@ def list_controllers() -> list[ControllerPublic]:
             name=spec.name,
             title=spec.title,
             gains=list(spec.gains),
+            ros2_control=spec.control_toolbox,
         )
         for spec in CONTROLLERS.values()
     ]

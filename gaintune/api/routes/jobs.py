@@ -23,7 +23,7 @@ from gaintune.api.schemas import (
 from gaintune.api.specs import build_spec, check_budget
 from gaintune.api.step_responses import DEFAULT_MAX_POINTS, job_responses
 from gaintune.tuner.best_gains import ExportError, dump_yaml, parse_best_gains
-from gaintune.tuner.ros2_control import ROS2_CONTROLLERS, ros2_control_document
+from gaintune.tuner.ros2_control import NotControlToolboxError, ros2_control_document
 from gaintune.tuner.tuning import IterationRecord
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
@@ -166,7 +166,7 @@ def get_history(job_id: JobIdDep, store: StoreDep) -> HistoryPublic:
     response_class=Response,
     responses={
         200: {"content": {"application/yaml": {}}},
-        409: {"description": "not a PID job, or no result yet"},
+        409: {"description": "not a ros2_pid job, a distro that cannot run it, or no result yet"},
     },
 )
 def download_ros2_control(
@@ -176,17 +176,17 @@ def download_ros2_control(
     distro: Literal["jazzy", "kilted", "humble"] = "jazzy",
 ) -> Response:
     """The best gains as ros2_control parameters (`gaintune export --format ros2_control`):
-    PID jobs only; `ros2_pid` gains under control_toolbox's names."""
+    `ros2_pid` jobs only, under control_toolbox's names; 409 for other controllers, whose
+    law control_toolbox's PID does not run, and for a distro that cannot take them."""
     job, _, text = _finished_job(store, job_id)
     best = parse_best_gains(text, f"job {job_id}: gains.yaml")
-    if best.controller not in ROS2_CONTROLLERS:
-        raise HTTPException(
-            status.HTTP_409_CONFLICT,
-            detail=f"controller: ros2_control has no standard parameters for "
-            f"{best.controller.upper()} gains; download gains.yaml instead",
-        )
     try:
         document = ros2_control_document(best, node, distro)
+    except NotControlToolboxError as e:
+        raise HTTPException(
+            status.HTTP_409_CONFLICT,
+            detail=f"controller: {e}: submit the job again with controller {e.instead}",
+        ) from None
     except ExportError as e:  # ros2_pid for humble: the distro's PID cannot run it
         raise HTTPException(status.HTTP_409_CONFLICT, detail=str(e)) from None
     filename = f"gaintune-{job.controller}-{job.id[:8]}-{node}-{distro}.yaml"

@@ -115,6 +115,9 @@ class ControllerSpec:
     # parameters whose agreement across a chunk's lanes `tick` reads, from the params
     # row `lanes_share` (1 where they agree), filled per chunk by `sim.blocks`
     lanes_share: tuple[str, ...] = ()
+    # the law is control_toolbox's PID statement by statement, so the gains are
+    # ros2_control parameters with their meaning intact: the only ones it exports
+    control_toolbox: bool = False
 
     @property
     def gain_names(self) -> list[str]:

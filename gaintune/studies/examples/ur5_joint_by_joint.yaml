@@ -2,8 +2,9 @@
 # joint_by_joint`): the shoulder pan first, the last wrist joint last, each with the
 # others holding their gains so far (tuned before it, defaults after it). The arm starts
 # stretched out horizontally, so each joint's step works against gravity with the rest
-# of the arm moving. The best-gain YAML has one gain block per joint, and so does its
-# ros2_control export. `benchmarks/time_to_tune.py` times it.
+# of the arm moving. The best-gain YAML has one gain block per joint (and so does the
+# ros2_control export of ros2_pid gains: `--controller ros2_pid`).
+# `benchmarks/time_to_tune.py` times it.
 name: ur5-joint-by-joint
 scenarios:
   - name: ur5-step

@@ -78,12 +78,13 @@ async function showResult(job) {
   $("result").hidden = false;
   const controllers = await getJson("/controllers");
   const declared = controllers.find((c) => c.name === job.controller)?.gains || [];
+  const toolbox = controllers.filter((c) => c.ros2_control).map((c) => c.name);
   showGains(result, declared);
   showMetrics(result);
   showConstraints(result);
   showRobustness(result);
   showPareto(result, declared);
-  setUpDownloads(job);
+  setUpDownloads(job, toolbox);
   await showResponses(job);
 }
 
@@ -172,12 +173,14 @@ function showPareto(result, declared) {
   });
 }
 
-function setUpDownloads(job) {
+function setUpDownloads(job, toolbox) {
   $("download-gains").onclick = () => download(`/jobs/${jobId}/gains.yaml`).catch(showError);
-  const pid = job.controller === "pid" || job.controller === "ros2_pid";
-  $("download-ros2").disabled = !pid;
-  $("ros2-node").disabled = !pid;
-  $("download-note").textContent = pid ? "" : `ros2_control has no standard parameters for ${job.controller.toUpperCase()}`;
+  // only control_toolbox's own law exports: other gains would run another law on the robot
+  const exports = toolbox.includes(job.controller);
+  $("download-ros2").disabled = !exports;
+  $("ros2-node").disabled = !exports;
+  $("download-note").textContent = exports ? "" :
+    `${job.controller} gains do not export to ros2_control (its law is not control_toolbox's PID): tune ${toolbox.join(" or ")}`;
   $("download-ros2").onclick = () =>
     download(`/jobs/${jobId}/ros2_control.yaml?node=${encodeURIComponent($("ros2-node").value)}`).catch(showError);
 }
