@@ -21,8 +21,10 @@ from gaintune.tuner.best_gains import BestGains, ExportError
 from gaintune.tuner.ros2_control import (
     ROS2_CONTROLLERS,
     NotControlToolboxError,
+    command_limits,
     ros2_control_document,
 )
+from gaintune.tuner.study import load_study
 from tests.conftest import ROOT, SCENARIOS
 
 EXAMPLE = ROOT / "studies" / "examples" / "identify"  # the worked example's robot
@@ -146,6 +148,22 @@ def test_only_control_toolbox_s_law_exports() -> None:
         for node, distro in asked:
             with pytest.raises(NotControlToolboxError, match=f"^{name} gains do not export"):
                 ros2_control_document(best_gains(name), node, distro)
+
+
+def test_the_worked_example_s_clamps_are_inside_the_urdf_s_effort_limits() -> None:
+    """The worked example tunes ros2_pid with its clamps fixed within the elbow's 20 Nm
+    (`studies/examples/identify/tune.yaml`); its export writes them as they are."""
+    spec = load_study(EXAMPLE / "tune.yaml").tune_spec("ros2_pid")
+    limits = command_limits(spec.scenarios)
+    assert limits == {"elbow": 20.0}  # arm.urdf's <limit effort="20.0">
+    fixed = {name: o.fixed for name, o in spec.search_space.items() if o.fixed is not None}
+    # fixed in the study, so the gains file says what runs (ros2_pid's default is 30 Nm)
+    assert -20.0 <= fixed["i_clamp_min"] and fixed["i_clamp_max"] <= 20.0
+    gains = {**get_controller("ros2_pid").defaults(), **fixed}
+    best = BestGains("ros2_pid", {"elbow": gains}, {s.name: s for s in spec.scenarios}, {}, {})
+    exported = jtc_parameters(best)["gains"]["elbow"]
+    assert (exported["i_clamp_min"], exported["i_clamp_max"]) == (-20.0, 20.0)
+    assert (exported["u_clamp_min"], exported["u_clamp_max"]) == (-20.0, 20.0)
 
 
 def test_a_clamp_above_a_joint_s_limit_never_reaches_the_file() -> None:
