@@ -58,8 +58,11 @@ def test_every_job_url_takes_a_unique_prefix_of_the_id(
     job_id = client.post("/jobs", json=TINY_JOB).json()["id"]
     assert Worker(settings, "test-worker").run_one()
     prefix = job_id[:8]  # what a user copies from `gaintune jobs`
-    for path in ("", "/result", "/gains.yaml", "/history", "/ros2_control.yaml"):
+    for path in ("", "/result", "/gains.yaml", "/history"):
         assert client.get(f"/jobs/{prefix}{path}").status_code == 200, path
+    # found by its prefix, and refused for its pid law (not a 404)
+    ros2 = client.get(f"/jobs/{prefix}/ros2_control.yaml")
+    assert ros2.status_code == 409 and "pid gains do not export" in ros2.json()["detail"]
     assert client.get(f"/jobs/{prefix}").json()["id"] == job_id
     assert client.post(f"/jobs/{prefix}/cancel").status_code == 409  # found: already finished
     assert client.delete(f"/jobs/{prefix}").status_code == 204
