@@ -10,14 +10,24 @@ values `antiwindup_strategy`'s `one_of` allows.
 
 from __future__ import annotations
 
+from typing import Any
+
 import pytest
 
-from gaintune.sim.controllers import get_controller
+from gaintune.sim.controllers import CONTROLLERS, get_controller
 from gaintune.sim.plant import joint_plant_of
-from gaintune.sim.scenario import load_scenario
+from gaintune.sim.scenario import Scenario, load_scenario
 from gaintune.tuner.best_gains import BestGains, ExportError
-from gaintune.tuner.ros2_control import ros2_control_document
-from tests.conftest import SCENARIOS
+from gaintune.tuner.ros2_control import (
+    ROS2_CONTROLLERS,
+    NotControlToolboxError,
+    command_limits,
+    ros2_control_document,
+)
+from gaintune.tuner.study import load_study
+from tests.conftest import ROOT, SCENARIOS
+
+EXAMPLE = ROOT / "studies" / "examples" / "identify"  # the worked example's robot
 
 DOUBLE, STRING, STRINGS, BOOL = float, str, list, bool
 COMMON_TOP = {"joints": STRINGS, "command_interfaces": STRINGS, "state_interfaces": STRINGS}
@@ -66,12 +76,16 @@ def check_types(values: dict[str, object], declared: dict[str, type], where: str
         assert isinstance(value, declared[name]), f"{where}.{name}: {value!r}"
 
 
-@pytest.mark.parametrize(
-    ("controller", "distro"),
-    [("ros2_pid", "jazzy"), ("ros2_pid", "kilted"), ("pid", "jazzy"), ("pid", "humble")],
-)
-def test_every_exported_name_and_type_is_the_distros_own(controller: str, distro: str) -> None:
-    document = ros2_control_document(best_gains(controller), distro=distro)
+def jtc_parameters(best: BestGains) -> dict[str, Any]:
+    parameters: dict[str, Any] = ros2_control_document(best)["joint_trajectory_controller"][
+        "ros__parameters"
+    ]
+    return parameters
+
+
+@pytest.mark.parametrize("distro", ["jazzy", "kilted"])
+def test_every_exported_name_and_type_is_the_distros_own(distro: str) -> None:
+    document = ros2_control_document(best_gains("ros2_pid"), distro=distro)
     manager = document["controller_manager"]["ros__parameters"]
     assert manager["joint_trajectory_controller"] == {
         "type": "joint_trajectory_controller/JointTrajectoryController"
@@ -100,9 +114,7 @@ def test_every_exported_name_and_type_is_the_distros_own(controller: str, distro
 def test_the_tolerances_are_the_scenarios_own_bounds() -> None:
     best = best_gains("ros2_pid")
     scenario = best.scenarios["nominal"]
-    constraints = ros2_control_document(best)["joint_trajectory_controller"]["ros__parameters"][
-        "constraints"
-    ]
+    constraints = jtc_parameters(best)["constraints"]
     reference = joint_plant_of(scenario).inputs.references[0]
     move = max(abs(after - before) for _, _, before, after in reference.edges)
     assert move == pytest.approx(1.0)  # the paper's square wave: 1 rad steps
@@ -113,7 +125,66 @@ def test_the_tolerances_are_the_scenarios_own_bounds() -> None:
 
 
 def test_ros2_pid_gains_are_refused_for_humble_whose_pid_cannot_run_them() -> None:
+    humble = set(JTC["humble"]["gains"])
+    assert not humble & {"u_clamp_max", "u_clamp_min", "antiwindup_strategy"}  # the reason
     with pytest.raises(ExportError, match="humble: its control_toolbox PID has no output clamp"):
         ros2_control_document(best_gains("ros2_pid"), distro="humble")
     with pytest.raises(ExportError, match="--ros-distro: 'rolling'"):
-        ros2_control_document(best_gains("pid"), distro="rolling")
+        ros2_control_document(best_gains("ros2_pid"), distro="rolling")
+
+
+def test_only_control_toolbox_s_law_exports() -> None:
+    assert ROS2_CONTROLLERS == ("ros2_pid",)
+    with pytest.raises(NotControlToolboxError) as refused:
+        ros2_control_document(best_gains("pid"))
+    assert str(refused.value) == (
+        "pid gains do not export to ros2_control: pid's law (a filtered derivative and friction "
+        "feedforward) is not control_toolbox's PID, which ros2_control runs; tune ros2_pid "
+        "instead"
+    )
+    assert refused.value.instead == "ros2_pid"
+    asked = [("pid_controller", "kilted"), ("joint_trajectory_controller", "humble")]
+    for name in set(CONTROLLERS) - {"ros2_pid"}:  # whatever the node or distro asked for
+        for node, distro in asked:
+            with pytest.raises(NotControlToolboxError, match=f"^{name} gains do not export"):
+                ros2_control_document(best_gains(name), node, distro)
+
+
+def test_the_worked_example_s_clamps_are_inside_the_urdf_s_effort_limits() -> None:
+    """The worked example tunes ros2_pid with its clamps fixed within the elbow's 20 Nm
+    (`studies/examples/identify/tune.yaml`); its export writes them as they are."""
+    spec = load_study(EXAMPLE / "tune.yaml").tune_spec("ros2_pid")
+    limits = command_limits(spec.scenarios)
+    assert limits == {"elbow": 20.0}  # arm.urdf's <limit effort="20.0">
+    fixed = {name: o.fixed for name, o in spec.search_space.items() if o.fixed is not None}
+    # fixed in the study, so the gains file says what runs (ros2_pid's default is 30 Nm)
+    assert -20.0 <= fixed["i_clamp_min"] and fixed["i_clamp_max"] <= 20.0
+    gains = {**get_controller("ros2_pid").defaults(), **fixed}
+    best = BestGains("ros2_pid", {"elbow": gains}, {s.name: s for s in spec.scenarios}, {}, {})
+    exported = jtc_parameters(best)["gains"]["elbow"]
+    assert (exported["i_clamp_min"], exported["i_clamp_max"]) == (-20.0, 20.0)
+    assert (exported["u_clamp_min"], exported["u_clamp_max"]) == (-20.0, 20.0)
+
+
+def test_a_clamp_above_a_joint_s_limit_never_reaches_the_file() -> None:
+    """On the example's arm (URDF effort 40 Nm shoulder, 20 Nm elbow), one block per joint:
+    a clamp within the joint's limit is written as given, one beyond it as the limit, the
+    clamp the simulation applies (`sim.controllers.ros2_pid`)."""
+    arm = Scenario.model_validate(
+        {
+            "name": "arm",
+            "mode": "arm",
+            "robot": {"urdf": str(EXAMPLE / "arm.urdf")},
+            "joint": "elbow",
+            "home": [0.4, 0.0],
+            "reference": {"kind": "step", "amplitude_rad": 0.2},
+        }
+    )
+    given = {**get_controller("ros2_pid").defaults(), "i_clamp_max": 30.0, "i_clamp_min": -1e4}
+    best = BestGains("ros2_pid", {"shoulder": given, "elbow": given}, {"arm": arm}, {}, {})
+    parameters = jtc_parameters(best)
+    assert parameters["joints"] == ["shoulder", "elbow"]
+    shoulder, elbow = (parameters["gains"][joint] for joint in ("shoulder", "elbow"))
+    assert (shoulder["i_clamp_min"], shoulder["i_clamp_max"]) == (-40.0, 30.0)
+    assert (elbow["i_clamp_min"], elbow["i_clamp_max"]) == (-20.0, 20.0)
+    assert shoulder["u_clamp_max"] == 40.0 and elbow["u_clamp_max"] == 20.0
