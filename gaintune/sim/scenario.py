@@ -164,9 +164,20 @@ def resolve_robot_paths(data: dict[str, Any], base_dir: Path) -> dict[str, Any]:
 
 class FittedValue(_Strict):
     value: float
-    ci95_low: float  # the 95 % confidence interval, from the fit's Jacobian
+    # the 95 % confidence interval, from the fit's Jacobian (of a reference log's fit:
+    # Newey-West's, which holds for a coloured residual)
+    ci95_low: float
     ci95_high: float
     unit: str
+
+
+class FitCheck(_Strict):
+    """One acceptance check of a fit (`gaintune.ident.gate`): its figure, the threshold
+    and whether it passed."""
+
+    figure: float
+    threshold: float
+    passed: bool
 
 
 class Calibration(_Strict):
@@ -182,6 +193,17 @@ class Calibration(_Strict):
     rms_residual_nm: float | None = None
     r_squared: float
     fitted: dict[str, FittedValue]
+    # a reference log's fit: the samples fitted (the rest held out for validation), the
+    # fitted part's residual whiteness (Ljung-Box over `whiteness_lags`), the intervals'
+    # Newey-West bandwidth, the acceptance checks, and the lines of the checks that failed
+    # if `identify --force` wrote it anyway (empty: it passed)
+    fit_samples: Annotated[int, Field(ge=0)] | None = None
+    whiteness_lags: Annotated[int, Field(ge=1)] | None = None
+    ljung_box_q: float | None = None
+    ljung_box_p: float | None = None
+    interval_bandwidth_samples: Annotated[int, Field(ge=0)] | None = None
+    checks: dict[str, FitCheck] = Field(default_factory=dict)
+    forced: list[str] = Field(default_factory=list)
 
 
 class Scenario(_Strict):
