@@ -174,14 +174,23 @@ def identify(
     starts: Annotated[int, typer.Option(min=1, max=50, help="least-squares starts")] = 3,
     max_delay_steps: Annotated[int, typer.Option(min=0, max=100)] = 5,
     seed: Annotated[int, typer.Option(help="seed of the random starts")] = 0,
+    force: Annotated[
+        bool,
+        typer.Option(
+            "--force",
+            help="write a fit that fails the acceptance checks; the file lists what failed",
+        ),
+    ] = False,
 ) -> None:
     """Fit the plant's parameters to a log of the robot.
 
     A log of the reference `r`: the reference drives the base scenario with the
     controller and gains that ran on the robot, and the simulated angle is fitted to the
-    recorded one. A log of the applied torque `tau`: the joint's inverse dynamics are
-    fitted to it (no controller involved). Nothing is written when the log is unusable
-    or the fit does not converge (exit code 2)."""
+    recorded one, on the log's first three quarters; the fit is accepted by the residual's
+    whiteness and by its prediction of the last quarter (docs: identification). A log of
+    the applied torque `tau`: the joint's inverse dynamics are fitted to it (no
+    controller involved). Nothing is written when the log is unusable or the fit fails a
+    check (exit code 2; a failed check is written anyway with --force)."""
     from gaintune.ident.fit import METHODS
     from gaintune.ident.fit import identify as run_identify
     from gaintune.ident.log import TorqueLog, read_log
@@ -216,14 +225,33 @@ def identify(
                 max_delay_steps=max_delay_steps,
                 seed=seed,
                 progress=lambda what: err_console.print(f"identify: {what}", highlight=False),
+                force=force,
             )
             summary = (
                 f"{recorded.samples} samples, {result.evaluations} simulations in "
                 f"{time.monotonic() - started:.1f} s; RMS residual "
                 f"{result.rms_residual_rad:.3g} rad, R^2 of the tracking error "
-                f"{result.r_squared:.6f}"
+                f"{result.r_squared:.6f}\n{_checks(result)}"
             )
     _show_fit(result, summary, log, scenario, out=out, plot=plot)
+
+
+def _checks(result: FitResult) -> str:
+    """The acceptance checks' figures, and the lines of those a forced fit failed."""
+    a = result.assessment
+    white = a.whiteness
+    r_squared, whiteness, validation = a.checks
+    lines = [
+        f"checks: whiteness {white.predictable_share:.1%} of the residual predictable "
+        f"(at most {whiteness.threshold:.0%}; Ljung-Box Q {white.ljung_box_q:.4g} over "
+        f"{white.lags} lags, p {white.ljung_box_p:.3g}), validation on the last "
+        f"{a.residual_rad.size - a.fit_samples} samples {validation.figure:.3g} x the "
+        f"fitted part's RMS residual (at most {validation.threshold:g}), R^2 at least "
+        f"{r_squared.threshold:g}"
+    ]
+    assert result.scenario.calibration is not None
+    lines += [f"forced: {line}" for line in result.scenario.calibration.forced]
+    return "\n".join(lines)
 
 
 def _show_fit(

@@ -8,12 +8,15 @@ continuous parameters live in a unit box (log-scaled where they are scales), fit
 `scipy.optimize.least_squares` from several seeded starts, or by CMA-ES (`cmaes`) where
 the cost is not smooth; the whole-step delay is enumerated, each delay fitted in turn.
 
-The fit's R^2 is that of the tracking error q - r, the part of the response the plant
-shapes (q alone would score well for any plant the controller makes follow r).
+The fit sees the log's first three quarters; the last quarter is held out, and the
+fitted plant is accepted by the checks of `ident.gate`: its R^2 (of the tracking error
+q - r, the part of the response the plant shapes), the whiteness of its residual, and
+its prediction of the held-out quarter. A fit that fails one is refused (`GateError`)
+unless forced.
 
-The 95 % intervals come from the Jacobian at the optimum, cov = s^2 (J^T J)^-1 with s^2
-the residual variance; they assume white residuals, so they are optimistic when the
-residual is coloured (model error), which the R^2 and the plot show.
+The 95 % intervals are Newey-West's sandwich on the Jacobian at the optimum
+(`ident.uncertainty`): they hold for a coloured residual, where s^2 (J^T J)^-1, which
+assumes a white one, is too narrow.
 """
 
 from __future__ import annotations
@@ -26,125 +29,35 @@ from typing import Any, Literal
 import numpy as np
 from scipy.optimize import least_squares
 
+from gaintune.ident.gate import (
+    VALIDATION_FRACTION,
+    Assessment,
+    FitError,
+    assess,
+    calibration_record,
+    failed,
+    head,
+    refusal,
+)
 from gaintune.ident.log import RobotLog
-from gaintune.sim.errors import InputError
+from gaintune.ident.parameters import Parameter, parameters
+from gaintune.ident.uncertainty import Z95, hac_covariance
 from gaintune.sim.robot import home_angle
 from gaintune.sim.runner import simulate
 from gaintune.sim.scenario import (
     Calibration,
     FittedValue,
     Friction,
-    Payload,
     Scenario,
     TableReference,
 )
 
 Method = Literal["least_squares", "cmaes"]
 METHODS: tuple[Method, ...] = ("least_squares", "cmaes")  # `identify --method`
-MIN_R_SQUARED = 0.9
-Z95 = 1.959963984540054
-
-
-class FitError(InputError):
-    """A fit that did not converge, or a parameter the log cannot determine."""
-
-
-@dataclass(frozen=True)
-class Parameter:
-    """One fitted plant parameter: its bounds, scale and where it goes in the scenario."""
-
-    name: str
-    unit: str
-    low: float
-    high: float
-    log: bool
-    apply: Callable[[Scenario, float], Scenario]
-    read: Callable[[Scenario], float]  # the scenario's value: where the first start is
-
-    def value(self, u: float) -> float:
-        if self.log:
-            return float(
-                math.exp(math.log(self.low) + u * (math.log(self.high) - math.log(self.low)))
-            )
-        return self.low + u * (self.high - self.low)
-
-    def unit_of(self, value: float) -> float:
-        if self.log:
-            return (math.log(value) - math.log(self.low)) / (
-                math.log(self.high) - math.log(self.low)
-            )
-        return (value - self.low) / (self.high - self.low)
-
-
-def r_squared_of(ss_res: float, observed: np.ndarray) -> float:
-    """1 - SS_res / SS_tot of the observed values; -inf where they do not vary: there is
-    nothing to explain, and any minimum R^2 refuses the fit."""
-    ss_tot = float(np.sum((observed - observed.mean()) ** 2))
-    return 1.0 - ss_res / ss_tot if ss_tot > 0 else -math.inf
-
-
-def with_friction(sc: Scenario, **change: float) -> Scenario:
-    return sc.model_copy(update={"friction": sc.friction.model_copy(update=change)})
-
-
-def with_payload_mass(sc: Scenario, mass_kg: float, frame: str) -> Scenario:
-    # a payload held throughout the log; below a gram it is no payload
-    payload = Payload(mass_kg=mass_kg, t_s=0.0, frame=frame) if mass_kg > 1e-3 else None
-    return sc.model_copy(update={"payload": payload})
-
-
-def simulated_friction(sc: Scenario) -> tuple[float, float]:
-    """The friction the scenario simulates: its own, else the robot's defaults."""
-    from gaintune.sim.robot import joint_drive, joint_index
-
-    i = joint_index(sc.robot, sc.joint)
-    coulomb, viscous, _ = joint_drive(
-        sc.robot, i, sc.friction.coulomb_nm, sc.friction.viscous_nm_s, sc.torque_limit_nm
-    )
-    return coulomb, viscous
-
-
-def _payload_mass(sc: Scenario) -> float:
-    return sc.payload.mass_kg if sc.payload is not None else 0.0
-
-
-def _coulomb(sc: Scenario) -> float:
-    return simulated_friction(sc)[0]
-
-
-def _viscous(sc: Scenario) -> float:
-    return simulated_friction(sc)[1]
-
-
-def parameters(base: Scenario, names: Sequence[str], torque_limit_nm: float) -> list[Parameter]:
-    """The continuous parameters named in `--fit` (delay is enumerated apart), bounded
-    by the joint's torque limit where they are torques."""
-    frame = base.payload.frame if base.payload is not None else "tool0"
-    tau = torque_limit_nm
-    known = {
-        p.name: p
-        for p in (
-            Parameter("coulomb", "Nm", 0.0, 0.5 * tau, False,
-                      lambda sc, v: with_friction(sc, coulomb_nm=v), _coulomb),
-            Parameter("viscous", "Nm s/rad", 0.0, 2.0 * tau, False,
-                      lambda sc, v: with_friction(sc, viscous_nm_s=v), _viscous),
-            Parameter("inertia_scale", "", 0.1, 10.0, True,
-                      lambda sc, v: sc.model_copy(update={"inertia_scale": v}),
-                      lambda sc: sc.inertia_scale),
-            Parameter("payload_mass", "kg", 0.0, 20.0, False,
-                      lambda sc, v: with_payload_mass(sc, v, frame), _payload_mass),
-            Parameter("actuator", "", 0.2, 5.0, True,
-                      lambda sc, v: sc.model_copy(update={"actuator_gain": v}),
-                      lambda sc: sc.actuator_gain),
-        )
-    }  # fmt: skip
-    unknown = [n for n in names if n not in known and n != "delay"]
-    if unknown:
-        raise FitError(
-            f"--fit: unknown parameter(s) {', '.join(unknown)}; "
-            f"parameters: {', '.join([*known, 'delay'])}"
-        )
-    return [known[n] for n in known if n in names]
+# the finite-difference step, absolute in each parameter's unit box (at the top of the
+# box it steps down): scipy's `diff_step` is relative to the value, and vanishes at 0,
+# where a friction or a payload starts, leaving its Jacobian column zero
+UNIT_STEP = 1e-4
 
 
 @dataclass(frozen=True)
@@ -156,6 +69,7 @@ class FitResult:
     simulated_rad: np.ndarray
     log: RobotLog
     evaluations: int
+    assessment: Assessment  # the acceptance gate's figures and checks (`ident.gate`)
 
 
 class Replay:
@@ -197,24 +111,49 @@ class Replay:
         return np.nan_to_num(q - self.log.position_rad, nan=10.0)
 
 
+class _Differenced:
+    """The residual of candidates in the unit box and its forward-difference Jacobian,
+    the residual at the last point kept for the Jacobian that least squares asks next."""
+
+    def __init__(self, replay: Replay, params: list[Parameter], delay: int | None):
+        self.replay, self.params, self.delay = replay, params, delay
+        self.last: tuple[np.ndarray, np.ndarray] | None = None
+
+    def residual(self, u: np.ndarray) -> np.ndarray:
+        if self.last is None or not np.array_equal(self.last[0], u):
+            self.last = (u.copy(), self.replay.residual(self.params, u, self.delay))
+        return self.last[1]
+
+    def jacobian(self, u: np.ndarray) -> np.ndarray:
+        at = self.residual(u)
+        columns = []
+        for j in range(u.size):
+            step = UNIT_STEP if u[j] + UNIT_STEP <= 1.0 else -UNIT_STEP
+            moved = u.copy()
+            moved[j] += step
+            columns.append((self.replay.residual(self.params, moved, self.delay) - at) / step)
+        return np.column_stack(columns)
+
+
 def _least_squares(
     replay: Replay, params: list[Parameter], delay: int | None, starts: np.ndarray
 ) -> tuple[np.ndarray, float, np.ndarray]:
     """(u, cost, jacobian) of the best start."""
     best: tuple[np.ndarray, float, np.ndarray] | None = None
     for u0 in starts:
+        differenced = _Differenced(replay, params, delay)
         fit = least_squares(
-            lambda u: replay.residual(params, u, delay),
+            differenced.residual,
             u0,
+            jac=differenced.jacobian,
             bounds=(0.0, 1.0),
-            diff_step=1e-4,
             x_scale="jac",
             xtol=1e-10,
             ftol=1e-12,
             max_nfev=200,
         )
         if best is None or fit.cost < best[1]:
-            best = (fit.x, float(fit.cost), fit.jac)
+            best = (fit.x, float(fit.cost), differenced.jacobian(fit.x))
     assert best is not None
     return best
 
@@ -244,6 +183,51 @@ def _cmaes(
     return _least_squares(replay, params, delay, best_u[None, :])
 
 
+def _starts(params: list[Parameter], scenario: Scenario, starts: int, seed: int) -> np.ndarray:
+    """The base scenario's values first (the model before calibration), then random ones."""
+    rng = np.random.default_rng(seed)
+    first = [p.unit_of(p.read(scenario)) for p in params]
+    return np.vstack(
+        [np.clip(first, 0.0, 1.0), rng.uniform(0.0, 1.0, (max(starts - 1, 0), len(params)))]
+    )
+
+
+@dataclass(frozen=True)
+class Search:
+    """How `identify` searches: least squares from `starts` starts, or CMA-ES."""
+
+    method: Method = "least_squares"
+    starts: int = 3
+    seed: int = 0
+    cmaes_generations: int = 30
+    progress: Callable[[str], None] | None = None
+
+
+def _search(
+    replay: Replay,
+    params: list[Parameter],
+    delays: list[int | None],
+    search: Search,
+) -> tuple[np.ndarray, np.ndarray, int | None]:
+    """(u, jacobian, delay) of the best fit over the delays."""
+    unit_starts = _starts(params, replay.scenario, search.starts, search.seed)
+    best: tuple[np.ndarray, float, np.ndarray, int | None] | None = None
+    for delay in delays:
+        if search.progress is not None:
+            search.progress(f"delay {delay} steps" if delay is not None else "fitting")
+        if not params:
+            r = replay.residual([], np.zeros(0), delay)
+            u, cost, jac = np.zeros(0), 0.5 * float(r @ r), np.zeros((r.size, 0))
+        elif search.method == "cmaes":
+            u, cost, jac = _cmaes(replay, params, delay, search.seed, search.cmaes_generations)
+        else:
+            u, cost, jac = _least_squares(replay, params, delay, unit_starts)
+        if best is None or cost < best[1]:
+            best = (u, cost, jac, delay)
+    assert best is not None
+    return best[0], best[2], best[3]
+
+
 def identify(
     base: Scenario,
     log: RobotLog,
@@ -257,84 +241,67 @@ def identify(
     seed: int = 0,
     cmaes_generations: int = 30,
     progress: Callable[[str], None] | None = None,
+    force: bool = False,
 ) -> FitResult:
-    """Fit the named parameters of `base` to the log; FitError if it does not converge."""
+    """Fit the named parameters of `base` to the first part of the log, and accept the
+    fit by the checks of `ident.gate` on the whole log; FitError if it does not converge,
+    GateError if a check fails (unless `force`: then the record says which failed)."""
     from gaintune.sim.robot import joint_limits
 
     if not fit:
         raise FitError("--fit: name at least one parameter")
     limits = joint_limits(base.robot, base.joint, base.torque_limit_nm)
     params = parameters(base, fit, limits.torque_nm)
-    replay = Replay(base, log, controller, gains)
+    fit_samples = log.samples - round(VALIDATION_FRACTION * log.samples)
+    replay = Replay(base, head(log, fit_samples), controller, gains)
     delays: list[int | None] = list(range(max_delay_steps + 1)) if "delay" in fit else [None]
-    rng = np.random.default_rng(seed)
-    # the base scenario's values first (the model before calibration), then random ones
-    first = [p.unit_of(p.read(replay.scenario)) for p in params]
-    unit_starts = np.vstack(
-        [np.clip(first, 0.0, 1.0), rng.uniform(0.0, 1.0, (max(starts - 1, 0), len(params)))]
-    )
-    best: tuple[np.ndarray, float, np.ndarray, int | None] | None = None
-    for delay in delays:
-        if progress is not None:
-            progress(f"delay {delay} steps" if delay is not None else "fitting")
-        if not params:
-            r = replay.residual([], np.zeros(0), delay)
-            u, cost, jac = np.zeros(0), 0.5 * float(r @ r), np.zeros((r.size, 0))
-        elif method == "cmaes":
-            u, cost, jac = _cmaes(replay, params, delay, seed, cmaes_generations)
-        else:
-            u, cost, jac = _least_squares(replay, params, delay, unit_starts)
-        if best is None or cost < best[1]:
-            best = (u, cost, jac, delay)
-    assert best is not None
-    u, cost, jac, delay = best
-    scenario = replay.candidate(params, u, delay)
-    simulated = replay.simulate(scenario)
-    residual = simulated - log.position_rad
-    n, k = log.samples, len(params)
-    ss_res = float(np.nansum(residual**2)) if np.all(np.isfinite(simulated)) else math.inf
-    # R^2 of the tracking error q - r, not of q: a closed loop that tracks well makes q
-    # follow r whatever the plant, so only the error says how much of it the model explains
-    r_squared = r_squared_of(ss_res, log.position_rad - log.reference_rad)
-    if not r_squared >= MIN_R_SQUARED:
-        raise FitError(
-            f"fit: did not converge: the fitted plant explains R^2 = {r_squared:.3g} < "
-            f"{MIN_R_SQUARED} of the tracking error (RMS residual "
-            f"{math.sqrt(ss_res / n):.3g} rad); check the controller and gains that ran, the "
-            "base scenario, or fit more parameters"
-        )
-    fitted = _fitted(params, u, jac, ss_res / max(n - k, 1))
+    search = Search(method, starts, seed, cmaes_generations, progress)
+    u, jac, delay = _search(replay, params, delays, search)
+    whole = Replay(base, log, controller, gains)
+    scenario = whole.candidate(params, u, delay)
+    simulated = whole.simulate(scenario)
+    assessed = assess(simulated, log, fit_samples)
+    refused = failed(assessed.checks)
+    if refused and not force:
+        raise refusal(refused)
+    _require_determined(params, jac)
+    covariance, bandwidth = hac_covariance(jac, assessed.residual_rad[:fit_samples])
+    fitted = _fitted(params, u, covariance)
     if delay is not None:
         fitted["delay"] = FittedValue(
             value=float(delay), ci95_low=float(delay), ci95_high=float(delay), unit="steps"
         )
-    record = Calibration(
-        log=log.path,
-        samples=log.samples,
-        rms_residual_rad=math.sqrt(ss_res / n),
-        r_squared=r_squared,
-        fitted=fitted,
-    )
+    record = calibration_record(log, fitted, assessed, bandwidth, refused)
     calibrated = calibrated_scenario(base, scenario, fitted, record)
     return FitResult(
-        calibrated, fitted, math.sqrt(ss_res / n), r_squared, simulated, log, replay.evaluations
+        calibrated,
+        fitted,
+        assessed.rms_residual_rad,
+        assessed.r_squared,
+        simulated,
+        log,
+        replay.evaluations + whole.evaluations,
+        assessed,
     )
 
 
-def _fitted(
-    params: list[Parameter], u: np.ndarray, jac: np.ndarray, variance: float
-) -> dict[str, FittedValue]:
-    if not params:
-        return {}
-    jtj = jac.T @ jac
-    if np.linalg.cond(jtj) > 1e14:
+def _require_determined(params: list[Parameter], jac: np.ndarray) -> None:
+    """FitError if the Jacobian leaves a parameter, or a combination, undetermined."""
+    if params and np.linalg.cond(jac.T @ jac) > 1e14:
         flat = [p.name for p, column in zip(params, jac.T, strict=True) if not np.any(column)]
         raise FitError(
             "fit: the log does not determine "
             + (", ".join(flat) if flat else "the parameters apart (they act alike)")
             + "; excite the joint more (gaintune excite) or fit fewer parameters"
         )
-    sigma = np.sqrt(np.diag(np.linalg.inv(jtj)) * variance)
+
+
+def _fitted(
+    params: list[Parameter], u: np.ndarray, covariance: np.ndarray
+) -> dict[str, FittedValue]:
+    if not params:
+        return {}
+    sigma = np.sqrt(np.diag(covariance))
     out: dict[str, FittedValue] = {}
     for p, x, s in zip(params, u, sigma, strict=True):
         value = p.value(float(x))

@@ -32,17 +32,11 @@ import numpy as np
 from scipy.optimize import lsq_linear
 from scipy.signal import butter, savgol_filter, sosfiltfilt
 
-from gaintune.ident.fit import (
-    MIN_R_SQUARED,
-    Z95,
-    FitError,
-    calibrated_scenario,
-    r_squared_of,
-    simulated_friction,
-    with_friction,
-    with_payload_mass,
-)
+from gaintune.ident.fit import calibrated_scenario
+from gaintune.ident.gate import MIN_R_SQUARED, FitError, r_squared_of
 from gaintune.ident.log import TorqueLog
+from gaintune.ident.parameters import simulated_friction, with_friction, with_payload_mass
+from gaintune.ident.uncertainty import Z95
 from gaintune.sim.robot import cached_joint_dynamics, home_configuration
 from gaintune.sim.scenario import Calibration, FittedValue, Scenario
 

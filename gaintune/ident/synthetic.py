@@ -12,9 +12,11 @@ power, `sim.signals.noise_sigma`) from its own seeded stream.
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 import numpy as np
+from scipy.signal import lfilter
 
 from gaintune.ident import ROBOT_CONTROLLER
 from gaintune.ident.excitation import plan_scenario
@@ -40,10 +42,21 @@ def _true_run(
     return relative, run
 
 
-def _measured(relative: np.ndarray, run: SimResult, snr_db: float | None, seed: int) -> np.ndarray:
-    """The run's angle as an encoder-less sensor reads it: with the SNR's noise."""
+def _measured(
+    relative: np.ndarray, run: SimResult, snr_db: float | None, seed: int, noise_lag1: float = 0.0
+) -> np.ndarray:
+    """The run's angle as an encoder-less sensor reads it: with the SNR's noise, white,
+    or coloured as a filtered sensor's: AR(1) with lag-1 correlation `noise_lag1` and the
+    same standard deviation, stationary from the first sample."""
     q = run.position_rad[0][: relative.size]
-    return q + np.random.default_rng(seed).normal(0.0, noise_sigma(relative, snr_db), q.size)
+    rng = np.random.default_rng(seed)
+    sigma = noise_sigma(relative, snr_db)
+    if noise_lag1 == 0.0:
+        return q + rng.normal(0.0, sigma, q.size)
+    shocks = rng.normal(0.0, sigma, q.size + 1)
+    gain = math.sqrt(1.0 - noise_lag1**2)
+    noise, _ = lfilter([gain], [1.0, -noise_lag1], shocks[1:], zi=[noise_lag1 * shocks[0]])
+    return q + noise
 
 
 def synthetic_log(
@@ -53,11 +66,13 @@ def synthetic_log(
     gains: dict[str, float],
     snr_db: float | None = PAPER_POSITION_SNR_DB,
     seed: int = 0,
+    noise_lag1: float = 0.0,
 ) -> RobotLog:
     """The log the true plant would record following `reference_rad` (absolute, one
-    sample per control period from t = 0)."""
+    sample per control period from t = 0), its noise white or (`noise_lag1` > 0)
+    coloured."""
     relative, run = _true_run(truth, reference_rad, controller, gains)
-    q = _measured(relative, run, snr_db, seed)
+    q = _measured(relative, run, snr_db, seed, noise_lag1)
     return RobotLog("synthetic", np.arange(relative.size) * truth.step_s, q, reference_rad)
 
 
