@@ -1,10 +1,12 @@
 """`gaintune serve`'s supervisor at shutdown: a worker that ignores SIGTERM is killed at
 the deadline instead of holding the shutdown (the graceful path is tested against a real
-serve in tests/api/test_service.py)."""
+serve in tests/api/test_service.py); a worker orphaned by a killed serve exits even when
+it cannot stop."""
 
 from __future__ import annotations
 
 import logging
+import os
 import subprocess
 import sys
 import time
@@ -36,3 +38,26 @@ def test_a_worker_still_busy_at_the_deadline_is_killed_and_logged(
     assert messages[0] == "stopping 1 worker(s); each gives its job back to the queue"
     assert "still busy at the shutdown deadline; killed" in messages[1]
     assert messages[2].endswith("exited with -9")
+
+
+ORPHAN = (
+    "import threading, time; from gaintune.api.worker import watch_supervisor; "
+    "watch_supervisor(threading.Event(), 0.5); print('orphaned', flush=True); time.sleep(120)"
+)
+
+
+def test_an_orphaned_worker_that_cannot_stop_exits_with_its_stacks_in_the_log() -> None:
+    """A worker whose `gaintune serve` is gone and whose main thread is stuck (here in a
+    120 s sleep, which looks at no stop flag) still exits after GAINTUNE_ORPHAN_SECONDS,
+    and writes where every thread was first."""
+    not_my_parent = {**os.environ, "GAINTUNE_SUPERVISOR_PID": str(os.getpid() + 1_000_000)}
+    started = time.monotonic()
+    done = subprocess.run(
+        [sys.executable, "-c", ORPHAN], env=not_my_parent, capture_output=True, timeout=60
+    )
+    assert done.stdout == b"orphaned\n"
+    assert done.returncode == 1, done.stderr  # faulthandler's exit, not the sleep's end
+    assert time.monotonic() - started < 60  # a hang guard, not a speed test
+    stacks = done.stderr.decode()
+    assert "Timeout (0:00:00.500000)!" in stacks and "(most recent call first)" in stacks
+    assert 'File "<string>", line 1 in <module>' in stacks  # the stuck main thread

@@ -74,6 +74,13 @@ class Settings(BaseSettings):
         description="SIGTERM to exit of serve: open requests finish and workers give their "
         "jobs back meanwhile; a worker still busy then is killed",
     )
+    orphan_seconds: float = Field(
+        default=20.0,
+        gt=0,
+        description="a worker whose gaintune serve is gone (even SIGKILLed) gives its job back "
+        "and exits; one still running this long after writes its threads' stacks to its log "
+        "and exits (its job is taken over when its lease runs out)",
+    )
     max_job_seconds: float = Field(
         default=6 * 3600.0,
         gt=0,

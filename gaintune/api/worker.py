@@ -13,6 +13,7 @@ checkpointed) and the job ends with the best of the iterations before it.
 
 from __future__ import annotations
 
+import faulthandler
 import logging
 import os
 import socket
@@ -323,13 +324,16 @@ class Worker:
             )
 
 
-def watch_supervisor(stop: threading.Event) -> None:
+def watch_supervisor(stop: threading.Event, orphan_seconds: float) -> None:
     """Under `gaintune serve`: stop when the serving process is gone, even if SIGKILLed.
 
     On Linux the kernel sends SIGTERM the moment the parent dies (PR_SET_PDEATHSIG), and
     a thread polls getppid every second everywhere (also for a parent that died before
     the signal was asked for). `stop` is looked at between the chunks of an iteration,
     so the worker gives its job back and exits within a chunk, not after its iteration.
+    Should it still run `orphan_seconds` after, faulthandler's watchdog (a C thread: it
+    fires whatever holds the GIL) writes every thread's stack to stderr, the service's
+    log, and exits: an orphan never lingers, and the log says where it was stuck.
     """
     supervisor = os.environ.get("GAINTUNE_SUPERVISOR_PID")
     if not supervisor:
@@ -341,20 +345,24 @@ def watch_supervisor(stop: threading.Event) -> None:
         pr_set_pdeathsig = 1
         ctypes.CDLL(None, use_errno=True).prctl(pr_set_pdeathsig, signal.SIGTERM)
 
-    def gone() -> bool:
-        if os.getppid() == int(supervisor):
-            return False
+    def orphaned() -> bool:
+        return os.getppid() != int(supervisor)
+
+    def leave() -> None:
         log.warning("the serving process %s is gone; stopping", supervisor)
         stop.set()
-        return True
+        faulthandler.dump_traceback_later(orphan_seconds, exit=True)
 
     def watch() -> None:
-        while not stop.wait(1.0) and not gone():
-            pass
+        while not stop.wait(1.0):
+            if orphaned():
+                break
+        if orphaned():  # also when PR_SET_PDEATHSIG's SIGTERM set `stop` first
+            leave()
 
-    if gone():
+    if orphaned():
+        leave()
         return
-
     threading.Thread(target=watch, daemon=True, name="supervisor-watch").start()
 
 
@@ -372,5 +380,5 @@ def run_worker(settings: Settings) -> None:
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
-    watch_supervisor(stop)
+    watch_supervisor(stop, settings.orphan_seconds)
     Worker(settings).run_forever(stop)

@@ -77,14 +77,15 @@ def _regressors(
     window = max(7, 2 * round(DERIVATIVE_WINDOW_S / h / 2) + 1)
     if log.samples < 3 * window:
         raise FitError(f"log: {log.samples} samples, too few for a {window}-sample derivative")
-    # the angle smoothed (zero phase), then differenced the way a time-stepping joint
-    # moves: v_{k+1} = (q_{k+1} - q_k) / h and a_k = (v_{k+1} - v_k) / h, with the
-    # friction at the velocity the step ends with (as eq. (27) is integrated here)
+    # the angle smoothed (zero phase), then differenced at each sample as a continuous
+    # joint moves: the central second difference is h^2 times the mean of the two
+    # periods' accelerations about the sample (exact for torques held over each period,
+    # which `held_torque` pairs it with), the central first difference its velocity
     q = savgol_filter(log.position_rad, window, 3)
     v_next = np.append(np.diff(q), 0.0) / h
     v_before = np.insert(np.diff(q), 0, 0.0) / h
     qdd = (v_next - v_before) / h
-    qd = v_next
+    qd = 0.5 * (v_next + v_before)
     used = np.abs(qd) > AT_REST_RAD_S
     used[: window // 2 + 1] = used[-(window // 2 + 1) :] = False  # the filter's edges
     g0 = nominal.gravity(q)
@@ -96,6 +97,13 @@ def _regressors(
     }
     smooth = both_sides_filter(h)
     return {name: smooth(column) for name, column in columns.items()}, g0, used
+
+
+def held_torque(torque_nm: np.ndarray) -> np.ndarray:
+    """The torque that the central second difference at sample k sees: the mean of the
+    commands held over the periods before and after it (the first sample: its own)."""
+    before = np.insert(torque_nm[:-1], 0, torque_nm[0])
+    return 0.5 * (before + torque_nm)
 
 
 def both_sides_filter(step_s: float) -> Any:
@@ -120,7 +128,8 @@ def identify_torque(base: Scenario, log: TorqueLog, fit: Sequence[str]) -> Torqu
         "viscous": viscous,
     }
     smooth = both_sides_filter(base.step_s)
-    target = smooth(log.torque_nm) - smooth(g0)
+    applied = smooth(held_torque(log.torque_nm))
+    target = applied - smooth(g0)
     for name, value in known.items():
         if name not in names:
             target = target - value * columns[name]
@@ -133,7 +142,7 @@ def identify_torque(base: Scenario, log: TorqueLog, fit: Sequence[str]) -> Torqu
     theta = solution.x
     residual = y - x @ theta
     ss_res = float(residual @ residual)
-    torque = smooth(log.torque_nm)[used]  # the torque as the regression sees it
+    torque = applied[used]  # the torque as the regression sees it
     r_squared = r_squared_of(ss_res, torque)
     if not r_squared >= MIN_R_SQUARED:
         raise FitError(
