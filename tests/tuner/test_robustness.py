@@ -50,8 +50,13 @@ def pure_inertia(delay_steps: int) -> Scenario:
 def discrete_loop(
     kp: float, kd: float, inertia: float, h: float, delay: int
 ) -> ct.TransferFunction:
-    plant_and_pd = ct.tf([kp * h * h + kd * h, -kd * h], np.polymul([inertia], [1, -2, 1]), dt=h)
-    return plant_and_pd * ct.tf([1], [1] + [0] * delay, dt=h)
+    """The loop broken at the command: the PD on the measured angle and velocity (the
+    project's PID reads the velocity channel, here exact) around the pure inertia
+    1/(D s^2) under a held command, which python-control samples exactly (ZOH), and the
+    command delay."""
+    pd_on_inertia = ct.ss([[0.0, 1.0], [0.0, 0.0]], [[0.0], [1.0 / inertia]], [[kp, kd]], 0.0)
+    sampled = ct.tf(ct.sample_system(pd_on_inertia, h, method="zoh"))
+    return sampled * ct.tf([1], [1] + [0] * delay, dt=h)
 
 
 def closed_loop_stable(loop: ct.TransferFunction) -> bool:
