@@ -82,14 +82,17 @@ def test_a_band_beyond_what_the_plan_can_hold_is_refused(base: Scenario) -> None
         make_plan(base, "chirp", 0.1, (3.0, 2.0), 5.0, "pid", ROBOT_GAINS)
 
 
-def _truth(base: Scenario, rng: np.random.Generator) -> tuple[Scenario, dict[str, float]]:
+def _truth(
+    base: Scenario, rng: np.random.Generator, with_delay: bool = True
+) -> tuple[Scenario, dict[str, float]]:
+    """A plant of hidden parameters drawn from `rng` (the base's delay unless `with_delay`)."""
     hidden = {
         "coulomb": float(rng.uniform(0.3, 2.0)),
         "viscous": float(rng.uniform(0.1, 1.0)),
         "inertia_scale": float(rng.uniform(0.8, 1.8)),
         "payload_mass": float(rng.uniform(0.2, 1.5)),
-        "delay": float(rng.integers(0, 4)),
     }
+    hidden["delay"] = float(rng.integers(0, 4) if with_delay else base.control_delay_steps)
     truth = base.replace(
         friction={
             "coulomb_nm": hidden["coulomb"],
@@ -363,7 +366,8 @@ def test_a_torque_log_is_fitted_by_inverse_dynamics(base: Scenario, draw: int, k
         identify_torque(ideal, log, ["delay"])
 
 
-def test_a_torque_log_through_the_command_line(tmp_path: Path, base: Scenario) -> None:
+def torque_log_csv(tmp_path: Path, base: Scenario) -> tuple[Scenario, Path]:
+    """(the base with the ideal actuator, a torque log of a hidden plant on it as CSV)."""
     from gaintune.ident.synthetic import synthetic_torque_log
 
     ideal = base.replace(actuator="ideal")
@@ -375,6 +379,12 @@ def test_a_torque_log_through_the_command_line(tmp_path: Path, base: Scenario) -
     path = tmp_path / "tau.csv"
     table = np.column_stack([log.time_s, log.position_rad, log.torque_nm])
     np.savetxt(path, table, delimiter=",", header="t,q,tau", comments="", fmt="%.10g")
+    return ideal, path
+
+
+def test_a_torque_log_through_the_command_line(tmp_path: Path, base: Scenario) -> None:
+
+    ideal, path = torque_log_csv(tmp_path, base)
     scenario = tmp_path / "base.yaml"
     scenario.write_text(yaml.safe_dump(ideal.model_dump(mode="json")))
     out = tmp_path / "calibrated.yaml"

@@ -21,6 +21,7 @@ from gaintune.ident.uncertainty import hac_covariance, whiteness
 from gaintune.sim.controllers import get_controller
 from gaintune.sim.scenario import Scenario, load_scenario, scenario_from_mapping
 from tests.robots.two_link import TwoLink
+from tests.test_identify import _truth as hidden_plant
 
 ROBOT_GAINS = {"kp": 300.0, "ki": 100.0, "kd": 20.0}
 BAND_HZ = (1.0, 3.0)  # two periods of its low end in a 2 s plan, three in 3 s
@@ -47,21 +48,9 @@ def base(tmp_path_factory: pytest.TempPathFactory) -> Scenario:
 
 
 def _truth(base: Scenario, rng: np.random.Generator) -> tuple[Scenario, dict[str, float]]:
-    hidden = {
-        "coulomb": float(rng.uniform(0.3, 2.0)),
-        "viscous": float(rng.uniform(0.1, 1.0)),
-        "inertia_scale": float(rng.uniform(0.8, 1.8)),
-        "payload_mass": float(rng.uniform(0.2, 1.5)),
-    }
-    truth = base.replace(
-        friction={
-            "coulomb_nm": hidden["coulomb"],
-            "viscous_nm_s": hidden["viscous"],
-            "feedforward_fraction": 0.0,
-        },
-        inertia_scale=hidden["inertia_scale"],
-        payload={"mass_kg": hidden["payload_mass"], "t_s": 0.0, "frame": "tool0"},
-    )
+    """test_identify's hidden plants, at the base's delay."""
+    truth, hidden = hidden_plant(base, rng, with_delay=False)
+    del hidden["delay"]
     return truth, hidden
 
 

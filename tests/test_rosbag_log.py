@@ -25,11 +25,17 @@ from gaintune.ident.rosbag_log import (
     MAX_GAP_PERIODS,
     read_bag_recording,
 )
-from gaintune.ident.synthetic import synthetic_log, synthetic_torque_log, write_log
+from gaintune.ident.synthetic import synthetic_log, write_log
 from gaintune.sim.scenario import Scenario, scenario_from_mapping
 from tests.bags import FIRST_STAMP_NS, STORAGES, Recording, write_bag
 from tests.robots.two_link import TwoLink
-from tests.test_identify import BAND_HZ, ELBOW, ROBOT_GAINS, ROBOT_SET, TORQUE_FIT, _truth
+from tests.test_identify import (
+    ELBOW,
+    ROBOT_GAINS,
+    ROBOT_SET,
+    TORQUE_FIT,
+    torque_log_csv,
+)
 
 STEP_S = 0.001
 ELBOW_TOPICS = BagTopics(joint="elbow")
@@ -120,15 +126,7 @@ def test_a_bag_gives_the_fit_of_the_equivalent_csv(
 
 def _torque_files(tmp_path: Path, base: Scenario, storage: str) -> tuple[Path, Path, Path]:
     """(a torque log as CSV, the same as a bag, the base scenario of the ideal actuator)."""
-    ideal = base.replace(actuator="ideal")
-    truth, _ = _truth(ideal, np.random.default_rng(4))
-    plan = make_plan(ideal, "chirp", 0.2, BAND_HZ, 4.0, "pid", ROBOT_GAINS)
-    log = synthetic_torque_log(
-        truth.replace(control_delay_steps=0), plan.reference_rad, "pid", ROBOT_GAINS
-    )
-    csv = tmp_path / "tau.csv"
-    table = np.column_stack([log.time_s, log.position_rad, log.torque_nm])
-    np.savetxt(csv, table, delimiter=",", header="t,q,tau", comments="", fmt="%.10g")
+    ideal, csv = torque_log_csv(tmp_path, base)
     from_csv = read_log(csv, ideal.step_s)
     bag = write_bag(tmp_path / f"tau_{storage}", from_csv, Recording(storage=storage))
     return csv, bag, _write_scenario(ideal, tmp_path / "base.yaml")
