@@ -3,13 +3,13 @@ scenario (`ident`)."""
 
 from __future__ import annotations
 
-import os
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated, Any, cast
+from typing import TYPE_CHECKING, Annotated, cast
 
 import typer
 
+from gaintune.calibrated_file import absolute_paths_written, portable
 from gaintune.choices import CONTROLLER_NAMES
 from gaintune.console import console, err_console, user_errors
 from gaintune.ident import ROBOT_CONTROLLER
@@ -87,55 +87,6 @@ def _controller_gains(
     values.update(parse_assignments(assignments or []))
     spec.gain_matrix(values)  # names and bounds, before anything runs
     return spec.name, values
-
-
-def portable_path(path: str | Path, folder: Path, written_absolute: set[Path]) -> str:
-    """A path for a file written into `folder`, in the form the user gave it: one the
-    user wrote absolute stays absolute (valid wherever the file moves); any other is
-    relative to `folder`, so that the folder moves with what it refers to."""
-    target = Path(path).resolve()
-    if target in written_absolute:
-        return str(target)
-    return Path(os.path.relpath(target, folder.resolve())).as_posix()
-
-
-def absolute_paths_written(scenario_file: Path, log: Path) -> set[Path]:
-    """The files the user named by an absolute path: the log on the command line, the
-    URDF and package folders in the scenario file."""
-    from gaintune.sim.scenario import load_yaml
-
-    written = {log.resolve()} if log.is_absolute() else set()
-    robot = load_yaml(scenario_file).get("robot")
-    if isinstance(robot, dict):
-        given = [robot.get("urdf"), *(robot.get("package_dirs") or [])]
-        written |= {
-            Path(p).resolve() for p in given if isinstance(p, str) and Path(p).is_absolute()
-        }
-    return written
-
-
-def portable(
-    scenario: Scenario, folder: Path, written_absolute: set[Path] | None = None
-) -> dict[str, Any]:
-    """The scenario's fields as YAML data for a file in `folder`, its URDF, package and
-    log paths written by `portable_path`."""
-    absolute = written_absolute or set()
-    document: dict[str, Any] = scenario.model_dump(mode="json")
-    defaults = Scenario().model_dump(mode="json")
-    # top-level fields at their defaults are left out; nested ones stay whole (a
-    # reference keeps its `kind`)
-    document = {k: v for k, v in document.items() if k == "name" or v != defaults.get(k)}
-    robot = document.get("robot")
-    if isinstance(robot, dict) and "urdf" in robot:
-        robot["urdf"] = portable_path(robot["urdf"], folder, absolute)
-        dirs = robot.get("package_dirs") or []
-        robot["package_dirs"] = [portable_path(d, folder, absolute) for d in dirs]
-        for key in [k for k, v in robot.items() if v in (None, [])]:
-            del robot[key]
-    calibration = document.get("calibration")
-    if isinstance(calibration, dict):
-        calibration["log"] = portable_path(calibration["log"], folder, absolute)
-    return document
 
 
 def excite(

@@ -411,7 +411,7 @@ def test_a_calibrated_scenario_finds_its_robot_after_its_folder_moved(
     """An absolute URDF path stays absolute; a robot beside the scenario stays beside it
     (relative). Either way the moved file's robot is a file that exists, and its log is
     the one that moved with it."""
-    from gaintune.identify_commands import absolute_paths_written, portable
+    from gaintune.calibrated_file import absolute_paths_written, portable
     from gaintune.tuner.best_gains import dump_yaml
 
     example = ROOT / "studies" / "examples" / "identify"
