@@ -424,6 +424,7 @@ NOT_FILES = {
     "robot",  # an example-robot-data name (the registry's, or a 422)
     "robot.sha256",
     "calibration.fitted.*.unit",
+    "calibration.forced",  # the lines of the checks a forced fit failed: a record only
 }
 
 
