@@ -15,6 +15,7 @@ import pytest
 
 from gaintune.service_commands import Supervisor
 
+# the child's 120 s sleep is the point: a worker that ignores SIGTERM and stays busy
 STUBBORN = (
     "import signal, time; signal.signal(signal.SIGTERM, signal.SIG_IGN); "
     "print('ready', flush=True); time.sleep(120)"
@@ -40,6 +41,7 @@ def test_a_worker_still_busy_at_the_deadline_is_killed_and_logged(
     assert messages[2].endswith("exited with -9")
 
 
+# the child's 120 s sleep is the point: a stuck main thread that looks at no stop flag
 ORPHAN = (
     "import threading, time; from gaintune.api.worker import watch_supervisor; "
     "watch_supervisor(threading.Event(), 0.5); print('orphaned', flush=True); time.sleep(120)"

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import datetime as dt
 import pickle
 import time
 from collections.abc import Callable
@@ -12,7 +13,7 @@ from sqlalchemy import update
 
 from gaintune.api.db import Database, upgrade_schema
 from gaintune.api.leased_jobs import LeaseLostError, Progress
-from gaintune.api.models import JobState
+from gaintune.api.models import JobState, utcnow
 from gaintune.api.schemas import JobCreate
 from gaintune.api.settings import Settings
 from gaintune.api.specs import build_spec
@@ -49,11 +50,13 @@ def test_a_job_whose_checkpoint_cannot_be_resumed_starts_over_and_succeeds(
     db = Database(url)
     store = JobStore(db)
     job, _ = store.create(REQUEST, "pid", "pso", 3)
-    assert store.claim("old-worker", 0.2, 3) is not None
-    store.save_progress(
-        job.id, "old-worker", 0.2, Progress(1, 9.0, {"iteration": 1}, stale_checkpoint)
+    # the old worker claimed it and saved iteration 1 an hour ago, on a minute's lease:
+    # expired for the new worker's (real) clock, without sleeping past it
+    old_worker = JobStore(db, clock=lambda: utcnow() - dt.timedelta(hours=1))
+    assert old_worker.claim("old-worker", 60, 3) is not None
+    old_worker.save_progress(
+        job.id, "old-worker", 60, Progress(1, 9.0, {"iteration": 1}, stale_checkpoint)
     )
-    time.sleep(0.3)  # the old worker's lease runs out
 
     settings = Settings(db_url=url, data_dir=tmp_path)
     worker = Worker(settings, "new-worker")
