@@ -125,6 +125,20 @@ def wait_until(
         time.sleep(poll_s)
 
 
+def worker_pid(job: dict[str, Any]) -> int:
+    """The pid of the worker process a job's `worker` field names (host:pid:suffix)."""
+    return int(str(job["worker"]).split(":")[1])
+
+
+def exited(pid: int) -> bool:
+    """Gone, or a zombie nobody reaped yet (it runs nothing either way); reads /proc."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except FileNotFoundError:
+        return True
+    return stat.rsplit(")", 1)[1].split()[0] in ("Z", "X")
+
+
 def migrated_app(settings: Any) -> Any:
     """The service's app in-process on a database brought to the current schema first, as
     `gaintune db upgrade` (or `gaintune serve`'s start) does."""

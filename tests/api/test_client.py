@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import subprocess
 import sys
 import time
@@ -19,7 +20,7 @@ import pytest
 from gaintune.client import Client, ServiceError
 from tests.api.conftest import wait_for
 from tests.conftest import ROOT
-from tests.server import ServerProcess, start_server
+from tests.server import ServerProcess, exited, start_server, wait_until, worker_pid
 
 QUICK = ["--controller", "pid", "--iterations", "3", "--particles", "4", "--seed", "1"]
 
@@ -145,6 +146,20 @@ def test_the_jobs_table_shows_every_id_whole_on_a_narrow_terminal() -> None:
     assert job_id in narrow.export_text()
 
 
+def knocked_on(port: int, timeout_s: float) -> bool:
+    """Stand in for a server that is down until a client connects, and answer nothing
+    (the connection is closed): a poll saw the outage, rather than a sleep hoping one
+    would."""
+    with socket.create_server(("127.0.0.1", port)) as stand_in:  # SO_REUSEADDR on POSIX
+        stand_in.settimeout(timeout_s)
+        try:
+            connection, _ = stand_in.accept()
+        except TimeoutError:
+            return False
+        connection.close()
+        return True
+
+
 def where_it_stood(
     server: ServerProcess, job_id: str, servers: list[ServerProcess], waited: str
 ) -> str:
@@ -197,12 +212,15 @@ def test_wait_follows_a_job_through_a_server_restart(tmp_path: Path) -> None:
                     break
                 assert time.monotonic() < deadline
                 time.sleep(0.25)
+        old_worker = worker_pid(answer.json())
+        first.kill()  # the server and its worker go away while `wait` polls
+        wait_until(lambda: exited(old_worker), "the killed server's worker exited", 60)
+        assert waiting.poll() is None, "`wait` ended while its server was down"
+        assert knocked_on(port, 60), "`wait` did not poll while its server was down"
     except BaseException:
         waiting.kill()
         first.stop()  # a failed wait must not leave the server tuning for the rest of the run
         raise
-    first.kill()  # the server and its worker go away while `wait` polls
-    time.sleep(1.0)
     second = start_server(data, workers=1, port=port)
     try:
         try:

@@ -23,7 +23,7 @@ from gaintune.api.db import Database
 from gaintune.api.models import Job, JobState
 from gaintune.api.store import JobStore
 from tests.api.conftest import wait_for
-from tests.server import ServerProcess, start_server
+from tests.server import ServerProcess, exited, start_server, worker_pid
 from tests.server import wait_until as poll_until
 
 pytestmark = [
@@ -66,15 +66,6 @@ def wait_until(
     poll_until(condition, what, timeout_s, explain=explain)
 
 
-def exited(pid: int) -> bool:
-    """Gone, or a zombie nobody reaped yet (it runs nothing either way)."""
-    try:
-        stat = Path(f"/proc/{pid}/stat").read_text()
-    except FileNotFoundError:
-        return True
-    return stat.rsplit(")", 1)[1].split()[0] in ("Z", "X")
-
-
 def threads(pid: int) -> str:
     """Each thread of a process: its name, state and the kernel function it waits in."""
     rows = []
@@ -91,10 +82,6 @@ def children(pid: int) -> list[int]:
     for task in Path(f"/proc/{pid}/task").iterdir():
         found += [int(p) for p in (task / "children").read_text().split()]
     return found
-
-
-def worker_pid(job: dict[str, object]) -> int:
-    return int(str(job["worker"]).split(":")[1])  # host:pid:suffix
 
 
 @contextlib.contextmanager
