@@ -75,14 +75,16 @@ def degrees(values: list[float | None]) -> list[float | None]:
     return [None if v is None else v * (180 / math.pi) for v in values]
 
 
-def wait_until_asked(page: Any, held: list[Any], what: str) -> Any:
-    """The first request a `page.route` handler has held (`held.append`); route handlers
-    run only while Playwright is called, hence the page's own waits."""
-    for _ in range(100):
-        if held:
-            return held[0]
+def wait_until_asked(page: Any, held: list[Any], what: str, timeout_s: float = 30.0) -> Any:
+    """The first request a `page.route` handler has held (`held.append`). Route handlers
+    run only while Playwright is called, so the poll pauses with the page's own wait; the
+    bound (Playwright's default) is a hang guard, not a guess at the page's speed."""
+    deadline = time.monotonic() + timeout_s
+    while not held:
+        if time.monotonic() >= deadline:
+            raise AssertionError(f"the page did not ask for {what} within {timeout_s:.0f} s")
         page.wait_for_timeout(50)
-    raise AssertionError(f"the page did not ask for {what}")
+    return held[0]
 
 
 def field_error(page: Any, field: str) -> str:
