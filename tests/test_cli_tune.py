@@ -7,7 +7,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -17,6 +16,7 @@ from gaintune.cli import main
 from gaintune.tuner.study import load_study
 from gaintune.tuner.tuning import run_tuning
 from tests.conftest import ROOT
+from tests.server import wait_until
 from tests.tuner.test_tuning import STUDY
 
 
@@ -133,9 +133,11 @@ def test_ctrl_c_stops_cleanly_and_resume_equals_an_uninterrupted_run(
         text=True,
         env={**os.environ, "COLUMNS": "200"},
     )
-    deadline = time.monotonic() + 120
-    while not checkpoint.exists() and time.monotonic() < deadline and proc.poll() is None:
-        time.sleep(0.05)
+    try:  # the first checkpoint: the run is under way, with something to resume from
+        wait_until(lambda: checkpoint.exists() or proc.poll() is not None, "a checkpoint", 120)
+    except AssertionError:
+        proc.kill()
+        raise
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 130, stderr

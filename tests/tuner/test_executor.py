@@ -41,7 +41,7 @@ from gaintune.tuner.spec import TuneSpec
 from gaintune.tuner.study import StudyError, study_from_mapping
 from gaintune.tuner.survival import Survival
 from gaintune.tuner.tuning import TuneResult, run_tuning
-from tests.server import free_port, migrated_app
+from tests.server import free_port, migrated_app, wait_until
 
 ROOT = Path(__file__).resolve().parents[2]
 NOISY_STEP = {
@@ -321,13 +321,12 @@ def test_a_worker_killed_mid_iteration_changes_nothing(cluster: Any) -> None:
     outcome: dict[str, Any] = {}
     thread = threading.Thread(target=lambda: outcome.update(e=remote.evaluate(unit)))
     thread.start()
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:  # both workers busy, some chunks still waiting
-        busy = [w for w, tasks in client.processing().items() if tasks]
-        if len(busy) == 2:
-            break
-        time.sleep(0.005)
-    victim = busy[0]
+
+    def busy() -> list[str]:
+        return [w for w, tasks in client.processing().items() if tasks]
+
+    wait_until(lambda: len(busy()) == 2, "both workers busy with chunks", 120, poll_s=0.005)
+    victim = busy()[0]
     os.kill(before[victim], signal.SIGKILL)
     assert thread.is_alive(), "the iteration ended before the worker was killed"
     thread.join(300)
