@@ -321,12 +321,14 @@ def test_a_worker_killed_mid_iteration_changes_nothing(cluster: Any) -> None:
     outcome: dict[str, Any] = {}
     thread = threading.Thread(target=lambda: outcome.update(e=remote.evaluate(unit)))
     thread.start()
+    busy: list[str] = []  # the workers holding chunks, as last read
 
-    def busy() -> list[str]:
-        return [w for w, tasks in client.processing().items() if tasks]
+    def both_busy() -> bool:
+        busy[:] = [w for w, tasks in client.processing().items() if tasks]
+        return len(busy) == 2
 
-    wait_until(lambda: len(busy()) == 2, "both workers busy with chunks", 120, poll_s=0.005)
-    victim = busy()[0]
+    wait_until(both_busy, "both workers busy with chunks", 120, poll_s=0.005)
+    victim = busy[0]
     os.kill(before[victim], signal.SIGKILL)
     assert thread.is_alive(), "the iteration ended before the worker was killed"
     thread.join(300)
