@@ -1,7 +1,9 @@
 """The tuning objective: J = w_r t_r + w_o M_p + w_e e_ss per scenario, each term normalised.
 
 Optional terms: settling time, the fraction of time at the torque limit, and chattering
-(total variation of the torque command per second), all off by default.
+(total variation of the torque command per second), all off by default. A trajectory
+reference (`sim.tracking`) adds its path's RMS error and its goal settling time, in
+place of the rise time and overshoot it has not.
 
 The paper's "balanced performance on response rapidity and steady-state error while keeping
 the system stable" (section 4.2). A failed run (diverged, NaN, left the error band) scores
@@ -35,6 +37,10 @@ class ObjectiveWeights:
     steady_state_error_scale_deg: float = 0.01
     settling_time_scale_s: float = 0.1
     chattering_scale_nm_per_s: float = 1000.0
+    path_error: float = 1.0  # a trajectory's RMS error along its path
+    goal_settling: float = 1.0  # a trajectory's settling at its goal
+    path_error_scale_deg: float = 0.1
+    goal_settling_scale_s: float = 0.1
 
     def __post_init__(self) -> None:
         for name, value in self.__dict__.items():
@@ -64,6 +70,7 @@ def scenario_objective(
         j = j + weights.overshoot * metrics["overshoot_pct"] / weights.overshoot_scale_pct
         if weights.settling_time:
             j = j + weights.settling_time * settle / weights.settling_time_scale_s
+    j = j + tracking_terms(metrics, duration_s, weights)
     if weights.saturation:
         j = j + weights.saturation * metrics["saturated_fraction"]
     if weights.chattering:  # total variation of the torque command per second
@@ -72,3 +79,17 @@ def scenario_objective(
     failed = ~success | ~np.isfinite(j)
     penalty = FAILURE_PENALTY * (2.0 - np.clip(fail_time_s / duration_s, 0.0, 1.0))
     return np.where(failed, penalty, j)
+
+
+def tracking_terms(
+    metrics: dict[str, np.ndarray], duration_s: float, weights: ObjectiveWeights
+) -> np.ndarray | float:
+    """A trajectory's terms: its path's RMS error and its goal settling time (a goal
+    never settled counts as 2 x duration); 0 without a trajectory (NaN metrics)."""
+    rms = metrics.get("path_rms_error_deg")
+    if rms is None or np.all(np.isnan(rms)):
+        return 0.0
+    settle = metrics["goal_settling_time_s"]
+    settle = np.where(np.isnan(settle), 2.0 * duration_s, settle)
+    path = weights.path_error * rms / weights.path_error_scale_deg
+    return path + weights.goal_settling * settle / weights.goal_settling_scale_s

@@ -116,6 +116,7 @@ def _absolute(reference: signals.Reference, home_rad: float) -> signals.Referenc
         reference.velocity,
         reference.acceleration,
         [(a, b, lo + home_rad, hi + home_rad) for a, b, lo, hi in reference.edges],
+        reference.goal,
     )
 
 

@@ -3,14 +3,15 @@
 `gains` holds B gain sets; the B closed loops run at once in the controller's compiled
 kernel and come back as one `SimResult` (python-control style: a result object, and a
 failed run is data, `success=False`, not an exception). Metrics are computed inside the
-loop; trajectories are kept only for the samples `record` asks for.
+loop; trajectories are kept only for the samples `record` asks for (a trajectory
+reference's tracking metrics come from the recording: `sim.tracking`).
 """
 
 from __future__ import annotations
 
 import json
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cache
 from typing import Any
 
@@ -32,7 +33,9 @@ from gaintune.sim.metrics import holds_of, summarise_holds
 from gaintune.sim.objective import ObjectiveWeights, scenario_objective
 from gaintune.sim.physics import link_coefficients
 from gaintune.sim.plant import JointPlant, PlantInputs, joint_plant_of
-from gaintune.sim.scenario import Scenario
+from gaintune.sim.scenario import Scenario, TrajectoryReference
+from gaintune.sim.signals import Reference
+from gaintune.sim.tracking import no_path_metrics, path_metrics
 
 DEFAULT_WEIGHTS = ObjectiveWeights()
 
@@ -156,7 +159,9 @@ def simulate(
         matrix = per_joint_matrix(spec, gains, scenario)
     else:
         matrix = spec.gain_matrix(gains)
-    recorded = recorded_samples(record, matrix.shape[0])
+    asked = recorded_samples(record, matrix.shape[0])
+    # the tracking metrics of a trajectory are computed from the recorded errors
+    recorded = np.arange(matrix.shape[0]) if follows_trajectory(scenario) else asked
     if scenario.mode == "arm":
         arm = arm_plant_of(scenario)
         gains = arm_gains(scenario, spec, matrix, arm.joints)
@@ -164,7 +169,27 @@ def simulate(
     else:
         plant, run = run_joint(spec, matrix, scenario, recorded)
         inputs = plant.inputs
-    return finish(scenario, spec, matrix, inputs, run, weights)
+    return finish(scenario, spec, matrix, inputs, run, weights, asked)
+
+
+def follows_trajectory(scenario: Scenario) -> bool:
+    """Whether a moving joint's reference is a trajectory (it has tracking metrics)."""
+    specs = [scenario.reference, *scenario.references.values()]
+    return any(isinstance(spec, TrajectoryReference) for spec in specs)
+
+
+def _kept(run: LaneRun, asked: np.ndarray) -> LaneRun:
+    """The run with the recordings of the `asked` samples only (all were recorded, in
+    sample order, for the tracking metrics)."""
+    if np.array_equal(run.recorded, asked):
+        return run
+
+    def rows(recording: np.ndarray | None) -> np.ndarray | None:
+        return None if recording is None or not asked.size else recording[:, asked]
+
+    return replace(
+        run, recorded=asked, error_rad=rows(run.error_rad), torque_nm=rows(run.torque_nm)
+    )
 
 
 def _recordings(run: LaneRun, j: int) -> tuple[np.ndarray | None, np.ndarray | None]:
@@ -187,11 +212,13 @@ def finish(
     inputs: PlantInputs,
     run: LaneRun,
     weights: ObjectiveWeights,
+    asked: np.ndarray | None = None,
 ) -> SimResult:
     """The result of a run in either mode: metrics, failures, objective, recordings.
 
     In arm mode the result is the scenario's `joint`, with every moving joint in
     `joints`, and its objective is the mean J over the joints whose gains are simulated.
+    The recordings kept are those of the `asked` samples (default: all recorded).
     """
     n = inputs.time_s.size
     success = run.fail_step < 0
@@ -200,6 +227,7 @@ def finish(
         "ok" if ok else f"diverged at t = {ft:.3f} s"
         for ok, ft in zip(success, fail_time, strict=True)
     ]
+    kept = run if asked is None else _kept(run, asked)
     per_joint: dict[str, SimResult] = {}
     for j, name in enumerate(inputs.joints):
         reference = inputs.references[j]
@@ -208,12 +236,13 @@ def finish(
         metrics = summarise_holds(figures, np.sqrt(run.sum_sq[j] / n))
         metrics["chattering_nm"] = run.variation_nm[j]
         metrics["saturated_fraction"] = run.saturated_steps[j] / n
+        metrics.update(_path_metrics(run, j, inputs.time_s, reference, success.size))
         for key in metrics:
             metrics[key] = np.where(success, metrics[key], np.nan)
         objective = scenario_objective(
             metrics, success, fail_time, scenario.duration_s, bool(reference.edges), weights
         )
-        error, torque = _recordings(run, j)
+        error, torque = _recordings(kept, j)
         per_joint[name] = SimResult(
             spec.name,
             scenario,
@@ -228,7 +257,7 @@ def finish(
             objective,
             bool(reference.edges),
             message,
-            recorded=run.recorded,
+            recorded=kept.recorded,
         )
     focus = per_joint[inputs.joints[inputs.focus]]
     if scenario.mode == "joint":
@@ -250,8 +279,18 @@ def finish(
         focus.has_steps,
         message,
         joints=per_joint,
-        recorded=run.recorded,
+        recorded=kept.recorded,
     )
+
+
+def _path_metrics(
+    run: LaneRun, j: int, time_s: np.ndarray, reference: Reference, batch: int
+) -> dict[str, np.ndarray]:
+    """Joint j's tracking metrics (`sim.tracking`) from every sample's recorded error;
+    NaN for a reference without a goal (the recording then need not hold every sample)."""
+    if reference.goal is None or run.error_rad is None:
+        return no_path_metrics(batch)
+    return path_metrics(time_s, run.error_rad[j], reference.goal)
 
 
 def per_joint_matrix(spec: ControllerSpec, gains: np.ndarray, scenario: Scenario) -> np.ndarray:

@@ -7,6 +7,7 @@ reference's level before its start (home + offset), the other joints stay at hom
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -65,13 +66,61 @@ class TableReference(_Strict):
         return self.position_rad[0]
 
 
+class Waypoint(_Strict):
+    """One point of a trajectory: its time from the start and the joint's position,
+    relative to home; the velocity and acceleration optional (a JTC goal's point)."""
+
+    time_s: NonNegativeFloat
+    position_rad: FiniteFloat
+    velocity_rad_s: FiniteFloat | None = None
+    acceleration_rad_s2: FiniteFloat | None = None
+
+
+class TrajectoryReference(_Strict):
+    """Waypoints with times, interpolated as joint_trajectory_controller does
+    (`sim.trajectory`): linear with positions only, cubic with velocities, quintic with
+    velocities and accelerations. The joint starts at rest at the first waypoint's
+    position; from the last waypoint's time (the goal) on the reference holds it, and the
+    goal settling time is measured in `goal_tolerance_rad` (the JTC's goal tolerance)."""
+
+    kind: Literal["trajectory"] = "trajectory"
+    waypoints: list[Waypoint] = Field(min_length=1, max_length=100_000)
+    goal_tolerance_rad: PositiveFloat = 0.001
+
+    @property
+    def offset_rad(self) -> float:
+        return self.waypoints[0].position_rad
+
+    @property
+    def goal_time_s(self) -> float:
+        return self.waypoints[-1].time_s
+
+    def column(self, field: str) -> list[float] | None:
+        """One field of every waypoint, or None where the waypoints do not give it."""
+        values = [getattr(w, field) for w in self.waypoints]
+        return None if values[0] is None else values
+
+    @model_validator(mode="after")
+    def _consistent(self) -> TrajectoryReference:
+        times = [w.time_s for w in self.waypoints]
+        if any(b <= a for a, b in itertools.pairwise(times)):
+            raise ValueError("waypoints: times must increase strictly")
+        for field in ("velocity_rad_s", "acceleration_rad_s2"):
+            given = {getattr(w, field) is not None for w in self.waypoints}
+            if len(given) > 1:
+                raise ValueError(f"waypoints: give {field} for every waypoint or for none")
+        if self.column("acceleration_rad_s2") and not self.column("velocity_rad_s"):
+            raise ValueError("waypoints: accelerations need velocities (a quintic spline)")
+        return self
+
+
 ReferenceSpec = Annotated[
-    StepReference | SquareReference | SineReference | TableReference,
+    StepReference | SquareReference | SineReference | TableReference | TrajectoryReference,
     Field(discriminator="kind"),
 ]
 
 
-REFERENCE_KINDS = ("step", "square", "sine", "table")
+REFERENCE_KINDS = ("step", "square", "sine", "table", "trajectory")
 NEVER = 2**63 - 1  # the int64 maximum: a step index no run reaches
 
 
@@ -267,6 +316,16 @@ class Scenario(_Strict):
             raise ValueError(f"duration_s x control_rate_hz = {steps:.0f} steps, above 2e6")
         if steps < 2:
             raise ValueError("duration_s: the scenario must last at least two control steps")
+        return self
+
+    @model_validator(mode="after")
+    def _goal_within_the_run(self) -> Scenario:
+        for spec in [self.reference, *self.references.values()]:
+            if isinstance(spec, TrajectoryReference) and spec.goal_time_s >= self.duration_s:
+                raise ValueError(
+                    f"reference: the last waypoint (t = {spec.goal_time_s:g} s, the goal) "
+                    f"must come before the end of the run, duration_s = {self.duration_s:g}"
+                )
         return self
 
     def replace(self, **changes: Any) -> Scenario:

@@ -13,6 +13,8 @@ from typing import Protocol
 
 import numpy as np
 
+from gaintune.sim.trajectory import Goal, goal_step, sample_waypoints, waypoints_of
+
 
 @dataclass(frozen=True)
 class Reference:
@@ -22,6 +24,7 @@ class Reference:
     velocity: np.ndarray
     acceleration: np.ndarray
     edges: list[tuple[int, int, float, float]]  # (first step, end step, level before, after)
+    goal: Goal | None = None  # a trajectory's: where the path ends (the tracking metrics)
 
 
 def step_reference(t: np.ndarray, amplitude: float, start_s: float, offset: float) -> Reference:
@@ -83,10 +86,27 @@ def table_reference(samples: Sequence[float], t: np.ndarray) -> Reference:
     return Reference(position, velocity, acceleration, [])
 
 
+def trajectory_reference(spec: ReferenceParameters, t: np.ndarray) -> Reference:
+    """A `TrajectoryReference`'s waypoints interpolated as the JTC does (`sim.trajectory`)."""
+    column = getattr(spec, "column")  # noqa: B009
+    points = waypoints_of(
+        column("time_s"),
+        column("position_rad"),
+        column("velocity_rad_s"),
+        column("acceleration_rad_s2"),
+    )
+    position, velocity, acceleration = sample_waypoints(points, t)
+    tolerance_rad = float(getattr(spec, "goal_tolerance_rad"))  # noqa: B009
+    goal = Goal(goal_step(t, float(points.time_s[-1])), tolerance_rad)
+    return Reference(position, velocity, acceleration, [], goal)
+
+
 def reference_signal(spec: ReferenceParameters, t: np.ndarray) -> Reference:
     """The reference a scenario's `reference` block describes, on the time grid t."""
     if spec.kind == "table":
         return table_reference(getattr(spec, "position_rad"), t)  # noqa: B009
+    if spec.kind == "trajectory":
+        return trajectory_reference(spec, t)
     amplitude = float(getattr(spec, "amplitude_rad"))  # noqa: B009
     start_s = float(getattr(spec, "start_s"))  # noqa: B009
     if spec.kind == "step":

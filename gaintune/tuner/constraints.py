@@ -31,6 +31,7 @@ from gaintune.sim.metrics import METRIC_KEYS
 from gaintune.sim.objective import FAILURE_PENALTY
 from gaintune.sim.runner import SimResult
 from gaintune.sim.scenario import Scenario
+from gaintune.sim.tracking import TRACKING_KEYS
 from gaintune.tuner.probe import PERTURBATIONS, Probe
 from gaintune.tuner.survival import Survival
 
@@ -47,7 +48,7 @@ MARGINS: dict[str, tuple[str, Literal["min", "max"]]] = {
     "payload_kg": ("payload", "min"),
     "noise_floor_snr_db": ("position_snr", "max"),
 }
-METRICS = (*METRIC_KEYS, "objective")
+METRICS = (*METRIC_KEYS, *TRACKING_KEYS, "objective")
 
 Number = Annotated[float, Field(allow_inf_nan=False)]
 

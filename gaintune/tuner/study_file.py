@@ -78,6 +78,10 @@ class Weights(_Strict):
     steady_state_error_scale_deg: Positive = 0.01
     settling_time_scale_s: Positive = 0.1
     chattering_scale_nm_per_s: Positive = 1000.0
+    path_error: NonNegative = 1.0  # a trajectory reference's (`sim.objective`)
+    goal_settling: NonNegative = 1.0
+    path_error_scale_deg: Positive = 0.1
+    goal_settling_scale_s: Positive = 0.1
 
 
 class ObjectiveSpec(_Strict):
