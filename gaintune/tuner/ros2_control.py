@@ -144,14 +144,15 @@ def update_rate_hz(scenarios: Any) -> int:
 def trajectory_constraints(scenarios: Any, joints: list[str]) -> dict[str, Any]:
     """The JTC's tolerances from the scenarios the gains were scored on: along the path
     the error bound past which the simulation counts a run as failed, at the goal the
-    settling band the settling time was measured with (of the reference's largest move);
-    the tightest over the scenarios. goal_time 0 leaves the goal's time unchecked."""
+    band its settling was measured in: a trajectory's goal tolerance, else the settling
+    band of the reference's largest move; the tightest over the scenarios. goal_time 0
+    leaves the goal's time unchecked."""
     along: dict[str, float] = {}
     goal: dict[str, float] = {}
     for sc in scenarios:
-        for joint, move in _reference_moves(sc).items():
+        for joint, reference in _references(sc).items():
             along[joint] = min(along.get(joint, np.inf), sc.metrics.divergence_error_rad)
-            band = sc.metrics.settling_band * move
+            band = _goal_band(reference, sc.metrics.settling_band)
             if band > 0.0:
                 goal[joint] = min(goal.get(joint, np.inf), band)
     constraints: dict[str, Any] = {
@@ -166,13 +167,18 @@ def trajectory_constraints(scenarios: Any, joints: list[str]) -> dict[str, Any]:
     return constraints
 
 
-def _reference_moves(sc: Scenario) -> dict[str, float]:
-    """Each moving joint's largest move of its reference (rad): its largest step (a step
-    at t = 0 included), or the span of a smooth reference."""
+def _references(sc: Scenario) -> dict[str, Any]:
+    """Each moving joint's reference (`sim.signals.Reference`)."""
     inputs = _plant_inputs(sc)
-    return {
-        name: _largest_move(ref) for name, ref in zip(inputs.joints, inputs.references, strict=True)
-    }
+    return dict(zip(inputs.joints, inputs.references, strict=True))
+
+
+def _goal_band(reference: Any, settling_band: float) -> float:
+    """The band (rad) the reference's goal was scored in: a trajectory's goal tolerance,
+    else the settling band times its largest move (`sim.tracking`, `sim.metrics`)."""
+    if reference.goal is not None:
+        return float(reference.goal.tolerance_rad)
+    return settling_band * _largest_move(reference)
 
 
 def _largest_move(reference: Any) -> float:
