@@ -43,6 +43,28 @@ TABLE_COLUMNS = (
     ("chattering_nm", "TV(tau) (Nm)", "{:.1f}"),
     ("objective", "J", "{:.3f}"),
 )
+STEP_COLUMNS = 3  # the first TABLE_COLUMNS: rise, overshoot, settling (step edges only)
+# a trajectory's (`sim.tracking`), shown where a row has them
+TRACKING_COLUMNS = (
+    ("path_max_error_deg", "max e_p (deg)", "{:.4f}"),
+    ("path_rms_error_deg", "rms e_p (deg)", "{:.4f}"),
+    ("goal_error_deg", "e_goal (deg)", "{:.5f}"),
+    ("goal_settling_time_s", "t_goal (s)", "{:.4f}"),
+)
+
+
+def table_columns(rows: dict[str, dict[str, Any]]) -> tuple[tuple[str, str, str], ...]:
+    """The step columns where a row has step metrics, a trajectory's tracking columns
+    where a row has those (both for a mix), then the error and torque columns."""
+
+    def some(key: str) -> bool:
+        return any(_fmt(m.get(key), "{}") != "-" for m in rows.values())
+
+    step = TABLE_COLUMNS[:STEP_COLUMNS]
+    tracking = TRACKING_COLUMNS if some("path_rms_error_deg") else ()
+    if tracking and not some("rise_time_s"):
+        step = ()
+    return (*step, *tracking, *TABLE_COLUMNS[STEP_COLUMNS:])
 
 
 @contextmanager
@@ -88,13 +110,14 @@ def metrics_table(
     """One row per controller (or scenario) with the paper's Table 1 columns and more."""
     table = Table(title=title)
     table.add_column(first_column)
-    for _, header, _ in TABLE_COLUMNS:
+    columns = table_columns(rows)
+    for _, header, _ in columns:
         table.add_column(header, justify="right")
     table.add_column("ok")
     for name, metrics in rows.items():
         table.add_row(
             name,
-            *(_fmt(metrics.get(k), p) for k, _, p in TABLE_COLUMNS),
+            *(_fmt(metrics.get(k), p) for k, _, p in columns),
             _fmt(metrics.get("success"), ""),
         )
     return table
