@@ -182,6 +182,8 @@ def _goal_band(reference: Any, settling_band: float) -> float:
 
 
 def _largest_move(reference: Any) -> float:
+    """The reference's largest move (rad): its largest step (a step at t = 0 included),
+    or the span of a smooth reference."""
     if reference.edges:
         return max(abs(after - before) for _, _, before, after in reference.edges)
     return float(np.ptp(reference.position))

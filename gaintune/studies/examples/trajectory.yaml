@@ -6,7 +6,7 @@
 # writes a JTC parameter file with i: 0.
 name: trajectory
 scenarios:
-  - trajectory/pan.yaml
+  - ../scenarios/pan_trajectory.yaml
 controllers: [ros2_pid]
 optimizer: {name: pso, particles: 12, iterations: 8}
 objective:
