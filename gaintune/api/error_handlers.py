@@ -4,9 +4,11 @@ for every route."""
 
 from __future__ import annotations
 
+from collections.abc import Awaitable, Callable
+
 from fastapi import FastAPI, Request, status
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
 
 from gaintune.api.db import StorageError
 from gaintune.api.robots import RobotInUseError, RobotNotFoundError, RobotQuotaError
@@ -18,6 +20,25 @@ from gaintune.api.store import (
     QuotaExceededError,
 )
 from gaintune.sim.errors import InputError
+
+# each refusal of the request or the store: its status, and the field its message names
+# when the message itself does not (a missing id says only the id)
+REFUSALS: dict[type[Exception], tuple[int, str]] = {
+    InputError: (status.HTTP_422_UNPROCESSABLE_CONTENT, ""),
+    JobNotFoundError: (status.HTTP_404_NOT_FOUND, "job_id: "),
+    AmbiguousJobIdError: (status.HTTP_400_BAD_REQUEST, ""),
+    RobotNotFoundError: (status.HTTP_404_NOT_FOUND, "robot_id: "),
+    JobStateError: (status.HTTP_409_CONFLICT, ""),
+    IdempotencyConflictError: (status.HTTP_409_CONFLICT, ""),
+    RobotInUseError: (status.HTTP_409_CONFLICT, ""),
+}
+
+
+def _refusal(status_code: int, field: str) -> Callable[[Request, Exception], Awaitable[Response]]:
+    async def refuse(request: Request, exc: Exception) -> Response:
+        return JSONResponse({"detail": f"{field}{exc}"}, status_code=status_code)
+
+    return refuse
 
 
 def add_exception_handlers(app: FastAPI) -> None:
@@ -36,33 +57,8 @@ def add_exception_handlers(app: FastAPI) -> None:
         ]
         return JSONResponse({"detail": detail}, status_code=status.HTTP_422_UNPROCESSABLE_CONTENT)
 
-    @app.exception_handler(InputError)
-    async def input_error(request: Request, exc: InputError) -> JSONResponse:
-        return JSONResponse({"detail": str(exc)}, status_code=status.HTTP_422_UNPROCESSABLE_CONTENT)
-
-    @app.exception_handler(JobNotFoundError)
-    async def not_found(request: Request, exc: JobNotFoundError) -> JSONResponse:
-        return JSONResponse({"detail": f"job_id: {exc}"}, status_code=status.HTTP_404_NOT_FOUND)
-
-    @app.exception_handler(AmbiguousJobIdError)
-    async def ambiguous(request: Request, exc: AmbiguousJobIdError) -> JSONResponse:
-        return JSONResponse({"detail": str(exc)}, status_code=status.HTTP_400_BAD_REQUEST)
-
-    @app.exception_handler(RobotNotFoundError)
-    async def robot_not_found(request: Request, exc: RobotNotFoundError) -> JSONResponse:
-        return JSONResponse({"detail": f"robot_id: {exc}"}, status_code=status.HTTP_404_NOT_FOUND)
-
-    @app.exception_handler(JobStateError)
-    async def wrong_state(request: Request, exc: JobStateError) -> JSONResponse:
-        return JSONResponse({"detail": str(exc)}, status_code=status.HTTP_409_CONFLICT)
-
-    @app.exception_handler(IdempotencyConflictError)
-    async def key_reused(request: Request, exc: IdempotencyConflictError) -> JSONResponse:
-        return JSONResponse({"detail": str(exc)}, status_code=status.HTTP_409_CONFLICT)
-
-    @app.exception_handler(RobotInUseError)
-    async def robot_in_use(request: Request, exc: RobotInUseError) -> JSONResponse:
-        return JSONResponse({"detail": str(exc)}, status_code=status.HTTP_409_CONFLICT)
+    for error, (status_code, field) in REFUSALS.items():
+        app.add_exception_handler(error, _refusal(status_code, field))
 
     @app.exception_handler(QuotaExceededError)
     @app.exception_handler(RobotQuotaError)
