@@ -51,8 +51,8 @@ def link_coefficients(inertia_kgm2: float, viscous_nm_s: float, h_s: float) -> n
     of h: [1/D, a = f_c2/D, exp(-a h), P1(h), P2(h)], P1 and P2 as `_viscous_integrals`
     defines them but exact (from expm1) for the whole step."""
     decay = viscous_nm_s / inertia_kgm2
-    if decay * h_s < 1e-8:  # no viscous friction to speak of: the series' first terms
-        p1, p2 = h_s * (1.0 - 0.5 * decay * h_s), h_s * h_s * (0.5 - decay * h_s / 6.0)
+    if decay * h_s < 1e-8:  # no viscous friction to speak of: expm1 would lose digits
+        p1, p2 = _viscous_integrals(decay, h_s)
     else:
         p1 = -math.expm1(-decay * h_s) / decay
         p2 = (h_s - p1) / decay
