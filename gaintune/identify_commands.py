@@ -25,6 +25,7 @@ from gaintune.sim.scenario import Scenario
 if TYPE_CHECKING:
     from gaintune.ident.excitation import Plan
     from gaintune.ident.fit import FitResult, Method
+    from gaintune.ident.initial_state import Start
     from gaintune.ident.log import RobotLog, TorqueLog
     from gaintune.ident.regression import TorqueFit
 
@@ -210,6 +211,15 @@ def identify(
             help="write a fit that fails the acceptance checks; the file lists what failed",
         ),
     ] = False,
+    start: Annotated[
+        str,
+        typer.Option(
+            help="rest: the replay starts the robot at rest, its controller freshly "
+            "started; running: as the log starts (its first angle and velocity, and the "
+            "command then applied, fitted as initial_command), for a log cut from a "
+            "running robot"
+        ),
+    ] = "rest",
 ) -> None:
     """Fit the plant's parameters to a log of the robot.
 
@@ -224,6 +234,7 @@ def identify(
     unusable or the fit fails a check (exit code 2; a failed check is written anyway
     with --force)."""
     from gaintune.ident.fit import METHODS
+    from gaintune.ident.initial_state import STARTS
     from gaintune.ident.log import read_log
     from gaintune.sim.robot import joint_name
     from gaintune.sim.scenario import load_scenario
@@ -231,6 +242,8 @@ def identify(
     with user_errors():
         if method not in METHODS:
             raise InputError(f"--method: {method!r} is not {' or '.join(METHODS)}")
+        if start not in STARTS:
+            raise InputError(f"--start: {start!r} is not {' or '.join(STARTS)}")
         base = load_scenario(scenario)
         name, values = _controller_gains(controller, gains, set_, base)
         topics = BagTopics(
@@ -251,6 +264,7 @@ def identify(
             max_delay_steps=max_delay_steps,
             seed=seed,
             force=force,
+            start=cast("Start", start),
         )
     _show_fit(result, summary, log, scenario, out=out, plot=plot)
 
@@ -266,6 +280,7 @@ def _fit_log(
     max_delay_steps: int,
     seed: int,
     force: bool,
+    start: Start,
 ) -> tuple[FitResult | TorqueFit, str]:
     """The fit of the log and its summary line: a torque log by inverse dynamics, a
     reference log by simulating the robot's `controller` (name, gains) along it."""
@@ -292,6 +307,7 @@ def _fit_log(
         seed=seed,
         progress=lambda what: err_console.print(f"identify: {what}", highlight=False),
         force=force,
+        start=start,
     )
     return result, (
         f"{recorded.samples} samples, {result.evaluations} simulations in "

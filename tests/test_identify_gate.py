@@ -16,6 +16,7 @@ from gaintune.cli import app
 from gaintune.ident.excitation import make_plan
 from gaintune.ident.fit import identify
 from gaintune.ident.gate import MIN_R_SQUARED, GateError
+from gaintune.ident.initial_state import RUNNING_HINT
 from gaintune.ident.synthetic import synthetic_log, write_log
 from gaintune.ident.uncertainty import hac_covariance, whiteness
 from gaintune.sim.controllers import get_controller
@@ -187,9 +188,11 @@ def test_a_log_of_other_gains_or_another_controller_is_refused(
     code, lines = _identify(logs[case], scenario_file, out)
     assert code == 2, lines
     assert not out.exists()
-    # after the progress lines, the heading, then one line per failed check
+    # after the progress lines, the heading, one line per failed check, then the hint
+    # for a log cut from a running robot (which fails the same way replayed from rest)
     heading = next(i for i, line in enumerate(lines) if line.startswith("error: fit refused"))
-    failed_checks = [line.strip().split(":")[0] for line in lines[heading + 1 :]]
+    assert lines[-1] == RUNNING_HINT, lines
+    failed_checks = [line.strip().split(":")[0] for line in lines[heading + 1 : -1]]
     assert "whiteness" in failed_checks, lines
     assert all(name in {"R^2", "whiteness", "validation"} for name in failed_checks), lines
     if case == "wrong gains":

@@ -39,18 +39,20 @@ from gaintune.ident.gate import (
     head,
     refusal,
 )
+from gaintune.ident.initial_state import (
+    RUNNING_HINT,
+    Start,
+    initial_state_parameters,
+    running_start,
+)
 from gaintune.ident.log import RobotLog
 from gaintune.ident.parameters import Parameter, parameters
 from gaintune.ident.uncertainty import Z95, hac_covariance
+from gaintune.sim.calibration import Calibration, FittedValue
+from gaintune.sim.controllers import get_controller
 from gaintune.sim.robot import home_angle
-from gaintune.sim.runner import simulate
-from gaintune.sim.scenario import (
-    Calibration,
-    FittedValue,
-    Friction,
-    Scenario,
-    TableReference,
-)
+from gaintune.sim.runner import check_initial_state, simulate
+from gaintune.sim.scenario import Friction, Scenario, TableReference
 
 Method = Literal["least_squares", "cmaes"]
 METHODS: tuple[Method, ...] = ("least_squares", "cmaes")  # `identify --method`
@@ -75,7 +77,13 @@ class FitResult:
 class Replay:
     """The base scenario driven by the log's reference, simulated under candidate values."""
 
-    def __init__(self, base: Scenario, log: RobotLog, controller: str, gains: dict[str, float]):
+    def __init__(
+        self,
+        base: Scenario,
+        log: RobotLog,
+        controller: tuple[str, dict[str, float]],
+        start: Start = "rest",
+    ):
         if base.mode != "joint":
             raise FitError("mode: identification fits one joint (mode: joint)")
         home = home_angle(base.robot, base.home, base.joint)
@@ -87,7 +95,10 @@ class Replay:
             noise=None,
             external_disturbance=None,
         )
-        self.log, self.controller, self.gains = log, controller, gains
+        if start == "running":  # `ident.initial_state`
+            self.scenario = running_start(self.scenario, log, home)
+        self.log, (self.controller, self.gains) = log, controller
+        check_initial_state(self.scenario, get_controller(self.controller))
         self.evaluations = 0
 
     def simulate(self, scenario: Scenario) -> np.ndarray:
@@ -186,10 +197,11 @@ def _cmaes(
 def _starts(params: list[Parameter], scenario: Scenario, starts: int, seed: int) -> np.ndarray:
     """The base scenario's values first (the model before calibration), then random ones."""
     rng = np.random.default_rng(seed)
-    first = [p.unit_of(p.read(scenario)) for p in params]
-    return np.vstack(
-        [np.clip(first, 0.0, 1.0), rng.uniform(0.0, 1.0, (max(starts - 1, 0), len(params)))]
-    )
+    first = np.clip([p.unit_of(p.read(scenario)) for p in params], 0.0, 1.0)
+    drawn = rng.uniform(0.0, 1.0, (max(starts - 1, 0), len(params)))
+    fixed = np.array([not p.random_start for p in params], dtype=bool)
+    drawn[:, fixed] = first[fixed]
+    return np.vstack([first, drawn])
 
 
 @dataclass(frozen=True)
@@ -242,10 +254,14 @@ def identify(
     cmaes_generations: int = 30,
     progress: Callable[[str], None] | None = None,
     force: bool = False,
+    start: Start = "rest",
 ) -> FitResult:
     """Fit the named parameters of `base` to the first part of the log, and accept the
     fit by the checks of `ident.gate` on the whole log; FitError if it does not converge,
-    GateError if a check fails (unless `force`: then the record says which failed)."""
+    GateError if a check fails (unless `force`: then the record says which failed).
+    `start`: the replay starts at rest, or running as the log does (then the command at
+    its first sample is fitted too, `ident.initial_state`)."""
+    from gaintune.sim.plant import command_torque_limit_nm
     from gaintune.sim.robot import joint_limits
 
     if not fit:
@@ -253,17 +269,22 @@ def identify(
     limits = joint_limits(base.robot, base.joint, base.torque_limit_nm)
     params = parameters(base, fit, limits.torque_nm)
     fit_samples = log.samples - round(VALIDATION_FRACTION * log.samples)
-    replay = Replay(base, head(log, fit_samples), controller, gains)
+    replay = Replay(base, head(log, fit_samples), (controller, gains), start)
+    if start == "running":
+        command_limit_nm = command_torque_limit_nm(base, base.joint)
+        params += initial_state_parameters(replay.scenario, command_limit_nm)
     delays: list[int | None] = list(range(max_delay_steps + 1)) if "delay" in fit else [None]
     search = Search(method, starts, seed, cmaes_generations, progress)
     u, jac, delay = _search(replay, params, delays, search)
-    whole = Replay(base, log, controller, gains)
+    whole = Replay(base, log, (controller, gains), start)
     scenario = whole.candidate(params, u, delay)
     simulated = whole.simulate(scenario)
     assessed = assess(simulated, log, fit_samples)
     refused = failed(assessed.checks)
     if refused and not force:
-        raise refusal(refused)
+        # a log cut from a running robot replayed from rest fails this way
+        hint = [] if start == "running" else [RUNNING_HINT]
+        raise refusal(refused, hint)
     _require_determined(params, jac)
     covariance, bandwidth = hac_covariance(jac, assessed.residual_rad[:fit_samples])
     fitted = _fitted(params, u, covariance)

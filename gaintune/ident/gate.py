@@ -28,8 +28,8 @@ import numpy as np
 
 from gaintune.ident.log import RobotLog
 from gaintune.ident.uncertainty import Whiteness, whiteness
+from gaintune.sim.calibration import Calibration, FitCheck, FittedValue
 from gaintune.sim.errors import InputError
-from gaintune.sim.scenario import Calibration, FitCheck, FittedValue
 
 MIN_R_SQUARED = 0.9
 MAX_PREDICTABLE_SHARE = 0.5
@@ -111,10 +111,11 @@ def failed(checks: tuple[Check, ...]) -> list[str]:
     return [c.line for c in checks if not c.passed]
 
 
-def refusal(lines: list[str]) -> GateError:
-    """The error of a refused fit: a heading, then one line per failed check."""
+def refusal(lines: list[str], hints: list[str] | None = None) -> GateError:
+    """The error of a refused fit: a heading, one line per failed check, then the hints."""
     heading = f"fit refused ({len(lines)} check{'s' if len(lines) > 1 else ''} failed; "
-    return GateError(heading + "--force writes it anyway):\n  " + "\n  ".join(lines))
+    text = heading + "--force writes it anyway):\n  " + "\n  ".join(lines)
+    return GateError(text + "".join(f"\n{hint}" for hint in hints or []))
 
 
 def head(log: RobotLog, samples: int) -> RobotLog:

@@ -23,6 +23,9 @@ class Parameter:
     log: bool
     apply: Callable[[Scenario, float], Scenario]
     read: Callable[[Scenario], float]  # the scenario's value: where the first start is
+    # False: every start begins at the scenario's value (a nuisance parameter that the
+    # log itself nearly gives, such as where it starts), not only the first
+    random_start: bool = True
 
     def value(self, u: float) -> float:
         if self.log:

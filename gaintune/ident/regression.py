@@ -37,8 +37,9 @@ from gaintune.ident.gate import MIN_R_SQUARED, FitError, r_squared_of
 from gaintune.ident.log import TorqueLog
 from gaintune.ident.parameters import simulated_friction, with_friction, with_payload_mass
 from gaintune.ident.uncertainty import Z95
+from gaintune.sim.calibration import Calibration, FittedValue
 from gaintune.sim.robot import cached_joint_dynamics, home_configuration
-from gaintune.sim.scenario import Calibration, FittedValue, Scenario
+from gaintune.sim.scenario import Scenario
 
 TORQUE_PARAMETERS = {
     "inertia_scale": "",

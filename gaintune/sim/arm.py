@@ -70,12 +70,13 @@ def _arm_start(
     record_row: np.ndarray,
     signals: Signals,
     drives: Drives,
+    rows: WorkRows,
     chunks_per_joint: int,
     first_chunk: int,
 ) -> None:
     for c in range(params.shape[0]):
         j = (first_chunk + c) // chunks_per_joint
-        start_chunk(params, state, buffer, work, signals, drives, c, j)
+        start_chunk(params, state, buffer, work, signals, drives, rows, c, j)
 
 
 def _arm_control(
@@ -283,7 +284,7 @@ def run_arm(
     blocks, plan = run.blocks, run.plan
     rows = LaneRows(blocks.work, plan, joints)
     kernel_start, kernel_control = arm_kernels(spec)
-    run_over_chunks(kernel_start, blocks, run.signals, run.drives, plan.n_chunks)
+    run_over_chunks(kernel_start, blocks, run.signals, run.drives, run.rows, plan.n_chunks)
     q = np.tile(inputs.initial_rad, (batch, 1))
     v = np.zeros((batch, joints))
     x1, x2 = np.zeros((batch, joints)), np.zeros((batch, joints))

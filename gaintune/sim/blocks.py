@@ -134,6 +134,10 @@ def signals_of(inputs: PlantInputs) -> Signals:
         inputs.noise_q,
         inputs.noise_v,
         inputs.initial_rad,
+        inputs.initial_velocity_rad_s,
+        inputs.initial_command_nm,
+        inputs.initial_x1,
+        inputs.initial_x2,
     )
 
 

@@ -23,7 +23,7 @@ import numpy as np
 
 from gaintune.sim.compiling import register_kernel
 from gaintune.sim.controllers import ControllerSpec
-from gaintune.sim.controllers._base import Nominal, Sensed, no_tick
+from gaintune.sim.controllers._base import Nominal, Sensed, cannot_warm, no_tick
 from gaintune.sim.controllers._laws import jit_inline
 from gaintune.sim.lanes import LANES, Layout
 from gaintune.sim.metrics import (
@@ -78,7 +78,8 @@ class WorkRows(NamedTuple):
 
 
 class Signals(NamedTuple):
-    """Per moving joint (J) and control step (N): reference and measurement noise."""
+    """Per moving joint (J) and control step (N): reference and measurement noise; per
+    joint, the state a run starts in (`sim.plant.PlantInputs`)."""
 
     r: np.ndarray  # (J, N) rad
     rd: np.ndarray  # (J, N) rad/s
@@ -86,6 +87,10 @@ class Signals(NamedTuple):
     noise_q: np.ndarray  # (J, N) rad
     noise_v: np.ndarray  # (J, N) rad/s
     initial: np.ndarray  # (J,) rad
+    initial_velocity: np.ndarray  # (J,) rad/s
+    initial_command: np.ndarray  # (J,) Nm; NaN: the controller starts at rest
+    initial_x1: np.ndarray  # (J,) the actuator's states
+    initial_x2: np.ndarray
 
 
 class Drives(NamedTuple):
@@ -105,6 +110,7 @@ class Drives(NamedTuple):
 # as globals (not closures: numba keys a cached closure on its cell contents, which for
 # a compiled function differ in every process, so a closure would compile at every start).
 init: Any = None
+warm: Any = None
 step: Any = None
 tick: Any = None
 ticks = True  # whether `tick` may share anything (`no_tick` never does)
@@ -147,20 +153,44 @@ def _start_chunk(
     work: np.ndarray,
     signals: Signals,
     drives: Drives,
+    rows: WorkRows,
     c: int,
     j: int,
 ) -> None:
-    """Lanes at rest at the initial angle, the controller initialised, metrics opened."""
+    """Lanes at the initial state, the controller initialised, metrics opened.
+
+    At rest unless the run starts running (a finite initial command): then the
+    controller's `warm` sets its states to give that command at the first sample, and the
+    delay ring holds it (the commands of the periods before the log)."""
     encoder = drives.encoder_step_rad[j]
-    y0 = compiled_measured_position(signals.initial[j], signals.noise_q[j, 0], encoder)
+    q0, v0, command = signals.initial[j], signals.initial_velocity[j], signals.initial_command[j]
+    y0 = compiled_measured_position(q0, signals.noise_q[j, 0], encoder)
+    running = not np.isnan(command)
+    sensed = Sensed(
+        y0, v0 + signals.noise_v[j, 0], signals.r[j, 0], signals.rd[j, 0], signals.rdd[j, 0]
+    )
+    # no model torque: a controller that needs C0 q' + G0 to start running has no `warm`
+    nominal = Nominal(
+        drives.inertia0_kgm2[j],
+        0.0,
+        drives.ff_coulomb_nm[j],
+        drives.ff_viscous_nm_s[j],
+        drives.tau_max_nm[j],
+    )
     for b in range(LANES):
-        work[c, L.q + b] = signals.initial[j]
-        work[c, L.v + b] = 0.0
-        work[c, L.x1 + b] = 0.0
-        work[c, L.x2 + b] = 0.0
+        work[c, L.q + b] = q0
+        work[c, L.v + b] = v0
+        work[c, L.x1 + b] = signals.initial_x1[j]
+        work[c, L.x2 + b] = signals.initial_x2[j]
         work[c, L.fail + b] = -1.0
         init(params, state, buffer, c, b, y0)
+        if running:
+            warm(params, state, buffer, c, b, sensed, nominal, command)
         open_run(work, c, b)
+    if running:
+        for slot in range(rows.depth):
+            for b in range(LANES):
+                work[c, rows.ring + slot * LANES + b] = command
 
 
 class StepScalars(NamedTuple):
@@ -287,7 +317,8 @@ def bind(template: Callable[..., Any], name: str, **bound: Any) -> types.Functio
 
 def control_stages(spec: ControllerSpec) -> tuple[Any, Any]:
     """(start_chunk, control_chunk) of one controller, compiled inline into its callers."""
-    bound = {"init": spec.init, "step": spec.step, "tick": spec.tick}
+    warm = spec.warm if spec.warm is not None else cannot_warm
+    bound = {"init": spec.init, "warm": warm, "step": spec.step, "tick": spec.tick}
     lanes = jit_inline(bind(_control_lanes, spec.name, **bound))
     ticks = spec.tick is not no_tick
     return (

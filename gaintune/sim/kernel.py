@@ -128,7 +128,7 @@ def _joint_kernel(
     actuator, external = body.actuator, body.external_nm
     start_rad, step_rad = body.gravity_start_rad, body.gravity_step_rad
     for c in range(params.shape[0]):
-        start_chunk(params, state, buffer, work, signals, drives, c, 0)
+        start_chunk(params, state, buffer, work, signals, drives, rows, c, 0)
         for k in range(n_steps):
             sense_chunk(work, signals, drives, c, 0, k)
             for b in range(LANES):  # the controllers' nominal G0 at the measured angle

@@ -23,7 +23,7 @@ from functools import lru_cache
 import numpy as np
 
 from gaintune.sim import robot, signals
-from gaintune.sim.actuators import actuator
+from gaintune.sim.actuators import ActuatorCoefficients, actuator
 from gaintune.sim.scenario import Scenario
 
 
@@ -37,6 +37,13 @@ class PlantInputs:
     substeps: int  # physics steps per control step
     references: tuple[signals.Reference, ...]  # absolute joint angles
     initial_rad: np.ndarray  # (J,) home + the reference's level before its start
+    # (J,) each of the state a run starts in (`sim.scenario.InitialState`): the joint's
+    # velocity, the command the controller was applying (NaN: at rest) and the
+    # actuator's two states delivering it
+    initial_velocity_rad_s: np.ndarray
+    initial_command_nm: np.ndarray
+    initial_x1: np.ndarray
+    initial_x2: np.ndarray
     noise_q: np.ndarray  # (J, N)
     noise_v: np.ndarray  # (J, N)
     external_nm: np.ndarray  # (J, N * substeps): d1 of eq. (28) on the scenario's joint
@@ -83,14 +90,18 @@ def plant_inputs(
     fraction = sc.friction.feedforward_fraction
     coefficients = actuator(sc.actuator, h / substeps)
     tau_max = drives[:, 2] / _command_limit_divisor(sc, coefficients.dc_gain)
+    start = _initial_state(sc, [spec.offset_rad for spec in specs], coefficients)
     return PlantInputs(
         joints=tuple(names),
         time_s=t,
         step_s=h,
         substeps=substeps,
         references=references,
-        initial_rad=np.asarray(home_rad, dtype=float)
-        + np.array([spec.offset_rad for spec in specs]),
+        initial_rad=np.asarray(home_rad, dtype=float) + start[0],
+        initial_velocity_rad_s=start[1],
+        initial_command_nm=start[2],
+        initial_x1=start[3],
+        initial_x2=start[4],
         noise_q=noise_q,
         noise_v=noise_v,
         external_nm=_external_torques(sc, len(names), focus),
@@ -107,6 +118,31 @@ def plant_inputs(
         delay_steps=sc.control_delay_steps,
         focus=focus,
     )
+
+
+def _initial_state(
+    sc: Scenario, levels_rad: list[float], coefficients: ActuatorCoefficients
+) -> np.ndarray:
+    """(5, J): angle relative to home, velocity, command (NaN: at rest) and the actuator's
+    states x1, x2 at the start of a run. A running actuator has held the command's
+    delivered value (times its gain error) long enough to be at its steady state,
+    x = (I - A)^-1 B u of the discrete step."""
+    start = np.zeros((5, len(levels_rad)))
+    start[0] = levels_rad
+    start[2] = np.nan
+    initial = sc.initial_state
+    if initial is None:  # at rest at the reference's level
+        return start
+    if initial.angle_rad is not None:
+        start[0] = initial.angle_rad
+    start[1] = initial.velocity_rad_s
+    if initial.command_nm is not None:
+        start[2] = initial.command_nm
+        delivered = sc.actuator_gain * initial.command_nm
+        start[3:] = (np.linalg.solve(np.eye(2) - coefficients.A, coefficients.B) * delivered)[
+            :, None
+        ]
+    return start
 
 
 def _absolute(reference: signals.Reference, home_rad: float) -> signals.Reference:

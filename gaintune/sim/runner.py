@@ -28,6 +28,7 @@ from gaintune.sim.blocks import (
 )
 from gaintune.sim.control_stage import run_over_chunks
 from gaintune.sim.controllers import CONTROLLERS, ControllerSpec, GainError, get_controller
+from gaintune.sim.errors import InputError
 from gaintune.sim.kernel import JointBody, make_joint_kernel
 from gaintune.sim.metrics import holds_of, summarise_holds
 from gaintune.sim.objective import ObjectiveWeights, scenario_objective
@@ -155,6 +156,7 @@ def simulate(
         (2,)
     """
     spec = get_controller(controller) if isinstance(controller, str) else controller
+    check_initial_state(scenario, spec)
     if isinstance(gains, np.ndarray) and gains.ndim == 3:
         matrix = per_joint_matrix(spec, gains, scenario)
     else:
@@ -318,6 +320,18 @@ def arm_gains(
         row = spec.gain_matrix({**spec.defaults(), **fixed})[0]
         gains[:, joints.index(name), :] = row
     return gains
+
+
+def check_initial_state(scenario: Scenario, spec: ControllerSpec) -> None:
+    """InputError if the scenario starts `spec` running and `spec` cannot (no `warm`)."""
+    initial = scenario.initial_state
+    if initial is not None and initial.command_nm is not None and spec.warm is None:
+        raise InputError(
+            f"initial_state.command_nm: {spec.name} can only start at rest (its state "
+            "depends on its own history, not just on the command it gives); "
+            "controllers that can start running: "
+            + ", ".join(name for name, c in CONTROLLERS.items() if c.warm is not None)
+        )
 
 
 def check_scenario(scenario: Scenario) -> None:

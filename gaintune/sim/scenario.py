@@ -2,7 +2,8 @@
 
 A scenario is data (pydantic, loadable from YAML); validation errors name the field.
 Reference angles are relative to the joint's home angle; the joint starts at rest at the
-reference's level before its start (home + offset), the other joints stay at home.
+reference's level before its start (home + offset), or where `initial_state` says, the
+other joints stay at home.
 """
 
 from __future__ import annotations
@@ -13,9 +14,11 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import Field, ValidationError, model_validator
 
+from gaintune.sim.calibration import Calibration
 from gaintune.sim.errors import InputError
+from gaintune.sim.strict import Strict as _Strict
 
 PositiveFloat = Annotated[float, Field(gt=0.0, allow_inf_nan=False)]
 FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
@@ -24,10 +27,6 @@ NonNegativeFloat = Annotated[float, Field(ge=0.0, allow_inf_nan=False)]
 
 class ScenarioError(InputError):
     """A scenario file or mapping that does not validate; the message names the field."""
-
-
-class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
 
 
 class StepReference(_Strict):
@@ -158,6 +157,21 @@ class Noise(_Strict):
     seed: Annotated[int, Field(ge=0)] = 0
 
 
+class InitialState(_Strict):
+    """Where a run starts, for a log of a robot that was already running (joint mode).
+
+    Without it the joint starts at rest at the reference's level and the controller from
+    its own initial state: integrator and observer at zero, nothing in the delay ring, the
+    actuator unloaded. With `command_nm`, the controller was applying that command: its
+    internal states are set so that it gives that command at the first sample (the PID's
+    integrator, the ESO's disturbance estimate), the delay ring holds it and the actuator
+    delivers it at its steady state."""
+
+    angle_rad: FiniteFloat | None = None  # relative to home; None: the reference's level
+    velocity_rad_s: FiniteFloat = 0.0
+    command_nm: FiniteFloat | None = None  # None: the controller starts at rest
+
+
 class MetricsConfig(_Strict):
     rise_limits: tuple[float, float] = (0.0, 0.9)
     settling_band: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.01
@@ -211,50 +225,6 @@ def resolve_robot_paths(data: dict[str, Any], base_dir: Path) -> dict[str, Any]:
     return {**data, "robot": resolved}
 
 
-class FittedValue(_Strict):
-    value: float
-    # the 95 % confidence interval, from the fit's Jacobian (of a reference log's fit:
-    # Newey-West's, which holds for a coloured residual)
-    ci95_low: float
-    ci95_high: float
-    unit: str
-
-
-class FitCheck(_Strict):
-    """One acceptance check of a fit (`gaintune.ident.gate`): its figure, the threshold
-    and whether it passed."""
-
-    figure: float
-    threshold: float
-    passed: bool
-
-
-class Calibration(_Strict):
-    """Where a calibrated scenario's values come from (`gaintune identify`); a record
-    only, the simulation does not read it."""
-
-    log: str
-    samples: Annotated[int, Field(ge=0)]
-    # what the fit matched: the simulated angle to a log of the reference followed
-    # (its R^2 that of the tracking error), or the torque to a log of the torque applied
-    matched: Literal["angle", "torque"] = "angle"
-    rms_residual_rad: float | None = None
-    rms_residual_nm: float | None = None
-    r_squared: float
-    fitted: dict[str, FittedValue]
-    # a reference log's fit: the samples fitted (the rest held out for validation), the
-    # fitted part's residual whiteness (Ljung-Box over `whiteness_lags`), the intervals'
-    # Newey-West bandwidth, the acceptance checks, and the lines of the checks that failed
-    # if `identify --force` wrote it anyway (empty: it passed)
-    fit_samples: Annotated[int, Field(ge=0)] | None = None
-    whiteness_lags: Annotated[int, Field(ge=1)] | None = None
-    ljung_box_q: float | None = None
-    ljung_box_p: float | None = None
-    interval_bandwidth_samples: Annotated[int, Field(ge=0)] | None = None
-    checks: dict[str, FitCheck] = Field(default_factory=dict)
-    forced: list[str] = Field(default_factory=list)
-
-
 class Scenario(_Strict):
     name: str = "scenario"
     robot: RobotSpec = "ur5"
@@ -295,12 +265,15 @@ class Scenario(_Strict):
     inertia_scale: Annotated[float, Field(gt=0.0, le=100.0, allow_inf_nan=False)] = 1.0
     noise: Noise | None = Field(default_factory=Noise)
     metrics: MetricsConfig = Field(default_factory=MetricsConfig)
+    initial_state: InitialState | None = None
     calibration: Calibration | None = None
 
     @model_validator(mode="after")
     def _arm_fields(self) -> Scenario:
         if self.mode == "joint" and (self.joints or self.references or self.fixed_gains):
             raise ValueError("joints, references and fixed_gains need mode: arm")
+        if self.mode == "arm" and self.initial_state is not None:
+            raise ValueError("initial_state: only in mode: joint (arm runs start at rest)")
         if self.mode == "arm" and self.joints is not None:
             if isinstance(self.joint, str) and self.joint not in self.joints:
                 raise ValueError(f"joint: {self.joint!r} must be one of the moving joints")

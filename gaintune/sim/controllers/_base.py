@@ -16,6 +16,13 @@ gets that first item again as `shared_by_lanes`, a constant in each of the two c
 of the lane loop the control stage compiles, so a copy keeps only the path it takes.
 The step returns the saturated torque it applied and has already fed that torque to its
 observer. `init(p, s, w, c, b, y0_rad)` sets the lane's state before the first step.
+
+A run may start with the controller already running (`sim.scenario.InitialState`, for a
+log of a running robot): then `warm(p, s, w, c, b, x: Sensed, m: Nominal, command_nm)`
+runs after `init` and sets the states a log cannot show (an integrator, an observer's
+disturbance estimate) so that the controller gives `command_nm` at the sensed first
+sample. `m.tau_model_nm` is 0 there: a controller whose state cannot be set that way
+declares no `warm`, and a running start is refused for it.
 """
 
 from __future__ import annotations
@@ -55,6 +62,13 @@ class Nominal(NamedTuple):
 def no_tick(p: np.ndarray, c: int, k: int, t: float) -> tuple[bool]:
     """Nothing shared by a chunk's lanes."""
     return (False,)
+
+
+@nb.njit(nogil=True, inline="always")
+def cannot_warm(
+    p: np.ndarray, s: np.ndarray, w: np.ndarray, c: int, b: int, x: Sensed, m: Nominal, u: float
+) -> None:
+    """Bound where a controller has no `warm`: never called (`check_initial_state`)."""
 
 
 def no_buffer(params: Mapping[str, np.ndarray]) -> int:
@@ -108,6 +122,9 @@ class ControllerSpec:
     init: Any  # numba dispatcher (p, s, w, c, b, y0) -> None
     step: Any  # numba dispatcher, signature in the module docstring
     uses_observer_velocity: bool
+    # numba dispatcher (p, s, w, c, b, x, m, command_nm) -> None: the states of a
+    # controller already running (module docstring); None: it can only start at rest
+    warm: Any = None
     uses_model: bool = False  # needs C0 q' + G0 (the arm runner computes it only then)
     buffer_rows: Callable[[Mapping[str, np.ndarray]], int] = no_buffer
     tick: Any = no_tick  # numba dispatcher (p, c, k, t) -> (shared_by_lanes, ...)

@@ -58,6 +58,28 @@ def init(p: np.ndarray, s: np.ndarray, w: np.ndarray, c: int, b: int, y0: float)
 
 
 @jit_inline
+def warm(
+    p: np.ndarray,
+    s: np.ndarray,
+    w: np.ndarray,
+    c: int,
+    b: int,
+    x: Sensed,
+    m: Nominal,
+    command_nm: float,
+) -> None:
+    """Already running: the ESO on the sensed angle and velocity, and its total
+    disturbance z3 what makes the law give the command (a hold carries gravity in z3)."""
+    b0 = p[c, P.b0_scale + b] / m.inertia_kgm2
+    wc = p[c, P.wc + b]
+    s[c, S.z1 + b] = x.y_rad
+    s[c, S.z2 + b] = x.v_rad_s
+    u0 = wc * wc * (x.r_rad - x.y_rad) + 2.0 * wc * (x.rd_rad_s - x.v_rad_s) + x.rdd_rad_s2
+    feedforward = friction_feedforward(x.v_rad_s, m.ff_coulomb_nm, m.ff_viscous_nm_s)
+    s[c, S.z3 + b] = u0 - b0 * (command_nm - feedforward)
+
+
+@jit_inline
 def step(
     p: np.ndarray,
     s: np.ndarray,
@@ -83,5 +105,14 @@ def step(
 
 
 SPEC = ControllerSpec(
-    "ladrc", "LADRC", GAINS, PARAMS, STATE, prepare, init, step, uses_observer_velocity=True
+    "ladrc",
+    "LADRC",
+    GAINS,
+    PARAMS,
+    STATE,
+    prepare,
+    init,
+    step,
+    uses_observer_velocity=True,
+    warm=warm,
 )

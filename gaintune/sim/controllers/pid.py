@@ -53,6 +53,28 @@ def init(p: np.ndarray, s: np.ndarray, w: np.ndarray, c: int, b: int, y0: float)
 
 
 @jit_inline
+def warm(
+    p: np.ndarray,
+    s: np.ndarray,
+    w: np.ndarray,
+    c: int,
+    b: int,
+    x: Sensed,
+    m: Nominal,
+    command_nm: float,
+) -> None:
+    """Already running: the derivative filter settled on the velocity error, and the
+    integral what the command holds beyond the proportional, derivative and feedforward
+    terms (within its clamp): a hold against gravity carries gravity in it."""
+    derivative = x.rd_rad_s - x.v_rad_s
+    s[c, S.derivative + b] = derivative
+    feedforward = friction_feedforward(x.v_rad_s, m.ff_coulomb_nm, m.ff_viscous_nm_s)
+    proportional = p[c, P.kp + b] * (x.r_rad - x.y_rad)
+    rest = command_nm - proportional - p[c, P.kd + b] * derivative - feedforward
+    s[c, S.integral + b] = saturate(rest, p[c, P.i_clamp_nm + b])
+
+
+@jit_inline
 def step(
     p: np.ndarray,
     s: np.ndarray,
@@ -83,5 +105,14 @@ def step(
 
 
 SPEC = ControllerSpec(
-    "pid", "PID", GAINS, PARAMS, STATE, prepare, init, step, uses_observer_velocity=False
+    "pid",
+    "PID",
+    GAINS,
+    PARAMS,
+    STATE,
+    prepare,
+    init,
+    step,
+    uses_observer_velocity=False,
+    warm=warm,
 )

@@ -129,6 +129,27 @@ def clamp(x: float, low: float, high: float) -> float:
 
 
 @jit_inline
+def warm(
+    p: np.ndarray,
+    s: np.ndarray,
+    w: np.ndarray,
+    c: int,
+    b: int,
+    x: Sensed,
+    m: Nominal,
+    command_nm: float,
+) -> None:
+    """Already running: i_term what the command holds beyond p e + d e', within the
+    integral clamp in effect (`step`)."""
+    error = x.r_rad - x.y_rad
+    error_dot = x.rd_rad_s - x.v_rad_s
+    i_term = command_nm - p[c, P.p + b] * error - p[c, P.d + b] * error_dot
+    i_max = min(p[c, P.i_max + b], m.tau_max_nm)
+    i_min = max(p[c, P.i_min + b], -m.tau_max_nm)
+    s[c, S.i_term + b] = clamp(i_term, i_min, i_max)
+
+
+@jit_inline
 def step(
     p: np.ndarray,
     s: np.ndarray,
@@ -178,5 +199,6 @@ SPEC = ControllerSpec(
     init,
     step,
     uses_observer_velocity=False,
+    warm=warm,
     control_toolbox=True,
 )

@@ -43,6 +43,20 @@ def init(p: np.ndarray, s: np.ndarray, w: np.ndarray, c: int, b: int, y0: float)
 
 
 @jit_inline
+def warm(
+    p: np.ndarray,
+    s: np.ndarray,
+    w: np.ndarray,
+    c: int,
+    b: int,
+    x: Sensed,
+    m: Nominal,
+    command_nm: float,
+) -> None:
+    """No state: a running SMC's command follows from what it senses."""
+
+
+@jit_inline
 def step(
     p: np.ndarray,
     s: np.ndarray,
@@ -78,4 +92,5 @@ SPEC = ControllerSpec(
     step,
     uses_observer_velocity=False,
     uses_model=True,
+    warm=warm,
 )

@@ -1,0 +1,86 @@
+"""Logs cut from a running robot (`identify --start running`): one that starts holding a
+pose against gravity with the integrator carrying the load, and one that starts in the
+middle of a motion while still recovering from the release. Replayed as they start they
+fit as well as a log from rest; replayed from rest they are refused, with the hint."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from gaintune.cli import app
+from gaintune.ident.excitation import make_plan
+from gaintune.ident.fit import identify
+from gaintune.ident.gate import GateError
+from gaintune.ident.log import RobotLog
+from gaintune.ident.synthetic import synthetic_log, write_log
+from gaintune.sim.scenario import Scenario, load_scenario
+from tests.test_identify import BAND_HZ, ROBOT_GAINS, ROBOT_SET, _truth, base
+
+__all__ = ["base"]  # the fixture, shared with tests/test_identify.py
+
+FITTED = ("coulomb", "viscous", "inertia_scale", "payload_mass")
+TOLERANCE = 0.03  # the issue's: every fitted parameter within 3 %
+SNR_DB = 70.0  # a real joint encoder's, between the issue's 60 and 80 dB
+HOLD_OFFSET_RAD = 0.25
+
+
+def _cut(log: RobotLog, seconds: float, step_s: float) -> RobotLog:
+    """The log from `seconds` on, its clock restarted: what a recording started then holds."""
+    k = round(seconds / step_s)
+    return RobotLog(
+        log.path, log.time_s[k:] - log.time_s[k], log.position_rad[k:], log.reference_rad[k:]
+    )
+
+
+def _running_logs(base: Scenario, draw: int) -> tuple[dict[str, RobotLog], dict[str, float]]:
+    """The hidden plant's logs: 1.5 s into a 2 s hold 0.25 rad off home before the plan
+    (the integrator still loading against gravity), and 1 s into the plan (still
+    recovering from the release at its start)."""
+    truth, hidden = _truth(base, np.random.default_rng(draw), with_delay=False)
+    plan = make_plan(base, "multisine", 0.2, BAND_HZ, 4.0, "pid", ROBOT_GAINS).reference_rad
+    held = np.concatenate([np.full(2000, plan[0] + HOLD_OFFSET_RAD), plan])
+    logs = {
+        "holding": synthetic_log(truth, held, "pid", ROBOT_GAINS, SNR_DB, seed=draw),
+        "mid-motion": synthetic_log(truth, plan, "pid", ROBOT_GAINS, SNR_DB, seed=draw),
+    }
+    cut_s = {"holding": 1.5, "mid-motion": 1.0}
+    return {k: _cut(log, cut_s[k], base.step_s) for k, log in logs.items()}, hidden
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["holding", "mid-motion"])
+def test_a_log_of_a_running_robot_fits_replayed_as_it_starts(base: Scenario, case: str) -> None:
+    logs, hidden = _running_logs(base, draw=21)
+    fit = identify(base, logs[case], "pid", ROBOT_GAINS, FITTED, starts=1, start="running")
+    for name in FITTED:
+        assert fit.fitted[name].value == pytest.approx(hidden[name], rel=TOLERANCE), name
+    assert fit.scenario.initial_state is None  # the nuisance stays in the record
+    assert fit.scenario.calibration is not None
+    assert "initial_command" in fit.scenario.calibration.fitted
+    with pytest.raises(GateError, match="--start running") as refused:
+        identify(base, logs[case], "pid", ROBOT_GAINS, FITTED, starts=1)
+    assert "whiteness" in str(refused.value)
+
+
+@pytest.mark.slow
+def test_identify_start_running_from_the_command_line(base: Scenario, tmp_path: Path) -> None:
+    logs, hidden = _running_logs(base, draw=22)
+    write_log(logs["holding"], tmp_path / "log.csv")
+    (tmp_path / "base.yaml").write_text(base.model_dump_json())
+    common = ["identify", str(tmp_path / "log.csv"), "--scenario", str(tmp_path / "base.yaml")]
+    fit = ["--fit", ",".join(FITTED), "--starts", "1", *ROBOT_SET]
+    result = CliRunner().invoke(
+        app, [*common, *fit, "--start", "running", "--out", str(tmp_path / "c.yaml")]
+    )
+    assert result.exit_code == 0, result.output
+    assert "initial_command" in result.output
+    calibrated = load_scenario(tmp_path / "c.yaml")
+    assert calibrated.inertia_scale == pytest.approx(hidden["inertia_scale"], rel=TOLERANCE)
+    assert calibrated.initial_state is None
+    wrong = CliRunner().invoke(app, [*common, "--start", "moving"])
+    assert wrong.exit_code == 2
+    assert wrong.output.strip() == "error: --start: 'moving' is not rest or running"

@@ -1,0 +1,79 @@
+"""A run that starts running (`initial_state`): the controller's hidden states set to give
+the command it was applying, the delay ring and the actuator holding it.
+
+The oracle of a hold is pinocchio's own gravity: a joint started at an angle with the
+command that carries gravity there (through the actuator's exact DC gain) must stay put,
+while the same joint started at rest sags."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from gaintune.sim import robot
+from gaintune.sim.actuators import actuator
+from gaintune.sim.errors import InputError
+from gaintune.sim.runner import simulate
+from gaintune.sim.scenario import Scenario, ScenarioError, scenario_from_mapping
+
+HOLD_RAD = 0.25  # relative to home
+
+
+def _held(actuator_name: str) -> Scenario:
+    """A frictionless elbow held at home + HOLD_RAD for 1 s, two periods of delay."""
+    return Scenario(
+        duration_s=1.0,
+        reference={"kind": "table", "position_rad": [HOLD_RAD] * 1000},
+        noise=None,
+        actuator=actuator_name,
+        friction={"coulomb_nm": 0.0},
+        control_delay_steps=2,
+    )
+
+
+def _gravity_nm(scenario: Scenario) -> float:
+    """G_j at the held angle, from pinocchio's gravity of the whole configuration."""
+    model, _ = robot.load_model(scenario.robot)
+    jid = robot.joint_id(model, scenario.joint)
+    q = robot.home_configuration(scenario.robot, scenario.home).copy()
+    q[model.joints[jid].idx_q] += HOLD_RAD
+    gravity = pin.computeGeneralizedGravity(model, model.createData(), q)
+    return float(gravity[model.joints[jid].idx_v])
+
+
+@pytest.mark.parametrize("actuator_name", ["ideal", "two_mass"])
+@pytest.mark.parametrize("controller", ["pid", "ros2_pid", "ladrc"])
+def test_a_running_start_with_the_gravity_command_holds_the_pose(
+    controller: str, actuator_name: str
+) -> None:
+    scenario = _held(actuator_name)
+    dc_gain = actuator(actuator_name, scenario.step_s).dc_gain
+    command_nm = _gravity_nm(scenario) / dc_gain
+    running = scenario.replace(initial_state={"angle_rad": HOLD_RAD, "command_nm": command_nm})
+    held = simulate(running, controller, None, record=True).position_rad[0]
+    assert np.max(np.abs(held - HOLD_RAD)) < 1e-7
+    # from rest (integrator and observer empty, nothing in the ring) the joint sags
+    at_rest = simulate(scenario, controller, None, record=True).position_rad[0]
+    assert np.max(np.abs(at_rest - HOLD_RAD)) > 1e-3
+
+
+def test_an_empty_initial_state_is_the_start_at_rest_bit_for_bit() -> None:
+    scenario = Scenario(duration_s=0.5)
+    for controller in ("pid", "dosmc"):
+        plain = simulate(scenario, controller, None, record=True)
+        empty = simulate(scenario.replace(initial_state={}), controller, None, record=True)
+        assert np.array_equal(plain.position_rad, empty.position_rad)
+        assert np.array_equal(plain.torque_nm, empty.torque_nm)
+
+
+def test_a_controller_whose_state_has_a_history_cannot_start_running() -> None:
+    scenario = _held("ideal").replace(initial_state={"command_nm": 1.0})
+    refusal = r"initial_state\.command_nm: dosmc can only start at rest"
+    with pytest.raises(InputError, match=refusal):
+        simulate(scenario, "dosmc", None)
+
+
+def test_arm_mode_starts_at_rest() -> None:
+    with pytest.raises(ScenarioError, match="initial_state: only in mode: joint"):
+        scenario_from_mapping({"mode": "arm", "initial_state": {"command_nm": 1.0}})
