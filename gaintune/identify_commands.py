@@ -177,13 +177,15 @@ def _write_plan(plan: Plan, out: Path, plan_format: str, base: Scenario) -> None
 
 def identify(
     log: Annotated[
-        Path,
+        Path | None,
         typer.Argument(
             help="CSV log: t (s), q (rad), and r (rad) or tau (Nm); or a rosbag2 folder, "
             ".db3 or .mcap file"
         ),
-    ],
-    scenario: Annotated[Path, typer.Option(help="the base scenario YAML of the joint")],
+    ] = None,
+    scenario: Annotated[
+        Path | None, typer.Option(help="the base scenario YAML of the joint")
+    ] = None,
     fit: Annotated[
         str,
         typer.Option(
@@ -193,7 +195,13 @@ def identify(
     controller: ControllerOption = ROBOT_CONTROLLER,
     gains: GainsOption = None,
     set_: SetOption = None,
-    out: Annotated[Path | None, typer.Option(help="calibrated scenario YAML to write")] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option(
+            help="calibrated scenario YAML to write (with --arm: a folder for "
+            "calibrated.urdf and arm_fit.json)"
+        ),
+    ] = None,
     plot: Annotated[Path | None, typer.Option(help="PNG: recorded vs simulated")] = None,
     method: Annotated[str, typer.Option(help="least_squares or cmaes")] = "least_squares",
     starts: Annotated[int, typer.Option(min=1, max=50, help="least-squares starts")] = 3,
@@ -210,6 +218,14 @@ def identify(
             help="write a fit that fails the acceptance checks; the file lists what failed",
         ),
     ] = False,
+    arm: Annotated[
+        Path | None,
+        typer.Option(
+            help="whole-arm identification: a torque log of every joint (CSV: t, "
+            "<joint>.q, <joint>.effort; or a rosbag2 recording of joint states)"
+        ),
+    ] = None,
+    robot: Annotated[Path | None, typer.Option(help="with --arm: the arm's URDF")] = None,
 ) -> None:
     """Fit the plant's parameters to a log of the robot.
 
@@ -222,13 +238,27 @@ def identify(
     from the trajectory controller's state, else the angle and the effort from the joint
     states, resampled onto the control period. Nothing is written when the log is
     unusable or the fit fails a check (exit code 2; a failed check is written anyway
-    with --force)."""
+    with --force).
+
+    With --arm LOG --robot URDF: the whole arm at once from a torque log of every joint
+    (base inertial parameters and each joint's friction, docs: identification); --out
+    names a folder for the calibrated URDF and the fit's report."""
     from gaintune.ident.fit import METHODS
     from gaintune.ident.log import read_log
     from gaintune.sim.robot import joint_name
     from gaintune.sim.scenario import load_scenario
 
+    if arm is not None:
+        from gaintune.arm_commands import identify_arm_command
+
+        with user_errors():
+            if log is not None or scenario is not None:
+                raise InputError("--arm LOG takes the log; give no LOG argument or --scenario")
+            identify_arm_command(arm, robot, out, joint_states_topic, max_gap_periods)
+        return
     with user_errors():
+        if log is None or scenario is None:
+            raise InputError("identify: give the LOG and --scenario (or --arm LOG --robot URDF)")
         if method not in METHODS:
             raise InputError(f"--method: {method!r} is not {' or '.join(METHODS)}")
         base = load_scenario(scenario)
@@ -252,6 +282,7 @@ def identify(
             seed=seed,
             force=force,
         )
+    assert log is not None and scenario is not None  # refused above otherwise
     _show_fit(result, summary, log, scenario, out=out, plot=plot)
 
 

@@ -131,6 +131,31 @@ def read_joint_series(path: str | Path, topics: BagTopics) -> JointSeries:
     return _series(connection.topic, _joint_state_samples(rows, topics.joint, where), "tau")
 
 
+def joint_state_messages(path: str | Path, topic: str | None) -> tuple[str, list[Any]]:
+    """(the topic, its decoded `sensor_msgs/JointState` messages) of the bag at `path`:
+    `topic`, or the default joint states topic; for a whole arm's log."""
+    source = str(path)
+    try:
+        with Reader(Path(path)) as reader:
+            wanted = BagTopics(joint_states=topic or JOINT_STATES_TOPIC)
+            connection = _chosen_connection(reader, wanted, source)
+            store = typestore_for(connection, reader.ros_distro, source)
+            rows = [
+                store.deserialize_cdr(raw, connection.msgtype)
+                for _, _, raw in reader.messages(connections=[connection])
+            ]
+    except (ReaderError, FileNotFoundError, PermissionError) as e:
+        raise LogError(f"{source}: not a rosbag2 recording: {e}") from None
+    except SerdeError as e:
+        raise LogError(f"{source}: {connection.topic}: a message does not decode: {e}") from None
+    return connection.topic, rows
+
+
+def joint_state_series(topic: str, rows: list[Any], joint: str, where: str) -> JointSeries:
+    """One joint's (stamp, position, effort) of the joint state messages, by stamp."""
+    return _series(topic, _joint_state_samples(rows, joint, where), "tau")
+
+
 def _topic_list(reader: Reader) -> str:
     return ", ".join(f"{c.topic} ({c.msgtype})" for c in reader.connections) or "no topics"
 

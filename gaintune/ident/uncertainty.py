@@ -95,14 +95,20 @@ def bandwidth(scores: np.ndarray) -> int:
 def hac_covariance(jacobian: np.ndarray, residual: np.ndarray) -> tuple[np.ndarray, int]:
     """(Newey-West's covariance of the parameters, its bandwidth L in samples) for a
     least-squares fit with Jacobian (N, k) and residual (N,) at the optimum."""
-    n, k = jacobian.shape
-    scores = jacobian * residual[:, None]
+    return hac_covariance_of_scores(jacobian * residual[:, None], jacobian.T @ jacobian)
+
+
+def hac_covariance_of_scores(scores: np.ndarray, normal: np.ndarray) -> tuple[np.ndarray, int]:
+    """Newey-West's sandwich from the scores g_t (N, k), one row per instant (several
+    equations at one instant, as the joints of an arm, add their scores into one row),
+    and the normal matrix J^T J (k, k); with its bandwidth L in samples."""
+    n, k = scores.shape
     lag_window = bandwidth(scores)
     s = scores.T @ scores
     for lag in range(1, lag_window + 1):
         weight = 1.0 - lag / (lag_window + 1.0)
         cross = scores[lag:].T @ scores[:-lag]
         s += weight * (cross + cross.T)
-    bread = np.linalg.inv(jacobian.T @ jacobian)
+    bread = np.linalg.inv(normal)
     # n / (n - k): the small-sample correction of s^2's n - k, as the textbook formula has
     return bread @ s @ bread * (n / max(n - k, 1)), lag_window

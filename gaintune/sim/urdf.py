@@ -96,6 +96,14 @@ def _parse(data: bytes, source: str) -> Element:
     return root
 
 
+def parsed_urdf(data: bytes, source: str = "urdf") -> Element:
+    """The URDF's root element, read as `model_from_urdf` reads it (defusedxml, no DTD,
+    no entities) and its tree checked."""
+    root = _parse(data, source)
+    _check_tree(root, source)
+    return root
+
+
 def _check_tree(root: Element, source: str) -> tuple[int, float]:
     """(links, total mass): every joint joins two declared links, each link has one parent."""
     links = [link.get("name") for link in root.findall("link")]

@@ -1,0 +1,92 @@
+"""`gaintune identify --arm LOG --robot URDF`: whole-arm identification from a torque
+log of every joint (`ident.arm`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from gaintune.console import console
+from gaintune.sim.errors import InputError
+
+if TYPE_CHECKING:
+    from gaintune.ident.arm import ArmFit
+
+
+def identify_arm_command(
+    log: Path,
+    robot: Path | None,
+    out: Path | None,
+    joint_states_topic: str | None,
+    max_gap_periods: float,
+) -> None:
+    """Fit the arm's base parameters and friction to the log; print them with their
+    intervals, the held-out validation and the checks; write the calibrated URDF and the
+    report into `out` (a folder). Raises InputError (one line, exit 2 in the CLI)."""
+    from gaintune.ident.arm import identify_arm
+    from gaintune.ident.arm.base import parameter_names
+    from gaintune.ident.arm.output import write_outputs
+    from gaintune.ident.arm.reading import read_arm_log
+    from gaintune.sim.robot import read_urdf
+    from gaintune.sim.scenario import UrdfRobot
+    from gaintune.sim.urdf import model_from_urdf
+
+    if robot is None:
+        raise InputError("--arm: give the arm's URDF with --robot URDF")
+    urdf = read_urdf(UrdfRobot(urdf=str(robot)))
+    model = model_from_urdf(urdf, f"--robot {robot}")
+    if model.nq != model.nv or any(model.joints[j].nv != 1 for j in range(1, model.njoints)):
+        raise InputError(
+            f"--robot {robot}: whole-arm identification takes revolute and prismatic joints "
+            "only (a continuous joint has two coordinates in pinocchio)"
+        )
+    joints = tuple(model.names[1:])
+    recorded = read_arm_log(log, joints, joint_states_topic, max_gap_periods)
+    fit = identify_arm(model, recorded)
+    _print_fit(log, fit)
+    if out is not None:
+        for path in write_outputs(fit, urdf, parameter_names(model), out, str(robot)):
+            console.print(f"wrote {path}")
+
+
+def _print_fit(log: Path, fit: ArmFit) -> None:
+    """The fit's figures, one line each."""
+    console.print(
+        f"{log}: {len(fit.joints)} joints, {fit.samples_fitted} samples fitted, "
+        f"{fit.samples_validated} held out; {fit.projection.rank} base parameters, "
+        f"condition number {fit.condition_number:.3g}, RMS residual (filtered) "
+        f"{fit.rms_residual_nm:.3g} Nm",
+        soft_wrap=True,
+        highlight=False,
+    )
+    console.print("base parameters (least squares, Newey-West 95 %; consistent bodies):")
+    for i, (name, v) in enumerate(fit.base_ls.items()):
+        console.print(
+            f"  {name:28s} {v.value:12.6g}  95 % [{v.ci95_low:.6g}, {v.ci95_high:.6g}]  "
+            f"consistent {fit.base_consistent[i]:.6g}",
+            highlight=False,
+        )
+    console.print("friction (coulomb Nm, viscous Nm s/rad, offset Nm; 95 %):")
+    for joint, values in fit.friction.items():
+        parts = [
+            f"{kind} {v.value:.4g} [{v.ci95_low:.4g}, {v.ci95_high:.4g}]"
+            for kind, v in values.items()
+        ]
+        console.print(f"  {joint:22s} " + ", ".join(parts), highlight=False)
+    console.print("held-out torque (last quarter): RMS error / noise floor:")
+    for joint, check in fit.validation.items():
+        console.print(
+            f"  {joint:22s} {check.rms_error_nm:.4g} Nm / {check.noise_floor_nm:.4g} Nm = "
+            f"{check.ratio:.3g}",
+            highlight=False,
+        )
+    converged = (
+        "converged" if fit.consistency.success else f"not converged ({fit.consistency.message})"
+    )
+    console.print(
+        f"checks: smallest eigenvalue of M(q) on the log's poses {fit.min_mass_eigenvalue:.4g} "
+        f"kg m^2; consistent fit {converged}, residual sum of squares "
+        f"+{fit.consistency.cost_increase:.3g} Nm^2 over the least squares'",
+        soft_wrap=True,
+        highlight=False,
+    )

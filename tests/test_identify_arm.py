@@ -1,0 +1,239 @@
+"""Whole-arm identification (`gaintune.ident.arm`, `gaintune identify --arm`) against an
+independent simulation of example-robot-data's UR5 (`tests.arm_sim`): perturbed
+inertials, friction, PD tracking of a multi-sine, sensor noise."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+from rosbags.rosbag2 import StoragePlugin, Writer
+from typer.testing import CliRunner
+
+from gaintune.cli import app
+from gaintune.ident.arm import ArmFit, identify_arm
+from gaintune.ident.arm.base import base_projection, regressor, standard_parameters
+from gaintune.ident.arm.consistency import log_cholesky_of, standard_of
+from gaintune.ident.arm.output import calibrated_urdf
+from gaintune.ident.arm.reading import read_arm_log
+from gaintune.ident.arm.records import ArmLog
+from gaintune.ident.log_records import LogError
+from gaintune.ident.ros_types import JOINT_STATE, distro_typestore
+from gaintune.ident.rosbag_log import JOINT_STATES_TOPIC
+from gaintune.sim.urdf import model_from_urdf
+from tests.arm_sim import (
+    COULOMB_NM,
+    OFFSET_NM,
+    TORQUE_NOISE_NM,
+    UR5_URDF,
+    VISCOUS_NM_S,
+    ArmRun,
+    perturbed,
+    simulate_arm,
+)
+
+FIRST_STAMP_NS = 1_700_000_000_123_456_789
+
+
+def _ur5() -> pin.Model:
+    return model_from_urdf(UR5_URDF.read_bytes(), "ur5")
+
+
+def test_the_base_parameters_give_the_torques_of_the_standard_ones() -> None:
+    """Y_b B theta = Y theta on motions the projection was not computed from, for
+    inertials other than the URDF's, and B has the stacked regressor's rank."""
+    model = perturbed(_ur5(), seed=3)
+    projection = base_projection(model)
+    data = model.createData()
+    rng = np.random.default_rng(11)
+    theta = standard_parameters(model)
+    stacked = []
+    for _ in range(50):
+        q, v, a = rng.uniform(-3, 3, 6), rng.normal(size=6), rng.normal(size=6)
+        y = regressor(model, data, q, v, a)
+        stacked.append(y)
+        tau = pin.rnea(model, data, q, v, a)
+        np.testing.assert_allclose(
+            y[:, projection.independent] @ (projection.matrix @ theta), tau, atol=1e-9
+        )
+    assert projection.rank == np.linalg.matrix_rank(np.vstack(stacked)) == 36
+
+
+def test_log_cholesky_parameters_round_trip_to_the_body() -> None:
+    """phi of a body gives back its 10 dynamic parameters (Rucker & Wensing 2022, eq. 9)."""
+    theta = standard_parameters(perturbed(_ur5(), seed=5))
+    phi = np.concatenate([log_cholesky_of(theta[10 * b : 10 * b + 10]) for b in range(6)])
+    back, jacobian = standard_of(phi)
+    np.testing.assert_allclose(back, theta, rtol=1e-6, atol=1e-8)
+    step = 1e-6 * np.eye(phi.size)[7]
+    numeric = (standard_of(phi + step)[0] - standard_of(phi - step)[0]) / 2e-6
+    np.testing.assert_allclose(jacobian[:, 7], numeric, atol=1e-6)
+
+
+def test_the_calibrated_urdf_holds_the_calibrated_bodies() -> None:
+    model = perturbed(_ur5(), seed=9)
+    written = calibrated_urdf(UR5_URDF.read_bytes(), model)
+    assert b"<!DOCTYPE" not in written
+    back = model_from_urdf(written, "calibrated")
+    np.testing.assert_allclose(standard_parameters(back), standard_parameters(model), atol=1e-8)
+
+
+def _write_csv(path: Path, log: ArmLog, drop: str | None = None) -> Path:
+    columns = {"t": log.time_s}
+    for j, joint in enumerate(log.joints):
+        columns[f"{joint}.q"] = log.position_rad[:, j]
+        columns[f"{joint}.effort"] = log.effort_nm[:, j]
+    columns.pop(drop or "", None)
+    table = np.column_stack(list(columns.values()))
+    np.savetxt(path, table, delimiter=",", header=",".join(columns), comments="", fmt="%.10g")
+    return path
+
+
+def _short_log() -> ArmLog:
+    t = np.arange(1000) * 1e-3
+    q = np.sin(np.outer(t, np.arange(1, 7)))
+    return ArmLog("short", tuple(_ur5().names[1:]), t, q, np.cos(q))
+
+
+def test_a_csv_without_a_joint_s_column_is_refused_naming_it(tmp_path: Path) -> None:
+    log = _short_log()
+    path = _write_csv(tmp_path / "arm.csv", log, drop="elbow_joint.effort")
+    with pytest.raises(LogError, match="no column 'elbow_joint.effort'"):
+        read_arm_log(path, log.joints)
+    result = CliRunner().invoke(app, ["identify", "--arm", str(path), "--robot", str(UR5_URDF)])
+    assert result.exit_code == 2
+    assert "no column 'elbow_joint.effort'" in result.output
+    assert result.output.strip().count("\n") == 0  # one line
+
+
+def test_a_csv_log_reads_back_its_columns(tmp_path: Path) -> None:
+    log = _short_log()
+    back = read_arm_log(_write_csv(tmp_path / "arm.csv", log), log.joints)
+    np.testing.assert_allclose(back.position_rad, log.position_rad, rtol=1e-9)
+    np.testing.assert_allclose(back.effort_nm, log.effort_nm, rtol=1e-9)
+
+
+@pytest.fixture(scope="module")
+def run() -> ArmRun:
+    return simulate_arm(duration_s=20.0, seed=7)
+
+
+@pytest.fixture(scope="module")
+def fit(run: ArmRun) -> ArmFit:
+    return identify_arm(run.nominal, run.log)
+
+
+def _determined(fit: ArmFit) -> list[int]:
+    """The base parameters the log determines to 5 %: a 95 % interval within 5 % of the
+    value."""
+    return [
+        i for i, v in enumerate(fit.base_ls.values()) if v.ci95_high - v.value < 0.05 * abs(v.value)
+    ]
+
+
+@pytest.mark.slow
+def test_every_determined_base_parameter_is_recovered_within_5_percent(
+    run: ArmRun, fit: ArmFit
+) -> None:
+    """The true arm's base parameters (its inertials through the same projection)
+    against the least-squares ones; 32 of the 36 are determined to 5 % by this log (the
+    other four: products of inertia below 0.02 kg m^2, within their intervals)."""
+    truth = fit.projection.matrix @ standard_parameters(run.true)
+    fitted = np.array([v.value for v in fit.base_ls.values()])
+    determined = _determined(fit)
+    assert len(determined) >= 30
+    error = np.abs(fitted - truth) / np.abs(truth)
+    assert error[determined].max() < 0.05, dict(
+        zip(fit.projection.names, error.round(4), strict=True)
+    )
+    consistent = np.abs(fit.base_consistent - truth) / np.abs(truth)
+    assert consistent[determined].max() < 0.05
+
+
+@pytest.mark.slow
+def test_the_intervals_cover_the_true_base_parameters(run: ArmRun, fit: ArmFit) -> None:
+    truth = fit.projection.matrix @ standard_parameters(run.true)
+    inside = [
+        v.ci95_low <= t <= v.ci95_high for v, t in zip(fit.base_ls.values(), truth, strict=True)
+    ]
+    assert np.mean(inside) >= 0.9  # 95 % intervals over 36 parameters
+
+
+@pytest.mark.slow
+def test_friction_is_recovered(fit: ArmFit) -> None:
+    """Coulomb and viscous within 5 %; the offset (a bias, often near zero) within
+    0.05 Nm, half the torque noise."""
+    for j, values in enumerate(fit.friction.values()):
+        assert values["coulomb"].value == pytest.approx(COULOMB_NM[j], rel=0.05)
+        assert values["viscous"].value == pytest.approx(VISCOUS_NM_S[j], rel=0.05)
+        assert values["offset"].value == pytest.approx(OFFSET_NM[j], abs=0.05)
+
+
+@pytest.mark.slow
+def test_the_fitted_bodies_are_physical(fit: ArmFit) -> None:
+    """Positive masses, inertia tensors within the triangle inequalities, M(q) positive
+    definite on the log's poses."""
+    for j in range(1, fit.model.njoints):
+        body = fit.model.inertias[j]
+        assert body.mass > 0.0
+        principal = np.linalg.eigvalsh(body.inertia)
+        assert principal.min() > 0.0
+        assert principal[0] + principal[1] >= principal[2]
+    assert fit.min_mass_eigenvalue > 0.0
+
+
+@pytest.mark.slow
+def test_the_held_out_torque_is_predicted_near_the_noise_floor(fit: ArmFit) -> None:
+    """The last quarter's RMS prediction error against the simulated torque noise: the
+    target is 1.2x; measured 1.03-1.26x, shoulder_lift_joint above the target (its
+    3.5 Nm Coulomb friction's reversals, which the 25 Hz states a prediction runs on
+    smooth; the true parameters themselves give 1.23x there)."""
+    ratios = {j: v.rms_error_nm / TORQUE_NOISE_NM for j, v in fit.validation.items()}
+    assert max(ratios.values()) <= 1.3, ratios
+    assert sorted(ratios.values())[-2] <= 1.2, ratios
+    for v in fit.validation.values():  # the estimated floor is the simulated noise
+        assert v.noise_floor_nm == pytest.approx(TORQUE_NOISE_NM, rel=0.1)
+
+
+def _write_joint_states(path: Path, log: ArmLog) -> Path:
+    """The log as sensor_msgs/JointState messages of all joints, by rosbags' writer."""
+    store = distro_typestore("jazzy")
+    types = store.types
+    with Writer(path, version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
+        connection = writer.add_connection(JOINT_STATES_TOPIC, JOINT_STATE, typestore=store)
+        for k in range(log.samples):
+            stamp_ns = FIRST_STAMP_NS + round(log.time_s[k] * 1e9)
+            stamp = types["builtin_interfaces/msg/Time"](
+                sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000
+            )
+            message = types[JOINT_STATE](
+                header=types["std_msgs/msg/Header"](stamp=stamp, frame_id=""),
+                name=list(reversed(log.joints)),  # mapped by name, not by order
+                position=log.position_rad[k][::-1].copy(),
+                velocity=np.zeros(len(log.joints)),
+                effort=log.effort_nm[k][::-1].copy(),
+            )
+            writer.write(connection, stamp_ns + 300_000, store.serialize_cdr(message, JOINT_STATE))
+    return path
+
+
+@pytest.mark.slow
+def test_identify_arm_reads_a_bag_end_to_end(tmp_path: Path, run: ArmRun, fit: ArmFit) -> None:
+    bag = _write_joint_states(tmp_path / "arm_bag", run.log)
+    out = tmp_path / "out"
+    result = CliRunner().invoke(
+        app, ["identify", "--arm", str(bag), "--robot", str(UR5_URDF), "--out", str(out)]
+    )
+    assert result.exit_code == 0, result.output
+    assert "36 base parameters" in result.output
+    report = json.loads((out / "arm_fit.json").read_text())
+    fitted = [p["value"] for p in report["base_parameters"]]
+    np.testing.assert_allclose(fitted, [v.value for v in fit.base_ls.values()], rtol=1e-6)
+    # the URDF holds the bodies whose base parameters the report gives as consistent
+    calibrated = model_from_urdf((out / "calibrated.urdf").read_bytes(), "calibrated")
+    consistent = [p["consistent"] for p in report["base_parameters"]]
+    base = fit.projection.matrix @ standard_parameters(calibrated)
+    np.testing.assert_allclose(base, consistent, rtol=1e-9, atol=1e-12)
