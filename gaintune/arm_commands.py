@@ -72,7 +72,7 @@ def _print_fit(log: Path, fit: ArmFit) -> None:
             f"{kind} {v.value:.4g} [{v.ci95_low:.4g}, {v.ci95_high:.4g}]"
             for kind, v in values.items()
         ]
-        console.print(f"  {joint:22s} " + ", ".join(parts), highlight=False)
+        console.print(f"  {joint:22s} " + ", ".join(parts), soft_wrap=True, highlight=False)
     console.print("held-out torque (last quarter): RMS error / noise floor:")
     for joint, check in fit.validation.items():
         console.print(

@@ -139,8 +139,9 @@ def test_every_determined_base_parameter_is_recovered_within_5_percent(
     run: ArmRun, fit: ArmFit
 ) -> None:
     """The true arm's base parameters (its inertials through the same projection)
-    against the least-squares ones; 32 of the 36 are determined to 5 % by this log (the
-    other four: products of inertia below 0.02 kg m^2, within their intervals)."""
+    against the least-squares ones; 30 of the 36 are determined to 5 % by this log
+    (measured: at most 2.1 % off; the other six are products of inertia below
+    0.03 kg m^2, off by 1.8-102 %, five of them inside their intervals)."""
     truth = fit.projection.matrix @ standard_parameters(run.true)
     fitted = np.array([v.value for v in fit.base_ls.values()])
     determined = _determined(fit)
