@@ -1,16 +1,75 @@
 """`gaintune identify --arm LOG --robot URDF`: whole-arm identification from a torque
-log of every joint (`ident.arm`)."""
+log of every joint, and `gaintune excite --arm --robot URDF`: its excitation
+(`ident.arm`)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from gaintune.console import console
+from gaintune.console import console, err_console
 from gaintune.sim.errors import InputError
 
 if TYPE_CHECKING:
+    import pinocchio as pin
+
     from gaintune.ident.arm import ArmFit
+
+
+SELF_COLLISION_WARNING = (
+    "warning: self-collision and the workspace are NOT checked; look at the plan in a "
+    "viewer (or run it slowly) before the robot follows it"
+)
+
+
+def _arm_model(robot: Path | None) -> tuple[bytes, pin.Model]:
+    """The URDF's bytes and its pinocchio model, refused unless every joint is a
+    single-coordinate one."""
+    from gaintune.sim.robot import read_urdf
+    from gaintune.sim.scenario import UrdfRobot
+    from gaintune.sim.urdf import model_from_urdf
+
+    if robot is None:
+        raise InputError("--arm: give the arm's URDF with --robot URDF")
+    urdf = read_urdf(UrdfRobot(urdf=str(robot)))
+    model = model_from_urdf(urdf, f"--robot {robot}")
+    if model.nq != model.nv or any(model.joints[j].nv != 1 for j in range(1, model.njoints)):
+        raise InputError(
+            f"--robot {robot}: whole-arm identification takes revolute and prismatic joints "
+            "only (a continuous joint has two coordinates in pinocchio)"
+        )
+    return urdf, model
+
+
+def excite_arm_command(
+    robot: Path | None,
+    out: Path,
+    duration_s: float,
+    excursion_rad: float,
+    iterations: int,
+    seed: int,
+) -> None:
+    """Optimise a whole-arm plan and write it as a CSV (t, <joint>.q, <joint>.v)."""
+    from gaintune.ident.arm.excitation import arm_plan, write_arm_plan
+
+    _, model = _arm_model(robot)
+    if not duration_s > 0.0:
+        raise InputError("--duration-s: must be positive")
+    plan = arm_plan(
+        model, duration_s, excursion_rad=excursion_rad, seed=seed, max_iterations=iterations
+    )
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_arm_plan(plan, str(out))
+    err_console.print(SELF_COLLISION_WARNING, highlight=False, soft_wrap=True)
+    console.print(
+        f"wrote {out}: {len(plan.joints)} joints, {plan.time_s.size} samples over "
+        f"{duration_s:g} s; condition number {plan.condition_number:.3g} (start "
+        f"{plan.initial_condition_number:.3g}; {plan.optimiser_message}); peak speed "
+        f"{plan.peak_velocity_share:.0%} and peak torque {plan.peak_torque_share:.0%} of "
+        "the URDF's limits (friction not included)",
+        soft_wrap=True,
+        highlight=False,
+    )
 
 
 def identify_arm_command(
@@ -27,19 +86,8 @@ def identify_arm_command(
     from gaintune.ident.arm.base import parameter_names
     from gaintune.ident.arm.output import write_outputs
     from gaintune.ident.arm.reading import read_arm_log
-    from gaintune.sim.robot import read_urdf
-    from gaintune.sim.scenario import UrdfRobot
-    from gaintune.sim.urdf import model_from_urdf
 
-    if robot is None:
-        raise InputError("--arm: give the arm's URDF with --robot URDF")
-    urdf = read_urdf(UrdfRobot(urdf=str(robot)))
-    model = model_from_urdf(urdf, f"--robot {robot}")
-    if model.nq != model.nv or any(model.joints[j].nv != 1 for j in range(1, model.njoints)):
-        raise InputError(
-            f"--robot {robot}: whole-arm identification takes revolute and prismatic joints "
-            "only (a continuous joint has two coordinates in pinocchio)"
-        )
+    urdf, model = _arm_model(robot)
     joints = tuple(model.names[1:])
     recorded = read_arm_log(log, joints, joint_states_topic, max_gap_periods)
     fit = identify_arm(model, recorded)

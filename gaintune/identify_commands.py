@@ -90,13 +90,16 @@ def _controller_gains(
 
 
 def excite(
-    scenario: Annotated[Path, typer.Argument(help="the joint's scenario YAML (mode: joint)")],
     out: Annotated[
         Path,
         typer.Option(
-            help="CSV to write: t_s, r_rad (absolute angle); with --format rosbag2 a bag folder"
+            help="CSV to write: t_s, r_rad (absolute angle); with --format rosbag2 a bag folder; "
+            "with --arm: t, <joint>.q, <joint>.v"
         ),
     ],
+    scenario: Annotated[
+        Path | None, typer.Argument(help="the joint's scenario YAML (mode: joint)")
+    ] = None,
     kind: Annotated[str, typer.Option(help="chirp, multisine or steps")] = "multisine",
     amplitude_rad: Annotated[float, typer.Option(help="largest excursion from home")] = 0.2,
     band_hz: Annotated[
@@ -115,16 +118,45 @@ def excite(
             "(ros2 bag play)",
         ),
     ] = "csv",
+    arm: Annotated[
+        bool,
+        typer.Option(
+            "--arm",
+            help="a whole-arm plan for --robot URDF: a Fourier series per joint optimised "
+            "for the identification's condition number (self-collision NOT checked)",
+        ),
+    ] = False,
+    robot: Annotated[Path | None, typer.Option(help="with --arm: the arm's URDF")] = None,
+    excursion_rad: Annotated[
+        float, typer.Option(min=0.01, help="with --arm: the largest excursion from home")
+    ] = 1.0,
+    iterations: Annotated[
+        int, typer.Option(min=1, max=1000, help="with --arm: the optimiser's iterations")
+    ] = 60,
 ) -> None:
     """Write an excitation plan for the robot's controller to follow while q is logged.
 
     The plan is simulated with the controller and gains: the amplitude is reduced until
     the simulated angle, speed and torque stay within 90 % of the joint's limits (the
-    URDF's, or the scenario's torque_limit_nm)."""
+    URDF's, or the scenario's torque_limit_nm).
+
+    With --arm --robot URDF: every joint at once, a finite Fourier series per joint
+    optimised for the whole-arm identification's condition number inside the URDF's
+    position, velocity and effort limits; self-collision is not checked."""
     from gaintune.ident.excitation import KINDS, Kind, make_plan
     from gaintune.sim.scenario import load_scenario
 
+    if arm:
+        from gaintune.arm_commands import excite_arm_command
+
+        with user_errors():
+            if scenario is not None:
+                raise InputError("--arm: the plan is for --robot URDF; give no scenario")
+            excite_arm_command(robot, out, duration_s, excursion_rad, iterations, seed)
+        return
     with user_errors():
+        if scenario is None:
+            raise InputError("excite: give the joint's scenario (or --arm --robot URDF)")
         if kind not in KINDS:
             raise InputError(f"--kind: {kind!r} is not one of {', '.join(KINDS)}")
         if plan_format not in PLAN_FORMATS:

@@ -5,6 +5,7 @@ inertials, friction, PD tracking of a multi-sine, sensor noise."""
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -238,3 +239,28 @@ def test_identify_arm_reads_a_bag_end_to_end(tmp_path: Path, run: ArmRun, fit: A
     consistent = [p["consistent"] for p in report["base_parameters"]]
     base = fit.projection.matrix @ standard_parameters(calibrated)
     np.testing.assert_allclose(base, consistent, rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.slow
+def test_excite_arm_writes_a_plan_inside_the_limits_and_warns(tmp_path: Path) -> None:
+    """Four SLSQP iterations already lower the condition number; the written plan (1 kHz)
+    stays inside the URDF's position and velocity limits."""
+    out = tmp_path / "plan.csv"
+    args = ["excite", "--arm", "--robot", str(UR5_URDF), "--out", str(out)]
+    result = CliRunner().invoke(app, [*args, "--duration-s", "10", "--iterations", "4"])
+    assert result.exit_code == 0, result.output
+    assert "self-collision and the workspace are NOT checked" in result.output
+    table = np.loadtxt(out, delimiter=",", skiprows=1)
+    model = _ur5()
+    q, v = table[:, 1::2], table[:, 2::2]
+    assert table.shape == (10_000, 13)
+    assert np.all(q >= model.lowerPositionLimit) and np.all(q <= model.upperPositionLimit)
+    assert np.all(np.abs(v) < model.velocityLimit)
+    assert np.all(np.ptp(q, axis=0) > 0.05)  # every joint moves
+    achieved, start = (float(x) for x in _numbers_after(result.output, "condition number"))
+    assert achieved < 0.5 * start
+
+
+def _numbers_after(text: str, label: str) -> list[str]:
+    line = text[text.index(label) :]
+    return re.findall(r"[0-9.]+(?:e[+-]?[0-9]+)?", line)[:2]

@@ -1,0 +1,169 @@
+"""A whole-arm excitation: a finite Fourier series per joint (Swevers, Ganseman, Tukel,
+De Schutter & Van Brussel 1997, "Optimal robot excitation and identification", eq. 10),
+
+    q_j(t) = q_j,home + sum over l = 1..L of (a_jl sin(l w t) - b_jl cos(l w t)) / (l w)
+             - (the same at t = 0),
+
+periodic in 1 / `base_hz`, starting at home, with q' and q'' in closed form. The
+coefficients minimise the condition number of the regression the identification solves
+(the base regressor and the friction columns over one period, columns scaled to unit
+norm, as `identify_arm`'s check) under the joint position limits (within the URDF's
+and `excursion_rad` of home), 90 % of the velocity limits and 90 % of the effort limits
+(the URDF's torque by pinocchio's rnea along the plan, friction not included), by
+scipy's SLSQP from a seeded random start. Self-collision and the workspace are NOT
+checked: the plan is the user's to check in a viewer before it runs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from scipy.optimize import minimize
+
+from gaintune.ident.arm.base import BaseProjection, base_projection
+from gaintune.ident.arm.regression import Motion, raw_columns
+from gaintune.sim.robot import urdf_home
+
+LIMIT_SHARE = 0.9  # of the velocity and effort limits
+GRID_SAMPLES = 60  # per period, where the condition number and the limits are evaluated
+
+
+@dataclass(frozen=True)
+class ArmPlan:
+    """The plan on `time_s`: position, velocity (N, n) and what was achieved."""
+
+    joints: tuple[str, ...]
+    time_s: np.ndarray
+    position_rad: np.ndarray
+    velocity_rad_s: np.ndarray
+    condition_number: float
+    initial_condition_number: float
+    peak_velocity_share: float  # of the velocity limits, the largest over joints
+    peak_torque_share: float  # of the effort limits
+    optimiser_message: str
+
+
+def fourier_motion(
+    coefficients: np.ndarray, home: np.ndarray, base_hz: float, t_s: np.ndarray
+) -> Motion:
+    """q, q', q'' (N, n) of the series; coefficients (n, 2, L): a then b."""
+    harmonics = coefficients.shape[2]
+    w = 2 * np.pi * base_hz * np.arange(1, harmonics + 1)  # (L,)
+    phase = np.outer(t_s, w)  # (N, L)
+    a, b = coefficients[:, 0, :], coefficients[:, 1, :]  # (n, L)
+    sin, cos = np.sin(phase), np.cos(phase)
+    q = (sin / w) @ a.T - (cos / w) @ b.T + (1.0 / w) @ b.T  # minus its value at t = 0
+    v = cos @ a.T + sin @ b.T
+    acc = -(sin * w) @ a.T + (cos * w) @ b.T
+    return Motion(home + q, v, acc, 0)
+
+
+def _shares(model: pin.Model, motion: Motion) -> tuple[np.ndarray, np.ndarray]:
+    """(|q'| / v_max, |tau| / tau_max) over the grid, (N, n) each."""
+    data = model.createData()
+    torque = np.array(
+        [
+            pin.rnea(model, data, q, v, a)
+            for q, v, a in zip(
+                motion.position_rad, motion.velocity_rad_s, motion.acceleration_rad_s2, strict=True
+            )
+        ]
+    )
+    return np.abs(motion.velocity_rad_s) / model.velocityLimit, np.abs(torque) / model.effortLimit
+
+
+def _condition(model: pin.Model, motion: Motion, projection: BaseProjection) -> float:
+    """The condition number of the unfiltered regression (columns scaled to unit norm)."""
+    x = raw_columns(model, projection, motion).reshape(-1, projection.rank + 3 * model.nv)
+    x = x / np.maximum(np.linalg.norm(x, axis=0), 1e-12)
+    return float(np.linalg.cond(x))
+
+
+def arm_plan(
+    model: pin.Model,
+    duration_s: float,
+    *,
+    base_hz: float = 0.1,
+    harmonics: int = 5,
+    excursion_rad: float = 1.0,
+    step_s: float = 1e-3,
+    seed: int = 0,
+    max_iterations: int = 60,
+) -> ArmPlan:
+    """The optimised plan, `duration_s` long (whole periods of 1 / base_hz or not)."""
+    n = model.nv
+    home = urdf_home(model)
+    lower = np.maximum(model.lowerPositionLimit, home - excursion_rad)
+    upper = np.minimum(model.upperPositionLimit, home + excursion_rad)
+    grid = np.arange(GRID_SAMPLES) / (GRID_SAMPLES * base_hz)
+    projection = base_projection(model)
+
+    def motion_of(x: np.ndarray, t: np.ndarray) -> Motion:
+        return fourier_motion(x.reshape(n, 2, harmonics), home, base_hz, t)
+
+    def cost(x: np.ndarray) -> float:
+        return np.log(_condition(model, motion_of(x, grid), projection))
+
+    def margins(x: np.ndarray) -> np.ndarray:
+        motion = motion_of(x, grid)
+        velocity, torque = _shares(model, motion)
+        q = motion.position_rad
+        return np.concatenate(
+            [
+                (q - lower).ravel(),
+                (upper - q).ravel(),
+                (LIMIT_SHARE - velocity).ravel(),
+                (LIMIT_SHARE - torque).ravel(),
+            ]
+        )
+
+    rng = np.random.default_rng(seed)
+    start = rng.normal(0.0, 1.0, n * 2 * harmonics)
+    # shrink the start until it is feasible: the optimiser then stays near feasible
+    while np.min(margins(start)) < 0.0:
+        start *= 0.7
+    initial = _condition(model, motion_of(start, grid), projection)
+    result = minimize(
+        cost,
+        start,
+        method="SLSQP",
+        constraints=[{"type": "ineq", "fun": margins}],
+        options={"maxiter": max_iterations},
+    )
+    feasible = np.min(margins(result.x)) >= -1e-9
+    best = result.x if feasible else start
+    message = (
+        str(result.message) if feasible else f"{result.message}, outside the limits: the start kept"
+    )
+    t = np.arange(round(duration_s / step_s)) * step_s
+    motion = motion_of(best, t)
+    velocity, torque = _shares(model, motion_of(best, grid))
+    return ArmPlan(
+        tuple(model.names[1:]),
+        t,
+        motion.position_rad,
+        motion.velocity_rad_s,
+        _condition(model, motion_of(best, grid), projection),
+        initial,
+        float(velocity.max()),
+        float(torque.max()),
+        message,
+    )
+
+
+def write_arm_plan(plan: ArmPlan, path: str) -> None:
+    """The plan as a CSV: t, then <joint>.q (rad) and <joint>.v (rad/s) per joint."""
+    header = ["t"] + [f"{j}.{kind}" for j in plan.joints for kind in ("q", "v")]
+    columns = [plan.time_s]
+    for j in range(len(plan.joints)):
+        columns += [plan.position_rad[:, j], plan.velocity_rad_s[:, j]]
+    np.savetxt(
+        path,
+        np.column_stack(columns),
+        delimiter=",",
+        header=",".join(header),
+        comments="",
+        fmt="%.10g",
+    )
