@@ -81,6 +81,47 @@ def _condition(model: pin.Model, motion: Motion, projection: BaseProjection) -> 
     return float(np.linalg.cond(x))
 
 
+@dataclass(frozen=True)
+class _Design:
+    """The optimisation: the series' coefficients x (n * 2 * L) to a motion, its cost
+    and its margins to the limits on the grid (all >= 0: feasible)."""
+
+    model: pin.Model
+    projection: BaseProjection
+    home: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    base_hz: float
+    harmonics: int
+
+    @property
+    def grid(self) -> np.ndarray:
+        return np.arange(GRID_SAMPLES) / (GRID_SAMPLES * self.base_hz)
+
+    def motion(self, x: np.ndarray, t_s: np.ndarray) -> Motion:
+        coefficients = x.reshape(self.model.nv, 2, self.harmonics)
+        return fourier_motion(coefficients, self.home, self.base_hz, t_s)
+
+    def condition(self, x: np.ndarray) -> float:
+        return _condition(self.model, self.motion(x, self.grid), self.projection)
+
+    def cost(self, x: np.ndarray) -> float:
+        return float(np.log(self.condition(x)))
+
+    def margins(self, x: np.ndarray) -> np.ndarray:
+        motion = self.motion(x, self.grid)
+        velocity, torque = _shares(self.model, motion)
+        q = motion.position_rad
+        return np.concatenate(
+            [
+                (q - self.lower).ravel(),
+                (self.upper - q).ravel(),
+                (LIMIT_SHARE - velocity).ravel(),
+                (LIMIT_SHARE - torque).ravel(),
+            ]
+        )
+
+
 def arm_plan(
     model: pin.Model,
     duration_s: float,
@@ -93,60 +134,40 @@ def arm_plan(
     max_iterations: int = 60,
 ) -> ArmPlan:
     """The optimised plan, `duration_s` long (whole periods of 1 / base_hz or not)."""
-    n = model.nv
     home = urdf_home(model)
-    lower = np.maximum(model.lowerPositionLimit, home - excursion_rad)
-    upper = np.minimum(model.upperPositionLimit, home + excursion_rad)
-    grid = np.arange(GRID_SAMPLES) / (GRID_SAMPLES * base_hz)
-    projection = base_projection(model)
-
-    def motion_of(x: np.ndarray, t: np.ndarray) -> Motion:
-        return fourier_motion(x.reshape(n, 2, harmonics), home, base_hz, t)
-
-    def cost(x: np.ndarray) -> float:
-        return np.log(_condition(model, motion_of(x, grid), projection))
-
-    def margins(x: np.ndarray) -> np.ndarray:
-        motion = motion_of(x, grid)
-        velocity, torque = _shares(model, motion)
-        q = motion.position_rad
-        return np.concatenate(
-            [
-                (q - lower).ravel(),
-                (upper - q).ravel(),
-                (LIMIT_SHARE - velocity).ravel(),
-                (LIMIT_SHARE - torque).ravel(),
-            ]
-        )
-
-    rng = np.random.default_rng(seed)
-    start = rng.normal(0.0, 1.0, n * 2 * harmonics)
-    # shrink the start until it is feasible: the optimiser then stays near feasible
-    while np.min(margins(start)) < 0.0:
+    design = _Design(
+        model,
+        base_projection(model),
+        home,
+        np.maximum(model.lowerPositionLimit, home - excursion_rad),
+        np.minimum(model.upperPositionLimit, home + excursion_rad),
+        base_hz,
+        harmonics,
+    )
+    start = np.random.default_rng(seed).normal(0.0, 1.0, model.nv * 2 * harmonics)
+    while np.min(design.margins(start)) < 0.0:  # a feasible start: SLSQP then stays near
         start *= 0.7
-    initial = _condition(model, motion_of(start, grid), projection)
     result = minimize(
-        cost,
+        design.cost,
         start,
         method="SLSQP",
-        constraints=[{"type": "ineq", "fun": margins}],
+        constraints=[{"type": "ineq", "fun": design.margins}],
         options={"maxiter": max_iterations},
     )
-    feasible = np.min(margins(result.x)) >= -1e-9
+    feasible = np.min(design.margins(result.x)) >= -1e-9
     best = result.x if feasible else start
     message = (
-        str(result.message) if feasible else f"{result.message}, outside the limits: the start kept"
+        str(result.message) if feasible else f"{result.message}; outside the limits, the start kept"
     )
-    t = np.arange(round(duration_s / step_s)) * step_s
-    motion = motion_of(best, t)
-    velocity, torque = _shares(model, motion_of(best, grid))
+    motion = design.motion(best, np.arange(round(duration_s / step_s)) * step_s)
+    velocity, torque = _shares(model, design.motion(best, design.grid))
     return ArmPlan(
         tuple(model.names[1:]),
-        t,
+        np.arange(round(duration_s / step_s)) * step_s,
         motion.position_rad,
         motion.velocity_rad_s,
-        _condition(model, motion_of(best, grid), projection),
-        initial,
+        design.condition(best),
+        design.condition(start),
         float(velocity.max()),
         float(torque.max()),
         message,

@@ -73,5 +73,4 @@ def checked_arm_log(
             f"{source}: no excitation: {', '.join(still)} moves by less than "
             f"{MIN_MOTION_RAD:g} rad; whole-arm identification needs every joint moving"
         )
-    uniform = (time_s[0] + np.arange(time_s.size) * step) - time_s[0]
-    return ArmLog(source, joints, uniform, position_rad, effort_nm)
+    return ArmLog(source, joints, np.arange(time_s.size) * step, position_rad, effort_nm)
