@@ -264,3 +264,15 @@ def test_excite_arm_writes_a_plan_inside_the_limits_and_warns(tmp_path: Path) ->
 def _numbers_after(text: str, label: str) -> list[str]:
     line = text[text.index(label) :]
     return re.findall(r"[0-9.]+(?:e[+-]?[0-9]+)?", line)[:2]
+
+
+def test_a_bag_without_one_of_the_urdf_s_joints_is_refused_in_one_line(tmp_path: Path) -> None:
+    log = _short_log()
+    renamed = ArmLog(
+        log.source, (*log.joints[:-1], "gripper_joint"), log.time_s, log.position_rad, log.effort_nm
+    )
+    bag = _write_joint_states(tmp_path / "bag", renamed)
+    result = CliRunner().invoke(app, ["identify", "--arm", str(bag), "--robot", str(UR5_URDF)])
+    assert result.exit_code == 2
+    assert "has no joint 'wrist_3_joint'" in result.output
+    assert result.output.strip().count("\n") == 0
