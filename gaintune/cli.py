@@ -18,6 +18,7 @@ import typer
 
 from gaintune import (
     batch_commands,
+    excite_commands,
     identify_commands,
     remote_commands,
     report_commands,
@@ -267,7 +268,7 @@ app.command()(service_commands.worker)
 app.command()(service_commands.prune)
 app.command()(remote_commands.submit)
 app.command()(robustness_commands.robustness)
-app.command()(identify_commands.excite)
+app.command()(excite_commands.excite)
 app.command()(identify_commands.identify)
 app.command()(remote_commands.jobs)
 app.command()(remote_commands.wait)

@@ -23,7 +23,6 @@ from gaintune.sim.errors import InputError
 from gaintune.sim.scenario import Scenario
 
 if TYPE_CHECKING:
-    from gaintune.ident.excitation import Plan
     from gaintune.ident.fit import FitResult, Method
     from gaintune.ident.initial_state import Start
     from gaintune.ident.log import RobotLog, TorqueLog
@@ -40,7 +39,6 @@ SetOption = Annotated[
     list[str] | None,
     typer.Option("--set", help="one of its gains: name=value (repeatable; over --gains)"),
 ]
-PLAN_FORMATS = ("csv", "rosbag2")  # how `excite` writes a plan
 
 # where a rosbag2 log's joint is (`ident.rosbag_log`); identify and metrics take them
 BagJointOption = Annotated[
@@ -72,7 +70,7 @@ MaxGapOption = Annotated[
 ]
 
 
-def _controller_gains(
+def controller_gains(
     controller: str, gains: Path | None, assignments: list[str] | None, scenario: Scenario
 ) -> tuple[str, dict[str, float]]:
     """The gains that run on the robot: the declared defaults, a file's, and --set."""
@@ -90,101 +88,17 @@ def _controller_gains(
     return spec.name, values
 
 
-def excite(
-    scenario: Annotated[Path, typer.Argument(help="the joint's scenario YAML (mode: joint)")],
-    out: Annotated[
-        Path,
-        typer.Option(
-            help="CSV to write: t_s, r_rad (absolute angle); with --format rosbag2 a bag folder"
-        ),
-    ],
-    kind: Annotated[str, typer.Option(help="chirp, multisine or steps")] = "multisine",
-    amplitude_rad: Annotated[float, typer.Option(help="largest excursion from home")] = 0.2,
-    band_hz: Annotated[
-        tuple[float, float], typer.Option(help="LOW HIGH: the band to excite (Hz)")
-    ] = (0.5, 5.0),
-    duration_s: Annotated[float, typer.Option(help="length of the plan")] = 8.0,
-    controller: ControllerOption = ROBOT_CONTROLLER,
-    gains: GainsOption = None,
-    set_: SetOption = None,
-    seed: Annotated[int, typer.Option(help="the random steps' seed")] = 0,
-    plan_format: Annotated[
-        str,
-        typer.Option(
-            "--format",
-            help="csv, or rosbag2: one JointTrajectory for the joint trajectory controller "
-            "(ros2 bag play)",
-        ),
-    ] = "csv",
-) -> None:
-    """Write an excitation plan for the robot's controller to follow while q is logged.
-
-    The plan is simulated with the controller and gains: the amplitude is reduced until
-    the simulated angle, speed and torque stay within 90 % of the joint's limits (the
-    URDF's, or the scenario's torque_limit_nm)."""
-    from gaintune.ident.excitation import KINDS, Kind, make_plan
-    from gaintune.sim.scenario import load_scenario
-
-    with user_errors():
-        if kind not in KINDS:
-            raise InputError(f"--kind: {kind!r} is not one of {', '.join(KINDS)}")
-        if plan_format not in PLAN_FORMATS:
-            raise InputError(f"--format: {plan_format!r} is not {' or '.join(PLAN_FORMATS)}")
-        base = load_scenario(scenario)
-        name, values = _controller_gains(controller, gains, set_, base)
-        plan = make_plan(
-            base,
-            cast("Kind", kind),
-            amplitude_rad,
-            band_hz,
-            duration_s,
-            name,
-            values,
-            seed,
-        )
-        _write_plan(plan, out, plan_format, base)
-    limits = plan.limits
-    if plan.amplitude_rad < plan.requested_amplitude_rad:
-        err_console.print(
-            f"amplitude reduced from {plan.requested_amplitude_rad:.4g} to "
-            f"{plan.amplitude_rad:.4g} rad to stay within the joint's limits"
-        )
-    console.print(
-        f"wrote {out}: {kind}, {plan.time_s.size} samples over {duration_s:g} s, "
-        f"{band_hz[0]:g}-{band_hz[1]:g} Hz, amplitude {plan.amplitude_rad:.4g} rad about "
-        f"home {plan.home_rad:.4g} rad\nsimulated with {name}: angle "
-        f"[{plan.peak_position_rad[0]:.4g}, {plan.peak_position_rad[1]:.4g}] rad (limits "
-        f"[{limits.lower_rad:.4g}, {limits.upper_rad:.4g}]), speed "
-        f"{plan.peak_velocity_rad_s:.3g} rad/s (limit {limits.velocity_rad_s:.3g}), torque "
-        f"{plan.peak_torque_nm:.3g} Nm (limit {limits.torque_nm:.3g})"
-    )
-
-
-def _write_plan(plan: Plan, out: Path, plan_format: str, base: Scenario) -> None:
-    """The plan as a CSV, or as a bag of one JointTrajectory of every joint of the
-    robot, the others held at home (`ident.rosbag_plan`)."""
-    from gaintune.ident.excitation import write_plan
-    from gaintune.ident.rosbag_plan import write_plan_bag
-    from gaintune.sim.robot import home_angle, joint_name, moving_joint_names
-
-    out.parent.mkdir(parents=True, exist_ok=True)
-    if plan_format == "csv":
-        write_plan(plan, str(out))
-        return
-    joints = moving_joint_names(base.robot, None)
-    home_rad = {n: home_angle(base.robot, base.home, n) for n in joints}
-    write_plan_bag(plan, out, joint_name(base.robot, base.joint), home_rad)
-
-
 def identify(
     log: Annotated[
-        Path,
+        Path | None,
         typer.Argument(
             help="CSV log: t (s), q (rad), and r (rad) or tau (Nm); or a rosbag2 folder, "
             ".db3 or .mcap file"
         ),
-    ],
-    scenario: Annotated[Path, typer.Option(help="the base scenario YAML of the joint")],
+    ] = None,
+    scenario: Annotated[
+        Path | None, typer.Option(help="the base scenario YAML of the joint")
+    ] = None,
     fit: Annotated[
         str,
         typer.Option(
@@ -194,7 +108,13 @@ def identify(
     controller: ControllerOption = ROBOT_CONTROLLER,
     gains: GainsOption = None,
     set_: SetOption = None,
-    out: Annotated[Path | None, typer.Option(help="calibrated scenario YAML to write")] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option(
+            help="calibrated scenario YAML to write (with --arm: a folder for "
+            "calibrated.urdf and arm_fit.json)"
+        ),
+    ] = None,
     plot: Annotated[Path | None, typer.Option(help="PNG: recorded vs simulated")] = None,
     method: Annotated[str, typer.Option(help="least_squares or cmaes")] = "least_squares",
     starts: Annotated[int, typer.Option(min=1, max=50, help="least-squares starts")] = 3,
@@ -220,6 +140,14 @@ def identify(
             "running robot"
         ),
     ] = "rest",
+    arm: Annotated[
+        Path | None,
+        typer.Option(
+            help="whole-arm identification: a torque log of every joint (CSV: t, "
+            "<joint>.q, <joint>.effort; or a rosbag2 recording of joint states)"
+        ),
+    ] = None,
+    robot: Annotated[Path | None, typer.Option(help="with --arm: the arm's URDF")] = None,
 ) -> None:
     """Fit the plant's parameters to a log of the robot.
 
@@ -232,20 +160,34 @@ def identify(
     from the trajectory controller's state, else the angle and the effort from the joint
     states, resampled onto the control period. Nothing is written when the log is
     unusable or the fit fails a check (exit code 2; a failed check is written anyway
-    with --force)."""
+    with --force).
+
+    With --arm LOG --robot URDF: the whole arm at once from a torque log of every joint
+    (base inertial parameters and each joint's friction, docs: identification); --out
+    names a folder for the calibrated URDF and the fit's report."""
     from gaintune.ident.fit import METHODS
     from gaintune.ident.initial_state import STARTS
     from gaintune.ident.log import read_log
     from gaintune.sim.robot import joint_name
     from gaintune.sim.scenario import load_scenario
 
+    if arm is not None:
+        from gaintune.arm_commands import identify_arm_command
+
+        with user_errors():
+            if log is not None or scenario is not None:
+                raise InputError("--arm LOG takes the log; give no LOG argument or --scenario")
+            identify_arm_command(arm, robot, out, joint_states_topic, max_gap_periods)
+        return
     with user_errors():
+        if log is None or scenario is None:
+            raise InputError("identify: give the LOG and --scenario (or --arm LOG --robot URDF)")
         if method not in METHODS:
             raise InputError(f"--method: {method!r} is not {' or '.join(METHODS)}")
         if start not in STARTS:
             raise InputError(f"--start: {start!r} is not {' or '.join(STARTS)}")
         base = load_scenario(scenario)
-        name, values = _controller_gains(controller, gains, set_, base)
+        name, values = controller_gains(controller, gains, set_, base)
         topics = BagTopics(
             joint or joint_name(base.robot, base.joint),
             controller_state_topic,
@@ -266,6 +208,7 @@ def identify(
             force=force,
             start=cast("Start", start),
         )
+    assert log is not None and scenario is not None  # refused above otherwise
     _show_fit(result, summary, log, scenario, out=out, plot=plot)
 
 
