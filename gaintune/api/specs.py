@@ -8,8 +8,9 @@ from typing import Any
 from gaintune.api.inline import check_expansion, check_inline
 from gaintune.api.robots import RobotStore, is_robot_id
 from gaintune.api.schemas import JobCreate
+from gaintune.sim.controllers import get_controller
 from gaintune.sim.errors import InputError
-from gaintune.sim.runner import check_scenario
+from gaintune.sim.runner import check_initial_state, check_scenario
 from gaintune.sim.scenario import load_yaml
 from gaintune.tuner.budget import FORMULA, job_cost
 from gaintune.tuner.optimizers import DEFAULT_OPTIMIZER, get_optimizer
@@ -71,6 +72,12 @@ def build_spec(request: JobCreate, studies_dir: Path, robots: RobotStore | None 
     )
     if request.options is not None and request.optimizer is None:
         spec = TuneSpec(**{**spec.__dict__, "options": request.options})
+    controller = get_controller(spec.controller)
+    for i, scenario in enumerate((*spec.scenarios, *spec.robustness_scenarios)):
+        try:  # a running start its controller cannot take, before the job is queued
+            check_initial_state(scenario, controller)
+        except InputError as e:
+            raise InputError(f"scenarios.{i}: {e}") from None
     return spec
 
 
