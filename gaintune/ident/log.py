@@ -80,15 +80,21 @@ def read_log(
     return _read_csv_log(path, step_s)
 
 
-def _read_csv_log(path: str | Path, step_s: float) -> RobotLog | TorqueLog:
-    source = str(path)
+def csv_rows(path: str | Path) -> list[list[str]]:
+    """The rows of a CSV log, comment lines (`#`) and empty ones left out; LogError
+    naming the file if it cannot be read as CSV."""
     try:
         with open(path, newline="") as f:
-            rows = [row for row in csv.reader(f) if row and not row[0].startswith("#")]
+            return [row for row in csv.reader(f) if row and not row[0].startswith("#")]
     except OSError as e:
-        raise LogError(f"{source}: cannot read: {e.strerror}") from None
+        raise LogError(f"{path}: cannot read: {e.strerror}") from None
     except (UnicodeDecodeError, csv.Error) as e:
-        raise LogError(f"{source}: not a CSV file: {e}") from None
+        raise LogError(f"{path}: not a CSV file: {e}") from None
+
+
+def _read_csv_log(path: str | Path, step_s: float) -> RobotLog | TorqueLog:
+    source = str(path)
+    rows = csv_rows(path)
     if not rows:
         raise LogError(f"{source}: empty")
     columns = _columns(rows[0], source)

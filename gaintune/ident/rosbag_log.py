@@ -110,8 +110,8 @@ def read_bag_recording(
     return series.time_s(), series.driver, series.position_rad
 
 
-def read_joint_series(path: str | Path, topics: BagTopics) -> JointSeries:
-    """The joint's samples on the topic `topics` chooses, sorted by header stamp."""
+def _decoded(path: str | Path, topics: BagTopics) -> tuple[Any, list[Any]]:
+    """(the connection `topics` chooses, its decoded messages in the bag's order)."""
     source = str(path)
     try:
         with Reader(Path(path)) as reader:
@@ -125,7 +125,13 @@ def read_joint_series(path: str | Path, topics: BagTopics) -> JointSeries:
         raise LogError(f"{source}: not a rosbag2 recording: {e}") from None
     except SerdeError as e:
         raise LogError(f"{source}: {connection.topic}: a message does not decode: {e}") from None
-    where = f"{source}: {connection.topic}"
+    return connection, rows
+
+
+def read_joint_series(path: str | Path, topics: BagTopics) -> JointSeries:
+    """The joint's samples on the topic `topics` chooses, sorted by header stamp."""
+    connection, rows = _decoded(path, topics)
+    where = f"{path}: {connection.topic}"
     if connection.msgtype == CONTROLLER_STATE:
         return _series(connection.topic, _controller_samples(rows, topics.joint, where), "r")
     return _series(connection.topic, _joint_state_samples(rows, topics.joint, where), "tau")
@@ -134,20 +140,7 @@ def read_joint_series(path: str | Path, topics: BagTopics) -> JointSeries:
 def joint_state_messages(path: str | Path, topic: str | None) -> tuple[str, list[Any]]:
     """(the topic, its decoded `sensor_msgs/JointState` messages) of the bag at `path`:
     `topic`, or the default joint states topic; for a whole arm's log."""
-    source = str(path)
-    try:
-        with Reader(Path(path)) as reader:
-            wanted = BagTopics(joint_states=topic or JOINT_STATES_TOPIC)
-            connection = _chosen_connection(reader, wanted, source)
-            store = typestore_for(connection, reader.ros_distro, source)
-            rows = [
-                store.deserialize_cdr(raw, connection.msgtype)
-                for _, _, raw in reader.messages(connections=[connection])
-            ]
-    except (ReaderError, FileNotFoundError, PermissionError) as e:
-        raise LogError(f"{source}: not a rosbag2 recording: {e}") from None
-    except SerdeError as e:
-        raise LogError(f"{source}: {connection.topic}: a message does not decode: {e}") from None
+    connection, rows = _decoded(path, BagTopics(joint_states=topic or JOINT_STATES_TOPIC))
     return connection.topic, rows
 
 

@@ -14,12 +14,12 @@ a gap wider than `max_gap_periods` periods is refused naming the topic and the t
 
 from __future__ import annotations
 
-import csv
 from pathlib import Path
 
 import numpy as np
 
 from gaintune.ident.arm.records import ArmLog, checked_arm_log
+from gaintune.ident.log import csv_rows
 from gaintune.ident.log_records import LogError
 from gaintune.ident.rosbag_log import (
     MAX_GAP_PERIODS,
@@ -45,13 +45,7 @@ def read_arm_log(
 
 def _read_csv(path: str | Path, joints: tuple[str, ...]) -> ArmLog:
     source = str(path)
-    try:
-        with open(path, newline="") as f:
-            rows = [row for row in csv.reader(f) if row and not row[0].startswith("#")]
-    except OSError as e:
-        raise LogError(f"{source}: cannot read: {e.strerror}") from None
-    except (UnicodeDecodeError, csv.Error) as e:
-        raise LogError(f"{source}: not a CSV file: {e}") from None
+    rows = csv_rows(path)
     if len(rows) < 2:
         raise LogError(f"{source}: no samples")
     header = [h.strip() for h in rows[0]]
