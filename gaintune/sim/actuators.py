@@ -13,6 +13,7 @@ plain average would leave as an error (`sim.physics.link_step` takes both).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
@@ -117,7 +118,12 @@ def actuator_step(act: Any, x1: Any, x2: Any, command: Any) -> tuple[Any, Any, A
 ACTUATORS = {"ideal": lambda step_s: ideal(), "two_mass": two_mass}
 
 
+@lru_cache(maxsize=64)
 def actuator(name: str, step_s: float) -> ActuatorCoefficients:
+    """The coefficients of one physics step of `step_s`, computed once per process for
+    each step length: the two-mass actuator's matrix exponential of its 9 kHz resonance
+    took 14 ms, most of an identification candidate's plant set-up (the caller must not
+    change the arrays)."""
     if name not in ACTUATORS:
         raise InputError(f"actuator: unknown actuator {name!r}; valid: {', '.join(ACTUATORS)}")
     return ACTUATORS[name](step_s)
