@@ -16,9 +16,9 @@ joint and arm mode both run.
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 
@@ -253,11 +253,20 @@ def build_joint_plant(sc: Scenario) -> JointPlant:
     )
 
 
-@lru_cache(maxsize=64)
-def _joint_plant_from_json(scenario_json: str) -> JointPlant:
-    return build_joint_plant(Scenario.model_validate_json(scenario_json))
+_JOINT_PLANTS: OrderedDict[str, JointPlant] = OrderedDict()
+JOINT_PLANTS_KEPT = 64  # the most recently used, per process
 
 
 def joint_plant_of(scenario: Scenario) -> JointPlant:
-    """The joint plant of a scenario, cached per process by the scenario's content."""
-    return _joint_plant_from_json(scenario.model_dump_json())
+    """The joint plant of a scenario, cached per process by the scenario's content (its
+    JSON), built from the scenario itself: an identification's every candidate is a new
+    scenario, and parsing its JSON back cost as much as writing it."""
+    key = scenario.model_dump_json()
+    plant = _JOINT_PLANTS.get(key)
+    if plant is None:
+        plant = _JOINT_PLANTS[key] = build_joint_plant(scenario)
+        while len(_JOINT_PLANTS) > JOINT_PLANTS_KEPT:
+            _JOINT_PLANTS.popitem(last=False)
+    else:
+        _JOINT_PLANTS.move_to_end(key)
+    return plant
