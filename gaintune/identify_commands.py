@@ -112,7 +112,7 @@ def identify(
         Path | None,
         typer.Option(
             help="calibrated scenario YAML to write (with --arm: a folder for "
-            "calibrated.urdf and arm_fit.json)"
+            "calibrated.urdf, calibrated_arm.yaml and arm_fit.json)"
         ),
     ] = None,
     plot: Annotated[Path | None, typer.Option(help="PNG: recorded vs simulated")] = None,

@@ -2,7 +2,13 @@
 whole-arm identification tests: perturbed inertials, joint friction, a PD tracking a
 multi-sine with the nominal model's gravity compensation, integrated by RK4 on pinocchio's
 ABA (4 sub-steps per 1 ms control period, the torque held over the period), and the
-logged angle and effort with sensor noise."""
+logged angle and effort with sensor noise.
+
+The friction is exact Coulomb, f_c sgn(q') with its jump at q' = 0, plus viscous and an
+offset: not the identification's model of it smoothed or otherwise. Stiction is what the
+fixed-step integrator makes of the jump: a joint whose torque at a reversal is below f_c
+chatters about q' = 0 from one sub-step to the next (measured: |q'| below 0.003 rad/s
+there), held within one sub-step's velocity change of rest."""
 
 from __future__ import annotations
 
@@ -16,7 +22,6 @@ from gaintune.ident.arm.base import standard_parameters
 from gaintune.ident.arm.consistency import log_cholesky_of
 from gaintune.ident.arm.identify import calibrated_model
 from gaintune.ident.arm.records import ArmLog
-from gaintune.ident.arm.regression import COULOMB_WIDTH_RAD_S
 from gaintune.sim.urdf import model_from_urdf
 
 UR5_URDF = (
@@ -34,7 +39,6 @@ KP = np.array([600.0, 600.0, 400.0, 100.0, 100.0, 60.0])
 KD = np.array([60.0, 60.0, 40.0, 10.0, 10.0, 6.0])
 TORQUE_NOISE_NM = 0.1
 POSITION_NOISE_RAD = 5e-6
-EXACT_COULOMB = False  # True: a jump at q' = 0, which the identification does not model
 
 
 @dataclass(frozen=True)
@@ -83,8 +87,7 @@ def _acceleration(
     friction: np.ndarray,
 ) -> np.ndarray:
     f = friction.reshape(-1, 3)
-    coulomb = np.sign(v) if EXACT_COULOMB else np.tanh(v / COULOMB_WIDTH_RAD_S)
-    resisting = f[:, 0] * coulomb + f[:, 1] * v + f[:, 2]
+    resisting = f[:, 0] * np.sign(v) + f[:, 1] * v + f[:, 2]
     return np.array(pin.aba(model, data, q, v, tau - resisting))
 
 

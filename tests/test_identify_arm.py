@@ -21,9 +21,12 @@ from gaintune.ident.arm.consistency import log_cholesky_of, standard_of
 from gaintune.ident.arm.output import calibrated_urdf
 from gaintune.ident.arm.reading import read_arm_log
 from gaintune.ident.arm.records import ArmLog
+from gaintune.ident.arm.regression import SLIDING_RAD_S, sliding, stacked_regression
 from gaintune.ident.log_records import LogError
 from gaintune.ident.ros_types import JOINT_STATE, distro_typestore
 from gaintune.ident.rosbag_log import JOINT_STATES_TOPIC
+from gaintune.sim.robot import joint_drive
+from gaintune.sim.scenario import UrdfRobot, load_scenario
 from gaintune.sim.urdf import model_from_urdf
 from tests.arm_sim import (
     COULOMB_NM,
@@ -74,12 +77,20 @@ def test_log_cholesky_parameters_round_trip_to_the_body() -> None:
     np.testing.assert_allclose(jacobian[:, 7], numeric, atol=1e-6)
 
 
-def test_the_calibrated_urdf_holds_the_calibrated_bodies() -> None:
+def test_the_calibrated_urdf_holds_the_calibrated_bodies_and_friction() -> None:
+    """Inertials and each joint's <dynamics friction damping> read back by pinocchio; a
+    negative fitted Coulomb is written as 0."""
     model = perturbed(_ur5(), seed=9)
-    written = calibrated_urdf(UR5_URDF.read_bytes(), model)
+    names = list(model.names[1:])
+    friction = {name: (0.5 + j, 0.1 * j) for j, name in enumerate(names)}
+    friction[names[2]] = (-0.2, 1.0)
+    written = calibrated_urdf(UR5_URDF.read_bytes(), model, friction=friction)
     assert b"<!DOCTYPE" not in written
     back = model_from_urdf(written, "calibrated")
     np.testing.assert_allclose(standard_parameters(back), standard_parameters(model), atol=1e-8)
+    expected = [max(friction[name][0], 0.0) for name in names]
+    np.testing.assert_allclose(back.friction, expected, rtol=1e-15)
+    np.testing.assert_allclose(back.damping, [friction[name][1] for name in names], rtol=1e-15)
 
 
 def _write_csv(path: Path, log: ArmLog, drop: str | None = None) -> Path:
@@ -140,17 +151,21 @@ def test_every_determined_base_parameter_is_recovered_within_5_percent(
     run: ArmRun, fit: ArmFit
 ) -> None:
     """The true arm's base parameters (its inertials through the same projection)
-    against the least-squares ones; 30 of the 36 are determined to 5 % by this log
-    (measured: at most 2.1 % off; the other six are products of inertia below
-    0.03 kg m^2, off by 1.8-102 %, five of them inside their intervals)."""
+    against the least-squares ones, on a plant with exact Coulomb friction. This log
+    determines 29 of the 36 to 5 % (95 % interval within 5 % of the value); measured: those
+    29 at most 1.9 % off, 33 of the 36 within 5 %, and the three that are not (products
+    of inertia of wrist_1 and wrist_3, 5.7-139 % off) undetermined and inside their
+    intervals."""
     truth = fit.projection.matrix @ standard_parameters(run.true)
     fitted = np.array([v.value for v in fit.base_ls.values()])
     determined = _determined(fit)
-    assert len(determined) >= 30
+    assert len(determined) >= 29
     error = np.abs(fitted - truth) / np.abs(truth)
-    assert error[determined].max() < 0.05, dict(
-        zip(fit.projection.names, error.round(4), strict=True)
-    )
+    report = dict(zip(fit.projection.names, error.round(4), strict=True))
+    assert error[determined].max() < 0.05, report
+    assert np.sum(error < 0.05) >= 33, report
+    for i, (v, t) in enumerate(zip(fit.base_ls.values(), truth, strict=True)):
+        assert error[i] < 0.05 or v.ci95_low <= t <= v.ci95_high, fit.projection.names[i]
     consistent = np.abs(fit.base_consistent - truth) / np.abs(truth)
     assert consistent[determined].max() < 0.05
 
@@ -166,8 +181,9 @@ def test_the_intervals_cover_the_true_base_parameters(run: ArmRun, fit: ArmFit) 
 
 @pytest.mark.slow
 def test_friction_is_recovered(fit: ArmFit) -> None:
-    """Coulomb and viscous within 5 %; the offset (a bias, often near zero) within
-    0.05 Nm, half the torque noise."""
+    """Coulomb and viscous within 5 % (measured: 0.3 %) of the plant's exact Coulomb
+    friction; the offset (a bias, often near zero) within 0.05 Nm, half the torque noise
+    (measured: 0.018 Nm)."""
     for j, values in enumerate(fit.friction.values()):
         assert values["coulomb"].value == pytest.approx(COULOMB_NM[j], rel=0.05)
         assert values["viscous"].value == pytest.approx(VISCOUS_NM_S[j], rel=0.05)
@@ -189,15 +205,49 @@ def test_the_fitted_bodies_are_physical(fit: ArmFit) -> None:
 
 @pytest.mark.slow
 def test_the_held_out_torque_is_predicted_near_the_noise_floor(fit: ArmFit) -> None:
-    """The last quarter's RMS prediction error against the simulated torque noise: the
-    target is 1.2x; measured 1.03-1.26x, shoulder_lift_joint above the target (its
-    3.5 Nm Coulomb friction's reversals, which the 25 Hz states a prediction runs on
-    smooth; the true parameters themselves give 1.23x there)."""
+    """The last quarter's RMS prediction error, on the samples where the joint slides,
+    against the simulated torque noise: at most 1.2x (the issue's target) on every joint;
+    measured 1.00-1.19x, elbow_joint the highest (the true parameters give it 1.19x as
+    well: the torque's content near the 25 Hz the prediction's states are low-passed to,
+    which the friction's jumps excite)."""
     ratios = {j: v.rms_error_nm / TORQUE_NOISE_NM for j, v in fit.validation.items()}
-    assert max(ratios.values()) <= 1.3, ratios
-    assert sorted(ratios.values())[-2] <= 1.2, ratios
-    for v in fit.validation.values():  # the estimated floor is the simulated noise
-        assert v.noise_floor_nm == pytest.approx(TORQUE_NOISE_NM, rel=0.1)
+    assert max(ratios.values()) <= 1.2, ratios
+    # the estimated floor is the simulated noise, to 20 %: elbow_joint's is 16 % above
+    # (0.116 Nm; the torque above 25 Hz holds that content too), the others within 4 %
+    for v in fit.validation.values():
+        assert v.noise_floor_nm == pytest.approx(TORQUE_NOISE_NM, rel=0.2)
+
+
+def test_a_reversal_is_left_out_over_the_guard() -> None:
+    """`sliding`: a joint's samples within the guard of one below SLIDING_RAD_S are out;
+    the other joint, always fast, keeps every sample."""
+    t = np.arange(1000) * 1e-3
+    velocity = np.column_stack([t - 0.5, np.full_like(t, 1.0)])  # 1 rad/s^2 through 0
+    kept = sliding(velocity, 1e-3, 0.01)
+    slow = np.abs(t - 0.5) <= SLIDING_RAD_S
+    out = np.flatnonzero(~kept[:, 0])
+    assert out[0] == np.flatnonzero(slow)[0] - 10 and out[-1] == np.flatnonzero(slow)[-1] + 10
+    assert np.all(kept[~np.isin(np.arange(t.size), out), 0])
+    assert np.all(kept[:, 1])
+
+
+def test_a_stuck_joint_s_rows_do_not_enter_the_fit() -> None:
+    """Rows zeroed before the filter where a joint is slow: the regression of a log whose
+    second joint's torque is garbage while it sits still is the same wherever that
+    garbage is large or zero, away from its slow stretch (0 = 0 there exactly)."""
+    model = _ur5()
+    projection = base_projection(model)
+    log = _short_log()
+    q = log.position_rad.copy()
+    q[400:600, 1] = q[400, 1]  # joint 2 at rest for 0.2 s
+    effort = log.effort_nm.copy()
+    quiet = ArmLog("a", log.joints, log.time_s, q, effort)
+    effort_loud = effort.copy()
+    effort_loud[420:580, 1] += 50.0  # whatever holds it
+    loud = ArmLog("b", log.joints, log.time_s, q, effort_loud)
+    a, b = stacked_regression(model, projection, quiet), stacked_regression(model, projection, loud)
+    assert not np.all(a.used.reshape(a.samples, -1)[:, 1])  # the still stretch is out
+    np.testing.assert_allclose(a.torque_nm, b.torque_nm, atol=1e-9)
 
 
 def _write_joint_states(path: Path, log: ArmLog) -> Path:
@@ -239,6 +289,16 @@ def test_identify_arm_reads_a_bag_end_to_end(tmp_path: Path, run: ArmRun, fit: A
     consistent = [p["consistent"] for p in report["base_parameters"]]
     base = fit.projection.matrix @ standard_parameters(calibrated)
     np.testing.assert_allclose(base, consistent, rtol=1e-9, atol=1e-12)
+    # the scenario beside it: arm mode on that URDF, each joint's friction the fitted one
+    scenario = load_scenario(out / "calibrated_arm.yaml")
+    assert scenario.mode == "arm" and scenario.joints is None
+    assert isinstance(scenario.robot, UrdfRobot)
+    assert Path(scenario.robot.urdf) == (out / "calibrated.urdf").resolve()
+    for j, joint in enumerate(fit.joints):
+        coulomb, viscous, _ = joint_drive(scenario.robot, j, None, None, None)
+        assert coulomb == pytest.approx(report["friction"][joint]["coulomb"]["value"], rel=1e-12)
+        assert viscous == pytest.approx(report["friction"][joint]["viscous"]["value"], rel=1e-12)
+        assert coulomb == pytest.approx(COULOMB_NM[j], rel=0.05)
 
 
 @pytest.mark.slow

@@ -28,6 +28,7 @@ from gaintune.sim.robot import urdf_home
 
 LIMIT_SHARE = 0.9  # of the velocity and effort limits
 GRID_SAMPLES = 60  # per period, where the condition number and the limits are evaluated
+SIGN_WIDTH_RAD_S = 0.1  # the design's smooth sign of q' (the fit uses the exact one)
 
 
 @dataclass(frozen=True)
@@ -74,9 +75,17 @@ def _shares(model: pin.Model, motion: Motion) -> tuple[np.ndarray, np.ndarray]:
     return np.abs(motion.velocity_rad_s) / model.velocityLimit, np.abs(torque) / model.effortLimit
 
 
+def _smooth_sign(velocity_rad_s: np.ndarray) -> np.ndarray:
+    """tanh(q' / SIGN_WIDTH_RAD_S): the design's Coulomb column, smooth in the
+    coefficients (the exact sign's condition number is piecewise constant in them, and
+    SLSQP's finite-difference gradient of it is zero or a jump)."""
+    return np.tanh(velocity_rad_s / SIGN_WIDTH_RAD_S)
+
+
 def _condition(model: pin.Model, motion: Motion, projection: BaseProjection) -> float:
     """The condition number of the unfiltered regression (columns scaled to unit norm)."""
-    x = raw_columns(model, projection, motion).reshape(-1, projection.rank + 3 * model.nv)
+    columns = raw_columns(model, projection, motion, _smooth_sign)
+    x = columns.reshape(-1, projection.rank + 3 * model.nv)
     x = x / np.maximum(np.linalg.norm(x, axis=0), 1e-12)
     return float(np.linalg.cond(x))
 

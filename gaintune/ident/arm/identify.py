@@ -23,15 +23,15 @@ from gaintune.ident.arm.records import ArmLog
 from gaintune.ident.arm.regression import (
     FRICTION_PARAMETERS,
     PREDICTION_CUTOFF_HZ,
+    PREDICTION_GUARD_S,
     Regression,
     prediction_filter,
+    sliding,
     smooth_motion,
-    smooth_sign,
     solve,
     stacked_regression,
 )
 from gaintune.ident.gate import FitError
-from gaintune.ident.regression import AT_REST_RAD_S
 from gaintune.ident.uncertainty import Z95, hac_covariance_of_scores
 from gaintune.sim.calibration import FittedValue
 
@@ -115,10 +115,10 @@ def min_mass_eigenvalue(model: pin.Model, position_rad: np.ndarray) -> float:
 
 
 def friction_torque(friction: np.ndarray, velocity_rad_s: np.ndarray) -> np.ndarray:
-    """(N, n) f_c sgn(q') + f_v q' + o per joint (sgn smooth, `smooth_sign`); friction
-    (3 n) per joint in order."""
+    """(N, n) f_c sgn(q') + f_v q' + o per joint (the exact sign); friction (3 n) per
+    joint in order."""
     f = friction.reshape(-1, 3)
-    return f[:, 0] * smooth_sign(velocity_rad_s) + f[:, 1] * velocity_rad_s + f[:, 2]
+    return f[:, 0] * np.sign(velocity_rad_s) + f[:, 1] * velocity_rad_s + f[:, 2]
 
 
 def validate(model: pin.Model, friction: np.ndarray, log: ArmLog) -> dict[str, JointValidation]:
@@ -141,7 +141,7 @@ def validate(model: pin.Model, friction: np.ndarray, log: ArmLog) -> dict[str, J
     at_half = 0.5 * (predicted[:-1] + predicted[1:])
     inner = slice(motion.edge, log.samples - 1 - motion.edge)
     error = (log.effort_nm[:-1] - at_half)[inner]
-    moving = (np.abs(motion.velocity_rad_s) > AT_REST_RAD_S)[:-1][inner]
+    moving = sliding(motion.velocity_rad_s, log.step_s, PREDICTION_GUARD_S)[:-1][inner]
     effort = log.effort_nm
     high = (effort - prediction_filter(log.step_s)(effort.T).T)[:-1][inner]
     band = 1.0 - 2.0 * PREDICTION_CUTOFF_HZ * log.step_s

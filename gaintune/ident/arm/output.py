@@ -1,10 +1,17 @@
-"""What a whole-arm fit writes: the calibrated URDF and the fit's report.
+"""What a whole-arm fit writes: the calibrated URDF, an arm-mode scenario on it and the
+fit's report.
 
 The URDF is the user's file with the inertials of the moving links replaced by the
 consistent bodies (read with defusedxml, no DTD or entities; written with ElementTree,
 so comments are not kept). pinocchio merges links attached by fixed joints into the
 moving body they hang from, and identifies the merged body: its inertial goes to the link
 the moving joint carries, and the fixed-attached links lose theirs (their mass is in it).
+Each moving joint's `<dynamics>` gets the fitted friction, `friction` the Coulomb (Nm)
+and `damping` the viscous (Nm s/rad), which is where a scenario on a URDF takes its
+joints' friction from when it sets none (`sim.robot.default_friction`): the scenario
+written beside it (`SCENARIO_NAME`, mode arm, all joints) therefore simulates each joint
+with its own fitted friction. A negative fitted value (no physical joint has one) is
+written as 0; the offset has no place in a URDF or a scenario and stays in the report.
 """
 
 from __future__ import annotations
@@ -20,6 +27,7 @@ from gaintune.ident.arm.identify import ArmFit
 from gaintune.sim.urdf import parsed_urdf
 
 URDF_NAME = "calibrated.urdf"
+SCENARIO_NAME = "calibrated_arm.yaml"
 REPORT_NAME = "arm_fit.json"
 
 
@@ -59,8 +67,23 @@ def _set_inertial(link: Element, inertia: pin.Inertia) -> None:
     SubElement(inertial, "inertia", {k: f"{v:.17g}" for k, v in values.items()})
 
 
-def calibrated_urdf(data: bytes, model: pin.Model, source: str = "urdf") -> bytes:
-    """The URDF with each moving link's inertial from `model` (the calibrated arm)."""
+def _set_friction(joint: Element, coulomb_nm: float, viscous_nm_s: float) -> None:
+    """The joint's <dynamics friction damping>, other attributes of it kept."""
+    dynamics = joint.find("dynamics")
+    if dynamics is None:
+        dynamics = SubElement(joint, "dynamics")
+    dynamics.set("friction", f"{max(coulomb_nm, 0.0):.17g}")
+    dynamics.set("damping", f"{max(viscous_nm_s, 0.0):.17g}")
+
+
+def calibrated_urdf(
+    data: bytes,
+    model: pin.Model,
+    source: str = "urdf",
+    friction: dict[str, tuple[float, float]] | None = None,
+) -> bytes:
+    """The URDF with each moving link's inertial from `model` (the calibrated arm) and,
+    given, each joint's (coulomb Nm, viscous Nm s/rad) friction in its <dynamics>."""
     root = parsed_urdf(data, source)
     links = {str(link.get("name")): link for link in root.findall("link")}
     joints = {str(joint.get("name")): joint for joint in root.findall("joint")}
@@ -72,6 +95,8 @@ def calibrated_urdf(data: bytes, model: pin.Model, source: str = "urdf") -> byte
         for fixed in _fixed_descendants(root, name):
             for old in links[fixed].findall("inertial"):
                 links[fixed].remove(old)
+    for name, (coulomb, viscous) in (friction or {}).items():
+        _set_friction(joints[name], coulomb, viscous)
     return b'<?xml version="1.0"?>\n' + tostring(root, encoding="utf-8", xml_declaration=False)
 
 
@@ -124,14 +149,46 @@ def fit_report(fit: ArmFit, standard_names: list[str]) -> dict[str, Any]:
     }
 
 
+def fitted_friction(fit: ArmFit) -> dict[str, tuple[float, float]]:
+    """joint -> (coulomb Nm, viscous Nm s/rad) of the consistent fit."""
+    return {
+        joint: (values["coulomb"].value, values["viscous"].value)
+        for joint, values in fit.friction.items()
+    }
+
+
+def arm_scenario(fit: ArmFit) -> dict[str, Any]:
+    """An arm-mode scenario on the calibrated URDF beside it: every joint moves, its
+    friction the URDF's (the fitted one), the other fields the defaults."""
+    return {
+        "name": "calibrated_arm",
+        "robot": {"urdf": URDF_NAME},
+        "mode": "arm",
+        "joint": fit.joints[0],
+    }
+
+
+SCENARIO_HEADER = """\
+# gaintune identify --arm: an arm-mode scenario on calibrated.urdf (beside this file),
+# whose inertials and joint <dynamics friction damping> are the fitted ones; friction
+# is not set here, so each joint takes its own from the URDF. Add a reference (or
+# references per joint), gains and the rest as for any scenario.
+"""
+
+
 def write_outputs(
     fit: ArmFit, urdf: bytes, standard_names: list[str], out_dir: Path, source: str
 ) -> list[Path]:
-    """calibrated.urdf and arm_fit.json in `out_dir`; the paths written."""
+    """calibrated.urdf, calibrated_arm.yaml and arm_fit.json in `out_dir`; the paths
+    written."""
     import json
+
+    import yaml
 
     out_dir.mkdir(parents=True, exist_ok=True)
     urdf_path, report_path = out_dir / URDF_NAME, out_dir / REPORT_NAME
-    urdf_path.write_bytes(calibrated_urdf(urdf, fit.model, source))
+    scenario_path = out_dir / SCENARIO_NAME
+    urdf_path.write_bytes(calibrated_urdf(urdf, fit.model, source, fitted_friction(fit)))
+    scenario_path.write_text(SCENARIO_HEADER + yaml.safe_dump(arm_scenario(fit), sort_keys=False))
     report_path.write_text(json.dumps(fit_report(fit, standard_names), indent=2) + "\n")
-    return [urdf_path, report_path]
+    return [urdf_path, scenario_path, report_path]

@@ -1,37 +1,45 @@
 """The whole-arm regression: the log's motion, the stacked base regressor with each
 joint's friction, and its least-squares solution.
 
-Per joint j, while it moves,
+Per joint j, while it slides (|q'_j| above `SLIDING_RAD_S`),
 
     tau_j = Y_b,j(q, q', q'') beta + f_c,j sgn(q'_j) + f_v,j q'_j + o_j
 
-with beta the base parameters (`base`), f_c the Coulomb friction, smooth:
-sgn(q') is tanh(q' / `COULOMB_WIDTH_RAD_S`) (a real joint's friction passes through zero
-over a presliding range instead of jumping, and a jump's acceleration step cannot be seen
-in a filtered q''), f_v the viscous friction and o a constant offset
-(a torque sensor's bias, an unmodelled spring's mean). The derivatives are the joint
-path's (`ident.regression`): each angle smoothed by a zero-phase Savitzky-Golay filter
-over `DERIVATIVE_WINDOW_S`, then central first and second differences, the torque the
-mean held over the two periods about each sample (`held_torque`). Every regressor column
-and the torque then pass through the same zero-phase low-pass (`both_sides_filter`), which
-keeps the equation (it is linear in the parameters) and cuts the acceleration's noise.
-A joint's rows where it is nearly at rest are zeroed (its friction is there whatever
-holds it), as the joint path leaves those samples out.
+with beta the base parameters (`base`), f_c the Coulomb friction with the exact sign of
+q', f_v the viscous friction and o a constant offset (a torque sensor's bias, an
+unmodelled spring's mean). The derivatives are the joint path's (`ident.regression`):
+each angle smoothed by a zero-phase Savitzky-Golay filter over `DERIVATIVE_WINDOW_S`, then
+central first and second differences, the torque the mean held over the two periods about
+each sample (`held_torque`). Every regressor column and the torque then pass through the
+same zero-phase low-pass (`both_sides_filter`), which keeps the equation (it is linear in
+the parameters) and cuts the acceleration's noise.
+
+Where a joint is slow the equation does not hold: the sign is ill-defined, a joint that
+sticks has whatever friction holds it, and the friction's jump at a reversal is a step in
+q'' that the smoothed q'' spreads over the derivative's window. So each joint's row is
+zeroed, on both sides, at every sample within `SLIDING_GUARD_S` of one where its |q'| is
+below `SLIDING_RAD_S` (`sliding`), before the low-pass: 0 = 0 holds there exactly, so the
+filtered equation still holds on every row, and no filtered row carries a reversal's
+error spread over the filter's 0.2 s response. A smooth sign (tanh of q' over a chosen
+width) in its place is a model of friction no joint is known to follow: on an arm with
+exact Coulomb friction it biased Coulomb by 6-9 % and the held-out torque to 1.3-4.9x the
+noise (docs/identification.md).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import pinocchio as pin
+from scipy.ndimage import minimum_filter1d
 from scipy.signal import butter, savgol_filter, sosfiltfilt
 
 from gaintune.ident.arm.base import BaseProjection, regressor
 from gaintune.ident.arm.records import ArmLog
 from gaintune.ident.regression import (
-    AT_REST_RAD_S,
     BOTH_SIDES_CUTOFF_HZ,
     DERIVATIVE_WINDOW_S,
     both_sides_filter,
@@ -42,7 +50,18 @@ FRICTION_PARAMETERS = {"coulomb": "Nm", "viscous": "Nm s/rad", "offset": "Nm"}
 # the low-pass's transient at each end of a log (about three of its time constants at
 # BOTH_SIDES_CUTOFF_HZ) is left out of the fit and of the validation
 EDGE_S = 0.3
-COULOMB_WIDTH_RAD_S = 0.1  # the smooth sign's width: tanh(1) of f_c at this speed
+# a joint's rows count (fit and validation) where |q'| is above this at every sample
+# within the guard: five times the joint fit's rest threshold (AT_REST_RAD_S), so a
+# reversal at a few rad/s^2 is left out over about the derivative's 20 ms window; a
+# stuck joint's speed (the tests' plant: a chatter below 0.01 rad/s) is well under it.
+# Measured on the tests' UR5: 0.01, 0.05 and 0.1 rad/s give the same figures to 1 %.
+SLIDING_RAD_S = 0.05
+# the fit's guard: half of DERIVATIVE_WINDOW_S, the reach of the smoothed q'' (a reversal
+# within it is in the sample's q'')
+SLIDING_GUARD_S = 0.5 * DERIVATIVE_WINDOW_S
+# the validation's guard: the prediction filter's (PREDICTION_CUTOFF_HZ) reach, 90 % of
+# its impulse response's absolute area within 30 ms
+PREDICTION_GUARD_S = 0.03
 # after the low-pass, every `decimation`-th sample is kept for the fit, the rate kept at
 # least this many times the cutoff (10 Hz: 80 Hz, every 12th sample of a 1 kHz log): the
 # filter is the anti-aliasing filter, and the Newey-West window shrinks with the rows
@@ -108,9 +127,15 @@ def smooth_motion(log: ArmLog) -> Motion:
     return Motion(q, 0.5 * (v_next + v_before), (v_next - v_before) / h, _edge(h))
 
 
-def raw_columns(model: pin.Model, projection: BaseProjection, motion: Motion) -> np.ndarray:
+def raw_columns(
+    model: pin.Model,
+    projection: BaseProjection,
+    motion: Motion,
+    coulomb_sign: Callable[[np.ndarray], np.ndarray] = np.sign,
+) -> np.ndarray:
     """The unfiltered columns (N, n, r + 3 n): Y B^+ on the base set, then each joint's
-    sgn(q'), q' and 1 in its own row."""
+    sgn(q') (exact, 0 at q' = 0; `coulomb_sign` in its place for a design's smooth
+    cost), q' and 1 in its own row."""
     data = model.createData()
     samples, n = motion.position_rad.shape
     r = projection.rank
@@ -125,26 +150,31 @@ def raw_columns(model: pin.Model, projection: BaseProjection, motion: Motion) ->
         )
         out[k, :, :r] = y[:, projection.independent]
     joint = np.arange(n)
-    out[:, joint, r + 3 * joint] = smooth_sign(motion.velocity_rad_s)
+    out[:, joint, r + 3 * joint] = coulomb_sign(motion.velocity_rad_s)
     out[:, joint, r + 3 * joint + 1] = motion.velocity_rad_s
     out[:, joint, r + 3 * joint + 2] = 1.0
     return out
 
 
-def smooth_sign(velocity_rad_s: np.ndarray) -> np.ndarray:
-    """The Coulomb friction's direction: tanh(q' / COULOMB_WIDTH_RAD_S)."""
-    return np.tanh(velocity_rad_s / COULOMB_WIDTH_RAD_S)
+def sliding(velocity_rad_s: np.ndarray, step_s: float, guard_s: float) -> np.ndarray:
+    """(N, n) bool: each joint's |q'| above `SLIDING_RAD_S` at every sample within
+    guard_s of this one (the samples where its friction is f_c sgn(q') + f_v q')."""
+    size = 2 * round(guard_s / step_s) + 1
+    slowest = minimum_filter1d(np.abs(velocity_rad_s), size, axis=0, mode="nearest")
+    return slowest > SLIDING_RAD_S
 
 
 def stacked_regression(model: pin.Model, projection: BaseProjection, log: ArmLog) -> Regression:
-    """The both-sides filtered regression of the whole log."""
+    """The both-sides filtered regression of the whole log, each joint's rows zeroed
+    before the filter where it is not `sliding`."""
     motion = motion_of(log)
     columns = raw_columns(model, projection, motion)
+    used = sliding(motion.velocity_rad_s, log.step_s, SLIDING_GUARD_S)
+    columns[~used] = 0.0
     smooth = both_sides_filter(log.step_s)
     samples, n, width = columns.shape
     filtered = smooth(columns.reshape(samples, n * width).T).T.reshape(samples, n, width)
-    torque = _filtered_torque(log)
-    used = np.abs(motion.velocity_rad_s) > AT_REST_RAD_S
+    torque = _filtered_torque(log, used)
     used[: motion.edge] = used[-motion.edge :] = False
     every = decimation(log.step_s)
     kept = filtered[::every]
@@ -162,10 +192,12 @@ def decimation(step_s: float) -> int:
     return max(1, int(1.0 / (step_s * KEPT_RATE_PER_CUTOFF * BOTH_SIDES_CUTOFF_HZ)))
 
 
-def _filtered_torque(log: ArmLog) -> np.ndarray:
-    """(N, n) each joint's held torque through the both-sides filter."""
+def _filtered_torque(log: ArmLog, used: np.ndarray) -> np.ndarray:
+    """(N, n) each joint's held torque, zero where not `used`, through the both-sides
+    filter."""
     smooth = both_sides_filter(log.step_s)
-    return np.column_stack([smooth(held_torque(column)) for column in log.effort_nm.T])
+    held = np.column_stack([held_torque(column) for column in log.effort_nm.T])
+    return np.column_stack([smooth(column) for column in np.where(used, held, 0.0).T])
 
 
 def solve(regression: Regression) -> tuple[np.ndarray, np.ndarray]:
