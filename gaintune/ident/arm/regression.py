@@ -53,7 +53,7 @@ EDGE_S = 0.3
 # a joint's rows count (fit and validation) where |q'| is above this at every sample
 # within the guard: five times the joint fit's rest threshold (AT_REST_RAD_S), so a
 # reversal at a few rad/s^2 is left out over about the derivative's 20 ms window; a
-# stuck joint's speed (the tests' plant: a chatter below 0.01 rad/s) is well under it.
+# stuck joint's speed (the tests' plant: a chatter below 0.003 rad/s) is well under it.
 # Measured on the tests' UR5: 0.01 and 0.1 rad/s give friction and held-out ratios
 # within 1 % of 0.05's, and 32-33 of the 36 base parameters within 5 % (0.05: 33).
 SLIDING_RAD_S = 0.05
