@@ -12,12 +12,21 @@ server's workers, Dask workers, the benchmarks); importing `sim` does neither.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from gaintune.sim.cache import configure_kernel_cache
 
 
 def limit_blas_threads() -> None:
+    """One thread in every BLAS of the process, those loaded later included.
+
+    threadpoolctl limits only the libraries already loaded, and scipy loads its own
+    OpenBLAS (another copy than numpy's) when `scipy.linalg` is first imported: limited
+    before that, it kept two threads, and the actuator's `expm` took 8 ms of CPU a call
+    instead of 0.1. The environment variable covers any BLAS loaded later still."""
+    os.environ["OPENBLAS_NUM_THREADS"] = "1"
+    import scipy.linalg  # noqa: F401  (loads scipy's OpenBLAS, to be limited below)
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(limits=1, user_api="blas")  # for the rest of the process
