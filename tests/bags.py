@@ -1,6 +1,7 @@
 """rosbag2 recordings written by the tests with rosbags' own writer, from the project's
 logs: a reference log as the joint trajectory controller's state, a torque log as joint
-states. Nothing binary is committed; every bag is written into the test's tmp_path."""
+states, a whole arm's torque log as joint states of all its joints. Nothing binary is
+committed; every bag is written into the test's tmp_path."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ import numpy as np
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys.store import Typestore
 
+from gaintune.ident.arm.records import ArmLog
 from gaintune.ident.log import RobotLog, TorqueLog
 from gaintune.ident.ros_types import CONTROLLER_STATE, JOINT_STATE, distro_typestore
 from gaintune.ident.rosbag_log import CONTROLLER_STATE_TOPIC, JOINT_STATES_TOPIC
@@ -131,4 +133,24 @@ def write_bag(path: Path, log: RobotLog | TorqueLog, how: Recording = Recording(
             # the recorder's receive time: in storage order, 0.3 ms after the first stamp
             received_ns = int(stamp_ns[0]) + 300_000 + arrival * 1_000_000
             writer.write(connection, received_ns, store.serialize_cdr(message, msgtype))
+    return path
+
+
+def write_arm_bag(path: Path, log: ArmLog, distro: str = "jazzy") -> Path:
+    """A whole arm's log as sensor_msgs/JointState messages of all its joints (position
+    and effort; the velocity zero, as identify --arm estimates it from the angle), in
+    the reverse of the log's joint order: joints are mapped by name, not by order."""
+    store = distro_typestore(distro)
+    with Writer(path, version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
+        connection = writer.add_connection(JOINT_STATES_TOPIC, JOINT_STATE, typestore=store)
+        for k in range(log.samples):
+            stamp_ns = FIRST_STAMP_NS + round(log.time_s[k] * 1e9)
+            message = store.types[JOINT_STATE](
+                header=_header(store, stamp_ns),
+                name=list(reversed(log.joints)),
+                position=log.position_rad[k][::-1].copy(),
+                velocity=np.zeros(len(log.joints)),
+                effort=log.effort_nm[k][::-1].copy(),
+            )
+            writer.write(connection, stamp_ns + 300_000, store.serialize_cdr(message, JOINT_STATE))
     return path

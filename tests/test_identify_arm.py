@@ -11,7 +11,6 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
-from rosbags.rosbag2 import StoragePlugin, Writer
 from typer.testing import CliRunner
 
 from gaintune.cli import app
@@ -23,8 +22,6 @@ from gaintune.ident.arm.reading import read_arm_log
 from gaintune.ident.arm.records import ArmLog
 from gaintune.ident.arm.regression import SLIDING_RAD_S, sliding, stacked_regression
 from gaintune.ident.log_records import LogError
-from gaintune.ident.ros_types import JOINT_STATE, distro_typestore
-from gaintune.ident.rosbag_log import JOINT_STATES_TOPIC
 from gaintune.sim.robot import joint_drive
 from gaintune.sim.scenario import UrdfRobot, load_scenario
 from gaintune.sim.urdf import model_from_urdf
@@ -38,8 +35,7 @@ from tests.arm_sim import (
     perturbed,
     simulate_arm,
 )
-
-FIRST_STAMP_NS = 1_700_000_000_123_456_789
+from tests.bags import write_arm_bag
 
 
 def _ur5() -> pin.Model:
@@ -250,31 +246,9 @@ def test_a_stuck_joint_s_rows_do_not_enter_the_fit() -> None:
     np.testing.assert_allclose(a.torque_nm, b.torque_nm, atol=1e-9)
 
 
-def _write_joint_states(path: Path, log: ArmLog) -> Path:
-    """The log as sensor_msgs/JointState messages of all joints, by rosbags' writer."""
-    store = distro_typestore("jazzy")
-    types = store.types
-    with Writer(path, version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
-        connection = writer.add_connection(JOINT_STATES_TOPIC, JOINT_STATE, typestore=store)
-        for k in range(log.samples):
-            stamp_ns = FIRST_STAMP_NS + round(log.time_s[k] * 1e9)
-            stamp = types["builtin_interfaces/msg/Time"](
-                sec=stamp_ns // 1_000_000_000, nanosec=stamp_ns % 1_000_000_000
-            )
-            message = types[JOINT_STATE](
-                header=types["std_msgs/msg/Header"](stamp=stamp, frame_id=""),
-                name=list(reversed(log.joints)),  # mapped by name, not by order
-                position=log.position_rad[k][::-1].copy(),
-                velocity=np.zeros(len(log.joints)),
-                effort=log.effort_nm[k][::-1].copy(),
-            )
-            writer.write(connection, stamp_ns + 300_000, store.serialize_cdr(message, JOINT_STATE))
-    return path
-
-
 @pytest.mark.slow
 def test_identify_arm_reads_a_bag_end_to_end(tmp_path: Path, run: ArmRun, fit: ArmFit) -> None:
-    bag = _write_joint_states(tmp_path / "arm_bag", run.log)
+    bag = write_arm_bag(tmp_path / "arm_bag", run.log)
     out = tmp_path / "out"
     result = CliRunner().invoke(
         app, ["identify", "--arm", str(bag), "--robot", str(UR5_URDF), "--out", str(out)]
@@ -331,7 +305,7 @@ def test_a_bag_without_one_of_the_urdf_s_joints_is_refused_in_one_line(tmp_path:
     renamed = ArmLog(
         log.source, (*log.joints[:-1], "gripper_joint"), log.time_s, log.position_rad, log.effort_nm
     )
-    bag = _write_joint_states(tmp_path / "bag", renamed)
+    bag = write_arm_bag(tmp_path / "bag", renamed)
     result = CliRunner().invoke(app, ["identify", "--arm", str(bag), "--robot", str(UR5_URDF)])
     assert result.exit_code == 2
     assert "has no joint 'wrist_3_joint'" in result.output

@@ -83,21 +83,24 @@ def jtc_parameters(best: BestGains) -> dict[str, Any]:
     return parameters
 
 
-@pytest.mark.parametrize("distro", ["jazzy", "kilted"])
-def test_every_exported_name_and_type_is_the_distros_own(distro: str) -> None:
-    document = ros2_control_document(best_gains("ros2_pid"), distro=distro)
+def check_jtc_document(document: dict[str, Any], distro: str) -> dict[str, Any]:
+    """Every name and type of a joint_trajectory_controller parameter file (the export's
+    document, or the file read back) against `distro`'s definition (JTC above): the
+    controller manager's entry, the interfaces, each joint's gains and tolerances.
+    Returns the controller's `ros__parameters`."""
     manager = document["controller_manager"]["ros__parameters"]
     assert manager["joint_trajectory_controller"] == {
         "type": "joint_trajectory_controller/JointTrajectoryController"
     }
-    assert manager["update_rate"] == 1000  # the scenario's 1 kHz: the gains' own rate
-    parameters = document["joint_trajectory_controller"]["ros__parameters"]
+    assert isinstance(manager["update_rate"], int) and manager["update_rate"] > 0
+    parameters: dict[str, Any] = document["joint_trajectory_controller"]["ros__parameters"]
     definition = JTC[distro]
     check_types({k: parameters[k] for k in COMMON_TOP}, COMMON_TOP, "ros__parameters")
     assert set(parameters) == {*COMMON_TOP, "gains", "constraints"}
     assert parameters["command_interfaces"] == ["effort"]
     assert set(parameters["state_interfaces"]) <= STATE_INTERFACES
     assert set(parameters["command_interfaces"]) <= COMMAND_INTERFACES
+    assert set(parameters["gains"]) == set(parameters["joints"])
     for joint in parameters["joints"]:
         gains = parameters["gains"][joint]
         check_types(gains, definition["gains"], f"gains.{joint}")
@@ -109,6 +112,15 @@ def test_every_exported_name_and_type_is_the_distros_own(distro: str) -> None:
     assert constraints["goal_time"] >= 0.0  # validation: gt_eq [0.0]
     for joint, tolerances in per_joint.items():
         check_types(tolerances, PER_JOINT_CONSTRAINTS, f"constraints.{joint}")
+    return parameters
+
+
+@pytest.mark.parametrize("distro", ["jazzy", "kilted"])
+def test_every_exported_name_and_type_is_the_distros_own(distro: str) -> None:
+    document = ros2_control_document(best_gains("ros2_pid"), distro=distro)
+    check_jtc_document(document, distro)
+    manager = document["controller_manager"]["ros__parameters"]
+    assert manager["update_rate"] == 1000  # the scenario's 1 kHz: the gains' own rate
 
 
 def test_the_tolerances_are_the_scenarios_own_bounds() -> None:
