@@ -23,6 +23,7 @@ from gaintune.tuner.ros2_control import (
     NotControlToolboxError,
     command_limits,
     ros2_control_document,
+    trajectory_constraints,
 )
 from gaintune.tuner.study import load_study
 from tests.conftest import ROOT, SCENARIOS
@@ -134,6 +135,17 @@ def test_the_tolerances_are_the_scenarios_own_bounds() -> None:
         "trajectory": scenario.metrics.divergence_error_rad,  # past it a run has failed
         "goal": pytest.approx(scenario.metrics.settling_band * move),  # the settling band
     }
+
+
+def test_a_tolerance_is_written_as_the_user_would_write_it() -> None:
+    """0.01 of a 0.1 rad step between home + 0.3 and home + 0.4: the product of the
+    band and the move is 0.0010000000000000005; the file says 0.001."""
+    scenario = Scenario(
+        duration_s=1.0,
+        reference={"kind": "step", "amplitude_rad": 0.1, "offset_rad": 0.3, "start_s": 0.1},
+    )
+    joint = str(joint_plant_of(scenario).inputs.joints[0])
+    assert trajectory_constraints([scenario], [joint])[joint]["goal"] == 0.001
 
 
 def test_ros2_pid_gains_are_refused_for_humble_whose_pid_cannot_run_them() -> None:

@@ -161,10 +161,16 @@ def trajectory_constraints(scenarios: Any, joints: list[str]) -> dict[str, Any]:
     }
     for joint in joints:
         constraints[joint] = {
-            "trajectory": float(along.get(joint, 0.0)),
-            "goal": float(goal.get(joint, 0.0)),
+            "trajectory": _readable(along.get(joint, 0.0)),
+            "goal": _readable(goal.get(joint, 0.0)),
         }
     return constraints
+
+
+def _readable(tolerance_rad: float) -> float:
+    """A tolerance to 12 significant digits: the settling band times a move is the
+    product's rounding away from the number a user wrote (0.0010000000000000009)."""
+    return float(f"{tolerance_rad:.12g}")
 
 
 def _references(sc: Scenario) -> dict[str, Any]:
