@@ -68,15 +68,14 @@ class JointBody(NamedTuple):
 
 
 @jit_inline
-def interpolate_periodic(
-    table: np.ndarray, base: np.uint64, n: int, start: float, step: float, q: float
-) -> float:
-    """Linear interpolation in table[base : base + n], one period sampled from `start`
-    every `step`.
+def periodic_index(q: float, start: float, step: float, n: int, per_n: float) -> tuple[Any, float]:
+    """Index (int32) and fraction of the linear interpolation at `q` in a table of one
+    period of n entries sampled from `start` every `step`; `per_n` is 1.0 / n.
 
-    The wrap is done in floating point and the indices are unsigned: Python's integer
-    `%` and numba's negative-index handling would keep the lane loop from vectorising.
-    A non-finite angle reads entry 0 instead of memory outside the table.
+    The wrap is done in floating point: Python's integer `%` and numba's negative-index
+    handling would keep the lane loop from vectorising, and a double converts to an
+    int32 in one packed instruction (to an unsigned or 64-bit integer only lane by
+    lane). A non-finite angle reads entry 0 instead of memory outside the table.
     """
     x = (q - start) / step
     i0 = np.floor(x)
@@ -84,12 +83,27 @@ def interpolate_periodic(
     # i0 * (1 / n) has the floor of i0 / n except where i0 is a multiple of n: there it
     # may be one lower, `wrapped` is then n and the select below makes it 0, the index
     # i0 / n gives. The same index without a division per lane (bit-identical results).
-    wrapped = i0 - n * np.floor(i0 * (1.0 / n))
+    wrapped = i0 - n * np.floor(i0 * per_n)
     wrapped = wrapped if (wrapped >= 0.0 and wrapped < n) else 0.0
-    i = np.uint64(wrapped)
-    following = i + np.uint64(1)
-    following = following if following < n else np.uint64(0)
+    return np.int32(wrapped), frac
+
+
+@jit_inline
+def periodic_value(table: np.ndarray, base: Any, n: int, i: Any, frac: float) -> float:
+    """table[base : base + n] interpolated at index i (in 0..n-1) and fraction `frac`."""
+    following = i + np.int32(1)
+    following = following if following < n else np.int32(0)
     return (1.0 - frac) * table[base + i] + frac * table[base + following]
+
+
+@jit_inline
+def interpolate_periodic(
+    table: np.ndarray, base: np.uint64, n: int, start: float, step: float, q: float
+) -> float:
+    """Linear interpolation in table[base : base + n], one period sampled from `start`
+    every `step` (`periodic_index`, `periodic_value`): the kernel's lookup of one angle."""
+    i, frac = periodic_index(q, start, step, n, 1.0 / n)
+    return periodic_value(table, np.int64(base), n, i, frac)
 
 
 start_chunk: Any = None  # bound per controller (`make_joint_kernel`)
@@ -120,11 +134,15 @@ def _joint_kernel(
     the joint's body; every chunk drives the one joint, whatever `first_chunk` is."""
     h_p = h / body.substeps
     n_steps = signals.r.shape[1]
-    # The gravity tables are read at each lane's own angle (a gather). LLVM vectorises a
-    # gather in a loop of its own, whose only store is the result's row; inside the
-    # physics loop it cannot tell the table apart from the rows the loop writes.
+    # The gravity tables are read at each lane's own angle (a gather). Each lookup is two
+    # loops: one that computes the lanes' int32 indices and fractions (vectorised: the
+    # division, the floors and the conversions four lanes at a time), and one that only
+    # loads and blends, whose only store is the result's row; inside the physics loop
+    # LLVM could not tell the table apart from the rows the loop writes.
     gravity_table, nominal_table = body.gravity, body.nominal_gravity
     points = nominal_table.size
+    per_point = 1.0 / points
+    index, fraction = np.zeros(LANES, dtype=np.int32), np.zeros(LANES)
     actuator, external = body.actuator, body.external_nm
     start_rad, step_rad = body.gravity_start_rad, body.gravity_step_rad
     for c in range(params.shape[0]):
@@ -132,8 +150,12 @@ def _joint_kernel(
         for k in range(n_steps):
             sense_chunk(work, signals, drives, c, 0, k)
             for b in range(LANES):  # the controllers' nominal G0 at the measured angle
-                work[c, L.tau_model + b] = interpolate_periodic(
-                    nominal_table, np.uint64(0), points, start_rad, step_rad, work[c, L.y + b]
+                index[b], fraction[b] = periodic_index(
+                    work[c, L.y + b], start_rad, step_rad, points, per_point
+                )
+            for b in range(LANES):
+                work[c, L.tau_model + b] = periodic_value(
+                    nominal_table, 0, points, index[b], fraction[b]
                 )
             control_chunk(
                 params,
@@ -156,11 +178,15 @@ def _joint_kernel(
                 i = k * body.substeps + sub
                 loaded = 1 if i >= body.payload_step else 0
                 link, d_ext = body.link[loaded], external[i]
-                table = np.uint64(loaded * points)
+                table = loaded * points
                 for b in range(LANES):  # G_j at the step's midpoint angle (second order)
                     midpoint = work[c, L.q + b] + 0.5 * h_p * work[c, L.v + b]
-                    work[c, L.gravity + b] = interpolate_periodic(
-                        gravity_table, table, points, start_rad, step_rad, midpoint
+                    index[b], fraction[b] = periodic_index(
+                        midpoint, start_rad, step_rad, points, per_point
+                    )
+                for b in range(LANES):
+                    work[c, L.gravity + b] = periodic_value(
+                        gravity_table, table, points, index[b], fraction[b]
                     )
                 for b in range(LANES):
                     torque, weighted, x1, x2 = compiled_actuator_step(  # eq. (26)
