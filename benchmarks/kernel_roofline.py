@@ -70,7 +70,7 @@ from gaintune.sim.scenario import Scenario, load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "studies" / "scenarios" / "paper_nominal_square.yaml"
-CONTROLLERS = ("dosmc", "pid")
+CONTROLLERS = ("dosmc", "pid", "ladrc", "smc", "ros2_pid")
 # the per-lane outputs compared: run-wide accumulators, the failure step, hold figures
 RUN_OUTPUTS = ("sum_sq", "variation", "saturated")
 FIGURES = ("rise", "overshoot", "settling", "steady_mean", "steady_max")
@@ -86,7 +86,17 @@ MODEL_FLOPS = 12
 # DOSMC: fhan 33 (1 sqrt, 1 division), TD 4, observer correction 9, errors and surface 4,
 # regularisation 7 (1 exp), bound 7, feedforward 3, law 12, u 3, observer prediction 24.
 # PID: error 1, velocity 1, derivative filter 4, feedforward 3, integral 3, output 12.
-LAW_FLOPS = {"dosmc": 33 + 4 + 9 + 4 + 7 + 7 + 3 + 12 + 3 + 24, "pid": 1 + 1 + 4 + 3 + 3 + 12}
+# LADRC: observer correction 7, b0 1 (a division), u0 8, feedforward 3, output 3 (a
+# division), u 2, observer prediction 15. SMC: errors 2, surface 2, reaching 1, law 5,
+# feedforward 3, output 4. ros2_pid: errors 2, command 4, the three integral increments 8,
+# their tests 2, the integral 1.
+LAW_FLOPS = {
+    "dosmc": 33 + 4 + 9 + 4 + 7 + 7 + 3 + 12 + 3 + 24,
+    "pid": 1 + 1 + 4 + 3 + 3 + 12,
+    "ladrc": 7 + 1 + 8 + 3 + 3 + 2 + 15,
+    "smc": 2 + 2 + 1 + 5 + 3 + 4,
+    "ros2_pid": 2 + 4 + 8 + 2 + 1,
+}
 
 
 def scenario(seconds: float) -> Scenario:
@@ -650,9 +660,158 @@ def pid_law(
     return saturate(kp * e1 + integral + kd * derivative + feedforward, tau_max)
 
 
+_L = _rows("ladrc")
+LZ1, LZ2, LZ3 = LAW, LAW + LANES, LAW + 2 * LANES
+
+
+@inline
+def ladrc_init(p: np.ndarray, x: np.ndarray, y0: float) -> None:
+    for b in range(LANES):
+        x[LZ1 + b] = y0
+
+
+@inline
+def ladrc_shared(p: np.ndarray, k: int, t: float, window: int) -> tuple[Any, Any]:
+    """Phi and Gamma of the ESO, the same for every lane of a chunk (`check_shared`)."""
+    o = _L.observer
+    phi = (
+        p[o],
+        p[o + LANES],
+        p[o + 2 * LANES],
+        p[o + 4 * LANES],
+        p[o + 5 * LANES],
+        p[o + 8 * LANES],
+    )
+    return phi, (p[o + 9 * LANES], p[o + 10 * LANES], p[o + 11 * LANES])
+
+
+@inline
+def ladrc_law(
+    p: np.ndarray,
+    x: np.ndarray,
+    w: np.ndarray,
+    b: int,
+    shared: Any,
+    t: float,
+    h: float,
+    y: float,
+    v: float,
+    r: float,
+    rd: float,
+    rdd: float,
+    inertia: float,
+    model: float,
+    ff_c: float,
+    ff_v: float,
+    tau_max: float,
+) -> float:
+    """One lane's control step: tau from the measured y, v, the reference, the model."""
+    phi, gam = shared
+    o = _L.observer
+    innovation = y - x[LZ1 + b]
+    z1 = x[LZ1 + b] + p[o + 12 * LANES + b] * innovation
+    z2 = x[LZ2 + b] + p[o + 13 * LANES + b] * innovation
+    z3 = x[LZ3 + b] + p[o + 14 * LANES + b] * innovation
+    b0 = p[_L.b0_scale + b] / inertia
+    wc = p[_L.wc + b]
+    u0 = wc * wc * (r - z1) + 2.0 * wc * (rd - z2) + rdd
+    feedforward = friction_feedforward(z2, ff_c, ff_v)
+    tau = saturate((u0 - z3) / b0 + feedforward, tau_max)
+    u = b0 * (tau - feedforward)
+    x[LZ1 + b] = gam[0] * u + phi[0] * z1 + phi[1] * z2 + phi[2] * z3
+    x[LZ2 + b] = gam[1] * u + phi[3] * z2 + phi[4] * z3
+    x[LZ3 + b] = gam[2] * u + phi[5] * z3
+    return tau
+
+
+_S = _rows("smc")
+
+
+@inline
+def smc_law(
+    p: np.ndarray,
+    x: np.ndarray,
+    w: np.ndarray,
+    b: int,
+    shared: Any,
+    t: float,
+    h: float,
+    y: float,
+    v: float,
+    r: float,
+    rd: float,
+    rdd: float,
+    inertia: float,
+    model: float,
+    ff_c: float,
+    ff_v: float,
+    tau_max: float,
+) -> float:
+    """One lane's control step: tau from the measured y, v, the reference, the model."""
+    slope = p[_S.c + b]
+    e1 = r - y
+    e2 = rd - v
+    sliding = slope * e1 + e2
+    reaching = p[_S.xi + b] * switching(sliding, p[_S.boundary_layer + b])
+    accel = slope * e2 + rdd + reaching + p[_S.k + b] * sliding
+    feedforward = friction_feedforward(v, ff_c, ff_v)
+    return saturate(inertia * accel + model + feedforward, tau_max)
+
+
+_R = _rows("ros2_pid")
+I_TERM = LAW
+EPSILON = 2.220446049250313e-16
+
+
+@inline
+def ros2_pid_law(
+    p: np.ndarray,
+    x: np.ndarray,
+    w: np.ndarray,
+    b: int,
+    shared: Any,
+    t: float,
+    h: float,
+    y: float,
+    v: float,
+    r: float,
+    rd: float,
+    rdd: float,
+    inertia: float,
+    model: float,
+    ff_c: float,
+    ff_v: float,
+    tau_max: float,
+) -> float:
+    """One lane's control step: tau from the measured y, v, the reference, the model."""
+    error = r - y
+    error_dot = rd - v
+    i_gain = p[_R.i + b]
+    i_term = x[I_TERM + b]
+    cmd_unsat = p[_R.p + b] * error + i_term + p[_R.d + b] * error_dot
+    cmd = -tau_max if cmd_unsat < -tau_max else (tau_max if tau_max < cmd_unsat else cmd_unsat)
+    strategy = p[_R.strategy + b]
+    plain = h * i_gain * error
+    back = h * (i_gain * error + p[_R.inverse_tracking + b] * (cmd - cmd_unsat))
+    outward = abs(cmd_unsat - cmd) > EPSILON and error * cmd_unsat > 0.0
+    by_back = back if abs(i_gain) > EPSILON else 0.0
+    conditional = 0.0 if outward else plain
+    grow = by_back if strategy == 2.0 else (conditional if strategy == 1.0 else plain)
+    grow = 0.0 if abs(error) <= p[_R.deadband + b] else grow
+    i_term = i_term + grow
+    given_max, given_min = p[_R.i_max + b], p[_R.i_min + b]
+    i_max = tau_max if tau_max < given_max else given_max  # min(given_max, tau_max)
+    i_min = -tau_max if -tau_max > given_min else given_min  # max(given_min, -tau_max)
+    x[I_TERM + b] = i_min if i_term < i_min else (i_max if i_max < i_term else i_term)
+    return cmd
+
+
 LAWS = {
     "dosmc": (dosmc_law, dosmc_rows, dosmc_init, dosmc_shared),
     "pid": (pid_law, pid_rows, pid_init, pid_shared),
+    "ladrc": (ladrc_law, pid_rows, ladrc_init, ladrc_shared),
+    "smc": (smc_law, pid_rows, pid_init, pid_shared),
+    "ros2_pid": (ros2_pid_law, pid_rows, pid_init, pid_shared),
 }
 _compiled: dict[str, Any] = {}
 
@@ -696,6 +855,7 @@ SHARED_ROWS = {
         *(getattr(_D, key) for key in ("rate_a", "window_s", "bound_decay_s", "bound_sigma3")),
         *range(_D.observer, _D.observer + 20 * LANES, LANES),  # Phi and Gamma
     ],
+    "ladrc": list(range(_L.observer, _L.observer + 12 * LANES, LANES)),
 }
 
 
