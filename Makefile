@@ -35,11 +35,13 @@ lint: $(VENV)/.stamp-dev
 	$(BIN)/lint-imports --no-cache
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
 
+# the suite over two processes (pytest-xdist): most of its time is spent waiting on
+# servers, workers and subprocesses, and the 2-core CI machine was half idle
 test: lint warmup
-	$(BIN)/pytest
+	$(BIN)/pytest -n 2
 
 test-fast: $(VENV)/.stamp-dev
-	$(BIN)/pytest -m "not slow"
+	$(BIN)/pytest -n 2 -m "not slow"
 
 # preview the manual at http://127.0.0.1:8000 while editing docs/
 docs: $(VENV)/.stamp-dev

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import fcntl
+import os
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -29,3 +32,33 @@ def quiet_step() -> Scenario:
         noise=None,
         reference={"kind": "step", "amplitude_rad": 0.5},
     )
+
+
+@pytest.fixture(autouse=True)
+def _alone_if_serial(
+    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
+) -> Iterator[None]:
+    """Under pytest-xdist (`make test`: -n 2), a test marked `serial` runs while no other
+    test does: the other process's tests wait for it, and it for theirs. Such a test
+    holds a timing that a second test's load on the 2-core machine would break, not its
+    assertion (serve's 5 s budget to stop a niced worker). Without xdist: nothing.
+
+    Locks on files in the folder the processes share (the run's basetemp): every test
+    holds `running` shared, a serial one exclusively; `turnstile`, taken on the way in,
+    keeps a waiting serial test from being overtaken by the other process's next tests."""
+    if "PYTEST_XDIST_WORKER" not in os.environ:
+        yield
+        return
+    folder = tmp_path_factory.getbasetemp().parent
+    serial = request.node.get_closest_marker("serial") is not None
+    with (
+        (folder / "turnstile.lock").open("a") as turnstile,
+        (folder / "running.lock").open("a") as running,
+    ):
+        fcntl.flock(turnstile, fcntl.LOCK_EX)
+        fcntl.flock(running, fcntl.LOCK_EX if serial else fcntl.LOCK_SH)
+        fcntl.flock(turnstile, fcntl.LOCK_UN)
+        try:
+            yield
+        finally:
+            fcntl.flock(running, fcntl.LOCK_UN)

@@ -186,7 +186,9 @@ def test_wait_follows_a_job_through_a_server_restart(tmp_path: Path) -> None:
         "controller": "dosmc",
         "study": "examples/quick",
         "optimizer": "pso",
-        "iterations": 150,  # long enough to be cut by the kill below (~1 s per 20 here)
+        # long enough to be cut by the kill below (~1 s per 20 here), which comes once
+        # iteration 3 is seen; the worker dies with its server (PR_SET_PDEATHSIG)
+        "iterations": 50,
         "particles": 96,
         "seed": 5,
     }

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import signal
@@ -17,7 +18,7 @@ from gaintune.api.schemas import JobCreate
 from gaintune.api.specs import build_spec
 from gaintune.sim.runner import simulate
 from gaintune.tuner.best_gains import read_best_gains
-from gaintune.tuner.tuning import run_tuning
+from gaintune.tuner.tuning import TuneResult, run_tuning
 from tests.api.conftest import Server, wait_for
 from tests.conftest import ROOT
 from tests.server import start_server
@@ -188,6 +189,20 @@ def test_catalogue_lists_controllers_scenarios_and_studies(server: Server) -> No
     assert "c1" in catalogue["optimizers"]["pso"]
 
 
+def uninterrupted(request: dict[str, object]) -> TuneResult:
+    """The in-process run of a job's request from start to end without a stop: the
+    oracle a resumed job must equal."""
+    return _uninterrupted(json.dumps(request, sort_keys=True))
+
+
+@functools.cache
+def _uninterrupted(request: str) -> TuneResult:
+    """Deterministic for a request (its seed): the signal test's two cases (SIGTERM,
+    SIGINT) share one run of their common request instead of tuning it twice."""
+    spec = build_spec(JobCreate.model_validate(json.loads(request)), ROOT / "studies")
+    return run_tuning(spec)
+
+
 def test_a_killed_worker_is_replaced_and_its_job_resumed_exactly(tmp_path: Path) -> None:
     server = start_server(tmp_path, workers=1)
     request = {**QUICK_JOB, "controller": "dosmc", "iterations": 25, "particles": 96, "seed": 7}
@@ -207,7 +222,7 @@ def test_a_killed_worker_is_replaced_and_its_job_resumed_exactly(tmp_path: Path)
             history = client.get(f"/jobs/{job_id}/history").json()["data"]
     finally:
         server.stop()
-    whole = run_tuning(build_spec(JobCreate.model_validate(request), ROOT / "studies"))
+    whole = uninterrupted(request)
     assert result["best_gains"] == whole.best_gains
     assert result["best_objective"] == whole.best_objective
     assert [h["best_objective"] for h in history] == [h.best_objective for h in whole.history]
@@ -248,6 +263,7 @@ def shutdown_steps(log_path: Path) -> list[dict[str, str]]:
     return ours[first:]
 
 
+@pytest.mark.serial  # serve gives a niced worker 5 s to stop: no second test's load
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_a_signal_stops_serve_gracefully_and_the_next_start_resumes_exactly(
     tmp_path: Path, sig: signal.Signals
@@ -256,8 +272,17 @@ def test_a_signal_stops_serve_gracefully_and_the_next_start_resumes_exactly(
     worker stops inside its iteration, keeps the checkpoint, gives the job back (queued,
     no lease) and exits cleanly; the next start finishes the job with the result of an
     uninterrupted run."""
-    # long enough that the signal always lands mid-run (about 20 iterations a second here)
-    request = {**QUICK_JOB, "controller": "dosmc", "iterations": 100, "particles": 96, "seed": 9}
+    # long enough that the signal always lands mid-run: it is sent once iteration 3 is
+    # seen (polled every 20 ms), and the worker stops within a chunk of its iteration;
+    # 40 iterations of 96 particles are 2 s at full speed (about 20 a second here)
+    iterations = 40
+    request = {
+        **QUICK_JOB,
+        "controller": "dosmc",
+        "iterations": iterations,
+        "particles": 96,
+        "seed": 9,
+    }
     first = start_server(tmp_path, workers=1)
     with first.client() as client:
         job_id = client.post("/jobs", json=request).json()["id"]
@@ -274,7 +299,7 @@ def test_a_signal_stops_serve_gracefully_and_the_next_start_resumes_exactly(
     finally:
         idle.stop()
     assert job["state"] == "queued" and job["worker"] is None, job
-    assert 3 <= job["progress"]["iteration"] < 100 and job["attempts"] == 1
+    assert 3 <= job["progress"]["iteration"] < iterations and job["attempts"] == 1
     expected = [
         f"{sig.name}: stopping intake",
         "stopping 1 worker(s); each gives its job back to the queue",
@@ -299,7 +324,7 @@ def test_a_signal_stops_serve_gracefully_and_the_next_start_resumes_exactly(
             result = client.get(f"/jobs/{job_id}/result").json()
     finally:
         last.stop()
-    whole = run_tuning(build_spec(JobCreate.model_validate(request), ROOT / "studies"))
+    whole = uninterrupted(request)
     assert result["best_gains"] == whole.best_gains
     assert result["best_objective"] == whole.best_objective
 
