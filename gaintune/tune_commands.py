@@ -179,13 +179,13 @@ def tune(
     if result.joint_results is not None:
         console.print(joint_table(controller, st.name, result.joint_results))
     else:
-        console.print(
-            metrics_table(
-                f"{controller}: best gains on {st.name}",
-                {name: m for name, m in result.scenario_metrics.items()},
-                first_column="scenario",
-            )
+        table = metrics_table(
+            f"{controller}: best gains on {st.name}",
+            {name: m for name, m in result.scenario_metrics.items()},
+            first_column="scenario",
         )
+        table.caption = arm_caption(spec.scenarios)
+        console.print(table)
     console.print(f"best objective {result.best_objective:.6g}; gains written to {written}")
     if result.stopped_early:
         console.print(
@@ -193,6 +193,18 @@ def tune(
             f"continue with --resume (checkpoint {store.path})"
         )
         raise typer.Exit(INTERRUPTED_EXIT)
+
+
+def arm_caption(scenarios: Any) -> str | None:
+    """What an arm-mode scenario's row holds: J over its moving joints, the other
+    figures those of its `joint` (`sim.runner.finish`)."""
+    arm = [f"{sc.name}: {sc.joint}" for sc in scenarios if sc.mode == "arm"]
+    if not arm:
+        return None
+    return (
+        "arm mode: J is the mean over the moving joints, the other figures are the "
+        f"scenario's joint's ({', '.join(arm)})"
+    )
 
 
 def print_cost(spec: Any) -> None:

@@ -13,6 +13,8 @@ import pytest
 import yaml
 
 from gaintune.cli import main
+from gaintune.sim.scenario import Scenario
+from gaintune.tune_commands import arm_caption
 from gaintune.tuner.study import load_study
 from gaintune.tuner.tuning import run_tuning
 from tests.conftest import ROOT
@@ -229,3 +231,12 @@ def test_batch_of_a_folder_tunes_its_studies_and_passes_over_its_scenarios(
     )
     assert "1 file(s)" in capsys.readouterr().err
     assert json.loads((out / "summary.json").read_text()).keys() == {load_study(study_file).name}
+
+
+def test_an_arm_scenario_s_row_says_what_its_figures_are() -> None:
+    """Its J is the mean over the moving joints, its other figures its `joint`'s."""
+    arm = Scenario(name="reach", mode="arm", joint="elbow_joint")
+    caption = arm_caption([Scenario(name="nominal"), arm])
+    assert caption is not None and "mean over the moving joints" in caption
+    assert "reach: elbow_joint" in caption and "nominal" not in caption
+    assert arm_caption([Scenario(name="nominal")]) is None
