@@ -1,5 +1,6 @@
 """The realism fields against analytic cases: actuator gain error, where the torque limit
-applies (command or link, through eq. (26)'s DC gain), and encoder quantisation.
+applies (command or link, through eq. (26)'s DC gain), encoder quantisation and a
+backlash between the joint and its encoder.
 
 The plant is a pure inertia: the UR5's base joint (vertical axis: no gravity torque),
 ideal actuator unless stated, no friction, no noise; the controller a PD (PID with no
@@ -124,3 +125,30 @@ def test_encoder_and_gain_fields_are_validated() -> None:
         pure_inertia(actuator_gain=0.0)
     with pytest.raises(ScenarioError, match="torque_limit_at"):
         pure_inertia(torque_limit_at="motor")
+
+
+@pytest.mark.parametrize("gap_rad", [0.004, 0.02])
+def test_a_backlash_leaves_the_joint_half_its_gap_past_the_reading(gap_rad: float) -> None:
+    """The play operator: the encoder stays where it is until the joint has moved half
+    the gap past it, then is pushed along. An overdamped PD on a pure inertia (no
+    reversal within a move) settles where the reading equals the reference, so the joint
+    rests g/2 beyond it in the direction it came from: error r - q = -g/2 after the
+    rise and +g/2 after the fall. Without the backlash the error vanishes."""
+    square = {"kind": "square", "amplitude_rad": 0.1, "period_s": 4.0, "start_s": 0.0}
+    stiff = {**PD, "kp": 1e4, "kd": 1000.0}
+    n_half = 2000  # control periods per hold of the 4 s square wave at 1 kHz
+    backlash = pure_inertia(reference=square, duration_s=4.0, backlash_rad=gap_rad)
+    played = simulate(backlash, "pid", stiff, record=True)
+    exact = simulate(pure_inertia(reference=square, duration_s=4.0), "pid", stiff, record=True)
+    assert played.error_rad is not None and exact.error_rad is not None
+    after_rise, after_fall = played.error_rad[0][n_half - 1], played.error_rad[0][-1]
+    assert after_rise == pytest.approx(-0.5 * gap_rad, rel=1e-4)
+    assert after_fall == pytest.approx(0.5 * gap_rad, rel=1e-4)
+    assert max(abs(exact.error_rad[0][n_half - 1]), abs(exact.error_rad[0][-1])) < 1e-6
+
+
+def test_backlash_is_validated_and_joint_mode_only() -> None:
+    with pytest.raises(ScenarioError, match="backlash_rad"):
+        pure_inertia(backlash_rad=-0.01)
+    with pytest.raises(ScenarioError, match="backlash_rad: only in mode: joint"):
+        scenario_from_mapping({"mode": "arm", "backlash_rad": 0.01})

@@ -39,14 +39,14 @@ from gaintune.sim.parallel import over_chunks
 
 # The work block of a run, per chunk: the metric accumulators, then the plant's state per
 # lane (joint angle and velocity, the angle the controller reads, the actuator's two
-# states, the nominal model torque
-# C0 q' + G0, the plant's gravity torque, the command, the command reaching the actuator,
-# the control step at which
-# the run failed or -1), then the delay ring (delay_steps + 1 rows: the commands not yet
-# applied), then the figures of every hold (5 rows each, `sim.metrics.close_hold`).
+# states, the nominal model torque C0 q' + G0, the plant's gravity torque, the command,
+# the command reaching the actuator, the control step at which the run failed or -1, the
+# angle of the encoder behind a backlash), then the delay ring (delay_steps + 1 rows: the
+# commands not yet applied), then the figures of every hold (5 rows each,
+# `sim.metrics.close_hold`).
 LANE = Layout(
     "plant lanes",
-    ["q", "v", "y", "x1", "x2", "tau_model", "gravity", "tau", "applied", "fail"],
+    ["q", "v", "y", "x1", "x2", "tau_model", "gravity", "tau", "applied", "fail", "play"],
     start=ACCUMULATORS.end,
 )
 L = LANE.at
@@ -104,6 +104,7 @@ class Drives(NamedTuple):
     tau_max_nm: np.ndarray
     encoder_step_rad: np.ndarray  # rad per count; 0: exact
     actuator_gain: np.ndarray  # scale on the delivered torque
+    backlash_rad: np.ndarray  # the gap between the joint and its encoder; 0: none
 
 
 # Templates: `bind` compiles one copy per controller with `init`, `step` and `tick` bound
@@ -136,14 +137,25 @@ def sense_chunk(work: np.ndarray, signals: Signals, drives: Drives, c: int, j: i
     (`measured_position`). Both modes call it before their nominal model and the control
     stage. Two copies of the loop, one per side of the encoder test, so that in each the
     test folds away and the loop vectorises (a division per lane for exact encoders
-    cost DOSMC about 10 %)."""
-    noise, encoder = signals.noise_q[j, k], drives.encoder_step_rad[j]
+    cost DOSMC about 10 %).
+
+    Behind a backlash of gap g the encoder is driven through the gap: it stays where it
+    is until the joint has moved g/2 past it, then is pushed along (the play operator,
+    row `play`: clip(play, q - g/2, q + g/2)), and the reading is the encoder's angle."""
+    noise, encoder, gap = signals.noise_q[j, k], drives.encoder_step_rad[j], drives.backlash_rad[j]
+    seen = L.q  # the row the encoder reads: the joint itself without a backlash
+    if gap > 0.0:
+        half = 0.5 * gap
+        for b in range(LANES):
+            q = work[c, L.q + b]
+            work[c, L.play + b] = min(max(work[c, L.play + b], q - half), q + half)
+        seen = L.play
     if encoder > 0.0:
         for b in range(LANES):
-            work[c, L.y + b] = compiled_measured_position(work[c, L.q + b], noise, encoder)
+            work[c, L.y + b] = compiled_measured_position(work[c, seen + b], noise, encoder)
     else:
         for b in range(LANES):
-            work[c, L.y + b] = compiled_measured_position(work[c, L.q + b], noise, encoder)
+            work[c, L.y + b] = compiled_measured_position(work[c, seen + b], noise, encoder)
 
 
 def _start_chunk(
@@ -183,6 +195,7 @@ def _start_chunk(
         work[c, L.x1 + b] = signals.initial_x1[j]
         work[c, L.x2 + b] = signals.initial_x2[j]
         work[c, L.fail + b] = -1.0
+        work[c, L.play + b] = q0  # a backlash's encoder starts centred in its gap
         init(params, state, buffer, c, b, y0)
         if running:
             warm(params, state, buffer, c, b, sensed, nominal, command)

@@ -54,6 +54,7 @@ class PlantInputs:
     tau_max_nm: np.ndarray  # (J,) the limit of the controllers' command
     actuator_gain: float  # scale on the torque the actuator delivers
     encoder_step_rad: float  # one count of the position measurement; 0: exact
+    backlash_rad: float  # the gap between the joint and its encoder; 0: none
     inertia0_kgm2: np.ndarray  # (J,) the controllers' nominal D, mismatch applied
     actuator: np.ndarray  # packed `ActuatorCoefficients` of one physics step
     payload_step: int  # first physics step that carries the payload
@@ -112,6 +113,7 @@ def plant_inputs(
         tau_max_nm=tau_max,
         actuator_gain=sc.actuator_gain,
         encoder_step_rad=sc.encoder_step_rad,
+        backlash_rad=sc.backlash_rad,
         inertia0_kgm2=np.asarray(nominal_inertia_kgm2, dtype=float) / sc.inertia_mismatch,
         actuator=coefficients.packed(),
         payload_step=sc.payload_physics_step,

@@ -255,6 +255,9 @@ class Scenario(_Strict):
     torque_limit_at: Literal["command", "link"] = "command"
     # an incremental encoder: the measured angle is a whole number of counts (None: exact)
     encoder_counts_per_rev: Annotated[int, Field(ge=4, le=2**40)] | None = None
+    # a gear's backlash between the joint and the encoder the controller reads (joint
+    # mode): the reading follows the joint only once the joint has moved through the gap
+    backlash_rad: Annotated[float, Field(ge=0.0, le=0.5, allow_inf_nan=False)] = 0.0
     friction: Friction = Field(default_factory=Friction)
     external_disturbance: ExternalDisturbance | None = None
     payload: Payload | None = None
@@ -274,6 +277,8 @@ class Scenario(_Strict):
             raise ValueError("joints, references and fixed_gains need mode: arm")
         if self.mode == "arm" and self.initial_state is not None:
             raise ValueError("initial_state: only in mode: joint (arm runs start at rest)")
+        if self.mode == "arm" and self.backlash_rad > 0.0:
+            raise ValueError("backlash_rad: only in mode: joint")
         if self.mode == "arm" and self.joints is not None:
             if isinstance(self.joint, str) and self.joint not in self.joints:
                 raise ValueError(f"joint: {self.joint!r} must be one of the moving joints")
