@@ -77,3 +77,10 @@ def test_a_controller_whose_state_has_a_history_cannot_start_running() -> None:
 def test_arm_mode_starts_at_rest() -> None:
     with pytest.raises(ScenarioError, match="initial_state: only in mode: joint"):
         scenario_from_mapping({"mode": "arm", "initial_state": {"command_nm": 1.0}})
+
+
+def test_a_command_beyond_the_joint_s_limit_is_refused() -> None:
+    """The controller could not have applied it: its command is saturated at the limit."""
+    scenario = _held("ideal").replace(initial_state={"command_nm": 1e308})
+    with pytest.raises(InputError, match=r"initial_state\.command_nm: 1e\+308 Nm is beyond"):
+        simulate(scenario, "pid", None)

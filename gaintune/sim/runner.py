@@ -33,7 +33,7 @@ from gaintune.sim.kernel import JointBody, make_joint_kernel
 from gaintune.sim.metrics import holds_of, summarise_holds
 from gaintune.sim.objective import ObjectiveWeights, scenario_objective
 from gaintune.sim.physics import link_coefficients
-from gaintune.sim.plant import JointPlant, PlantInputs, joint_plant_of
+from gaintune.sim.plant import JointPlant, PlantInputs, command_torque_limit_nm, joint_plant_of
 from gaintune.sim.scenario import Scenario, TrajectoryReference
 from gaintune.sim.signals import Reference
 from gaintune.sim.tracking import no_path_metrics, path_metrics
@@ -323,9 +323,18 @@ def arm_gains(
 
 
 def check_initial_state(scenario: Scenario, spec: ControllerSpec) -> None:
-    """InputError if the scenario starts `spec` running and `spec` cannot (no `warm`)."""
+    """InputError if the scenario starts `spec` running and `spec` cannot (no `warm`), or
+    with a command the controller could not have given (beyond the joint's limit)."""
     initial = scenario.initial_state
-    if initial is not None and initial.command_nm is not None and spec.warm is None:
+    if initial is None or initial.command_nm is None:
+        return
+    limit_nm = command_torque_limit_nm(scenario, scenario.joint)
+    if abs(initial.command_nm) > limit_nm:
+        raise InputError(
+            f"initial_state.command_nm: {initial.command_nm:g} Nm is beyond the joint's "
+            f"command limit of {limit_nm:g} Nm"
+        )
+    if spec.warm is None:
         raise InputError(
             f"initial_state.command_nm: {spec.name} can only start at rest (its state "
             "depends on its own history, not just on the command it gives); "

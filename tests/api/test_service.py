@@ -113,6 +113,11 @@ def test_the_documented_request_runs_to_a_yaml_that_reproduces(
             422,
             "scenarios.0: initial_state.command_nm",
         ),
+        (
+            {"controller": "pid", "scenarios": [{"initial_state": {"command_nm": 1e308}}]},
+            422,
+            "scenarios.0: initial_state.command_nm: 1e+308 Nm is beyond",
+        ),
     ],
 )
 def test_bad_input_is_a_4xx_naming_the_field(
