@@ -62,9 +62,8 @@ from gaintune.sim.kernel import (
 from gaintune.sim.lanes import LANES
 from gaintune.sim.metrics import ACCUMULATORS, HOLD_FIGURES
 from gaintune.sim.parallel import over_chunks
-from gaintune.sim.physics import link_coefficients
 from gaintune.sim.plant import joint_plant_of
-from gaintune.sim.runner import kernel_for
+from gaintune.sim.runner import joint_body, kernel_for
 from gaintune.sim.runtime import configure_process
 from gaintune.sim.scenario import Scenario, load_scenario
 
@@ -227,26 +226,7 @@ class Inputs:
             np.zeros(0, dtype=np.int64),
         )
         self.step_s = sc.step_s
-        h_p = sc.step_s / inputs.substeps
-        self.body = JointBody(
-            np.stack(
-                [
-                    link_coefficients(d, float(inputs.viscous_nm_s[0]), h_p)
-                    for d in plant.inertia_kgm2
-                ]
-            ),
-            plant.gravity_nm.ravel(),
-            plant.nominal_gravity_nm,
-            plant.gravity_start_rad,
-            plant.gravity_step_rad,
-            float(inputs.coulomb_nm[0]),
-            inputs.external_nm[0],
-            inputs.actuator,
-            inputs.substeps,
-            inputs.payload_step,
-            sc.metrics.divergence_error_rad,
-            sc.metrics.divergence_velocity_rad_s,
-        )
+        self.body = joint_body(plant, sc)
         self.n_steps = sc.n_steps
         self.batch = batch
         s, d = self.run.signals, self.run.drives

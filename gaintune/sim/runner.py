@@ -105,12 +105,19 @@ def run_joint(
 ) -> tuple[JointPlant, LaneRun]:
     """B closed loops of the single-joint plant in the controller's compiled kernel."""
     plant = joint_plant_of(scenario)
-    inputs = plant.inputs
-    run = prepare_run(spec, matrix[:, None, :], scenario, inputs, recorded)
-    cfg = scenario.metrics
+    run = prepare_run(spec, matrix[:, None, :], scenario, plant.inputs, recorded)
+    body = joint_body(plant, scenario)
+    run_over_chunks(kernel_for(spec), run.blocks, *run.inputs(scenario.step_s), body)
+    return plant, lane_run(run.blocks, run.plan, run.rows, 1, None, recorded)
+
+
+def joint_body(plant: JointPlant, scenario: Scenario) -> JointBody:
+    """What the joint kernel reads of the plant: its rigid body on the physics grid, its
+    friction and actuator, the payload instant and the divergence bounds."""
+    inputs, cfg = plant.inputs, scenario.metrics
     h_p = scenario.step_s / inputs.substeps
     viscous = float(inputs.viscous_nm_s[0])
-    body = JointBody(
+    return JointBody(
         np.stack([link_coefficients(d, viscous, h_p) for d in plant.inertia_kgm2]),
         plant.gravity_nm.ravel(),
         plant.nominal_gravity_nm,
@@ -124,8 +131,6 @@ def run_joint(
         cfg.divergence_error_rad,
         cfg.divergence_velocity_rad_s,
     )
-    run_over_chunks(kernel_for(spec), run.blocks, *run.inputs(scenario.step_s), body)
-    return plant, lane_run(run.blocks, run.plan, run.rows, 1, None, recorded)
 
 
 def simulate(
