@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+from collections import Counter
 from dataclasses import dataclass
 from xml.etree.ElementTree import Element, ParseError
 
@@ -106,12 +107,15 @@ def parsed_urdf(data: bytes, source: str = "urdf") -> Element:
 
 def _check_tree(root: Element, source: str) -> tuple[int, float]:
     """(links, total mass): every joint joins two declared links, each link has one parent."""
-    links = [link.get("name") for link in root.findall("link")]
-    if not links:
+    names = [link.get("name") for link in root.findall("link")]
+    if not names:
         raise UrdfError(f"{source}: no <link>")
-    duplicates = sorted({str(n) for n in links if links.count(n) > 1})
+    # counted once and looked up in a set: `list.count` and `in list` per name made a
+    # URDF of 20,000 links a quadratic check of minutes
+    duplicates = sorted(str(n) for n, count in Counter(names).items() if count > 1)
     if duplicates:
         raise UrdfError(f"{source}: duplicate link name(s) {', '.join(duplicates)}")
+    links = set(names)
     mass = sum(_check_inertial(link, source) for link in root.findall("link"))
     children: set[str] = set()
     for joint in root.findall("joint"):
