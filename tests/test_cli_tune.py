@@ -177,7 +177,7 @@ def test_batch_writes_yamls_plots_and_summary(study_file: Path, tmp_path: Path) 
 
 
 def test_dry_run_prints_the_jobs_cost_in_physics_steps_and_runs_nothing(tmp_path: Path) -> None:
-    """The service's figure (tests/api/test_hostile.py: 4 x 3 x 1000 steps is 1.200e+04),
+    """The service's figure (tests/api/test_hostile.py: (4 x 3 + 1) x 1000 steps),
     from the command line: 0.5 s at 1 kHz with 2 sub-steps, one held-out run."""
     study = tmp_path / "small.yaml"
     scenario = {"name": "small", "duration_s": 0.5, "physics_substeps": 2}
@@ -201,7 +201,7 @@ def test_dry_run_prints_the_jobs_cost_in_physics_steps_and_runs_nothing(tmp_path
     )
     assert result.exit_code == 0, result.output
     text = " ".join(result.output.split())
-    assert "1.300e+04 physics steps (tuning 1.200e+04, validation 1.000e+03" in text
+    assert "1.400e+04 physics steps (tuning 1.300e+04, validation 1.000e+03" in text
     assert "GAINTUNE_MAX_JOB_STEPS" in text and "physics_substeps" in text
     assert not out.exists()
 

@@ -28,8 +28,8 @@ class Settings(BaseSettings):
     max_job_steps: int = Field(
         default=DEFAULT_MAX_JOB_STEPS,
         gt=0,
-        description="physics steps a job may cost (`tuner.budget`: particles x iterations x "
-        "scenarios x duration x control rate x substeps, plus validation and margins)",
+        description="physics steps a job may cost (`tuner.budget`: (particles x iterations "
+        "+ 1) x scenarios x duration x control rate x substeps, plus validation and margins)",
     )
     max_robots: int = Field(default=100, ge=1, description="uploaded robots per client")
 

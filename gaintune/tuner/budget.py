@@ -1,7 +1,8 @@
 """What a tuning job costs, in physics steps: what the workers will actually compute.
 
-    tuning     = particles x iterations x sum over training scenarios of
+    tuning     = (particles x iterations + 1) x sum over training scenarios of
                  (1 + margin-constraint check points) x steps
+                 (the + 1: the best gains scored once more for their figures)
     validation = sum over validation scenarios of steps   (the best gains, once)
     robustness = sum over the base scenarios of ROBUSTNESS_RUNS(controller) x steps
     steps      = duration_s x control_rate_hz x physics_substeps   (of one scenario)
@@ -27,7 +28,7 @@ from gaintune.tuner.spec import TuneSpec
 BISECTIONS = 3  # `sweep_margin`'s refine steps
 SNR_TOP_DB = 200.0  # above any scenario's noise: the noise floor's longest grid
 FORMULA = (
-    "particles x iterations x scenario steps (x margin check points) + validation steps "
+    "(particles x iterations + 1) x scenario steps (x margin check points) + validation steps "
     "+ robustness runs x base scenario steps; steps = duration_s x control_rate_hz x "
     "physics_substeps"
 )
@@ -86,7 +87,8 @@ def job_cost(spec: TuneSpec) -> JobCost:
     for scenario in spec.scenarios:
         checks = sum(len(margin_points(c, scenario)) for c in spec.constraints if c.is_margin)
         per_candidate += (1 + checks) * scenario_steps(scenario)
-    tuning = spec.particles * spec.total_iterations * per_candidate
+    # every candidate of every iteration, then the best gains once more (`tuner.tuning`)
+    tuning = (spec.particles * spec.total_iterations + 1) * per_candidate
     validation = sum(scenario_steps(sc) for sc in spec.validation)
     robustness = 0
     if spec.robustness:

@@ -44,7 +44,7 @@ SMALL_JOB: dict[str, Any] = {
     "seed": 1,
     "robustness": False,
 }
-SMALL_JOB_STEPS = 4 * 3 * 1000  # particles x iterations x physics steps of one run
+SMALL_JOB_STEPS = (4 * 3 + 1) * 1000  # (particles x iterations + the best) x steps of a run
 QUICK = 10.0  # seconds: every refusal here comes well within it (the old code took minutes)
 
 
@@ -506,7 +506,7 @@ def test_a_job_at_the_step_budget_is_accepted_and_one_step_past_refused(
     # 0.5005 s: 500 control periods still (floor), so the same steps; 0.501 s is one more
     longer = {**SMALL_JOB, "scenarios": [{**SMALL_SCENARIO, "duration_s": 0.501}]}
     detail = refused(post_job(tight, longer), "budget")
-    assert "1.202e+04" in detail and "1.200e+04" in detail
+    assert "1.303e+04" in detail and "1.300e+04" in detail  # 13 runs of 1002 and 1000 steps
     validated = {**SMALL_JOB, "validation": [{**SMALL_SCENARIO, "name": "held-out"}]}
     refused(post_job(tight, validated), "validation 1.000e+03")
 
