@@ -24,9 +24,8 @@ from a reference log.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from scipy.optimize import lsq_linear
@@ -75,18 +74,11 @@ def _regressors(
     nominal = cached_joint_dynamics(base.robot, base.joint, key, 0.0, "")
     unit = cached_joint_dynamics(base.robot, base.joint, key, 1.0, frame)
     h = base.step_s
-    window = max(7, 2 * round(DERIVATIVE_WINDOW_S / h / 2) + 1)
+    window = derivative_window(h)
     if log.samples < 3 * window:
         raise FitError(f"log: {log.samples} samples, too few for a {window}-sample derivative")
-    # the angle smoothed (zero phase), then differenced at each sample as a continuous
-    # joint moves: the central second difference is h^2 times the mean of the two
-    # periods' accelerations about the sample (exact for torques held over each period,
-    # which `held_torque` pairs it with), the central first difference its velocity
-    q = savgol_filter(log.position_rad, window, 3)
-    v_next = np.append(np.diff(q), 0.0) / h
-    v_before = np.insert(np.diff(q), 0, 0.0) / h
-    qdd = (v_next - v_before) / h
-    qd = 0.5 * (v_next + v_before)
+    q = smoothed_angle(log.position_rad, h)
+    qd, qdd = central_differences(q, h)
     used = np.abs(qd) > AT_REST_RAD_S
     used[: window // 2 + 1] = used[-(window // 2 + 1) :] = False  # the filter's edges
     g0 = nominal.gravity(q)
@@ -100,6 +92,40 @@ def _regressors(
     return {name: smooth(column) for name, column in columns.items()}, g0, used
 
 
+def derivative_window(step_s: float) -> int:
+    """The samples of the angle's smoothing before it is differenced: the odd number
+    nearest `DERIVATIVE_WINDOW_S`, at least 7."""
+    return max(7, 2 * round(DERIVATIVE_WINDOW_S / step_s / 2) + 1)
+
+
+def smoothed_angle(position_rad: np.ndarray, step_s: float) -> np.ndarray:
+    """The angle (N,) or angles (N, n) smoothed along time by a zero-phase cubic
+    Savitzky-Golay filter over `derivative_window` samples."""
+    return savgol_filter(position_rad, derivative_window(step_s), 3, axis=0)
+
+
+def central_differences(q: np.ndarray, step_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(q', q'') at each sample of q along its first axis, as a continuous joint moves:
+    the central second difference is h^2 times the mean of the two periods'
+    accelerations about the sample (exact for torques held over each period, which
+    `held_torque` pairs it with), the central first difference its velocity; 0 before
+    the first and after the last period."""
+    step = np.diff(q, axis=0) / step_s
+    zero = np.zeros_like(q[:1])
+    v_next = np.concatenate([step, zero])
+    v_before = np.concatenate([zero, step])
+    return 0.5 * (v_next + v_before), (v_next - v_before) / step_s
+
+
+def zero_phase_lowpass(
+    cutoff_hz: float, step_s: float, order: int = 4
+) -> Callable[[np.ndarray], np.ndarray]:
+    """A Butterworth low-pass run forwards and backwards (no phase lag), along the last
+    axis."""
+    sos = butter(order, cutoff_hz, fs=1.0 / step_s, output="sos")
+    return lambda signal: sosfiltfilt(sos, signal)
+
+
 def held_torque(torque_nm: np.ndarray) -> np.ndarray:
     """The torque that the central second difference at sample k sees: the mean of the
     commands held over the periods before and after it (the first sample: its own)."""
@@ -107,14 +133,13 @@ def held_torque(torque_nm: np.ndarray) -> np.ndarray:
     return 0.5 * (before + torque_nm)
 
 
-def both_sides_filter(step_s: float) -> Any:
+def both_sides_filter(step_s: float) -> Callable[[np.ndarray], np.ndarray]:
     """The zero-phase low-pass applied to every regressor column and to the torque alike:
     the equation stays linear in the parameters (the same filter on both sides), while
     the acceleration's noise, which grows as frequency squared, is cut above the band a
     plan excites; without it that noise in a regressor biases its parameter (the inertia
     scale) towards zero."""
-    sos = butter(4, BOTH_SIDES_CUTOFF_HZ, fs=1.0 / step_s, output="sos")
-    return lambda signal: sosfiltfilt(sos, signal)
+    return zero_phase_lowpass(BOTH_SIDES_CUTOFF_HZ, step_s)
 
 
 def identify_torque(base: Scenario, log: TorqueLog, fit: Sequence[str]) -> TorqueFit:

@@ -30,12 +30,10 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import pinocchio as pin
 from scipy.ndimage import minimum_filter1d
-from scipy.signal import butter, savgol_filter, sosfiltfilt
 
 from gaintune.ident.arm.base import BaseProjection, regressor
 from gaintune.ident.arm.records import ArmLog
@@ -43,7 +41,10 @@ from gaintune.ident.regression import (
     BOTH_SIDES_CUTOFF_HZ,
     DERIVATIVE_WINDOW_S,
     both_sides_filter,
+    central_differences,
     held_torque,
+    smoothed_angle,
+    zero_phase_lowpass,
 )
 
 FRICTION_PARAMETERS = {"coulomb": "Nm", "viscous": "Nm s/rad", "offset": "Nm"}
@@ -96,36 +97,28 @@ class Regression:
 
 def motion_of(log: ArmLog) -> Motion:
     """q, q', q'' by the joint path's smoothing and central differences."""
-    h = log.step_s
-    window = max(7, 2 * round(DERIVATIVE_WINDOW_S / h / 2) + 1)
-    q = savgol_filter(log.position_rad, window, 3, axis=0)
-    step = np.diff(q, axis=0) / h
-    zero = np.zeros((1, q.shape[1]))
-    v_next = np.vstack([step, zero])
-    v_before = np.vstack([zero, step])
-    return Motion(q, 0.5 * (v_next + v_before), (v_next - v_before) / h, _edge(h))
+    return _differenced(smoothed_angle(log.position_rad, log.step_s), log.step_s)
+
+
+def _differenced(q: np.ndarray, step_s: float) -> Motion:
+    velocity, acceleration = central_differences(q, step_s)
+    return Motion(q, velocity, acceleration, _edge(step_s))
 
 
 def _edge(step_s: float) -> int:
     return round(EDGE_S / step_s)
 
 
-def prediction_filter(step_s: float) -> Any:
+def prediction_filter(step_s: float) -> Callable[[np.ndarray], np.ndarray]:
     """The zero-phase low-pass (`PREDICTION_CUTOFF_HZ`) of the angle a prediction runs on."""
-    sos = butter(PREDICTION_ORDER, PREDICTION_CUTOFF_HZ, fs=1.0 / step_s, output="sos")
-    return lambda signal: sosfiltfilt(sos, signal)
+    return zero_phase_lowpass(PREDICTION_CUTOFF_HZ, step_s, PREDICTION_ORDER)
 
 
 def smooth_motion(log: ArmLog) -> Motion:
     """q, q', q'' from the angle low-passed by `prediction_filter` (zero phase) before
     differencing: the states a prediction is computed on."""
     h = log.step_s
-    q = prediction_filter(h)(log.position_rad.T).T
-    step = np.diff(q, axis=0) / h
-    zero = np.zeros((1, q.shape[1]))
-    v_next = np.vstack([step, zero])
-    v_before = np.vstack([zero, step])
-    return Motion(q, 0.5 * (v_next + v_before), (v_next - v_before) / h, _edge(h))
+    return _differenced(prediction_filter(h)(log.position_rad.T).T, h)
 
 
 def raw_columns(
