@@ -92,35 +92,18 @@ def initial_state_parameters(started: Scenario, command_limit_nm: float) -> list
     start the replay far from the log."""
     initial = _initial(started)
     angle, velocity = initial.angle_rad or 0.0, initial.velocity_rad_s
-    return [
-        Parameter(
-            INITIAL_COMMAND,
-            "Nm",
-            -command_limit_nm,
-            command_limit_nm,
-            False,
-            _setter("command_nm"),
-            _getter("command_nm"),
-            random_start=False,
-        ),
-        Parameter(
-            "initial_angle",
-            "rad",
-            angle - ANGLE_SPAN_RAD,
-            angle + ANGLE_SPAN_RAD,
-            False,
-            _setter("angle_rad"),
-            _getter("angle_rad"),
-            random_start=False,
-        ),
-        Parameter(
+    spans = (  # name, unit, the InitialState field, bounds
+        (INITIAL_COMMAND, "Nm", "command_nm", -command_limit_nm, command_limit_nm),
+        ("initial_angle", "rad", "angle_rad", angle - ANGLE_SPAN_RAD, angle + ANGLE_SPAN_RAD),
+        (
             "initial_velocity",
             "rad/s",
+            "velocity_rad_s",
             velocity - VELOCITY_SPAN_RAD_S,
             velocity + VELOCITY_SPAN_RAD_S,
-            False,
-            _setter("velocity_rad_s"),
-            _getter("velocity_rad_s"),
-            random_start=False,
         ),
+    )
+    return [
+        Parameter(name, unit, low, high, False, _setter(field), _getter(field), random_start=False)
+        for name, unit, field, low, high in spans
     ]

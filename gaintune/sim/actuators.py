@@ -121,9 +121,9 @@ ACTUATORS = {"ideal": lambda step_s: ideal(), "two_mass": two_mass}
 @lru_cache(maxsize=64)
 def actuator(name: str, step_s: float) -> ActuatorCoefficients:
     """The coefficients of one physics step of `step_s`, computed once per process for
-    each step length: the two-mass actuator's matrix exponential of its 9 kHz resonance
-    took 14 ms, most of an identification candidate's plant set-up (the caller must not
-    change the arrays)."""
+    each step length (the caller must not change the arrays): an identification builds
+    a plant per candidate, and the two-mass actuator's matrix exponential costs about
+    0.1-0.3 ms a call (8 ms where scipy's BLAS kept two threads, `sim.runtime`)."""
     if name not in ACTUATORS:
         raise InputError(f"actuator: unknown actuator {name!r}; valid: {', '.join(ACTUATORS)}")
     return ACTUATORS[name](step_s)
