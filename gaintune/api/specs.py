@@ -72,12 +72,15 @@ def build_spec(request: JobCreate, studies_dir: Path, robots: RobotStore | None 
     )
     if request.options is not None and request.optimizer is None:
         spec = TuneSpec(**{**spec.__dict__, "options": request.options})
+    # a running start its controller cannot take, before the job is queued (the margins'
+    # base scenarios are the entries of `scenarios`, unvaried)
     controller = get_controller(spec.controller)
-    for i, scenario in enumerate((*spec.scenarios, *spec.robustness_scenarios)):
-        try:  # a running start its controller cannot take, before the job is queued
-            check_initial_state(scenario, controller)
-        except InputError as e:
-            raise InputError(f"scenarios.{i}: {e}") from None
+    for where, scenarios in (("scenarios", spec.scenarios), ("validation", spec.validation)):
+        for i, scenario in enumerate(scenarios):
+            try:
+                check_initial_state(scenario, controller)
+            except InputError as e:
+                raise InputError(f"{where}.{i}: {e}") from None
     return spec
 
 

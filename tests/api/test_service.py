@@ -118,6 +118,15 @@ def test_the_documented_request_runs_to_a_yaml_that_reproduces(
             422,
             "scenarios.0: initial_state.command_nm: 1e+308 Nm is beyond",
         ),
+        (
+            {
+                "controller": "dosmc",
+                "scenarios": [{}],
+                "validation": [{"name": "held-out", "initial_state": {"command_nm": 5.0}}],
+            },
+            422,
+            "validation.0: initial_state.command_nm",
+        ),
     ],
 )
 def test_bad_input_is_a_4xx_naming_the_field(
