@@ -44,6 +44,7 @@ def _arm_model(robot: Path | None) -> tuple[bytes, pin.Model]:
 def excite_arm_command(
     robot: Path | None,
     out: Path,
+    *,
     duration_s: float,
     excursion_rad: float,
     iterations: int,

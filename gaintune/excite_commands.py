@@ -89,7 +89,14 @@ def excite(
         with user_errors():
             if scenario is not None:
                 raise InputError("--arm: the plan is for --robot URDF; give no scenario")
-            excite_arm_command(robot, out, duration_s, excursion_rad, iterations, seed)
+            excite_arm_command(
+                robot,
+                out,
+                duration_s=duration_s,
+                excursion_rad=excursion_rad,
+                iterations=iterations,
+                seed=seed,
+            )
         return
     with user_errors():
         if scenario is None:
