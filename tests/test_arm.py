@@ -6,8 +6,15 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from gaintune.sim.arm import THREADS, arm_plant_of, physics_step
+from gaintune.sim.arm import (
+    ARM_SAMPLES_PER_THREAD,
+    THREADS,
+    arm_plant_of,
+    dynamics_threads,
+    physics_step,
+)
 from gaintune.sim.controllers import CONTROLLERS
+from gaintune.sim.parallel import kernel_threads
 from gaintune.sim.robot import load_model
 from gaintune.sim.runner import simulate
 from gaintune.sim.scenario import Scenario, load_scenario
@@ -113,6 +120,20 @@ def test_batched_arm_runs_equal_unbatched() -> None:
             np.testing.assert_array_equal(
                 single.joints[name].error_rad[0], batch.joints[name].error_rad[i]
             )
+
+
+def test_the_dynamics_threads_change_no_result(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A few samples are one thread's work (`dynamics_threads`); the same batch spread
+    over every thread of pinocchio's pool gives the same trajectories to the bit."""
+    assert dynamics_threads(1) == 1
+    assert dynamics_threads(THREADS * ARM_SAMPLES_PER_THREAD) == min(THREADS, kernel_threads())
+    sc = Scenario(mode="arm", home=VERTICAL_HOME, duration_s=0.2, joints=["elbow_joint"])
+    gains = {"kp": np.array([200.0, 400.0, 800.0])}
+    alone = simulate(sc, "pid", gains, record=True)
+    monkeypatch.setattr("gaintune.sim.arm.ARM_SAMPLES_PER_THREAD", 1)
+    spread = simulate(sc, "pid", gains, record=True)
+    assert alone.error_rad is not None and spread.error_rad is not None
+    np.testing.assert_array_equal(alone.error_rad, spread.error_rad)
 
 
 def test_fixed_gains_drive_their_joint_and_the_objective_counts_the_others() -> None:

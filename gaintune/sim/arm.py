@@ -43,6 +43,7 @@ from gaintune.sim.control_stage import (
 from gaintune.sim.controllers import CONTROLLERS, ControllerSpec
 from gaintune.sim.lanes import LANES, LanePlan
 from gaintune.sim.metrics import Holds, Limits
+from gaintune.sim.parallel import kernel_threads
 from gaintune.sim.physics import (
     first_failure,
     link_coefficients,
@@ -53,7 +54,20 @@ from gaintune.sim.physics import (
 from gaintune.sim.plant import PlantInputs, plant_inputs
 from gaintune.sim.scenario import Scenario
 
-THREADS = max(1, min(os.cpu_count() or 1, 8))
+THREADS = max(1, min(os.cpu_count() or 1, 8))  # pinocchio's model pools, one data per thread
+# pinocchio's batched ABA and RNEA run an OpenMP loop over the samples: each thread joins
+# at the end of every call, 1000s of times a second. For a few samples the join costs
+# more than it saves, and far more when another process holds the other core (measured
+# on the 2-core machine with the other core busy: 77 us a call for one sample on two
+# threads against 4 us on one, 7.9 ms against 0.56 ms for 256 samples), so a call gets
+# a thread per ARM_SAMPLES_PER_THREAD samples, never more than the chunks' threads.
+ARM_SAMPLES_PER_THREAD = 64
+
+
+def dynamics_threads(batch: int) -> int:
+    """How many threads pinocchio's batched calls over `batch` samples use."""
+    return max(1, min(THREADS, kernel_threads(), batch // ARM_SAMPLES_PER_THREAD))
+
 
 # -- the controllers of all joints of all samples, one compiled call per control step ----
 
@@ -241,7 +255,8 @@ def physics_step(
     inputs = plant.inputs
     loaded = 1 if i >= inputs.payload_step else 0
     midpoint = q + 0.5 * h * v
-    pin.abaInParallel(THREADS, plant.pools[loaded], midpoint.T, v.T, link_nm.T, accel)
+    threads = dynamics_threads(q.shape[0])
+    pin.abaInParallel(threads, plant.pools[loaded], midpoint.T, v.T, link_nm.T, accel)
     net = plant.inertia_home[loaded] * accel.T  # (batch, nv)
     return link_step(q, v, net, ripple_nm, plant.link(h)[loaded], h, inputs.coulomb_nm)
 
@@ -300,7 +315,7 @@ def run_arm(
         if spec.uses_model:  # C0 q' + G0 of the nominal model at the measured state
             y = measured_position(q, inputs.noise_q[:, k], inputs.encoder_step_rad)
             vm = v + inputs.noise_v[:, k]
-            nle = pin.rneaInParallel(THREADS, plant.pools[0], y.T, vm.T, zeros)
+            nle = pin.rneaInParallel(dynamics_threads(batch), plant.pools[0], y.T, vm.T, zeros)
             rows.put("tau_model", np.reshape(nle, (joints, batch)).T)
         run_over_chunks(kernel_control, blocks, *run.inputs(h), k, plan.n_chunks)
         applied = rows.get("applied")
