@@ -37,7 +37,10 @@ lint: $(VENV)/.stamp-dev
 
 # the suite over two processes (pytest-xdist): most of its time is spent waiting on
 # servers, workers and subprocesses, and the 2-core CI machine was half idle
-test: lint warmup
+# lint (one core, mostly mypy) and the warmup (a process per core) side by side: about
+# 50 s and 20 s from a fresh clone, 55 s together
+test: $(VENV)/.stamp-dev
+	$(MAKE) --no-print-directory -j2 lint warmup
 	$(BIN)/pytest -n 2
 
 test-fast: $(VENV)/.stamp-dev
