@@ -49,18 +49,34 @@ def excite_arm_command(
     excursion_rad: float,
     iterations: int,
     seed: int,
+    plan_format: str = "csv",
 ) -> None:
-    """Optimise a whole-arm plan and write it as a CSV (t, <joint>.q, <joint>.v)."""
-    from gaintune.ident.arm.excitation import arm_plan, write_arm_plan
+    """Optimise a whole-arm plan and write it as a CSV (t, <joint>.q, <joint>.v) or as a
+    bag of one JointTrajectory (`plan_format` "rosbag2")."""
+    from gaintune.ident.arm.excitation import (
+        BASE_HZ,
+        arm_plan,
+        whole_periods,
+        write_arm_plan,
+        write_arm_plan_bag,
+    )
 
     _, model = _arm_model(robot)
-    if not duration_s > 0.0:
-        raise InputError("--duration-s: must be positive")
+    if not whole_periods(duration_s):
+        period_s = 1.0 / BASE_HZ
+        raise InputError(
+            f"--duration-s: {duration_s:g} s is not a whole number of the plan's {period_s:g} s "
+            f"periods, so the arm would stop moving at its end (give {period_s:g}, "
+            f"{2 * period_s:g}, ... s: the plan then ends at rest at home)"
+        )
     plan = arm_plan(
         model, duration_s, excursion_rad=excursion_rad, seed=seed, max_iterations=iterations
     )
     out.parent.mkdir(parents=True, exist_ok=True)
-    write_arm_plan(plan, str(out))
+    if plan_format == "rosbag2":
+        write_arm_plan_bag(plan, out)
+    else:
+        write_arm_plan(plan, str(out))
     err_console.print(SELF_COLLISION_WARNING, highlight=False, soft_wrap=True)
     console.print(
         f"wrote {out}: {len(plan.joints)} joints, {plan.time_s.size} samples over "

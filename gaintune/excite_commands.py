@@ -52,7 +52,7 @@ def excite(
         typer.Option(
             "--format",
             help="csv, or rosbag2: one JointTrajectory for the joint trajectory controller "
-            "(ros2 bag play)",
+            "(ros2 bag play); with --arm too",
         ),
     ] = "csv",
     arm: Annotated[
@@ -83,6 +83,9 @@ def excite(
     from gaintune.ident.excitation import KINDS, make_plan
     from gaintune.sim.scenario import load_scenario
 
+    with user_errors():
+        if plan_format not in PLAN_FORMATS:
+            raise InputError(f"--format: {plan_format!r} is not {' or '.join(PLAN_FORMATS)}")
     if arm:
         from gaintune.arm_commands import excite_arm_command
 
@@ -96,6 +99,7 @@ def excite(
                 excursion_rad=excursion_rad,
                 iterations=iterations,
                 seed=seed,
+                plan_format=plan_format,
             )
         return
     with user_errors():
@@ -103,8 +107,6 @@ def excite(
             raise InputError("excite: give the joint's scenario (or --arm --robot URDF)")
         if kind not in KINDS:
             raise InputError(f"--kind: {kind!r} is not one of {', '.join(KINDS)}")
-        if plan_format not in PLAN_FORMATS:
-            raise InputError(f"--format: {plan_format!r} is not {' or '.join(PLAN_FORMATS)}")
         base = load_scenario(scenario)
         name, values = controller_gains(controller, gains, set_, base)
         plan = make_plan(

@@ -11,18 +11,21 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
+from rosbags.highlevel import AnyReader
 from typer.testing import CliRunner
 
 from gaintune.cli import app
 from gaintune.ident.arm import ArmFit, identify_arm
 from gaintune.ident.arm.base import base_projection, regressor, standard_parameters
 from gaintune.ident.arm.consistency import log_cholesky_of, standard_of
+from gaintune.ident.arm.excitation import at_rest_coefficients, fourier_motion
 from gaintune.ident.arm.output import calibrated_urdf
 from gaintune.ident.arm.reading import read_arm_log
 from gaintune.ident.arm.records import ArmLog
 from gaintune.ident.arm.regression import SLIDING_RAD_S, sliding, stacked_regression
 from gaintune.ident.log_records import LogError
-from gaintune.sim.robot import joint_drive
+from gaintune.ident.rosbag_plan import JOINT_TRAJECTORY, JOINT_TRAJECTORY_TOPIC
+from gaintune.sim.robot import joint_drive, urdf_home
 from gaintune.sim.scenario import UrdfRobot, load_scenario
 from gaintune.sim.urdf import model_from_urdf
 from tests.arm_sim import (
@@ -277,11 +280,11 @@ def test_identify_arm_reads_a_bag_end_to_end(tmp_path: Path, run: ArmRun, fit: A
 
 @pytest.mark.slow
 def test_excite_arm_writes_a_plan_inside_the_limits_and_warns(tmp_path: Path) -> None:
-    """Four SLSQP iterations already lower the condition number; the written plan (1 kHz)
+    """Ten SLSQP iterations already lower the condition number; the written plan (1 kHz)
     stays inside the URDF's position and velocity limits."""
     out = tmp_path / "plan.csv"
     args = ["excite", "--arm", "--robot", str(UR5_URDF), "--out", str(out)]
-    result = CliRunner().invoke(app, [*args, "--duration-s", "10", "--iterations", "4"])
+    result = CliRunner().invoke(app, [*args, "--duration-s", "10", "--iterations", "10"])
     assert result.exit_code == 0, result.output
     assert "self-collision and the workspace are NOT checked" in result.output
     table = np.loadtxt(out, delimiter=",", skiprows=1)
@@ -293,6 +296,60 @@ def test_excite_arm_writes_a_plan_inside_the_limits_and_warns(tmp_path: Path) ->
     assert np.all(np.ptp(q, axis=0) > 0.05)  # every joint moves
     achieved, start = (float(x) for x in _numbers_after(result.output, "condition number"))
     assert achieved < 0.5 * start
+    # it starts at rest at home and, one period later, is back there at rest: the
+    # velocity and (from the differences of the CSV's 10 digits) the acceleration
+    home = urdf_home(model)
+    assert np.allclose(q[0], home, atol=1e-9) and np.allclose(v[0], 0.0, atol=1e-9)
+    step_s = 1e-3
+    start_accel, end_accel = (v[1] - v[0]) / step_s, (v[0] - v[-1]) / step_s
+    peak_accel = np.abs(np.diff(v, axis=0)).max() / step_s
+    assert np.abs(start_accel).max() < 0.01 * peak_accel
+    assert np.abs(end_accel).max() < 0.01 * peak_accel
+    assert np.allclose(q[-1] + v[-1] * step_s, home, atol=1e-6)
+
+
+def test_at_rest_coefficients_cancel_the_start_s_velocity_and_acceleration() -> None:
+    """Whatever the free harmonics, the series' q'(0) and q''(0) are zero (closed form)."""
+    free = np.random.default_rng(3).normal(size=(4, 2, 4))
+    motion = fourier_motion(at_rest_coefficients(free), np.zeros(4), 0.1, np.array([0.0, 2.5]))
+    assert np.allclose(motion.velocity_rad_s[0], 0.0, atol=1e-12)
+    assert np.allclose(motion.acceleration_rad_s2[0], 0.0, atol=1e-12)
+    assert np.abs(motion.velocity_rad_s[1]).min() > 0.0  # and it still moves
+
+
+@pytest.mark.slow
+def test_excite_arm_writes_the_plan_as_a_joint_trajectory_bag(tmp_path: Path) -> None:
+    """--format rosbag2: every joint of the URDF in one JointTrajectory, read back with
+    rosbags' own reader, the CSV's positions and velocities at every sample after t = 0."""
+    args = ["excite", "--arm", "--robot", str(UR5_URDF), "--duration-s", "10"]
+    args += ["--iterations", "1"]
+    runner = CliRunner()
+    as_csv = runner.invoke(app, [*args, "--out", str(tmp_path / "plan.csv")])
+    as_bag = runner.invoke(app, [*args, "--format", "rosbag2", "--out", str(tmp_path / "plan")])
+    assert as_csv.exit_code == 0 and as_bag.exit_code == 0, as_csv.output + as_bag.output
+    table = np.loadtxt(tmp_path / "plan.csv", delimiter=",", skiprows=1)
+    with AnyReader([tmp_path / "plan"]) as reader:
+        (connection,) = reader.connections
+        assert (connection.topic, connection.msgtype) == (JOINT_TRAJECTORY_TOPIC, JOINT_TRAJECTORY)
+        (message,) = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages()]
+    assert list(message.joint_names) == list(_ur5().names[1:])
+    points = message.points
+    assert len(points) == table.shape[0] - 1
+    starts_ns = [p.time_from_start.sec * 10**9 + p.time_from_start.nanosec for p in points]
+    assert starts_ns == [k * 1_000_000 for k in range(1, table.shape[0])]
+    positions = np.array([p.positions for p in points])
+    velocities = np.array([p.velocities for p in points])
+    np.testing.assert_allclose(positions, table[1:, 1::2], atol=1e-8)  # the CSV's digits
+    np.testing.assert_allclose(velocities, table[1:, 2::2], atol=1e-8)
+
+
+def test_excite_arm_refuses_a_plan_that_would_end_moving(tmp_path: Path) -> None:
+    out = tmp_path / "plan.csv"
+    args = ["excite", "--arm", "--robot", str(UR5_URDF), "--out", str(out)]
+    result = CliRunner().invoke(app, [*args, "--duration-s", "15"])
+    assert result.exit_code == 2, result.output
+    assert "--duration-s: 15 s is not a whole number of the plan's 10 s periods" in result.output
+    assert result.output.strip().count("\n") == 0 and not out.exists()
 
 
 def _numbers_after(text: str, label: str) -> list[str]:

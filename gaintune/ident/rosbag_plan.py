@@ -33,32 +33,54 @@ def _duration(store: Typestore, ns: int) -> Any:
     return store.types["builtin_interfaces/msg/Duration"](sec=ns // NS_PER_S, nanosec=ns % NS_PER_S)
 
 
-def plan_trajectory(plan: Plan, joint: str, home_rad: dict[str, float], store: Typestore) -> Any:
-    """The plan of `joint` as a JointTrajectory of every joint in `home_rad` (name:
-    home angle, rad), the others held there."""
+def trajectory_message(
+    store: Typestore,
+    names: list[str],
+    time_s: np.ndarray,
+    position_rad: np.ndarray,
+    velocity_rad_s: np.ndarray,
+) -> Any:
+    """A JointTrajectory of the joints `names` through positions and velocities (N, J)
+    on time_s, one point per sample after t = 0 (the robot is at the first one)."""
     types = store.types
-    step_s = float(plan.time_s[1] - plan.time_s[0])
-    velocity_rad_s = np.gradient(plan.reference_rad, step_s, edge_order=2)
-    names = list(home_rad)
-    column = names.index(joint)
-    points = []
-    for k in range(1, plan.time_s.size):
-        positions = np.array([home_rad[n] for n in names])
-        velocities = np.zeros(len(names))
-        positions[column] = plan.reference_rad[k]
-        velocities[column] = velocity_rad_s[k]
-        points.append(
-            types["trajectory_msgs/msg/JointTrajectoryPoint"](
-                positions=positions,
-                velocities=velocities,
-                accelerations=np.zeros(0),
-                effort=np.zeros(0),
-                time_from_start=_duration(store, round(plan.time_s[k] * NS_PER_S)),
-            )
+    points = [
+        types["trajectory_msgs/msg/JointTrajectoryPoint"](
+            positions=np.asarray(position_rad[k], dtype=float),
+            velocities=np.asarray(velocity_rad_s[k], dtype=float),
+            accelerations=np.zeros(0),
+            effort=np.zeros(0),
+            time_from_start=_duration(store, round(time_s[k] * NS_PER_S)),
         )
+        for k in range(1, time_s.size)
+    ]
     stamp = types["builtin_interfaces/msg/Time"](sec=0, nanosec=0)
     header = types["std_msgs/msg/Header"](stamp=stamp, frame_id="")
     return types[JOINT_TRAJECTORY](header=header, joint_names=names, points=points)
+
+
+def plan_trajectory(plan: Plan, joint: str, home_rad: dict[str, float], store: Typestore) -> Any:
+    """The plan of `joint` as a JointTrajectory of every joint in `home_rad` (name:
+    home angle, rad), the others held there."""
+    step_s = float(plan.time_s[1] - plan.time_s[0])
+    names = list(home_rad)
+    column = names.index(joint)
+    position = np.tile([home_rad[n] for n in names], (plan.time_s.size, 1))
+    velocity = np.zeros_like(position)
+    position[:, column] = plan.reference_rad
+    velocity[:, column] = np.gradient(plan.reference_rad, step_s, edge_order=2)
+    return trajectory_message(store, names, plan.time_s, position, velocity)
+
+
+def write_trajectory_bag(
+    path: str | Path, message: Any, store: Typestore, topic: str = JOINT_TRAJECTORY_TOPIC
+) -> None:
+    """One JointTrajectory as a bag folder at `path` (MCAP), on `topic`."""
+    try:
+        with Writer(Path(path), version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP) as bag:
+            connection = bag.add_connection(topic, JOINT_TRAJECTORY, typestore=store)
+            bag.write(connection, 0, store.serialize_cdr(message, JOINT_TRAJECTORY))
+    except WriterError as e:
+        raise ExcitationError(f"{path}: {e}") from None
 
 
 def write_plan_bag(
@@ -69,11 +91,9 @@ def write_plan_bag(
     topic: str = JOINT_TRAJECTORY_TOPIC,
 ) -> None:
     """The plan as a bag folder at `path` (MCAP), one message on `topic`."""
-    store = distro_typestore("jazzy")  # trajectory_msgs: the same fields humble to kilted
-    message = plan_trajectory(plan, joint, home_rad, store)
-    try:
-        with Writer(Path(path), version=BAG_VERSION, storage_plugin=StoragePlugin.MCAP) as bag:
-            connection = bag.add_connection(topic, JOINT_TRAJECTORY, typestore=store)
-            bag.write(connection, 0, store.serialize_cdr(message, JOINT_TRAJECTORY))
-    except WriterError as e:
-        raise ExcitationError(f"{path}: {e}") from None
+    store = plan_typestore()
+    write_trajectory_bag(path, plan_trajectory(plan, joint, home_rad, store), store, topic)
+
+
+def plan_typestore() -> Typestore:
+    return distro_typestore("jazzy")  # trajectory_msgs: the same fields humble to kilted
