@@ -179,7 +179,7 @@ def _gain_dimensions(
         if not tune:
             continue
         default = min(max(gain.default, low), high)
-        narrowed = Gain(gain.name, low, high, default, gain.unit, scale, True, gain.doc)
+        narrowed = Gain(gain.name, low, high, default, gain.unit, scale=scale, doc=gain.doc)
         dimensions.append(Dimension(narrowed, column, index))
     if not dimensions:
         raise GainError(

@@ -28,7 +28,7 @@ declares no `warm`, and a running start is refused for it.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import KW_ONLY, dataclass
 from typing import Any, Literal, NamedTuple
 
 import numba as nb
@@ -84,6 +84,7 @@ class Gain:
     high: float
     default: float
     unit: str
+    _: KW_ONLY  # the rest by name: a table of gains reads as what each value is
     scale: Literal["linear", "log"] = "linear"
     tune: bool = True
     doc: str = ""

@@ -25,17 +25,17 @@ from gaintune.sim.controllers._laws import (
 from gaintune.sim.lanes import Layout
 
 GAINS = (
-    Gain("wc", 0.5, 1000.0, 20.0, "rad/s", "log", doc="controller bandwidth"),
+    Gain("wc", 0.5, 1000.0, 20.0, "rad/s", scale="log", doc="controller bandwidth"),
     Gain(
         "wo",
         5.0,
         5000.0,
         800.0 / 3.0,
         "rad/s",
-        "log",
+        scale="log",
         doc="observer bandwidth; the paper's first ESO gain 800 = 3 wo",
     ),
-    Gain("b0_scale", 0.05, 20.0, 1.0, "", "log", doc="b0 in units of the nominal 1/D0"),
+    Gain("b0_scale", 0.05, 20.0, 1.0, "", scale="log", doc="b0 in units of the nominal 1/D0"),
 )
 PARAMS = Layout("ladrc params", ["wc", "b0_scale", ("observer", 3 * 3 + 2 * 3)])
 STATE = Layout("ladrc state", ["z1", "z2", "z3"])  # ESO: position, velocity, disturbance

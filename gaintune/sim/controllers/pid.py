@@ -17,9 +17,9 @@ from gaintune.sim.controllers._laws import friction_feedforward, jit_inline, sat
 from gaintune.sim.lanes import Layout
 
 GAINS = (
-    Gain("kp", 1.0, 1e5, 300.0, "Nm/rad", "log", doc="proportional gain"),
-    Gain("ki", 0.1, 1e6, 300.0, "Nm/(rad s)", "log", doc="integral gain"),
-    Gain("kd", 0.1, 1e4, 25.0, "Nm s/rad", "log", doc="derivative gain"),
+    Gain("kp", 1.0, 1e5, 300.0, "Nm/rad", scale="log", doc="proportional gain"),
+    Gain("ki", 0.1, 1e6, 300.0, "Nm/(rad s)", scale="log", doc="integral gain"),
+    Gain("kd", 0.1, 1e4, 25.0, "Nm s/rad", scale="log", doc="derivative gain"),
     Gain(
         "derivative_filter_s",
         0.0,

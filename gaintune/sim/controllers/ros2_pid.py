@@ -37,10 +37,10 @@ EPSILON = float(np.finfo(float).eps)  # control_toolbox's is_zero tolerance
 STRATEGIES = ("none", "conditional_integration", "back_calculation")
 
 GAINS = (
-    Gain("p", 1.0, 1e5, 500.0, "Nm/rad", "log", doc="proportional gain"),
+    Gain("p", 1.0, 1e5, 500.0, "Nm/rad", scale="log", doc="proportional gain"),
     # 0 switches the term off, as in joint_trajectory_controller's defaults (PD, P)
-    Gain("i", 0.1, 1e6, 500.0, "Nm/(rad s)", "log", doc="integral gain", zero=True),
-    Gain("d", 0.1, 1e4, 30.0, "Nm s/rad", "log", doc="derivative gain (on e')", zero=True),
+    Gain("i", 0.1, 1e6, 500.0, "Nm/(rad s)", scale="log", doc="integral gain", zero=True),
+    Gain("d", 0.1, 1e4, 30.0, "Nm s/rad", scale="log", doc="derivative gain (on e')", zero=True),
     Gain("i_clamp_max", 0.0, 1e4, 30.0, "Nm", tune=False, doc="upper bound of i_term"),
     Gain("i_clamp_min", -1e4, 0.0, -30.0, "Nm", tune=False, doc="lower bound of i_term"),
     Gain(

@@ -15,9 +15,9 @@ from gaintune.sim.controllers._laws import friction_feedforward, jit_inline, sat
 from gaintune.sim.lanes import Layout
 
 GAINS = (
-    Gain("c", 0.1, 2000.0, 30.0, "1/s", "log", doc="sliding surface slope"),
-    Gain("xi", 0.001, 1e4, 1.0, "rad/s^2", "log", doc="switching gain"),
-    Gain("k", 0.1, 2000.0, 30.0, "1/s", "log", doc="proportional reaching gain"),
+    Gain("c", 0.1, 2000.0, 30.0, "1/s", scale="log", doc="sliding surface slope"),
+    Gain("xi", 0.001, 1e4, 1.0, "rad/s^2", scale="log", doc="switching gain"),
+    Gain("k", 0.1, 2000.0, 30.0, "1/s", scale="log", doc="proportional reaching gain"),
     Gain(
         "boundary_layer",
         0.0,
