@@ -104,6 +104,15 @@ def initial_state_parameters(started: Scenario, command_limit_nm: float) -> list
         ),
     )
     return [
-        Parameter(name, unit, low, high, False, _setter(field), _getter(field), random_start=False)
+        Parameter(
+            name,
+            unit,
+            low,
+            high,
+            log=False,
+            apply=_setter(field),
+            read=_getter(field),
+            random_start=False,
+        )
         for name, unit, field, low, high in spans
     ]

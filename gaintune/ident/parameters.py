@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import KW_ONLY, dataclass
 
 from gaintune.ident.gate import FitError
 from gaintune.sim.scenario import Payload, Scenario
@@ -20,6 +20,7 @@ class Parameter:
     unit: str
     low: float
     high: float
+    _: KW_ONLY  # the scale and the two functions by name
     log: bool
     apply: Callable[[Scenario, float], Scenario]
     read: Callable[[Scenario], float]  # the scenario's value: where the first start is
@@ -83,18 +84,18 @@ def parameters(base: Scenario, names: Sequence[str], torque_limit_nm: float) -> 
     known = {
         p.name: p
         for p in (
-            Parameter("coulomb", "Nm", 0.0, 0.5 * tau, False,
-                      lambda sc, v: with_friction(sc, coulomb_nm=v), _coulomb),
-            Parameter("viscous", "Nm s/rad", 0.0, 2.0 * tau, False,
-                      lambda sc, v: with_friction(sc, viscous_nm_s=v), _viscous),
-            Parameter("inertia_scale", "", 0.1, 10.0, True,
-                      lambda sc, v: sc.model_copy(update={"inertia_scale": v}),
-                      lambda sc: sc.inertia_scale),
-            Parameter("payload_mass", "kg", 0.0, 20.0, False,
-                      lambda sc, v: with_payload_mass(sc, v, frame), _payload_mass),
-            Parameter("actuator", "", 0.2, 5.0, True,
-                      lambda sc, v: sc.model_copy(update={"actuator_gain": v}),
-                      lambda sc: sc.actuator_gain),
+            Parameter("coulomb", "Nm", 0.0, 0.5 * tau, log=False,
+                      apply=lambda sc, v: with_friction(sc, coulomb_nm=v), read=_coulomb),
+            Parameter("viscous", "Nm s/rad", 0.0, 2.0 * tau, log=False,
+                      apply=lambda sc, v: with_friction(sc, viscous_nm_s=v), read=_viscous),
+            Parameter("inertia_scale", "", 0.1, 10.0, log=True,
+                      apply=lambda sc, v: sc.model_copy(update={"inertia_scale": v}),
+                      read=lambda sc: sc.inertia_scale),
+            Parameter("payload_mass", "kg", 0.0, 20.0, log=False,
+                      apply=lambda sc, v: with_payload_mass(sc, v, frame), read=_payload_mass),
+            Parameter("actuator", "", 0.2, 5.0, log=True,
+                      apply=lambda sc, v: sc.model_copy(update={"actuator_gain": v}),
+                      read=lambda sc: sc.actuator_gain),
         )
     }  # fmt: skip
     unknown = [n for n in names if n not in known and n != "delay"]

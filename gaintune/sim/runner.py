@@ -176,7 +176,7 @@ def simulate(
     else:
         plant, run = run_joint(spec, matrix, scenario, recorded)
         inputs = plant.inputs
-    return finish(scenario, spec, matrix, inputs, run, weights, asked)
+    return finish(scenario, spec, matrix, inputs=inputs, run=run, weights=weights, asked=asked)
 
 
 def follows_trajectory(scenario: Scenario) -> bool:
@@ -216,6 +216,7 @@ def finish(
     scenario: Scenario,
     spec: ControllerSpec,
     matrix: np.ndarray,
+    *,
     inputs: PlantInputs,
     run: LaneRun,
     weights: ObjectiveWeights,
@@ -227,65 +228,73 @@ def finish(
     `joints`, and its objective is the mean J over the joints whose gains are simulated.
     The recordings kept are those of the `asked` samples (default: all recorded).
     """
-    n = inputs.time_s.size
     success = run.fail_step < 0
     fail_time = np.where(success, scenario.duration_s, run.fail_step * scenario.step_s)
-    message = [
-        "ok" if ok else f"diverged at t = {ft:.3f} s"
-        for ok, ft in zip(success, fail_time, strict=True)
-    ]
+    outcome = SimResult(
+        controller=spec.name,
+        scenario=scenario,
+        gains=matrix,
+        time_s=inputs.time_s,
+        reference_rad=inputs.references[inputs.focus].position,
+        error_rad=None,
+        torque_nm=None,
+        metrics={},
+        success=success,
+        fail_time_s=fail_time,
+        objective=np.zeros(success.size),
+        message=[
+            "ok" if ok else f"diverged at t = {ft:.3f} s"
+            for ok, ft in zip(success, fail_time, strict=True)
+        ],
+    )
     kept = run if asked is None else _kept(run, asked)
-    per_joint: dict[str, SimResult] = {}
-    for j, name in enumerate(inputs.joints):
-        reference = inputs.references[j]
-        holds = len(holds_of(reference.edges, n))
-        figures = np.ascontiguousarray(run.holds[j][:, :holds])
-        metrics = summarise_holds(figures, np.sqrt(run.sum_sq[j] / n))
-        metrics["chattering_nm"] = run.variation_nm[j]
-        metrics["saturated_fraction"] = run.saturated_steps[j] / n
-        metrics.update(_path_metrics(run, j, inputs.time_s, reference, success.size))
-        for key in metrics:
-            metrics[key] = np.where(success, metrics[key], np.nan)
-        objective = scenario_objective(
-            metrics, success, fail_time, scenario.duration_s, bool(reference.edges), weights
-        )
-        error, torque = _recordings(kept, j)
-        per_joint[name] = SimResult(
-            spec.name,
-            scenario,
-            matrix,
-            inputs.time_s,
-            reference.position,
-            error,
-            torque,
-            metrics,
-            success,
-            fail_time,
-            objective,
-            bool(reference.edges),
-            message,
-            recorded=kept.recorded,
-        )
+    per_joint = {
+        name: _joint_result(outcome, inputs, run, kept, j=j, weights=weights)
+        for j, name in enumerate(inputs.joints)
+    }
     focus = per_joint[inputs.joints[inputs.focus]]
     if scenario.mode == "joint":
         return focus
     tuned = [name for name in inputs.joints if name not in scenario.fixed_gains]
     overall = np.mean([per_joint[name].objective for name in tuned or inputs.joints], axis=0)
-    return SimResult(
-        spec.name,
-        scenario,
-        matrix,
-        inputs.time_s,
-        focus.reference_rad,
-        focus.error_rad,
-        focus.torque_nm,
-        focus.metrics,
-        success,
-        fail_time,
-        overall,
-        focus.has_steps,
-        message,
-        joints=per_joint,
+    return replace(focus, objective=overall, joints=per_joint)
+
+
+def _joint_result(
+    outcome: SimResult,
+    inputs: PlantInputs,
+    run: LaneRun,
+    kept: LaneRun,
+    *,
+    j: int,
+    weights: ObjectiveWeights,
+) -> SimResult:
+    """Moving joint j's metrics, objective and recordings, on the run's `outcome`
+    (success, failure times and messages, shared by every joint)."""
+    n = inputs.time_s.size
+    success, fail_time = outcome.success, outcome.fail_time_s
+    reference = inputs.references[j]
+    holds = len(holds_of(reference.edges, n))
+    figures = np.ascontiguousarray(run.holds[j][:, :holds])
+    metrics = summarise_holds(figures, np.sqrt(run.sum_sq[j] / n))
+    metrics["chattering_nm"] = run.variation_nm[j]
+    metrics["saturated_fraction"] = run.saturated_steps[j] / n
+    metrics.update(_path_metrics(run, j, inputs.time_s, reference, success.size))
+    for key in metrics:
+        metrics[key] = np.where(success, metrics[key], np.nan)
+    duration_s = outcome.scenario.duration_s
+    objective = scenario_objective(
+        metrics, success, fail_time, duration_s, bool(reference.edges), weights
+    )
+    error, torque = _recordings(kept, j)
+    return replace(
+        outcome,
+        reference_rad=reference.position,
+        error_rad=error,
+        torque_nm=torque,
+        metrics=metrics,
+        objective=objective,
+        has_steps=bool(reference.edges),
         recorded=kept.recorded,
     )
 
