@@ -110,9 +110,9 @@ OPEN_LOOP = ControllerSpec(
     ),
     OPEN_PARAMS,
     Layout("open loop state", []),
-    lambda gains, step_s: dict(gains),
-    open_loop_init,
-    open_loop_step,
+    prepare=lambda gains, step_s: dict(gains),
+    init=open_loop_init,
+    step=open_loop_step,
     uses_observer_velocity=False,
 )
 

@@ -119,6 +119,7 @@ class ControllerSpec:
     gains: tuple[Gain, ...]
     params: Layout
     state: Layout
+    _: KW_ONLY  # the functions and flags by name
     prepare: Callable[[Mapping[str, np.ndarray], float], dict[str, np.ndarray]]
     init: Any  # numba dispatcher (p, s, w, c, b, y0) -> None
     step: Any  # numba dispatcher, signature in the module docstring

@@ -110,9 +110,9 @@ SPEC = ControllerSpec(
     GAINS,
     PARAMS,
     STATE,
-    prepare,
-    init,
-    step,
+    prepare=prepare,
+    init=init,
+    step=step,
     uses_observer_velocity=False,
     warm=warm,
 )
