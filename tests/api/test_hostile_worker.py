@@ -1,11 +1,12 @@
 """Hostile work against a real `gaintune serve`: an iteration too large to wait for, a
-cancel its worker never saw, a server SIGKILLed under a busy worker (issue 22, items 4
-and 7).
+cancel and a deadline inside it, a cancel its worker never saw, a server SIGKILLed under
+a busy worker (issue 22, items 4 and 7).
 
 Every wait is on a condition with a bound. The large iteration (10,000 candidates of a
 60 s scenario: 6e8 control steps, tens of seconds on this machine's cores) is what a
 worker that only looks at its job between iterations would finish first; the workers
-here stop within a chunk of it, so the job's progress stays at 0, which is the assert.
+here stop within a chunk of it, so the job's progress stays at 0, and a cancel or the
+deadline ends the job within STOP_BOUND_S, which is the assert.
 """
 
 from __future__ import annotations
@@ -14,9 +15,11 @@ import contextlib
 import os
 import signal
 import sys
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
+import httpx
 import pytest
 
 from gaintune.api.db import Database
@@ -54,7 +57,13 @@ MANY_SMALL_ITERATIONS = {
     "particles": 16,
     "seed": 4,
 }
-BOUND_S = 30.0  # a stop takes a chunk (well under a second) plus a cancel poll (1 s)
+BOUND_S = 30.0  # a guard against a hang (a stop, a process exit), not a speed test
+# What the issue asks of a stop: "within a second or two" of the chunk checks. The lease
+# thread reads a cancel within CANCEL_POLL_S (1 s; 0.5 s here, the heartbeat's), the
+# chunk in progress ends within ~50 ms (`tuner.executor.INTERRUPT_CHUNK_STEPS` a thread)
+# and the finish is one write: 3 s leaves a loaded 2-core machine room, and is a fraction
+# of the large iteration, so a worker that looked only between iterations fails it.
+STOP_BOUND_S = 3.0
 
 
 def wait_until(
@@ -84,11 +93,38 @@ def children(pid: int) -> list[int]:
     return found
 
 
+def cpu_seconds(pid: int) -> float:
+    """The CPU time a process has used (user + system, /proc/PID/stat)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def simulating(pid: int, since: float) -> Callable[[], bool]:
+    """True once the worker has spent a second of CPU since `since` (its CPU time then):
+    the large iteration's chunks are running, not its claim or its setup."""
+    return lambda: cpu_seconds(pid) - since >= 1.0
+
+
+def ended_within(
+    client: httpx.Client, job_id: str, since: float, bound_s: float, why: Callable[[], str]
+) -> tuple[dict[str, object], float]:
+    """The job once it has ended and the seconds from `since` (time.monotonic()) to when
+    this client saw it end; fails if not within `bound_s`."""
+    ended: dict[str, object] = {}
+
+    def over() -> bool:
+        ended.update(client.get(f"/jobs/{job_id}").json())
+        return ended["state"] in ("cancelled", "failed", "succeeded")
+
+    poll_until(over, f"job {job_id} ended", bound_s, poll_s=0.02, explain=why)
+    return ended, time.monotonic() - since
+
+
 @contextlib.contextmanager
-def serving(tmp_path: Path, workers: int) -> Iterator[tuple[ServerProcess, list[int]]]:
+def serving(tmp_path: Path, workers: int, **env: str) -> Iterator[tuple[ServerProcess, list[int]]]:
     """A server, and the pids of every worker process it started, all ended afterwards
     (a worker that outlived its server is this test's failure, not the next one's)."""
-    server = start_server(tmp_path, workers=workers, **LIMITS)
+    server = start_server(tmp_path, workers=workers, **{**LIMITS, **env})
     started: list[int] = []
     try:
         yield server, started
@@ -120,21 +156,61 @@ def warm_up(server: ServerProcess) -> None:
         wait_for(client, submit(server, WARM_UP), {"succeeded"}, 600)
 
 
-def test_a_cancel_during_a_large_iteration_ends_it_there(tmp_path: Path) -> None:
+@pytest.mark.serial  # a stop's time is the assert: no other test's load beside it
+def test_a_cancel_during_a_large_iteration_ends_it_within_seconds(tmp_path: Path) -> None:
+    """Cancelled while its chunks run: ended within STOP_BOUND_S of the cancel, no
+    iteration finished, and the worker free for the next job."""
     with serving(tmp_path, workers=1) as (server, started):
         started += children(server.process.pid)
         warm_up(server)
         with server.client() as client:
             job_id = submit(server, LARGE_ITERATION)
-            wait_for(client, job_id, {"running"})
+            pid = worker_pid(wait_for(client, job_id, {"running"}))
+            wait_until(simulating(pid, cpu_seconds(pid)), "the iteration's chunks running")
+            cancelled_at = time.monotonic()
             assert client.post(f"/jobs/{job_id}/cancel").status_code == 200
-            job = wait_for(client, job_id, {"cancelled", "failed", "succeeded"}, BOUND_S)
+            job, took_s = ended_within(
+                client, job_id, cancelled_at, STOP_BOUND_S, lambda: server.log_tail()
+            )
             assert job["state"] == "cancelled", job
+            assert took_s <= STOP_BOUND_S, took_s
             assert job["progress"]["iteration"] == 0  # type: ignore[index]
             assert job["attempts"] == 1
             assert client.get(f"/jobs/{job_id}/result").status_code == 409  # nothing tuned
             # the worker is free again at once
             wait_for(client, submit(server, WARM_UP), {"succeeded"}, BOUND_S)
+
+
+@pytest.mark.serial  # the deadline's time is the assert
+def test_the_deadline_inside_a_large_iteration_ends_it_within_seconds(tmp_path: Path) -> None:
+    """GAINTUNE_MAX_JOB_SECONDS passes while the first iteration's chunks run (the
+    iteration alone takes tens of seconds): the job ends failed, naming the cap, within
+    STOP_BOUND_S of its deadline, and no iteration finished."""
+    deadline_s = 5.0  # above the warm-up's time (it runs under the same cap)
+    with serving(tmp_path, workers=1, GAINTUNE_MAX_JOB_SECONDS=str(deadline_s)) as (
+        server,
+        started,
+    ):
+        started += children(server.process.pid)
+        warm_up(server)
+        with server.client() as client:
+            submitted_at = time.monotonic()  # the attempt's clock starts later, at its claim
+            job_id = submit(server, LARGE_ITERATION)
+            job, took_s = ended_within(
+                client, job_id, submitted_at, deadline_s + STOP_BOUND_S, server.log_tail
+            )
+            assert job["state"] == "failed", job
+            assert deadline_s <= took_s <= deadline_s + STOP_BOUND_S, took_s
+            assert "GAINTUNE_MAX_JOB_SECONDS = 5 s reached after 0 of 2 iterations" in str(
+                job["error"]
+            )
+            assert job["progress"]["iteration"] == 0  # type: ignore[index]
+            assert job["attempts"] == 1
+            assert client.get(f"/jobs/{job_id}/result").status_code == 409
+            wait_for(client, submit(server, WARM_UP), {"succeeded"}, BOUND_S)
+        row = job_row(server, job_id)
+        assert row.state == JobState.FAILED and row.lease_owner is None
+        assert row.iteration == 0 and row.history == [] and row.checkpoint is None
 
 
 def test_a_cancelled_job_stays_cancelled_when_its_worker_is_killed(tmp_path: Path) -> None:
