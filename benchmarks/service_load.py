@@ -18,14 +18,10 @@ of `GET /jobs/{id}/responses`, the first one (the API process loads the kernels)
 for a job not yet cached, and cached. Goals: the page under 300 ms, responses under 1 s
 warm. `--dashboard-only` runs this phase alone.
 
-`--hostile` runs instead phases of its own (issue 22): a server without workers, a
-benign client (its own address) reading GET /jobs/{id} alone (idle), then the same reads
-while HOSTILE_CLIENTS threads send hostile requests without pause (a 64-field vary:, a
-URDF path through vary:, a 20,000-link URDF, a 250 kB study name, a NUL byte, a chunked
-body over the limit, deep nesting, a fresh fake token each): once under the default rate
-limit, once with it lifted (every request handled), and, for comparison, a stream of
-harmless GET /controllers as fast. Goals: the benign read's p95 within 2x of idle, the
-API process's RSS (sampled every 20 ms) never above idle + 200 MB.
+`--hostile` runs instead the phases of `benchmarks.hostile_load` (issue 22): a benign
+client's read p95 alternating idle and under a stream of hostile requests, under the
+default rate limit, with it lifted, and beside a stream of harmless requests, and the
+API process's RSS; `--rounds` and `--window` set its alternation.
 """
 
 from __future__ import annotations
@@ -43,9 +39,9 @@ from typing import Any
 
 import httpx
 
+from benchmarks import hostile_load
 from gaintune.api.db import Database
 from gaintune.api.models import Job, JobState
-from gaintune.api.settings import Settings
 from tests.server import start_server
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -249,189 +245,6 @@ def print_dashboard(d: dict[str, Any]) -> None:
     )
 
 
-HOSTILE_CLIENTS = 2
-
-
-def hostile_requests() -> list[tuple[str, str, dict[str, Any]]]:
-    """(method, path, httpx arguments) of each hostile request the stream cycles through."""
-    step = {"name": "s", "duration_s": 0.3, "reference": {"kind": "step"}}
-    job = {"controller": "pid", "scenarios": [step], "iterations": 2, "particles": 4}
-    links = "".join(f'<link name="l{i}"/>' for i in range(20_000))
-    joints = "".join(
-        f'<joint name="j{i}" type="fixed"><parent link="l{i - 1}"/><child link="l{i}"/></joint>'
-        for i in range(1, 20_000)
-    )
-    nested: Any = 0
-    for _ in range(30):
-        nested = {"x": [nested]}
-    xml = {"content-type": "application/xml"}
-    return [
-        (
-            "POST",
-            "/jobs",
-            {
-                "json": {
-                    **job,
-                    "scenarios": [{**step, "vary": {f"noise.f{i}": [0, 1] for i in range(64)}}],
-                }
-            },
-        ),
-        (
-            "POST",
-            "/jobs",
-            {"json": {**job, "scenarios": [{**step, "vary": {"robot.urdf": ["/dev/zero"]}}]}},
-        ),
-        (
-            "POST",
-            "/jobs",
-            {
-                "json": {
-                    **job,
-                    "scenarios": [{**step, "vary": {"robot": [{"urdf": "/etc/passwd"}]}}],
-                }
-            },
-        ),
-        (
-            "POST",
-            "/robots",
-            {"content": f'<robot name="r">{links}{joints}</robot>'.encode(), "headers": xml},
-        ),
-        ("POST", "/jobs", {"json": {"controller": "pid", "study": "a/" * 125_000}}),
-        ("POST", "/jobs", {"json": {"controller": "pid", "study": "examples/quick\x00"}}),
-        ("POST", "/jobs", {"json": {**job, "scenarios": [{**step, "name": "n\x00"}]}}),
-        ("POST", "/jobs", {"json": {**job, "scenarios": [{**step, "payload": nested}]}}),
-        (
-            "POST",
-            "/jobs",
-            {"content": iter([b" " * 65536] * 5), "headers": {"content-type": "application/json"}},
-        ),
-        ("POST", "/jobs", {"json": {**job, "particles": 10_000, "iterations": 100_000}}),
-        ("GET", "/jobs", {"params": {"offset": 2**63}}),
-    ]
-
-
-def send_hostile(
-    client: httpx.Client, hostile: list[tuple[str, str, dict[str, Any]]], i: int
-) -> httpx.Response:
-    """The i-th request of the stream, with a fresh fake token (and chunked body)."""
-    method, path, kwargs = hostile[i % len(hostile)]
-    args = dict(kwargs)
-    if "content" in args and not isinstance(args["content"], bytes):
-        args["content"] = iter([b" " * 65536] * 5)  # chunked: no Content-Length
-    args["headers"] = {**args.get("headers", {}), "Authorization": f"Bearer fake-{i}"}
-    return client.request(method, path, **args)
-
-
-def rss_mb(pid: int) -> float:
-    status = Path(f"/proc/{pid}/status").read_text()
-    return int(next(li for li in status.splitlines() if li.startswith("VmRSS:")).split()[1]) / 1024
-
-
-BENIGN_ADDRESS = "127.0.0.2"  # the benign client's own address (the stream's is 127.0.0.1)
-
-
-def hostile_phase(data: Path, reads: int, stream: str, limited: bool) -> dict[str, Any]:
-    """A benign client's read latency and the API's RSS, idle then while HOSTILE_CLIENTS
-    threads send `stream` requests without pause: "hostile" (`hostile_requests`) or
-    "benign" (GET /controllers, the same load of harmless requests, for comparison).
-    With `limited`, the service's default rate limit applies (the stream, from another
-    address, is soon answered 429); else it is lifted, and every request is handled."""
-    import threading
-
-    default_rate = Settings.model_fields["rate_limit_per_minute"].default
-    server = start_server(
-        data,
-        workers=0,
-        GAINTUNE_MAX_QUEUED_JOBS="1000000",
-        GAINTUNE_RATE_LIMIT_PER_MINUTE=str(default_rate if limited else 1_000_000),
-    )
-    pid = server.process.pid
-    transport = httpx.HTTPTransport(local_address=BENIGN_ADDRESS)
-    try:
-        with httpx.Client(base_url=server.url, timeout=30, transport=transport) as client:
-            probe = client.post("/jobs", json=SMALL_JOB).json()["id"]
-            hostile = hostile_requests() if stream == "hostile" else [("GET", "/controllers", {})]
-            with httpx.Client(base_url=server.url, timeout=60) as warm:
-                for i in range(len(hostile)):  # warm: first imports, first parses
-                    send_hostile(warm, hostile, i)
-            idle_ms = [timed(client, "GET", f"/jobs/{probe}") for _ in range(reads)]
-            idle_rss = rss_mb(pid)
-            stop = threading.Event()
-            statuses: dict[int, int] = {}
-            sent = [0]
-            peak = [idle_rss]
-
-            def attacker(k: int) -> None:
-                with httpx.Client(base_url=server.url, timeout=60) as attack:
-                    i = k
-                    while not stop.is_set():
-                        answer = send_hostile(attack, hostile, i)
-                        statuses[answer.status_code] = statuses.get(answer.status_code, 0) + 1
-                        sent[0] += 1
-                        i += HOSTILE_CLIENTS
-
-            def sampler() -> None:
-                while not stop.is_set():
-                    peak[0] = max(peak[0], rss_mb(pid))
-                    time.sleep(0.02)
-
-            threads = [threading.Thread(target=attacker, args=(k,)) for k in range(HOSTILE_CLIENTS)]
-            threads.append(threading.Thread(target=sampler))
-            for thread in threads:
-                thread.start()
-            time.sleep(1.0)  # the stream is flowing
-            deadline = time.monotonic() + 60.0
-            while limited and 429 not in statuses and time.monotonic() < deadline:
-                time.sleep(0.1)  # past its burst: the limit answers it now
-            start = time.perf_counter()
-            loaded_ms = [timed(client, "GET", f"/jobs/{probe}") for _ in range(reads)]
-            seconds = time.perf_counter() - start
-            stop.set()
-            for thread in threads:
-                thread.join()
-            alive = client.get("/healthz").status_code == 200
-    finally:
-        server.stop()
-    idle_p95, loaded_p95 = percentile(idle_ms, 0.95), percentile(loaded_ms, 0.95)
-    return {
-        "stream": stream,
-        "rate_limit": "default" if limited else "lifted",
-        "reads": reads,
-        "idle_read_p50_ms": statistics.median(idle_ms),
-        "idle_read_p95_ms": idle_p95,
-        "loaded_read_p50_ms": statistics.median(loaded_ms),
-        "loaded_read_p95_ms": loaded_p95,
-        "read_p95_ratio_loaded_to_idle": loaded_p95 / idle_p95,
-        "stream_requests": sent[0],
-        "stream_requests_per_s": sent[0] / (seconds + 1.0),
-        "stream_statuses": dict(sorted(statuses.items())),
-        "idle_rss_mb": idle_rss,
-        "peak_rss_mb": peak[0],
-        "rss_growth_mb": peak[0] - idle_rss,
-        "healthy_after": alive,
-        "within_goals": loaded_p95 <= 2 * idle_p95 and peak[0] <= idle_rss + 200 and alive,
-    }
-
-
-HOSTILE_RUNS = (("hostile", True), ("hostile", False), ("benign", False))
-LIMITED_READS = 250  # x 2 (idle, loaded) + warm-up: under the default 600 a minute
-
-
-def print_hostile(h: dict[str, Any]) -> None:
-    print(
-        f"{h['stream']} stream, rate limit {h['rate_limit']}: benign GET /jobs/{{id}} idle "
-        f"p50 {h['idle_read_p50_ms']:.1f} ms p95 {h['idle_read_p95_ms']:.1f} ms | loaded p50 "
-        f"{h['loaded_read_p50_ms']:.1f} ms p95 {h['loaded_read_p95_ms']:.1f} ms "
-        f"({h['read_p95_ratio_loaded_to_idle']:.2f}x; goal 2x)"
-    )
-    print(
-        f"  {h['stream_requests']} requests ({h['stream_requests_per_s']:.0f}/s), answers "
-        f"{h['stream_statuses']}; API RSS idle {h['idle_rss_mb']:.0f} MB, peak "
-        f"{h['peak_rss_mb']:.0f} MB (+{h['rss_growth_mb']:.0f} MB; goal +200 MB); "
-        f"within goals: {h['within_goals']}"
-    )
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--json", action="store_true")
@@ -439,20 +252,17 @@ def main() -> None:
     parser.add_argument("--writes", type=int, default=60)
     parser.add_argument("--small-jobs", type=int, default=40)
     parser.add_argument("--dashboard-only", action="store_true", help="phase 6 alone")
-    parser.add_argument("--hostile", action="store_true", help="the hostile-input phase alone")
+    parser.add_argument("--hostile", action="store_true", help="the hostile-input phases alone")
+    parser.add_argument("--rounds", type=int, default=hostile_load.ROUNDS, help="--hostile")
+    parser.add_argument("--window", type=float, default=hostile_load.WINDOW_S, help="--hostile")
     args = parser.parse_args()
     if args.hostile:
-        runs = []
-        for stream, limited in HOSTILE_RUNS:
-            # under the rate limit the benign client's own reads must stay within it too
-            reads = min(args.reads, LIMITED_READS) if limited else args.reads
-            with tempfile.TemporaryDirectory() as data:
-                runs.append(hostile_phase(Path(data), reads, stream, limited))
+        runs = hostile_load.hostile_runs(args.rounds, args.window)
         if args.json:
             print(json.dumps({"hostile": runs}, indent=2))
         else:
             for run in runs:
-                print_hostile(run)
+                hostile_load.print_hostile(run)
         return
     if args.dashboard_only:
         with tempfile.TemporaryDirectory() as data:
