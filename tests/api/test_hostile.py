@@ -144,6 +144,26 @@ def test_matrices_are_counted_across_entries_before_any_is_built(server: ServerP
     assert "131072" in detail and time.monotonic() - start < QUICK
 
 
+@pytest.mark.parametrize("extra, status", [(0, 201), (1, 422)])
+def test_scenarios_in_all_at_the_limit_are_accepted_and_one_past_refused(
+    server: ServerProcess, extra: int, status: int
+) -> None:
+    """A matrix of 63 x 65 = 4095 and one plain entry is 4096 in all; of 64 x 64 and one,
+    4097."""
+    small = {**SMALL_SCENARIO, "duration_s": 0.02}
+    vary = {
+        "inertia_mismatch": [1.0 + i / 64 for i in range(63 + extra)],
+        "control_delay_steps": list(range(65 - extra)),
+    }
+    matrix = {**small, "name": "m", "vary": vary}
+    job = {**SMALL_JOB, "scenarios": [matrix, {**small, "name": "plain"}]}
+    answer = post_job(server, job, 60)
+    if status == 201:
+        assert answer.status_code == 201, answer.text[:500]
+    else:
+        assert "4097 scenarios in all, above 4096" in refused(answer, "scenarios")
+
+
 def test_expanded_values_at_the_limit_are_accepted_and_one_past_refused(
     server: ServerProcess,
 ) -> None:
@@ -213,10 +233,15 @@ def test_scenario_names_have_a_length_and_no_control_characters(
 def test_a_study_name_is_a_422_naming_the_study_within_a_second(
     server: ServerProcess, study: str
 ) -> None:
-    """A long name or a NUL byte gave a 500; "a/" x 125,000 a 500 after 26 s."""
+    """A long name or a NUL byte gave a 500; "a/" x 125,000 a 500 after 26 s. A name at
+    the length limit is looked up (no such study), one past it is refused for its length."""
     start = time.monotonic()
-    refused(post_job(server, {"controller": "pid", "study": study}), "study")
+    detail = refused(post_job(server, {"controller": "pid", "study": study}), "study")
     assert time.monotonic() - start < 1.0
+    if study == "s" * STUDY_NAME_CHARS:
+        assert "unknown study" in detail, detail[:300]
+    elif len(study) > STUDY_NAME_CHARS:
+        assert f"at most {STUDY_NAME_CHARS} characters" in detail, detail[:300]
     still_healthy(server)
 
 
@@ -278,6 +303,19 @@ def test_a_urdf_at_the_joint_limit_is_accepted_past_it_refused(
     assert answer.status_code == status, answer.text[:300]
     if status == 422:
         assert f"{joints} <joint> elements" in answer.json()["detail"]
+
+
+@pytest.mark.parametrize("size, status", [(MAX_URDF_BYTES, 201), (MAX_URDF_BYTES + 1, 413)])
+def test_a_urdf_at_the_byte_limit_is_read_and_one_byte_past_it_is_a_413(
+    server: ServerProcess, size: int, status: int
+) -> None:
+    """A URDF padded with whitespace after its root element (valid XML) to `size` bytes."""
+    arm = TwoLink(m1_kg=3.5).urdf().encode()
+    with httpx.Client(base_url=server.url, timeout=QUICK) as client:
+        answer = client.post("/robots", content=arm + b" " * (size - len(arm)), headers=XML)
+    assert answer.status_code == status, answer.text[:300]
+    if status == 413:
+        assert f"above {MAX_URDF_BYTES} bytes" in answer.json()["detail"]
 
 
 @pytest.mark.parametrize("kind, message", [("link", "duplicate link"), ("joint", "urdf")])
@@ -615,6 +653,7 @@ def test_every_answer_has_nosniff_a_csp_and_no_framing(server: ServerProcess) ->
         assert policy["default-src"] == "'self'" and policy["object-src"] == "'none'"
         assert policy["frame-ancestors"] == "'none'", where
         assert answer.headers["x-frame-options"] == "DENY", where
+        assert answer.headers["referrer-policy"] == "no-referrer", where
 
 
 def test_a_urdf_download_is_an_attachment(server: ServerProcess) -> None:
