@@ -60,10 +60,11 @@ def start_server(
     db: str | None = None,
     timeout_s: float = 60.0,
     port: int | None = None,
+    preexec: Callable[[], None] | None = None,
     **env: str,
 ) -> ServerProcess:
     """`gaintune serve` on a loopback port (a free one unless given), with short leases
-    for quick takeovers."""
+    for quick takeovers; `preexec` runs in the child before serve (a resource limit)."""
     port = port or free_port()
     options = ["--port", str(port), "--workers", str(workers), "--data-dir", str(data_dir)]
     if db:
@@ -76,7 +77,9 @@ def start_server(
         **env,
     }
     command = [sys.executable, "-m", "gaintune.cli", "serve", *options]
-    return launch(command, data_dir, port, cwd=ROOT, env=environment, timeout_s=timeout_s)
+    return launch(
+        command, data_dir, port, cwd=ROOT, env=environment, timeout_s=timeout_s, preexec=preexec
+    )
 
 
 def launch(
@@ -87,13 +90,16 @@ def launch(
     cwd: Path,
     env: dict[str, str],
     timeout_s: float = 60.0,
+    preexec: Callable[[], None] | None = None,
 ) -> ServerProcess:
     """A `gaintune serve` command line (serving on `port`, its data in `data_dir`) started
     and waited for until /healthz answers; its output goes to DATA_DIR/serve-PORT.log."""
     data_dir.mkdir(parents=True, exist_ok=True)
     log_path = data_dir / f"serve-{port}.log"
     with log_path.open("wb") as log:
-        process = subprocess.Popen(command, cwd=cwd, env=env, stdout=log, stderr=log)
+        process = subprocess.Popen(
+            command, cwd=cwd, env=env, stdout=log, stderr=log, preexec_fn=preexec
+        )
     server = ServerProcess(f"http://127.0.0.1:{port}", process, data_dir, log_path)
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:

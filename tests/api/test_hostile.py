@@ -9,11 +9,14 @@ are in tests/dashboard/test_security.py.
 from __future__ import annotations
 
 import json
+import random
+import resource
+import signal
 import socket
 import time
 import types
 import typing
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -404,6 +407,50 @@ def test_a_declared_body_over_the_limit_is_a_413_and_at_it_is_read(server: Serve
         )
     assert over.status_code == 413
     assert at.status_code == 422
+
+
+# -- errors: a 4xx naming the field, or a 503 when the disk is full -----------------------
+
+
+FULL_AT_BYTES = 3 * 1024 * 1024  # what the server may write to any one file
+
+
+def full_disk_at(limit_bytes: int) -> Callable[[], None]:
+    """In serve's process before it starts: a write past `limit_bytes` in any file fails
+    with EFBIG, as on a full disk (SIGXFSZ ignored: it would kill the process instead)."""
+
+    def limit() -> None:
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
+
+    return limit
+
+
+def test_a_full_disk_is_a_503_and_what_was_stored_stays_readable(tmp_path: Path) -> None:
+    """Jobs of ~200 kB each (random samples: no page shares them) until the database's
+    files cannot grow: the refusal is a 503 saying to try again, never a 500."""
+    full = start_server(
+        tmp_path, workers=0, preexec=full_disk_at(FULL_AT_BYTES), GAINTUNE_MAX_QUEUED_JOBS="1000"
+    )
+    try:
+        rng = random.Random(7)
+        samples = [round(rng.uniform(-1, 1), 12) for _ in range(10_000)]
+        table = {"kind": "table", "position_rad": samples}
+        stored: list[str] = []
+        with httpx.Client(base_url=full.url, timeout=60) as client:
+            for i in range(2 * FULL_AT_BYTES // (200 * 1024)):
+                answer = client.post("/jobs", json={**with_scenario(reference=table), "seed": i})
+                if answer.status_code != 201:
+                    break
+                stored.append(answer.json()["id"])
+            assert answer.status_code == 503, (answer.text[:300], full.log_tail())
+            assert answer.json()["detail"] == "the database is unavailable; try again"
+            assert stored, "the first job was refused: the limit is below the empty database"
+            assert client.get(f"/jobs/{stored[0]}").json()["state"] == "queued"
+        still_healthy(full)
+        assert "Traceback" not in full.log_path.read_text()
+    finally:
+        full.stop()
 
 
 # -- 2. paths never come from a request -------------------------------------------------
