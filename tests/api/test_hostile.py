@@ -633,6 +633,29 @@ def test_fifty_concurrent_submissions_against_a_quota_of_ten_store_ten(
         quota.stop()
 
 
+@pytest.mark.parametrize("backend", ["sqlite", "postgresql"])
+def test_twenty_concurrent_uploads_against_a_robot_quota_of_three_store_three(
+    backend: str, request: pytest.FixtureRequest, tmp_path: Path
+) -> None:
+    """The robot quota is counted and stored under the client's lock, as the job quota."""
+    db = request.getfixturevalue("postgres_url") if backend == "postgresql" else None
+    quota = start_server(tmp_path, workers=0, db=db, GAINTUNE_MAX_ROBOTS="3")
+    arms = [TwoLink(m1_kg=10.0 + i).urdf().encode() for i in range(20)]
+    try:
+
+        def upload(urdf: bytes) -> int:
+            with httpx.Client(base_url=quota.url, timeout=60) as client:
+                return client.post("/robots", content=urdf, headers=XML).status_code
+
+        with ThreadPoolExecutor(20) as pool:
+            codes = list(pool.map(upload, arms))
+        assert codes.count(201) == 3 and codes.count(429) == 17, codes
+        with httpx.Client(base_url=quota.url, timeout=QUICK) as client:
+            assert len(client.get("/robots").json()) == 3
+    finally:
+        quota.stop()
+
+
 def test_robots_have_a_quota_and_can_be_deleted_unless_a_job_uses_them(
     tight: ServerProcess,
 ) -> None:
