@@ -656,6 +656,27 @@ def test_twenty_concurrent_uploads_against_a_robot_quota_of_three_store_three(
         quota.stop()
 
 
+@pytest.mark.parametrize("token", [None, "s3cret"])
+def test_a_quota_is_the_tokens_once_checked_else_the_addresss(
+    token: str | None, tmp_path: Path
+) -> None:
+    """A robot quota of 1, two addresses: with the service's token they are one client
+    (the second upload is over the quota), without one they are two."""
+    env = {"GAINTUNE_API_TOKEN": token} if token else {}
+    quota = start_server(tmp_path, workers=0, GAINTUNE_MAX_ROBOTS="1", **env)
+    headers = {**XML, **({"Authorization": f"Bearer {token}"} if token else {})}
+    try:
+        codes = []
+        for i, address in enumerate(("127.0.0.1", "127.0.0.2")):
+            transport = httpx.HTTPTransport(local_address=address)
+            with httpx.Client(base_url=quota.url, timeout=QUICK, transport=transport) as client:
+                urdf = TwoLink(m1_kg=40.0 + i).urdf().encode()
+                codes.append(client.post("/robots", content=urdf, headers=headers).status_code)
+        assert codes == ([201, 429] if token else [201, 201])
+    finally:
+        quota.stop()
+
+
 def test_robots_have_a_quota_and_can_be_deleted_unless_a_job_uses_them(
     tight: ServerProcess,
 ) -> None:
