@@ -117,12 +117,13 @@ def send(client: httpx.Client, requests: list[Request], i: int) -> httpx.Respons
 
 
 def attack(url: str, stream: str, k: int, go: Event, stop: Event, out: Any) -> None:
-    """One stream client (a child process): while `go` is set, send without pause; at
-    `stop`, put its answers' status counts on `out`."""
+    """One stream client (a child process): says it is ready on `out`, then while `go`
+    is set sends without pause; at `stop`, puts its answers' status counts on `out`."""
     os.nice(ATTACKER_NICE)
     requests = hostile_requests() if stream == "hostile" else harmless_requests()
     statuses: Counter[int] = Counter()
     with httpx.Client(base_url=url, timeout=60) as client:
+        out.put("ready")
         i = k
         while not stop.is_set():
             if not go.wait(0.05):
@@ -135,6 +136,36 @@ def attack(url: str, stream: str, k: int, go: Event, stop: Event, out: Any) -> N
 def rss_mb(pid: int) -> float:
     status = Path(f"/proc/{pid}/status").read_text()
     return int(next(li for li in status.splitlines() if li.startswith("VmRSS:")).split()[1]) / 1024
+
+
+class Stream:
+    """HOSTILE_CLIENTS processes running `attack` while `go` is set; at exit they stop
+    and `statuses` counts their answers."""
+
+    def __init__(self, url: str, stream: str) -> None:
+        context = multiprocessing.get_context("spawn")  # no copy of this process's threads
+        self.go, self._stop, self._out = context.Event(), context.Event(), context.Queue()
+        self.statuses: Counter[int] = Counter()
+        self._clients = [
+            context.Process(target=attack, args=(url, stream, k, self.go, self._stop, self._out))
+            for k in range(HOSTILE_CLIENTS)
+        ]
+
+    def __enter__(self) -> Stream:
+        """Once every client is ready: their start (imports, building the requests) is
+        CPU the first windows must not see."""
+        for client in self._clients:
+            client.start()
+        for _ in self._clients:
+            assert self._out.get(timeout=120) == "ready"
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        for _ in self._clients:
+            self.statuses.update(self._out.get(timeout=120))
+        for client in self._clients:
+            client.join(30)
 
 
 class RssPeak:
@@ -181,11 +212,11 @@ class Windows:
     idle: list[list[float]]
     loaded: list[list[float]]
 
-    def ratio(self) -> float:
-        """The loaded reads' p95 over the idle reads' (all windows pooled)."""
+    def ratio(self, q: float = 0.95) -> float:
+        """The loaded reads' `q` quantile over the idle reads' (all windows pooled)."""
         idle = [t for w in self.idle for t in w]
         loaded = [t for w in self.loaded for t in w]
-        return percentile(loaded, 0.95) / percentile(idle, 0.95)
+        return percentile(loaded, q) / percentile(idle, q)
 
     def summary(self) -> dict[str, Any]:
         idle = [t for w in self.idle for t in w]
@@ -201,6 +232,8 @@ class Windows:
             "loaded_read_p50_ms": statistics.median(loaded),
             "loaded_read_p95_ms": percentile(loaded, 0.95),
             "read_p95_ratio_loaded_to_idle": self.ratio(),
+            # the median's ratio: less moved by other work's slow spells than the tail's
+            "read_p50_ratio_loaded_to_idle": self.ratio(0.5),
             # the ratio of each half of the rounds alone: how far two shorter runs differ
             "read_p95_ratio_halves": halves,
         }
@@ -261,25 +294,10 @@ def measure(
                     send(warm, requests, i)
         paced_reads(benign, path, 2.0)  # the benign connection and its route warm
         idle_rss = rss_mb(server.process.pid)
-        context = multiprocessing.get_context("spawn")  # no copy of this process's threads
-        go, stop, out = context.Event(), context.Event(), context.Queue()
-        clients = [
-            context.Process(target=attack, args=(server.url, stream, k, go, stop, out))
-            for k in range(HOSTILE_CLIENTS)
-        ]
-        for client in clients:
-            client.start()
-        try:
-            with RssPeak(server.process.pid) as rss:
-                windows = alternate(lambda s: paced_reads(benign, path, s), go, rounds, window_s)
-        finally:
-            stop.set()
-            statuses: Counter[int] = Counter()
-            for _ in clients:
-                statuses.update(out.get(timeout=120))
-            for client in clients:
-                client.join(30)
+        with Stream(server.url, stream) as sender, RssPeak(server.process.pid) as rss:
+            windows = alternate(lambda s: paced_reads(benign, path, s), sender.go, rounds, window_s)
         alive = benign.get("/healthz").status_code == 200
+    statuses = sender.statuses
     summary = windows.summary()
     sent = sum(statuses.values())
     return {
@@ -316,7 +334,8 @@ def print_hostile(h: dict[str, Any]) -> None:
         f"{h['stream']} stream, rate limit {h['rate_limit']}: benign GET /jobs/{{id}} idle "
         f"p50 {h['idle_read_p50_ms']:.1f} ms p95 {h['idle_read_p95_ms']:.1f} ms | loaded "
         f"p50 {h['loaded_read_p50_ms']:.1f} ms p95 {h['loaded_read_p95_ms']:.1f} ms: "
-        f"{h['read_p95_ratio_loaded_to_idle']:.2f}x (goal 2x; {h['idle_reads']} + "
+        f"{h['read_p95_ratio_loaded_to_idle']:.2f}x (goal 2x; p50 "
+        f"{h['read_p50_ratio_loaded_to_idle']:.2f}x; {h['idle_reads']} + "
         f"{h['loaded_reads']} reads in {h['rounds']} rounds of {h['window_s']:g} s, "
         f"its halves {halves})"
     )

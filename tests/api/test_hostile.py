@@ -3,7 +3,9 @@ exhaust the service, make it read a file it names, or get a 500.
 
 The servers here run no worker (a job stays queued): what is tested is the request.
 The browser cases (CSP on the pages, /docs offline, the URDF download, Plotly text)
-are in tests/dashboard/test_security.py.
+are in tests/dashboard/test_security.py; the hostile work (a cancel and a deadline
+inside a huge iteration, a cancel whose worker was SIGKILLed, workers of a SIGKILLed
+serve) in tests/api/test_hostile_worker.py, whose servers run workers.
 """
 
 from __future__ import annotations
