@@ -3,17 +3,22 @@ exhaust the service, make it read a file it names, or get a 500.
 
 The servers here run no worker (a job stays queued): what is tested is the request.
 The browser cases (CSP on the pages, /docs offline, the URDF download, Plotly text)
-are in tests/dashboard/test_security.py.
+are in tests/dashboard/test_security.py; the hostile work (a cancel and a deadline
+inside a huge iteration, a cancel whose worker was SIGKILLed, workers of a SIGKILLed
+serve) in tests/api/test_hostile_worker.py, whose servers run workers.
 """
 
 from __future__ import annotations
 
 import json
+import random
+import resource
+import signal
 import socket
 import time
 import types
 import typing
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -144,6 +149,26 @@ def test_matrices_are_counted_across_entries_before_any_is_built(server: ServerP
     assert "131072" in detail and time.monotonic() - start < QUICK
 
 
+@pytest.mark.parametrize("extra, status", [(0, 201), (1, 422)])
+def test_scenarios_in_all_at_the_limit_are_accepted_and_one_past_refused(
+    server: ServerProcess, extra: int, status: int
+) -> None:
+    """A matrix of 63 x 65 = 4095 and one plain entry is 4096 in all; of 64 x 64 and one,
+    4097."""
+    small = {**SMALL_SCENARIO, "duration_s": 0.02}
+    vary = {
+        "inertia_mismatch": [1.0 + i / 64 for i in range(63 + extra)],
+        "control_delay_steps": list(range(65 - extra)),
+    }
+    matrix = {**small, "name": "m", "vary": vary}
+    job = {**SMALL_JOB, "scenarios": [matrix, {**small, "name": "plain"}]}
+    answer = post_job(server, job, 60)
+    if status == 201:
+        assert answer.status_code == 201, answer.text[:500]
+    else:
+        assert "4097 scenarios in all, above 4096" in refused(answer, "scenarios")
+
+
 def test_expanded_values_at_the_limit_are_accepted_and_one_past_refused(
     server: ServerProcess,
 ) -> None:
@@ -213,10 +238,15 @@ def test_scenario_names_have_a_length_and_no_control_characters(
 def test_a_study_name_is_a_422_naming_the_study_within_a_second(
     server: ServerProcess, study: str
 ) -> None:
-    """A long name or a NUL byte gave a 500; "a/" x 125,000 a 500 after 26 s."""
+    """A long name or a NUL byte gave a 500; "a/" x 125,000 a 500 after 26 s. A name at
+    the length limit is looked up (no such study), one past it is refused for its length."""
     start = time.monotonic()
-    refused(post_job(server, {"controller": "pid", "study": study}), "study")
+    detail = refused(post_job(server, {"controller": "pid", "study": study}), "study")
     assert time.monotonic() - start < 1.0
+    if study == "s" * STUDY_NAME_CHARS:
+        assert "unknown study" in detail, detail[:300]
+    elif len(study) > STUDY_NAME_CHARS:
+        assert f"at most {STUDY_NAME_CHARS} characters" in detail, detail[:300]
     still_healthy(server)
 
 
@@ -278,6 +308,19 @@ def test_a_urdf_at_the_joint_limit_is_accepted_past_it_refused(
     assert answer.status_code == status, answer.text[:300]
     if status == 422:
         assert f"{joints} <joint> elements" in answer.json()["detail"]
+
+
+@pytest.mark.parametrize("size, status", [(MAX_URDF_BYTES, 201), (MAX_URDF_BYTES + 1, 413)])
+def test_a_urdf_at_the_byte_limit_is_read_and_one_byte_past_it_is_a_413(
+    server: ServerProcess, size: int, status: int
+) -> None:
+    """A URDF padded with whitespace after its root element (valid XML) to `size` bytes."""
+    arm = TwoLink(m1_kg=3.5).urdf().encode()
+    with httpx.Client(base_url=server.url, timeout=QUICK) as client:
+        answer = client.post("/robots", content=arm + b" " * (size - len(arm)), headers=XML)
+    assert answer.status_code == status, answer.text[:300]
+    if status == 413:
+        assert f"above {MAX_URDF_BYTES} bytes" in answer.json()["detail"]
 
 
 @pytest.mark.parametrize("kind, message", [("link", "duplicate link"), ("joint", "urdf")])
@@ -366,6 +409,50 @@ def test_a_declared_body_over_the_limit_is_a_413_and_at_it_is_read(server: Serve
         )
     assert over.status_code == 413
     assert at.status_code == 422
+
+
+# -- errors: a 4xx naming the field, or a 503 when the disk is full -----------------------
+
+
+FULL_AT_BYTES = 3 * 1024 * 1024  # what the server may write to any one file
+
+
+def full_disk_at(limit_bytes: int) -> Callable[[], None]:
+    """In serve's process before it starts: a write past `limit_bytes` in any file fails
+    with EFBIG, as on a full disk (SIGXFSZ ignored: it would kill the process instead)."""
+
+    def limit() -> None:
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
+
+    return limit
+
+
+def test_a_full_disk_is_a_503_and_what_was_stored_stays_readable(tmp_path: Path) -> None:
+    """Jobs of ~200 kB each (random samples: no page shares them) until the database's
+    files cannot grow: the refusal is a 503 saying to try again, never a 500."""
+    full = start_server(
+        tmp_path, workers=0, preexec=full_disk_at(FULL_AT_BYTES), GAINTUNE_MAX_QUEUED_JOBS="1000"
+    )
+    try:
+        rng = random.Random(7)
+        samples = [round(rng.uniform(-1, 1), 12) for _ in range(10_000)]
+        table = {"kind": "table", "position_rad": samples}
+        stored: list[str] = []
+        with httpx.Client(base_url=full.url, timeout=60) as client:
+            for i in range(2 * FULL_AT_BYTES // (200 * 1024)):
+                answer = client.post("/jobs", json={**with_scenario(reference=table), "seed": i})
+                if answer.status_code != 201:
+                    break
+                stored.append(answer.json()["id"])
+            assert answer.status_code == 503, (answer.text[:300], full.log_tail())
+            assert answer.json()["detail"] == "the database is unavailable; try again"
+            assert stored, "the first job was refused: the limit is below the empty database"
+            assert client.get(f"/jobs/{stored[0]}").json()["state"] == "queued"
+        still_healthy(full)
+        assert "Traceback" not in full.log_path.read_text()
+    finally:
+        full.stop()
 
 
 # -- 2. paths never come from a request -------------------------------------------------
@@ -548,6 +635,50 @@ def test_fifty_concurrent_submissions_against_a_quota_of_ten_store_ten(
         quota.stop()
 
 
+@pytest.mark.parametrize("backend", ["sqlite", "postgresql"])
+def test_twenty_concurrent_uploads_against_a_robot_quota_of_three_store_three(
+    backend: str, request: pytest.FixtureRequest, tmp_path: Path
+) -> None:
+    """The robot quota is counted and stored under the client's lock, as the job quota."""
+    db = request.getfixturevalue("postgres_url") if backend == "postgresql" else None
+    quota = start_server(tmp_path, workers=0, db=db, GAINTUNE_MAX_ROBOTS="3")
+    arms = [TwoLink(m1_kg=10.0 + i).urdf().encode() for i in range(20)]
+    try:
+
+        def upload(urdf: bytes) -> int:
+            with httpx.Client(base_url=quota.url, timeout=60) as client:
+                return client.post("/robots", content=urdf, headers=XML).status_code
+
+        with ThreadPoolExecutor(20) as pool:
+            codes = list(pool.map(upload, arms))
+        assert codes.count(201) == 3 and codes.count(429) == 17, codes
+        with httpx.Client(base_url=quota.url, timeout=QUICK) as client:
+            assert len(client.get("/robots").json()) == 3
+    finally:
+        quota.stop()
+
+
+@pytest.mark.parametrize("token", [None, "s3cret"])
+def test_a_quota_is_the_tokens_once_checked_else_the_addresss(
+    token: str | None, tmp_path: Path
+) -> None:
+    """A robot quota of 1, two addresses: with the service's token they are one client
+    (the second upload is over the quota), without one they are two."""
+    env = {"GAINTUNE_API_TOKEN": token} if token else {}
+    quota = start_server(tmp_path, workers=0, GAINTUNE_MAX_ROBOTS="1", **env)
+    headers = {**XML, **({"Authorization": f"Bearer {token}"} if token else {})}
+    try:
+        codes = []
+        for i, address in enumerate(("127.0.0.1", "127.0.0.2")):
+            transport = httpx.HTTPTransport(local_address=address)
+            with httpx.Client(base_url=quota.url, timeout=QUICK, transport=transport) as client:
+                urdf = TwoLink(m1_kg=40.0 + i).urdf().encode()
+                codes.append(client.post("/robots", content=urdf, headers=headers).status_code)
+        assert codes == ([201, 429] if token else [201, 201])
+    finally:
+        quota.stop()
+
+
 def test_robots_have_a_quota_and_can_be_deleted_unless_a_job_uses_them(
     tight: ServerProcess,
 ) -> None:
@@ -615,6 +746,7 @@ def test_every_answer_has_nosniff_a_csp_and_no_framing(server: ServerProcess) ->
         assert policy["default-src"] == "'self'" and policy["object-src"] == "'none'"
         assert policy["frame-ancestors"] == "'none'", where
         assert answer.headers["x-frame-options"] == "DENY", where
+        assert answer.headers["referrer-policy"] == "no-referrer", where
 
 
 def test_a_urdf_download_is_an_attachment(server: ServerProcess) -> None:
