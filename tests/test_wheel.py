@@ -147,6 +147,10 @@ def test_the_installed_service_tunes_a_shipped_study(installed: Installed, tmp_p
     try:
         with serving.client() as client:
             assert "examples/quick" in client.get("/scenarios").json()["studies"]
+            # the dashboard's data, from the installed package and the plotly wheel
+            assert "/ui/static/jobs.js" in client.get("/").text
+            assert client.get("/ui/static/job.js").status_code == 200
+            assert "plotly" in client.get("/ui/vendor/plotly.min.js").text[:2000].lower()
             request = {"controller": "pid", "study": "examples/quick", "iterations": 2}
             created = client.post("/jobs", json=request | {"particles": 4, "seed": 1})
             assert created.status_code == 201, created.text

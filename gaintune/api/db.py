@@ -8,6 +8,7 @@ from __future__ import annotations
 import zlib
 from collections.abc import Iterator
 from contextlib import contextmanager
+from importlib.resources import files
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +17,9 @@ from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session, sessionmaker
 
 SQLITE_BUSY_TIMEOUT_MS = 10_000
+# the Alembic scripts, data of this package (importlib.resources; a folder on disk, as
+# Alembic reads it, once installed)
+MIGRATIONS = Path(str(files("gaintune.api") / "migrations"))
 
 
 class StorageError(RuntimeError):
@@ -101,7 +105,7 @@ def upgrade_schema(url: str) -> str:
 
     ensure_sqlite_folder(url)
     config = Config()
-    config.set_main_option("script_location", str(Path(__file__).with_name("migrations")))
+    config.set_main_option("script_location", str(MIGRATIONS))
     config.set_main_option("sqlalchemy.url", url.replace("%", "%%"))
     config.attributes["configure_logger"] = False
     command.upgrade(config, "head")

@@ -11,7 +11,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from functools import cache
 from html import escape
-from importlib.util import find_spec
+from importlib.resources import files
+from importlib.resources.abc import Traversable
 from pathlib import Path
 from string import Template
 
@@ -19,15 +20,20 @@ from fastapi import APIRouter, FastAPI
 from fastapi.responses import FileResponse, HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
-HERE = Path(__file__).resolve().parent
+# this package's data (pages/, static/), found through importlib.resources as the wheel
+# installs it; Starlette serves static/ from a folder on disk, which an installed package is
+HERE: Traversable = files("gaintune.api.dashboard")
 PAGES = HERE / "pages"
+STATIC = Path(str(HERE / "static"))
 
 
 def _plotly_js() -> Path:
-    spec = find_spec("plotly")  # not imported: only its bundled plotly.min.js is used
-    if spec is None or spec.origin is None:
-        raise RuntimeError("the dashboard needs the plotly package (pip install plotly)")
-    return Path(spec.origin).parent / "package_data" / "plotly.min.js"
+    """The plotly wheel's bundled plotly.min.js (its Python side is never used)."""
+    try:
+        bundled = files("plotly") / "package_data" / "plotly.min.js"
+    except ModuleNotFoundError:
+        raise RuntimeError("the dashboard needs the plotly package (pip install plotly)") from None
+    return Path(str(bundled))
 
 
 PLOTLY_JS = _plotly_js()
@@ -98,4 +104,4 @@ def plotly_js() -> FileResponse:
 
 def mount(app: FastAPI) -> None:
     app.include_router(router)
-    app.mount("/ui/static", StaticFiles(directory=HERE / "static"), name="dashboard-static")
+    app.mount("/ui/static", StaticFiles(directory=STATIC), name="dashboard-static")

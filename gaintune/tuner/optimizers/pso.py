@@ -11,14 +11,15 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping
-from pathlib import Path
+from importlib.resources import files
 from typing import Any, ClassVar
 
 import numpy as np
 
 from gaintune.tuner.optimizers._base import Optimizer, OptimizerError, iteration_seed
 
-os.environ.setdefault("LOG_CFG", str(Path(__file__).with_name("pyswarms_logging.yaml")))
+# pyswarms reads its logging configuration from the file LOG_CFG names, at its import
+os.environ.setdefault("LOG_CFG", str(files("gaintune.tuner.optimizers") / "pyswarms_logging.yaml"))
 
 from pyswarms.backend.generators import create_swarm
 from pyswarms.backend.handlers import BoundaryHandler, VelocityHandler
