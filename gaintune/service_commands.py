@@ -12,7 +12,7 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Annotated
+from typing import TYPE_CHECKING, Annotated, NoReturn
 
 import typer
 
@@ -20,6 +20,8 @@ from gaintune.console import console, user_errors
 from gaintune.sim.errors import InputError
 
 if TYPE_CHECKING:  # the service's modules load only when a service command runs
+    from fastapi import FastAPI
+
     from gaintune.api.settings import Settings
 
 log = logging.getLogger("gaintune.serve")
@@ -160,10 +162,13 @@ def serve(
     # are stopped and have given their jobs back. This handler makes it unwind instead.
     signal.signal(signal.SIGTERM, _exit_on_sigterm)
     server: DrainingServer | None = None
+    app: FastAPI | None = None
+    code = 0
     try:
+        app = create_app(settings, worker_restarts=lambda: supervisor.restarts)
         server = DrainingServer(
             uvicorn.Config(
-                create_app(settings, worker_restarts=lambda: supervisor.restarts),
+                app,
                 host=host,
                 port=port,
                 log_level="warning",
@@ -173,15 +178,36 @@ def serve(
             supervisor.begin_stop,
         )
         server.run()
+    except SystemExit as stopped:  # SIGTERM (_exit_on_sigterm), or uvicorn's own exit
+        code = stopped.code if isinstance(stopped.code, int) else 1
+    except KeyboardInterrupt:  # Ctrl-C: typer's code for it
+        code = 130
     finally:
         signalled = server.stopping_since if server is not None else None
         supervisor.stop((signalled or time.monotonic()) + settings.shutdown_seconds)
+        if app is not None:
+            app.state.db.dispose()
         since = f", {time.monotonic() - signalled:.1f} s after the signal" if signalled else ""
         log.info("stopped%s", since)
+    exit_now(code)
 
 
 def _exit_on_sigterm(signum: int, frame: object) -> None:
     raise SystemExit(128 + signum)
+
+
+def exit_now(code: int) -> NoReturn:
+    """End a service process that has stopped cleanly without the interpreter's teardown.
+
+    Once serve's workers have exited, or a worker has given its job back, nothing is left
+    to do but free memory: the teardown of the modules a service imports (numba, scipy,
+    pinocchio, FastAPI, ...) took 0.5 s for each of the two processes at rest and several
+    seconds on a loaded machine (the worker is niced), which SIGTERM's 5 s budget paid
+    twice, the worker's inside serve's. The log is flushed and closed first."""
+    logging.shutdown()
+    for stream in (sys.stdout, sys.stderr):
+        stream.flush()
+    os._exit(code)
 
 
 def worker(
@@ -195,6 +221,7 @@ def worker(
     configure_logging()
     settings = Settings(db_url=db) if db else Settings()
     run_worker(settings)
+    exit_now(0)  # stopped: its job, if it had one, is back in the queue
 
 
 DURATION_UNITS_S = {"s": 1.0, "m": 60.0, "h": 3600.0, "d": 86400.0}

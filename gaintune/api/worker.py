@@ -381,4 +381,8 @@ def run_worker(settings: Settings) -> None:
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
     watch_supervisor(stop, settings.orphan_seconds)
-    Worker(settings).run_forever(stop)
+    worker = Worker(settings)
+    try:
+        worker.run_forever(stop)
+    finally:
+        worker.db.dispose()

@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import json
 import os
+import re
 import signal
 import time
 from collections.abc import Iterator
@@ -15,6 +16,7 @@ import httpx
 import pytest
 
 from gaintune.api.schemas import JobCreate
+from gaintune.api.settings import Settings
 from gaintune.api.specs import build_spec
 from gaintune.sim.runner import simulate
 from gaintune.tuner.best_gains import read_best_gains
@@ -269,9 +271,11 @@ def test_killing_and_restarting_the_server_loses_nothing(tmp_path: Path) -> None
         last.stop()
 
 
-# a hang guard, not a speed test: serve's own budget is GAINTUNE_SHUTDOWN_SECONDS (5 s),
-# after which it kills a busy worker; this bound only catches a serve that never exits
-SHUTDOWN_BOUND_S = 30.0
+# issue 26: SIGTERM drains within 5 s by default (GAINTUNE_SHUTDOWN_SECONDS, after which
+# serve kills a worker still busy); the test's servers keep that default
+SHUTDOWN_S = Settings.model_fields["shutdown_seconds"].default
+assert SHUTDOWN_S == 5.0
+HANG_GUARD_S = 30.0  # a serve that never exits fails the test, not the suite
 
 
 def shutdown_steps(log_path: Path) -> list[dict[str, str]]:
@@ -309,8 +313,10 @@ def test_a_signal_stops_serve_gracefully_and_the_next_start_resumes_exactly(
         while client.get(f"/jobs/{job_id}").json()["progress"]["iteration"] < 3:
             assert time.monotonic() < deadline
             time.sleep(0.02)
+    signalled = time.monotonic()
     first.process.send_signal(sig)
-    first.process.wait(SHUTDOWN_BOUND_S)
+    first.process.wait(HANG_GUARD_S)
+    took_s = time.monotonic() - signalled  # to the process's exit, as a supervisor sees it
     idle = start_server(tmp_path, workers=0)
     try:
         with idle.client() as client:
@@ -335,6 +341,11 @@ def test_a_signal_stops_serve_gracefully_and_the_next_start_resumes_exactly(
     for step, part in zip(steps, expected, strict=True):
         assert part in step, steps
     assert steps[4].endswith("exited with 0"), steps  # it gave its job back: not killed
+    # within the default budget, by the clock of the test and by serve's own last line
+    last_line = re.fullmatch(r"stopped, ([0-9.]+) s after the signal", steps[5])
+    assert last_line, steps
+    logged_s = float(last_line[1])  # rounded to 0.1 s
+    assert logged_s <= took_s + 0.05 and took_s < SHUTDOWN_S, (logged_s, took_s)
     last = start_server(tmp_path, workers=1)
     try:
         with last.client() as client:
