@@ -1,10 +1,13 @@
-"""Every command the README and the manual (docs/) show runs or parses (issue 26 item 3).
+"""Every command the README and the manual (docs/) show runs, or parses where it cannot
+run here (issue 26 item 3).
 
 The fenced ```bash blocks of README.md and docs/**/*.md are split into commands (a
 trailing backslash continues a line, `#` starts a comment, `cd` changes the directory
 of the block's later commands, `VAR=value` before a command is its environment).
-Each command is checked by the program's own parser; cheap ones also run for real.
-A command that is neither run nor listed in PARSED_ONLY, with the reason, fails.
+Each command is checked by the program's own parser; cheap ones also run for real
+there, and gaintune's tuning, looking, exporting and service commands in the slow tests
+at the end (`runner_of` names the test). A command that no test runs and whose kind is
+not listed in PARSED_ONLY, with the reason, fails.
 """
 
 from __future__ import annotations
@@ -12,10 +15,12 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import math
 import os
 import re
 import shlex
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -37,7 +42,7 @@ from gaintune.cli import app, main
 from gaintune.sim.controllers import CONTROLLERS
 from gaintune.tuner.optimizers import OPTIMIZERS
 from gaintune.tuner.study import SHIPPED_STUDIES
-from tests.server import migrated_app
+from tests.server import free_port, launch, migrated_app
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -45,26 +50,36 @@ PAGES = [ROOT / "README.md", *sorted(DOCS.rglob("*.md"))]
 SHIPPED = SHIPPED_STUDIES.resolve()  # what `gaintune studies --copy-to` copies
 BASH_BLOCK = re.compile(r"^```bash\n(.*?)^```$", re.MULTILINE | re.DOTALL)
 
-# The commands that are only parsed, by program (and gaintune subcommand), and why they
-# are not run here. A command shown in the docs that is neither run nor listed fails.
+# Every command shown is parsed. These kinds also run for real, in the slow tests at the
+# end (runner_of says which runs a command): on a page's scratch folder in page order,
+# each on the files the commands before it wrote, tuning on a small budget
+# (test_the_pages_commands_run); against services started as the docs show them
+# (test_the_service_commands_run); the README's tour and docs/identification.md's
+# worked example exactly as shown (test_the_readme_tour_runs,
+# test_the_identification_example_runs).
+RUN_ON_A_PAGE = {"tune", "batch", "simulate", "robustness", "export", "metrics"}
+RUN_ON_A_SERVICE = {"serve", "submit", "jobs", "wait", "download", "prune"}
+SMALL_BUDGET = {"--iterations": "2", "--particles": "4"}  # tune, batch and submit
+# the commands of those kinds that are not run, by a word of theirs, and why
+NOT_RUN = {
+    "--dask": "its closed loops on a Dask scheduler of other machines (scheduler.example.org)",
+    "studies/examples/ur5_joint_by_joint.yaml": "the UR5 arm joint by joint: over a minute "
+    "even at 2 iterations of 4 particles (62 s measured)",
+}
+# The kinds of command that are only parsed, by program (and gaintune subcommand), and
+# why they are not run here. A command shown in the docs that no test runs and whose kind
+# is not listed here fails.
 PARSED_ONLY: dict[tuple[str, str | None], str] = {
-    ("gaintune", "tune"): "a tuning run: seconds with compiled kernels, minutes on a first run",
-    ("gaintune", "batch"): "tunes every controller of a study",
-    ("gaintune", "report"): "tunes the paper's four controllers, once per seed",
-    ("gaintune", "simulate"): "compiles the controllers' kernels on a first run; --gains "
-    "reads a file a tuning run wrote",
-    ("gaintune", "robustness"): "hundreds of simulations, on a file a tuning run wrote",
-    ("gaintune", "export"): "reads a best-gain file a tuning run wrote",
-    ("gaintune", "metrics"): "reads the user's own recording (response.csv)",
-    ("gaintune", "excite"): "simulates the closed loop to keep the plan inside the limits",
-    ("gaintune", "identify"): "thousands of simulations (about 20 s warm)",
-    ("gaintune", "serve"): "a server that runs until stopped, on a fixed port",
+    ("gaintune", "tune"): "the commands NOT_RUN names; every other one runs",
+    ("gaintune", "report"): "tunes the paper's four controllers on each of its cases, once "
+    "per seed (19 s at 2 iterations of 4 particles); tests/test_report.py runs it on one case",
+    ("gaintune", "metrics"): "--bag reads a recording of the robot (ros2 bag record); "
+    "--csv runs in test_the_pages_commands_run",
+    ("gaintune", "excite"): "docs/identification.md's variants beyond its worked example "
+    "(which runs): a chirp, a rosbag2 plan, a whole arm's",
+    ("gaintune", "identify"): "docs/identification.md's variants beyond its worked example "
+    "(which runs): on a rosbag2 recording or a whole arm's log, thousands of simulations",
     ("gaintune", "worker"): "runs until stopped, against a PostgreSQL server",
-    ("gaintune", "prune"): "deletes jobs from the service's database",
-    ("gaintune", "submit"): "needs a running service",
-    ("gaintune", "jobs"): "needs a running service",
-    ("gaintune", "wait"): "needs a running service and a job id",
-    ("gaintune", "download"): "needs a running service and a job id",
     ("gaintune", "warmup"): "compiles every kernel (minutes of CPU from an empty cache); "
     "tests/test_kernel_cache.py runs it for two controllers",
     ("make", None): "make demo tunes, make test runs the whole suite, make bench the "
@@ -78,10 +93,9 @@ PARSED_ONLY: dict[tuple[str, str | None], str] = {
     ("ros2", None): "runs on the robot, with ROS 2: `ros2 bag record` and `play`'s options "
     "are parsed, and a recording's topics must be those gaintune identify reads by default",
 }
-# Run for real: `gaintune ... --help`, `cd`, `export`, `source` (the file must exist)
-# and `curl` (sent to the app in-process, on a temporary SQLite database, no worker).
-# The slow tests below also run, exactly as shown, the README tour's tune, simulate,
-# robustness and export commands and docs/identification.md's worked example.
+# Run here as they are parsed: `gaintune ... --help`, `gaintune studies`, `cd`, `export`,
+# `source` (the file must exist) and `curl` (sent to the app in-process, on a temporary
+# SQLite database, no worker).
 
 
 @dataclass(frozen=True)
@@ -195,7 +209,8 @@ def check_gaintune(command: Command, capsys: pytest.CaptureFixture[str]) -> None
                 os.chdir(cwd)
         assert "examples/quick" in capsys.readouterr().out
         return
-    assert command.key in PARSED_ONLY, f"{command}: run it here or list it in PARSED_ONLY"
+    if runner_of(command) is None:
+        assert command.key in PARSED_ONLY, f"{command}: run it in a test or list it in PARSED_ONLY"
     gaintune_context(command.argv)
     check_gaintune_values(command)
 
@@ -524,6 +539,22 @@ def test_the_pages_images_exist() -> None:
 
 # ---------------------------------------------------------------- the tour, for real
 
+TOUR = ("tune", "simulate", "robustness", "export")  # the README's, run as shown
+
+
+def identification_example() -> list[Command]:
+    """docs/identification.md's worked example: its `cd` into a copy of the shipped
+    folder, and the commands that follow it there."""
+    example = SHIPPED / "examples" / "identify"
+    shown = commands_of(DOCS / "identification.md")
+    start = next(i for i, c in enumerate(shown) if c.copy_of == example)
+    steps = [shown[start]]
+    for command in shown[start + 1 :]:
+        if command.argv[0] == "cd" or command.cwd != example:
+            break
+        steps.append(command)
+    return steps
+
 
 @pytest.mark.slow
 @pytest.mark.timeout(1800)  # a first run compiles six controllers' kernels
@@ -533,8 +564,7 @@ def test_the_readme_tour_runs(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     tour = [
         c
         for c in commands_of(ROOT / "README.md")
-        if c.key in {("gaintune", n) for n in ("tune", "simulate", "robustness", "export")}
-        and "--help" not in c.argv
+        if c.key in {("gaintune", n) for n in TOUR} and "--help" not in c.argv
     ]
     assert [c.key[1] for c in tour] == [
         "tune",
@@ -563,13 +593,7 @@ def test_the_identification_example_runs(tmp_path: Path) -> None:
     scenarios/calibrated.yaml, which the package ships)."""
     example = SHIPPED / "examples" / "identify"
     shutil.copytree(example, tmp_path / "identify")
-    shown = commands_of(DOCS / "identification.md")
-    start = next(i for i, c in enumerate(shown) if c.copy_of == example)
-    steps = [shown[start]]
-    for command in shown[start + 1 :]:
-        if command.argv[0] == "cd" or command.cwd != example:
-            break
-        steps.append(command)
+    steps = identification_example()
     assert [c.key[1] if c.argv[0] == "gaintune" else c.argv[0] for c in steps] == [
         "cd",
         "excite",
@@ -592,3 +616,165 @@ def test_the_identification_example_runs(tmp_path: Path) -> None:
     elbow = exported["joint_trajectory_controller"]["ros__parameters"]["gains"]["elbow"]
     for clamp in ("i_clamp", "u_clamp"):
         assert (elbow[f"{clamp}_min"], elbow[f"{clamp}_max"]) == (-20.0, 20.0), clamp
+
+
+# ---------------------------------------------------------------- every other command, for real
+
+
+def runner_of(command: Command) -> str | None:
+    """The slow test below that runs this command for real, if one does."""
+    if command.argv[0] != "gaintune" or any(word in NOT_RUN for word in command.argv):
+        return None
+    name = command.key[1]
+    if command.page == "README.md" and name in TOUR:
+        return "test_the_readme_tour_runs"
+    if command.page == "docs/identification.md":
+        example = identification_example()
+        return "test_the_identification_example_runs" if command in example else None
+    if name in RUN_ON_A_PAGE:
+        return "test_the_pages_commands_run"
+    if name in RUN_ON_A_SERVICE:
+        return "test_the_service_commands_run"
+    return None
+
+
+def small_budget(argv: tuple[str, ...]) -> list[str]:
+    """A tuning command with SMALL_BUDGET's iterations and particles, in place of its own
+    or its study's."""
+    words = list(argv)
+    if argv[1] in ("tune", "batch", "submit"):
+        for option, value in SMALL_BUDGET.items():
+            if option in words:
+                words[words.index(option) + 1] = value
+            else:
+                words += [option, value]
+    return words
+
+
+def recorded_response(path: Path) -> None:
+    """A recording for `gaintune metrics --csv`: a 0.5 rad step answered in 0.1 s."""
+    t = [i * 0.001 for i in range(2001)]
+    rows = [f"{ti:.3f},0.5,{0.5 * (1 - math.exp(-ti / 0.1)):.6f}" for ti in t]
+    path.write_text("t,ref,y\n" + "\n".join(rows) + "\n")
+
+
+def demo_result(controller: str) -> list[str]:
+    """`make demo`'s best-gain file of one controller, on the small budget."""
+    out = f"results/quick/{controller}.yaml"
+    tune = ("gaintune", "tune", "studies/examples/quick.yaml", "--controller", controller)
+    return small_budget((*tune, "--out", out))[1:]
+
+
+# what a page's commands read that none of its commands writes: `make demo`'s results (a
+# robot's recorded response is `recorded_response`'s)
+SEEDS = {f"results/quick/{name}.yaml": demo_result(name) for name in ("pid", "dosmc")}
+
+PAGES_RUN = sorted({c.page for c in ALL_COMMANDS if runner_of(c) == "test_the_pages_commands_run"})
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(900)
+@pytest.mark.parametrize("page", PAGES_RUN)
+def test_the_pages_commands_run(page: str, tmp_path: Path) -> None:
+    """A page's tune, batch, simulate, robustness, export and metrics commands, in the
+    page's order in one scratch folder (the studies linked in), each on what the commands
+    before it wrote, tuning on a small budget; each exits with 0 and writes what its
+    --out and --plot name."""
+    (tmp_path / "studies").symlink_to(ROOT / "studies")
+    shown = [c for c in commands_of(ROOT / page) if runner_of(c) == "test_the_pages_commands_run"]
+    assert shown
+    cwd = Path.cwd()
+    os.chdir(tmp_path)
+    try:
+        for command in shown:
+            assert command.cwd == ROOT, f"{command}: runs in the repository's root"
+            for word in command.argv:
+                if word in SEEDS and not Path(word).exists():
+                    assert main(SEEDS[word]) == 0, SEEDS[word]
+                if word == "response.csv" and not Path(word).exists():
+                    recorded_response(Path(word))
+            argv = small_budget(command.argv)
+            assert main(argv[1:]) == 0, str(command)
+            for option in ("--out", "--plot"):
+                if option in argv:
+                    assert Path(argv[argv.index(option) + 1]).exists(), f"{command}: {option}"
+    finally:
+        os.chdir(cwd)
+
+
+def serve_as_shown(command: Command, workers: bool) -> list[str]:
+    """A `gaintune serve` line as shown, on a free loopback port: `--host 0.0.0.0` (an
+    address no test listens on) becomes 127.0.0.1, `--port` a free one, and without
+    `workers` `--workers` is 0 (a server only started and stopped)."""
+    words = list(command.argv[1:])
+    if not workers:
+        if "--workers" in words:
+            words[words.index("--workers") + 1] = "0"
+        else:
+            words += ["--workers", "0"]
+    if "--host" in words:
+        words[words.index("--host") + 1] = "127.0.0.1"
+    port = str(free_port())
+    if "--port" in words:
+        words[words.index("--port") + 1] = port
+    else:
+        words += ["--port", port]
+    return [sys.executable, "-m", "gaintune.cli", *words]
+
+
+def serve_port(argv: list[str]) -> int:
+    return int(argv[argv.index("--port") + 1])
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(900)
+def test_the_service_commands_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Every `gaintune serve` the docs show starts in a scratch folder (its default data
+    folder `data/`), answers /healthz, and stops on SIGTERM; the first of them (the
+    README's) with its workers and the dashboard, and against it every client command
+    shown runs in the docs' order:
+    submit on a small budget, jobs, wait and download (`$JOB_ID`: the prefix `gaintune
+    jobs` prints of the last job submitted) and prune."""
+    shown = [c for c in ALL_COMMANDS if runner_of(c) == "test_the_service_commands_run"]
+    serves = [c for c in shown if c.key == ("gaintune", "serve")]
+    clients = [c for c in shown if c.key != ("gaintune", "serve")]
+    assert serves[0].page == "README.md" and clients
+    variants = list({(c.argv, tuple(sorted(c.env.items()))): c for c in serves}.values())
+    (tmp_path / "studies").symlink_to(ROOT / "studies")  # the commands run from the root
+    base = {**os.environ, "GAINTUNE_POLL_SECONDS": "0.1"}
+    first = variants[0]
+    for variant in [*variants[1:], first]:
+        argv = serve_as_shown(variant, workers=variant is first)
+        port = serve_port(argv)
+        env = {**base, **variant.env}
+        server = launch(argv, tmp_path / "logs", port, cwd=tmp_path, env=env)
+        try:
+            with server.client() as client:
+                assert client.get("/healthz").status_code == 200, str(variant)
+                if variant is not first:
+                    continue
+                assert "<html" in client.get("/").text.lower()
+                monkeypatch.setenv("GAINTUNE_SERVER", server.url)
+                monkeypatch.chdir(tmp_path)
+                job_prefix = None
+                for command in clients:
+                    argv_run = small_budget(command.argv)
+                    if "--server" in argv_run:
+                        argv_run[argv_run.index("--server") + 1] = server.url
+                    if "$JOB_ID" in argv_run:
+                        assert job_prefix, f"{command}: no job submitted before it"
+                        argv_run[argv_run.index("$JOB_ID")] = job_prefix
+                    assert main(argv_run[1:]) == 0, f"{command}\n{server.log_tail()}"
+                    if command.key == ("gaintune", "submit"):
+                        jobs = client.get("/jobs").json()["data"]
+                        job_prefix = max(jobs, key=lambda j: j["created_at"])["id"][:8]
+                    for option in ("--out",):
+                        if option in argv_run:
+                            assert Path(argv_run[argv_run.index(option) + 1]).is_file(), command
+                capsys.readouterr()
+        finally:
+            server.process.send_signal(signal.SIGTERM)
+            server.process.wait(30)
+        assert server.process.returncode == 128 + signal.SIGTERM, server.log_tail()
