@@ -1,4 +1,5 @@
-"""The Dockerfile, linted by hadolint (no Docker engine runs here)."""
+"""The Dockerfile, linted by hadolint; the image itself is built and smoke-tested by
+`.ci/image` (tests/test_image.py) where a container engine runs, which is not here."""
 
 from __future__ import annotations
 
@@ -43,8 +44,8 @@ def test_the_image_compiles_its_kernels_at_build_time_outside_the_data_volume() 
 
 
 def test_the_image_installs_the_built_wheel_not_a_list_of_folders() -> None:
-    """What the image runs is the wheel `tests/test_wheel.py` installs and serves from (no
-    engine runs here to build the image itself)."""
+    """What the image runs is the wheel `tests/test_wheel.py` installs and serves from (the
+    image itself is built only where a container engine runs: `.ci/image`)."""
     text = (ROOT / "Dockerfile").read_text()
     build, final = text.split("\nFROM python:3.11-slim\n")
     assert "COPY . ." in build and "pip wheel --no-deps --wheel-dir /dist ." in build

@@ -2,7 +2,8 @@
 serves a job from the studies it ships, and claims no top-level name but `gaintune`.
 
 The image installs this same wheel (Dockerfile: a build stage, then `pip install` of the
-wheel); no container engine runs here, so this test stands in for the image's smoke test.
+wheel); where a container engine runs, `.ci/image` builds it and tests/test_image.py runs
+this smoke test in it; where none runs (the CI machine), this test stands in.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import shutil
 import subprocess
 import sys
 import sysconfig
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -144,31 +145,51 @@ def test_the_installed_service_tunes_a_shipped_study(installed: Installed, tmp_p
     environment = {**clean_environment(), "GAINTUNE_POLL_SECONDS": "0.1"}
     serving = launch(command, data, port, cwd=installed.workdir, env=environment)
     log = serving.log_path
+
+    def decoy() -> bool:
+        return "decoy" in log.read_text()
+
+    def explain() -> str:
+        return ("a worker ran the working folder's code\n" if decoy() else "") + serving.log_tail()
+
     try:
         with serving.client() as client:
-            assert "examples/quick" in client.get("/scenarios").json()["studies"]
-            # the dashboard's data, from the installed package and the plotly wheel
-            assert "/ui/static/jobs.js" in client.get("/").text
-            assert client.get("/ui/static/job.js").status_code == 200
-            assert "plotly" in client.get("/ui/vendor/plotly.min.js").text[:2000].lower()
-            request = {"controller": "pid", "study": "examples/quick", "iterations": 2}
-            created = client.post("/jobs", json=request | {"particles": 4, "seed": 1})
-            assert created.status_code == 201, created.text
-            job_url = f"/jobs/{created.json()['id']}"
-            wait_until(  # a worker that imported the decoy dies at once: say so, not a timeout
-                lambda: finished(client, job_url) or "decoy" in log.read_text(),
-                f"the job to finish; {log}",
-                timeout_s=300.0,
-                poll_s=0.2,
-            )
-            assert "decoy" not in log.read_text(), "a worker ran the working folder's code"
-            job = client.get(job_url).json()
-            assert job["state"] == "succeeded", (job.get("error"), log.read_text()[-3000:])
-            gains = yaml.safe_load(client.get(f"{job_url}/gains.yaml").text)
-        assert gains["controller"] == "pid"
-        assert set(gains["gains"]["elbow_joint"]) >= {"kp", "ki", "kd"}  # the study's joint
+            # a worker that imported the decoy dies at once: say so, not a timeout
+            tune_a_shipped_study(client, stop_if=decoy, explain=explain)
+        assert not decoy(), explain()
     finally:
         serving.stop()
+
+
+def tune_a_shipped_study(
+    client: httpx.Client,
+    stop_if: Callable[[], bool] = lambda: False,
+    explain: Callable[[], str] = lambda: "",
+) -> None:
+    """The smoke test of an installed service, here and in the image (tests/test_image.py):
+    it lists the shipped studies, serves the dashboard's data (from the package and the
+    plotly wheel), tunes a short job of a shipped study with its one worker, and gives
+    the job's best gains as YAML."""
+    assert "examples/quick" in client.get("/scenarios").json()["studies"]
+    assert "/ui/static/jobs.js" in client.get("/").text
+    assert client.get("/ui/static/job.js").status_code == 200
+    assert "plotly" in client.get("/ui/vendor/plotly.min.js").text[:2000].lower()
+    request = {"controller": "pid", "study": "examples/quick", "iterations": 2}
+    created = client.post("/jobs", json=request | {"particles": 4, "seed": 1})
+    assert created.status_code == 201, created.text
+    job_url = f"/jobs/{created.json()['id']}"
+    wait_until(
+        lambda: finished(client, job_url) or stop_if(),
+        "the job to finish",
+        timeout_s=300.0,
+        poll_s=0.2,
+        explain=explain,
+    )
+    job = client.get(job_url).json()
+    assert job["state"] == "succeeded", (job.get("error"), explain())
+    gains = yaml.safe_load(client.get(f"{job_url}/gains.yaml").text)
+    assert gains["controller"] == "pid"
+    assert set(gains["gains"]["elbow_joint"]) >= {"kp", "ki", "kd"}  # the study's joint
 
 
 def finished(client: httpx.Client, job_url: str) -> bool:
