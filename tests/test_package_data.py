@@ -6,8 +6,11 @@ from __future__ import annotations
 
 import ast
 import os
+import subprocess
 from importlib.resources import files
 from pathlib import Path
+
+import pytest
 
 from tests.conftest import ROOT
 
@@ -75,3 +78,44 @@ def test_the_data_lies_in_the_package_resources() -> None:
     assert log_config.is_file() and log_config.resolve().is_relative_to(package.resolve())
     plotly = Path(str(files("plotly")))
     assert dashboard.PLOTLY_JS.is_file() and dashboard.PLOTLY_JS.is_relative_to(plotly)
+
+
+def test_the_shipped_studies_are_listed_and_copied_out(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """`gaintune studies` lists the package's studies by the names jobs take, and
+    `--copy-to` copies them with their scenarios into a new folder (never over one), where
+    they load as they do in the package (their scenarios are named by relative paths)."""
+    from gaintune.cli import main
+    from gaintune.tuner.study import SHIPPED_STUDIES, load_study
+
+    assert main(["studies"]) == 0
+    listed = capsys.readouterr().out.split()
+    assert {"examples/quick", "paper/nominal"} <= set(listed)
+    copy = tmp_path / "mine"
+    assert main(["studies", "--copy-to", str(copy)]) == 0
+    copied = sorted(p.relative_to(copy) for p in copy.rglob("*.yaml"))
+    assert copied == sorted(p.relative_to(SHIPPED_STUDIES) for p in SHIPPED_STUDIES.rglob("*.yaml"))
+    quick = load_study(copy / "examples" / "quick.yaml")
+    assert quick.name == load_study(SHIPPED_STUDIES / "examples" / "quick.yaml").name
+    assert main(["studies", "--copy-to", str(copy)]) == 2  # exists: refused
+    assert "exists; give a new folder" in capsys.readouterr().err
+
+
+def test_no_empty_file_or_log_is_tracked() -> None:
+    """The tree holds no stray output (issue 26: an empty report.log was tracked)."""
+    listed = subprocess.run(
+        ["git", "-C", str(ROOT), "ls-files", "-z"], capture_output=True, text=True, check=False
+    )
+    if listed.returncode != 0:
+        pytest.skip("not a git checkout")
+    tracked = [ROOT / name for name in listed.stdout.split("\0") if name]
+    strays = [
+        str(p.relative_to(ROOT))
+        for p in tracked
+        if p.suffix == ".log"
+        or (
+            p.is_file() and not p.is_symlink() and p.stat().st_size == 0 and p.name != "__init__.py"
+        )
+    ]
+    assert not strays, strays
