@@ -523,6 +523,35 @@ def test_the_reference_covers_every_top_level_package() -> None:
         assert any(d == package or d.startswith(f"{package}.") for d in directives), package
 
 
+def nav_pages(entries: object) -> set[str]:
+    """The page files of mkdocs.yml's nav, at any depth."""
+    if isinstance(entries, str):
+        return {entries}
+    if isinstance(entries, list):
+        return set().union(*(nav_pages(e) for e in entries))
+    if isinstance(entries, dict):
+        return set().union(*(nav_pages(v) for v in entries.values()))
+    return set()
+
+
+def test_the_manual_is_a_material_site_of_the_issues_pages_built_strictly_by_make_test() -> None:
+    """Issue 26 item 3: MkDocs with the Material theme, the API reference by mkdocstrings,
+    the pages a newcomer needs in the nav, and `mkdocs build --strict` in `make test`."""
+    config = yaml.safe_load((ROOT / "mkdocs.yml").read_text())
+    assert config["theme"]["name"] == "material" and config["strict"] is True
+    plugins = {next(iter(p)) if isinstance(p, dict) else p for p in config["plugins"]}
+    assert "mkdocstrings" in plugins
+    pages = nav_pages(config["nav"])
+    needed = ["getting-started", "studies", "controllers", "robustness", "identification"]
+    needed += ["service", "dashboard", "ros2-control", "architecture", "performance"]
+    assert {f"{name}.md" for name in [*needed, "security"]} <= pages
+    assert any(page.startswith("reference/") for page in pages)
+    makefile = (ROOT / "Makefile").read_text()
+    lint = makefile.split("\nlint:", 1)[1].split("\n\n", 1)[0]
+    assert "mkdocs build --strict" in lint
+    assert re.search(r"^test: .*\blint\b", makefile, re.M)
+
+
 def test_every_gain_of_every_controller_is_documented() -> None:
     page = (DOCS / "controllers.md").read_text()
     for name, spec in CONTROLLERS.items():
