@@ -80,8 +80,9 @@ PARSED_ONLY: dict[tuple[str, str | None], str] = {
     ("gaintune", "identify"): "docs/identification.md's variants beyond its worked example "
     "(which runs): on a rosbag2 recording or a whole arm's log, thousands of simulations",
     ("gaintune", "worker"): "runs until stopped, against a PostgreSQL server",
-    ("gaintune", "warmup"): "compiles every kernel (minutes of CPU from an empty cache); "
-    "tests/test_kernel_cache.py runs it for two controllers",
+    ("gaintune", "warmup"): "compiles every kernel (minutes of CPU from an empty cache): "
+    "`make test` runs `gaintune warmup --arm` itself, before the suite (its warmup "
+    "prerequisite), and tests/test_kernel_cache.py runs it for two controllers",
     ("make", None): "make demo tunes, make test runs the whole suite, make bench the "
     "benchmarks, make docs serves: `make -n` checks each target and its prerequisites",
     ("python", None): "benchmarks run for minutes; the script's own argparse parser reads "
