@@ -71,8 +71,9 @@ NOT_RUN = {
 # is not listed here fails.
 PARSED_ONLY: dict[tuple[str, str | None], str] = {
     ("gaintune", "tune"): "the commands NOT_RUN names; every other one runs",
-    ("gaintune", "report"): "tunes the paper's four controllers on each of its cases, once "
-    "per seed (19 s at 2 iterations of 4 particles); tests/test_report.py runs it on one case",
+    ("gaintune", "report"): "tunes the paper's four controllers on each of its cases (19 s "
+    "at 2 iterations of 4 particles), once per seed: tests/test_report.py runs `gaintune "
+    "report studies/paper` on 3 iterations of 6 particles; --seeds 1-4 is four times that",
     ("gaintune", "metrics"): "--bag reads a recording of the robot (ros2 bag record); "
     "--csv runs in test_the_pages_commands_run",
     ("gaintune", "excite"): "docs/identification.md's variants beyond its worked example "
