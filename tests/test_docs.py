@@ -74,12 +74,15 @@ PARSED_ONLY: dict[tuple[str, str | None], str] = {
     ("gaintune", "report"): "tunes the paper's four controllers on each of its cases (19 s "
     "at 2 iterations of 4 particles), once per seed: tests/test_report.py runs `gaintune "
     "report studies/paper` on 3 iterations of 6 particles; --seeds 1-4 is four times that",
-    ("gaintune", "metrics"): "--bag reads a recording of the robot (ros2 bag record); "
-    "--csv runs in test_the_pages_commands_run",
+    ("gaintune", "metrics"): "--bag reads a recording of the robot (ros2 bag record): "
+    "tests/test_rosbag_log.py runs `metrics --bag` on a bag it writes; --csv runs in "
+    "test_the_pages_commands_run",
     ("gaintune", "excite"): "docs/identification.md's variants beyond its worked example "
-    "(which runs): a chirp, a rosbag2 plan, a whole arm's",
+    "(which runs): a chirp, a rosbag2 plan, a whole arm's (tests/test_identify_arm.py runs "
+    "`excite --arm` on the UR5)",
     ("gaintune", "identify"): "docs/identification.md's variants beyond its worked example "
-    "(which runs): on a rosbag2 recording or a whole arm's log, thousands of simulations",
+    "(which runs), on the robot's own recordings: tests/test_identify_arm.py and "
+    "tests/test_arm_round_trip.py run `identify --arm` on logs and bags they simulate",
     ("gaintune", "worker"): "runs until stopped, against a PostgreSQL server",
     ("gaintune", "warmup"): "compiles every kernel (minutes of CPU from an empty cache): "
     "`make test` runs `gaintune warmup --arm` itself, before the suite (its warmup "
