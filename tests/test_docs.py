@@ -33,13 +33,16 @@ from typing import Any
 from unittest import mock
 
 import click
+import numpy as np
 import pytest
 import typer
 import yaml
 from markdown.extensions.toc import slugify
 
 from gaintune.cli import app, main
+from gaintune.ident.log import read_log
 from gaintune.sim.controllers import CONTROLLERS
+from gaintune.sim.scenario import load_scenario
 from gaintune.tuner.optimizers import OPTIMIZERS
 from gaintune.tuner.study import SHIPPED_STUDIES
 from tests.server import free_port, launch, migrated_app
@@ -643,13 +646,35 @@ def test_the_identification_example_runs(tmp_path: Path) -> None:
             assert main(list(command.argv[1:])) == 0, str(command)
     finally:
         os.chdir(cwd)
-    assert (tmp_path / "identify" / "fit.png").is_file()
-    assert "calibration:" in (tmp_path / "identify" / "scenarios" / "calibrated.yaml").read_text()
+    work = tmp_path / "identify"
+    assert (work / "fit.png").is_file()
+    assert "calibration:" in (work / "scenarios" / "calibrated.yaml").read_text()
+    _check_the_worked_example(example, work)
     # the exported ros2_pid's clamps lie inside the elbow's URDF effort limit, 20 Nm
     exported = yaml.safe_load((tmp_path / "identify" / "ros2_pid_params.yaml").read_text())
     elbow = exported["joint_trajectory_controller"]["ros__parameters"]["gains"]["elbow"]
     for clamp in ("i_clamp", "u_clamp"):
         assert (elbow[f"{clamp}_min"], elbow[f"{clamp}_max"]) == (-20.0, 20.0), clamp
+
+
+def _check_the_worked_example(shipped: Path, work: Path) -> None:
+    """The plan is the one the shipped log followed; the fit recovers truth.yaml (the
+    plant that made the log) and writes the calibrated scenario the package ships."""
+    plan = np.loadtxt(work / "plan.csv", delimiter=",", skiprows=1)
+    logged = read_log(shipped / "log.csv", 0.001)
+    np.testing.assert_allclose(plan[:, 1], logged.reference_rad, atol=1e-9)
+    truth = load_scenario(shipped / "scenarios" / "truth.yaml")
+    calibrated = load_scenario(work / "scenarios" / "calibrated.yaml")
+    assert calibrated.control_delay_steps == truth.control_delay_steps
+    assert calibrated.inertia_scale == pytest.approx(truth.inertia_scale, rel=0.01)
+    assert calibrated.friction.viscous_nm_s == pytest.approx(truth.friction.viscous_nm_s, rel=0.01)
+    written = yaml.safe_load((work / "scenarios" / "calibrated.yaml").read_text())
+    ships = yaml.safe_load((shipped / "scenarios" / "calibrated.yaml").read_text())
+    for key in ("inertia_scale", "control_delay_steps"):
+        assert written[key] == pytest.approx(ships[key], rel=1e-6), key
+    fitted = (("friction", "coulomb_nm"), ("friction", "viscous_nm_s"), ("payload", "mass_kg"))
+    for key, name in fitted:
+        assert written[key][name] == pytest.approx(ships[key][name], rel=1e-6), (key, name)
 
 
 # ---------------------------------------------------------------- every other command, for real

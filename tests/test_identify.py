@@ -255,68 +255,6 @@ def test_an_unknown_parameter_is_named(base: Scenario) -> None:
         identify(base, log, "pid", ROBOT_GAINS, ["stiffness"])
 
 
-@pytest.mark.slow
-def test_the_worked_example_reproduces_its_calibrated_scenario(tmp_path: Path) -> None:
-    """README's worked example, offline: excite, identify the shipped log (made from
-    truth.yaml), tune on the calibrated scenario, export for ros2_control."""
-    runner = CliRunner()
-    plan = tmp_path / "plan.csv"
-    excited = runner.invoke(
-        app,
-        [
-            "excite", ELBOW, "--out", str(plan), "--kind", "multisine",
-            "--amplitude-rad", "0.2", "--band-hz", "0.4", "3", "--duration-s", "6",
-            *ROBOT_SET,
-        ],
-    )  # fmt: skip
-    assert excited.exit_code == 0, excited.output
-    # the shipped log followed this plan
-    shipped = read_log(EXAMPLE / "log.csv", 0.001)
-    np.testing.assert_allclose(
-        np.loadtxt(plan, delimiter=",", skiprows=1)[:, 1], shipped.reference_rad, atol=1e-9
-    )
-    out = tmp_path / "calibrated.yaml"
-    identified = runner.invoke(
-        app,
-        [
-            "identify", str(EXAMPLE / "log.csv"), "--scenario", ELBOW,
-            *ROBOT_SET,
-            "--fit", "coulomb,viscous,inertia_scale,payload_mass,delay", "--out", str(out),
-            "--plot", str(tmp_path / "fit.png"),
-        ],
-    )  # fmt: skip
-    assert identified.exit_code == 0, identified.output
-    truth = load_scenario(EXAMPLE / "scenarios" / "truth.yaml")
-    calibrated = load_scenario(out)
-    assert calibrated.control_delay_steps == truth.control_delay_steps
-    assert calibrated.inertia_scale == pytest.approx(truth.inertia_scale, rel=0.01)
-    assert calibrated.friction.viscous_nm_s == pytest.approx(truth.friction.viscous_nm_s, rel=0.01)
-    shipped_calibrated = yaml.safe_load((EXAMPLE / "scenarios" / "calibrated.yaml").read_text())
-    written = yaml.safe_load(out.read_text())
-    for key in ("inertia_scale", "control_delay_steps"):
-        assert written[key] == pytest.approx(shipped_calibrated[key], rel=1e-6), key
-    for key, field in (
-        ("friction", "coulomb_nm"),
-        ("friction", "viscous_nm_s"),
-        ("payload", "mass_kg"),
-    ):
-        assert written[key][field] == pytest.approx(shipped_calibrated[key][field], rel=1e-6)
-    best = tmp_path / "ros2_pid.yaml"
-    tuned = runner.invoke(
-        app,
-        [
-            "tune", str(EXAMPLE / "tune.yaml"), "--controller", "ros2_pid", "--out", str(best),
-            "--iterations", "5", "--particles", "8",
-        ],
-    )  # fmt: skip
-    assert tuned.exit_code == 0, tuned.output
-    exported = runner.invoke(app, ["export", str(best), "--format", "ros2_control"])
-    assert exported.exit_code == 0, exported.output
-    elbow = yaml.safe_load(exported.output)["joint_trajectory_controller"]["ros__parameters"]
-    clamps = elbow["gains"]["elbow"]
-    assert -20.0 <= clamps["i_clamp_min"] and clamps["i_clamp_max"] <= 20.0  # URDF: 20 Nm
-
-
 def test_the_robot_s_gains_come_from_a_file_or_set_and_a_wrong_file_is_named(
     tmp_path: Path,
 ) -> None:
