@@ -66,8 +66,6 @@ SMALL_BUDGET = {"--iterations": "2", "--particles": "4"}  # tune, batch and subm
 # the commands of those kinds that are not run, by a word of theirs, and why
 NOT_RUN = {
     "--dask": "its closed loops on a Dask scheduler of other machines (scheduler.example.org)",
-    "studies/examples/ur5_joint_by_joint.yaml": "the UR5 arm joint by joint: over a minute "
-    "even at 2 iterations of 4 particles (62 s measured)",
 }
 # The kinds of command that are only parsed, by program (and gaintune subcommand), and
 # why they are not run here. A command shown in the docs that no test runs and whose kind
