@@ -226,3 +226,18 @@ def test_periodic_gravity_interpolation_wraps_every_angle_to_the_exact_table_ent
             i, frac = i0 % points, x - i0
             expected = (1.0 - frac) * table[base + i] + frac * table[base + (i + 1) % points]
             assert got == expected, q
+
+
+def test_a_payload_s_terms_are_pinocchio_s_for_any_mass() -> None:
+    """The point mass's D_jj and G_j come from two tables (none and a unit mass, linear
+    in between, `robot.cached_joint_dynamics`); pinocchio's own model with that mass
+    attached (crba, computeGeneralizedGravity) gives the same to rounding."""
+    home = robot.home_configuration("ur5", [0.0, -1.5708, 0.0, 0.0, 0.0, 0.0])
+    key = tuple(float(x) for x in home)
+    model, _ = robot.load_model("ur5")
+    jid = robot.joint_id(model, "elbow_joint")
+    for mass_kg in (0.37, 2.0, 13.5):
+        combined = robot.cached_joint_dynamics("ur5", "elbow_joint", key, mass_kg, "tool0")
+        direct = robot.joint_dynamics(robot.with_payload(model, mass_kg, "tool0"), jid, home)
+        assert combined.inertia_kgm2 == pytest.approx(direct.inertia_kgm2, rel=1e-13)
+        np.testing.assert_allclose(combined.gravity_nm, direct.gravity_nm, rtol=1e-12, atol=1e-12)

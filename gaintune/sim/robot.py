@@ -159,7 +159,6 @@ def joint_dynamics(model: pin.Model, jid: int, home: np.ndarray) -> JointDynamic
     return JointDynamics(inertia, gravity, q_start, dq)
 
 
-@lru_cache(maxsize=32)
 def cached_joint_dynamics(
     robot: RobotSpec,
     joint: str | int,
@@ -167,7 +166,32 @@ def cached_joint_dynamics(
     payload_kg: float,
     payload_frame: str,
 ) -> JointDynamics:
-    """Joint dynamics of a robot, with or without payload, cached per process."""
+    """Joint dynamics of a robot, with or without payload. The payload is a point mass,
+    so D_jj and G_j are linear in its mass: the terms with it are those without plus
+    payload_kg times a unit mass's increment. Two pinocchio tables per robot, joint,
+    home and frame, cached per process, serve every mass a fit or a sweep tries (each
+    mass's own table cost 6 ms of Python-looped pinocchio calls, 40 % of `identify`)."""
+    bare = _rigid_dynamics(robot, joint, home, 0.0, "")
+    if payload_kg == 0.0:
+        return bare
+    unit = _rigid_dynamics(robot, joint, home, 1.0, payload_frame)
+    return JointDynamics(
+        bare.inertia_kgm2 + payload_kg * (unit.inertia_kgm2 - bare.inertia_kgm2),
+        bare.gravity_nm + payload_kg * (unit.gravity_nm - bare.gravity_nm),
+        bare.q_start_rad,
+        bare.dq_rad,
+    )
+
+
+@lru_cache(maxsize=32)
+def _rigid_dynamics(
+    robot: RobotSpec,
+    joint: str | int,
+    home: tuple[float, ...],
+    payload_kg: float,
+    payload_frame: str,
+) -> JointDynamics:
+    """Joint dynamics of the robot with a point mass at a frame (0: none), cached."""
     model, _ = load_model(robot)
     jid = joint_id(model, joint)
     if payload_kg > 0.0:
