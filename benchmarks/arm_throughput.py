@@ -85,7 +85,9 @@ def baseline(controller: str, batch: int = 4, seconds: float = 0.1) -> float:
     gains = tuned_gains(sc, controller, 1)
     start = time.perf_counter()
     for _ in range(batch):
-        blocks, _, _ = lane_blocks(spec, gains, h, holds, 0, np.zeros(0, dtype=np.int64))
+        blocks, _, _ = lane_blocks(
+            spec, gains, step_s=h, holds=holds, delay_steps=0, recorded=np.zeros(0, dtype=np.int64)
+        )
         p, s, w = blocks.params, blocks.state, blocks.buffer
         q = inputs.initial_rad.copy()
         v = np.zeros(joints)

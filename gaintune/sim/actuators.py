@@ -28,7 +28,7 @@ DAMPING_NM_S = 1.88e-3
 STIFFNESS_NM = 3.78e6
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ActuatorCoefficients:
     """One physics step: x+ = A x + B u, step-average output = C x + D u (x has 2 states),
     and the output weighted by the time left in the step = C_q x + D_q u."""
@@ -61,7 +61,9 @@ def dc_gain(packed: np.ndarray) -> float:
 
 def ideal() -> ActuatorCoefficients:
     """T_L = T_E."""
-    return ActuatorCoefficients(np.zeros((2, 2)), np.zeros(2), np.zeros(2), 1.0, np.zeros(2), 1.0)
+    return ActuatorCoefficients(
+        A=np.zeros((2, 2)), B=np.zeros(2), C=np.zeros(2), D=1.0, C_q=np.zeros(2), D_q=1.0
+    )
 
 
 def two_mass_state_space(
@@ -99,7 +101,9 @@ def two_mass(step_s: float) -> ActuatorCoefficients:
     Ad, Bd = E[:2, :2], E[:2, 4]
     C_avg, D_avg = E[2, :2] / step_s, float(E[2, 4]) / step_s
     weight = 2.0 / step_s**2  # a held output gives w2 = h^2 / 2
-    return ActuatorCoefficients(Ad, Bd, C_avg, D_avg, weight * E[3, :2], weight * float(E[3, 4]))
+    return ActuatorCoefficients(
+        A=Ad, B=Bd, C=C_avg, D=D_avg, C_q=weight * E[3, :2], D_q=weight * float(E[3, 4])
+    )
 
 
 def actuator_step(act: Any, x1: Any, x2: Any, command: Any) -> tuple[Any, Any, Any, Any]:

@@ -243,6 +243,7 @@ def physics_step(
     v: np.ndarray,
     link_nm: np.ndarray,
     ripple_nm: np.ndarray,
+    *,
     i: int,
     h: float,
     accel: np.ndarray,
@@ -283,6 +284,7 @@ def run_arm(
     spec: ControllerSpec,
     gains: np.ndarray,
     scenario: Scenario,
+    *,
     recorded: np.ndarray | None = None,
     timings: dict[str, float] | None = None,
 ) -> LaneRun:
@@ -325,7 +327,7 @@ def run_arm(
             i = k * substeps + j
             link, weighted, x1, x2 = actuator_step(inputs.actuator, x1, x2, applied)  # eq. (26)
             net = link - inputs.external_nm[:, i]
-            q, v = physics_step(plant, q, v, net, weighted - link, i, h_p, accel)
+            q, v = physics_step(plant, q, v, net, weighted - link, i=i, h=h_p, accel=accel)
         dynamics_s += time.perf_counter() - clock
         r = run.signals.r[:, k]
         within = within_bounds(r - q, v, cfg.divergence_error_rad, cfg.divergence_velocity_rad_s)
@@ -338,4 +340,4 @@ def run_arm(
     if timings is not None:
         timings["control_s"] = timings.get("control_s", 0.0) + control_s
         timings["dynamics_s"] = timings.get("dynamics_s", 0.0) + dynamics_s
-    return lane_run(blocks, plan, run.rows, joints, fail, recorded)
+    return lane_run(blocks, plan, run.rows, joints=joints, fail_step=fail, recorded=recorded)

@@ -25,7 +25,7 @@ from gaintune.sim.scenario import Scenario
 Record = bool | Sequence[int]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class LaneRun:
     """What a closed loop leaves per moving joint (J) and sample (B)."""
 
@@ -53,6 +53,7 @@ def recorded_samples(record: Record, batch: int) -> np.ndarray:
 def lane_blocks(
     spec: ControllerSpec,
     gains: np.ndarray,
+    *,
     step_s: float,
     holds: Holds,
     delay_steps: int,
@@ -99,6 +100,7 @@ def lane_run(
     blocks: Blocks,
     plan: LanePlan,
     rows: WorkRows,
+    *,
     joints: int,
     fail_step: np.ndarray | None,
     recorded: np.ndarray,
@@ -128,16 +130,16 @@ def lane_run(
 
 def signals_of(inputs: PlantInputs) -> Signals:
     return Signals(
-        np.stack([r.position for r in inputs.references]),
-        np.stack([r.velocity for r in inputs.references]),
-        np.stack([r.acceleration for r in inputs.references]),
-        inputs.noise_q,
-        inputs.noise_v,
-        inputs.initial_rad,
-        inputs.initial_velocity_rad_s,
-        inputs.initial_command_nm,
-        inputs.initial_x1,
-        inputs.initial_x2,
+        r=np.stack([r.position for r in inputs.references]),
+        rd=np.stack([r.velocity for r in inputs.references]),
+        rdd=np.stack([r.acceleration for r in inputs.references]),
+        noise_q=inputs.noise_q,
+        noise_v=inputs.noise_v,
+        initial=inputs.initial_rad,
+        initial_velocity=inputs.initial_velocity_rad_s,
+        initial_command=inputs.initial_command_nm,
+        initial_x1=inputs.initial_x1,
+        initial_x2=inputs.initial_x2,
     )
 
 
@@ -167,7 +169,7 @@ def metrics_options(scenario: Scenario) -> MetricsOptions:
     )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class RunSetup:
     """A run ready for its compiled loop: the blocks, how lanes map to samples, and the
     read-only inputs the control stage takes (`inputs()`, in the stage's order)."""
@@ -194,6 +196,19 @@ def prepare_run(
     """Blocks and inputs of B samples x J joints (gains (B, J, n_gains)), either mode."""
     holds, limits = metric_setup(scenario, inputs)
     blocks, plan, rows = lane_blocks(
-        spec, gains, inputs.step_s, holds, inputs.delay_steps, recorded
+        spec,
+        gains,
+        step_s=inputs.step_s,
+        holds=holds,
+        delay_steps=inputs.delay_steps,
+        recorded=recorded,
     )
-    return RunSetup(blocks, plan, rows, signals_of(inputs), holds, drives_of(inputs), limits)
+    return RunSetup(
+        blocks=blocks,
+        plan=plan,
+        rows=rows,
+        signals=signals_of(inputs),
+        holds=holds,
+        drives=drives_of(inputs),
+        limits=limits,
+    )

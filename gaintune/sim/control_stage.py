@@ -354,12 +354,12 @@ def chunk_slice(blocks: Blocks, first: int, stop: int) -> Blocks:
     each lane writes its own row of it."""
     b = blocks
     return Blocks(
-        b.params[first:stop],
-        b.state[first:stop],
-        b.buffer[first:stop],
-        b.work[first:stop],
-        b.recorded,
-        b.record_row[first:stop],
+        params=b.params[first:stop],
+        state=b.state[first:stop],
+        buffer=b.buffer[first:stop],
+        work=b.work[first:stop],
+        recorded=b.recorded,
+        record_row=b.record_row[first:stop],
     )
 
 

@@ -21,7 +21,7 @@ from gaintune.sim.plant import joint_plant_of
 from gaintune.sim.scenario import Scenario
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class TorqueBudget:
     peak_link_nm: float
     peak_command_nm: float
@@ -57,10 +57,10 @@ def torque_budget(scenario: Scenario) -> TorqueBudget:
     gain = dc_gain(inputs.actuator) * scenario.actuator_gain
     command = np.abs(link) / gain
     return TorqueBudget(
-        float(np.max(np.abs(link))),
-        float(np.max(command)),
-        float(np.max(np.abs(friction + external))),
-        float(inputs.tau_max_nm[0]),
-        gain,
-        float(np.mean(command > inputs.tau_max_nm[0])),
+        peak_link_nm=float(np.max(np.abs(link))),
+        peak_command_nm=float(np.max(command)),
+        peak_friction_and_d1_nm=float(np.max(np.abs(friction + external))),
+        torque_limit_nm=float(inputs.tau_max_nm[0]),
+        actuator_dc_gain=gain,
+        time_above_limit_fraction=float(np.mean(command > inputs.tau_max_nm[0])),
     )

@@ -292,16 +292,16 @@ def hold_plan(
             window_steps[j, e] = last - first
             table[:, j, e] = start, end, before, after
     return Holds(
-        of_step,
-        windowed,
-        closing,
-        table[0].astype(np.int64),
-        table[1].astype(np.int64),
-        table[2],
-        table[3],
-        window_steps,
-        np.array([int(bool(edges)) for edges in edges_per_joint], dtype=np.int64),
-        np.asarray(t, dtype=float),
+        of_step=of_step,
+        windowed=windowed,
+        closing=closing,
+        start=table[0].astype(np.int64),
+        end=table[1].astype(np.int64),
+        before=table[2],
+        after=table[3],
+        window_steps=window_steps,
+        with_steps=np.array([int(bool(edges)) for edges in edges_per_joint], dtype=np.int64),
+        time_s=np.asarray(t, dtype=float),
     )
 
 

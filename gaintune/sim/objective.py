@@ -22,7 +22,7 @@ from gaintune.sim.errors import InputError
 FAILURE_PENALTY = 1e6
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ObjectiveWeights:
     """Weights of the normalised terms; each metric is divided by its scale first."""
 
@@ -53,6 +53,7 @@ class ObjectiveWeights:
 def scenario_objective(
     metrics: dict[str, np.ndarray],
     success: np.ndarray,
+    *,
     fail_time_s: np.ndarray,
     duration_s: float,
     has_steps: bool,

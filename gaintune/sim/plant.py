@@ -27,7 +27,7 @@ from gaintune.sim.actuators import ActuatorCoefficients, actuator
 from gaintune.sim.scenario import Scenario
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class PlantInputs:
     """Everything about a scenario's plant but the rigid body, per moving joint (J)."""
 
@@ -185,7 +185,12 @@ def _external_torques(sc: Scenario, joints: int, focus: int) -> np.ndarray:
         h_p = sc.step_s / substeps
         t_phys = (np.arange(n * substeps) + 0.5) * h_p
         external[focus] = signals.external_disturbance(
-            t_phys, d.sine_nm, d.triangle_nm, d.offset_nm, d.t0_s, d.t1_s
+            t_phys,
+            sine_nm=d.sine_nm,
+            triangle_nm=d.triangle_nm,
+            offset_nm=d.offset_nm,
+            t0_s=d.t0_s,
+            t1_s=d.t1_s,
         )
     return external
 
@@ -205,7 +210,7 @@ def command_torque_limit_nm(sc: Scenario, joint: str | int) -> float:
     return float(rated / _command_limit_divisor(sc, dc_gain))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class JointPlant:
     """The paper's setup: one joint moves, the others are held (`sim.robot`).
 

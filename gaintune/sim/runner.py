@@ -48,7 +48,7 @@ def kernel_for(spec: ControllerSpec) -> Any:
     return make_joint_kernel(spec, cache=CONTROLLERS.get(spec.name) is spec)
 
 
-@dataclass
+@dataclass(kw_only=True)
 class SimResult:
     """B closed-loop runs of one scenario. Per-sample arrays have the batch axis first.
 
@@ -108,7 +108,9 @@ def run_joint(
     run = prepare_run(spec, matrix[:, None, :], scenario, plant.inputs, recorded)
     body = joint_body(plant, scenario)
     run_over_chunks(kernel_for(spec), run.blocks, *run.inputs(scenario.step_s), body)
-    return plant, lane_run(run.blocks, run.plan, run.rows, 1, None, recorded)
+    return plant, lane_run(
+        run.blocks, run.plan, run.rows, joints=1, fail_step=None, recorded=recorded
+    )
 
 
 def joint_body(plant: JointPlant, scenario: Scenario) -> JointBody:
@@ -118,18 +120,18 @@ def joint_body(plant: JointPlant, scenario: Scenario) -> JointBody:
     h_p = scenario.step_s / inputs.substeps
     viscous = float(inputs.viscous_nm_s[0])
     return JointBody(
-        np.stack([link_coefficients(d, viscous, h_p) for d in plant.inertia_kgm2]),
-        plant.gravity_nm.ravel(),
-        plant.nominal_gravity_nm,
-        plant.gravity_start_rad,
-        plant.gravity_step_rad,
-        float(inputs.coulomb_nm[0]),
-        inputs.external_nm[0],
-        inputs.actuator,
-        inputs.substeps,
-        inputs.payload_step,
-        cfg.divergence_error_rad,
-        cfg.divergence_velocity_rad_s,
+        link=np.stack([link_coefficients(d, viscous, h_p) for d in plant.inertia_kgm2]),
+        gravity=plant.gravity_nm.ravel(),
+        nominal_gravity=plant.nominal_gravity_nm,
+        gravity_start_rad=plant.gravity_start_rad,
+        gravity_step_rad=plant.gravity_step_rad,
+        coulomb_nm=float(inputs.coulomb_nm[0]),
+        external_nm=inputs.external_nm[0],
+        actuator=inputs.actuator,
+        substeps=inputs.substeps,
+        payload_step=inputs.payload_step,
+        error_limit_rad=cfg.divergence_error_rad,
+        velocity_limit_rad_s=cfg.divergence_velocity_rad_s,
     )
 
 
@@ -172,7 +174,7 @@ def simulate(
     if scenario.mode == "arm":
         arm = arm_plant_of(scenario)
         gains = arm_gains(scenario, spec, matrix, arm.joints)
-        inputs, run = arm.inputs, run_arm(arm, spec, gains, scenario, recorded)
+        inputs, run = arm.inputs, run_arm(arm, spec, gains, scenario, recorded=recorded)
     else:
         plant, run = run_joint(spec, matrix, scenario, recorded)
         inputs = plant.inputs
@@ -284,7 +286,12 @@ def _joint_result(
         metrics[key] = np.where(success, metrics[key], np.nan)
     duration_s = outcome.scenario.duration_s
     objective = scenario_objective(
-        metrics, success, fail_time, duration_s, bool(reference.edges), weights
+        metrics,
+        success,
+        fail_time_s=fail_time,
+        duration_s=duration_s,
+        has_steps=bool(reference.edges),
+        weights=weights,
     )
     error, torque = _recordings(kept, j)
     return replace(

@@ -125,6 +125,7 @@ def triangle_wave(t: np.ndarray, frequency_hz: float) -> np.ndarray:
 
 def external_disturbance(
     t: np.ndarray,
+    *,
     sine_nm: float,
     triangle_nm: float,
     offset_nm: float,

@@ -31,7 +31,7 @@ class UrdfError(InputError):
     """A URDF that cannot be a robot: not XML, hostile XML, or a link or joint that is wrong."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class UrdfSummary:
     """What a checked URDF holds."""
 
