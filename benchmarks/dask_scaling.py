@@ -87,12 +87,12 @@ def chunk_overhead_ms(executor: DaskExecutor, ev: Evaluator, unit: np.ndarray) -
 
     client = executor.client()
     work = Work(
-        ev.space.controller.name,
-        ev.scenarios,
-        ev.space.to_gains(unit),
-        ev.weights,
-        ev.constraints,
-        ev.survival,
+        controller=ev.space.controller.name,
+        scenarios=ev.scenarios,
+        gains=ev.space.to_gains(unit),
+        weights=ev.weights,
+        constraints=ev.constraints,
+        survival=ev.survival,
     )
     chunks = plan_chunks(work, executor.chunk_steps)
     rounds = []

@@ -23,7 +23,13 @@ PerJointGains = dict[str, dict[str, float]]
 def validation_of(spec: TuneSpec, space: SearchSpace, best_row: np.ndarray) -> dict[str, Any]:
     """The best gains on the held-out scenarios (`spec.validation`): their J, aggregated
     as the run's, and each scenario's metrics."""
-    held_out = Evaluator(space, spec.validation, spec.weights, spec.aggregate, spec.cvar_fraction)
+    held_out = Evaluator(
+        space=space,
+        scenarios=spec.validation,
+        weights=spec.weights,
+        aggregate=spec.aggregate,
+        cvar_fraction=spec.cvar_fraction,
+    )
     scored = held_out.simulate_all(best_row[None, :])
     per_scenario = np.column_stack([r.objective for r in scored])
     return {

@@ -19,7 +19,7 @@ import numpy as np
 from gaintune.sim.errors import InputError
 
 
-@dataclass
+@dataclass(kw_only=True)
 class RunState:
     """Everything a tuning run needs to continue exactly where it stopped."""
 

@@ -14,7 +14,7 @@ import pickle
 import threading
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import KW_ONLY, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -63,6 +63,7 @@ class DaskExecutor:
     ExecutorError."""
 
     scheduler: str
+    _: KW_ONLY
     chunk_steps: int = DEFAULT_CHUNK_STEPS
     retries: int = 3
     backoff_s: float = 1.0
@@ -137,9 +138,9 @@ class DaskExecutor:
                     controller,
                     scenarios,
                     gains,
-                    work.weights,
-                    work.constraints,
-                    work.survival,
+                    weights=work.weights,
+                    constraints=work.constraints,
+                    survival=work.survival,
                     pure=False,
                 )
             )
@@ -191,6 +192,7 @@ def _score_remote(
     controller: str,
     scenarios: list[Scenario],
     gains: np.ndarray,
+    *,
     weights: ObjectiveWeights,
     constraints: tuple[Constraint, ...],
     survival: Survival,

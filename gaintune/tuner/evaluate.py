@@ -34,7 +34,7 @@ from gaintune.tuner.survival import Survival
 OBJECTIVE_NAMES = ("rise_time", "overshoot", "steady_state_error")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Evaluation:
     objective: np.ndarray  # (n,) ranked: aggregated J, or INFEASIBLE + violation
     per_scenario: np.ndarray  # (n, S) J_s
@@ -44,7 +44,7 @@ class Evaluation:
     aggregated: np.ndarray  # (n,) J before the constraints' ranking
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Evaluator:
     space: SearchSpace
     scenarios: tuple[Scenario, ...]
@@ -59,14 +59,14 @@ class Evaluator:
     def of(cls, spec: TuneSpec, space: SearchSpace, executor: Executor) -> Evaluator:
         """The evaluator of a run: its scenarios, objective and constraints."""
         return cls(
-            space,
-            spec.scenarios,
-            spec.weights,
-            spec.aggregate,
-            spec.cvar_fraction,
-            spec.constraints,
-            spec.survival,
-            executor,
+            space=space,
+            scenarios=spec.scenarios,
+            weights=spec.weights,
+            aggregate=spec.aggregate,
+            cvar_fraction=spec.cvar_fraction,
+            constraints=spec.constraints,
+            survival=spec.survival,
+            executor=executor,
         )
 
     def __post_init__(self) -> None:
@@ -85,12 +85,12 @@ class Evaluator:
         start = time.perf_counter()
         scores = self.executor.score(
             Work(
-                self.space.controller,
-                self.scenarios,
-                self.space.to_gains(unit),
-                self.weights,
-                self.constraints,
-                self.survival,
+                controller=self.space.controller,
+                scenarios=self.scenarios,
+                gains=self.space.to_gains(unit),
+                weights=self.weights,
+                constraints=self.constraints,
+                survival=self.survival,
             ),
             interrupt,
         )
@@ -105,12 +105,12 @@ class Evaluator:
             ).violation
         took = time.perf_counter() - start
         return Evaluation(
-            ranked(objective, violation),
-            per_scenario,
-            self.components(scores),
-            took,
-            violation,
-            objective,
+            objective=ranked(objective, violation),
+            per_scenario=per_scenario,
+            components=self.components(scores),
+            sim_seconds=took,
+            violation=violation,
+            aggregated=objective,
         )
 
     def aggregated(self, per_scenario: np.ndarray) -> np.ndarray:

@@ -89,7 +89,7 @@ class ScenarioScore:
         )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Work:
     """What an iteration scores: every candidate on every scenario."""
 

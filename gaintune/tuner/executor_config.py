@@ -45,7 +45,7 @@ class ExecutorConfig:
             raise InputError("executor.scheduler: a Dask scheduler address (tcp://host:8786)")
         return DaskExecutor(
             self.scheduler,
-            self.chunk_steps,
+            chunk_steps=self.chunk_steps,
             retries=self.retries,
             backoff_s=self.backoff_s,
             connect_timeout_s=self.connect_timeout_s,

@@ -72,7 +72,7 @@ def sweep_margin(
     return Margin(last_good, nominal, False)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Ranges:
     """The sweeps' extents."""
 
@@ -92,7 +92,7 @@ def geometric_grid(start: float, factor_max: float, upward: bool) -> list[float]
     return [start * 2.0 ** (sign * i / 4) for i in range(1, count + 1)]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ScenarioRobustness:
     """The margins of one gain set on one scenario (None: the nominal run itself fails)."""
 
@@ -175,11 +175,11 @@ def scenario_robustness(
     }
     if not result.success[0]:
         return ScenarioRobustness(
-            scenario.name,
-            figures,
-            None,
-            None,
-            False,
+            scenario=scenario.name,
+            nominal=figures,
+            delay_margin_steps=None,
+            delay_margin_ms=None,
+            delay_at_limit=False,
             gain_margin_low=None,
             gain_margin_high=None,
             inertia_mismatch_low=None,

@@ -7,7 +7,7 @@ from __future__ import annotations
 import hashlib
 import json
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import KW_ONLY, dataclass, field
 from typing import Any, Literal
 
 from gaintune.sim.cache import source_hash
@@ -30,6 +30,7 @@ class TuneSpec:
 
     controller: str
     scenarios: tuple[Scenario, ...]
+    _: KW_ONLY
     optimizer: str = DEFAULT_OPTIMIZER
     options: Mapping[str, Any] = field(default_factory=dict)
     particles: int = 16

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import KW_ONLY, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -229,6 +229,7 @@ class _Progress:
 
     best_unit: np.ndarray
     best_objective: float
+    _: KW_ONLY
     history: list[IterationRecord] = field(default_factory=list)
     done: int = 0
     elapsed_before: float = 0.0  # the runs before a resume
@@ -280,7 +281,7 @@ def _resumed(
     return _Progress(
         state.best_unit,
         state.best_objective,
-        list(state.history),
+        history=list(state.history),
         done=state.iteration,
         elapsed_before=state.elapsed_s,
     )

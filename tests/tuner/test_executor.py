@@ -97,7 +97,14 @@ def test_chunks_cover_every_scenario_and_candidate_once_within_their_size() -> N
     scenarios = spec.scenarios
     for n in (1, 16, 37, 100):
         gains = np.zeros((n, 3))
-        work = Work("pid", scenarios, gains, spec.weights, spec.constraints, Survival())
+        work = Work(
+            controller="pid",
+            scenarios=scenarios,
+            gains=gains,
+            weights=spec.weights,
+            constraints=spec.constraints,
+            survival=Survival(),
+        )
         for chunk_steps in (1_000, 30_000, 200_000, 10**9):
             seen = np.zeros((len(scenarios), n), dtype=int)
             for chunk in plan_chunks(work, chunk_steps):
@@ -135,7 +142,14 @@ def test_an_interrupt_after_the_first_chunk_runs_no_other_chunk(
     monkeypatch.setattr(gaintune.tuner.executor, "score_chunk", counted)
     chunked = evaluator(LocalExecutor(chunk_steps=9_000))
     unit = points(37, chunked.space.dims)
-    work = Work("dosmc", chunked.scenarios, unit, chunked.weights, chunked.constraints, Survival())
+    work = Work(
+        controller="dosmc",
+        scenarios=chunked.scenarios,
+        gains=unit,
+        weights=chunked.weights,
+        constraints=chunked.constraints,
+        survival=Survival(),
+    )
     assert len(plan_chunks(work, 9_000)) > 3
     with pytest.raises(IterationInterruptedError, match="after 1 of"):
         chunked.evaluate(unit, interrupt=lambda: len(ran) >= 1)
@@ -160,7 +174,14 @@ def test_an_interruptible_batch_is_cut_into_chunks_of_whole_lanes_for_each_threa
     unit = points(200, whole.space.dims)
     reference = whole.evaluate(unit)
     assert_same(whole.evaluate(unit, interrupt=lambda: bool(asked.append(1))), reference)
-    work = Work("dosmc", whole.scenarios, unit, whole.weights, whole.constraints, Survival())
+    work = Work(
+        controller="dosmc",
+        scenarios=whole.scenarios,
+        gains=unit,
+        weights=whole.weights,
+        constraints=whole.constraints,
+        survival=Survival(),
+    )
     chunks = plan_chunks(work, gaintune.tuner.executor.interruptible_chunk_steps(work))
     assert len(asked) == len(chunks) > 2
     for chunk in chunks:
@@ -175,12 +196,12 @@ def test_interruptible_chunks_are_measured_in_physics_steps() -> None:
     def chunk_steps(substeps: int) -> int:
         scenario = Scenario(name="s", duration_s=0.1, physics_substeps=substeps)
         work = Work(
-            "pid",
-            (scenario,),
-            np.zeros((64, 3)),
-            small_study().tune_spec("pid").weights,
-            (),
-            Survival(),
+            controller="pid",
+            scenarios=(scenario,),
+            gains=np.zeros((64, 3)),
+            weights=small_study().tune_spec("pid").weights,
+            constraints=(),
+            survival=Survival(),
         )
         return gaintune.tuner.executor.interruptible_chunk_steps(work)
 
