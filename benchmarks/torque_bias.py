@@ -46,11 +46,21 @@ def bias_row(snr_db: float, seeds: int, filtered: bool) -> dict[str, Any]:
         inertia_scale=TRUE["inertia_scale"],
         payload={"mass_kg": TRUE["payload_mass"], "t_s": 0.0, "frame": "tool0"},
     )
-    plan = make_plan(base, "multisine", 0.2, (0.5, 3.0), 6.0, "pid", ROBOT_GAINS)
+    plan = make_plan(
+        base,
+        "multisine",
+        amplitude_rad=0.2,
+        band_hz=(0.5, 3.0),
+        duration_s=6.0,
+        controller="pid",
+        gains=ROBOT_GAINS,
+    )
     errors: dict[str, list[float]] = {name: [] for name in TRUE}
     refused = 0
     for seed in range(seeds):
-        log = synthetic_torque_log(truth, plan.reference_rad, "pid", ROBOT_GAINS, snr_db, seed)
+        log = synthetic_torque_log(
+            truth, plan.reference_rad, "pid", ROBOT_GAINS, snr_db=snr_db, seed=seed
+        )
         with mock.patch.object(
             regression, "both_sides_filter", regression.both_sides_filter if filtered else no_filter
         ):

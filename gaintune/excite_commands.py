@@ -27,6 +27,7 @@ PLAN_FORMATS = ("csv", "rosbag2")  # how `excite` writes a plan
 
 
 def excite(
+    *,
     out: Annotated[
         Path,
         typer.Option(
@@ -112,12 +113,12 @@ def excite(
         plan = make_plan(
             base,
             cast("Kind", kind),
-            amplitude_rad,
-            band_hz,
-            duration_s,
-            name,
-            values,
-            seed,
+            amplitude_rad=amplitude_rad,
+            band_hz=band_hz,
+            duration_s=duration_s,
+            controller=name,
+            gains=values,
+            seed=seed,
         )
         _write_plan(plan, out, plan_format, base)
     limits = plan.limits

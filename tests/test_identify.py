@@ -52,7 +52,15 @@ def base(tmp_path_factory: pytest.TempPathFactory) -> Scenario:
 def test_a_plan_stays_inside_the_joint_s_limits_when_simulated(base: Scenario, kind: str) -> None:
     """Checked here by an independent simulation of the written plan, and the requested
     amplitude is shrunk only as far as the speed limit needs (sines: A 2 pi f <= v)."""
-    plan = make_plan(base, kind, 1.0, BAND_HZ, 5.0, "pid", ROBOT_GAINS)  # type: ignore[arg-type]
+    plan = make_plan(
+        base,
+        kind,  # type: ignore[arg-type]
+        amplitude_rad=1.0,
+        band_hz=BAND_HZ,
+        duration_s=5.0,
+        controller="pid",
+        gains=ROBOT_GAINS,
+    )
     limits = plan.limits
     assert plan.amplitude_rad < 1.0
     if kind != "steps":
@@ -77,9 +85,25 @@ def test_a_plan_stays_inside_the_joint_s_limits_when_simulated(base: Scenario, k
 
 def test_a_band_beyond_what_the_plan_can_hold_is_refused(base: Scenario) -> None:
     with pytest.raises(ExcitationError, match="fewer than two periods"):
-        make_plan(base, "chirp", 0.1, (0.1, 2.0), 5.0, "pid", ROBOT_GAINS)
+        make_plan(
+            base,
+            "chirp",
+            amplitude_rad=0.1,
+            band_hz=(0.1, 2.0),
+            duration_s=5.0,
+            controller="pid",
+            gains=ROBOT_GAINS,
+        )
     with pytest.raises(ExcitationError, match="LOW HIGH"):
-        make_plan(base, "chirp", 0.1, (3.0, 2.0), 5.0, "pid", ROBOT_GAINS)
+        make_plan(
+            base,
+            "chirp",
+            amplitude_rad=0.1,
+            band_hz=(3.0, 2.0),
+            duration_s=5.0,
+            controller="pid",
+            gains=ROBOT_GAINS,
+        )
 
 
 def _truth(
@@ -114,7 +138,15 @@ TOLERANCE = {"coulomb": 0.05, "viscous": 0.05, "inertia_scale": 0.05, "payload_m
 def test_identify_recovers_hidden_parameters_at_the_paper_s_snr(base: Scenario, draw: int) -> None:
     rng = np.random.default_rng(draw)
     truth, hidden = _truth(base, rng)
-    plan = make_plan(base, "multisine", 0.2, BAND_HZ, 4.0, "pid", ROBOT_GAINS)
+    plan = make_plan(
+        base,
+        "multisine",
+        amplitude_rad=0.2,
+        band_hz=BAND_HZ,
+        duration_s=4.0,
+        controller="pid",
+        gains=ROBOT_GAINS,
+    )
     log = synthetic_log(truth, plan.reference_rad, "pid", ROBOT_GAINS, seed=draw)
     fit = identify(
         base, log, "pid", ROBOT_GAINS, [*TOLERANCE, "delay"], starts=2, max_delay_steps=3
@@ -129,7 +161,15 @@ def test_identify_recovers_hidden_parameters_at_the_paper_s_snr(base: Scenario, 
 def test_at_a_noisier_snr_the_intervals_widen_and_hold_the_truth(base: Scenario) -> None:
     truth, hidden = _truth(base, np.random.default_rng(5))
     truth = truth.replace(control_delay_steps=0)
-    plan = make_plan(base, "multisine", 0.2, BAND_HZ, 4.0, "pid", ROBOT_GAINS)
+    plan = make_plan(
+        base,
+        "multisine",
+        amplitude_rad=0.2,
+        band_hz=BAND_HZ,
+        duration_s=4.0,
+        controller="pid",
+        gains=ROBOT_GAINS,
+    )
     names = ["viscous", "inertia_scale"]
     known = base.replace(
         friction={"coulomb_nm": hidden["coulomb"], "feedforward_fraction": 0.0},
@@ -156,7 +196,15 @@ def test_gains_tuned_on_the_calibrated_model_score_as_well_on_the_truth(base: Sc
     from gaintune.tuner.tuning import run_tuning
 
     truth, _ = _truth(base, np.random.default_rng(11))
-    plan = make_plan(base, "multisine", 0.2, BAND_HZ, 4.0, "pid", ROBOT_GAINS)
+    plan = make_plan(
+        base,
+        "multisine",
+        amplitude_rad=0.2,
+        band_hz=BAND_HZ,
+        duration_s=4.0,
+        controller="pid",
+        gains=ROBOT_GAINS,
+    )
     log = synthetic_log(truth, plan.reference_rad, "pid", ROBOT_GAINS, seed=3)
     calibrated = identify(
         base, log, "pid", ROBOT_GAINS, [*TOLERANCE, "delay"], starts=2, max_delay_steps=3
@@ -354,7 +402,15 @@ def test_a_torque_log_is_fitted_by_inverse_dynamics(base: Scenario, draw: int, k
     ideal = base.replace(actuator="ideal")
     truth, hidden = _truth(ideal, np.random.default_rng(draw))
     truth = truth.replace(control_delay_steps=0)
-    plan = make_plan(ideal, kind, 0.2, BAND_HZ, 4.0, "pid", ROBOT_GAINS)  # type: ignore[arg-type]
+    plan = make_plan(
+        ideal,
+        kind,  # type: ignore[arg-type]
+        amplitude_rad=0.2,
+        band_hz=BAND_HZ,
+        duration_s=4.0,
+        controller="pid",
+        gains=ROBOT_GAINS,
+    )
     log = synthetic_torque_log(truth, plan.reference_rad, "pid", ROBOT_GAINS, seed=draw)
     fit = identify_torque(ideal, log, TORQUE_FIT)
     for name in TORQUE_FIT:
@@ -372,7 +428,15 @@ def torque_log_csv(tmp_path: Path, base: Scenario) -> tuple[Scenario, Path]:
 
     ideal = base.replace(actuator="ideal")
     truth, _ = _truth(ideal, np.random.default_rng(4))
-    plan = make_plan(ideal, "chirp", 0.2, BAND_HZ, 4.0, "pid", ROBOT_GAINS)
+    plan = make_plan(
+        ideal,
+        "chirp",
+        amplitude_rad=0.2,
+        band_hz=BAND_HZ,
+        duration_s=4.0,
+        controller="pid",
+        gains=ROBOT_GAINS,
+    )
     log = synthetic_torque_log(
         truth.replace(control_delay_steps=0), plan.reference_rad, "pid", ROBOT_GAINS
     )
@@ -452,7 +516,15 @@ def test_a_noisy_torque_log_does_not_bias_the_inertia_low(base: Scenario) -> Non
     ideal = base.replace(actuator="ideal")
     truth, hidden = _truth(ideal, np.random.default_rng(21))
     truth = truth.replace(control_delay_steps=0)
-    plan = make_plan(ideal, "multisine", 0.2, BAND_HZ, 6.0, "pid", ROBOT_GAINS)
+    plan = make_plan(
+        ideal,
+        "multisine",
+        amplitude_rad=0.2,
+        band_hz=BAND_HZ,
+        duration_s=6.0,
+        controller="pid",
+        gains=ROBOT_GAINS,
+    )
     log = synthetic_torque_log(truth, plan.reference_rad, "pid", ROBOT_GAINS, snr_db=70.0)
     fit = identify_torque(ideal, log, TORQUE_FIT)
     assert fit.fitted["inertia_scale"].value == pytest.approx(hidden["inertia_scale"], rel=0.03)

@@ -86,13 +86,27 @@ def test_newey_west_widens_a_mean_s_interval_as_much_as_its_residual_is_coloured
 def _coverage(base: Scenario, snr_db: float, noise_lag1: float) -> tuple[int, int]:
     """(parameter-draws inside their 95 % interval, parameter-draws) over DRAWS logs, each
     with its own hidden plant and its own noise."""
-    plan = make_plan(base, "multisine", 0.2, BAND_HZ, 3.0, "pid", ROBOT_GAINS)
+    plan = make_plan(
+        base,
+        "multisine",
+        amplitude_rad=0.2,
+        band_hz=BAND_HZ,
+        duration_s=3.0,
+        controller="pid",
+        gains=ROBOT_GAINS,
+    )
     inside = 0
     for draw in range(DRAWS):
         truth, hidden = _truth(base, np.random.default_rng(100 + draw))
         noise_seed = 1000 * int(snr_db) + draw
         log = synthetic_log(
-            truth, plan.reference_rad, "pid", ROBOT_GAINS, snr_db, noise_seed, noise_lag1
+            truth,
+            plan.reference_rad,
+            "pid",
+            ROBOT_GAINS,
+            snr_db=snr_db,
+            seed=noise_seed,
+            noise_lag1=noise_lag1,
         )
         fit = identify(base, log, "pid", ROBOT_GAINS, COVERED, starts=1)  # passes the gate
         inside += sum(
@@ -138,7 +152,15 @@ LOGS = {
 @pytest.fixture(scope="module")
 def logs(base: Scenario, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """Each of LOGS along the same 3 s multisine, at 70 dB, written as CSV."""
-    plan = make_plan(base, "multisine", 0.2, BAND_HZ, 3.0, "pid", ROBOT_GAINS)
+    plan = make_plan(
+        base,
+        "multisine",
+        amplitude_rad=0.2,
+        band_hz=BAND_HZ,
+        duration_s=3.0,
+        controller="pid",
+        gains=ROBOT_GAINS,
+    )
     truth, _ = _truth(base, np.random.default_rng(7))
     folder = tmp_path_factory.mktemp("logs")
     paths = {}

@@ -41,11 +41,19 @@ def _running_logs(base: Scenario, draw: int) -> tuple[dict[str, RobotLog], dict[
     (the integrator still loading against gravity), and 1 s into the plan (still
     recovering from the release at its start)."""
     truth, hidden = _truth(base, np.random.default_rng(draw), with_delay=False)
-    plan = make_plan(base, "multisine", 0.2, BAND_HZ, 4.0, "pid", ROBOT_GAINS).reference_rad
+    plan = make_plan(
+        base,
+        "multisine",
+        amplitude_rad=0.2,
+        band_hz=BAND_HZ,
+        duration_s=4.0,
+        controller="pid",
+        gains=ROBOT_GAINS,
+    ).reference_rad
     held = np.concatenate([np.full(2000, plan[0] + HOLD_OFFSET_RAD), plan])
     logs = {
-        "holding": synthetic_log(truth, held, "pid", ROBOT_GAINS, SNR_DB, seed=draw),
-        "mid-motion": synthetic_log(truth, plan, "pid", ROBOT_GAINS, SNR_DB, seed=draw),
+        "holding": synthetic_log(truth, held, "pid", ROBOT_GAINS, snr_db=SNR_DB, seed=draw),
+        "mid-motion": synthetic_log(truth, plan, "pid", ROBOT_GAINS, snr_db=SNR_DB, seed=draw),
     }
     cut_s = {"holding": 1.5, "mid-motion": 1.0}
     return {k: _cut(log, cut_s[k], base.step_s) for k, log in logs.items()}, hidden

@@ -98,7 +98,15 @@ def test_a_bag_gives_the_fit_of_the_equivalent_csv(
     bag: the same samples, and `gaintune identify` prints the same fit and writes the
     same calibrated scenario but for the log's path."""
     truth = base.replace(inertia_scale=1.3)
-    plan = make_plan(base, "multisine", 0.2, (1.0, 3.0), 2.0, "pid", ROBOT_GAINS)
+    plan = make_plan(
+        base,
+        "multisine",
+        amplitude_rad=0.2,
+        band_hz=(1.0, 3.0),
+        duration_s=2.0,
+        controller="pid",
+        gains=ROBOT_GAINS,
+    )
     csv = tmp_path / "log.csv"
     write_log(synthetic_log(truth, plan.reference_rad, "pid", ROBOT_GAINS), csv)
     from_csv = read_log(csv, base.step_s)

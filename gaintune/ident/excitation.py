@@ -38,7 +38,7 @@ class ExcitationError(InputError):
     """No plan fits: bad band or duration, or the limits leave no room to move."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Plan:
     """A reference plan on the control grid: absolute joint angles."""
 
@@ -141,6 +141,7 @@ def _overshoot(peaks: tuple[float, float, float, float], limits: JointLimits, ho
 def make_plan(
     base: Scenario,
     kind: Kind,
+    *,
     amplitude_rad: float,
     band_hz: tuple[float, float],
     duration_s: float,
@@ -177,15 +178,15 @@ def make_plan(
         over = _overshoot(peaks, limits, home) if run.success[0] else math.inf
         if over <= 1.0:
             return Plan(
-                t,
-                home + amplitude * unit,
-                home,
-                amplitude,
-                amplitude_rad,
-                (peaks[0], peaks[1]),
-                peaks[2],
-                peaks[3],
-                limits,
+                time_s=t,
+                reference_rad=home + amplitude * unit,
+                home_rad=home,
+                amplitude_rad=amplitude,
+                requested_amplitude_rad=amplitude_rad,
+                peak_position_rad=(peaks[0], peaks[1]),
+                peak_velocity_rad_s=peaks[2],
+                peak_torque_nm=peaks[3],
+                limits=limits,
             )
         amplitude *= min(SHRINK, 0.95 / over)
     raise ExcitationError(

@@ -62,7 +62,7 @@ METHODS: tuple[Method, ...] = ("least_squares", "cmaes")  # `identify --method`
 UNIT_STEP = 1e-4
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class FitResult:
     scenario: Scenario  # the base with the fitted values
     fitted: dict[str, FittedValue]
@@ -295,14 +295,14 @@ def identify(
     record = calibration_record(log, fitted, assessed, bandwidth, refused)
     calibrated = calibrated_scenario(base, scenario, fitted, record)
     return FitResult(
-        calibrated,
-        fitted,
-        assessed.rms_residual_rad,
-        assessed.r_squared,
-        simulated,
-        log,
-        replay.evaluations + whole.evaluations,
-        assessed,
+        scenario=calibrated,
+        fitted=fitted,
+        rms_residual_rad=assessed.rms_residual_rad,
+        r_squared=assessed.r_squared,
+        simulated_rad=simulated,
+        log=log,
+        evaluations=replay.evaluations + whole.evaluations,
+        assessment=assessed,
     )
 
 

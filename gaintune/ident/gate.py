@@ -129,7 +129,7 @@ def _rms(x: np.ndarray) -> float:
     return math.sqrt(float(np.mean(x**2)))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class Assessment:
     """A fitted plant's replay of the whole log: its figures and the gate's checks."""
 
@@ -163,7 +163,15 @@ def assess(simulated_rad: np.ndarray, log: RobotLog, fit_samples: int) -> Assess
         whiteness_check(white),
         validation_check(validation_rms, _rms(fitted_part), held_out.size),
     )
-    return Assessment(residual, fit_samples, rms, r_squared, validation_rms, white, checks)
+    return Assessment(
+        residual_rad=residual,
+        fit_samples=fit_samples,
+        rms_residual_rad=rms,
+        r_squared=r_squared,
+        validation_rms_residual_rad=validation_rms,
+        whiteness=white,
+        checks=checks,
+    )
 
 
 def calibration_record(

@@ -51,7 +51,7 @@ AT_REST_RAD_S = 0.01  # below this speed a sample is left out
 BOTH_SIDES_CUTOFF_HZ = 10.0  # above the band `gaintune excite` plans (0.5-5 Hz by default)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class TorqueFit:
     scenario: Scenario  # the base with the fitted values
     fitted: dict[str, FittedValue]
@@ -190,7 +190,15 @@ def identify_torque(base: Scenario, log: TorqueLog, fit: Sequence[str]) -> Torqu
         fitted=fitted,
     )
     calibrated = calibrated_scenario(base, fitted_scenario, fitted, record)
-    return TorqueFit(calibrated, fitted, rms, r_squared, predicted, log, int(used.sum()))
+    return TorqueFit(
+        scenario=calibrated,
+        fitted=fitted,
+        rms_residual_nm=rms,
+        r_squared=r_squared,
+        predicted_nm=predicted,
+        log=log,
+        samples_used=int(used.sum()),
+    )
 
 
 def _fitted_names(base: Scenario, fit: Sequence[str]) -> list[str]:

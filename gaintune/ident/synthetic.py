@@ -64,6 +64,7 @@ def synthetic_log(
     reference_rad: np.ndarray,
     controller: str,
     gains: dict[str, float],
+    *,
     snr_db: float | None = PAPER_POSITION_SNR_DB,
     seed: int = 0,
     noise_lag1: float = 0.0,
@@ -81,6 +82,7 @@ def synthetic_torque_log(
     reference_rad: np.ndarray,
     controller: str,
     gains: dict[str, float],
+    *,
     snr_db: float | None = PAPER_POSITION_SNR_DB,
     seed: int = 0,
 ) -> TorqueLog:
@@ -117,7 +119,9 @@ def main() -> None:
     truth = load_scenario(args.truth)
     plan = np.loadtxt(args.plan, delimiter=",", skiprows=1)
     gains = parse_assignments(args.assignments)
-    log = synthetic_log(truth, plan[:, 1], args.controller, gains, args.snr_db, args.seed)
+    log = synthetic_log(
+        truth, plan[:, 1], args.controller, gains, snr_db=args.snr_db, seed=args.seed
+    )
     write_log(log, args.out)
 
 

@@ -33,7 +33,7 @@ MIN_MASS_KG = 1e-6  # a massless body of the URDF starts at this mass
 MAX_EVALUATIONS = 10_000
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ConsistentFit:
     standard: np.ndarray  # theta (10 n) of the consistent bodies
     friction: np.ndarray  # (3 n) coulomb, viscous, offset per joint
@@ -132,10 +132,10 @@ def consistent_fit(
     theta, _, full = unpack(result.x)
     data_part = factor @ (full - least_squares_solution)
     return ConsistentFit(
-        theta,
-        result.x[n_theta:],
-        full[:r],
-        float(data_part @ data_part),
-        bool(result.success),
-        str(result.message),
+        standard=theta,
+        friction=result.x[n_theta:],
+        base=full[:r],
+        cost_increase=float(data_part @ data_part),
+        success=bool(result.success),
+        message=str(result.message),
     )

@@ -39,7 +39,7 @@ BASE_HZ = 0.1  # the series' fundamental: a 10 s period
 SIGN_WIDTH_RAD_S = 0.1  # the design's smooth sign of q' (the fit uses the exact one)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ArmPlan:
     """The plan on `time_s`: position, velocity (N, n) and what was achieved."""
 
@@ -110,7 +110,7 @@ def _condition(model: pin.Model, motion: Motion, projection: BaseProjection) -> 
     return float(np.linalg.cond(x))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class _Design:
     """The optimisation: the series' coefficients x (n * 2 * L) to a motion, its cost
     and its margins to the limits on the grid (all >= 0: feasible)."""
@@ -193,13 +193,13 @@ def arm_plan(
     """The optimised plan, `duration_s` long (whole periods of 1 / base_hz or not)."""
     home = urdf_home(model)
     design = _Design(
-        model,
-        base_projection(model),
-        home,
-        np.maximum(model.lowerPositionLimit, home - excursion_rad),
-        np.minimum(model.upperPositionLimit, home + excursion_rad),
-        base_hz,
-        harmonics,
+        model=model,
+        projection=base_projection(model),
+        home=home,
+        lower=np.maximum(model.lowerPositionLimit, home - excursion_rad),
+        upper=np.minimum(model.upperPositionLimit, home + excursion_rad),
+        base_hz=base_hz,
+        harmonics=harmonics,
     )
     if harmonics < 2:
         raise ValueError(
@@ -212,15 +212,15 @@ def arm_plan(
     motion = design.motion(best, np.arange(round(duration_s / step_s)) * step_s)
     velocity, torque = _shares(model, design.motion(best, design.grid))
     return ArmPlan(
-        tuple(model.names[1:]),
-        np.arange(round(duration_s / step_s)) * step_s,
-        motion.position_rad,
-        motion.velocity_rad_s,
-        design.condition(best),
-        design.condition(start),
-        float(velocity.max()),
-        float(torque.max()),
-        message,
+        joints=tuple(model.names[1:]),
+        time_s=np.arange(round(duration_s / step_s)) * step_s,
+        position_rad=motion.position_rad,
+        velocity_rad_s=motion.velocity_rad_s,
+        condition_number=design.condition(best),
+        initial_condition_number=design.condition(start),
+        peak_velocity_share=float(velocity.max()),
+        peak_torque_share=float(torque.max()),
+        optimiser_message=message,
     )
 
 

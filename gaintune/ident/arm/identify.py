@@ -52,7 +52,7 @@ class JointValidation:
         return self.rms_error_nm / self.noise_floor_nm
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, kw_only=True)
 class ArmFit:
     joints: tuple[str, ...]
     projection: BaseProjection
