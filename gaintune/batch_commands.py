@@ -54,6 +54,7 @@ def study_files(target: Path) -> list[Path]:
 
 def batch(
     target: Annotated[Path, typer.Argument(help="a study YAML file or a folder of them")],
+    *,
     out: Annotated[Path, typer.Option(help="results folder")],
     optimizer: Annotated[
         str | None, typer.Option(help=f"override the studies' optimiser: {OPTIMIZER_NAMES}")

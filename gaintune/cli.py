@@ -67,6 +67,7 @@ def sample_with_joints(result: Any) -> dict[str, Any]:
 
 @app.command()
 def simulate(
+    *,
     scenario: Annotated[
         Path | None,
         typer.Option(help="scenario YAML file (default: the scenarios a best-gain file holds)"),
@@ -221,6 +222,7 @@ def read_recording(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 @app.command()
 def metrics(
+    *,
     csv_path: Annotated[
         Path | None, typer.Option("--csv", help="CSV with columns t,ref,y (rad)")
     ] = None,

@@ -96,6 +96,7 @@ def identify(
             ".db3 or .mcap file"
         ),
     ] = None,
+    *,
     scenario: Annotated[
         Path | None, typer.Option(help="the base scenario YAML of the joint")
     ] = None,

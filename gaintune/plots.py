@@ -80,6 +80,7 @@ def plot_sweep(
     path: str | Path,
     xlabel: str,
     title: str,
+    *,
     log_x: bool = False,
     bound: float | None = None,
     ylabel: str = "max steady-state error (deg)",
@@ -183,7 +184,9 @@ def save_fit_plot(result: FitResult, path: str | Path) -> Path:
     axes[1].plot(log.time_s, np.degrees(result.simulated_rad - log.position_rad), lw=0.8)
     axes[0].set_ylabel("joint angle (deg)")
     axes[1].set_ylabel("simulated - recorded (deg)")
-    return _fit_figure(fig, axes, log.path, result.r_squared, result.fitted, path)
+    return _fit_figure(
+        fig, axes, log.path, r_squared=result.r_squared, fitted=result.fitted, path=path
+    )
 
 
 def save_torque_fit_plot(result: TorqueFit, path: str | Path) -> Path:
@@ -196,11 +199,13 @@ def save_torque_fit_plot(result: TorqueFit, path: str | Path) -> Path:
     axes[1].plot(log.time_s, np.degrees(log.position_rad), lw=1.0)
     axes[0].set_ylabel("torque at the joint (Nm)")
     axes[1].set_ylabel("joint angle (deg)")
-    return _fit_figure(fig, axes, log.path, result.r_squared, result.fitted, path)
+    return _fit_figure(
+        fig, axes, log.path, r_squared=result.r_squared, fitted=result.fitted, path=path
+    )
 
 
 def _fit_figure(
-    fig: Figure, axes: Any, log: str, r_squared: float, fitted: dict[str, Any], path: str | Path
+    fig: Figure, axes: Any, log: str, *, r_squared: float, fitted: dict[str, Any], path: str | Path
 ) -> Path:
     """The title (the log, R^2 and the fitted values), grid, legend and file."""
     values = ", ".join(f"{k} {v.value:.4g}" for k, v in fitted.items())

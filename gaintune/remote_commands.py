@@ -138,6 +138,7 @@ def _finish(client: Client, job: dict[str, Any], out: Path | None) -> None:
 
 def submit(
     study: Annotated[str, typer.Argument(help="study on the server, or a local study file")],
+    *,
     controller: Annotated[str, typer.Option(help=CONTROLLER_NAMES)],
     server: ServerOption = None,
     optimizer: Annotated[str | None, typer.Option(help=OPTIMIZER_NAMES)] = None,

@@ -51,6 +51,7 @@ def parse_seeds(text: str) -> list[int]:
 
 def report(
     folder: Annotated[Path, typer.Argument(help="folder of case studies, e.g. studies/paper")],
+    *,
     out: Annotated[Path, typer.Option(help="output folder")],
     gains_from: Annotated[
         Path | None,
@@ -91,9 +92,9 @@ def report(
         for current in chosen:
             result = run_report(
                 folder,
-                gains_from,
-                iterations,
-                particles,
+                gains_from=gains_from,
+                iterations=iterations,
+                particles=particles,
                 progress=lambda msg: err_console.print(f"[dim]{msg}[/]"),
                 defaults=defaults,
                 seed=current,

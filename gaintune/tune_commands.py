@@ -124,6 +124,7 @@ def default_checkpoint(out: Path) -> Path:
 
 def tune(
     study: Annotated[Path, typer.Argument(help="study YAML file")],
+    *,
     controller: Annotated[str, typer.Option(help=CONTROLLER_NAMES)],
     out: Annotated[Path, typer.Option(help="where to write the best-gain YAML")],
     optimizer: Annotated[

@@ -76,6 +76,7 @@ def load_cases(folder: Path) -> dict[str, Study]:
 def nominal_gains(
     study: Study,
     gains_from: Path | None,
+    *,
     iterations: int | None,
     particles: int | None,
     progress: Progress,
@@ -106,6 +107,7 @@ def nominal_gains(
 
 def run_report(
     folder: Path,
+    *,
     gains_from: Path | None = None,
     iterations: int | None = None,
     particles: int | None = None,
@@ -117,7 +119,13 @@ def run_report(
     nominal_study = studies["nominal"]
     weights = nominal_study.tune_spec(nominal_study.spec.controllers[0]).weights
     gains, tuning = nominal_gains(
-        nominal_study, gains_from, iterations, particles, progress, defaults, seed
+        nominal_study,
+        gains_from,
+        iterations=iterations,
+        particles=particles,
+        progress=progress,
+        defaults=defaults,
+        seed=seed,
     )
     report = Report(gains, tuning)
     for name, case in CASES.items():

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import KW_ONLY, dataclass
 from typing import Any, Protocol
 
 from gaintune.sim.objective import ObjectiveWeights
@@ -70,6 +70,7 @@ class Sweep:
     series: dict[str, list[float | None]]
     xlabel: str
     title: str
+    _: KW_ONLY
     log_x: bool = False
     bound: float | None = None
     ylabel: str = "max steady-state error (deg)"
