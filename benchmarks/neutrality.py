@@ -30,9 +30,9 @@ import tempfile
 from pathlib import Path
 
 from benchmarks._previous import previous_tree
+from gaintune.tuner.optimizers import OPTIMIZERS
 
 ROOT = Path(__file__).resolve().parents[1]
-OPTIMIZERS = ("pso", "tpe", "cmaes", "gp", "nsga2")
 QUICK = "studies/examples/quick.yaml"
 
 
