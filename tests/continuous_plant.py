@@ -151,9 +151,10 @@ class ContinuousPhysics:
         v: np.ndarray,
         link_nm: np.ndarray,
         _ripple_nm: np.ndarray,  # none: the actuator is ideal
+        *,
         i: int,
         h: float,
-        _: Any,
+        accel: Any,  # pinocchio's scratch, unused
     ) -> tuple[np.ndarray, np.ndarray]:
         torque = link_nm + plant.inputs.external_nm[:, i]  # the loop took d1 out: put it back
         q, v = q.copy(), v.copy()
