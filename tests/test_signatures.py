@@ -59,17 +59,9 @@ THIRD_PARTY_CALLS = {
     "table.add_row",
     "Progress",
 }
-# gaintune/api/ and tests/api/ are being changed on another branch (the data files'
-# lookup): these wait for it. The route `submit_job` (FastAPI passes its parameters by
-# name, so a `*` there is free), `ExecutorConfig`, which `api/settings.py` builds
-# positionally, and `score_chunk`, which tests/api/test_worker.py wraps as `*args`
-PENDING = {
-    "api/routes/jobs.py": {"submit_job"},
-    "api/settings.py": {"ExecutorConfig"},
-    "tuner/executor_config.py": {"ExecutorConfig"},
-    "tuner/executor.py": {"score_chunk"},
-    "tuner/dask_executor.py": {"score_chunk"},
-}
+# sites that still take more than five positional arguments, to come out of here once
+# they take the rest by name (none today)
+PENDING: dict[str, set[str]] = {}
 
 
 def decorator_names(node: ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef) -> set[str]:

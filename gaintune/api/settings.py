@@ -107,7 +107,7 @@ class Settings(BaseSettings):
             "dask",
             scheduler,
             chunk_steps,
-            self.dask_retries,
-            self.dask_backoff_seconds,
-            self.dask_timeout_seconds,
+            retries=self.dask_retries,
+            backoff_s=self.dask_backoff_seconds,
+            connect_timeout_s=self.dask_timeout_seconds,
         )

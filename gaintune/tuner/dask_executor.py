@@ -197,7 +197,9 @@ def _score_remote(
     constraints: tuple[Constraint, ...],
     survival: Survival,
 ) -> list[ScenarioScore]:
-    return score_chunk(controller, scenarios, gains, weights, constraints, survival)
+    return score_chunk(
+        controller, scenarios, gains, weights=weights, constraints=constraints, survival=survival
+    )
 
 
 def kernel_cache_plugin() -> Any:

@@ -112,6 +112,7 @@ def score_chunk(
     controller: ControllerSpec | str,
     scenarios: Sequence[Scenario],
     gains: np.ndarray,
+    *,
     weights: ObjectiveWeights,
     constraints: Sequence[Constraint],
     survival: Survival,
@@ -217,9 +218,9 @@ class LocalExecutor:
                 work.controller,
                 work.scenarios,
                 work.gains,
-                work.weights,
-                work.constraints,
-                work.survival,
+                weights=work.weights,
+                constraints=work.constraints,
+                survival=work.survival,
             )
         chunks = plan_chunks(work, chunk_steps)
         outcomes: list[list[ScenarioScore]] = []
@@ -231,9 +232,9 @@ class LocalExecutor:
                     work.controller,
                     [work.scenarios[i] for i in c.scenarios],
                     work.gains[c.start : c.stop],
-                    work.weights,
-                    work.constraints,
-                    work.survival,
+                    weights=work.weights,
+                    constraints=work.constraints,
+                    survival=work.survival,
                 )
             )
         return assemble(work, chunks, outcomes)

@@ -5,7 +5,7 @@ GAINTUNE_DASK_SCHEDULER), and the executor it builds: `tuner.executor.LocalExecu
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import KW_ONLY, dataclass
 from typing import Literal
 
 from gaintune.sim.errors import InputError
@@ -34,6 +34,7 @@ class ExecutorConfig:
     kind: Literal["local", "dask"] = "local"
     scheduler: str | None = None
     chunk_steps: int = DEFAULT_CHUNK_STEPS
+    _: KW_ONLY  # Dask's retry settings by name
     retries: int = 3
     backoff_s: float = 1.0
     connect_timeout_s: float = 10.0

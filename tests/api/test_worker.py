@@ -7,6 +7,7 @@ import pickle
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import pytest
 from sqlalchemy import update
@@ -163,13 +164,13 @@ def test_a_worker_whose_lease_was_taken_over_leaves_inside_the_iteration(
     ran: list[int] = []
     score_chunk = gaintune.tuner.executor.score_chunk
 
-    def first_chunk_taken_over(*args: object) -> object:
+    def first_chunk_taken_over(*args: object, **named: Any) -> object:
         ran.append(len(args[2]))  # type: ignore[arg-type]  # the chunk's candidates
         if len(ran) == 1:  # as if w had stalled past its lease and "other" claimed it
             with store.db.session() as s:
                 s.execute(update(Job).where(Job.id == job.id).values(lease_owner="other"))
             assert refused.wait(30), "no heartbeat noticed the takeover"
-        return score_chunk(*args)  # type: ignore[arg-type]
+        return score_chunk(*args, **named)  # type: ignore[arg-type]
 
     monkeypatch.setattr(gaintune.tuner.executor, "score_chunk", first_chunk_taken_over)
     worker.process(store.get(job.id))

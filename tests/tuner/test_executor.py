@@ -135,9 +135,9 @@ def test_an_interrupt_after_the_first_chunk_runs_no_other_chunk(
     ran: list[int] = []
     score_chunk = gaintune.tuner.executor.score_chunk
 
-    def counted(*args: Any) -> Any:
+    def counted(*args: Any, **named: Any) -> Any:
         ran.append(len(args[2]))  # the chunk's candidates
-        return score_chunk(*args)
+        return score_chunk(*args, **named)
 
     monkeypatch.setattr(gaintune.tuner.executor, "score_chunk", counted)
     chunked = evaluator(LocalExecutor(chunk_steps=9_000))

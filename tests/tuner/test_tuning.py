@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -102,9 +103,9 @@ def test_an_interrupt_inside_an_iteration_abandons_it_and_the_resume_is_exact(
     ran: list[int] = []
     score_chunk = gaintune.tuner.executor.score_chunk
 
-    def counted(*args: object) -> object:
+    def counted(*args: object, **named: Any) -> object:
         ran.append(1)
-        return score_chunk(*args)  # type: ignore[arg-type]
+        return score_chunk(*args, **named)  # type: ignore[arg-type]
 
     monkeypatch.setattr(gaintune.tuner.executor, "score_chunk", counted)
     spec = tiny().tune_spec("pid", iterations=4, particles=40)  # 3 slices a scenario

@@ -50,6 +50,7 @@ IdempotencyKey = Annotated[
 )
 def submit_job(
     job: JobCreate,
+    *,
     store: StoreDep,
     settings: SettingsDep,
     robots: RobotsDep,
