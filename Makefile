@@ -41,7 +41,7 @@ lint: $(VENV)/.stamp-dev
 # 50 s and 20 s from a fresh clone, 55 s together
 test: $(VENV)/.stamp-dev
 	$(MAKE) --no-print-directory -j2 lint warmup
-	$(BIN)/pytest -n 2
+	$(BIN)/pytest -n 2 --durations=25
 
 test-fast: $(VENV)/.stamp-dev
 	$(BIN)/pytest -n 2 -m "not slow"

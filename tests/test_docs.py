@@ -552,10 +552,15 @@ def test_the_manual_is_a_material_site_of_the_issues_pages_built_strictly_by_mak
     needed += ["service", "dashboard", "ros2-control", "architecture", "performance"]
     assert {f"{name}.md" for name in [*needed, "security"]} <= pages
     assert any(page.startswith("reference/") for page in pages)
-    makefile = (ROOT / "Makefile").read_text()
-    lint = makefile.split("\nlint:", 1)[1].split("\n\n", 1)[0]
-    assert "mkdocs build --strict" in lint
-    assert re.search(r"^test: .*\blint\b", makefile, re.M)
+    # what `make test` runs, as make itself expands it (lint may run beside the warmup)
+    planned = subprocess.run(
+        ["make", "-n", "--no-print-directory", "test"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    assert "mkdocs build --strict" in planned and "pytest" in planned
 
 
 def test_every_gain_of_every_controller_is_documented() -> None:
