@@ -171,10 +171,10 @@ def cached_joint_dynamics(
     payload_kg times a unit mass's increment. Two pinocchio tables per robot, joint,
     home and frame, cached per process, serve every mass a fit or a sweep tries (each
     mass's own table cost 6 ms of Python-looped pinocchio calls, 40 % of `identify`)."""
-    bare = _rigid_dynamics(robot, joint, home, 0.0, "")
+    bare = _unit_mass_dynamics(robot, joint, home, None)
     if payload_kg == 0.0:
         return bare
-    unit = _rigid_dynamics(robot, joint, home, 1.0, payload_frame)
+    unit = _unit_mass_dynamics(robot, joint, home, payload_frame)
     return JointDynamics(
         bare.inertia_kgm2 + payload_kg * (unit.inertia_kgm2 - bare.inertia_kgm2),
         bare.gravity_nm + payload_kg * (unit.gravity_nm - bare.gravity_nm),
@@ -184,18 +184,14 @@ def cached_joint_dynamics(
 
 
 @lru_cache(maxsize=32)
-def _rigid_dynamics(
-    robot: RobotSpec,
-    joint: str | int,
-    home: tuple[float, ...],
-    payload_kg: float,
-    payload_frame: str,
+def _unit_mass_dynamics(
+    robot: RobotSpec, joint: str | int, home: tuple[float, ...], frame: str | None
 ) -> JointDynamics:
-    """Joint dynamics of the robot with a point mass at a frame (0: none), cached."""
+    """Joint dynamics of the robot with 1 kg at `frame` (None: no payload), cached."""
     model, _ = load_model(robot)
     jid = joint_id(model, joint)
-    if payload_kg > 0.0:
-        model = with_payload(model, payload_kg, payload_frame)
+    if frame is not None:
+        model = with_payload(model, 1.0, frame)
     return joint_dynamics(model, jid, np.asarray(home, dtype=float))
 
 
