@@ -216,7 +216,12 @@ def test_wait_follows_a_job_through_a_server_restart(tmp_path: Path) -> None:
                 time.sleep(0.25)
         old_worker = worker_pid(answer.json())
         first.kill()  # the server and its worker go away while `wait` polls
-        wait_until(lambda: exited(old_worker), "the killed server's worker exited", 60)
+        wait_until(
+            lambda: exited(old_worker),
+            "the killed server's worker exited",
+            60,
+            explain=lambda: first.log_tail(80),  # its log: the orphan's stacks, if any
+        )
         assert waiting.poll() is None, "`wait` ended while its server was down"
         assert knocked_on(port, 60), "`wait` did not poll while its server was down"
     except BaseException:
