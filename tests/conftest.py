@@ -34,6 +34,15 @@ def quiet_step() -> Scenario:
     )
 
 
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """The `serial` tests first, in their order, the rest after them in theirs. A serial
+    test waits for the other process's running test to end and holds that process idle
+    while it runs (`_alone_if_serial`): at the start of the run that wait is for the first
+    short tests, where in collection order it was for whatever ran beside it (the fuzzer's
+    44 s, in one CI log: about a minute of a core idle per run)."""
+    items.sort(key=lambda item: item.get_closest_marker("serial") is None)
+
+
 @pytest.fixture(autouse=True)
 def _alone_if_serial(
     request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory

@@ -99,42 +99,37 @@ def test_fingerprints_ignore_the_path_and_follow_the_files_each_kernel_reaches(
 
 
 @pytest.mark.slow
-def test_a_second_checkout_loads_the_kernels_the_first_compiled(tmp_path: Path) -> None:
-    a, b = checkout(tmp_path / "a"), checkout(tmp_path / "b")
-    cache = tmp_path / "cache"
-    assert child(a, RUN_PID, cache) | {"sim": None} == {"sim": None, "hits": 0, "misses": 1}
-    assert child(b, RUN_PID, cache) | {"sim": None} == {"sim": None, "hits": 1, "misses": 0}
-    append_comment(b / "gaintune" / "sim" / "urdf.py")
-    append_comment(b / "gaintune" / "sim" / "controllers" / "dosmc.py")
-    assert child(b, RUN_PID, cache)["misses"] == 0  # neither reaches the PID kernel
-    append_comment(b / "gaintune" / "sim" / "controllers" / "pid.py")
-    assert child(b, RUN_PID, cache) | {"sim": None} == {"sim": None, "hits": 0, "misses": 1}
-    # both versions' entries stay side by side: the first checkout still loads its own
-    assert child(a, RUN_PID, cache)["misses"] == 0
-
-
-@pytest.mark.slow
-def test_warmup_writes_the_entries_a_process_elsewhere_then_loads(tmp_path: Path) -> None:
+def test_a_warmup_s_entries_load_elsewhere_and_an_edit_recompiles_only_what_it_reaches(
+    tmp_path: Path,
+) -> None:
     """What the Dockerfile and CI rely on: `gaintune warmup` at build time, and a program
-    started later from another folder compiles nothing."""
+    started later from another checkout compiles nothing. Then in that checkout an edit
+    to a file no PID kernel reaches compiles nothing, an edit to the PID controller
+    recompiles its kernel, and both versions' entries stay side by side. (One test, so
+    that the suite compiles the PID kernel twice for all of it, not four times.)"""
     cache = tmp_path / "cache"
     env = {**os.environ, "GAINTUNE_CACHE_DIR": str(cache)}
     gaintune = str(Path(sys.executable).with_name("gaintune"))
     out = subprocess.run(
-        [gaintune, "warmup", "--controller", "pid", "--controller", "smc"],
+        [gaintune, "warmup", "--controller", "pid"],
         cwd=ROOT,
         env=env,
         capture_output=True,
         text=True,
     )
     assert out.returncode == 0, out.stderr[-3000:]
-    assert "pid joint" in out.stdout and "smc joint" in out.stdout  # both compiled
+    assert "pid joint" in out.stdout  # compiled
     elsewhere = checkout(tmp_path / "elsewhere")
-    assert child(elsewhere, RUN_PID, cache) | {"sim": None} == {
-        "sim": None,
-        "hits": 1,
-        "misses": 0,
-    }
+    loaded = {"sim": None, "hits": 1, "misses": 0}
+    assert child(elsewhere, RUN_PID, cache) | {"sim": None} == loaded
+    append_comment(elsewhere / "gaintune" / "sim" / "urdf.py")
+    append_comment(elsewhere / "gaintune" / "sim" / "controllers" / "dosmc.py")
+    assert child(elsewhere, RUN_PID, cache)["misses"] == 0  # neither reaches the PID kernel
+    append_comment(elsewhere / "gaintune" / "sim" / "controllers" / "pid.py")
+    compiled = {"sim": None, "hits": 0, "misses": 1}
+    assert child(elsewhere, RUN_PID, cache) | {"sim": None} == compiled
+    # the warmed-up version's entry is still there beside the edited one's
+    assert child(ROOT, RUN_PID, cache) | {"sim": None} == loaded
     again = subprocess.run(
         [gaintune, "warmup", "--controller", "pid"],
         cwd=ROOT,

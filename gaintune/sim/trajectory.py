@@ -23,7 +23,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import BPoly
 
 
 @dataclass(frozen=True)
@@ -85,6 +84,10 @@ def sample_waypoints(points: Waypoints, t: np.ndarray) -> tuple[np.ndarray, np.n
     acceleration = np.full(t.size, columns[-1, 2] if full.derivatives > 2 else 0.0)
     moving = t < full.time_s[-1]  # from the last waypoint's time on: held (above)
     if full.time_s.size > 1 and np.any(moving):
+        # imported here: scipy.interpolate (and the scipy.optimize it loads) is 0.4 s of
+        # every process's start, the API's and each worker's, and only trajectories use it
+        from scipy.interpolate import BPoly
+
         spline = BPoly.from_derivatives(full.time_s, list(columns))
         inside = t[moving]
         position[moving] = spline(inside)

@@ -25,7 +25,9 @@ from schemathesis import GenerationMode
 
 from tests.server import ServerProcess, start_server
 
-EXAMPLES_PER_OPERATION = 150
+# the same cases every run (derandomized): 100 per operation and generation mode; at 150
+# this was the suite's slowest test (44 s, most of it Hypothesis generating in-process)
+EXAMPLES_PER_OPERATION = 100
 
 pytestmark = pytest.mark.slow
 

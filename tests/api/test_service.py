@@ -294,7 +294,7 @@ def test_a_signal_stops_serve_gracefully_and_the_next_start_resumes_exactly(
     """SIGTERM (or Ctrl-C's SIGINT) to `serve`: it logs each step on the way down, the
     worker stops inside its iteration, keeps the checkpoint, gives the job back (queued,
     no lease) and exits cleanly; the next start finishes the job with the result of an
-    uninterrupted run."""
+    uninterrupted run (checked after SIGTERM)."""
     # long enough that the signal always lands mid-run: it is sent once iteration 3 is
     # seen (polled every 20 ms), and the worker stops within a chunk of its iteration;
     # 40 iterations of 96 particles are 2 s at full speed (about 20 a second here)
@@ -346,6 +346,11 @@ def test_a_signal_stops_serve_gracefully_and_the_next_start_resumes_exactly(
     assert last_line, steps
     logged_s = float(last_line[1])  # rounded to 0.1 s
     assert logged_s <= took_s + 0.05 and took_s < SHUTDOWN_S, (logged_s, took_s)
+    if sig is signal.SIGINT:
+        # what the next start does with the job given back does not depend on the signal
+        # that stopped its worker: SIGTERM's case checks it (a serial test: each of its
+        # seconds holds the other pytest process idle)
+        return
     last = start_server(tmp_path, workers=1)
     try:
         with last.client() as client:
