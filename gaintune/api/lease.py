@@ -7,6 +7,7 @@ import logging
 import pickle
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import asdict, replace
 
 from gaintune.api.leased_jobs import LeaseLostError, Progress
@@ -55,13 +56,27 @@ class Lease:
     """Renews the lease every heartbeat in a thread and reads the cancel flag every
     second (and once on entry: a job cancelled as it was claimed runs nothing). The
     lease counts as lost when another worker holds it, or when no renewal got through
-    for a whole lease period (the database unreachable: someone else may hold it now)."""
+    for a whole lease period (the database unreachable: someone else may hold it now).
 
-    def __init__(self, store: JobStore, job_id: str, worker: str, settings: Settings) -> None:
+    `clock` (seconds, monotonic) says when a heartbeat is due and how long ago the last
+    renewal got through; a test gives a fake one and calls `look` itself, as the thread
+    does at every poll, instead of waiting for heartbeats in real time."""
+
+    def __init__(
+        self,
+        store: JobStore,
+        job_id: str,
+        worker: str,
+        settings: Settings,
+        *,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
         self.store, self.job_id, self.worker, self.settings = store, job_id, worker, settings
+        self.clock = clock
         self.cancel_requested = store.cancel_requested(job_id)
         self.lost = False
-        self._renewed = time.monotonic()  # the claim took the lease
+        self._renewed = clock()  # the claim took the lease
+        self._next_beat = self._renewed + settings.heartbeat_seconds
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True, name="lease")
 
@@ -74,27 +89,34 @@ class Lease:
         self._thread.join()
 
     def _run(self) -> None:
+        poll_s = min(self.settings.heartbeat_seconds, CANCEL_POLL_S)
+        while not self._stop.wait(poll_s):
+            if not self.look():
+                return
+
+    def look(self) -> bool:
+        """One poll of the thread: renew the lease if a heartbeat is due, else read the
+        cancel flag. False once the lease is lost (`lost` set): the thread stops."""
         heartbeat_s = self.settings.heartbeat_seconds
-        next_beat = time.monotonic() + heartbeat_s
-        while not self._stop.wait(min(heartbeat_s, CANCEL_POLL_S)):
-            try:
-                if time.monotonic() >= next_beat:
-                    next_beat = time.monotonic() + heartbeat_s
-                    self.cancel_requested = self.store.heartbeat(
-                        self.job_id, self.worker, self.settings.lease_seconds
-                    )
-                    self._renewed = time.monotonic()
-                else:
-                    self.cancel_requested = self.store.cancel_requested(self.job_id)
-            except LeaseLostError:
-                self.lost = True
-                return
-            except Exception:
-                log.exception("heartbeat failed for job %s", self.job_id)
-            if time.monotonic() - self._renewed > self.settings.lease_seconds:
-                log.warning("job %s: no renewal for a lease period; leaving it", self.job_id)
-                self.lost = True
-                return
+        try:
+            if self.clock() >= self._next_beat:
+                self._next_beat = self.clock() + heartbeat_s
+                self.cancel_requested = self.store.heartbeat(
+                    self.job_id, self.worker, self.settings.lease_seconds
+                )
+                self._renewed = self.clock()
+            else:
+                self.cancel_requested = self.store.cancel_requested(self.job_id)
+        except LeaseLostError:
+            self.lost = True
+            return False
+        except Exception:
+            log.exception("heartbeat failed for job %s", self.job_id)
+        if self.clock() - self._renewed > self.settings.lease_seconds:
+            log.warning("job %s: no renewal for a lease period; leaving it", self.job_id)
+            self.lost = True
+            return False
+        return True
 
     def should_stop(self) -> bool:
         return self.cancel_requested or self.lost

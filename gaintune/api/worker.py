@@ -78,7 +78,8 @@ class Worker:
         worker_id: str | None = None,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
-        """`clock` (seconds) times an attempt against GAINTUNE_MAX_JOB_SECONDS."""
+        """`clock` (seconds, monotonic) times an attempt against GAINTUNE_MAX_JOB_SECONDS
+        and its lease's heartbeats (`Lease`): a test gives a fake one."""
         self.settings = settings
         self.clock = clock
         self.db = Database(settings.database_url)
@@ -150,7 +151,7 @@ class Worker:
         started = self.clock()
         capped = threading.Event()  # this attempt ran past GAINTUNE_MAX_JOB_SECONDS
         try:
-            with Lease(self.store, job.id, self.id, self.settings) as lease:
+            with Lease(self.store, job.id, self.id, self.settings, clock=self.clock) as lease:
 
                 def should_stop() -> bool:
                     if self.clock() - started > self.settings.max_job_seconds:

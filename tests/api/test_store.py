@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import datetime as dt
 import threading
 import types
 import uuid
@@ -22,6 +21,7 @@ from gaintune.api.store import (
     QuotaExceededError,
 )
 from gaintune.sim.errors import InputError
+from tests.clocks import UtcClock
 
 
 def submit(store: JobStore, n: int = 1) -> list[str]:
@@ -66,21 +66,8 @@ def test_concurrent_claims_never_share_a_job(store: JobStore) -> None:
     assert sorted(claimed) == sorted(ids)  # each exactly once
 
 
-class FakeClock:
-    """The store's clock, moved by the test: a lease expires when the test says so."""
-
-    def __init__(self) -> None:
-        self.now = dt.datetime(2026, 1, 1, 12, 0, 0)
-
-    def __call__(self) -> dt.datetime:
-        return self.now
-
-    def advance(self, seconds: float) -> None:
-        self.now += dt.timedelta(seconds=seconds)
-
-
 def test_an_expired_lease_is_taken_over_and_the_old_worker_locked_out(store: JobStore) -> None:
-    clock = FakeClock()
+    clock = UtcClock()
     store = JobStore(store.db, clock)
     (job_id,) = submit(store)
     assert store.claim("old", 0.2, 3) is not None
@@ -103,7 +90,7 @@ def test_an_expired_lease_is_taken_over_and_the_old_worker_locked_out(store: Job
 
 
 def test_a_job_that_keeps_losing_its_worker_fails_with_the_reason(store: JobStore) -> None:
-    clock = FakeClock()
+    clock = UtcClock()
     store = JobStore(store.db, clock)
     (job_id,) = submit(store)
     for attempt in range(2):

@@ -21,6 +21,7 @@ from gaintune.api.specs import build_spec
 from gaintune.api.store import JobStore
 from gaintune.api.worker import Worker
 from gaintune.tuner.tuning import run_tuning
+from tests.clocks import MonotonicClock
 
 REQUEST = {
     "controller": "pid",
@@ -134,9 +135,9 @@ def test_a_worker_told_to_stop_gives_its_job_back_before_any_chunk(tmp_path: Pat
 def test_a_worker_whose_lease_was_taken_over_leaves_inside_the_iteration(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """Another worker takes the job over during the first chunk: the next heartbeat
-    finds the lease gone, and no other chunk of the iteration runs (16 of its 48
-    candidates simulated)."""
+    """Another worker takes the job over during the first chunk: the next heartbeat (due
+    when the test moves the worker's clock) finds the lease gone, and no other chunk of
+    the iteration runs (16 of its 48 candidates simulated)."""
     import threading
 
     import gaintune.tuner.executor
@@ -146,8 +147,11 @@ def test_a_worker_whose_lease_was_taken_over_leaves_inside_the_iteration(
     upgrade_schema(url)
     store = JobStore(Database(url))
     job, _ = store.create({**REQUEST, "particles": 48}, "pid", "pso", 3)  # 3 slices
+    # the lease thread polls every 50 ms of real time; its clock says when a heartbeat
+    # is due, and only the test moves it
     settings = Settings(db_url=url, data_dir=tmp_path, heartbeat_seconds=0.05)
-    worker = Worker(settings, "w")
+    clock = MonotonicClock()
+    worker = Worker(settings, "w", clock)
     assert store.claim("w", 30, 3) is not None
     monkeypatch.setattr(gaintune.tuner.executor, "interruptible_chunk_steps", lambda work: 1)
     refused = threading.Event()
@@ -169,6 +173,7 @@ def test_a_worker_whose_lease_was_taken_over_leaves_inside_the_iteration(
         if len(ran) == 1:  # as if w had stalled past its lease and "other" claimed it
             with store.db.session() as s:
                 s.execute(update(Job).where(Job.id == job.id).values(lease_owner="other"))
+            clock.advance(settings.heartbeat_seconds)
             assert refused.wait(30), "no heartbeat noticed the takeover"
         return score_chunk(*args, **named)  # type: ignore[arg-type]
 
