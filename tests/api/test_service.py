@@ -11,6 +11,7 @@ import time
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
+from typing import Any
 
 import httpx
 import pytest
@@ -23,7 +24,7 @@ from gaintune.tuner.best_gains import read_best_gains
 from gaintune.tuner.tuning import TuneResult, run_tuning
 from tests.api.conftest import Server, wait_for
 from tests.conftest import ROOT
-from tests.server import start_server
+from tests.server import start_server, wait_until
 
 pytestmark = pytest.mark.slow
 
@@ -40,6 +41,27 @@ TINY_SCENARIO = {
     "duration_s": 0.3,
     "reference": {"kind": "step", "amplitude_rad": 0.1},
 }
+
+
+def job_past(
+    client: httpx.Client, job_id: str, iteration: int, poll_s: float = 0.05
+) -> dict[str, Any]:
+    """The job as first read with `iteration` iterations done; fails naming the job as
+    last read if that takes a minute (a guard against a hang, not a speed test)."""
+    job: dict[str, Any] = {}
+
+    def reached() -> bool:
+        job.update(client.get(f"/jobs/{job_id}").json())
+        return int(job["progress"]["iteration"]) >= iteration
+
+    wait_until(
+        reached,
+        f"job {job_id} past iteration {iteration}",
+        60,
+        poll_s=poll_s,
+        explain=lambda: f"the job as last read: {job}",
+    )
+    return job
 
 
 @pytest.fixture(scope="module")
@@ -162,10 +184,7 @@ def test_cancel_a_running_job_keeps_its_best_so_far(server: Server) -> None:
     long_job = {**QUICK_JOB, "controller": "dosmc", "iterations": 400, "particles": 64}
     with server.client() as client:
         job_id = client.post("/jobs", json=long_job).json()["id"]
-        deadline = time.monotonic() + 60
-        while client.get(f"/jobs/{job_id}").json()["progress"]["iteration"] < 2:
-            assert time.monotonic() < deadline
-            time.sleep(0.05)
+        job_past(client, job_id, 2)
         assert client.post(f"/jobs/{job_id}/cancel").status_code == 200
         job = wait_for(client, job_id, {"cancelled"})
         assert 2 <= job["progress"]["iteration"] < 400  # type: ignore[index]
@@ -185,15 +204,21 @@ def test_fifty_concurrent_submissions_are_stored_and_finish(server: Server) -> N
 
     with ThreadPoolExecutor(max_workers=25) as pool:
         assert sorted(pool.map(submit, range(50))) == list(range(50))
-    with server.client() as client:
-        deadline = time.monotonic() + 180
-        while True:
-            jobs = client.get("/jobs", params={"limit": 500}).json()["data"]
-            mine = [j for j in jobs if j["request"].get("scenarios") == [TINY_SCENARIO]]
-            if len(mine) == 50 and all(j["state"] == "succeeded" for j in mine):
-                break
-            assert time.monotonic() < deadline, [j["state"] for j in mine]
-            time.sleep(0.2)
+    mine: list[dict[str, Any]] = []  # the 50 jobs, as last read
+    with server.client() as api:
+
+        def all_succeeded() -> bool:
+            jobs = api.get("/jobs", params={"limit": 500}).json()["data"]
+            mine[:] = [j for j in jobs if j["request"].get("scenarios") == [TINY_SCENARIO]]
+            return len(mine) == 50 and all(j["state"] == "succeeded" for j in mine)
+
+        wait_until(
+            all_succeeded,
+            "the 50 jobs succeeded",
+            180,
+            poll_s=0.2,
+            explain=lambda: f"their states: {sorted(j['state'] for j in mine)}",
+        )
     assert sorted(j["request"]["seed"] for j in mine) == list(range(50))
 
 
@@ -230,10 +255,7 @@ def test_a_killed_worker_is_replaced_and_its_job_resumed_exactly(tmp_path: Path)
     try:
         with server.client() as client:
             job_id = client.post("/jobs", json=request).json()["id"]
-            deadline = time.monotonic() + 60
-            while (job := client.get(f"/jobs/{job_id}").json())["progress"]["iteration"] < 3:
-                assert time.monotonic() < deadline
-                time.sleep(0.02)
+            job = job_past(client, job_id, 3, poll_s=0.02)
             worker_pid = int(job["worker"].split(":")[1])
             os.kill(worker_pid, signal.SIGKILL)
             job = wait_for(client, job_id, {"succeeded", "failed"}, timeout_s=180)
@@ -309,10 +331,7 @@ def test_a_signal_stops_serve_gracefully_and_the_next_start_resumes_exactly(
     first = start_server(tmp_path, workers=1)
     with first.client() as client:
         job_id = client.post("/jobs", json=request).json()["id"]
-        deadline = time.monotonic() + 60
-        while client.get(f"/jobs/{job_id}").json()["progress"]["iteration"] < 3:
-            assert time.monotonic() < deadline
-            time.sleep(0.02)
+        job_past(client, job_id, 3, poll_s=0.02)
     signalled = time.monotonic()
     first.process.send_signal(sig)
     first.process.wait(HANG_GUARD_S)

@@ -28,12 +28,15 @@ pytestmark = pytest.mark.slow
 WATCHED = {"controller": "ros2_pid", "study": "examples/quick", "iterations": 10, "particles": 800}
 SMALL = {"controller": "pid", "study": "examples/quick", "iterations": 3, "particles": 8, "seed": 2}
 
-# the convergence chart's length and the job's state, read in one go: read in two calls,
-# the page's poll could redraw both in between
-WATCHED_STATE = """() => {
+# Run by Playwright in the page at every poll until the job has ended: records the
+# convergence chart's length (in `window.__drawn`) with the job's state read in the same
+# go (read in two calls, the page's poll could redraw both in between)
+RECORD_CHART_UNTIL_ENDED = """() => {
   const div = document.getElementById("convergence");
   const drawn = div && div.data ? div.data[0].x.length : 0;
-  return [drawn, document.getElementById("job-state").textContent];
+  (window.__drawn = window.__drawn || []).push(drawn);
+  const state = document.getElementById("job-state").textContent;
+  return ["succeeded", "failed", "cancelled"].includes(state);
 }"""
 
 CHART_DATA = """(id) => {
@@ -112,14 +115,10 @@ def test_a_job_submitted_through_the_form_is_watched_to_the_end_and_its_result_r
 
     # watch the chart while the job runs: it grows, never shrinks, without a reload
     page.evaluate("window.__notReloaded = true")
-    seen: list[int] = []
-    deadline = time.monotonic() + 300
-    while time.monotonic() < deadline:
-        drawn, state = page.evaluate(WATCHED_STATE)
-        seen.append(drawn)
-        if state == "succeeded":
-            break
-        time.sleep(0.15)
+    # polled every 50 ms, several times per iteration (about 0.3 s each); the bound is a
+    # guard against a hang, not a speed test
+    page.wait_for_function(RECORD_CHART_UNTIL_ENDED, polling=50, timeout=300_000)
+    seen: list[int] = page.evaluate("window.__drawn")
     assert page.text_content("#job-state") == "succeeded", seen
     assert page.evaluate("window.__notReloaded") is True
     total = WATCHED["iterations"]

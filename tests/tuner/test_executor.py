@@ -440,10 +440,12 @@ def test_a_lost_scheduler_fails_the_attempt_and_the_queue_resumes_the_job(
             worker = Worker(settings, "test-worker")
             attempt = threading.Thread(target=worker.run_one)
             attempt.start()
-            deadline = time.monotonic() + 120
-            while api.get(f"/jobs/{job_id}").json()["progress"]["iteration"] < 2:
-                assert time.monotonic() < deadline, "the job made no progress on the cluster"
-                time.sleep(0.05)
+            wait_until(
+                lambda: api.get(f"/jobs/{job_id}").json()["progress"]["iteration"] >= 2,
+                "the job's second iteration on the cluster",
+                120,
+                explain=lambda: f"the job: {api.get(f'/jobs/{job_id}').json()}",
+            )
             cluster.kill()
             attempt.join(120)
             job = api.get(f"/jobs/{job_id}").json()
