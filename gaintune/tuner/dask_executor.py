@@ -13,7 +13,7 @@ import logging
 import pickle
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import KW_ONLY, dataclass, field
 from typing import Any
 
@@ -60,7 +60,7 @@ class DaskExecutor:
     returns its scores: nothing lives only on a worker, so a worker lost mid-iteration
     costs only its chunks, which Dask runs elsewhere. The scheduler lost: the iteration is
     retried `retries` times with a doubling backoff (a new connection each time), then
-    ExecutorError."""
+    ExecutorError. `sleep` waits out a backoff (a test records the waits instead)."""
 
     scheduler: str
     _: KW_ONLY
@@ -68,6 +68,7 @@ class DaskExecutor:
     retries: int = 3
     backoff_s: float = 1.0
     connect_timeout_s: float = 10.0
+    sleep: Callable[[float], None] = field(default=time.sleep, repr=False, compare=False)
     stats: ChunkStats = field(default_factory=ChunkStats)
     _client: Any = None
 
@@ -104,7 +105,7 @@ class DaskExecutor:
                     self.retries,
                     wait,
                 )
-                time.sleep(wait)
+                self.sleep(wait)
             try:
                 return self._score(work, name, chunks, interrupt)
             except Exception as e:

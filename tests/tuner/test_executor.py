@@ -270,12 +270,17 @@ def test_the_command_line_on_an_unreachable_scheduler_says_so_and_keeps_the_chec
 
 def test_an_unreachable_scheduler_fails_after_its_retries_naming_it() -> None:
     address = f"tcp://127.0.0.1:{free_port()}"
-    executor = DaskExecutor(address, retries=1, backoff_s=0.1, connect_timeout_s=1.0)
+    waits: list[float] = []
+    executor = DaskExecutor(
+        address, retries=2, backoff_s=0.1, connect_timeout_s=1.0, sleep=waits.append
+    )
     remote = evaluator(executor)
     start = time.monotonic()
-    with pytest.raises(ExecutorError, match=f"scheduler at {address} is unreachable after 2"):
+    with pytest.raises(ExecutorError, match=f"scheduler at {address} is unreachable after 3"):
         remote.evaluate(points(4, remote.space.dims))
-    assert time.monotonic() - start < 15
+    assert waits == [0.1, 0.2]  # the doubling backoff between the three attempts
+    # a hang guard on the three 1 s connection timeouts (the default is 10 s each)
+    assert time.monotonic() - start < 20
 
 
 # -- on a cluster -------------------------------------------------------------------------
