@@ -58,9 +58,7 @@ def measure(study: Path) -> dict[str, object]:
             "objective": result.best_objective,
             "seconds": result.wall_seconds,
             "iterations": spec.total_iterations,
-            "constraints_met": None
-            if result.constraints is None
-            else bool(result.constraints["satisfied"]),
+            "constraints_met": None if result.constraints is None else result.constraints.satisfied,
         }
     seconds = time.perf_counter() - start
     return {

@@ -25,6 +25,7 @@ from gaintune.tune_commands import (
     run_with_progress,
     stop_on_interrupt,
 )
+from gaintune.tuner.constraints import ConstraintCheck
 
 
 def study_files(target: Path) -> list[Path]:
@@ -184,7 +185,7 @@ def bound_text(constraint: Any) -> str:
     return f"{constraint.name} {' and '.join(parts)}"
 
 
-def constraint_cell(report: dict[str, Any] | None) -> str:
+def constraint_cell(report: ConstraintCheck | None) -> str:
     if report is None:
         return "-"
-    return "met" if report["satisfied"] else f"missed by {report['violation']:.3g}"
+    return "met" if report.satisfied else f"missed by {report.violation:.3g}"

@@ -28,6 +28,7 @@ from gaintune.console import console, err_console, metrics_table, tuning_progres
 from gaintune.options import ItersAlias, either_spelling
 from gaintune.sim.errors import InputError
 from gaintune.tuner.best_gains import NATIVE, ROS2_CONTROL, BestGains
+from gaintune.tuner.results import IterationRecord, JointResult
 
 INTERRUPTED_EXIT = 130
 DaskOption = Annotated[
@@ -72,7 +73,7 @@ def stop_on_interrupt() -> Iterator[StopFlag]:
 
 def run_with_progress(spec: Any, checkpoint: Any, resume: bool, label: str, stop: StopFlag) -> Any:
     """run_tuning with a progress bar: iteration, best objective, ETA."""
-    from gaintune.tuner.tuning import IterationRecord, run_tuning
+    from gaintune.tuner.tuning import run_tuning
 
     with tuning_progress(err_console) as progress:
         task = progress.add_task(label, total=spec.total_iterations, best="-")
@@ -220,7 +221,7 @@ def print_cost(spec: Any) -> None:
     console.print(f"{verdict} the service's limit GAINTUNE_MAX_JOB_STEPS = {limit:.3e}")
 
 
-def joint_table(controller: str, study: str, joints: dict[str, Any]) -> Any:
+def joint_table(controller: str, study: str, joints: dict[str, JointResult]) -> Any:
     """Joint by joint: each joint's J and gains, in tuning order (its scenarios' metrics
     are in the best-gain YAML's `joint_by_joint` block)."""
     from rich.table import Table
@@ -229,8 +230,8 @@ def joint_table(controller: str, study: str, joints: dict[str, Any]) -> Any:
     for column in ("joint", "J", "gains"):
         table.add_column(column, justify="left" if column != "J" else "right")
     for joint, run in joints.items():
-        gains = ", ".join(f"{k}={v:.4g}" for k, v in run["best_gains"].items())
-        table.add_row(joint, f"{run['objective']:.4f}", gains)
+        gains = ", ".join(f"{k}={v:.4g}" for k, v in run.best_gains.items())
+        table.add_row(joint, f"{run.objective:.4f}", gains)
     return table
 
 

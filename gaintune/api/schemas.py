@@ -10,9 +10,9 @@ from pydantic import BaseModel, ConfigDict, Field, create_model, field_validator
 from gaintune.api.models import Job, JobState, Robot
 from gaintune.sim.controllers import CONTROLLERS, Gain
 from gaintune.tuner.optimizers import OPTIMIZERS
+from gaintune.tuner.results import IterationRecord
 from gaintune.tuner.space import GainOverride
 from gaintune.tuner.study_file import Weights
-from gaintune.tuner.tuning import IterationRecord
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 # a study's name: folders and a file under the studies folder, no `..`, no control bytes

@@ -23,7 +23,7 @@ import time
 import traceback
 import uuid
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 from gaintune.api.db import Database
@@ -40,8 +40,9 @@ from gaintune.sim.errors import InputError
 from gaintune.tuner.best_gains import best_gain_document, dump_yaml
 from gaintune.tuner.checkpoint import CheckpointError
 from gaintune.tuner.executor import ExecutorError
+from gaintune.tuner.results import TuneResult
 from gaintune.tuner.spec import TuneSpec
-from gaintune.tuner.tuning import NothingTunedError, TuneResult, run_tuning
+from gaintune.tuner.tuning import NothingTunedError, run_tuning
 
 log = logging.getLogger("gaintune.worker")
 
@@ -55,8 +56,8 @@ def result_payload(result: TuneResult) -> dict[str, Any]:
         pareto_front=result.pareto,
         iterations_done=result.iterations_done,
         stopped_early=result.stopped_early,
-        constraints=result.constraints,
-        validation=result.validation,
+        constraints=None if result.constraints is None else asdict(result.constraints),
+        validation=None if result.validation is None else asdict(result.validation),
         robustness=result.robustness,
     ).model_dump(mode="json")
 

@@ -24,8 +24,9 @@ from gaintune.report.case import Case, Context, Summary, with_fixed
 from gaintune.sim.controllers import get_controller
 from gaintune.sim.errors import InputError
 from gaintune.tuner.best_gains import read_best_gains
+from gaintune.tuner.results import TuneResult
 from gaintune.tuner.study import Study, load_study
-from gaintune.tuner.tuning import TuneResult, run_tuning
+from gaintune.tuner.tuning import run_tuning
 
 CASES: dict[str, Case] = {
     case.name: case

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import datetime as dt
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +20,7 @@ from gaintune.sim.controllers import get_controller
 from gaintune.sim.errors import InputError
 from gaintune.sim.objective import ObjectiveWeights
 from gaintune.sim.scenario import Scenario, ScenarioError, load_yaml, scenario_from_mapping
-from gaintune.tuner.tuning import TuneResult
+from gaintune.tuner.results import TuneResult
 
 FORMAT_VERSION = 1
 
@@ -113,11 +113,11 @@ def _add_sections(document: dict[str, Any], result: TuneResult) -> None:
     if result.constraints is not None:
         document["constraints"] = {
             "bounds": {c.name: {"min": c.low, "max": c.high} for c in spec.constraints},
-            **result.constraints,
+            **asdict(result.constraints),
         }
     if result.validation is not None:
         document["validation"] = {
-            **result.validation,
+            **asdict(result.validation),
             "definitions": {sc.name: sc.model_dump(mode="json") for sc in spec.validation},
         }
     if result.robustness is not None:
@@ -132,7 +132,7 @@ def _add_sections(document: dict[str, Any], result: TuneResult) -> None:
     elif result.joint_results is not None:
         # each joint's own run, in tuning order; `gains` holds every joint's final gains
         document["strategy"] = "joint_by_joint"
-        document["joint_by_joint"] = result.joint_results
+        document["joint_by_joint"] = {j: asdict(r) for j, r in result.joint_results.items()}
 
 
 def joint_gains(result: TuneResult) -> dict[str, dict[str, float]]:
@@ -141,7 +141,7 @@ def joint_gains(result: TuneResult) -> dict[str, dict[str, float]]:
     from gaintune.sim.robot import joint_name, moving_joint_names
 
     controller = get_controller(result.spec.controller)
-    own = {j: r["best_gains"] for j, r in (result.joint_results or {}).items()}
+    own = {j: r.best_gains for j, r in (result.joint_results or {}).items()}
     gains: dict[str, dict[str, float]] = {}
     for sc in result.spec.scenarios:
         if sc.mode != "arm":

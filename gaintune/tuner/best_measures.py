@@ -5,6 +5,7 @@ as its best-gain file reproduces them."""
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -20,9 +21,18 @@ from gaintune.tuner.spec import TuneSpec
 PerJointGains = dict[str, dict[str, float]]
 
 
-def validation_of(spec: TuneSpec, space: SearchSpace, best_row: np.ndarray) -> dict[str, Any]:
-    """The best gains on the held-out scenarios (`spec.validation`): their J, aggregated
-    as the run's, and each scenario's metrics."""
+@dataclass(frozen=True, kw_only=True)
+class Validation:
+    """The best gains on the held-out scenarios: their J, aggregated as the run's, and
+    each scenario's metrics. As a mapping (`asdict`): the best-gain file's and a job
+    result's `validation`."""
+
+    objective: float
+    scenarios: dict[str, dict[str, Any]]
+
+
+def validation_of(spec: TuneSpec, space: SearchSpace, best_row: np.ndarray) -> Validation:
+    """The best gains on the held-out scenarios (`spec.validation`)."""
     held_out = Evaluator(
         space=space,
         scenarios=spec.validation,
@@ -32,10 +42,10 @@ def validation_of(spec: TuneSpec, space: SearchSpace, best_row: np.ndarray) -> d
     )
     scored = held_out.simulate_all(best_row[None, :])
     per_scenario = np.column_stack([r.objective for r in scored])
-    return {
-        "objective": float(held_out.aggregated(per_scenario)[0]),
-        "scenarios": {r.scenario.name: r.sample(0) for r in scored},
-    }
+    return Validation(
+        objective=float(held_out.aggregated(per_scenario)[0]),
+        scenarios={r.scenario.name: r.sample(0) for r in scored},
+    )
 
 
 def margins_of(

@@ -10,13 +10,38 @@ from __future__ import annotations
 import os
 import pickle
 import tempfile
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any, Protocol
 
 import numpy as np
 
 from gaintune.sim.errors import InputError
+from gaintune.tuner.results import IterationRecord, JointResult
+
+
+@dataclass(frozen=True, kw_only=True)
+class StageState:
+    """Where a run of several stages (`tuner.joints`: one per moving joint) is: the joint
+    whose state the checkpoint holds, and what the joints before it found."""
+
+    joint: str
+    offset: int  # iterations of the joints before this one
+    held: dict[str, dict[str, float]]  # every joint's gains so far, by joint
+    per_joint: dict[str, JointResult]  # each joint tuned before this one, in order
+    history: tuple[IterationRecord, ...]  # their iterations, numbered across the run
+
+    @classmethod
+    def of_mapping(cls, stage: dict[str, Any]) -> StageState:
+        """A stage as the versions before this record wrote it (a dict of these fields,
+        each joint's run a dict of `JointResult`'s)."""
+        return cls(
+            joint=stage["joint"],
+            offset=int(stage["offset"]),
+            held=dict(stage["held"]),
+            per_joint={j: JointResult(**run) for j, run in stage["per_joint"].items()},
+            history=tuple(stage["history"]),
+        )
 
 
 @dataclass(kw_only=True)
@@ -25,31 +50,39 @@ class RunState:
 
     fingerprint: str  # the run it belongs to (spec, scenarios, simulator's sources)
     iteration: int  # iterations done
-    optimizer: dict[str, Any]  # the optimiser's own state (`Optimizer.state()`)
-    history: list[Any]  # `tuner.tuning.IterationRecord` per iteration
+    # the optimiser's own state (`Optimizer.state()`), handed back to its `restore()`:
+    # each engine keeps what it needs (a swarm, a sampler's trials), so the loop and the
+    # checkpoint have no business with its keys
+    optimizer: dict[str, Any]
+    history: list[IterationRecord]  # per iteration of this run (or this stage)
     best_unit: np.ndarray  # the best point so far, in the unit box
     best_objective: float
     elapsed_s: float
-    # a run of several stages (`tuner.joints`): which one this state is of, and what the
-    # stages before it found
-    stage: dict[str, Any] | None = None
+    stage: StageState | None = None  # a run of several stages: which one, and before it
 
     @property
     def offset(self) -> int:
         """Iterations of the stages before this one: a staged run's progress is
         `offset + iteration` of its whole `total_iterations`."""
-        return int((self.stage or {}).get("offset", 0))
+        return 0 if self.stage is None else self.stage.offset
 
 
 def run_state(loaded: object, source: str) -> RunState:
-    """A loaded checkpoint as a RunState (an older version's dict is converted, and then
-    refused by its fingerprint); CheckpointError for anything else."""
-    if isinstance(loaded, RunState):
-        return loaded
+    """A loaded checkpoint as a RunState; CheckpointError for anything else. An older
+    version's is converted (a dict, or a stage held as a dict), and then resumed or
+    refused by its fingerprint like any other."""
     names = {f.name for f in fields(RunState)}
     if isinstance(loaded, dict) and set(loaded) in (names, names - {"stage"}):
-        return RunState(**loaded)
-    raise CheckpointError(f"{source}: not a gaintune checkpoint")
+        loaded = RunState(**loaded)
+    if not isinstance(loaded, RunState):
+        raise CheckpointError(f"{source}: not a gaintune checkpoint")
+    stage: object = loaded.stage  # a dict in the checkpoints of earlier versions
+    if isinstance(stage, dict):
+        try:
+            return replace(loaded, stage=StageState.of_mapping(stage))
+        except (KeyError, TypeError, AttributeError) as e:
+            raise CheckpointError(f"{source}: not a gaintune checkpoint ({e!r})") from None
+    return loaded
 
 
 class CheckpointStore(Protocol):

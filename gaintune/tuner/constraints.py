@@ -157,16 +157,28 @@ class ConstraintReport:
         assert total is not None
         return total
 
-    def of(self, i: int) -> dict[str, object]:
+    def of(self, i: int) -> ConstraintCheck:
         """Candidate i: whether it satisfies every constraint, and each miss."""
-        return {
-            "satisfied": bool(self.violation[i] == 0.0),
-            "violation": float(self.violation[i]),
-            "misses": {
+        return ConstraintCheck(
+            satisfied=bool(self.violation[i] == 0.0),
+            violation=float(self.violation[i]),
+            misses={
                 name: {sc: float(m[i]) for sc, m in per.items()}
                 for name, per in self.misses.items()
             },
-        }
+        )
+
+
+@dataclass(frozen=True, kw_only=True)
+class ConstraintCheck:
+    """One gain set against the constraints: whether it meets all of them, its total
+    violation, and each constraint's miss per training scenario (0 where it holds). As
+    a mapping (`asdict`, in this order): the best-gain file's and a job result's
+    `constraints`."""
+
+    satisfied: bool
+    violation: float
+    misses: dict[str, dict[str, float]]
 
 
 def check_constraints(

@@ -24,7 +24,7 @@ from gaintune.sim.controllers import get_controller
 from gaintune.sim.errors import InputError
 from gaintune.sim.robot import joint_name, moving_joint_names
 from gaintune.sim.scenario import Scenario
-from gaintune.tuner.checkpoint import CheckpointStore, RunState
+from gaintune.tuner.checkpoint import CheckpointStore, RunState, StageState
 from gaintune.tuner.space import SearchSpace, search_space
 from gaintune.tuner.spec import TuneSpec, arm_only
 
@@ -35,7 +35,7 @@ class StagedCheckpoint:
     """One joint's view of the run's store: it saves the joints finished before it
     with its own state, and loads only a state saved for it."""
 
-    def __init__(self, inner: CheckpointStore, stage: dict[str, Any]) -> None:
+    def __init__(self, inner: CheckpointStore, stage: StageState) -> None:
         self.inner, self.stage = inner, stage
 
     def save(self, state: RunState) -> None:
@@ -43,7 +43,7 @@ class StagedCheckpoint:
 
     def load(self) -> RunState | None:
         state = self.inner.load()
-        if state is None or (state.stage or {}).get("joint") != self.stage["joint"]:
+        if state is None or state.stage is None or state.stage.joint != self.stage.joint:
             return None
         return state
 

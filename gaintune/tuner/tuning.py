@@ -24,7 +24,7 @@ from gaintune.tuner.best_measures import (
     pinned_metrics,
     validation_of,
 )
-from gaintune.tuner.checkpoint import CheckpointError, CheckpointStore, RunState
+from gaintune.tuner.checkpoint import CheckpointError, CheckpointStore, RunState, StageState
 from gaintune.tuner.evaluate import Evaluation, Evaluator
 from gaintune.tuner.executor import Executor, IterationInterruptedError
 from gaintune.tuner.joints import (
@@ -34,47 +34,16 @@ from gaintune.tuner.joints import (
     starting_gains,
 )
 from gaintune.tuner.optimizers import Optimizer, get_optimizer
+
+# IterationRecord is imported here also for the checkpoints written before it moved to
+# `tuner.results`: their pickles name it gaintune.tuner.tuning.IterationRecord
+from gaintune.tuner.results import IterationRecord, JointResult, TuneResult
 from gaintune.tuner.space import SearchSpace
 from gaintune.tuner.spec import TuneSpec, moving_joints
 
 
 class NothingTunedError(RuntimeError):
     """The run was interrupted before its first iteration finished: no best gains."""
-
-
-@dataclass(frozen=True, kw_only=True)
-class IterationRecord:
-    """One finished iteration: the tuner's record, a job's history entry in the API."""
-
-    iteration: int  # 1-based
-    best_objective: float  # best so far
-    iteration_best: float
-    mean_objective: float
-    failed: int  # candidates of this iteration that diverged or failed
-    elapsed_s: float
-
-
-@dataclass(kw_only=True)
-class TuneResult:
-    spec: TuneSpec
-    space: SearchSpace
-    best_gains: dict[str, float]
-    best_objective: float
-    scenario_metrics: dict[str, dict[str, Any]]
-    history: list[IterationRecord]
-    pareto: list[dict[str, Any]]
-    iterations_done: int
-    stopped_early: bool
-    sim_seconds: float
-    wall_seconds: float
-    # the best gains against the constraints ({satisfied, violation, misses}), on the
-    # held-out scenarios ({objective, scenarios}), and their margins per scenario
-    constraints: dict[str, Any] | None = None
-    validation: dict[str, Any] | None = None
-    robustness: dict[str, Any] | None = None
-    robustness_seconds: float = 0.0  # measuring the margins of the best gains
-    # joint by joint: per joint, in tuning order, its best gains, J and metrics
-    joint_results: dict[str, Any] | None = None
 
 
 ProgressCallback = Callable[[IterationRecord], None]
@@ -146,13 +115,13 @@ def _tune_joints(
         joint = order[k]
         offset = k * spec.iterations
         before = list(history)  # the joints before this one
-        stage = {
-            "joint": joint,
-            "offset": offset,
-            "held": dict(held),
-            "per_joint": dict(per_joint),
-            "history": before,
-        }
+        stage = StageState(
+            joint=joint,
+            offset=offset,
+            held=dict(held),
+            per_joint=dict(per_joint),
+            history=tuple(before),
+        )
         # each joint's swarm its own start
         run = replace(held_run(spec, held, joint), seed=spec.seed + k)
         store = None if checkpoint is None else StagedCheckpoint(checkpoint, stage)
@@ -189,28 +158,29 @@ def _tune_joints(
 
 def _joints_so_far(
     spec: TuneSpec, order: list[str], saved: RunState | None
-) -> tuple[int, dict[str, dict[str, float]], dict[str, Any], list[IterationRecord]]:
+) -> tuple[int, dict[str, dict[str, float]], dict[str, JointResult], list[IterationRecord]]:
     """Where a joint-by-joint run starts: the first joint, every joint's held gains, the
     results and history of the joints before it (from the checkpoint's stage)."""
     held = {name: starting_gains(spec.controller, spec.search_space) for name in order}
-    per_joint: dict[str, Any] = {}
+    per_joint: dict[str, JointResult] = {}
     history: list[IterationRecord] = []
     start = 0
-    if saved is not None and saved.stage is not None and saved.stage.get("joint") in order:
-        start = order.index(saved.stage["joint"])
-        held.update(saved.stage["held"])
-        per_joint, history = dict(saved.stage["per_joint"]), list(saved.stage["history"])
+    stage = None if saved is None else saved.stage
+    if stage is not None and stage.joint in order:
+        start = order.index(stage.joint)
+        held.update(stage.held)
+        per_joint, history = dict(stage.per_joint), list(stage.history)
     return start, held, per_joint, history
 
 
-def _joint_summary(result: TuneResult) -> dict[str, Any]:
+def _joint_summary(result: TuneResult) -> JointResult:
     """One joint's run as the joint-by-joint result holds it."""
-    return {
-        "best_gains": dict(result.best_gains),
-        "objective": result.best_objective,
-        "scenarios": result.scenario_metrics,
-        "iterations_done": result.iterations_done,
-    }
+    return JointResult(
+        best_gains=dict(result.best_gains),
+        objective=result.best_objective,
+        scenarios=result.scenario_metrics,
+        iterations_done=result.iterations_done,
+    )
 
 
 def _renumbered(on_iteration: ProgressCallback | None, offset: int) -> ProgressCallback:
@@ -395,6 +365,8 @@ def _result(
         robustness=robustness,
         robustness_seconds=time.perf_counter() - clock,
         joint_results=(
-            None if per_joint is None else {j: {"best_gains": g} for j, g in per_joint.items()}
+            None
+            if per_joint is None
+            else {j: JointResult(best_gains=g) for j, g in per_joint.items()}
         ),
     )

@@ -9,9 +9,9 @@ from fastapi.testclient import TestClient
 
 from gaintune.sim.controllers import CONTROLLERS
 from gaintune.sim.objective import ObjectiveWeights
+from gaintune.tuner.results import IterationRecord
 from gaintune.tuner.study_file import SurvivalSpec, Weights
 from gaintune.tuner.survival import Survival
-from gaintune.tuner.tuning import IterationRecord
 
 
 def test_the_api_serves_the_controllers_own_gain_declarations(client: TestClient) -> None:

@@ -21,7 +21,8 @@ from gaintune.api.settings import Settings
 from gaintune.api.specs import build_spec
 from gaintune.sim.runner import simulate
 from gaintune.tuner.best_gains import read_best_gains
-from gaintune.tuner.tuning import TuneResult, run_tuning
+from gaintune.tuner.results import TuneResult
+from gaintune.tuner.tuning import run_tuning
 from tests.api.conftest import Server, wait_for
 from tests.conftest import ROOT
 from tests.server import start_server, wait_until

@@ -77,8 +77,8 @@ def test_a_delay_margin_constraint_holds_on_the_tuned_gains() -> None:
     assert any(entry["delay_margin"]["steps"] < 2 for entry in free.robustness.values()), (
         "the unconstrained gains already keep 2 periods: the test would not show anything"
     )
-    assert held.constraints is not None and held.constraints["satisfied"]
-    assert held.constraints["violation"] == 0.0
+    assert held.constraints is not None and held.constraints.satisfied
+    assert held.constraints.violation == 0.0
     assert held.robustness is not None
     for entry in held.robustness.values():
         assert entry["delay_margin"]["steps"] >= 2
@@ -92,10 +92,10 @@ def test_an_impossible_constraint_reports_the_miss() -> None:
             optimizer=budget, constraints={"overshoot_pct": {"max": -1.0}}, robustness=False
         ).tune_spec("pid")
     )
-    assert result.constraints is not None and not result.constraints["satisfied"]
-    assert result.constraints["violation"] > 0
+    assert result.constraints is not None and not result.constraints.satisfied
+    assert result.constraints.violation > 0
     assert result.best_objective >= INFEASIBLE
-    assert set(result.constraints["misses"]["overshoot_pct"]) == {"step", "disturbed"}
+    assert set(result.constraints.misses["overshoot_pct"]) == {"step", "disturbed"}
 
 
 @pytest.mark.parametrize(
@@ -131,8 +131,8 @@ def test_validation_scenarios_never_reach_the_optimiser(monkeypatch: pytest.Monk
     assert calls["step"] == calls["disturbed"] == 3 + 1
     assert calls["held-out"] == 1  # scored once, on the best gains, after the search
     assert result.validation is not None
-    assert set(result.validation["scenarios"]) == {"held-out"}
-    assert result.validation["objective"] == result.validation["scenarios"]["held-out"]["objective"]
+    assert set(result.validation.scenarios) == {"held-out"}
+    assert result.validation.objective == result.validation.scenarios["held-out"]["objective"]
 
 
 def test_the_margins_phase_is_announced() -> None:

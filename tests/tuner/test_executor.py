@@ -36,11 +36,12 @@ from gaintune.tuner.executor import (
     plan_chunks,
 )
 from gaintune.tuner.executor_config import ExecutorConfig, dask_config
+from gaintune.tuner.results import TuneResult
 from gaintune.tuner.space import search_space
 from gaintune.tuner.spec import TuneSpec
 from gaintune.tuner.study import StudyError, study_from_mapping
 from gaintune.tuner.survival import Survival
-from gaintune.tuner.tuning import TuneResult, run_tuning
+from gaintune.tuner.tuning import run_tuning
 from tests.server import free_port, migrated_app, wait_until
 
 ROOT = Path(__file__).resolve().parents[2]

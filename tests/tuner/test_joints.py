@@ -3,20 +3,28 @@ checkpointed across joints; one gain block per joint in the YAML."""
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
 
+from gaintune.sim.cache import source_hash
 from gaintune.sim.errors import InputError
 from gaintune.sim.runner import simulate
 from gaintune.sim.scenario import Scenario
 from gaintune.tuner.best_gains import best_gain_document, dump_yaml, parse_best_gains
-from gaintune.tuner.checkpoint import MemoryCheckpoint
+from gaintune.tuner.checkpoint import (
+    CheckpointError,
+    FileCheckpoint,
+    MemoryCheckpoint,
+    StageState,
+)
+from gaintune.tuner.results import IterationRecord, TuneResult
 from gaintune.tuner.spec import TuneSpec
 from gaintune.tuner.study import StudyError, study_from_mapping
-from gaintune.tuner.tuning import TuneResult, run_tuning
+from gaintune.tuner.tuning import run_tuning
 
 JOINTS = ["shoulder_lift_joint", "elbow_joint"]
 ARM = {
@@ -63,7 +71,7 @@ def test_each_joint_gets_its_own_gains_tuned_with_the_other_held(
     assert list(gains) == JOINTS
     assert gains["shoulder_lift_joint"] != gains["elbow_joint"]
     for joint in JOINTS:
-        assert gains[joint] == result.joint_results[joint]["best_gains"]
+        assert gains[joint] == result.joint_results[joint].best_gains
     # iterations count across the joints: 3 per joint
     assert [h.iteration for h in result.history] == [1, 2, 3, 4, 5, 6]
     assert spec().total_iterations == 6
@@ -73,7 +81,7 @@ def test_each_joint_gets_its_own_gains_tuned_with_the_other_held(
         joint="elbow_joint", fixed_gains={"shoulder_lift_joint": gains["shoulder_lift_joint"]}
     )
     elbow_j = simulate(held, "pid", gains["elbow_joint"]).objective[0]
-    assert elbow_j == pytest.approx(result.joint_results["elbow_joint"]["objective"], rel=1e-12)
+    assert elbow_j == pytest.approx(result.joint_results["elbow_joint"].objective, rel=1e-12)
     defaults = simulate(held, "pid").objective[0]
     assert elbow_j < defaults
 
@@ -114,7 +122,7 @@ def test_a_run_stopped_in_the_second_joint_resumes_to_the_same_result(
     )
     assert stopped.stopped_early and seen == [1, 2, 3, 4]
     assert store.state is not None and store.state.stage is not None
-    assert store.state.stage["joint"] == "elbow_joint"
+    assert store.state.stage.joint == "elbow_joint"
     resumed_seen: list[int] = []
     resumed = run_tuning(
         spec(), store, resume=True, on_iteration=lambda r: resumed_seen.append(r.iteration)
@@ -128,6 +136,46 @@ def test_a_run_stopped_in_the_second_joint_resumes_to_the_same_result(
     )
 
 
+# A checkpoint the version before the stages exchanged records (53a9db5) wrote, its
+# stage a dict: the run of `spec()` stopped after its fourth iteration, in the elbow. How
+# it was written, from that version's tree (`git archive 53a9db5`), with
+# `PYTHONPATH=. python -c ...`: run_tuning(spec(), FileCheckpoint(PATH), on_iteration=
+# lambda r: seen.append(r.iteration), should_stop=lambda: len(seen) >= 4)
+PREVIOUS_VERSION_CHECKPOINT = (
+    Path(__file__).parent / "checkpoints" / "joint_by_joint_53a9db5.pickle"
+)
+WRITTEN_ON_SIMULATOR = "c308ff7dcfc7a240"  # `sim.cache.source_hash()` at 53a9db5
+
+
+def test_a_staged_checkpoint_of_the_previous_version_resumes_or_is_refused_by_its_fingerprint(
+    uninterrupted: TuneResult, tmp_path: Path
+) -> None:
+    """Its stage is read as a StageState; it resumes to the uninterrupted result while the
+    simulator's sources are those it was written with, and is refused after they change
+    (its fingerprint), as any checkpoint of another simulator is."""
+    path = tmp_path / "run.checkpoint"
+    shutil.copy(PREVIOUS_VERSION_CHECKPOINT, path)
+    store = FileCheckpoint(path)
+    state = store.load()
+    assert state is not None and isinstance(state.stage, StageState)
+    assert state.stage.joint == "elbow_joint" and state.stage.offset == 3
+    assert list(state.stage.per_joint) == JOINTS[:1] and state.iteration == 1
+    assert [h.iteration for h in state.stage.history] == [1, 2, 3]
+    assert all(isinstance(h, IterationRecord) for h in (*state.history, *state.stage.history))
+    if source_hash() != WRITTEN_ON_SIMULATOR:  # the simulator changed since
+        with pytest.raises(CheckpointError, match="belongs to another run"):
+            run_tuning(spec(), store, resume=True)
+        return
+    assert uninterrupted.joint_results is not None
+    shoulder = state.stage.per_joint["shoulder_lift_joint"]
+    assert shoulder == uninterrupted.joint_results["shoulder_lift_joint"]
+    resumed = run_tuning(spec(), store, resume=True)
+    assert resumed.joint_results == uninterrupted.joint_results
+    assert [h.best_objective for h in resumed.history] == [
+        h.best_objective for h in uninterrupted.history
+    ]
+
+
 def test_the_yaml_holds_one_block_per_joint(uninterrupted: TuneResult) -> None:
     """(ros2_control's file of a ros2_pid block per joint: tests/test_ros2_control.py)"""
     document = best_gain_document(uninterrupted)
@@ -135,7 +183,7 @@ def test_the_yaml_holds_one_block_per_joint(uninterrupted: TuneResult) -> None:
     best = parse_best_gains(dump_yaml(document), "test")
     assert list(best.gains) == JOINTS
     for joint in JOINTS:
-        assert best.gains[joint] == uninterrupted.joint_results[joint]["best_gains"]
+        assert best.gains[joint] == uninterrupted.joint_results[joint].best_gains
 
 
 def test_joint_by_joint_needs_arm_scenarios() -> None:

@@ -13,9 +13,10 @@ import gaintune.tuner.executor
 from gaintune.sim.runner import simulate
 from gaintune.tuner.best_gains import read_best_gains, write_best_gains
 from gaintune.tuner.checkpoint import CheckpointError, FileCheckpoint, MemoryCheckpoint
+from gaintune.tuner.results import IterationRecord
 from gaintune.tuner.spec import TuneSpec
 from gaintune.tuner.study import Study, StudyError, load_study, study_from_mapping
-from gaintune.tuner.tuning import IterationRecord, NothingTunedError, run_tuning
+from gaintune.tuner.tuning import NothingTunedError, run_tuning
 from tests.conftest import ROOT
 
 STUDY = {
@@ -247,7 +248,60 @@ def test_a_checkpoint_of_the_dict_format_is_read_and_anything_else_refused(
     older.write_bytes(pickle.dumps(state))
     loaded = FileCheckpoint(older).load()
     assert isinstance(loaded, RunState) and loaded.iteration == 3 and loaded.fingerprint == "abc"
+    assert loaded.stage is None and loaded.offset == 0
     other = tmp_path / "other.checkpoint"
     other.write_bytes(pickle.dumps({"fingerprint": "abc"}))
     with pytest.raises(CheckpointError, match="not a gaintune checkpoint"):
         FileCheckpoint(other).load()
+
+
+def test_a_stage_of_the_dict_format_is_read_as_a_stage_state(tmp_path: Path) -> None:
+    """Before `StageState`, a staged run's checkpoint held its stage as a dict of the
+    same fields (`tests/tuner/test_joints.py` resumes one the previous version wrote);
+    a stage missing any of them is refused."""
+    import pickle
+
+    from gaintune.tuner.checkpoint import CheckpointError, FileCheckpoint, RunState, StageState
+    from gaintune.tuner.results import JointResult
+
+    record = IterationRecord(
+        iteration=1,
+        best_objective=2.0,
+        iteration_best=2.0,
+        mean_objective=3.0,
+        failed=0,
+        elapsed_s=0.1,
+    )
+    shoulder = {"best_gains": {"kp": 10.0}, "objective": 2.0, "scenarios": {}, "iterations_done": 1}
+    stage = {
+        "joint": "elbow_joint",
+        "offset": 1,
+        "held": {"shoulder_lift_joint": {"kp": 10.0}, "elbow_joint": {"kp": 5.0}},
+        "per_joint": {"shoulder_lift_joint": shoulder},
+        "history": [record],
+    }
+    state = RunState(
+        fingerprint="abc",
+        iteration=0,
+        optimizer={},
+        history=[],
+        best_unit=np.zeros(2),
+        best_objective=np.inf,
+        elapsed_s=0.0,
+    )
+    state.stage = stage  # type: ignore[assignment]  # as the previous version held it
+    older = tmp_path / "older.checkpoint"
+    older.write_bytes(pickle.dumps(state))
+    loaded = FileCheckpoint(older).load()
+    assert loaded is not None and loaded.stage == StageState(
+        joint="elbow_joint",
+        offset=1,
+        held=stage["held"],  # type: ignore[arg-type]
+        per_joint={"shoulder_lift_joint": JointResult(**shoulder)},  # type: ignore[arg-type]
+        history=(record,),
+    )
+    assert loaded.offset == 1
+    del stage["offset"]
+    older.write_bytes(pickle.dumps(state))
+    with pytest.raises(CheckpointError, match="not a gaintune checkpoint"):
+        FileCheckpoint(older).load()

@@ -23,8 +23,8 @@ from gaintune.api.schemas import (
 from gaintune.api.specs import build_spec, check_budget
 from gaintune.api.step_responses import DEFAULT_MAX_POINTS, job_responses
 from gaintune.tuner.best_gains import ExportError, dump_yaml, parse_best_gains
+from gaintune.tuner.results import IterationRecord
 from gaintune.tuner.ros2_control import NotControlToolboxError, ros2_control_document
-from gaintune.tuner.tuning import IterationRecord
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 MAX_OFFSET = 2**31 - 1
