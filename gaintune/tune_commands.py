@@ -223,7 +223,8 @@ def print_cost(spec: Any) -> None:
 
 def joint_table(controller: str, study: str, joints: dict[str, JointResult]) -> Any:
     """Joint by joint: each joint's J and gains, in tuning order (its scenarios' metrics
-    are in the best-gain YAML's `joint_by_joint` block)."""
+    are in the best-gain YAML's `joint_by_joint` block). Per joint (one search space),
+    each joint's gains under "-": no joint has a run, or a J, of its own."""
     from rich.table import Table
 
     table = Table(title=f"{controller}: each joint's own gains on {study}, in tuning order")
@@ -231,7 +232,8 @@ def joint_table(controller: str, study: str, joints: dict[str, JointResult]) -> 
         table.add_column(column, justify="left" if column != "J" else "right")
     for joint, run in joints.items():
         gains = ", ".join(f"{k}={v:.4g}" for k, v in run.best_gains.items())
-        table.add_row(joint, f"{run.objective:.4f}", gains)
+        objective = "-" if run.objective is None else f"{run.objective:.4f}"
+        table.add_row(joint, objective, gains)
     return table
 
 

@@ -14,7 +14,7 @@ import yaml
 
 from gaintune.cli import main
 from gaintune.sim.scenario import Scenario
-from gaintune.tune_commands import arm_caption
+from gaintune.tune_commands import arm_caption, joint_table
 from gaintune.tuner.study import load_study
 from gaintune.tuner.tuning import run_tuning
 from tests.conftest import ROOT
@@ -240,3 +240,22 @@ def test_an_arm_scenario_s_row_says_what_its_figures_are() -> None:
     assert caption is not None and "mean over the moving joints" in caption
     assert "reach: elbow_joint" in caption and "nominal" not in caption
     assert arm_caption([Scenario(name="nominal")]) is None
+
+
+def test_the_joint_table_shows_a_per_joint_run_without_a_j_of_each_joint() -> None:
+    """Joint by joint, each joint's J; per joint (one search space) the joints have no J
+    of their own (the table raised KeyError on one before)."""
+    from rich.console import Console
+
+    from gaintune.tuner.results import JointResult
+
+    def cells(joints: dict[str, JointResult]) -> list[list[str]]:
+        console = Console(record=True, width=100)
+        console.print(joint_table("pid", "arm", joints))
+        lines = [line for line in console.export_text().splitlines() if "_joint" in line]
+        return [[cell.strip() for cell in line.split("│")[1:4]] for line in lines]
+
+    by_joint = JointResult(best_gains={"kp": 120.0}, objective=2.5, scenarios={})
+    assert cells({"elbow_joint": by_joint}) == [["elbow_joint", "2.5000", "kp=120"]]
+    per_joint = JointResult(best_gains={"kp": 120.0})
+    assert cells({"elbow_joint": per_joint}) == [["elbow_joint", "-", "kp=120"]]
