@@ -10,12 +10,13 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from importlib.resources import files
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 from sqlalchemy import Engine, create_engine, event, text
 from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session, sessionmaker
 
+Row = TypeVar("Row")  # a mapped class's instance (`api.models`)
 SQLITE_BUSY_TIMEOUT_MS = 10_000
 # the Alembic scripts, data of this package (importlib.resources; a folder on disk, as
 # Alembic reads it, once installed)
@@ -78,6 +79,15 @@ class Database:
             raise
         finally:
             session.close()
+
+    def get(self, model: type[Row], key: str, missing: Exception) -> Row:
+        """The row of `model` whose primary key is `key` (readable after its session);
+        raises `missing`, the resource's not-found error, when there is none."""
+        with self.session() as s:
+            row = s.get(model, key)
+            if row is None:
+                raise missing
+            return row
 
     def lock(self, session: Session, name: str) -> None:
         """Serialise the transactions that take the lock `name` until this one ends: on

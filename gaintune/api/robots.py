@@ -102,11 +102,8 @@ class RobotStore:
         return robot, True
 
     def get(self, robot_id: str) -> Robot:
-        with self.db.session() as s:
-            robot = s.get(Robot, robot_id)
-            if robot is None:
-                raise RobotNotFoundError(f"robot {robot_id} not found; see GET /robots")
-            return robot
+        missing = RobotNotFoundError(f"robot {robot_id} not found; see GET /robots")
+        return self.db.get(Robot, robot_id, missing)
 
     def list(self) -> Sequence[Robot]:
         with self.db.session() as s:

@@ -194,11 +194,7 @@ class JobStore(LeasedJobs):
         return matches[0]
 
     def get(self, job_id: str) -> Job:
-        with self.db.session() as s:
-            job = s.get(Job, job_id)
-            if job is None:
-                raise JobNotFoundError(f"job {job_id} not found")
-            return job
+        return self.db.get(Job, job_id, JobNotFoundError(f"job {job_id} not found"))
 
     def list(
         self, state: JobState | None = None, offset: int = 0, limit: int = 50
