@@ -51,6 +51,17 @@ PhaseCallback = Callable[[str], None]
 StopCallback = Callable[[], bool]
 
 
+@dataclass(frozen=True, kw_only=True)
+class _Hooks:
+    """What the caller of `run_tuning` hears of the run and answers (`run_tuning` says
+    when each is called), handed on as one to each stage of the run."""
+
+    on_iteration: ProgressCallback | None = None
+    should_stop: StopCallback | None = None
+    on_phase: PhaseCallback | None = None
+    interrupt: StopCallback | None = None
+
+
 def run_tuning(
     spec: TuneSpec,
     checkpoint: CheckpointStore | None = None,
@@ -79,16 +90,13 @@ def run_tuning(
     executor = spec.executor.build()
     try:
         tune = _tune_joints if spec.strategy == "joint_by_joint" else _tune
-        return tune(
-            spec,
-            checkpoint,
-            executor,
-            resume=resume,
+        hooks = _Hooks(
             on_iteration=on_iteration,
             should_stop=should_stop,
             on_phase=on_phase,
             interrupt=interrupt,
         )
+        return tune(spec, checkpoint, executor, resume=resume, hooks=hooks)
     finally:
         executor.close()
 
@@ -99,10 +107,7 @@ def _tune_joints(
     executor: Executor,
     *,
     resume: bool,
-    on_iteration: ProgressCallback | None,
-    should_stop: StopCallback | None,
-    on_phase: PhaseCallback | None,
-    interrupt: StopCallback | None,
+    hooks: _Hooks,
 ) -> TuneResult:
     """Each moving joint in turn (`tuner.joints`); iterations are numbered across the
     joints, so the run's progress goes from 1 to `spec.total_iterations`."""
@@ -131,10 +136,7 @@ def _tune_joints(
                 store,
                 executor,
                 resume=resume and k == start,
-                on_iteration=_renumbered(on_iteration, offset),
-                should_stop=should_stop,
-                on_phase=on_phase,
-                interrupt=interrupt,
+                hooks=replace(hooks, on_iteration=_renumbered(hooks.on_iteration, offset)),
             )
         except NothingTunedError:
             if result is None:
@@ -263,10 +265,7 @@ def _tune(
     executor: Executor,
     *,
     resume: bool,
-    on_iteration: ProgressCallback | None,
-    should_stop: StopCallback | None,
-    on_phase: PhaseCallback | None,
-    interrupt: StopCallback | None,
+    hooks: _Hooks,
 ) -> TuneResult:
     started = time.perf_counter()
     space = space_of(spec)
@@ -282,7 +281,7 @@ def _tune(
     for _ in range(progress.done, spec.iterations):
         points = optimizer.ask()
         try:
-            evaluation = evaluator.evaluate(points, interrupt)
+            evaluation = evaluator.evaluate(points, hooks.interrupt)
         except IterationInterruptedError:
             stopped = interrupted = True
             break
@@ -291,12 +290,12 @@ def _tune(
         done = progress.done
         if checkpoint is not None:
             checkpoint.save(progress.state(fingerprint, optimizer.state(), record.elapsed_s))
-        if on_iteration is not None:
-            on_iteration(record)
-        if done < spec.iterations and interrupt is not None and interrupt():
+        if hooks.on_iteration is not None:
+            hooks.on_iteration(record)
+        if done < spec.iterations and hooks.interrupt is not None and hooks.interrupt():
             stopped = interrupted = True
             break
-        if should_stop is not None and should_stop() and done < spec.iterations:
+        if hooks.should_stop is not None and hooks.should_stop() and done < spec.iterations:
             stopped = True
             break
     if progress.done == 0:
@@ -309,7 +308,7 @@ def _tune(
         progress=progress,
         stopped=stopped,
         wall_seconds=time.perf_counter() - started,
-        on_phase=on_phase,
+        on_phase=hooks.on_phase,
         margins=not interrupted,
     )
 
