@@ -29,14 +29,10 @@ from tests.server import start_server, wait_until
 
 pytestmark = pytest.mark.slow
 
-QUICK_JOB = {
-    "controller": "pid",
-    "study": "examples/quick",
-    "optimizer": "pso",
-    "iterations": 4,
-    "particles": 8,
-    "seed": 1,
-}
+# the request the API's documentation shows (JobCreate's example, on /docs); the tests
+# below count on its study and its 4 iterations
+QUICK_JOB: dict[str, Any] = JobCreate.model_json_schema()["examples"][0]
+assert QUICK_JOB["study"] == "examples/quick" and QUICK_JOB["iterations"] == 4
 TINY_SCENARIO = {
     "name": "tiny",
     "duration_s": 0.3,
