@@ -24,7 +24,7 @@ from gaintune.tuner.best_measures import (
     pinned_metrics,
     validation_of,
 )
-from gaintune.tuner.checkpoint import CheckpointError, CheckpointStore, RunState
+from gaintune.tuner.checkpoint import CheckpointError, CheckpointStore, RunState, StageState
 from gaintune.tuner.evaluate import Evaluation, Evaluator
 from gaintune.tuner.executor import Executor, IterationInterruptedError
 from gaintune.tuner.joints import (
@@ -34,6 +34,10 @@ from gaintune.tuner.joints import (
     starting_gains,
 )
 from gaintune.tuner.optimizers import Optimizer, get_optimizer
+
+# IterationRecord is imported here also for the checkpoints written before it moved to
+# `tuner.results`: their pickles name it gaintune.tuner.tuning.IterationRecord
+from gaintune.tuner.results import IterationRecord, JointResult, TuneResult
 from gaintune.tuner.space import SearchSpace
 from gaintune.tuner.spec import TuneSpec, moving_joints
 
@@ -42,44 +46,20 @@ class NothingTunedError(RuntimeError):
     """The run was interrupted before its first iteration finished: no best gains."""
 
 
-@dataclass(frozen=True, kw_only=True)
-class IterationRecord:
-    """One finished iteration: the tuner's record, a job's history entry in the API."""
-
-    iteration: int  # 1-based
-    best_objective: float  # best so far
-    iteration_best: float
-    mean_objective: float
-    failed: int  # candidates of this iteration that diverged or failed
-    elapsed_s: float
-
-
-@dataclass(kw_only=True)
-class TuneResult:
-    spec: TuneSpec
-    space: SearchSpace
-    best_gains: dict[str, float]
-    best_objective: float
-    scenario_metrics: dict[str, dict[str, Any]]
-    history: list[IterationRecord]
-    pareto: list[dict[str, Any]]
-    iterations_done: int
-    stopped_early: bool
-    sim_seconds: float
-    wall_seconds: float
-    # the best gains against the constraints ({satisfied, violation, misses}), on the
-    # held-out scenarios ({objective, scenarios}), and their margins per scenario
-    constraints: dict[str, Any] | None = None
-    validation: dict[str, Any] | None = None
-    robustness: dict[str, Any] | None = None
-    robustness_seconds: float = 0.0  # measuring the margins of the best gains
-    # joint by joint: per joint, in tuning order, its best gains, J and metrics
-    joint_results: dict[str, Any] | None = None
-
-
 ProgressCallback = Callable[[IterationRecord], None]
 PhaseCallback = Callable[[str], None]
 StopCallback = Callable[[], bool]
+
+
+@dataclass(frozen=True, kw_only=True)
+class _Hooks:
+    """What the caller of `run_tuning` hears of the run and answers (`run_tuning` says
+    when each is called), handed on as one to each stage of the run."""
+
+    on_iteration: ProgressCallback | None = None
+    should_stop: StopCallback | None = None
+    on_phase: PhaseCallback | None = None
+    interrupt: StopCallback | None = None
 
 
 def run_tuning(
@@ -110,16 +90,13 @@ def run_tuning(
     executor = spec.executor.build()
     try:
         tune = _tune_joints if spec.strategy == "joint_by_joint" else _tune
-        return tune(
-            spec,
-            checkpoint,
-            executor,
-            resume=resume,
+        hooks = _Hooks(
             on_iteration=on_iteration,
             should_stop=should_stop,
             on_phase=on_phase,
             interrupt=interrupt,
         )
+        return tune(spec, checkpoint, executor, resume=resume, hooks=hooks)
     finally:
         executor.close()
 
@@ -130,10 +107,7 @@ def _tune_joints(
     executor: Executor,
     *,
     resume: bool,
-    on_iteration: ProgressCallback | None,
-    should_stop: StopCallback | None,
-    on_phase: PhaseCallback | None,
-    interrupt: StopCallback | None,
+    hooks: _Hooks,
 ) -> TuneResult:
     """Each moving joint in turn (`tuner.joints`); iterations are numbered across the
     joints, so the run's progress goes from 1 to `spec.total_iterations`."""
@@ -146,13 +120,13 @@ def _tune_joints(
         joint = order[k]
         offset = k * spec.iterations
         before = list(history)  # the joints before this one
-        stage = {
-            "joint": joint,
-            "offset": offset,
-            "held": dict(held),
-            "per_joint": dict(per_joint),
-            "history": before,
-        }
+        stage = StageState(
+            joint=joint,
+            offset=offset,
+            held=dict(held),
+            per_joint=dict(per_joint),
+            history=tuple(before),
+        )
         # each joint's swarm its own start
         run = replace(held_run(spec, held, joint), seed=spec.seed + k)
         store = None if checkpoint is None else StagedCheckpoint(checkpoint, stage)
@@ -162,10 +136,7 @@ def _tune_joints(
                 store,
                 executor,
                 resume=resume and k == start,
-                on_iteration=_renumbered(on_iteration, offset),
-                should_stop=should_stop,
-                on_phase=on_phase,
-                interrupt=interrupt,
+                hooks=replace(hooks, on_iteration=_renumbered(hooks.on_iteration, offset)),
             )
         except NothingTunedError:
             if result is None:
@@ -189,28 +160,29 @@ def _tune_joints(
 
 def _joints_so_far(
     spec: TuneSpec, order: list[str], saved: RunState | None
-) -> tuple[int, dict[str, dict[str, float]], dict[str, Any], list[IterationRecord]]:
+) -> tuple[int, dict[str, dict[str, float]], dict[str, JointResult], list[IterationRecord]]:
     """Where a joint-by-joint run starts: the first joint, every joint's held gains, the
     results and history of the joints before it (from the checkpoint's stage)."""
     held = {name: starting_gains(spec.controller, spec.search_space) for name in order}
-    per_joint: dict[str, Any] = {}
+    per_joint: dict[str, JointResult] = {}
     history: list[IterationRecord] = []
     start = 0
-    if saved is not None and saved.stage is not None and saved.stage.get("joint") in order:
-        start = order.index(saved.stage["joint"])
-        held.update(saved.stage["held"])
-        per_joint, history = dict(saved.stage["per_joint"]), list(saved.stage["history"])
+    stage = None if saved is None else saved.stage
+    if stage is not None and stage.joint in order:
+        start = order.index(stage.joint)
+        held.update(stage.held)
+        per_joint, history = dict(stage.per_joint), list(stage.history)
     return start, held, per_joint, history
 
 
-def _joint_summary(result: TuneResult) -> dict[str, Any]:
+def _joint_summary(result: TuneResult) -> JointResult:
     """One joint's run as the joint-by-joint result holds it."""
-    return {
-        "best_gains": dict(result.best_gains),
-        "objective": result.best_objective,
-        "scenarios": result.scenario_metrics,
-        "iterations_done": result.iterations_done,
-    }
+    return JointResult(
+        best_gains=dict(result.best_gains),
+        objective=result.best_objective,
+        scenarios=result.scenario_metrics,
+        iterations_done=result.iterations_done,
+    )
 
 
 def _renumbered(on_iteration: ProgressCallback | None, offset: int) -> ProgressCallback:
@@ -293,10 +265,7 @@ def _tune(
     executor: Executor,
     *,
     resume: bool,
-    on_iteration: ProgressCallback | None,
-    should_stop: StopCallback | None,
-    on_phase: PhaseCallback | None,
-    interrupt: StopCallback | None,
+    hooks: _Hooks,
 ) -> TuneResult:
     started = time.perf_counter()
     space = space_of(spec)
@@ -312,7 +281,7 @@ def _tune(
     for _ in range(progress.done, spec.iterations):
         points = optimizer.ask()
         try:
-            evaluation = evaluator.evaluate(points, interrupt)
+            evaluation = evaluator.evaluate(points, hooks.interrupt)
         except IterationInterruptedError:
             stopped = interrupted = True
             break
@@ -321,12 +290,12 @@ def _tune(
         done = progress.done
         if checkpoint is not None:
             checkpoint.save(progress.state(fingerprint, optimizer.state(), record.elapsed_s))
-        if on_iteration is not None:
-            on_iteration(record)
-        if done < spec.iterations and interrupt is not None and interrupt():
+        if hooks.on_iteration is not None:
+            hooks.on_iteration(record)
+        if done < spec.iterations and hooks.interrupt is not None and hooks.interrupt():
             stopped = interrupted = True
             break
-        if should_stop is not None and should_stop() and done < spec.iterations:
+        if hooks.should_stop is not None and hooks.should_stop() and done < spec.iterations:
             stopped = True
             break
     if progress.done == 0:
@@ -339,7 +308,7 @@ def _tune(
         progress=progress,
         stopped=stopped,
         wall_seconds=time.perf_counter() - started,
-        on_phase=on_phase,
+        on_phase=hooks.on_phase,
         margins=not interrupted,
     )
 
@@ -395,6 +364,8 @@ def _result(
         robustness=robustness,
         robustness_seconds=time.perf_counter() - clock,
         joint_results=(
-            None if per_joint is None else {j: {"best_gains": g} for j, g in per_joint.items()}
+            None
+            if per_joint is None
+            else {j: JointResult(best_gains=g) for j, g in per_joint.items()}
         ),
     )

@@ -36,11 +36,12 @@ from gaintune.tuner.executor import (
     plan_chunks,
 )
 from gaintune.tuner.executor_config import ExecutorConfig, dask_config
+from gaintune.tuner.results import TuneResult
 from gaintune.tuner.space import search_space
 from gaintune.tuner.spec import TuneSpec
 from gaintune.tuner.study import StudyError, study_from_mapping
 from gaintune.tuner.survival import Survival
-from gaintune.tuner.tuning import TuneResult, run_tuning
+from gaintune.tuner.tuning import run_tuning
 from tests.server import free_port, migrated_app, wait_until
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -270,12 +271,17 @@ def test_the_command_line_on_an_unreachable_scheduler_says_so_and_keeps_the_chec
 
 def test_an_unreachable_scheduler_fails_after_its_retries_naming_it() -> None:
     address = f"tcp://127.0.0.1:{free_port()}"
-    executor = DaskExecutor(address, retries=1, backoff_s=0.1, connect_timeout_s=1.0)
+    waits: list[float] = []
+    executor = DaskExecutor(
+        address, retries=2, backoff_s=0.1, connect_timeout_s=1.0, sleep=waits.append
+    )
     remote = evaluator(executor)
     start = time.monotonic()
-    with pytest.raises(ExecutorError, match=f"scheduler at {address} is unreachable after 2"):
+    with pytest.raises(ExecutorError, match=f"scheduler at {address} is unreachable after 3"):
         remote.evaluate(points(4, remote.space.dims))
-    assert time.monotonic() - start < 15
+    assert waits == [0.1, 0.2]  # the doubling backoff between the three attempts
+    # a hang guard on the three 1 s connection timeouts (the default is 10 s each)
+    assert time.monotonic() - start < 20
 
 
 # -- on a cluster -------------------------------------------------------------------------
@@ -440,10 +446,12 @@ def test_a_lost_scheduler_fails_the_attempt_and_the_queue_resumes_the_job(
             worker = Worker(settings, "test-worker")
             attempt = threading.Thread(target=worker.run_one)
             attempt.start()
-            deadline = time.monotonic() + 120
-            while api.get(f"/jobs/{job_id}").json()["progress"]["iteration"] < 2:
-                assert time.monotonic() < deadline, "the job made no progress on the cluster"
-                time.sleep(0.05)
+            wait_until(
+                lambda: api.get(f"/jobs/{job_id}").json()["progress"]["iteration"] >= 2,
+                "the job's second iteration on the cluster",
+                120,
+                explain=lambda: f"the job: {api.get(f'/jobs/{job_id}').json()}",
+            )
             cluster.kill()
             attempt.join(120)
             job = api.get(f"/jobs/{job_id}").json()
