@@ -24,7 +24,7 @@ import pinocchio as pin
 
 from benchmarks._previous import PREVIOUS_REF, previous_tree, run_script
 from gaintune.sim.arm import arm_plant_of, run_arm
-from gaintune.sim.blocks import lane_blocks, metric_setup
+from gaintune.sim.blocks import lane_blocks, metric_setup, uniform_inputs
 from gaintune.sim.controllers import get_controller
 from gaintune.sim.controllers._base import Nominal, Sensed
 from gaintune.sim.physics import link_step
@@ -86,7 +86,12 @@ def baseline(controller: str, batch: int = 4, seconds: float = 0.1) -> float:
     start = time.perf_counter()
     for _ in range(batch):
         blocks, _, _ = lane_blocks(
-            spec, gains, step_s=h, holds=holds, delay_steps=0, recorded=np.zeros(0, dtype=np.int64)
+            spec,
+            gains,
+            step_s=h,
+            holds=holds,
+            samples=uniform_inputs(inputs, gains.shape[0]),
+            recorded=np.zeros(0, dtype=np.int64),
         )
         p, s, w = blocks.params, blocks.state, blocks.buffer
         q = inputs.initial_rad.copy()

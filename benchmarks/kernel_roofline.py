@@ -33,7 +33,7 @@ import math
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numba as nb
 import numpy as np
@@ -52,7 +52,6 @@ from gaintune.sim.controllers._laws import (
 )
 from gaintune.sim.controllers.dosmc import weighting
 from gaintune.sim.kernel import (
-    JointBody,
     compiled_actuator_step,
     compiled_first_failure,
     compiled_link_step,
@@ -62,8 +61,10 @@ from gaintune.sim.kernel import (
 from gaintune.sim.lanes import LANES
 from gaintune.sim.metrics import ACCUMULATORS, HOLD_FIGURES
 from gaintune.sim.parallel import over_chunks
-from gaintune.sim.plant import joint_plant_of
-from gaintune.sim.runner import joint_body, kernel_for
+from gaintune.sim.physics import link_coefficients
+from gaintune.sim.plant import JointPlant, joint_plant_of
+from gaintune.sim.plant_rows import rows_of
+from gaintune.sim.runner import joint_body, kernel_for, lane_plants
 from gaintune.sim.runtime import configure_process
 from gaintune.sim.scenario import Scenario, load_scenario
 
@@ -100,6 +101,43 @@ LAW_FLOPS = {
 
 def scenario(seconds: float) -> Scenario:
     return load_scenario(SCENARIO).replace(duration_s=seconds, physics_substeps=1)
+
+
+class SharedBody(NamedTuple):
+    """The reference's plant: one for every lane, its values as scalars."""
+
+    link: np.ndarray  # (2, 5) `link_coefficients` before, after the payload
+    gravity: np.ndarray  # (2 * table,)
+    nominal_gravity: np.ndarray
+    gravity_start_rad: float
+    gravity_step_rad: float
+    coulomb_nm: float
+    external_nm: np.ndarray
+    actuator: np.ndarray
+    substeps: int
+    payload_step: int
+    error_limit_rad: float
+    velocity_limit_rad_s: float
+
+
+def shared_body(plant: JointPlant, sc: Scenario) -> SharedBody:
+    inputs, cfg = plant.inputs, sc.metrics
+    h_p = sc.step_s / inputs.substeps
+    viscous = float(inputs.viscous_nm_s[0])
+    return SharedBody(
+        link=np.stack([link_coefficients(d, viscous, h_p) for d in plant.inertia_kgm2]),
+        gravity=plant.gravity_nm.ravel(),
+        nominal_gravity=plant.nominal_gravity_nm,
+        gravity_start_rad=plant.gravity_start_rad,
+        gravity_step_rad=plant.gravity_step_rad,
+        coulomb_nm=float(inputs.coulomb_nm[0]),
+        external_nm=inputs.external_nm[0],
+        actuator=inputs.actuator,
+        substeps=inputs.substeps,
+        payload_step=inputs.payload_step,
+        error_limit_rad=cfg.divergence_error_rad,
+        velocity_limit_rad_s=cfg.divergence_velocity_rad_s,
+    )
 
 
 def distinct_gains(name: str, batch: int) -> np.ndarray:
@@ -226,24 +264,30 @@ class Inputs:
             np.zeros(0, dtype=np.int64),
         )
         self.step_s = sc.step_s
-        self.body = joint_body(plant, sc)
+        rows, of_sample = rows_of(plant), np.zeros(batch, dtype=np.int64)
+        lanes = lane_plants(plant, rows, of_sample, self.run.plan)
+        self.body = joint_body(plant, sc, rows=rows, lanes=lanes)
+        self.plant = plant
+        self.shared_body = shared_body(plant, sc)
         self.n_steps = sc.n_steps
         self.batch = batch
-        s, d = self.run.signals, self.run.drives
-        if not np.isnan(s.initial_command[0]) or d.encoder_step_rad[0] > 0.0:
+        d = self.run.drives
+        if not np.isnan(inputs.initial_command_nm[0]) or d.encoder_step_rad[0] > 0.0:
             raise SystemExit("the reference loop starts at rest and reads an exact encoder")
         self.params = self.run.blocks.params  # (chunks, rows * LANES)
 
     def project(self) -> np.ndarray:
-        """Run the project's kernel on fresh blocks; its work block (chunks, rows, LANES)."""
+        """Run the project's kernel on fresh blocks (the work block as prepared: it holds
+        each lane's drive and start); its work block (chunks, rows, LANES)."""
         b = self.run.blocks
         blocks = b._replace(
-            state=np.zeros_like(b.state), buffer=np.zeros_like(b.buffer), work=np.zeros_like(b.work)
+            state=np.zeros_like(b.state), buffer=np.zeros_like(b.buffer), work=b.work.copy()
         )
         run_over_chunks(kernel_for(self.spec), blocks, *self.run.inputs(self.step_s), self.body)
         return blocks.work.reshape(blocks.work.shape[0], -1, LANES)
 
     def scalars(self) -> tuple[Any, ...]:
+        inputs = self.plant.inputs
         s, h, d, lim, rows = (
             self.run.signals,
             self.run.holds,
@@ -257,10 +301,10 @@ class Inputs:
             s.rdd[0],
             s.noise_q[0],
             s.noise_v[0],
-            float(s.initial[0]),
-            float(s.initial_velocity[0]),
-            float(s.initial_x1[0]),
-            float(s.initial_x2[0]),
+            float(inputs.initial_rad[0]),
+            float(inputs.initial_velocity_rad_s[0]),
+            float(inputs.initial_x1[0]),
+            float(inputs.initial_x2[0]),
             h.of_step[0],
             h.windowed[0],
             h.closing[0],
@@ -275,10 +319,10 @@ class Inputs:
             lim.rise_high,
             lim.settling_band,
             float(d.inertia0_kgm2[0]),
-            float(d.ff_coulomb_nm[0]),
-            float(d.ff_viscous_nm_s[0]),
+            float(inputs.ff_coulomb_nm[0]),
+            float(inputs.ff_viscous_nm_s[0]),
             float(d.tau_max_nm[0]),
-            float(d.actuator_gain[0]),
+            float(inputs.actuator_gain),
             rows.depth,
             self.step_s,
         )
@@ -335,7 +379,7 @@ def _reference(
     gain: float,
     depth: int,
     h: float,
-    body: JointBody,
+    body: SharedBody,
     uses_model: bool,
 ) -> None:
     """The closed loop of a range of chunks; per lane: (sum e^2, variation, steps at the
@@ -822,7 +866,7 @@ def run_reference(inputs: Inputs) -> tuple[np.ndarray, np.ndarray]:
             out_run[first:stop],
             out_holds[first:stop],
             *scalars,
-            inputs.body,
+            inputs.shared_body,
             uses_model,
         )
 

@@ -4,11 +4,19 @@ and read back per sample when the run is over. Joint mode and arm mode share the
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
-from gaintune.sim.control_stage import LANE, RING_ROW, Blocks, Drives, Signals, WorkRows
+from gaintune.sim.control_stage import (
+    LANE,
+    RING_ROW,
+    SAMPLE_ROWS,
+    Blocks,
+    Drives,
+    Signals,
+    WorkRows,
+)
 from gaintune.sim.controllers import ControllerSpec
 from gaintune.sim.lanes import LANES, LanePlan, lane_plan, mark_lanes_share
 from gaintune.sim.metrics import (
@@ -50,17 +58,44 @@ def recorded_samples(record: Record, batch: int) -> np.ndarray:
     return samples
 
 
+@dataclass(frozen=True, kw_only=True)
+class SampleInputs:
+    """Per moving joint (J) and sample (B), what the control stage reads of each lane's
+    own (`sim.control_stage.SAMPLE_ROWS`): a sample's own plant's and start's. Each field
+    is the `PlantInputs` field of the same name, per sample."""
+
+    ff_coulomb_nm: np.ndarray  # (J, B) the controllers' friction feedforward
+    ff_viscous_nm_s: np.ndarray  # (J, B)
+    actuator_gain: np.ndarray  # (J, B) scale on the delivered torque
+    delay_steps: np.ndarray  # (J, B) int: control periods between command and actuator
+    initial_rad: np.ndarray  # (J, B) the state a run starts in
+    initial_velocity_rad_s: np.ndarray  # (J, B)
+    initial_command_nm: np.ndarray  # (J, B) NaN: at rest
+
+
+def uniform_inputs(inputs: PlantInputs, batch: int) -> SampleInputs:
+    """Every sample with the scenario's own."""
+    joints = len(inputs.joints)
+
+    def spread(name: str) -> np.ndarray:
+        column = np.broadcast_to(np.asarray(getattr(inputs, name)), (joints,))
+        return np.repeat(column[:, None], batch, axis=1)
+
+    return SampleInputs(**{f.name: spread(f.name) for f in fields(SampleInputs)})
+
+
 def lane_blocks(
     spec: ControllerSpec,
     gains: np.ndarray,
     *,
     step_s: float,
     holds: Holds,
-    delay_steps: int,
+    samples: SampleInputs,
     recorded: np.ndarray,
 ) -> tuple[Blocks, LanePlan, WorkRows]:
     """The blocks of B samples x J joints, gains (B, J, n_gains); chunks are joint-major
-    (all chunks of joint 0, then joint 1, ...), so a chunk's lanes share one joint."""
+    (all chunks of joint 0, then joint 1, ...), so a chunk's lanes share one joint. Each
+    lane's own rows hold its sample's `samples`."""
     batch, joints = gains.shape[0], gains.shape[1]
     prepared = [spec.prepare(spec.columns(gains[:, j, :]), step_s) for j in range(joints)]
     group = None
@@ -74,16 +109,24 @@ def lane_blocks(
         record_row[:, plan.first_lane[sample]] = np.arange(joints) * recorded.size + i
     n_steps = holds.of_step.shape[1]
     most_holds = holds.start.shape[1]
-    rows = WorkRows(RING_ROW * LANES, delay_steps + 1, (RING_ROW + delay_steps + 1) * LANES)
-    work_rows = RING_ROW + delay_steps + 1 + most_holds * HOLD_FIGURES
+    delays = samples.delay_steps
+    depth = int(delays.max()) + 1  # the ring holds the longest delay's commands
+    lane_delays = bool(np.any(delays != depth - 1))
+    rows = WorkRows(RING_ROW * LANES, depth, (RING_ROW + depth) * LANES, lane_delays)
+    work_rows = RING_ROW + depth + most_holds * HOLD_FIGURES
     params = np.concatenate([spec.params.pack(p, plan) for p in prepared])
     if spec.lanes_share:
         mark_lanes_share(params, spec.params, spec.lanes_share)
+    work = np.zeros((chunks, work_rows * LANES))
+    lanes = work.reshape(joints, plan.n_chunks, work_rows, LANES)
+    for row, name in SAMPLE_ROWS.items():  # each lane its sample's own
+        values = np.asarray(getattr(samples, name), dtype=float)[:, plan.sample]
+        lanes[:, :, LANE.rows[row], :] = values.reshape(joints, plan.n_chunks, LANES)
     blocks = Blocks(
         params=params,
         state=np.zeros((chunks, spec.state.size * LANES)),
         buffer=np.zeros((chunks, buffer * LANES)),
-        work=np.zeros((chunks, work_rows * LANES)),
+        work=work,
         recorded=np.zeros((2, joints * recorded.size, n_steps), dtype=np.float32),
         record_row=record_row.reshape(chunks, LANES),
     )
@@ -135,11 +178,6 @@ def signals_of(inputs: PlantInputs) -> Signals:
         rdd=np.stack([r.acceleration for r in inputs.references]),
         noise_q=inputs.noise_q,
         noise_v=inputs.noise_v,
-        initial=inputs.initial_rad,
-        initial_velocity=inputs.initial_velocity_rad_s,
-        initial_command=inputs.initial_command_nm,
-        initial_x1=inputs.initial_x1,
-        initial_x2=inputs.initial_x2,
     )
 
 
@@ -192,15 +230,18 @@ def prepare_run(
     scenario: Scenario,
     inputs: PlantInputs,
     recorded: np.ndarray,
+    *,
+    samples: SampleInputs | None = None,
 ) -> RunSetup:
-    """Blocks and inputs of B samples x J joints (gains (B, J, n_gains)), either mode."""
+    """Blocks and inputs of B samples x J joints (gains (B, J, n_gains)), either mode;
+    each sample with its own `samples` (default: the scenario's)."""
     holds, limits = metric_setup(scenario, inputs)
     blocks, plan, rows = lane_blocks(
         spec,
         gains,
         step_s=inputs.step_s,
         holds=holds,
-        delay_steps=inputs.delay_steps,
+        samples=uniform_inputs(inputs, gains.shape[0]) if samples is None else samples,
         recorded=recorded,
     )
     return RunSetup(

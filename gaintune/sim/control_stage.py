@@ -41,14 +41,31 @@ from gaintune.sim.parallel import over_chunks
 # lane (joint angle and velocity, the angle the controller reads, the actuator's two
 # states, the nominal model torque C0 q' + G0, the plant's gravity torque, the command,
 # the command reaching the actuator, the control step at which the run failed or -1, the
-# angle of the encoder behind a backlash), then the delay ring (delay_steps + 1 rows: the
-# commands not yet applied), then the figures of every hold (5 rows each,
-# `sim.metrics.close_hold`).
+# angle of the encoder behind a backlash), each lane's own inputs (`SAMPLE_ROWS`: the
+# controllers' friction feedforward, the actuator's gain error, the command delay in
+# control periods, the angle, velocity and command the run starts with; a sample's own
+# plant and start, set before the run by `sim.blocks.prepare_run`), then the delay ring
+# (the longest delay + 1 rows: the commands not yet applied), then the figures of every
+# hold (5 rows each, `sim.metrics.close_hold`).
 LANE = Layout(
     "plant lanes",
-    ["q", "v", "y", "x1", "x2", "tau_model", "gravity", "tau", "applied", "fail", "play"],
+    [
+        *("q", "v", "y", "x1", "x2", "tau_model", "gravity", "tau", "applied", "fail", "play"),
+        *("ff_coulomb", "ff_viscous", "gain", "delay", "start_q", "start_v", "start_command"),
+    ],
     start=ACCUMULATORS.end,
 )
+# each lane's own inputs: their rows in `LANE`, and the `sim.blocks.SampleInputs` field
+# of each
+SAMPLE_ROWS = {
+    "ff_coulomb": "ff_coulomb_nm",
+    "ff_viscous": "ff_viscous_nm_s",
+    "gain": "actuator_gain",
+    "delay": "delay_steps",
+    "start_q": "initial_rad",
+    "start_v": "initial_velocity_rad_s",
+    "start_command": "initial_command_nm",  # NaN: the controller starts at rest
+}
 L = LANE.at
 RING_ROW = LANE.end
 
@@ -73,37 +90,32 @@ class WorkRows(NamedTuple):
     """Where the rows of a run's work block that depend on the scenario start."""
 
     ring: int  # offset of the delay ring
-    depth: int  # its rows: delay_steps + 1
+    depth: int  # its rows: the longest delay_steps + 1
     holds: int  # offset of the hold figures
+    lane_delays: bool  # the samples' delays differ: each lane reads the ring at its own
 
 
 class Signals(NamedTuple):
-    """Per moving joint (J) and control step (N): reference and measurement noise; per
-    joint, the state a run starts in (`sim.plant.PlantInputs`)."""
+    """Per moving joint (J) and control step (N): reference and measurement noise
+    (`sim.plant.PlantInputs`)."""
 
     r: np.ndarray  # (J, N) rad
     rd: np.ndarray  # (J, N) rad/s
     rdd: np.ndarray  # (J, N) rad/s^2
     noise_q: np.ndarray  # (J, N) rad
     noise_v: np.ndarray  # (J, N) rad/s
-    initial: np.ndarray  # (J,) rad
-    initial_velocity: np.ndarray  # (J,) rad/s
-    initial_command: np.ndarray  # (J,) Nm; NaN: the controller starts at rest
-    initial_x1: np.ndarray  # (J,) the actuator's states
-    initial_x2: np.ndarray
 
 
 class Drives(NamedTuple):
-    """Per moving joint (J): what the controllers know of it, its command limit, its
-    encoder and the gain error of its actuator. Each field is the `PlantInputs` field
-    of the same name (`sim.blocks.drives_of`)."""
+    """Per moving joint (J): what the controllers know of its inertia, its command limit
+    and its encoder. Each field is the `PlantInputs` field of the same name
+    (`sim.blocks.drives_of`); what may differ between the samples of a run (friction
+    feedforward, actuator gain, delay, the start) is in each lane's rows of the work
+    block (`SAMPLE_ROWS`)."""
 
     inertia0_kgm2: np.ndarray  # nominal D, mismatch applied
-    ff_coulomb_nm: np.ndarray
-    ff_viscous_nm_s: np.ndarray
     tau_max_nm: np.ndarray
     encoder_step_rad: np.ndarray  # rad per count; 0: exact
-    actuator_gain: np.ndarray  # scale on the delivered torque
     backlash_rad: np.ndarray  # the gap between the joint and its encoder; 0: none
 
 
@@ -169,41 +181,35 @@ def _start_chunk(
     c: int,
     j: int,
 ) -> None:
-    """Lanes at the initial state, the controller initialised, metrics opened.
+    """Lanes at their initial states (rows `start_q`, `start_v`, `start_command`), the
+    controller initialised, metrics opened.
 
-    At rest unless the run starts running (a finite initial command): then the
+    A lane starts at rest unless it starts running (a finite initial command): then the
     controller's `warm` sets its states to give that command at the first sample, and the
-    delay ring holds it (the commands of the periods before the log)."""
-    encoder = drives.encoder_step_rad[j]
-    q0, v0, command = signals.initial[j], signals.initial_velocity[j], signals.initial_command[j]
-    y0 = compiled_measured_position(q0, signals.noise_q[j, 0], encoder)
-    running = not np.isnan(command)
-    sensed = Sensed(
-        y0, v0 + signals.noise_v[j, 0], signals.r[j, 0], signals.rd[j, 0], signals.rdd[j, 0]
-    )
-    # no model torque: a controller that needs C0 q' + G0 to start running has no `warm`
-    nominal = Nominal(
-        drives.inertia0_kgm2[j],
-        0.0,
-        drives.ff_coulomb_nm[j],
-        drives.ff_viscous_nm_s[j],
-        drives.tau_max_nm[j],
-    )
+    delay ring holds it (the commands of the periods before the log). The actuator's
+    states are the mode's physics' own (the joint kernel sets each lane's)."""
+    encoder, noise_q, noise_v = drives.encoder_step_rad[j], signals.noise_q, signals.noise_v
+    r, rd, rdd = signals.r[j, 0], signals.rd[j, 0], signals.rdd[j, 0]
+    inertia0, tau_max = drives.inertia0_kgm2[j], drives.tau_max_nm[j]
     for b in range(LANES):
+        q0, v0 = work[c, L.start_q + b], work[c, L.start_v + b]
+        y0 = compiled_measured_position(q0, noise_q[j, 0], encoder)
         work[c, L.q + b] = q0
         work[c, L.v + b] = v0
-        work[c, L.x1 + b] = signals.initial_x1[j]
-        work[c, L.x2 + b] = signals.initial_x2[j]
         work[c, L.fail + b] = -1.0
         work[c, L.play + b] = q0  # a backlash's encoder starts centred in its gap
         init(params, state, buffer, c, b, y0)
-        if running:
+        command = work[c, L.start_command + b]
+        if not np.isnan(command):
+            # no model torque: a controller that needs C0 q' + G0 to start running has
+            # no `warm`
+            ff_coulomb, ff_viscous = work[c, L.ff_coulomb + b], work[c, L.ff_viscous + b]
+            nominal = Nominal(inertia0, 0.0, ff_coulomb, ff_viscous, tau_max)
+            sensed = Sensed(y0, v0 + noise_v[j, 0], r, rd, rdd)
             warm(params, state, buffer, c, b, sensed, nominal, command)
-        open_run(work, c, b)
-    if running:
-        for slot in range(rows.depth):
-            for b in range(LANES):
+            for slot in range(rows.depth):
                 work[c, rows.ring + slot * LANES + b] = command
+        open_run(work, c, b)
 
 
 class StepScalars(NamedTuple):
@@ -218,8 +224,6 @@ class StepScalars(NamedTuple):
     noise_v: float
     inertia0: float
     tau_max: float
-    ff_coulomb: float
-    ff_viscous: float
     before: float  # the hold's level before its edge, and the edge's size
     span: float
     stepping: bool  # in a hold with an edge: the step metrics run
@@ -241,7 +245,8 @@ def _control_lanes(
         q = work[c, L.q + b]
         sensed = Sensed(work[c, L.y + b], work[c, L.v + b] + u.noise_v, u.r, u.rd, u.rdd)
         model = work[c, L.tau_model + b]
-        nominal = Nominal(u.inertia0, model, u.ff_coulomb, u.ff_viscous, u.tau_max)
+        ff_coulomb, ff_viscous = work[c, L.ff_coulomb + b], work[c, L.ff_viscous + b]
+        nominal = Nominal(u.inertia0, model, ff_coulomb, ff_viscous, u.tau_max)
         tau = step(params, state, buffer, c, b, shared, shared_by_lanes, u.t, u.h, sensed, nominal)
         work[c, L.tau + b] = tau
         account_torque(work, c, b, u.k, tau, u.tau_max)
@@ -283,8 +288,6 @@ def _control_chunk(
         signals.noise_v[j, k],
         drives.inertia0_kgm2[j],
         drives.tau_max_nm[j],
-        drives.ff_coulomb_nm[j],
-        drives.ff_viscous_nm_s[j],
         before,
         holds.after[j, hold] - before if hold >= 0 else 1.0,
         holds.with_steps[j] > 0 and hold >= 0,
@@ -309,14 +312,36 @@ def _control_chunk(
             if row >= 0:
                 recorded[0, row, k] = np.float32(u.r - work[c, L.q + b])
                 recorded[1, row, k] = np.float32(work[c, L.tau + b])
-    # the command delay: tau(k) goes into the ring, tau(k - delay) (0 before) comes out,
-    # and the actuator delivers it times its gain error
-    slot_in = rows.ring + (k % rows.depth) * LANES
-    slot_out = rows.ring + ((k + 1) % rows.depth) * LANES
-    gain = drives.actuator_gain[j]
-    for b in range(LANES):
-        work[c, slot_in + b] = work[c, L.tau + b]
-        work[c, L.applied + b] = work[c, slot_out + b] * gain
+    delay_ring(work, rows, c, k)
+
+
+@jit_inline
+def delay_ring(work: np.ndarray, rows: WorkRows, c: int, k: int) -> None:
+    """The command delay of chunk c at control step k: tau(k) goes into the ring,
+    tau(k - delay) comes out (0 before, or the running start's command), and the
+    actuator delivers it times the lane's gain error.
+
+    The ring holds the commands of the last `rows.depth` steps, tau(k) in slot k mod
+    depth. Where every sample has the longest delay (one plant for the whole run: the
+    common case) the slot that comes out is the same for all lanes and the loop reads a
+    row; where the samples' delays differ, each lane reads slot (k - delay) mod depth of
+    its own (a gather, in a loop of its own so that the shared case keeps its plain
+    loads)."""
+    depth = rows.depth
+    slot_in = rows.ring + (k % depth) * LANES
+    if rows.lane_delays:
+        now = np.int32(k % depth)
+        for b in range(LANES):
+            work[c, slot_in + b] = work[c, L.tau + b]
+        for b in range(LANES):
+            back = now - np.int32(work[c, L.delay + b])
+            back = back + np.int32(depth) if back < 0 else back
+            work[c, L.applied + b] = work[c, rows.ring + back * LANES + b] * work[c, L.gain + b]
+    else:
+        slot_out = rows.ring + ((k + 1) % depth) * LANES
+        for b in range(LANES):
+            work[c, slot_in + b] = work[c, L.tau + b]
+            work[c, L.applied + b] = work[c, slot_out + b] * work[c, L.gain + b]
 
 
 def bind(template: Callable[..., Any], name: str, **bound: Any) -> types.FunctionType:

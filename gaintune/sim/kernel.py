@@ -17,6 +17,13 @@ angle differs by about 1e-7 rad RMS at 1 ms; semi-implicit Euler differed by 2e-
 The actuator receives the command of `delay_steps` control periods before (0 before that).
 A run that leaves the error or velocity bound fails at that step; its lanes are parked
 at rest so that they stay finite, and its metrics are discarded.
+
+Each sample may have a plant of its own (`sim.plant.PlantRows`: the inertia scale, the
+friction, the payload's mass, the actuator's gain error, the delay): every lane reads its
+link coefficients and Coulomb level from its rows of `JointBody.lanes` (`PLANT_LANES`) and
+its gravity from its own pair of tables, and the control stage reads its drive from the
+work block (`sim.control_stage.DRIVE_ROWS`). A run of one plant reads the same values
+from every lane and computes what it computed when they were scalars, to the bit.
 """
 
 from __future__ import annotations
@@ -37,7 +44,7 @@ from gaintune.sim.control_stage import (
     sense_chunk,
 )
 from gaintune.sim.controllers._laws import jit_inline
-from gaintune.sim.lanes import LANES
+from gaintune.sim.lanes import LANES, Layout
 from gaintune.sim.metrics import Holds, Limits
 from gaintune.sim.physics import first_failure, link_step, parked, within_bounds
 
@@ -49,16 +56,28 @@ compiled_first_failure = jit_inline(first_failure)
 compiled_parked = jit_inline(parked)
 L = LANE.at
 
+# Each lane's plant, a block of rows per chunk: `sim.physics.link_coefficients` of the link
+# before and after the payload (eq. (1) with eq. (27)'s viscous term), the Coulomb level
+# of eq. (27), the actuator's states at the start (eq. (26); not 0 for a running start),
+# and where the lane's pair of gravity tables starts in `JointBody.gravity` (a whole
+# number, held as a float like every row).
+PLANT_LANES = Layout(
+    "joint plant lanes", [("link_before", 5), ("link_after", 5), "coulomb", "x1", "x2", "table"]
+)
+P = PLANT_LANES.at
+LINK_AFTER = P.link_after - P.link_before  # from a lane's link rows before to those after
+
 
 class JointBody(NamedTuple):
-    """The single joint's rigid body and friction, and the physics grid."""
+    """The single joint's rigid bodies and friction, one per plant of the run, and the
+    physics grid."""
 
-    link: np.ndarray  # (2, 5) `sim.physics.link_coefficients` before, after the payload
-    gravity: np.ndarray  # (2 * table,) G_j over one period, before then after the payload
+    lanes: np.ndarray  # (n_chunks, PLANT_LANES.size * LANES): each lane's plant, every chunk
+    gravity: np.ndarray  # (plants * 2 * table,) G_j over one period, before then after the
+    # payload, plant by plant
     nominal_gravity: np.ndarray  # (table,) the controllers' G0
     gravity_start_rad: float
     gravity_step_rad: float
-    coulomb_nm: float
     external_nm: np.ndarray  # (N * substeps,) d1
     actuator: np.ndarray  # packed actuator coefficients of one physics step
     substeps: int
@@ -131,7 +150,8 @@ def _joint_kernel(
     first_chunk: int,
 ) -> None:
     """The blocks (`sim.control_stage.Blocks`, in order) of a range of chunks, the plant's inputs,
-    the joint's body; every chunk drives the one joint, whatever `first_chunk` is."""
+    the joint's body; every chunk drives the one joint, whatever `first_chunk` is (it
+    says which chunks' rows of `body.lanes` are the range's)."""
     h_p = h / body.substeps
     n_steps = signals.r.shape[1]
     # The gravity tables are read at each lane's own angle (a gather). Each lookup is two
@@ -143,10 +163,16 @@ def _joint_kernel(
     points = nominal_table.size
     per_point = 1.0 / points
     index, fraction = np.zeros(LANES, dtype=np.int32), np.zeros(LANES)
-    actuator, external = body.actuator, body.external_nm
+    tables = np.zeros(LANES, dtype=np.int32)  # where each lane's gravity tables start
+    actuator, external, plants = body.actuator, body.external_nm, body.lanes
     start_rad, step_rad = body.gravity_start_rad, body.gravity_step_rad
     for c in range(params.shape[0]):
+        g = first_chunk + c  # the chunk's rows of `plants`
+        for b in range(LANES):
+            tables[b] = np.int32(plants[g, P.table + b])
         start_chunk(params, state, buffer, work, signals, drives, rows, c, 0)
+        for b in range(LANES):
+            work[c, L.x1 + b], work[c, L.x2 + b] = plants[g, P.x1 + b], plants[g, P.x2 + b]
         for k in range(n_steps):
             sense_chunk(work, signals, drives, c, 0, k)
             for b in range(LANES):  # the controllers' nominal G0 at the measured angle
@@ -177,7 +203,7 @@ def _joint_kernel(
             for sub in range(body.substeps):
                 i = k * body.substeps + sub
                 loaded = 1 if i >= body.payload_step else 0
-                link, d_ext = body.link[loaded], external[i]
+                d_ext, link = external[i], P.link_before + loaded * LINK_AFTER
                 table = loaded * points
                 for b in range(LANES):  # G_j at the step's midpoint angle (second order)
                     midpoint = work[c, L.q + b] + 0.5 * h_p * work[c, L.v + b]
@@ -186,7 +212,7 @@ def _joint_kernel(
                     )
                 for b in range(LANES):
                     work[c, L.gravity + b] = periodic_value(
-                        gravity_table, table, points, index[b], fraction[b]
+                        gravity_table, tables[b] + table, points, index[b], fraction[b]
                     )
                 for b in range(LANES):
                     torque, weighted, x1, x2 = compiled_actuator_step(  # eq. (26)
@@ -195,14 +221,21 @@ def _joint_kernel(
                         work[c, L.x2 + b],
                         work[c, L.applied + b],
                     )
+                    coefficients = (  # the lane's `link_coefficients`
+                        plants[g, link + b],
+                        plants[g, link + LANES + b],
+                        plants[g, link + 2 * LANES + b],
+                        plants[g, link + 3 * LANES + b],
+                        plants[g, link + 4 * LANES + b],
+                    )
                     q, v = compiled_link_step(  # eq. (27)
                         work[c, L.q + b],
                         work[c, L.v + b],
                         torque - work[c, L.gravity + b] - d_ext,
                         weighted - torque,
-                        link,
+                        coefficients,
                         h_p,
-                        body.coulomb_nm,
+                        plants[g, P.coulomb + b],
                     )
                     work[c, L.x1 + b], work[c, L.x2 + b] = x1, x2
                     work[c, L.v + b] = v
@@ -214,7 +247,7 @@ def _joint_kernel(
                     r - q, v, body.error_limit_rad, body.velocity_limit_rad_s
                 )
                 work[c, L.fail + b] = compiled_first_failure(work[c, L.fail + b], ok, float(k))
-                work[c, L.q + b] = compiled_parked(ok, q, signals.initial[0])
+                work[c, L.q + b] = compiled_parked(ok, q, work[c, L.start_q + b])
                 work[c, L.v + b] = compiled_parked(ok, v, 0.0)
                 work[c, L.x1 + b] = compiled_parked(ok, work[c, L.x1 + b], 0.0)
                 work[c, L.x2 + b] = compiled_parked(ok, work[c, L.x2 + b], 0.0)

@@ -80,7 +80,7 @@ def link_step(
     v_rad_s: Any,
     net_nm: Any,
     ripple_nm: Any,
-    link: np.ndarray,
+    link: Any,
     h_s: float,
     coulomb_nm: Any,
 ) -> tuple[Any, Any]:
@@ -95,7 +95,10 @@ def link_step(
     own (exp(-a h) and its integrals, `link_coefficients`); a velocity that reaches zero
     within the step stops there, at the instant the same motion gives, and from then on
     the link sticks while |net| stays within the Coulomb level, or breaks away towards
-    `net` for the rest of the step. A stuck link (v = 0) starts at that decision."""
+    `net` for the rest of the step. A stuck link (v = 0) starts at that decision.
+
+    `link` is `link_coefficients`' five values: an array (of arrays per joint in arm
+    mode), or in the joint kernel a tuple of one lane's."""
     inverse_inertia, decay, fade, p1, p2 = link[0], link[1], link[2], link[3], link[4]
     direction = sign(v_rad_s)
     accel = (net_nm - coulomb_nm * direction) * inverse_inertia  # while sliding on

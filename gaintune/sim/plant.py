@@ -91,7 +91,7 @@ def plant_inputs(
     fraction = sc.friction.feedforward_fraction
     coefficients = actuator(sc.actuator, h / substeps)
     tau_max = drives[:, 2] / _command_limit_divisor(sc, coefficients.dc_gain)
-    start = _initial_state(sc, [spec.offset_rad for spec in specs], coefficients)
+    start = initial_state(sc, [spec.offset_rad for spec in specs], coefficients)
     return PlantInputs(
         joints=tuple(names),
         time_s=t,
@@ -122,7 +122,7 @@ def plant_inputs(
     )
 
 
-def _initial_state(
+def initial_state(
     sc: Scenario, levels_rad: list[float], coefficients: ActuatorCoefficients
 ) -> np.ndarray:
     """(5, J): angle relative to home, velocity, command (NaN: at rest) and the actuator's
@@ -140,11 +140,18 @@ def _initial_state(
     start[1] = initial.velocity_rad_s
     if initial.command_nm is not None:
         start[2] = initial.command_nm
-        delivered = sc.actuator_gain * initial.command_nm
-        start[3:] = (np.linalg.solve(np.eye(2) - coefficients.A, coefficients.B) * delivered)[
-            :, None
-        ]
+        start[3:] = initial_actuator_state(sc, coefficients)[:, None]
     return start
+
+
+def initial_actuator_state(sc: Scenario, coefficients: ActuatorCoefficients) -> np.ndarray:
+    """(2,) the actuator's states x1, x2 at the start of a run: 0 at rest; for a running
+    start, at the steady state of delivering the initial command times the gain error."""
+    initial = sc.initial_state
+    if initial is None or initial.command_nm is None:
+        return np.zeros(2)
+    delivered = sc.actuator_gain * initial.command_nm
+    return np.asarray(np.linalg.solve(np.eye(2) - coefficients.A, coefficients.B) * delivered)
 
 
 def _absolute(reference: signals.Reference, home_rad: float) -> signals.Reference:
@@ -230,10 +237,18 @@ class JointPlant:
         return self.inputs.references[0]
 
 
-def build_joint_plant(sc: Scenario) -> JointPlant:
-    model, _ = robot.load_model(sc.robot)
-    jid = robot.joint_id(model, sc.joint)
-    home = robot.home_configuration(sc.robot, sc.home)
+@dataclass(frozen=True)
+class RigidBody:
+    """The moving joint's D_jj and G_j(q_j) before and after the scenario's payload, with
+    the plant's inertia error (`inertia_scale`), and the model's own (the nominal)."""
+
+    inertia_kgm2: np.ndarray  # (2,)
+    gravity_nm: np.ndarray  # (2, table)
+    nominal: robot.JointDynamics
+
+
+def rigid_body(sc: Scenario, home: np.ndarray) -> RigidBody:
+    """The joint's rigid body in scenario `sc`, the arm held at `home`."""
     home_key = tuple(float(x) for x in home)
     nominal = robot.cached_joint_dynamics(sc.robot, sc.joint, home_key, 0.0, "")
     loaded = nominal
@@ -241,6 +256,21 @@ def build_joint_plant(sc: Scenario) -> JointPlant:
         loaded = robot.cached_joint_dynamics(
             sc.robot, sc.joint, home_key, sc.payload.mass_kg, sc.payload.frame
         )
+    # the plant's inertia error: the controllers' nominal (in `inputs`) stays the model's
+    excess = (sc.inertia_scale - 1.0) * nominal.inertia_kgm2
+    return RigidBody(
+        np.array([nominal.inertia_kgm2, loaded.inertia_kgm2]) + excess,
+        np.stack([nominal.gravity_nm, loaded.gravity_nm]),
+        nominal,
+    )
+
+
+def build_joint_plant(sc: Scenario) -> JointPlant:
+    model, _ = robot.load_model(sc.robot)
+    jid = robot.joint_id(model, sc.joint)
+    home = robot.home_configuration(sc.robot, sc.home)
+    body = rigid_body(sc, home)
+    nominal = body.nominal
     inputs = plant_inputs(
         sc,
         [str(model.names[jid])],
@@ -248,12 +278,10 @@ def build_joint_plant(sc: Scenario) -> JointPlant:
         np.array([home[model.joints[jid].idx_q]]),
         np.array([nominal.inertia_kgm2]),
     )
-    # the plant's inertia error: the controllers' nominal (in `inputs`) stays the model's
-    excess = (sc.inertia_scale - 1.0) * nominal.inertia_kgm2
     return JointPlant(
         inputs=inputs,
-        inertia_kgm2=np.array([nominal.inertia_kgm2, loaded.inertia_kgm2]) + excess,
-        gravity_nm=np.stack([nominal.gravity_nm, loaded.gravity_nm]),
+        inertia_kgm2=body.inertia_kgm2,
+        gravity_nm=body.gravity_nm,
         nominal_gravity_nm=nominal.gravity_nm,
         gravity_start_rad=nominal.q_start_rad,
         gravity_step_rad=nominal.dq_rad,

@@ -10,8 +10,8 @@ reference's tracking metrics come from the recording: `sim.tracking`).
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, fields, replace
 from functools import cache
 from typing import Any
 
@@ -22,6 +22,7 @@ from gaintune.sim.arm import arm_plant_of, run_arm
 from gaintune.sim.blocks import (
     LaneRun,
     Record,
+    SampleInputs,
     lane_run,
     prepare_run,
     recorded_samples,
@@ -29,11 +30,12 @@ from gaintune.sim.blocks import (
 from gaintune.sim.control_stage import run_over_chunks
 from gaintune.sim.controllers import CONTROLLERS, ControllerSpec, GainError, get_controller
 from gaintune.sim.errors import InputError
-from gaintune.sim.kernel import JointBody, make_joint_kernel
+from gaintune.sim.kernel import PLANT_LANES, JointBody, make_joint_kernel
+from gaintune.sim.lanes import LanePlan
 from gaintune.sim.metrics import holds_of, summarise_holds
 from gaintune.sim.objective import ObjectiveWeights, scenario_objective
-from gaintune.sim.physics import link_coefficients
 from gaintune.sim.plant import JointPlant, PlantInputs, command_torque_limit_nm, joint_plant_of
+from gaintune.sim.plant_rows import PlantRows, plant_rows, rows_of, shared_scenario
 from gaintune.sim.scenario import Scenario, TrajectoryReference
 from gaintune.sim.signals import Reference
 from gaintune.sim.tracking import no_path_metrics, path_metrics
@@ -101,35 +103,64 @@ class SimResult:
 
 
 def run_joint(
-    spec: ControllerSpec, matrix: np.ndarray, scenario: Scenario, recorded: np.ndarray
+    spec: ControllerSpec,
+    matrix: np.ndarray,
+    scenario: Scenario,
+    recorded: np.ndarray,
+    *,
+    plants: tuple[PlantRows, np.ndarray] | None = None,
 ) -> tuple[JointPlant, LaneRun]:
-    """B closed loops of the single-joint plant in the controller's compiled kernel."""
+    """B closed loops of the single-joint plant in the controller's compiled kernel; with
+    `plants` (the rows, and each sample's row), each sample on its own plant, and
+    `scenario` what they share (`sim.plant_rows`)."""
     plant = joint_plant_of(scenario)
-    run = prepare_run(spec, matrix[:, None, :], scenario, plant.inputs, recorded)
-    body = joint_body(plant, scenario)
+    rows, of_sample = plants or (rows_of(plant), np.zeros(matrix.shape[0], dtype=np.int64))
+    samples = SampleInputs(  # (J = 1, B)
+        **{f.name: getattr(rows, f.name)[None, of_sample] for f in fields(SampleInputs)}
+    )
+    run = prepare_run(spec, matrix[:, None, :], scenario, plant.inputs, recorded, samples=samples)
+    lanes = lane_plants(plant, rows, of_sample, run.plan)
+    body = joint_body(plant, scenario, rows=rows, lanes=lanes)
     run_over_chunks(kernel_for(spec), run.blocks, *run.inputs(scenario.step_s), body)
     return plant, lane_run(
         run.blocks, run.plan, run.rows, joints=1, fail_step=None, recorded=recorded
     )
 
 
-def joint_body(plant: JointPlant, scenario: Scenario) -> JointBody:
-    """What the joint kernel reads of the plant: its rigid body on the physics grid, its
-    friction and actuator, the payload instant and the divergence bounds."""
+def lane_plants(
+    plant: JointPlant, rows: PlantRows, of_sample: np.ndarray, plan: LanePlan
+) -> np.ndarray:
+    """Each lane's rows of `PLANT_LANES`: its sample's plant (row `of_sample`)."""
+    link = rows.link(plant.inputs.step_s / plant.inputs.substeps)[of_sample]
+    table = of_sample * rows.gravity_nm[0].size  # where the plant's two tables start
+    columns = {
+        "link_before": link[:, 0],
+        "link_after": link[:, 1],
+        "coulomb": rows.coulomb_nm[of_sample],
+        "x1": rows.initial_x[of_sample, 0],
+        "x2": rows.initial_x[of_sample, 1],
+        "table": table.astype(float),
+    }
+    return PLANT_LANES.pack(columns, plan)
+
+
+def joint_body(
+    plant: JointPlant, scenario: Scenario, *, rows: PlantRows, lanes: np.ndarray
+) -> JointBody:
+    """What the joint kernel reads of the plants: each lane's (`lanes`), their gravity
+    tables (`rows`), the controllers' model, the physics grid, the actuator, the payload
+    instant and the divergence bounds."""
     inputs, cfg = plant.inputs, scenario.metrics
-    h_p = scenario.step_s / inputs.substeps
-    viscous = float(inputs.viscous_nm_s[0])
     return JointBody(
-        link=np.stack([link_coefficients(d, viscous, h_p) for d in plant.inertia_kgm2]),
-        gravity=plant.gravity_nm.ravel(),
+        lanes=lanes,
+        gravity=rows.gravity_nm.ravel(),
         nominal_gravity=plant.nominal_gravity_nm,
         gravity_start_rad=plant.gravity_start_rad,
         gravity_step_rad=plant.gravity_step_rad,
-        coulomb_nm=float(inputs.coulomb_nm[0]),
         external_nm=inputs.external_nm[0],
         actuator=inputs.actuator,
         substeps=inputs.substeps,
-        payload_step=inputs.payload_step,
+        payload_step=rows.payload_step,
         error_limit_rad=cfg.divergence_error_rad,
         velocity_limit_rad_s=cfg.divergence_velocity_rad_s,
     )
@@ -179,6 +210,53 @@ def simulate(
         plant, run = run_joint(spec, matrix, scenario, recorded)
         inputs = plant.inputs
     return finish(scenario, spec, matrix, inputs=inputs, run=run, weights=weights, asked=asked)
+
+
+def simulate_plants(
+    scenarios: Sequence[Scenario],
+    controller: str | ControllerSpec,
+    gains: Mapping[str, Any] | np.ndarray | None = None,
+    *,
+    plant: Sequence[int] | np.ndarray | None = None,
+    record: Record = False,
+    weights: ObjectiveWeights = DEFAULT_WEIGHTS,
+) -> SimResult:
+    """Run B closed loops in one call, each sample with its own gains and its own plant:
+    sample i on the plant of `scenarios[plant[i]]` (default: B = len(scenarios), sample i
+    on scenario i). The scenarios may differ only in their plants (`sim.plant_rows`: the
+    inertia scale, friction, payload, actuator gain and delay), and a sample's results
+    are those `simulate(scenarios[plant[i]], controller, its gains)` gives, to the bit.
+
+    `gains` as for `simulate` (joint mode): B gain sets, or one for every sample. The
+    result's `scenario` is the first.
+
+    Example:
+        >>> from gaintune.sim.scenario import Scenario
+        >>> base = Scenario(duration_s=1.0)
+        >>> plants = [base, base.model_copy(update={"control_delay_steps": 3})]
+        >>> simulate_plants(plants, "pid").success.shape
+        (2,)
+    """
+    spec = get_controller(controller) if isinstance(controller, str) else controller
+    first = scenarios[0] if scenarios else None
+    if first is None or first.mode != "joint":
+        raise InputError("plants: one scenario or more, in mode: joint")
+    for sc in scenarios:
+        check_initial_state(sc, spec)
+    of_sample = np.arange(len(scenarios)) if plant is None else np.asarray(plant, dtype=np.int64)
+    if of_sample.ndim != 1 or of_sample.min() < 0 or of_sample.max() >= len(scenarios):
+        raise InputError(f"plant: a scenario index in 0..{len(scenarios) - 1} per sample")
+    matrix = spec.gain_matrix(gains)
+    if matrix.shape[0] == 1:
+        matrix = np.repeat(matrix, of_sample.size, axis=0)
+    if matrix.shape[0] != of_sample.size:
+        raise GainError(f"{spec.name}: {matrix.shape[0]} gain sets for {of_sample.size} samples")
+    asked = recorded_samples(record, matrix.shape[0])
+    recorded = np.arange(matrix.shape[0]) if follows_trajectory(first) else asked
+    shared = shared_scenario(first)
+    rows = plant_rows(scenarios)
+    joint, run = run_joint(spec, matrix, shared, recorded, plants=(rows, of_sample))
+    return finish(first, spec, matrix, inputs=joint.inputs, run=run, weights=weights, asked=asked)
 
 
 def follows_trajectory(scenario: Scenario) -> bool:
