@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import partial
 from typing import Any, Literal
 
 import numpy as np
@@ -47,11 +48,12 @@ from gaintune.ident.initial_state import (
 )
 from gaintune.ident.log import RobotLog
 from gaintune.ident.parameters import Parameter, parameters
+from gaintune.ident.side_by_side import Ask, side_by_side
 from gaintune.ident.uncertainty import Z95, hac_covariance
 from gaintune.sim.calibration import Calibration, FittedValue
 from gaintune.sim.controllers import get_controller
 from gaintune.sim.robot import home_angle
-from gaintune.sim.runner import check_initial_state, simulate
+from gaintune.sim.runner import check_initial_state, simulate_plants
 from gaintune.sim.scenario import Friction, Scenario, TableReference
 
 Method = Literal["least_squares", "cmaes"]
@@ -72,6 +74,9 @@ class FitResult:
     log: RobotLog
     evaluations: int
     assessment: Assessment  # the acceptance gate's figures and checks (`ident.gate`)
+
+
+Candidate = tuple[np.ndarray, int | None]  # a point of the unit box and a delay (None: the base's)
 
 
 class Replay:
@@ -102,11 +107,18 @@ class Replay:
         self.evaluations = 0
 
     def simulate(self, scenario: Scenario) -> np.ndarray:
-        self.evaluations += 1
-        run = simulate(scenario, self.controller, self.gains, record=True)
-        if not run.success[0]:
-            return np.full(self.log.samples, np.nan)
-        return run.position_rad[0][: self.log.samples]
+        return self.simulate_many([scenario])[0]
+
+    def simulate_many(self, scenarios: Sequence[Scenario]) -> list[np.ndarray]:
+        """The angle each scenario gives along the log (NaN where it diverged), all in
+        one batched simulation: the scenarios may differ only in their plants."""
+        self.evaluations += len(scenarios)
+        run = simulate_plants(scenarios, self.controller, self.gains, record=True)
+        samples = self.log.samples
+        return [
+            run.position_rad[i][:samples] if run.success[i] else np.full(samples, np.nan)
+            for i in range(len(scenarios))
+        ]
 
     def candidate(self, params: list[Parameter], u: np.ndarray, delay: int | None) -> Scenario:
         sc = self.scenario
@@ -116,82 +128,95 @@ class Replay:
             sc = sc.model_copy(update={"control_delay_steps": delay})
         return sc
 
-    def residual(self, params: list[Parameter], u: np.ndarray, delay: int | None) -> np.ndarray:
-        q = self.simulate(self.candidate(params, u, delay))
+    def residuals(
+        self, params: list[Parameter], candidates: Sequence[Candidate]
+    ) -> list[np.ndarray]:
+        """Each candidate's residual against the log, all in one batched simulation
+        (every fitted parameter, a running start's too, is a sample's own plant's:
+        `sim.plant_rows`)."""
+        scenarios = [self.candidate(params, u, delay) for u, delay in candidates]
         # a diverged candidate: a large finite residual keeps least_squares going
-        return np.nan_to_num(q - self.log.position_rad, nan=10.0)
+        return [
+            np.nan_to_num(q - self.log.position_rad, nan=10.0)
+            for q in self.simulate_many(scenarios)
+        ]
 
 
 class _Differenced:
     """The residual of candidates in the unit box and its forward-difference Jacobian,
-    the residual at the last point kept for the Jacobian that least squares asks next."""
+    the residual at the last point kept for the Jacobian that least squares asks next.
+    `ask` evaluates candidates (`ident.side_by_side`): a Jacobian's perturbed points are
+    one request, simulated side by side."""
 
-    def __init__(self, replay: Replay, params: list[Parameter], delay: int | None):
-        self.replay, self.params, self.delay = replay, params, delay
+    def __init__(self, ask: Ask[Candidate, np.ndarray], delay: int | None):
+        self.ask, self.delay = ask, delay
         self.last: tuple[np.ndarray, np.ndarray] | None = None
 
+    def _known(self, u: np.ndarray) -> bool:
+        return self.last is not None and np.array_equal(self.last[0], u)
+
     def residual(self, u: np.ndarray) -> np.ndarray:
-        if self.last is None or not np.array_equal(self.last[0], u):
-            self.last = (u.copy(), self.replay.residual(self.params, u, self.delay))
+        if not self._known(u):
+            self.last = (u.copy(), self.ask([(u, self.delay)])[0])
+        assert self.last is not None
         return self.last[1]
 
     def jacobian(self, u: np.ndarray) -> np.ndarray:
-        at = self.residual(u)
-        columns = []
+        steps, moved = [], []
         for j in range(u.size):
             step = UNIT_STEP if u[j] + UNIT_STEP <= 1.0 else -UNIT_STEP
-            moved = u.copy()
-            moved[j] += step
-            columns.append((self.replay.residual(self.params, moved, self.delay) - at) / step)
-        return np.column_stack(columns)
+            point = u.copy()
+            point[j] += step
+            steps.append(step)
+            moved.append((point, self.delay))
+        known = self._known(u)
+        results = self.ask(moved if known else [(u, self.delay), *moved])
+        if not known:
+            self.last, results = (u.copy(), results[0]), results[1:]
+        assert self.last is not None
+        at = self.last[1]
+        return np.column_stack([(r - at) / step for r, step in zip(results, steps, strict=True)])
 
 
-def _least_squares(
-    replay: Replay, params: list[Parameter], delay: int | None, starts: np.ndarray
-) -> tuple[np.ndarray, float, np.ndarray]:
-    """(u, cost, jacobian) of the best start."""
-    best: tuple[np.ndarray, float, np.ndarray] | None = None
-    for u0 in starts:
-        differenced = _Differenced(replay, params, delay)
-        fit = least_squares(
-            differenced.residual,
-            u0,
-            jac=differenced.jacobian,
-            bounds=(0.0, 1.0),
-            x_scale="jac",
-            xtol=1e-10,
-            ftol=1e-12,
-            max_nfev=200,
-        )
-        if best is None or fit.cost < best[1]:
-            best = (fit.x, float(fit.cost), differenced.jacobian(fit.x))
-    assert best is not None
-    return best
+def _fit_from(
+    ask: Ask[Candidate, np.ndarray], delay: int | None, u0: np.ndarray
+) -> tuple[np.ndarray, float]:
+    """(u, cost) of least squares from `u0`."""
+    differenced = _Differenced(ask, delay)
+    fit = least_squares(
+        differenced.residual,
+        u0,
+        jac=differenced.jacobian,
+        bounds=(0.0, 1.0),
+        x_scale="jac",
+        xtol=1e-10,
+        ftol=1e-12,
+        max_nfev=200,
+    )
+    return fit.x, float(fit.cost)
 
 
 def _cmaes(
-    replay: Replay, params: list[Parameter], delay: int | None, seed: int, generations: int
-) -> tuple[np.ndarray, float, np.ndarray]:
+    ask: Ask[Candidate, np.ndarray], dims: int, delay: int | None, seed: int, generations: int
+) -> tuple[np.ndarray, float]:
+    """(u, cost) of CMA-ES, each generation one request, polished by least squares."""
     from cmaes import CMA
 
     optimizer = CMA(
-        mean=np.full(len(params), 0.5),
-        sigma=0.3,
-        bounds=np.tile([0.0, 1.0], (len(params), 1)),
-        seed=seed,
+        mean=np.full(dims, 0.5), sigma=0.3, bounds=np.tile([0.0, 1.0], (dims, 1)), seed=seed
     )
-    best_u, best_cost = np.full(len(params), 0.5), math.inf
+    best_u, best_cost = np.full(dims, 0.5), math.inf
     for _ in range(generations):
+        population = [optimizer.ask() for _ in range(optimizer.population_size)]
         told = []
-        for _ in range(optimizer.population_size):
-            u = optimizer.ask()
-            cost = 0.5 * float(np.sum(replay.residual(params, u, delay) ** 2))
+        for u, r in zip(population, ask([(u, delay) for u in population]), strict=True):
+            cost = 0.5 * float(np.sum(r**2))
             told.append((u, cost))
             if cost < best_cost:
                 best_u, best_cost = u, cost
         optimizer.tell(told)
-    # polish and take the Jacobian where CMA-ES stopped
-    return _least_squares(replay, params, delay, best_u[None, :])
+    # polish where CMA-ES stopped
+    return _fit_from(ask, delay, best_u)
 
 
 def _starts(params: list[Parameter], scenario: Scenario, starts: int, seed: int) -> np.ndarray:
@@ -215,29 +240,55 @@ class Search:
     progress: Callable[[str], None] | None = None
 
 
+def _searches(
+    replay: Replay, params: list[Parameter], delays: list[int | None], search: Search
+) -> list[tuple[int | None, Callable[[Ask[Candidate, np.ndarray]], tuple[np.ndarray, float]]]]:
+    """(delay, search) of every search, in the order they once ran one after the other:
+    by delay, then by start."""
+    if search.method == "cmaes":
+        dims, seed, generations = len(params), search.seed, search.cmaes_generations
+        return [
+            (delay, partial(_cmaes, dims=dims, delay=delay, seed=seed, generations=generations))
+            for delay in delays
+        ]
+    unit_starts = _starts(params, replay.scenario, search.starts, search.seed)
+    return [(d, partial(_fit_from, delay=d, u0=u0)) for d in delays for u0 in unit_starts]
+
+
 def _search(
     replay: Replay,
     params: list[Parameter],
     delays: list[int | None],
     search: Search,
 ) -> tuple[np.ndarray, np.ndarray, int | None]:
-    """(u, jacobian, delay) of the best fit over the delays."""
-    unit_starts = _starts(params, replay.scenario, search.starts, search.seed)
-    best: tuple[np.ndarray, float, np.ndarray, int | None] | None = None
-    for delay in delays:
-        if search.progress is not None:
-            search.progress(f"delay {delay} steps" if delay is not None else "fitting")
-        if not params:
-            r = replay.residual([], np.zeros(0), delay)
-            u, cost, jac = np.zeros(0), 0.5 * float(r @ r), np.zeros((r.size, 0))
-        elif search.method == "cmaes":
-            u, cost, jac = _cmaes(replay, params, delay, search.seed, search.cmaes_generations)
-        else:
-            u, cost, jac = _least_squares(replay, params, delay, unit_starts)
-        if best is None or cost < best[1]:
-            best = (u, cost, jac, delay)
-    assert best is not None
-    return best[0], best[2], best[3]
+    """(u, jacobian, delay) of the best fit over the delays, every delay's and start's
+    search side by side (`ident.side_by_side`)."""
+    if search.progress is not None:
+        enumerated = [d for d in delays if d is not None]
+        search.progress(
+            f"fitting at delays {enumerated[0]} to {enumerated[-1]} steps side by side"
+            if enumerated
+            else "fitting"
+        )
+
+    def evaluate(candidates: Sequence[Candidate]) -> list[np.ndarray]:
+        return replay.residuals(params, candidates)
+
+    if not params:
+        residuals = evaluate([(np.zeros(0), delay) for delay in delays])
+        fits, order = [(np.zeros(0), 0.5 * float(r @ r)) for r in residuals], delays
+    else:
+        tasks = _searches(replay, params, delays, search)
+        fits, _ = side_by_side([task for _, task in tasks], evaluate)
+        order = [delay for delay, _ in tasks]
+    best = 0  # a tie keeps the earlier search, as one after the other did
+    for i, (_, cost) in enumerate(fits):
+        if cost < fits[best][1]:
+            best = i
+    u, delay = fits[best][0], order[best]
+    if not params:
+        return u, np.zeros((replay.log.samples, 0)), delay
+    return u, _Differenced(evaluate, delay).jacobian(u), delay
 
 
 def identify(
