@@ -14,6 +14,14 @@ stops at the first value that fails, then a bisection between the last value tha
 worked and that one. Every point is one batched simulation over all the gain sets asked
 about (`tuner.probe`, which the tuning constraints use too); the margin searches take
 one gain set. A margin at the end of its grid is reported as reaching it (`at_limit`).
+
+Where the field is the plant's (the delay, the actuator's gain error, the payload:
+`sim.plant_rows`), the whole grid is one simulation, each point a sample on its own
+plant, and the walk reads where the first point fails; the bisection runs a point at a
+time. A sample's results are those of its own run to the bit, so the margins are the
+sequential walk's, from one kernel call where the walk made one a point (a chunk of 16
+lanes costs what one sample does). The grid's every point is simulated, as the job's
+budget bounds it (`tuner.budget`).
 """
 
 from __future__ import annotations
@@ -21,7 +29,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -30,10 +38,11 @@ from gaintune.sim.controllers import ControllerSpec, get_controller
 from gaintune.sim.errors import InputError
 from gaintune.sim.objective import ObjectiveWeights
 from gaintune.sim.parallel import kernel_threads
-from gaintune.sim.scenario import Scenario
+from gaintune.sim.runner import simulate_plants
+from gaintune.sim.scenario import Scenario, ScenarioError
 from gaintune.tuner.probe import DEFAULT_WEIGHTS, PERTURBATIONS, Probe
 from gaintune.tuner.sensitivity import finite, sensitivity
-from gaintune.tuner.survival import DEFAULT_SURVIVAL, Survival
+from gaintune.tuner.survival import DEFAULT_SURVIVAL, Nominal, Survival, shortfall
 
 
 @dataclass(frozen=True)
@@ -44,6 +53,51 @@ class Margin:
     value: float
     nominal: float
     at_limit: bool
+
+
+def sweep_margin_at_once(
+    survive: Callable[[Sequence[float]], np.ndarray],
+    nominal: float,
+    grid: Sequence[float],
+    refine: int = 3,
+    geometric: bool = True,
+) -> Margin:
+    """`sweep_margin`'s margin, with `survive` telling for many points at once whether
+    each works: the whole grid in one call, then the bisection a point at a time."""
+    works = np.asarray(survive(grid), dtype=bool) if grid else np.zeros(0, dtype=bool)
+    failing = np.flatnonzero(~works)
+    if failing.size == 0:
+        return Margin(grid[-1] if grid else nominal, nominal, True)
+    first = int(failing[0])
+    last_good = grid[first - 1] if first else nominal
+    return _bisect(
+        lambda x: bool(survive([x])[0]),
+        last_good,
+        grid[first],
+        nominal=nominal,
+        refine=refine,
+        geometric=geometric,
+    )
+
+
+def _bisect(
+    survives: Callable[[float], bool],
+    last_good: float,
+    bad: float,
+    *,
+    nominal: float,
+    refine: int,
+    geometric: bool,
+) -> Margin:
+    """`refine` bisections (in log space if `geometric`) between a point that worked
+    and one that failed."""
+    for _ in range(refine):
+        middle = math.sqrt(last_good * bad) if geometric else 0.5 * (last_good + bad)
+        if survives(middle):
+            last_good = middle
+        else:
+            bad = middle
+    return Margin(last_good, nominal, False)
 
 
 def sweep_margin(
@@ -63,13 +117,7 @@ def sweep_margin(
         last_good = x
     else:
         return Margin(last_good, nominal, True)
-    for _ in range(refine):
-        middle = math.sqrt(last_good * bad) if geometric else 0.5 * (last_good + bad)
-        if survives(middle):
-            last_good = middle
-        else:
-            bad = middle
-    return Margin(last_good, nominal, False)
+    return _bisect(survives, last_good, bad, nominal=nominal, refine=refine, geometric=geometric)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -134,18 +182,69 @@ class ScenarioRobustness:
         }
 
 
+# the perturbations of a plant field (`sim.plant_rows.PLANT_FIELDS`): their points run
+# side by side in one simulation, each sample its own plant
+PLANT_PERTURBATIONS = ("delay", "actuator_gain", "payload")
+
+
+def shortfalls(probe: Probe, key: str, scenarios: Sequence[Scenario]) -> np.ndarray:
+    """(points, B): the shortfall of every gain set of the probe on each of the perturbed
+    `scenarios` of a plant field, in one simulation (samples point-major; each point's
+    figures are those of `probe.shortfall_at`, to the bit)."""
+    batch, count = probe.gains.shape[0], len(scenarios)
+    result = simulate_plants(
+        scenarios,
+        probe.controller,
+        np.tile(probe.gains, (count, 1)),
+        plant=np.repeat(np.arange(count), batch),
+        weights=probe.weights,
+    )
+    held = (getattr(probe.nominal, f.name) for f in fields(Nominal))
+    nominal = Nominal(*(np.tile(value, count) for value in held))
+    return shortfall(result, nominal, probe.survival).reshape(count, batch)
+
+
+def survival_at_once(probe: Probe, key: str) -> Callable[[Sequence[float]], np.ndarray]:
+    """Whether the probe's (first) gain set works at each of many points of a plant
+    field, in one simulation. A point the scenario cannot take (beyond a field's bounds)
+    raises as `probe.shortfall_at` does, if a walk would reach it: unless a point
+    before it fails."""
+    perturbation = PERTURBATIONS[key]
+
+    def survive(points: Sequence[float]) -> np.ndarray:
+        scenarios: list[Scenario] = []
+        for x in points:
+            try:
+                scenarios.append(perturbation.apply(probe.scenario, x))
+            except ScenarioError as e:
+                refused = InputError(f"{perturbation.name} = {x:g}: {e}")
+                break
+        else:
+            return shortfalls(probe, key, scenarios)[:, 0] == 0.0
+        works = np.zeros(len(points), dtype=bool)
+        if scenarios:
+            works[: len(scenarios)] = shortfalls(probe, key, scenarios)[:, 0] == 0.0
+        if works[: len(scenarios)].all():
+            raise refused from None
+        return works
+
+    return survive
+
+
 def delay_margin(probe: Probe, ranges: Ranges) -> tuple[int, bool]:
     """The largest extra delay (whole control periods) survived at every delay up to it."""
-    perturbation = PERTURBATIONS["delay"]
-    for extra in range(1, ranges.max_extra_delay_steps + 1):
-        if probe.shortfall_at(perturbation, extra)[0] > 0.0:
-            return extra - 1, False
+    extras = [float(x) for x in range(1, ranges.max_extra_delay_steps + 1)]
+    failing = np.flatnonzero(~survival_at_once(probe, "delay")(extras))
+    if failing.size:
+        return int(failing[0]), False
     return ranges.max_extra_delay_steps, True
 
 
 def field_margin(probe: Probe, key: str, grid: Sequence[float], geometric: bool = True) -> Margin:
+    start = PERTURBATIONS[key].nominal(probe.scenario)
+    if key in PLANT_PERTURBATIONS:
+        return sweep_margin_at_once(survival_at_once(probe, key), start, grid, 3, geometric)
     perturbation = PERTURBATIONS[key]
-    start = perturbation.nominal(probe.scenario)
     return sweep_margin(
         lambda x: bool(probe.shortfall_at(perturbation, x)[0] == 0.0), start, grid, 3, geometric
     )

@@ -28,9 +28,11 @@ def _counted(monkeypatch: pytest.MonkeyPatch, spec: TuneSpec) -> int:
     steps: list[int] = []
     real = gaintune.sim.runner.run_joint
 
-    def counting(controller: Any, matrix: Any, scenario: Scenario, recorded: Any) -> Any:
+    def counting(
+        controller: Any, matrix: Any, scenario: Scenario, recorded: Any, **plants: Any
+    ) -> Any:
         steps.append(matrix.shape[0] * scenario_steps(scenario))
-        return real(controller, matrix, scenario, recorded)
+        return real(controller, matrix, scenario, recorded, **plants)
 
     monkeypatch.setattr(gaintune.sim.runner, "run_joint", counting)
     run_tuning(spec)
