@@ -115,8 +115,9 @@ class Replay:
         self.evaluations += len(scenarios)
         run = simulate_plants(scenarios, self.controller, self.gains, record=True)
         samples = self.log.samples
+        position = run.position_rad  # (B, N), computed once
         return [
-            run.position_rad[i][:samples] if run.success[i] else np.full(samples, np.nan)
+            position[i, :samples] if run.success[i] else np.full(samples, np.nan)
             for i in range(len(scenarios))
         ]
 
