@@ -318,7 +318,7 @@ class Inputs:
             lim.rise_low,
             lim.rise_high,
             lim.settling_band,
-            float(d.inertia0_kgm2[0]),
+            float(inputs.inertia0_kgm2[0]),
             float(inputs.ff_coulomb_nm[0]),
             float(inputs.ff_viscous_nm_s[0]),
             float(d.tau_max_nm[0]),

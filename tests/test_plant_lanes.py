@@ -1,7 +1,8 @@
 """Per-sample plants: one call of the joint kernel simulates B samples, each with its own
 gains and its own plant (inertia scale, friction and its feedforward, payload, actuator
-gain, delay, the state it starts in). The oracle is the single-plant path: every
-sample's results equal, to the bit, those of simulating its own scenario alone."""
+gain, delay, the state it starts in, the controllers' inertia mismatch). The oracle is
+the single-plant path: every sample's results equal, to the bit, those of simulating
+its own scenario alone."""
 
 from __future__ import annotations
 
@@ -40,12 +41,14 @@ def two_threads() -> Iterator[None]:
 
 def plants(base: Scenario, count: int, seed: int) -> list[Scenario]:
     """`count` plants of distinct inertia scale, friction, payload (none on every third),
-    actuator gain and delay (0 to 4 periods, one of 12)."""
+    actuator gain, the controllers' inertia mismatch and delay (0 to 4 periods, one of
+    12)."""
     rng = np.random.default_rng(seed)
     out = []
     for i in range(count):
-        mass, coulomb, viscous, fraction, scale, gain = (
-            float(x) for x in rng.uniform([0.1, 0.5, 1.0, 0.0, 0.6, 0.7], [3, 4, 12, 1, 1.8, 1.3])
+        mass, coulomb, viscous, fraction, scale, gain, mismatch = (
+            float(x)
+            for x in rng.uniform([0.1, 0.5, 1.0, 0.0, 0.6, 0.7, 0.5], [3, 4, 12, 1, 1.8, 1.3, 2])
         )
         payload = None if i % 3 == 0 else Payload(mass_kg=mass, t_s=0.6)
         friction = Friction(coulomb_nm=coulomb, viscous_nm_s=viscous, feedforward_fraction=fraction)
@@ -54,6 +57,7 @@ def plants(base: Scenario, count: int, seed: int) -> list[Scenario]:
             "friction": friction,
             "payload": payload,
             "actuator_gain": gain,
+            "inertia_mismatch": mismatch,
             "control_delay_steps": 12 if i == 5 else i % 5,
         }
         out.append(base.model_copy(update=update))
@@ -83,7 +87,7 @@ def assert_sample_equals(batch: SimResult, i: int, alone: SimResult) -> None:
     assert batch.fail_time_s[i] == alone.fail_time_s[0]
 
 
-@pytest.mark.parametrize(("name", "diverging"), [("pid", 3), ("dosmc", 14), ("ladrc", 0)])
+@pytest.mark.parametrize(("name", "diverging"), [("pid", 5), ("dosmc", 23), ("ladrc", 0)])
 def test_distinct_plants_in_one_call_equal_each_plant_alone(
     name: str, diverging: int, two_threads: None
 ) -> None:

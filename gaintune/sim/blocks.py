@@ -64,6 +64,7 @@ class SampleInputs:
     own (`sim.control_stage.SAMPLE_ROWS`): a sample's own plant's and start's. Each field
     is the `PlantInputs` field of the same name, per sample."""
 
+    inertia0_kgm2: np.ndarray  # (J, B) the controllers' nominal D, mismatch applied
     ff_coulomb_nm: np.ndarray  # (J, B) the controllers' friction feedforward
     ff_viscous_nm_s: np.ndarray  # (J, B)
     actuator_gain: np.ndarray  # (J, B) scale on the delivered torque

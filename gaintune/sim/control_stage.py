@@ -42,22 +42,25 @@ from gaintune.sim.parallel import over_chunks
 # states, the nominal model torque C0 q' + G0, the plant's gravity torque, the command,
 # the command reaching the actuator, the control step at which the run failed or -1, the
 # angle of the encoder behind a backlash), each lane's own inputs (`SAMPLE_ROWS`: the
-# controllers' friction feedforward, the actuator's gain error, the command delay in
-# control periods, the angle, velocity and command the run starts with; a sample's own
-# plant and start, set before the run by `sim.blocks.prepare_run`), then the delay ring
+# controllers' nominal inertia and friction feedforward, the actuator's gain error, the
+# command delay in control periods, the angle, velocity and command the run starts with;
+# a sample's own plant and start, set before the run by `sim.blocks.prepare_run`), then
+# the delay ring
 # (the longest delay + 1 rows: the commands not yet applied), then the figures of every
 # hold (5 rows each, `sim.metrics.close_hold`).
 LANE = Layout(
     "plant lanes",
     [
         *("q", "v", "y", "x1", "x2", "tau_model", "gravity", "tau", "applied", "fail", "play"),
-        *("ff_coulomb", "ff_viscous", "gain", "delay", "start_q", "start_v", "start_command"),
+        *("inertia0", "ff_coulomb", "ff_viscous", "gain", "delay"),
+        *("start_q", "start_v", "start_command"),
     ],
     start=ACCUMULATORS.end,
 )
 # each lane's own inputs: their rows in `LANE`, and the `sim.blocks.SampleInputs` field
 # of each
 SAMPLE_ROWS = {
+    "inertia0": "inertia0_kgm2",  # D0, the controllers' nominal inertia, mismatch applied
     "ff_coulomb": "ff_coulomb_nm",
     "ff_viscous": "ff_viscous_nm_s",
     "gain": "actuator_gain",
@@ -107,13 +110,12 @@ class Signals(NamedTuple):
 
 
 class Drives(NamedTuple):
-    """Per moving joint (J): what the controllers know of its inertia, its command limit
-    and its encoder. Each field is the `PlantInputs` field of the same name
-    (`sim.blocks.drives_of`); what may differ between the samples of a run (friction
+    """Per moving joint (J): its command limit and its encoder. Each field is the
+    `PlantInputs` field of the same name (`sim.blocks.drives_of`); what may differ
+    between the samples of a run (the controllers' nominal inertia and friction
     feedforward, actuator gain, delay, the start) is in each lane's rows of the work
     block (`SAMPLE_ROWS`)."""
 
-    inertia0_kgm2: np.ndarray  # nominal D, mismatch applied
     tau_max_nm: np.ndarray
     encoder_step_rad: np.ndarray  # rad per count; 0: exact
     backlash_rad: np.ndarray  # the gap between the joint and its encoder; 0: none
@@ -190,7 +192,7 @@ def _start_chunk(
     states are the mode's physics' own (the joint kernel sets each lane's)."""
     encoder, noise_q, noise_v = drives.encoder_step_rad[j], signals.noise_q, signals.noise_v
     r, rd, rdd = signals.r[j, 0], signals.rd[j, 0], signals.rdd[j, 0]
-    inertia0, tau_max = drives.inertia0_kgm2[j], drives.tau_max_nm[j]
+    tau_max = drives.tau_max_nm[j]
     for b in range(LANES):
         q0, v0 = work[c, L.start_q + b], work[c, L.start_v + b]
         y0 = compiled_measured_position(q0, noise_q[j, 0], encoder)
@@ -204,7 +206,7 @@ def _start_chunk(
             # no model torque: a controller that needs C0 q' + G0 to start running has
             # no `warm`
             ff_coulomb, ff_viscous = work[c, L.ff_coulomb + b], work[c, L.ff_viscous + b]
-            nominal = Nominal(inertia0, 0.0, ff_coulomb, ff_viscous, tau_max)
+            nominal = Nominal(work[c, L.inertia0 + b], 0.0, ff_coulomb, ff_viscous, tau_max)
             sensed = Sensed(y0, v0 + noise_v[j, 0], r, rd, rdd)
             warm(params, state, buffer, c, b, sensed, nominal, command)
             for slot in range(rows.depth):
@@ -222,7 +224,6 @@ class StepScalars(NamedTuple):
     rd: float
     rdd: float
     noise_v: float
-    inertia0: float
     tau_max: float
     before: float  # the hold's level before its edge, and the edge's size
     span: float
@@ -246,7 +247,8 @@ def _control_lanes(
         sensed = Sensed(work[c, L.y + b], work[c, L.v + b] + u.noise_v, u.r, u.rd, u.rdd)
         model = work[c, L.tau_model + b]
         ff_coulomb, ff_viscous = work[c, L.ff_coulomb + b], work[c, L.ff_viscous + b]
-        nominal = Nominal(u.inertia0, model, ff_coulomb, ff_viscous, u.tau_max)
+        inertia0 = work[c, L.inertia0 + b]
+        nominal = Nominal(inertia0, model, ff_coulomb, ff_viscous, u.tau_max)
         tau = step(params, state, buffer, c, b, shared, shared_by_lanes, u.t, u.h, sensed, nominal)
         work[c, L.tau + b] = tau
         account_torque(work, c, b, u.k, tau, u.tau_max)
@@ -286,7 +288,6 @@ def _control_chunk(
         signals.rd[j, k],
         signals.rdd[j, k],
         signals.noise_v[j, k],
-        drives.inertia0_kgm2[j],
         drives.tau_max_nm[j],
         before,
         holds.after[j, hold] - before if hold >= 0 else 1.0,

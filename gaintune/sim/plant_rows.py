@@ -6,8 +6,9 @@ kernel: each lane reads its plant's row (`sim.kernel.PLANT_LANES`, and its drive
 start in the work block, `sim.control_stage.SAMPLE_ROWS`). The fields that may differ
 are `PLANT_FIELDS`: the plant's inertia error (`inertia_scale`, on D_jj of eq. (1)), its
 friction of eq. (27) with the controllers' feedforward of it, the payload's mass and
-frame (d2), the actuator's gain error, the command delay, and the state the run starts
-in (for a log of a running robot, whose start is fitted with the plant). Everything
+frame (d2), the actuator's gain error, the command delay, the state the run starts
+in (for a log of a running robot, whose start is fitted with the plant), and how wrong
+the controllers' nominal inertia is (`inertia_mismatch`, the model mismatch). Everything
 else (the reference, the noise, the disturbance d1, the actuator's dynamics of eq.
 (26), the controllers' model, the time grid) is the run's, and the payload, where a
 plant has one, is picked up at the same instant by all.
@@ -36,6 +37,7 @@ PLANT_FIELDS = (
     "actuator_gain",
     "control_delay_steps",
     "initial_state",
+    "inertia_mismatch",  # what the controllers' model gets wrong: their D0 = D_jj / it
 )
 
 
@@ -48,6 +50,7 @@ class PlantRows:
     gravity_nm: np.ndarray  # (P, 2, table) G_j before, after the payload
     coulomb_nm: np.ndarray  # (P,) eq. (27)
     viscous_nm_s: np.ndarray  # (P,)
+    inertia0_kgm2: np.ndarray  # (P,) the controllers' nominal D, mismatch applied
     ff_coulomb_nm: np.ndarray  # (P,) the controllers' friction feedforward
     ff_viscous_nm_s: np.ndarray  # (P,)
     actuator_gain: np.ndarray  # (P,) scale on the torque the actuator delivers
@@ -80,6 +83,7 @@ def rows_of(plant: JointPlant) -> PlantRows:
         gravity_nm=plant.gravity_nm[None, :, :],
         coulomb_nm=inputs.coulomb_nm[:1],
         viscous_nm_s=inputs.viscous_nm_s[:1],
+        inertia0_kgm2=inputs.inertia0_kgm2[:1],
         ff_coulomb_nm=inputs.ff_coulomb_nm[:1],
         ff_viscous_nm_s=inputs.ff_viscous_nm_s[:1],
         actuator_gain=np.array([inputs.actuator_gain]),
@@ -133,6 +137,12 @@ def plant_rows(scenarios: Sequence[Scenario]) -> PlantRows:
         gravity_nm=np.array([body.gravity_nm for body in bodies]),
         coulomb_nm=friction[:, 0],
         viscous_nm_s=friction[:, 1],
+        inertia0_kgm2=np.array(
+            [
+                body.nominal.inertia_kgm2 / sc.inertia_mismatch
+                for body, sc in zip(bodies, scenarios, strict=True)
+            ]
+        ),
         ff_coulomb_nm=fraction * friction[:, 0],
         ff_viscous_nm_s=fraction * friction[:, 1],
         actuator_gain=np.array([sc.actuator_gain for sc in scenarios]),

@@ -15,13 +15,13 @@ worked and that one. Every point is one batched simulation over all the gain set
 about (`tuner.probe`, which the tuning constraints use too); the margin searches take
 one gain set. A margin at the end of its grid is reported as reaching it (`at_limit`).
 
-Where the field is the plant's (the delay, the actuator's gain error, the payload:
-`sim.plant_rows`), the whole grid is one simulation, each point a sample on its own
-plant, and the walk reads where the first point fails; the bisection runs a point at a
-time. A sample's results are those of its own run to the bit, so the margins are the
-sequential walk's, from one kernel call where the walk made one a point (a chunk of 16
-lanes costs what one sample does). The grid's every point is simulated, as the job's
-budget bounds it (`tuner.budget`).
+Where the field is the plant's (the delay, the actuator's gain error, the controllers'
+inertia mismatch, the payload: `sim.plant_rows`), the whole grid is one simulation,
+each point a sample on its own plant, and the walk reads where the first point fails;
+the bisection runs a point at a time. A sample's results are those of its own run to
+the bit, so the margins are the sequential walk's, from one kernel call where the walk
+made one a point (a chunk of 16 lanes costs what one sample does). The grid's every
+point is simulated, as the job's budget bounds it (`tuner.budget`).
 """
 
 from __future__ import annotations
@@ -184,7 +184,7 @@ class ScenarioRobustness:
 
 # the perturbations of a plant field (`sim.plant_rows.PLANT_FIELDS`): their points run
 # side by side in one simulation, each sample its own plant
-PLANT_PERTURBATIONS = ("delay", "actuator_gain", "payload")
+PLANT_PERTURBATIONS = ("delay", "actuator_gain", "inertia_mismatch", "payload")
 
 
 def shortfalls(probe: Probe, key: str, scenarios: Sequence[Scenario]) -> np.ndarray:
