@@ -1,12 +1,16 @@
 """Identification: the plant parameters under which the simulated closed loop replays a
 robot's log.
 
-The log's reference drives the same kernels a tuning job runs (`sim.simulate`), with
-the controller and gains that ran on the robot, and the simulated angle is compared with
-the recorded one: an output-error fit (Ljung, "System Identification", ch. 7). The
+The log's reference drives the same kernels a tuning job runs (`sim.simulate_plants`),
+with the controller and gains that ran on the robot, and the simulated angle is compared
+with the recorded one: an output-error fit (Ljung, "System Identification", ch. 7). The
 continuous parameters live in a unit box (log-scaled where they are scales), fitted by
 `scipy.optimize.least_squares` from several seeded starts, or by CMA-ES (`cmaes`) where
 the cost is not smooth; the whole-step delay is enumerated, each delay fitted in turn.
+Every start's and delay's search runs side by side (`ident.side_by_side`): the
+candidates they ask for at one time (a residual, a Jacobian's perturbed points, a
+generation) are one batched simulation, each sample on its own plant, and each search
+follows the path it follows alone.
 
 The fit sees the log's first three quarters; the last quarter is held out, and the
 fitted plant is accepted by the checks of `ident.gate`: its R^2 (of the tracking error
