@@ -148,5 +148,6 @@ def test_scenarios_that_differ_beyond_their_plants_are_refused() -> None:
     )
     with pytest.raises(InputError, match="payload.t_s"):
         simulate_plants([early, late], "pid")
-    with pytest.raises(InputError, match="plant: a scenario index"):
-        simulate_plants([BASE], "pid", plant=[0, 1])
+    for wrong in ([0, 1], [], [[0]]):
+        with pytest.raises(InputError, match="plant: a scenario index"):
+            simulate_plants([BASE], "pid", plant=wrong)

@@ -244,7 +244,12 @@ def simulate_plants(
     for sc in scenarios:
         check_initial_state(sc, spec)
     of_sample = np.arange(len(scenarios)) if plant is None else np.asarray(plant, dtype=np.int64)
-    if of_sample.ndim != 1 or of_sample.min() < 0 or of_sample.max() >= len(scenarios):
+    if (
+        of_sample.ndim != 1
+        or not of_sample.size
+        or of_sample.min() < 0
+        or of_sample.max() >= len(scenarios)
+    ):
         raise InputError(f"plant: a scenario index in 0..{len(scenarios) - 1} per sample")
     matrix = spec.gain_matrix(gains)
     if matrix.shape[0] == 1:
