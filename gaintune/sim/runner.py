@@ -238,19 +238,10 @@ def simulate_plants(
         (2,)
     """
     spec = get_controller(controller) if isinstance(controller, str) else controller
-    first = scenarios[0] if scenarios else None
-    if first is None or first.mode != "joint":
-        raise InputError("plants: one scenario or more, in mode: joint")
+    of_sample = _plant_of_sample(scenarios, plant)
+    first = scenarios[0]
     for sc in scenarios:
         check_initial_state(sc, spec)
-    of_sample = np.arange(len(scenarios)) if plant is None else np.asarray(plant, dtype=np.int64)
-    if (
-        of_sample.ndim != 1
-        or not of_sample.size
-        or of_sample.min() < 0
-        or of_sample.max() >= len(scenarios)
-    ):
-        raise InputError(f"plant: a scenario index in 0..{len(scenarios) - 1} per sample")
     matrix = spec.gain_matrix(gains)
     if matrix.shape[0] == 1:
         matrix = np.repeat(matrix, of_sample.size, axis=0)
@@ -262,6 +253,20 @@ def simulate_plants(
     rows = plant_rows(scenarios)
     joint, run = run_joint(spec, matrix, shared, recorded, plants=(rows, of_sample))
     return finish(first, spec, matrix, inputs=joint.inputs, run=run, weights=weights, asked=asked)
+
+
+def _plant_of_sample(
+    scenarios: Sequence[Scenario], plant: Sequence[int] | np.ndarray | None
+) -> np.ndarray:
+    """(B,) each sample's scenario; InputError unless there are joint-mode scenarios and
+    every sample names one."""
+    if not scenarios or scenarios[0].mode != "joint":
+        raise InputError("plants: one scenario or more, in mode: joint")
+    of_sample = np.arange(len(scenarios)) if plant is None else np.asarray(plant, dtype=np.int64)
+    named = of_sample.ndim == 1 and of_sample.size > 0
+    if not named or of_sample.min() < 0 or of_sample.max() >= len(scenarios):
+        raise InputError(f"plant: a scenario index in 0..{len(scenarios) - 1} per sample")
+    return of_sample
 
 
 def follows_trajectory(scenario: Scenario) -> bool:
