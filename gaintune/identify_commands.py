@@ -166,9 +166,9 @@ def identify(
     With --arm LOG --robot URDF: the whole arm at once from a torque log of every joint
     (base inertial parameters and each joint's friction, docs: identification); --out
     names a folder for the calibrated URDF and the fit's report."""
-    from gaintune.ident.fit import METHODS
     from gaintune.ident.initial_state import STARTS
     from gaintune.ident.log import read_log
+    from gaintune.ident.searches import METHODS
     from gaintune.sim.robot import joint_name
     from gaintune.sim.scenario import load_scenario
 

@@ -199,7 +199,7 @@ def tune(
 
 def arm_caption(scenarios: Any) -> str | None:
     """What an arm-mode scenario's row holds: J over its moving joints, the other
-    figures those of its `joint` (`sim.runner.finish`)."""
+    figures those of its `joint` (`sim.result.finish`)."""
     arm = [f"{sc.name}: {sc.joint}" for sc in scenarios if sc.mode == "arm"]
     if not arm:
         return None

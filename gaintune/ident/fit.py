@@ -25,14 +25,12 @@ assumes a white one, is too narrow.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import partial
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from gaintune.ident.gate import (
     VALIDATION_FRACTION,
@@ -52,6 +50,14 @@ from gaintune.ident.initial_state import (
 )
 from gaintune.ident.log import RobotLog
 from gaintune.ident.parameters import Parameter, parameters
+from gaintune.ident.searches import (
+    Candidate,
+    Differenced,
+    Method,
+    Search,
+    cmaes_from,
+    least_squares_from,
+)
 from gaintune.ident.side_by_side import Ask, side_by_side
 from gaintune.ident.uncertainty import Z95, hac_covariance
 from gaintune.sim.calibration import Calibration, FittedValue
@@ -59,13 +65,6 @@ from gaintune.sim.controllers import get_controller
 from gaintune.sim.robot import home_angle
 from gaintune.sim.runner import check_initial_state, simulate_plants
 from gaintune.sim.scenario import Friction, Scenario, TableReference
-
-Method = Literal["least_squares", "cmaes"]
-METHODS: tuple[Method, ...] = ("least_squares", "cmaes")  # `identify --method`
-# the finite-difference step, absolute in each parameter's unit box (at the top of the
-# box it steps down): scipy's `diff_step` is relative to the value, and vanishes at 0,
-# where a friction or a payload starts, leaving its Jacobian column zero
-UNIT_STEP = 1e-4
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -78,9 +77,6 @@ class FitResult:
     log: RobotLog
     evaluations: int
     assessment: Assessment  # the acceptance gate's figures and checks (`ident.gate`)
-
-
-Candidate = tuple[np.ndarray, int | None]  # a point of the unit box and a delay (None: the base's)
 
 
 class Replay:
@@ -147,83 +143,6 @@ class Replay:
         ]
 
 
-class _Differenced:
-    """The residual of candidates in the unit box and its forward-difference Jacobian,
-    the residual at the last point kept for the Jacobian that least squares asks next.
-    `ask` evaluates candidates (`ident.side_by_side`): a Jacobian's perturbed points are
-    one request, simulated side by side."""
-
-    def __init__(self, ask: Ask[Candidate, np.ndarray], delay: int | None):
-        self.ask, self.delay = ask, delay
-        self.last: tuple[np.ndarray, np.ndarray] | None = None
-
-    def _known(self, u: np.ndarray) -> bool:
-        return self.last is not None and np.array_equal(self.last[0], u)
-
-    def residual(self, u: np.ndarray) -> np.ndarray:
-        if not self._known(u):
-            self.last = (u.copy(), self.ask([(u, self.delay)])[0])
-        assert self.last is not None
-        return self.last[1]
-
-    def jacobian(self, u: np.ndarray) -> np.ndarray:
-        steps, moved = [], []
-        for j in range(u.size):
-            step = UNIT_STEP if u[j] + UNIT_STEP <= 1.0 else -UNIT_STEP
-            point = u.copy()
-            point[j] += step
-            steps.append(step)
-            moved.append((point, self.delay))
-        known = self._known(u)
-        results = self.ask(moved if known else [(u, self.delay), *moved])
-        if not known:
-            self.last, results = (u.copy(), results[0]), results[1:]
-        assert self.last is not None
-        at = self.last[1]
-        return np.column_stack([(r - at) / step for r, step in zip(results, steps, strict=True)])
-
-
-def _fit_from(
-    ask: Ask[Candidate, np.ndarray], delay: int | None, u0: np.ndarray
-) -> tuple[np.ndarray, float]:
-    """(u, cost) of least squares from `u0`."""
-    differenced = _Differenced(ask, delay)
-    fit = least_squares(
-        differenced.residual,
-        u0,
-        jac=differenced.jacobian,
-        bounds=(0.0, 1.0),
-        x_scale="jac",
-        xtol=1e-10,
-        ftol=1e-12,
-        max_nfev=200,
-    )
-    return fit.x, float(fit.cost)
-
-
-def _cmaes(
-    ask: Ask[Candidate, np.ndarray], dims: int, delay: int | None, seed: int, generations: int
-) -> tuple[np.ndarray, float]:
-    """(u, cost) of CMA-ES, each generation one request, polished by least squares."""
-    from cmaes import CMA
-
-    optimizer = CMA(
-        mean=np.full(dims, 0.5), sigma=0.3, bounds=np.tile([0.0, 1.0], (dims, 1)), seed=seed
-    )
-    best_u, best_cost = np.full(dims, 0.5), math.inf
-    for _ in range(generations):
-        population = [optimizer.ask() for _ in range(optimizer.population_size)]
-        told = []
-        for u, r in zip(population, ask([(u, delay) for u in population]), strict=True):
-            cost = 0.5 * float(np.sum(r**2))
-            told.append((u, cost))
-            if cost < best_cost:
-                best_u, best_cost = u, cost
-        optimizer.tell(told)
-    # polish where CMA-ES stopped
-    return _fit_from(ask, delay, best_u)
-
-
 def _starts(params: list[Parameter], scenario: Scenario, starts: int, seed: int) -> np.ndarray:
     """The base scenario's values first (the model before calibration), then random ones."""
     rng = np.random.default_rng(seed)
@@ -234,17 +153,6 @@ def _starts(params: list[Parameter], scenario: Scenario, starts: int, seed: int)
     return np.vstack([first, drawn])
 
 
-@dataclass(frozen=True)
-class Search:
-    """How `identify` searches: least squares from `starts` starts, or CMA-ES."""
-
-    method: Method = "least_squares"
-    starts: int = 3
-    seed: int = 0
-    cmaes_generations: int = 30
-    progress: Callable[[str], None] | None = None
-
-
 def _searches(
     replay: Replay, params: list[Parameter], delays: list[int | None], search: Search
 ) -> list[tuple[int | None, Callable[[Ask[Candidate, np.ndarray]], tuple[np.ndarray, float]]]]:
@@ -253,11 +161,11 @@ def _searches(
     if search.method == "cmaes":
         dims, seed, generations = len(params), search.seed, search.cmaes_generations
         return [
-            (delay, partial(_cmaes, dims=dims, delay=delay, seed=seed, generations=generations))
+            (delay, partial(cmaes_from, dims=dims, delay=delay, seed=seed, generations=generations))
             for delay in delays
         ]
     unit_starts = _starts(params, replay.scenario, search.starts, search.seed)
-    return [(d, partial(_fit_from, delay=d, u0=u0)) for d in delays for u0 in unit_starts]
+    return [(d, partial(least_squares_from, delay=d, u0=u0)) for d in delays for u0 in unit_starts]
 
 
 def _search(
@@ -293,7 +201,7 @@ def _search(
     u, delay = fits[best][0], order[best]
     if not params:
         return u, np.zeros((replay.log.samples, 0)), delay
-    return u, _Differenced(evaluate, delay).jacobian(u), delay
+    return u, Differenced(evaluate, delay).jacobian(u), delay
 
 
 def identify(
