@@ -23,7 +23,7 @@ DECLARED = {
     "tuner/optimizers",  # the optimiser registry and its engines
     "tuner/best_gains.py",  # EXPORT_FORMATS
     "ident/__init__.py",  # ROBOT_CONTROLLER: what a robot's log ran under by default
-    "ident/fit.py",  # METHODS: the fit's own least_squares and cmaes (not the optimiser)
+    "ident/searches.py",  # METHODS: the fit's own least_squares and cmaes (not the optimiser)
 }
 # data keyed by name, not code: the paper's published figures per controller, and the
 # request body the OpenAPI page shows as its example

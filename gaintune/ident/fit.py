@@ -51,6 +51,7 @@ from gaintune.ident.initial_state import (
 from gaintune.ident.log import RobotLog
 from gaintune.ident.parameters import Parameter, parameters
 from gaintune.ident.searches import (
+    CMAES,
     Candidate,
     Differenced,
     Method,
@@ -158,7 +159,7 @@ def _searches(
 ) -> list[tuple[int | None, Callable[[Ask[Candidate, np.ndarray]], tuple[np.ndarray, float]]]]:
     """(delay, search) of every search, in the order they once ran one after the other:
     by delay, then by start."""
-    if search.method == "cmaes":
+    if search.method == CMAES:
         dims, seed, generations = len(params), search.seed, search.cmaes_generations
         return [
             (delay, partial(cmaes_from, dims=dims, delay=delay, seed=seed, generations=generations))

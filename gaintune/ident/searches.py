@@ -17,7 +17,8 @@ from scipy.optimize import least_squares
 from gaintune.ident.side_by_side import Ask
 
 Method = Literal["least_squares", "cmaes"]
-METHODS: tuple[Method, ...] = ("least_squares", "cmaes")  # `identify --method`
+CMAES: Method = "cmaes"  # the fit's own CMA-ES (`cmaes_from`), not the optimiser of that name
+METHODS: tuple[Method, ...] = ("least_squares", CMAES)  # `identify --method`
 # the finite-difference step, absolute in each parameter's unit box (at the top of the
 # box it steps down): scipy's `diff_step` is relative to the value, and vanishes at 0,
 # where a friction or a payload starts, leaving its Jacobian column zero
