@@ -9,6 +9,7 @@ from pydantic import BaseModel, ConfigDict, Field, create_model, field_validator
 
 from gaintune.api.models import Job, JobState, Robot
 from gaintune.sim.controllers import CONTROLLERS, Gain
+from gaintune.sim.errors import not_registered
 from gaintune.tuner.optimizers import OPTIMIZERS
 from gaintune.tuner.results import IterationRecord
 from gaintune.tuner.space import GainOverride
@@ -108,14 +109,14 @@ class JobCreate(BaseModel):
     @classmethod
     def _known_controller(cls, name: str) -> str:
         if name not in CONTROLLERS:
-            raise ValueError(f"{name!r} is not registered; controllers: {', '.join(CONTROLLERS)}")
+            raise ValueError(not_registered(name, CONTROLLERS, kind="controllers"))
         return name
 
     @field_validator("optimizer")
     @classmethod
     def _known_optimizer(cls, name: str | None) -> str | None:
         if name is not None and name not in OPTIMIZERS:
-            raise ValueError(f"{name!r} is not registered; optimizers: {', '.join(OPTIMIZERS)}")
+            raise ValueError(not_registered(name, OPTIMIZERS, kind="optimizers"))
         return name
 
     @model_validator(mode="after")

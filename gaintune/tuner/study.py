@@ -36,7 +36,7 @@ from typing import Any
 from pydantic import ValidationError
 
 from gaintune.sim.controllers import CONTROLLERS
-from gaintune.sim.errors import InputError
+from gaintune.sim.errors import InputError, not_registered
 from gaintune.sim.objective import ObjectiveWeights
 from gaintune.sim.scenario import (
     Scenario,
@@ -92,16 +92,12 @@ class Study:
     ) -> TuneSpec:
         """The run of one controller, with command-line overrides of the budget."""
         if controller not in CONTROLLERS:
-            raise StudyError(
-                f"controller: {controller!r} is not registered; controllers: "
-                f"{', '.join(CONTROLLERS)}"
-            )
+            message = not_registered(controller, CONTROLLERS, kind="controllers")
+            raise StudyError(f"controller: {message}")
         o = self.spec.optimizer
         name = optimizer or o.name
         if name not in OPTIMIZERS:
-            raise StudyError(
-                f"optimizer: {name!r} is not registered; optimizers: {', '.join(OPTIMIZERS)}"
-            )
+            raise StudyError(f"optimizer: {not_registered(name, OPTIMIZERS, kind='optimizers')}")
         options = o.options if name == o.name else {}
         if iterations is not None and iterations < 1:
             raise StudyError("iterations: must be at least 1")

@@ -14,6 +14,7 @@ from pydantic import (
 )
 
 from gaintune.sim.controllers import CONTROLLERS, PAPER_CONTROLLERS
+from gaintune.sim.errors import not_registered
 from gaintune.tuner.constraints import Bound, constraint_list
 from gaintune.tuner.executor import DEFAULT_CHUNK_STEPS
 from gaintune.tuner.executor_config import SCHEDULER_ADDRESS, ExecutorConfig
@@ -62,7 +63,7 @@ class OptimizerSpec(_Strict):
     @classmethod
     def _registered(cls, name: str) -> str:
         if name not in OPTIMIZERS:
-            raise ValueError(f"{name!r} is not registered; optimizers: {', '.join(OPTIMIZERS)}")
+            raise ValueError(not_registered(name, OPTIMIZERS, kind="optimizers"))
         return name
 
 
@@ -157,7 +158,5 @@ class StudyFile(_Strict):
     def _known_controllers(cls, names: list[str]) -> list[str]:
         for name in names:
             if name not in CONTROLLERS:
-                raise ValueError(
-                    f"{name!r} is not registered; controllers: {', '.join(CONTROLLERS)}"
-                )
+                raise ValueError(not_registered(name, CONTROLLERS, kind="controllers"))
         return names

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from gaintune.sim.controllers import dosmc, ladrc, pid, ros2_pid, smc
 from gaintune.sim.controllers._base import ControllerSpec, Gain, GainError
-from gaintune.sim.errors import InputError
+from gaintune.sim.errors import InputError, not_registered
 
 CONTROLLERS: dict[str, ControllerSpec] = {
     spec.name: spec for spec in (pid.SPEC, smc.SPEC, ladrc.SPEC, dosmc.SPEC, ros2_pid.SPEC)
@@ -18,9 +18,8 @@ def get_controller(name: str) -> ControllerSpec:
     try:
         return CONTROLLERS[name]
     except KeyError:
-        raise InputError(
-            f"controller: {name!r} is not registered; controllers: {', '.join(CONTROLLERS)}"
-        ) from None
+        message = not_registered(name, CONTROLLERS, kind="controllers")
+        raise InputError(f"controller: {message}") from None
 
 
 def parse_assignments(assignments: list[str]) -> dict[str, float]:

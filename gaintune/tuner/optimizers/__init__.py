@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import importlib
 
+from gaintune.sim.errors import not_registered
 from gaintune.tuner.optimizers._base import Optimizer, OptimizerError, iteration_seed
 
 _REGISTRY: dict[str, tuple[str, str]] = {
@@ -21,9 +22,8 @@ DEFAULT_OPTIMIZER = "pso"
 def get_optimizer(name: str) -> type[Optimizer]:
     """The optimiser class registered under `name`."""
     if name not in _REGISTRY:
-        raise OptimizerError(
-            f"optimizer: {name!r} is not registered; optimizers: {', '.join(OPTIMIZERS)}"
-        )
+        message = not_registered(name, OPTIMIZERS, kind="optimizers")
+        raise OptimizerError(f"optimizer: {message}")
     module, attribute = _REGISTRY[name]
     engine: type[Optimizer] = getattr(importlib.import_module(module), attribute)
     return engine
