@@ -140,9 +140,11 @@ def shared_body(plant: JointPlant, sc: Scenario) -> SharedBody:
     )
 
 
-def distinct_gains(name: str, batch: int) -> np.ndarray:
+def distinct_gains(name: str, batch: int, *, seed: int = 0) -> np.ndarray:
+    """`batch` gain sets of a controller, each tuned gain its default scaled by a seeded
+    factor in [0.8, 1.25] (the reference loop's samples; tests/test_plant_lanes' too)."""
     spec = get_controller(name)
-    rng = np.random.default_rng(0)
+    rng = np.random.default_rng(seed)
     gains = np.tile([g.default for g in spec.gains], (batch, 1))
     tuned = [j for j, g in enumerate(spec.gains) if g.tune]
     gains[:, tuned] *= rng.uniform(0.8, 1.25, (batch, len(tuned)))

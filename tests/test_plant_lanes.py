@@ -11,7 +11,7 @@ from collections.abc import Iterator
 import numpy as np
 import pytest
 
-from gaintune.sim.controllers import get_controller
+from benchmarks.kernel_roofline import distinct_gains
 from gaintune.sim.errors import InputError
 from gaintune.sim.parallel import kernel_threads, set_kernel_threads
 from gaintune.sim.runner import SimResult, simulate, simulate_plants
@@ -64,15 +64,6 @@ def plants(base: Scenario, count: int, seed: int) -> list[Scenario]:
     return out
 
 
-def distinct_gains(name: str, batch: int) -> np.ndarray:
-    spec = get_controller(name)
-    rng = np.random.default_rng(1)
-    gains = np.tile([g.default for g in spec.gains], (batch, 1))
-    tuned = [j for j, g in enumerate(spec.gains) if g.tune]
-    gains[:, tuned] *= rng.uniform(0.8, 1.25, (batch, len(tuned)))
-    return gains
-
-
 def assert_sample_equals(batch: SimResult, i: int, alone: SimResult) -> None:
     """Sample i of `batch` is `alone`'s only sample, to the bit."""
     assert batch.error_rad is not None and alone.error_rad is not None
@@ -94,7 +85,7 @@ def test_distinct_plants_in_one_call_equal_each_plant_alone(
     """40 samples (three chunks over two threads), each its own gains and plant; some
     diverge (their lanes are parked at rest beside the others)."""
     scenarios = plants(BASE, 40, seed=7)
-    gains = distinct_gains(name, 40)
+    gains = distinct_gains(name, 40, seed=1)
     batch = simulate_plants(scenarios, name, gains, record=True)
     assert np.count_nonzero(~batch.success) == diverging
     for i, sc in enumerate(scenarios):
@@ -114,7 +105,7 @@ def test_distinct_starts_running_or_at_rest_in_one_call(name: str) -> None:
         )
         start = {"angle_rad": angle, "velocity_rad_s": velocity, "command_nm": command}
         scenarios.append(sc.replace(initial_state=None if i % 4 == 0 else start))
-    gains = distinct_gains(name, 24)
+    gains = distinct_gains(name, 24, seed=1)
     batch = simulate_plants(scenarios, name, gains, record=True)
     for i, sc in enumerate(scenarios):
         assert_sample_equals(batch, i, simulate(sc, name, gains[i : i + 1], record=True))
@@ -131,7 +122,7 @@ def test_samples_name_their_plants_and_share_one_gain_set() -> None:
 
 def test_one_plant_for_every_sample_is_the_scenario_s_own_run() -> None:
     sc = plants(BASE, 2, seed=5)[1]
-    gains = distinct_gains("ros2_pid", 5)
+    gains = distinct_gains("ros2_pid", 5, seed=1)
     alone = simulate(sc, "ros2_pid", gains, record=True)
     batch = simulate_plants([sc], "ros2_pid", gains, plant=[0] * 5, record=True)
     np.testing.assert_array_equal(batch.error_rad, alone.error_rad)
