@@ -187,7 +187,7 @@ class ScenarioRobustness:
 PLANT_PERTURBATIONS = ("delay", "actuator_gain", "inertia_mismatch", "payload")
 
 
-def shortfalls(probe: Probe, key: str, scenarios: Sequence[Scenario]) -> np.ndarray:
+def shortfalls(probe: Probe, scenarios: Sequence[Scenario]) -> np.ndarray:
     """(points, B): the shortfall of every gain set of the probe on each of the perturbed
     `scenarios` of a plant field, in one simulation (samples point-major; each point's
     figures are those of `probe.shortfall_at`, to the bit)."""
@@ -213,18 +213,17 @@ def survival_at_once(probe: Probe, key: str) -> Callable[[Sequence[float]], np.n
 
     def survive(points: Sequence[float]) -> np.ndarray:
         scenarios: list[Scenario] = []
+        refused: InputError | None = None
         for x in points:
             try:
                 scenarios.append(perturbation.apply(probe.scenario, x))
             except ScenarioError as e:
                 refused = InputError(f"{perturbation.name} = {x:g}: {e}")
                 break
-        else:
-            return shortfalls(probe, key, scenarios)[:, 0] == 0.0
-        works = np.zeros(len(points), dtype=bool)
+        works = np.zeros(len(points), dtype=bool)  # past a refused point: not reached
         if scenarios:
-            works[: len(scenarios)] = shortfalls(probe, key, scenarios)[:, 0] == 0.0
-        if works[: len(scenarios)].all():
+            works[: len(scenarios)] = shortfalls(probe, scenarios)[:, 0] == 0.0
+        if refused is not None and works[: len(scenarios)].all():
             raise refused from None
         return works
 
