@@ -15,8 +15,17 @@ $(VENV)/.stamp-run: pyproject.toml constraints.txt | $(BIN)/python
 	$(BIN)/pip install --quiet -c constraints.txt -e .
 	touch $@
 
+# the dev tools and the gp extra (PyTorch, for Optuna's GP engine). PyTorch alone took a
+# third of this install's time, and nothing else needs it or the packages only it needs:
+# a second pip puts them in beside the first (--no-deps: they are listed here, their
+# versions come from constraints.txt). Neither pip can judge the venv while the other
+# writes to it (--no-warn-conflicts); `pip check` checks the whole of it after both
+GP := torch filelock sympy mpmath networkx setuptools
 $(VENV)/.stamp-dev: pyproject.toml constraints.txt | $(BIN)/python
-	$(BIN)/pip install --quiet -c constraints.txt -e ".[dev]"
+	$(BIN)/pip install --quiet --no-warn-conflicts -c constraints.txt --no-deps $(GP) & gp=$$!; \
+	$(BIN)/pip install --quiet --no-warn-conflicts -c constraints.txt -e ".[dev]"; dev=$$?; \
+	wait $$gp && [ $$dev = 0 ]
+	$(BIN)/pip check
 	touch $@ $(VENV)/.stamp-run
 
 demo: $(VENV)/.stamp-run
@@ -35,16 +44,18 @@ lint: $(VENV)/.stamp-dev
 	$(BIN)/lint-imports --no-cache
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
 
-# the suite over two processes (pytest-xdist): most of its time is spent waiting on
-# servers, workers and subprocesses, and the 2-core CI machine was half idle
+# the suite over three processes (pytest-xdist) on the 2-core machine: much of a test's
+# time is spent waiting on servers, workers and subprocesses. Measured in one warm tree:
+# 454 s with two, 363 s with three, 414 s with four (more tests waiting on each other's
+# servers)
 # lint (one core, mostly mypy) and the warmup (a process per core) side by side: about
 # 50 s and 20 s from a fresh clone, 55 s together
 test: $(VENV)/.stamp-dev
 	$(MAKE) --no-print-directory -j2 lint warmup
-	$(BIN)/pytest -n 2 --durations=25
+	$(BIN)/pytest -n 3 --durations=25
 
 test-fast: $(VENV)/.stamp-dev
-	$(BIN)/pytest -n 2 -m "not slow"
+	$(BIN)/pytest -n 3 -m "not slow"
 
 # preview the manual at http://127.0.0.1:8000 while editing docs/
 docs: $(VENV)/.stamp-dev
