@@ -12,13 +12,15 @@ one is a linear system that `sim.actuators` discretises exactly.
 Fed the commands a closed-loop run recorded, it says where the continuous joint would
 have been at each control instant; the difference from the recorded angles is the
 discretisation's error alone (the controller sees no difference: the commands are the
-kernel's).
+kernel's). A `TorquePulse` adds an external torque that stops again (a knock, a push
+released), which eq. (28)'s d1, once on, never does.
 """
 
 from __future__ import annotations
 
 import itertools
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -133,15 +135,33 @@ def _period(
     return q, v
 
 
+@dataclass(frozen=True)
+class TorquePulse:
+    """An external torque (Nm) on the joint over the control periods that start in
+    [start_s, end_s): a knock, or a push released at end_s. Subtracted from the applied
+    torque as d1 is, and held over whole periods as the command is, so that no
+    integration crosses its edges."""
+
+    torque_nm: float
+    start_s: float
+    end_s: float
+
+    def at(self, t_s: float) -> float:
+        on = self.start_s - 1e-12 <= t_s < self.end_s - 1e-12
+        return self.torque_nm if on else 0.0
+
+
 class ContinuousPhysics:
     """A stand-in for `sim.arm.physics_step` that advances each sample's one moving joint
     by the continuous system over the step (the arm loop at one physics step per control
     period): run in arm mode, the closed loop is the project's controller around the
-    continuous joint. `stuck_periods` counts the periods that ended with a joint stuck."""
+    continuous joint, knocked by `pulse` if given. `stuck_periods` counts the periods that
+    ended with a joint stuck."""
 
-    def __init__(self, scenario: Scenario) -> None:
+    def __init__(self, scenario: Scenario, pulse: TorquePulse | None = None) -> None:
         assert scenario.actuator == "ideal" and scenario.physics_substeps == 1
         self.joint = ContinuousJoint(scenario)
+        self.pulse = pulse
         self.stuck_periods = 0
 
     def __call__(
@@ -157,6 +177,8 @@ class ContinuousPhysics:
         accel: Any,  # pinocchio's scratch, unused
     ) -> tuple[np.ndarray, np.ndarray]:
         torque = link_nm + plant.inputs.external_nm[:, i]  # the loop took d1 out: put it back
+        if self.pulse is not None:
+            torque = torque - self.pulse.at(i * h)
         q, v = q.copy(), v.copy()
         for b in range(q.shape[0]):
             start = (q[b, 0], v[b, 0])
