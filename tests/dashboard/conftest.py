@@ -39,7 +39,7 @@ def _browser_missing() -> str | None:
         return "browser tests skipped: playwright is not installed (pip install -e '.[dev]')"
     if chromium_path() is None:
         return (
-            "browser tests skipped: no Chromium (apt-get install chromium chromium-driver, "
+            "browser tests skipped: no Chromium (apt-get install chromium, "
             "or set GAINTUNE_CHROMIUM); .ci/run installs it"
         )
     return None
