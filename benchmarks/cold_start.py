@@ -8,13 +8,16 @@ Everything runs in subprocesses with a fresh, empty kernel cache folder
 - kernels: each kernel compiled alone from an empty cache (`sim.warmup.build`, one
   process per kernel): every controller's joint kernel and arm mode's two. The margins,
   robustness sweeps and identification run the joint kernels (nothing of their own).
-- commands, cold then warm: `make demo`'s work (`gaintune batch` on the quick study),
-  one single-controller `gaintune tune`, `gaintune identify` on the example log, and
-  one service job (`gaintune serve` with SQLite and one worker, `gaintune submit --wait`).
+- commands, cold then warm (warm: the fastest of WARM_RUNS runs but for the service
+  job's one, as this shared machine's speed drifts by 10-30 % within minutes):
+  `make demo`'s work (`gaintune batch` on the quick study), one single-controller
+  `gaintune tune`, `gaintune identify` on the example log, and one service job
+  (`gaintune serve` with SQLite and one worker, `gaintune submit --wait`).
   Each says which kernels it compiled (the "compiled the ... kernel in N s" lines every
   command prints on stderr): that count is the number of specialisations numba built.
 - the demo in a second checkout (a `git worktree` at another path) sharing the warm
-  cache folder, as a ratio to the warm demo: a content-keyed cache compiles nothing.
+  cache folder, as a ratio to the warm demo (both the fastest of WARM_RUNS): a
+  content-keyed cache compiles nothing.
 - `gaintune warmup` from an empty cache (parallel compilation), then the cold demo after
   it.
 """
@@ -38,29 +41,60 @@ GAINTUNE = str(Path(sys.executable).with_name("gaintune"))
 COMPILED = re.compile(r"compiled the (.+?) kernel in ([0-9.]+) s")
 QUICK = "studies/examples/quick.yaml"
 IDENTIFY = "studies/examples/identify"
+WARM_RUNS = 3
 
 
 def timed(
     command: list[str], cache: Path, cwd: Path = ROOT, env: dict[str, str] | None = None
 ) -> dict[str, Any]:
-    """Wall time of one command with the cache folder, and the kernels it compiled."""
+    """Wall time of one command with the cache folder, and the kernels it compiled.
+
+    `compile_seconds` adds up each kernel's own compile time, however many processes
+    built them side by side; `compile_wall_seconds` is how long the user waited on them:
+    from the command's first "compiling" line to its last "compiled" line on stderr.
+    """
     started = time.perf_counter()
-    out = subprocess.run(
+    process = subprocess.Popen(
         command,
         cwd=cwd,
         env={**os.environ, "GAINTUNE_CACHE_DIR": str(cache), **(env or {})},
-        capture_output=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
         text=True,
     )
+    assert process.stderr is not None
+    lines = [(time.perf_counter(), line) for line in process.stderr]
+    returncode = process.wait()
     seconds = time.perf_counter() - started
-    if out.returncode != 0:
-        raise SystemExit(f"{' '.join(command)} failed ({out.returncode}):\n{out.stderr[-2000:]}")
-    compiled = [(name, float(s)) for name, s in COMPILED.findall(out.stderr)]
+    stderr = "".join(line for _, line in lines)
+    if returncode != 0:
+        raise SystemExit(f"{' '.join(command)} failed ({returncode}):\n{stderr[-2000:]}")
+    compiled = [(name, float(s)) for name, s in COMPILED.findall(stderr)]
     return {
         "seconds": round(seconds, 2),
         "compiled": [name for name, _ in compiled],
         "compile_seconds": round(sum(s for _, s in compiled), 2),
+        "compile_wall_seconds": round(compile_wall(lines), 2),
     }
+
+
+def fastest(
+    runs: int, command: list[str], cache: Path, cwd: Path = ROOT, env: dict[str, str] | None = None
+) -> dict[str, Any]:
+    """The fastest of `runs` runs of one command, listing every run's time, and every
+    kernel any of them compiled (only the first could: the others find its entries)."""
+    rows = [timed(command, cache, cwd, env) for _ in range(runs)]
+    best = dict(min(rows, key=lambda row: row["seconds"]))
+    best["runs_seconds"] = [row["seconds"] for row in rows]
+    best["compiled"] = [name for row in rows for name in row["compiled"]]
+    return best
+
+
+def compile_wall(lines: list[tuple[float, str]]) -> float:
+    """Seconds from the first "compiling" line to the last "compiled" one (0 if none)."""
+    begun = [at for at, line in lines if line.startswith("compiling")]
+    ended = [at for at, line in lines if COMPILED.search(line)]
+    return max(ended) - min(begun) if begun and ended else 0.0
 
 
 def kernel_rows(scratch: Path) -> list[dict[str, Any]]:
@@ -151,6 +185,8 @@ def service_job(cache: Path, scratch: Path) -> dict[str, Any]:
     ]
     row["compiled"] = [name for name, _ in found]
     row["compile_seconds"] = round(sum(s for _, s in found), 2)
+    # the worker builds what its job needs in its own process, one kernel after another
+    row["compile_wall_seconds"] = row["compile_seconds"]
     return row
 
 
@@ -179,7 +215,7 @@ def second_checkout(cache: Path, scratch: Path) -> dict[str, Any]:
     try:
         env = {"PYTHONPATH": str(tree)}  # that checkout's code, not this one's
         command = [GAINTUNE, "batch", QUICK, "--out", str(scratch / "demo2")]
-        return timed(command, cache, cwd=tree, env=env)
+        return fastest(WARM_RUNS, command, cache, cwd=tree, env=env)
     finally:
         subprocess.run(
             ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)],
@@ -196,7 +232,10 @@ def measure(skip_kernels: bool, skip_service: bool) -> dict[str, Any]:
         rows: dict[str, Any] = {}
         for label, command in commands(scratch).items():
             cache = scratch / f"cache-{label}"
-            rows[label] = {"cold": timed(command, cache), "warm": timed(command, cache)}
+            rows[label] = {
+                "cold": timed(command, cache),
+                "warm": fastest(WARM_RUNS, command, cache),
+            }
         if not skip_service:
             cache = scratch / "cache-service"
             rows["service_job"] = {
@@ -227,13 +266,15 @@ def main() -> None:
     for row in result.get("kernels", []):
         print(f"kernel {row['kernel']:<22} {row['compile_seconds']:6.1f} s")
     print(
-        f"{'command':<14} {'cold (s)':>9} {'compiling':>10} {'warm (s)':>9}  kernels compiled cold"
+        f"{'command':<14} {'cold (s)':>9} {'compiling':>10} {'waited':>7} {'warm (s)':>9}"
+        "  kernels compiled cold"
     )
     for label, row in result["commands"].items():
         cold, warm = row["cold"], row["warm"]
+        kernels = f"{len(cold['compiled'])}: {', '.join(cold['compiled'])}"
         print(
             f"{label:<14} {cold['seconds']:>9.1f} {cold['compile_seconds']:>10.1f} "
-            f"{warm['seconds']:>9.1f}  {len(cold['compiled'])}: {', '.join(cold['compiled'])}"
+            f"{cold['compile_wall_seconds']:>7.1f} {warm['seconds']:>9.1f}  {kernels}"
             + (f" (warm compiled {len(warm['compiled'])})" if warm["compiled"] else "")
         )
     second = result["second_checkout_demo"]
