@@ -156,9 +156,11 @@ def plant_rows(scenarios: Sequence[Scenario]) -> PlantRows:
 
 
 def _check_shared(first: Scenario, scenarios: Sequence[Scenario]) -> None:
+    """InputError unless the scenarios differ only in their plants (and names: a matrix
+    names each of its scenarios, and a name is not physics)."""
     shared = shared_scenario(first)
     for i, sc in enumerate(scenarios[1:], start=1):
-        other = shared_scenario(sc)
+        other = shared_scenario(sc).model_copy(update={"name": first.name})
         if other != shared:
             fields = [k for k, v in shared.__dict__.items() if other.__dict__.get(k) != v]
             raise InputError(

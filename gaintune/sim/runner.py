@@ -169,8 +169,9 @@ def simulate_plants(
     """Run B closed loops in one call, each sample with its own gains and its own plant:
     sample i on the plant of `scenarios[plant[i]]` (default: B = len(scenarios), sample i
     on scenario i). The scenarios may differ only in their plants (`sim.plant_rows`: the
-    inertia scale, friction, payload, actuator gain and delay), and a sample's results
-    are those `simulate(scenarios[plant[i]], controller, its gains)` gives, to the bit.
+    inertia scale, friction, payload, actuator gain and delay) and names, and a sample's
+    results are those `simulate(scenarios[plant[i]], controller, its gains)` gives, to
+    the bit.
 
     `gains` as for `simulate` (joint mode): B gain sets, or one for every sample. The
     result's `scenario` is the first.

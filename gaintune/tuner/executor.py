@@ -35,10 +35,10 @@ from typing import Protocol
 import numpy as np
 
 from gaintune.sim.controllers import ControllerSpec
+from gaintune.sim.grouped import simulate_each
 from gaintune.sim.lanes import LANES  # a kernel chunk: candidate slices are multiples of it
 from gaintune.sim.objective import ObjectiveWeights
 from gaintune.sim.parallel import kernel_threads
-from gaintune.sim.runner import simulate
 from gaintune.sim.scenario import Scenario
 from gaintune.tuner.constraints import Constraint, check_constraints, margin_points
 from gaintune.tuner.survival import Survival
@@ -117,10 +117,11 @@ def score_chunk(
     constraints: Sequence[Constraint],
     survival: Survival,
 ) -> list[ScenarioScore]:
-    """Score candidates on scenarios: what a chunk runs, on a Dask worker or here."""
+    """Score candidates on scenarios: what a chunk runs, on a Dask worker or here. The
+    scenarios that differ only in their plants run in one kernel call (`simulate_each`)."""
     scores = []
-    for scenario in scenarios:
-        result = simulate(scenario, controller, gains, weights=weights)
+    results = simulate_each(scenarios, controller, gains, weights=weights)
+    for scenario, result in zip(scenarios, results, strict=True):
         report = check_constraints(constraints, [result], survival)
         scores.append(
             ScenarioScore(

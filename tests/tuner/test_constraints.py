@@ -119,8 +119,14 @@ def test_validation_scenarios_never_reach_the_optimiser(monkeypatch: pytest.Monk
         calls[scenario.name] += 1
         return real(scenario, *args, **kwargs)
 
+    real_each = gaintune.tuner.executor.simulate_each
+
+    def counting_each(scenarios: Any, *args: Any, **kwargs: Any) -> Any:
+        calls.update(scenario.name for scenario in scenarios)
+        return real_each(scenarios, *args, **kwargs)
+
     monkeypatch.setattr(gaintune.tuner.evaluate, "simulate", counting)  # the best gains, held out
-    monkeypatch.setattr(gaintune.tuner.executor, "simulate", counting)  # the iterations' chunks
+    monkeypatch.setattr(gaintune.tuner.executor, "simulate_each", counting_each)  # the chunks
     study = tiny(
         optimizer={"name": "pso", "particles": 4, "iterations": 3},
         validation=[{"name": "held-out", "duration_s": 1.0, "control_delay_steps": 1}],
