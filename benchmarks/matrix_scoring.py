@@ -8,6 +8,9 @@ drawn 64 times over inertia error, payload, Coulomb friction, actuator gain and 
 noise realisations: eight groups of plants), each of the study's controllers' default
 gains spread by +-20 % over N candidates. The two ways alternate in one process, warm, best of
 `--repeats`; `identical` says whether every objective and metric is the same to the bit.
+Then the same with the study's constraint, a delay margin of 2 periods (two more runs a
+scenario): a run per scenario and check point (a `Probe` per scenario, as before) against
+the tuner's chunk (`score_chunk`: every check point of every scenario grouped too).
 """
 
 from __future__ import annotations
@@ -63,6 +66,7 @@ def measure(controller: str, candidates: int, repeats: int) -> dict[str, Any]:
         per_scenario.append(seconds)
         seconds, grouped_out = timed(lambda: simulate_each(scenarios, spec, gains))
         grouped.append(seconds)
+    margins = with_margins(spec, scenarios, gains, repeats)
     return {
         "controller": controller,
         "scenarios": len(scenarios),
@@ -72,6 +76,55 @@ def measure(controller: str, candidates: int, repeats: int) -> dict[str, Any]:
         "grouped_seconds": round(min(grouped), 4),
         "speedup": round(min(per_scenario) / min(grouped), 2),
         "identical": identical(alone_out, grouped_out),
+        **margins,
+    }
+
+
+def with_margins(spec: Any, scenarios: Any, gains: np.ndarray, repeats: int) -> dict[str, Any]:
+    """An iteration's scores with the delay margin: scenario by scenario, a run per check
+    point, against `score_chunk`."""
+    from gaintune.sim.objective import ObjectiveWeights
+    from gaintune.sim.runner import simulate
+    from gaintune.tuner.constraints import Bound, constraint_list, margin_points
+    from gaintune.tuner.executor import score_chunk
+    from gaintune.tuner.probe import PERTURBATIONS, Probe
+    from gaintune.tuner.survival import Survival
+
+    (margin,) = constraint_list({"delay_margin_steps": Bound(min=2)})
+    weights, survival = ObjectiveWeights(), Survival()
+
+    def one_by_one() -> list[tuple[np.ndarray, np.ndarray]]:
+        out = []
+        for scenario in scenarios:
+            result = simulate(scenario, spec, gains, weights=weights)
+            probe, miss = Probe.of(result, survival), np.zeros(gains.shape[0])
+            for x in margin_points(margin, scenario):
+                miss = miss + probe.shortfall_at(PERTURBATIONS["delay"], x)
+            out.append((result.objective, miss))
+        return out
+
+    def chunk() -> list[tuple[np.ndarray, np.ndarray]]:
+        scores = score_chunk(
+            spec, scenarios, gains, weights=weights, constraints=(margin,), survival=survival
+        )
+        return [(s.objective, s.misses[margin.name]) for s in scores]
+
+    before: list[float] = []
+    after: list[float] = []
+    for _ in range(repeats):
+        seconds, old = timed(one_by_one)
+        before.append(seconds)
+        seconds, new = timed(chunk)
+        after.append(seconds)
+    same = all(
+        np.array_equal(a, c, equal_nan=True) and np.array_equal(b, d)
+        for (a, b), (c, d) in zip(old, new, strict=True)
+    )
+    return {
+        "margins_per_point_seconds": round(min(before), 4),
+        "margins_grouped_seconds": round(min(after), 4),
+        "margins_speedup": round(min(before) / min(after), 2),
+        "margins_identical": same,
     }
 
 
@@ -90,7 +143,10 @@ def main() -> None:
             f"{row['controller']:<9} {row['scenarios']} scenarios in {row['groups']} groups, "
             f"{row['candidates']} candidates: a call per scenario "
             f"{row['per_scenario_seconds']:.3f} s, per group {row['grouped_seconds']:.3f} s "
-            f"({row['speedup']:.2f}x), identical: {row['identical']}"
+            f"({row['speedup']:.2f}x), identical: {row['identical']}; with the delay margin "
+            f"{row['margins_per_point_seconds']:.3f} s against "
+            f"{row['margins_grouped_seconds']:.3f} s "
+            f"({row['margins_speedup']:.2f}x), identical: {row['margins_identical']}"
         )
 
 

@@ -1,7 +1,8 @@
 """A matrix of scenarios scored in a kernel call per group of plants (`sim.grouped`) gives
 each scenario exactly what `simulate` gives it alone: every field of every result, to the
-bit, for groups of plants, for scenarios that cannot share a call, and through the
-tuner's chunks (`score_chunk`)."""
+bit, for groups of plants, for scenarios that cannot share a call, through the tuner's
+chunks (`score_chunk`), and for the margin constraints' check points (against a `Probe`
+that runs them one by one)."""
 
 from __future__ import annotations
 
@@ -16,8 +17,15 @@ from gaintune.sim.objective import ObjectiveWeights
 from gaintune.sim.result import SimResult
 from gaintune.sim.runner import simulate
 from gaintune.sim.scenario import Scenario, load_scenario
-from gaintune.tuner.constraints import Bound, constraint_list
+from gaintune.tuner.constraints import (
+    MARGINS,
+    Bound,
+    constraint_list,
+    constraint_misses,
+    margin_points,
+)
 from gaintune.tuner.executor import score_chunk
+from gaintune.tuner.probe import PERTURBATIONS, Probe
 from gaintune.tuner.survival import Survival
 from tests.conftest import SCENARIOS
 
@@ -29,6 +37,7 @@ def disturbance(**changes: object) -> Scenario:
     its payload (at 0.6 s here) and meet d1 (from 0.3 s)."""
     base = load_scenario(SCENARIOS / "paper_disturbance_step.yaml")
     payload = {"mass_kg": 2.0, "t_s": 0.6, "frame": "tool0"}
+    assert base.external_disturbance is not None
     disturbance = {**base.external_disturbance.model_dump(), "t0_s": 0.3, "t1_s": 0.3}
     defaults = {"duration_s": 1.0, "payload": payload, "external_disturbance": disturbance}
     return base.replace(**{**defaults, **changes})
@@ -108,3 +117,34 @@ def test_a_chunk_of_a_matrix_scores_as_scenario_by_scenario() -> None:
         assert score.misses.keys() == alone.misses.keys()
         for name in alone.misses:
             assert same(score.misses[name], alone.misses[name]), name
+
+
+def test_the_margins_of_a_matrix_are_the_probes_point_by_point() -> None:
+    """Every margin check point of every scenario simulated together gives, per scenario,
+    the sum of a `Probe`'s shortfalls at its points (one run a point): delay, actuator
+    gain, inertia mismatch, payload and noise-floor margins."""
+    scenarios, _ = matrix()
+    spec = get_controller("dosmc")
+    gains = spec.gain_matrix(None) * np.linspace(0.5, 1.8, CANDIDATES)[:, None]
+    results = [simulate(sc, spec, gains) for sc in scenarios]
+    bounds = {
+        "delay_margin_steps": Bound(min=3),
+        "gain_margin_low": Bound(max=0.6),
+        "inertia_mismatch_high": Bound(min=1.8),
+        "payload_kg": Bound(min=1.0),
+        "noise_floor_snr_db": Bound(max=90.0),  # not a plant field: a run of its own
+    }
+    constraints = constraint_list(bounds)
+    survival = Survival()
+    together = constraint_misses(constraints, results, survival)
+    some_miss = False
+    for result, missed in zip(results, together, strict=True):
+        probe = Probe.of(result, survival)
+        for constraint in constraints:
+            perturbation = PERTURBATIONS[MARGINS[constraint.name][0]]
+            alone = np.zeros(CANDIDATES)
+            for x in margin_points(constraint, result.scenario):
+                alone = alone + probe.shortfall_at(perturbation, x)
+            assert same(missed[constraint.name], alone), (result.scenario.name, constraint.name)
+            some_miss |= bool((alone > 0).any())
+    assert some_miss  # the bounds are tight enough that some candidates fall short

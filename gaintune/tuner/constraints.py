@@ -32,7 +32,7 @@ from gaintune.sim.objective import FAILURE_PENALTY
 from gaintune.sim.runner import SimResult
 from gaintune.sim.scenario import Scenario
 from gaintune.sim.tracking import TRACKING_KEYS
-from gaintune.tuner.probe import PERTURBATIONS, Probe
+from gaintune.tuner.probe import PERTURBATIONS, shortfalls_at
 from gaintune.tuner.survival import Survival
 
 INFEASIBLE = 10.0 * FAILURE_PENALTY
@@ -129,19 +129,6 @@ def margin_points(constraint: Constraint, scenario: Scenario) -> list[float]:
     return [bound]
 
 
-def margin_miss(
-    constraint: Constraint,
-    scenario: Scenario,
-    probe: Probe,
-) -> np.ndarray:
-    key = MARGINS[constraint.name][0]
-    perturbation = PERTURBATIONS[key]
-    miss = np.zeros(probe.gains.shape[0])
-    for x in margin_points(constraint, scenario):
-        miss = miss + probe.shortfall_at(perturbation, x)
-    return miss
-
-
 @dataclass(frozen=True)
 class ConstraintReport:
     """Misses per candidate (n,), per constraint and training scenario."""
@@ -186,20 +173,46 @@ def check_constraints(
     results: Sequence[SimResult],
     survival: Survival,
 ) -> ConstraintReport:
-    """Every constraint on every scenario of `results` (one batched run per scenario,
-    plus one per margin check point)."""
+    """Every constraint on every scenario of `results`, keyed by the scenarios' names."""
     misses: dict[str, dict[str, np.ndarray]] = {c.name: {} for c in constraints}
+    per_result = constraint_misses(constraints, results, survival)
+    for result, missed in zip(results, per_result, strict=True):
+        for name, miss in missed.items():
+            misses[name][result.scenario.name] = miss
+    return ConstraintReport(misses)
+
+
+def constraint_misses(
+    constraints: Sequence[Constraint],
+    results: Sequence[SimResult],
+    survival: Survival,
+) -> list[dict[str, np.ndarray]]:
+    """Per result, each constraint's (B,) miss. A margin's is the sum over its check
+    points of `Probe.of(result, survival).shortfall_at(...)`, to the bit, but every
+    check point of every result is simulated together, a kernel call per group of plants
+    and gain sets (`tuner.probe.shortfalls_at`) rather than a run per scenario and point
+    (a delay margin of 2 periods on a matrix of 64 scenarios: 128 runs)."""
+    points = [
+        (result, PERTURBATIONS[MARGINS[constraint.name][0]], x)
+        for result in results
+        for constraint in constraints
+        if constraint.is_margin
+        for x in margin_points(constraint, result.scenario)
+    ]
+    shortfalls = iter(shortfalls_at(points, survival))
+    out = []
     for result in results:
-        sc = result.scenario
-        probe: Probe | None = None
+        missed = {}
         for constraint in constraints:
             if not constraint.is_margin:
-                misses[constraint.name][sc.name] = metric_miss(result, constraint)
+                missed[constraint.name] = metric_miss(result, constraint)
                 continue
-            if probe is None:
-                probe = Probe.of(result, survival)
-            misses[constraint.name][sc.name] = margin_miss(constraint, sc, probe)
-    return ConstraintReport(misses)
+            miss = np.zeros(result.gains.shape[0])  # summed point by point, in their order
+            for _ in margin_points(constraint, result.scenario):
+                miss = miss + next(shortfalls)
+            missed[constraint.name] = miss
+        out.append(missed)
+    return out
 
 
 def ranked(objective: np.ndarray, violation: np.ndarray) -> np.ndarray:

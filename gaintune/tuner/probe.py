@@ -4,13 +4,14 @@ copies of one scenario and holds them to their nominal run (`tuner.survival`).""
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from gaintune.sim.controllers import ControllerSpec, get_controller
 from gaintune.sim.errors import InputError
+from gaintune.sim.grouped import simulate_each
 from gaintune.sim.objective import ObjectiveWeights
 from gaintune.sim.runner import SimResult, simulate
 from gaintune.sim.scenario import Noise, Payload, Scenario, ScenarioError
@@ -100,8 +101,39 @@ class Probe:
 
     def shortfall_at(self, perturbation: Perturbation, x: float) -> np.ndarray:
         """(B,) shortfall of every gain set with the field at x (0: still works)."""
-        try:
-            perturbed = perturbation.apply(self.scenario, x)
-        except ScenarioError as e:
-            raise InputError(f"{perturbation.name} = {x:g}: {e}") from None
-        return shortfall(self.run(perturbed), self.nominal, self.survival)
+        run = self.run(perturbed(perturbation, self.scenario, x))
+        return shortfall(run, self.nominal, self.survival)
+
+
+def perturbed(perturbation: Perturbation, scenario: Scenario, x: float) -> Scenario:
+    """The scenario with the perturbation's field at x; InputError naming both if the
+    scenario refuses that value."""
+    try:
+        return perturbation.apply(scenario, x)
+    except ScenarioError as e:
+        raise InputError(f"{perturbation.name} = {x:g}: {e}") from None
+
+
+CheckPoint = tuple[SimResult, Perturbation, float]  # a run, a field, the value it checks
+
+
+def shortfalls_at(points: Sequence[CheckPoint], survival: Survival) -> list[np.ndarray]:
+    """Per point, what `Probe.of(run, survival).shortfall_at(perturbation, x)` gives, to
+    the bit; the points of runs of one controller and gain set simulated in one
+    `simulate_each`, whatever their scenarios."""
+    batches: dict[tuple[str, tuple[int, ...], bytes], list[int]] = {}
+    for i, (run, _, _) in enumerate(points):
+        key = (run.controller, run.gains.shape, run.gains.tobytes())
+        batches.setdefault(key, []).append(i)
+    out: dict[int, np.ndarray] = {}
+    nominals: dict[int, Nominal] = {}
+    for members in batches.values():
+        first = points[members[0]][0]
+        scenarios = [perturbed(points[i][1], points[i][0].scenario, points[i][2]) for i in members]
+        spec = get_controller(first.controller)
+        runs = simulate_each(scenarios, spec, first.gains, weights=DEFAULT_WEIGHTS)
+        for i, run in zip(members, runs, strict=True):
+            nominal_run = points[i][0]
+            nominal = nominals.setdefault(id(nominal_run), Nominal.of(nominal_run))
+            out[i] = shortfall(run, nominal, survival)
+    return [out[i] for i in range(len(points))]
