@@ -6,7 +6,8 @@
 The scenarios of `studies/examples/robust_matrix.yaml` (the paper's disturbance step
 drawn 64 times over inertia error, payload, Coulomb friction, actuator gain and eight
 noise realisations: eight groups of plants), each of the study's controllers' default
-gains spread by +-20 % over N candidates. The two ways alternate in one process, warm, best of
+gains spread by +-20 % over N candidates (the gains a study tunes by default; the others
+at their defaults, as in a tuning job). The two ways alternate in one process, warm, best of
 `--repeats`; `identical` says whether every objective and metric is the same to the bit.
 Then the same with the study's constraint, a delay margin of 2 periods (two more runs a
 scenario): a run per scenario and check point (a `Probe` per scenario, as before) against
@@ -55,7 +56,8 @@ def measure(controller: str, candidates: int, repeats: int) -> dict[str, Any]:
     spec = get_controller(controller)
     defaults = spec.gain_matrix(None)
     spread = np.random.default_rng(0).uniform(0.8, 1.2, size=(candidates, defaults.shape[1]))
-    gains = defaults * spread
+    tuned = np.array([gain.tune for gain in spec.gains])  # the others stay at their defaults
+    gains = defaults * np.where(tuned, spread, 1.0)
     simulate_each(scenarios[:2], spec, gains)  # load the kernel
     per_scenario: list[float] = []
     grouped: list[float] = []
