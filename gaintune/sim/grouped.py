@@ -26,24 +26,24 @@ from gaintune.sim.scenario import Scenario
 def plant_groups(scenarios: Sequence[Scenario]) -> list[list[int]]:
     """The scenarios' indices grouped by what `simulate_plants` needs its plants to share:
     joint mode, every field but the plant's and the name, and the step that takes up a
-    payload. Arm-mode scenarios stand alone; groups in order of their first scenario."""
-    groups: list[tuple[tuple[Scenario, int | None] | None, list[int]]] = []
+    payload. Arm-mode scenarios stand alone; groups in order of their first scenario.
+
+    Keyed by the shared fields' JSON, so that a matrix of many distinct scenarios groups
+    in linear time (comparing models pairwise took 357 ms for 256 of them); fields that
+    serialise alike are alike, and `simulate_plants` checks the models themselves."""
+    groups: dict[tuple[str, int | None] | int, list[int]] = {}
     for i, scenario in enumerate(scenarios):
-        key = _shared(scenario)
-        for shared, members in groups:
-            if key is not None and shared == key:
-                members.append(i)
-                break
-        else:
-            groups.append((key, [i]))
-    return [members for _, members in groups]
+        groups.setdefault(_shared(scenario, i), []).append(i)
+    return list(groups.values())
 
 
-def _shared(scenario: Scenario) -> tuple[Scenario, int | None] | None:
+def _shared(scenario: Scenario, index: int) -> tuple[str, int | None] | int:
+    """What a scenario's group shares, or its own index where it can share nothing."""
     if scenario.mode != "joint":
-        return None
+        return index
     payload_step = scenario.payload_physics_step if scenario.payload is not None else None
-    return shared_scenario(scenario).model_copy(update={"name": ""}), payload_step
+    shared = shared_scenario(scenario).model_copy(update={"name": ""})
+    return shared.model_dump_json(), payload_step
 
 
 def simulate_each(
