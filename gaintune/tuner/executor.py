@@ -40,7 +40,7 @@ from gaintune.sim.lanes import LANES  # a kernel chunk: candidate slices are mul
 from gaintune.sim.objective import ObjectiveWeights
 from gaintune.sim.parallel import kernel_threads
 from gaintune.sim.scenario import Scenario
-from gaintune.tuner.constraints import Constraint, check_constraints, margin_points
+from gaintune.tuner.constraints import Constraint, constraint_misses, margin_points
 from gaintune.tuner.survival import Survival
 
 log = logging.getLogger("gaintune.executor")
@@ -118,21 +118,20 @@ def score_chunk(
     survival: Survival,
 ) -> list[ScenarioScore]:
     """Score candidates on scenarios: what a chunk runs, on a Dask worker or here. The
-    scenarios that differ only in their plants run in one kernel call (`simulate_each`)."""
-    scores = []
+    scenarios that differ only in their plants run in one kernel call (`simulate_each`),
+    and so do the margins' check points of all of them (`constraint_misses`)."""
     results = simulate_each(scenarios, controller, gains, weights=weights)
-    for scenario, result in zip(scenarios, results, strict=True):
-        report = check_constraints(constraints, [result], survival)
-        scores.append(
-            ScenarioScore(
-                result.objective,
-                result.success,
-                {key: result.metrics[key] for key in SCORED_METRICS},
-                {name: per[scenario.name] for name, per in report.misses.items()},
-                result.has_steps,
-            )
+    misses = constraint_misses(constraints, results, survival)
+    return [
+        ScenarioScore(
+            result.objective,
+            result.success,
+            {key: result.metrics[key] for key in SCORED_METRICS},
+            missed,
+            result.has_steps,
         )
-    return scores
+        for result, missed in zip(results, misses, strict=True)
+    ]
 
 
 def control_steps(scenario: Scenario, constraints: Sequence[Constraint]) -> int:
