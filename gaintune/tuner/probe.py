@@ -126,14 +126,15 @@ def shortfalls_at(points: Sequence[CheckPoint], survival: Survival) -> list[np.n
         key = (run.controller, run.gains.shape, run.gains.tobytes())
         batches.setdefault(key, []).append(i)
     out: dict[int, np.ndarray] = {}
-    nominals: dict[int, Nominal] = {}
+    nominals: dict[int, Nominal] = {}  # a run's, once for all its points
+    for run, _, _ in points:
+        if id(run) not in nominals:
+            nominals[id(run)] = Nominal.of(run)
     for members in batches.values():
         first = points[members[0]][0]
         scenarios = [perturbed(points[i][1], points[i][0].scenario, points[i][2]) for i in members]
         spec = get_controller(first.controller)
         runs = simulate_each(scenarios, spec, first.gains, weights=DEFAULT_WEIGHTS)
         for i, run in zip(members, runs, strict=True):
-            nominal_run = points[i][0]
-            nominal = nominals.setdefault(id(nominal_run), Nominal.of(nominal_run))
-            out[i] = shortfall(run, nominal, survival)
+            out[i] = shortfall(run, nominals[id(points[i][0])], survival)
     return [out[i] for i in range(len(points))]
