@@ -39,8 +39,8 @@ from gaintune.sim.errors import InputError
 from gaintune.sim.objective import ObjectiveWeights
 from gaintune.sim.parallel import kernel_threads
 from gaintune.sim.runner import simulate_plants
-from gaintune.sim.scenario import Scenario, ScenarioError
-from gaintune.tuner.probe import DEFAULT_WEIGHTS, PERTURBATIONS, Probe
+from gaintune.sim.scenario import Scenario
+from gaintune.tuner.probe import DEFAULT_WEIGHTS, PERTURBATIONS, Probe, perturbed
 from gaintune.tuner.sensitivity import finite, sensitivity
 from gaintune.tuner.survival import DEFAULT_SURVIVAL, Nominal, Survival, shortfall
 
@@ -216,9 +216,9 @@ def survival_at_once(probe: Probe, key: str) -> Callable[[Sequence[float]], np.n
         refused: InputError | None = None
         for x in points:
             try:
-                scenarios.append(perturbation.apply(probe.scenario, x))
-            except ScenarioError as e:
-                refused = InputError(f"{perturbation.name} = {x:g}: {e}")
+                scenarios.append(perturbed(perturbation, probe.scenario, x))
+            except InputError as e:  # the field's bounds, as probe.shortfall_at says them
+                refused = e
                 break
         works = np.zeros(len(points), dtype=bool)  # past a refused point: not reached
         if scenarios:
