@@ -6,24 +6,31 @@ RESULTS := results
 
 .PHONY: demo test test-fast lint warmup docs bench clean
 
+# uv installs the packages: it downloads and unpacks them in parallel, where pip does one
+# at a time (the dev install from an empty cache on the 2-core machine: 26 s against
+# pip's 130 s, the same 150 packages); pip puts in uv itself and PyTorch (below)
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --quiet --upgrade "pip>=24"
+	$(BIN)/python -m pip install --quiet --upgrade -c constraints.txt "pip>=24" uv
+
+UV := $(BIN)/uv pip install --quiet --python $(BIN)/python -c constraints.txt
 
 # the exact versions the suite ran with (constraints.txt); pyproject.toml holds ranges
 $(VENV)/.stamp-run: pyproject.toml constraints.txt | $(BIN)/python
-	$(BIN)/pip install --quiet -c constraints.txt -e .
+	$(UV) -e .
 	touch $@
 
-# the dev tools and the gp extra (PyTorch, for Optuna's GP engine). PyTorch alone took a
-# third of this install's time, and nothing else needs it or the packages only it needs:
-# a second pip puts them in beside the first (--no-deps: they are listed here, their
-# versions come from constraints.txt). Neither pip can judge the venv while the other
-# writes to it (--no-warn-conflicts); `pip check` checks the whole of it after both
+# the dev tools and the gp extra (PyTorch, for Optuna's GP engine). PyTorch comes through
+# pip, which finds the CPU build where the machine's pip configuration keeps it (uv reads
+# no pip configuration, and PyPI's torch of that version is a CUDA build of several GB).
+# Nothing else needs it or the packages only it needs, so that pip runs beside uv
+# (--no-deps: they are listed here, their versions come from constraints.txt). Neither
+# can judge the venv while the other writes to it (pip's --no-warn-conflicts); `pip
+# check` checks the whole of it after both
 GP := torch filelock sympy mpmath networkx setuptools
 $(VENV)/.stamp-dev: pyproject.toml constraints.txt | $(BIN)/python
 	$(BIN)/pip install --quiet --no-warn-conflicts -c constraints.txt --no-deps $(GP) & gp=$$!; \
-	$(BIN)/pip install --quiet --no-warn-conflicts -c constraints.txt -e ".[dev]"; dev=$$?; \
+	$(UV) -e ".[dev]"; dev=$$?; \
 	wait $$gp && [ $$dev = 0 ]
 	$(BIN)/pip check
 	touch $@ $(VENV)/.stamp-run
