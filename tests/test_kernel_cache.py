@@ -32,14 +32,15 @@ print(json.dumps({
 }))
 """
 
-RUN_PID = """
+# ros2_pid's: the kernel that builds fastest (about half PID's time), built twice below
+RUN_ROS2_PID = """
 import json
 import gaintune.sim as sim
 from gaintune.sim.controllers import get_controller
 from gaintune.sim.runner import kernel_for, simulate
 from gaintune.sim.scenario import Scenario
-simulate(Scenario(duration_s=0.01), "pid", None)
-stats = kernel_for(get_controller("pid")).stats
+simulate(Scenario(duration_s=0.01), "ros2_pid", None)
+stats = kernel_for(get_controller("ros2_pid")).stats
 print(json.dumps({
     "sim": sim.__file__,
     "hits": sum(stats.cache_hits.values()),
@@ -104,39 +105,30 @@ def test_a_warmup_s_entries_load_elsewhere_and_an_edit_recompiles_only_what_it_r
 ) -> None:
     """What the Dockerfile and CI rely on: `gaintune warmup` at build time, and a program
     started later from another checkout compiles nothing. Then in that checkout an edit
-    to a file no PID kernel reaches compiles nothing, an edit to the PID controller
-    recompiles its kernel, and both versions' entries stay side by side. (One test, so
-    that the suite compiles the PID kernel twice for all of it, not four times.)"""
+    to files no ros2_pid kernel reaches compiles nothing, an edit to the ros2_pid
+    controller recompiles its kernel, and both versions' entries stay side by side. (One
+    test, so that the suite compiles the kernel twice for all of it, not four times.)"""
     cache = tmp_path / "cache"
     env = {**os.environ, "GAINTUNE_CACHE_DIR": str(cache)}
     gaintune = str(Path(sys.executable).with_name("gaintune"))
-    out = subprocess.run(
-        [gaintune, "warmup", "--controller", "pid"],
-        cwd=ROOT,
-        env=env,
-        capture_output=True,
-        text=True,
-    )
+    warmup = [gaintune, "warmup", "--controller", "ros2_pid"]
+    out = subprocess.run(warmup, cwd=ROOT, env=env, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr[-3000:]
-    assert "pid joint" in out.stdout  # compiled
+    assert "ros2_pid joint" in out.stdout  # compiled
     elsewhere = checkout(tmp_path / "elsewhere")
     loaded = {"sim": None, "hits": 1, "misses": 0}
-    assert child(elsewhere, RUN_PID, cache) | {"sim": None} == loaded
-    append_comment(elsewhere / "gaintune" / "sim" / "urdf.py")
-    append_comment(elsewhere / "gaintune" / "sim" / "controllers" / "dosmc.py")
-    assert child(elsewhere, RUN_PID, cache)["misses"] == 0  # neither reaches the PID kernel
-    append_comment(elsewhere / "gaintune" / "sim" / "controllers" / "pid.py")
+    assert child(elsewhere, RUN_ROS2_PID, cache) | {"sim": None} == loaded
+    controllers = elsewhere / "gaintune" / "sim" / "controllers"
+    for unreached in [elsewhere / "gaintune" / "sim" / "urdf.py", controllers / "pid.py"]:
+        append_comment(unreached)
+    # neither the URDF checks nor the other PID law reach control_toolbox's PID kernel
+    assert child(elsewhere, RUN_ROS2_PID, cache)["misses"] == 0
+    append_comment(controllers / "ros2_pid.py")
     compiled = {"sim": None, "hits": 0, "misses": 1}
-    assert child(elsewhere, RUN_PID, cache) | {"sim": None} == compiled
+    assert child(elsewhere, RUN_ROS2_PID, cache) | {"sim": None} == compiled
     # the warmed-up version's entry is still there beside the edited one's
-    assert child(ROOT, RUN_PID, cache) | {"sim": None} == loaded
-    again = subprocess.run(
-        [gaintune, "warmup", "--controller", "pid"],
-        cwd=ROOT,
-        env=env,
-        capture_output=True,
-        text=True,
-    )
+    assert child(ROOT, RUN_ROS2_PID, cache) | {"sim": None} == loaded
+    again = subprocess.run(warmup, cwd=ROOT, env=env, capture_output=True, text=True)
     assert again.returncode == 0 and "cached" in again.stdout
 
 

@@ -403,7 +403,11 @@ def test_a_token_guards_mutations_only(tmp_path: Path) -> None:
 def test_postgresql_two_workers_twenty_jobs_each_run_exactly_once(
     postgres_url: str, tmp_path: Path
 ) -> None:
-    server = start_server(tmp_path, workers=2, db=postgres_url)
+    # what is asserted is the claim (no job taken by both workers at once), not a
+    # takeover: a lease long enough that a heartbeat late on a loaded machine (the tests'
+    # 3 s lease, heartbeats every 0.5 s; seen with a load of 9 on the 2 cores) does not
+    # let the other worker take the job over, as it then rightly would
+    server = start_server(tmp_path, workers=2, db=postgres_url, GAINTUNE_LEASE_SECONDS="60")
     job = {"controller": "smc", "scenarios": [TINY_SCENARIO], "iterations": 3, "particles": 4}
     try:
         with server.client() as client:
