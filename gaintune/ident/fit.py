@@ -49,7 +49,7 @@ from gaintune.ident.initial_state import (
     running_start,
 )
 from gaintune.ident.log import RobotLog
-from gaintune.ident.parameters import Parameter, parameters
+from gaintune.ident.parameters import Bounded, Parameter, parameters
 from gaintune.ident.searches import (
     CMAES,
     Candidate,
@@ -146,11 +146,20 @@ class Replay:
 
 def _starts(params: list[Parameter], scenario: Scenario, starts: int, seed: int) -> np.ndarray:
     """The base scenario's values first (the model before calibration), then random ones."""
-    rng = np.random.default_rng(seed)
     first = np.clip([p.unit_of(p.read(scenario)) for p in params], 0.0, 1.0)
-    drawn = rng.uniform(0.0, 1.0, (max(starts - 1, 0), len(params)))
     fixed = np.array([not p.random_start for p in params], dtype=bool)
-    drawn[:, fixed] = first[fixed]
+    return unit_starts(first, starts, seed, fixed)
+
+
+def unit_starts(
+    first: np.ndarray, starts: int, seed: int, fixed: np.ndarray | None = None
+) -> np.ndarray:
+    """(starts, k) points of the unit box: `first`, then seeded uniform draws, the
+    `fixed` coordinates of every draw at first's."""
+    rng = np.random.default_rng(seed)
+    drawn = rng.uniform(0.0, 1.0, (max(starts - 1, 0), first.size))
+    if fixed is not None:
+        drawn[:, fixed] = first[fixed]
     return np.vstack([first, drawn])
 
 
@@ -250,9 +259,9 @@ def identify(
         # a log cut from a running robot replayed from rest fails this way
         hint = [] if start == "running" else [RUNNING_HINT]
         raise refusal(refused, hint)
-    _require_determined(params, jac)
+    require_determined(params, jac)
     covariance, bandwidth = hac_covariance(jac, assessed.residual_rad[:fit_samples])
-    fitted = _fitted(params, u, covariance)
+    fitted = fitted_values(params, u, covariance)
     if delay is not None:
         fitted["delay"] = FittedValue(
             value=float(delay), ci95_low=float(delay), ci95_high=float(delay), unit="steps"
@@ -271,7 +280,7 @@ def identify(
     )
 
 
-def _require_determined(params: list[Parameter], jac: np.ndarray) -> None:
+def require_determined(params: Sequence[Bounded], jac: np.ndarray) -> None:
     """FitError if the Jacobian leaves a parameter, or a combination, undetermined."""
     if params and np.linalg.cond(jac.T @ jac) > 1e14:
         flat = [p.name for p, column in zip(params, jac.T, strict=True) if not np.any(column)]
@@ -282,9 +291,11 @@ def _require_determined(params: list[Parameter], jac: np.ndarray) -> None:
         )
 
 
-def _fitted(
-    params: list[Parameter], u: np.ndarray, covariance: np.ndarray
+def fitted_values(
+    params: Sequence[Bounded], u: np.ndarray, covariance: np.ndarray
 ) -> dict[str, FittedValue]:
+    """Each parameter's value at u and its 95 % interval from the covariance in the unit
+    box (mapped through the parameter's scale, so a log-scaled one's is asymmetric)."""
     if not params:
         return {}
     sigma = np.sqrt(np.diag(covariance))

@@ -13,20 +13,15 @@ from gaintune.sim.scenario import Payload, Scenario
 
 
 @dataclass(frozen=True)
-class Parameter:
-    """One fitted plant parameter: its bounds, scale and where it goes in the scenario."""
+class Bounded:
+    """A fitted value's bounds and scale: where it lives in the fit's unit box."""
 
     name: str
     unit: str
     low: float
     high: float
-    _: KW_ONLY  # the scale and the two functions by name
+    _: KW_ONLY
     log: bool
-    apply: Callable[[Scenario, float], Scenario]
-    read: Callable[[Scenario], float]  # the scenario's value: where the first start is
-    # False: every start begins at the scenario's value (a nuisance parameter that the
-    # log itself nearly gives, such as where it starts), not only the first
-    random_start: bool = True
 
     def value(self, u: float) -> float:
         if self.log:
@@ -41,6 +36,18 @@ class Parameter:
                 math.log(self.high) - math.log(self.low)
             )
         return (value - self.low) / (self.high - self.low)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Parameter(Bounded):
+    """One fitted plant parameter of a joint: its bounds, scale and where it goes in the
+    scenario."""
+
+    apply: Callable[[Scenario, float], Scenario]
+    read: Callable[[Scenario], float]  # the scenario's value: where the first start is
+    # False: every start begins at the scenario's value (a nuisance parameter that the
+    # log itself nearly gives, such as where it starts), not only the first
+    random_start: bool = True
 
 
 def with_friction(sc: Scenario, **change: float) -> Scenario:

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cache, lru_cache
 from typing import Any
 
@@ -154,6 +154,22 @@ def arm_kernels(spec: ControllerSpec) -> tuple[Any, Any]:
 
 
 @dataclass(frozen=True)
+class SampleFriction:
+    """Each sample's own friction of eq. (27) on each moving joint, (B, J) each."""
+
+    coulomb_nm: np.ndarray
+    viscous_nm_s: np.ndarray
+
+
+def _link_rows(inertia: np.ndarray, viscous: np.ndarray, h_s: float) -> np.ndarray:
+    """(5, *shape) `link_coefficients` of each joint (and sample) from arrays of one shape."""
+    rows = [
+        link_coefficients(d, f, h_s) for d, f in zip(inertia.ravel(), viscous.ravel(), strict=True)
+    ]
+    return np.stack(rows, axis=-1).reshape(5, *viscous.shape)
+
+
+@dataclass(frozen=True)
 class ArmPlant:
     inputs: PlantInputs
     pools: tuple[Any, Any]  # ModelPool without (also the controllers' model) and with payload
@@ -161,20 +177,32 @@ class ArmPlant:
 
     def link(self, h_s: float) -> np.ndarray:
         """(2, 5, J): each joint's `link_coefficients` on its D_jj at home, without and
-        with the payload, over physics steps of h_s (computed once per step length)."""
+        with the payload, over physics steps of h_s (computed once per step length);
+        (2, 5, B, J) for a plant with each sample's own friction (`with_friction`)."""
         by_step: dict[float, np.ndarray] = self.__dict__.setdefault("_link_by_step", {})
         if h_s not in by_step:
-            viscous = self.inputs.viscous_nm_s
+            viscous = np.asarray(self.inputs.viscous_nm_s, dtype=float)
             by_step[h_s] = np.array(
                 [
-                    np.stack(
-                        [link_coefficients(d, f, h_s) for d, f in zip(row, viscous, strict=True)],
-                        axis=1,
-                    )
+                    _link_rows(np.broadcast_to(row, viscous.shape), viscous, h_s)
                     for row in self.inertia_home
                 ]
             )
         return by_step[h_s]
+
+    def with_friction(self, friction: SampleFriction, feedforward_fraction: float) -> ArmPlant:
+        """This plant with each sample's own friction of eq. (27) on each joint, and the
+        controllers' feedforward that fraction of it (as `plant_inputs` takes it from a
+        scenario): a batch of B plants that differ only there, in one run."""
+        coulomb, viscous = friction.coulomb_nm, friction.viscous_nm_s
+        inputs = replace(
+            self.inputs,
+            coulomb_nm=coulomb,
+            viscous_nm_s=viscous,
+            ff_coulomb_nm=feedforward_fraction * coulomb,
+            ff_viscous_nm_s=feedforward_fraction * viscous,
+        )
+        return ArmPlant(inputs=inputs, pools=self.pools, inertia_home=self.inertia_home)
 
     @property
     def joints(self) -> tuple[str, ...]:

@@ -75,11 +75,14 @@ class SampleInputs:
 
 
 def uniform_inputs(inputs: PlantInputs, batch: int) -> SampleInputs:
-    """Every sample with the scenario's own."""
+    """Every sample with the scenario's own (or its own, where a field is (B, J))."""
     joints = len(inputs.joints)
 
     def spread(name: str) -> np.ndarray:
-        column = np.broadcast_to(np.asarray(getattr(inputs, name)), (joints,))
+        value = np.asarray(getattr(inputs, name))
+        if value.ndim == 2:  # (B, J): each sample its own (`sim.arm.ArmPlant.with_friction`)
+            return np.ascontiguousarray(value.T)
+        column = np.broadcast_to(value, (joints,))
         return np.repeat(column[:, None], batch, axis=1)
 
     return SampleInputs(**{f.name: spread(f.name) for f in fields(SampleInputs)})

@@ -76,17 +76,11 @@ def _set_friction(joint: Element, coulomb_nm: float, viscous_nm_s: float) -> Non
     dynamics.set("damping", f"{max(viscous_nm_s, 0.0):.17g}")
 
 
-def calibrated_urdf(
-    data: bytes,
-    model: pin.Model,
-    source: str = "urdf",
-    friction: dict[str, tuple[float, float]] | None = None,
-) -> bytes:
-    """The URDF with each moving link's inertial from `model` (the calibrated arm) and,
-    given, each joint's (coulomb Nm, viscous Nm s/rad) friction in its <dynamics>."""
-    root = parsed_urdf(data, source)
-    links = {str(link.get("name")): link for link in root.findall("link")}
-    joints = {str(joint.get("name")): joint for joint in root.findall("joint")}
+def _set_inertials(
+    root: Element, links: dict[str, Element], joints: dict[str, Element], model: pin.Model
+) -> None:
+    """Each moving link's <inertial> from the model's body; the links hung from it by
+    fixed joints lose theirs (pinocchio merged them into that body)."""
     for j in range(1, model.njoints):
         child = joints[model.names[j]].find("child")
         assert child is not None  # checked by parsed_urdf
@@ -95,6 +89,22 @@ def calibrated_urdf(
         for fixed in _fixed_descendants(root, name):
             for old in links[fixed].findall("inertial"):
                 links[fixed].remove(old)
+
+
+def calibrated_urdf(
+    data: bytes,
+    model: pin.Model | None,
+    source: str = "urdf",
+    friction: dict[str, tuple[float, float]] | None = None,
+) -> bytes:
+    """The URDF with each moving link's inertial from `model` (the calibrated arm; None:
+    the inertials kept, as a reference log's fit leaves them) and, given, each joint's
+    (coulomb Nm, viscous Nm s/rad) friction in its <dynamics>."""
+    root = parsed_urdf(data, source)
+    links = {str(link.get("name")): link for link in root.findall("link")}
+    joints = {str(joint.get("name")): joint for joint in root.findall("joint")}
+    if model is not None:
+        _set_inertials(root, links, joints, model)
     for name, (coulomb, viscous) in (friction or {}).items():
         _set_friction(joints[name], coulomb, viscous)
     return b'<?xml version="1.0"?>\n' + tostring(root, encoding="utf-8", xml_declaration=False)
