@@ -1,9 +1,11 @@
 """`gaintune identify --arm LOG --robot URDF`: whole-arm identification from a torque
-log of every joint, and `gaintune excite --arm --robot URDF`: its excitation
-(`ident.arm`)."""
+log of every joint; `gaintune identify --arm LOG --scenario ARM_SCENARIO`: from a
+reference log, replayed in arm mode; and `gaintune excite --arm --robot URDF`: the
+excitation (`ident.arm`)."""
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -14,6 +16,8 @@ if TYPE_CHECKING:
     import pinocchio as pin
 
     from gaintune.ident.arm import ArmFit
+    from gaintune.ident.arm.output_error import ArmReferenceFit
+    from gaintune.sim.scenario import Scenario
 
 
 SELF_COLLISION_WARNING = (
@@ -155,3 +159,110 @@ def _print_fit(log: Path, fit: ArmFit) -> None:
         soft_wrap=True,
         highlight=False,
     )
+
+
+def identify_arm_reference_command(
+    log: Path,
+    scenario_file: Path,
+    base: Scenario,
+    controller: tuple[str, dict[str, float]],
+    names: list[str],
+    *,
+    out: Path | None,
+    starts: int,
+    seed: int,
+    force: bool,
+    bag: tuple[str | None, float],
+) -> None:
+    """Fit each joint's friction and the inertia scale of the arm-mode `base` to a
+    reference log of every joint; print the values, intervals and each joint's checks;
+    write calibrated.urdf (the scenario's URDF with the fitted friction),
+    calibrated_arm.yaml and arm_fit.json into `out`. Raises InputError (one line, exit 2
+    in the CLI; a refused fit one line per failed check)."""
+    from gaintune.ident.arm.output_error import identify_arm_reference
+    from gaintune.ident.arm.reading import read_arm_reference_log
+    from gaintune.sim.arm import arm_plant_of
+    from gaintune.sim.scenario import UrdfRobot
+
+    if base.mode != "arm":
+        raise InputError(f"--scenario {scenario_file}: with --arm, a scenario of mode: arm")
+    if out is not None and not isinstance(base.robot, UrdfRobot):
+        raise InputError(
+            f"--out: the scenario's robot {base.robot!r} is not a URDF; give it as robot: "
+            "{urdf: ...}, whose joints' <dynamics> then hold the fitted friction"
+        )
+    topic, max_gap_periods = bag
+    joints = arm_plant_of(base).joints
+    recorded = read_arm_reference_log(log, joints, base.step_s, topic, max_gap_periods)
+    started = time.monotonic()
+    fit = identify_arm_reference(
+        base,
+        recorded,
+        controller,
+        names,
+        starts=starts,
+        seed=seed,
+        force=force,
+        progress=lambda what: err_console.print(f"identify: {what}", highlight=False),
+    )
+    _print_reference_fit(log, fit, time.monotonic() - started)
+    if out is not None:
+        for path in _write_reference_outputs(fit, base, scenario_file, log, out):
+            console.print(f"wrote {path}")
+
+
+def _print_reference_fit(log: Path, fit: ArmReferenceFit, seconds: float) -> None:
+    a = next(iter(fit.assessments.values()))
+    console.print(
+        f"{log}: {len(fit.joints)} joints, {a.residual_rad.size} samples ({a.fit_samples} "
+        f"fitted, the rest held out), {fit.evaluations} plants in {fit.runs} arm-mode runs "
+        f"in {seconds:.1f} s; RMS residual {fit.rms_residual_rad:.3g} rad, R^2 of the "
+        f"tracking error {fit.r_squared:.6f}",
+        soft_wrap=True,
+        highlight=False,
+    )
+    for key, value in fit.fitted.items():
+        console.print(
+            f"  {key:32s} {value.value:12.6g} {value.unit:9s} "
+            f"95 % [{value.ci95_low:.6g}, {value.ci95_high:.6g}]",
+            highlight=False,
+        )
+    console.print("checks per joint (whiteness at most 50 %, validation at most 1.5, R^2 0.9):")
+    for joint, assessed in fit.assessments.items():
+        r_squared, whiteness, validation = assessed.checks
+        console.print(
+            f"  {joint:22s} whiteness {whiteness.figure:.1%}, validation "
+            f"{validation.figure:.3g}, R^2 {r_squared.figure:.6f}",
+            highlight=False,
+        )
+    for line in fit.forced:
+        console.print(f"forced: {line}", soft_wrap=True, highlight=False)
+
+
+def _write_reference_outputs(
+    fit: ArmReferenceFit, base: Scenario, scenario_file: Path, log: Path, out: Path
+) -> list[Path]:
+    """calibrated.urdf (the base's URDF, each joint's <dynamics> the fitted friction),
+    calibrated_arm.yaml (the base on it, the inertia scale fitted, the record of the
+    fit) and arm_fit.json in `out`."""
+    import json
+
+    from gaintune.calibrated_file import absolute_paths_written, portable
+    from gaintune.ident.arm.output import REPORT_NAME, SCENARIO_NAME, URDF_NAME, calibrated_urdf
+    from gaintune.ident.arm.output_error import reference_fit_report
+    from gaintune.sim.robot import read_urdf
+    from gaintune.sim.scenario import UrdfRobot
+    from gaintune.tuner.best_gains import dump_yaml
+
+    assert isinstance(base.robot, UrdfRobot)  # refused before the fit otherwise
+    out.mkdir(parents=True, exist_ok=True)
+    urdf_path = out / URDF_NAME
+    urdf = calibrated_urdf(read_urdf(base.robot), None, base.robot.urdf, fit.friction)
+    urdf_path.write_bytes(urdf)
+    robot = UrdfRobot(urdf=str(urdf_path.resolve()), package_dirs=base.robot.package_dirs)
+    calibrated = fit.scenario.replace(robot=robot.model_dump())
+    written = absolute_paths_written(scenario_file, log) - {Path(base.robot.urdf).resolve()}
+    scenario_path, report_path = out / SCENARIO_NAME, out / REPORT_NAME
+    scenario_path.write_text(dump_yaml(portable(calibrated, out, written)))
+    report_path.write_text(json.dumps(reference_fit_report(fit), indent=2) + "\n")
+    return [urdf_path, scenario_path, report_path]

@@ -118,7 +118,15 @@ def identify(
     ] = None,
     plot: Annotated[Path | None, typer.Option(help="PNG: recorded vs simulated")] = None,
     method: Annotated[str, typer.Option(help="least_squares or cmaes")] = "least_squares",
-    starts: Annotated[int, typer.Option(min=1, max=50, help="least-squares starts")] = 3,
+    starts: Annotated[
+        int | None,
+        typer.Option(
+            min=1,
+            max=50,
+            help="least-squares starts (default 3; with --arm and --scenario 1: each start "
+            "costs a whole-arm simulation per step of the search)",
+        ),
+    ] = None,
     max_delay_steps: Annotated[int, typer.Option(min=0, max=100)] = 5,
     seed: Annotated[int, typer.Option(help="seed of the random starts")] = 0,
     joint: BagJointOption = None,
@@ -145,7 +153,9 @@ def identify(
         Path | None,
         typer.Option(
             help="whole-arm identification: a torque log of every joint (CSV: t, "
-            "<joint>.q, <joint>.effort; or a rosbag2 recording of joint states)"
+            "<joint>.q, <joint>.effort; or a rosbag2 recording of joint states) with "
+            "--robot URDF; or, with --scenario ARM_SCENARIO, a reference log (CSV: t, "
+            "<joint>.q, <joint>.r; or the trajectory controller's state) replayed in arm mode"
         ),
     ] = None,
     robot: Annotated[Path | None, typer.Option(help="with --arm: the arm's URDF")] = None,
@@ -165,7 +175,10 @@ def identify(
 
     With --arm LOG --robot URDF: the whole arm at once from a torque log of every joint
     (base inertial parameters and each joint's friction, docs: identification); --out
-    names a folder for the calibrated URDF and the fit's report."""
+    names a folder for the calibrated URDF and the fit's report. With --arm LOG
+    --scenario ARM_SCENARIO instead: a reference log of every joint replayed in arm mode
+    with the controller and gains that ran (each joint's friction and the inertia scale,
+    output error, the checks above per joint)."""
     from gaintune.ident.initial_state import STARTS
     from gaintune.ident.log import read_log
     from gaintune.ident.searches import METHODS
@@ -176,9 +189,24 @@ def identify(
         from gaintune.arm_commands import identify_arm_command
 
         with user_errors():
-            if log is not None or scenario is not None:
-                raise InputError("--arm LOG takes the log; give no LOG argument or --scenario")
-            identify_arm_command(arm, robot, out, joint_states_topic, max_gap_periods)
+            if log is not None:
+                raise InputError("--arm LOG takes the log; give no LOG argument")
+            if scenario is None:
+                identify_arm_command(arm, robot, out, joint_states_topic, max_gap_periods)
+                return
+            _identify_arm_reference(
+                arm,
+                scenario,
+                (controller, gains, set_),
+                [n.strip() for n in fit.split(",") if n.strip()],
+                robot=robot,
+                out=out,
+                plot=plot,
+                starts=starts or 1,
+                seed=seed,
+                force=force,
+                bag=(controller_state_topic, max_gap_periods),
+            )
         return
     with user_errors():
         if log is None or scenario is None:
@@ -203,7 +231,7 @@ def identify(
             (name, values),
             names,
             method=cast("Method", method),
-            starts=starts,
+            starts=starts or 3,
             max_delay_steps=max_delay_steps,
             seed=seed,
             force=force,
@@ -211,6 +239,37 @@ def identify(
         )
     assert log is not None and scenario is not None  # refused above otherwise
     _show_fit(result, summary, log, scenario, out=out, plot=plot)
+
+
+def _identify_arm_reference(
+    log: Path,
+    scenario: Path,
+    running: tuple[str, Path | None, list[str] | None],
+    names: list[str],
+    *,
+    robot: Path | None,
+    out: Path | None,
+    plot: Path | None,
+    starts: int,
+    seed: int,
+    force: bool,
+    bag: tuple[str | None, float],
+) -> None:
+    """`identify --arm LOG --scenario ARM_SCENARIO`: the base and the controller that
+    ran, then the fit (`arm_commands.identify_arm_reference_command`)."""
+    from gaintune.arm_commands import identify_arm_reference_command
+    from gaintune.sim.scenario import load_scenario
+
+    if robot is not None:
+        raise InputError("--arm LOG --scenario: the scenario names the robot; give no --robot")
+    if plot is not None:
+        raise InputError("--plot: not with --arm (arm_fit.json holds each joint's figures)")
+    base = load_scenario(scenario)
+    controller = controller_gains(*running, base)
+    identify_arm_reference_command(
+        log, scenario, base, controller, names, out=out, starts=starts, seed=seed,
+        force=force, bag=bag,
+    )  # fmt: skip
 
 
 def _fit_log(
