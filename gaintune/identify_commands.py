@@ -267,9 +267,17 @@ def _identify_arm_reference(
     base = load_scenario(scenario)
     controller = controller_gains(*running, base)
     identify_arm_reference_command(
-        log, scenario, base, controller, names, out=out, starts=starts, seed=seed,
-        force=force, bag=bag,
-    )  # fmt: skip
+        log,
+        scenario,
+        base,
+        controller,
+        names,
+        out=out,
+        starts=starts,
+        seed=seed,
+        force=force,
+        bag=bag,
+    )
 
 
 def _fit_log(

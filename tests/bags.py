@@ -154,3 +154,39 @@ def write_arm_bag(path: Path, log: ArmLog, distro: str = "jazzy") -> Path:
             )
             writer.write(connection, stamp_ns + 300_000, store.serialize_cdr(message, JOINT_STATE))
     return path
+
+
+def write_arm_reference_bag(
+    path: Path,
+    joints: Sequence[str],
+    time_s: np.ndarray,
+    position_rad: np.ndarray,
+    reference_rad: np.ndarray,
+) -> Path:
+    """A whole arm's reference log as the joint trajectory controller's state of all its
+    joints (jazzy's, reference and feedback positions), in the reverse of the log's joint
+    order: joints are mapped by name."""
+    store = distro_typestore("jazzy")
+    names = list(reversed(joints))
+    with Writer(path, version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
+        connection = writer.add_connection(
+            CONTROLLER_STATE_TOPIC, CONTROLLER_STATE, typestore=store
+        )
+        for k in range(time_s.size):
+            stamp_ns = FIRST_STAMP_NS + round(time_s[k] * 1e9)
+            measured, reference = position_rad[k][::-1], reference_rad[k][::-1]
+            fields: dict[str, Any] = {
+                "header": _header(store, stamp_ns),
+                "joint_names": names,
+                "reference": _point(store, reference),
+                "feedback": _point(store, measured),
+                "error": _point(store, reference - measured),
+                "output": _point(store, np.zeros(len(names))),
+                "multi_dof_joint_names": [],
+                "speed_scaling_factor": 1.0,
+            }
+            for name in ("reference", "feedback", "error", "output"):
+                fields[f"multi_dof_{name}"] = _multi_dof_point(store)
+            message = store.serialize_cdr(store.types[CONTROLLER_STATE](**fields), CONTROLLER_STATE)
+            writer.write(connection, stamp_ns + 300_000, message)
+    return path

@@ -18,7 +18,7 @@ from gaintune.cli import app
 from gaintune.ident.arm.output import calibrated_urdf
 from gaintune.ident.arm.output_error import ArmReferenceFit, identify_arm_reference
 from gaintune.ident.arm.reading import read_arm_reference_log
-from gaintune.ident.arm.records import ArmReferenceLog, checked_reference_log
+from gaintune.ident.arm.records import ArmLog, ArmReferenceLog, checked_reference_log
 from gaintune.ident.arm.replay import ArmPlantValues, ArmReplay, arm_parameters
 from gaintune.ident.log_records import LogError
 from gaintune.sim.arm import SampleFriction, arm_plant_of, run_arm
@@ -36,6 +36,7 @@ from tests.arm_reference_sim import (
     write_reference_csv,
 )
 from tests.arm_sim import UR5_URDF
+from tests.bags import write_arm_bag, write_arm_reference_bag
 
 FIT = ["coulomb", "viscous", "inertia_scale"]
 # recovered within this of the truth (measured on the 4 s log: 0.32 % at most)
@@ -184,6 +185,29 @@ def test_a_reference_csv_reads_back_and_a_missing_column_is_refused_in_one_line(
     # a reference log given to the torque path says where it goes
     result = CliRunner().invoke(app, ["identify", "--arm", str(path), "--robot", str(UR5_URDF)])
     assert result.exit_code == 2 and "--scenario ARM_SCENARIO" in result.output
+
+
+def test_a_bag_of_the_controller_state_reads_as_its_csv(tmp_path: Path) -> None:
+    """The JTC's state of every joint (by name, in another order) gives the CSV's log;
+    a bag without that topic is refused in one line naming the bag's topics."""
+    run = simulate_reference_run(0.6)
+    bag = write_arm_reference_bag(
+        tmp_path / "run", run.joints, run.time_s, run.position_rad, run.reference_rad
+    )
+    back = read_arm_reference_log(bag, run.joints, 1e-3)
+    np.testing.assert_array_equal(back.position_rad, run.position_rad)
+    np.testing.assert_array_equal(back.reference_rad, run.reference_rad)
+    effort = np.zeros_like(run.position_rad)
+    states = write_arm_bag(
+        tmp_path / "states", ArmLog("states", run.joints, run.time_s, run.position_rad, effort)
+    )
+    scenario = _scenario_file(tmp_path, UR5_URDF)
+    result = CliRunner().invoke(
+        app, ["identify", "--arm", str(states), "--scenario", str(scenario)]
+    )
+    assert result.exit_code == 2, result.output
+    assert "/joint_trajectory_controller/controller_state" in result.output
+    assert result.output.strip().count("\n") == 0  # one line
 
 
 def _identify_inertia_scale(folder: Path, run: ReferenceRun, out: Path) -> Result:

@@ -52,7 +52,9 @@ from gaintune.sim.scenario import Friction, Scenario
 
 @dataclass(frozen=True, kw_only=True)
 class ArmReferenceFit:
-    scenario: Scenario  # the base with the fitted inertia scale and the record of the fit
+    # the base with the fitted inertia scale and the record of the fit, its friction left
+    # to the robot's URDF: the calibrated URDF written with it holds the fitted friction
+    scenario: Scenario
     joints: tuple[str, ...]
     fitted: dict[str, FittedValue]  # coulomb.<joint>, viscous.<joint>, inertia_scale
     friction: dict[str, tuple[float, float]]  # joint -> (coulomb Nm, viscous Nm s/rad)
