@@ -82,8 +82,9 @@ PARSED_ONLY: dict[tuple[str, str | None], str] = {
     "(which runs): a chirp, a rosbag2 plan, a whole arm's (tests/test_identify_arm.py runs "
     "`excite --arm` on the UR5)",
     ("gaintune", "identify"): "docs/identification.md's variants beyond its worked example "
-    "(which runs), on the robot's own recordings: tests/test_identify_arm.py and "
-    "tests/test_arm_round_trip.py run `identify --arm` on logs and bags they simulate",
+    "(which runs), on the robot's own recordings: tests/test_identify_arm.py, "
+    "tests/test_arm_round_trip.py and tests/test_identify_arm_reference.py run `identify "
+    "--arm` on logs and bags they simulate",
     ("gaintune", "worker"): "runs until stopped, against a PostgreSQL server",
     ("gaintune", "warmup"): "compiles every kernel (minutes of CPU from an empty cache): "
     "`make test` runs `gaintune warmup --arm` itself, before the suite (its warmup "
