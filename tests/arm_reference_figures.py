@@ -2,8 +2,9 @@
 `PYTHONPATH=. python -m tests.arm_reference_figures` fits every joint's friction and the
 inertia scale to the 4 s log of `tests.arm_reference_sim` (the friction on each joint's
 own inertia, the arm mode's structure), then to the same run with the friction through
-the whole mass matrix (a real arm's, which arm mode does not represent; forced, to show
-what the refused fit would be), and prints each value against the truth."""
+the whole mass matrix (a real arm's, which arm mode does not represent), then to a run of
+kp 0.7 times the gains the fit is told (both forced, to show what the refused fit would
+be), and prints each value against the truth and each joint's checks."""
 
 from __future__ import annotations
 
@@ -21,15 +22,19 @@ from tests.arm_reference_sim import (
 )
 
 
-def _fit(coupled: bool) -> tuple[ArmReferenceFit, float]:
+def _fit(coupled: bool, kp_scale: float = 1.0) -> tuple[ArmReferenceFit, float]:
     base = scenario_from_mapping(base_scenario())
-    run = simulate_reference_run(4.0, coupled_friction=coupled)
+    run = simulate_reference_run(4.0, coupled_friction=coupled, kp_scale=kp_scale)
     log = checked_reference_log(
         "simulated", run.joints, run.time_s, run.position_rad, run.reference_rad, step_s=base.step_s
     )
     started = time.perf_counter()
     fit = identify_arm_reference(
-        base, log, ("pid", {}), ["coulomb", "viscous", "inertia_scale"], force=coupled
+        base,
+        log,
+        ("pid", {}),
+        ["coulomb", "viscous", "inertia_scale"],
+        force=coupled or kp_scale != 1.0,
     )
     return fit, time.perf_counter() - started
 
@@ -63,9 +68,14 @@ def _report(fit: ArmReferenceFit, seconds: float) -> None:
 
 
 def main() -> None:
-    for coupled, what in ((False, "friction on each joint's own D_jj"), (True, "coupled friction")):
+    runs = [
+        (False, 1.0, "friction on each joint's own D_jj"),
+        (True, 1.0, "coupled friction"),
+        (False, 0.7, "kp 0.7 times the gains given"),
+    ]
+    for coupled, kp_scale, what in runs:
         print(f"{what}:")
-        _report(*_fit(coupled))
+        _report(*_fit(coupled, kp_scale))
 
 
 if __name__ == "__main__":

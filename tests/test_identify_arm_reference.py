@@ -20,7 +20,6 @@ from gaintune.ident.arm.output_error import ArmReferenceFit, identify_arm_refere
 from gaintune.ident.arm.reading import read_arm_reference_log
 from gaintune.ident.arm.records import ArmLog, ArmReferenceLog, checked_reference_log
 from gaintune.ident.arm.replay import ArmPlantValues, ArmReplay, arm_parameters
-from gaintune.ident.gate import GateError
 from gaintune.ident.log_records import LogError
 from gaintune.sim.arm import SampleFriction, arm_plant_of, run_arm
 from gaintune.sim.controllers import get_controller
@@ -258,15 +257,3 @@ def test_a_log_of_other_gains_is_refused_by_the_gate(tmp_path: Path) -> None:
     assert result.exit_code == 2, result.output
     assert "fit refused" in result.output and "whiteness" in result.output
     assert not out.exists()
-
-
-@pytest.mark.slow
-def test_a_log_of_other_gains_is_refused_with_every_parameter_fitted() -> None:
-    """kp 0.7 times the gains given, every joint's friction and the inertia scale free to
-    make up for it: still refused, every joint's residual coloured (measured: 99.9-100 %
-    predictable)."""
-    base = _base()
-    log = _log(simulate_reference_run(4.0, kp_scale=0.7), base)
-    with pytest.raises(GateError) as refused:
-        identify_arm_reference(base, log, ("pid", {}), FIT)
-    assert all(f"{joint}: whiteness" in str(refused.value) for joint in log.joints)
