@@ -127,6 +127,7 @@ def interpolate_periodic(
 
 start_chunk: Any = None  # bound per controller (`make_joint_kernel`)
 control_chunk: Any = None
+uses_model = True  # bound per controller: whether its law reads G0 (`ControllerSpec.uses_model`)
 
 
 # Longer than 60 lines on purpose: the compiled loop nest (chunks, control steps, physics
@@ -175,14 +176,18 @@ def _joint_kernel(
             work[c, L.x1 + b], work[c, L.x2 + b] = plants[g, P.x1 + b], plants[g, P.x2 + b]
         for k in range(n_steps):
             sense_chunk(work, signals, drives, c, 0, k)
-            for b in range(LANES):  # the controllers' nominal G0 at the measured angle
-                index[b], fraction[b] = periodic_index(
-                    work[c, L.y + b], start_rad, step_rad, points, per_point
-                )
-            for b in range(LANES):
-                work[c, L.tau_model + b] = periodic_value(
-                    nominal_table, 0, points, index[b], fraction[b]
-                )
+            # the controllers' nominal G0 at the measured angle, for a law that reads it
+            # (`uses_model`, a constant of each controller's kernel: the others compile
+            # without these two loops, whose store LLVM could not drop)
+            if uses_model:
+                for b in range(LANES):
+                    index[b], fraction[b] = periodic_index(
+                        work[c, L.y + b], start_rad, step_rad, points, per_point
+                    )
+                for b in range(LANES):
+                    work[c, L.tau_model + b] = periodic_value(
+                        nominal_table, 0, points, index[b], fraction[b]
+                    )
             control_chunk(
                 params,
                 state,
@@ -256,5 +261,11 @@ def _joint_kernel(
 def make_joint_kernel(spec: Any, cache: bool = True) -> Any:
     """Compile the single-joint closed loop around one controller (its own cache entry)."""
     start, control = control_stages(spec)
-    kernel = bind(_joint_kernel, spec.name, start_chunk=start, control_chunk=control)
+    kernel = bind(
+        _joint_kernel,
+        spec.name,
+        start_chunk=start,
+        control_chunk=control,
+        uses_model=spec.uses_model,
+    )
     return compile_kernel(kernel, f"{spec.name} joint", "joint", cache=cache)
