@@ -8,12 +8,16 @@ RESULTS := results
 
 # uv installs the packages: it downloads and unpacks them in parallel, where pip does one
 # at a time (the dev install from an empty cache on the 2-core machine: 26 s against
-# pip's 130 s, the same 150 packages); pip puts in uv itself and PyTorch (below)
+# pip's 130 s, the same 150 packages); pip puts in uv itself and PyTorch (below).
+# --compile-bytecode: pip writes the packages' .pyc at install and uv does not; where
+# Python writes none either (PYTHONDONTWRITEBYTECODE, as on the CI machine) every
+# process would compile numpy, scipy, numba... from source at each import (the suite
+# took 935 s instead of 420)
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade -c constraints.txt "pip>=24" uv
 
-UV := $(BIN)/uv pip install --quiet --python $(BIN)/python -c constraints.txt
+UV := $(BIN)/uv pip install --quiet --compile-bytecode --python $(BIN)/python -c constraints.txt
 
 # the exact versions the suite ran with (constraints.txt); pyproject.toml holds ranges
 $(VENV)/.stamp-run: pyproject.toml constraints.txt | $(BIN)/python
