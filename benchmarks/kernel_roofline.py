@@ -14,8 +14,8 @@ one loop of loads. Per lane and step it does the kernel's arithmetic, in
 the kernel's order: the scalar laws it cannot differ in (`fhan`, `link_step`,
 `actuator_step`, `sim.vector_math.exp`, the divergence test) are the package's own, inlined;
 the observer, the laws' bodies, the interpolation and the metric updates are written out.
-Where the kernel computes something the law does not use (the nominal G0 of a controller
-without a model), the reference does not.
+Neither computes what a law does not use: the nominal G0 of a controller without a
+model (the kernel skips it since 2026-12-25, `uses_model`).
 
 Both run the paper's nominal square wave (4 s at 1 kHz, one physics sub-step, noise on, no
 recording) on B samples of distinct gains, over `sim.parallel`'s threads, alternately in

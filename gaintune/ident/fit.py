@@ -56,6 +56,7 @@ from gaintune.ident.searches import (
     Differenced,
     Method,
     Search,
+    cheapest,
     cmaes_from,
     least_squares_from,
 )
@@ -204,10 +205,7 @@ def _search(
         tasks = _searches(replay, params, delays, search)
         fits, _ = side_by_side([task for _, task in tasks], evaluate)
         order = [delay for delay, _ in tasks]
-    best = 0  # a tie keeps the earlier search, as one after the other did
-    for i, (_, cost) in enumerate(fits):
-        if cost < fits[best][1]:
-            best = i
+    best = cheapest(fits)
     u, delay = fits[best][0], order[best]
     if not params:
         return u, np.zeros((replay.log.samples, 0)), delay

@@ -7,7 +7,7 @@ each generation one request, polished by least squares.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -73,6 +73,12 @@ class Differenced:
         assert self.last is not None
         at = self.last[1]
         return np.column_stack([(r - at) / step for r, step in zip(results, steps, strict=True)])
+
+
+def cheapest(fits: Sequence[tuple[np.ndarray, float]]) -> int:
+    """The index of the fit (u, cost) of least cost; a tie keeps the earlier search, as
+    running the searches one after the other would."""
+    return min(range(len(fits)), key=lambda i: fits[i][1])
 
 
 def least_squares_from(

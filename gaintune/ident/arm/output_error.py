@@ -43,7 +43,7 @@ from gaintune.ident.gate import (
     refusal,
 )
 from gaintune.ident.log_records import RobotLog
-from gaintune.ident.searches import Differenced, least_squares_from
+from gaintune.ident.searches import Differenced, cheapest, least_squares_from
 from gaintune.ident.side_by_side import side_by_side
 from gaintune.ident.uncertainty import LAGS, hac_covariance_of_scores
 from gaintune.sim.calibration import Calibration, FitCheck, FittedValue
@@ -82,11 +82,7 @@ def _search(
         for u0 in unit_starts(replay.unit_start(), starts, seed)
     ]
     fits, _ = side_by_side(tasks, replay.residuals)
-    best = 0  # a tie keeps the earlier start
-    for i, (_, cost) in enumerate(fits):
-        if cost < fits[best][1]:
-            best = i
-    u = fits[best][0]
+    u = fits[cheapest(fits)][0]
     return u, Differenced(replay.residuals, None).jacobian(u)
 
 
