@@ -41,7 +41,7 @@ def gaintune(tree: Path, failures: dict[str, str], *args: str) -> None:
     recorded under the command's words (its last line, the error), not raised."""
     env = {**os.environ, "PYTHONPATH": str(tree)}
     done = subprocess.run(
-        [sys.executable, "-m", "gaintune.cli", *args],
+        [sys.executable, "-m", "gaintune.cli", *args],  # as older trees run too
         cwd=tree,
         env=env,
         capture_output=True,

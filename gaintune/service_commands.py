@@ -18,6 +18,7 @@ import typer
 
 from gaintune.console import console, user_errors
 from gaintune.sim.errors import InputError
+from gaintune.startup import collector_paused
 
 if TYPE_CHECKING:  # the service's modules load only when a service command runs
     from fastapi import FastAPI
@@ -51,7 +52,7 @@ def worker_command(env: dict[str, str]) -> list[str]:
 
     source = str(Path(gaintune.__file__).resolve().parents[1])
     env["PYTHONPATH"] = os.pathsep.join(filter(None, [source, env.get("PYTHONPATH")]))
-    return [sys.executable, "-P", "-m", "gaintune.cli", "worker"]
+    return [sys.executable, "-P", "-m", "gaintune", "worker"]
 
 
 class Supervisor:
@@ -136,12 +137,13 @@ def serve(
     data_dir: Annotated[Path | None, typer.Option(help="data directory (SQLite file)")] = None,
 ) -> None:
     """Start the HTTP API and its worker processes (Ctrl-C stops both)."""
-    import uvicorn
+    with collector_paused():
+        import uvicorn
 
-    from gaintune.api.db import upgrade_schema
-    from gaintune.api.main import create_app
-    from gaintune.api.observability import configure_logging
-    from gaintune.api.serving import DrainingServer
+        from gaintune.api.db import upgrade_schema
+        from gaintune.api.main import create_app
+        from gaintune.api.observability import configure_logging
+        from gaintune.api.serving import DrainingServer
 
     settings = service_settings(db, data_dir)
     if workers < 0:
@@ -214,9 +216,10 @@ def worker(
     db: Annotated[str | None, typer.Option(help="SQLAlchemy URL of the job queue")] = None,
 ) -> None:
     """Run one worker: claim jobs from the database until stopped."""
-    from gaintune.api.observability import configure_logging
-    from gaintune.api.settings import Settings
-    from gaintune.api.worker import run_worker
+    with collector_paused():
+        from gaintune.api.observability import configure_logging
+        from gaintune.api.settings import Settings
+        from gaintune.api.worker import run_worker
 
     configure_logging()
     settings = Settings(db_url=db) if db else Settings()

@@ -76,7 +76,7 @@ def start_server(
         "GAINTUNE_POLL_SECONDS": "0.1",
         **env,
     }
-    command = [sys.executable, "-m", "gaintune.cli", "serve", *options]
+    command = [sys.executable, "-m", "gaintune", "serve", *options]
     return launch(
         command, data_dir, port, cwd=ROOT, env=environment, timeout_s=timeout_s, preexec=preexec
     )

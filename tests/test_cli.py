@@ -114,7 +114,7 @@ def test_bad_files_give_a_message_and_no_traceback(tmp_path: Path) -> None:
         (["metrics", "--csv", str(csv)], "missing column(s) y"),
     ]:
         proc = subprocess.run(
-            [sys.executable, "-m", "gaintune.cli", *args],
+            [sys.executable, "-m", "gaintune", *args],
             cwd=ROOT,
             capture_output=True,
             text=True,

@@ -115,7 +115,7 @@ def test_ctrl_c_stops_cleanly_and_resume_equals_an_uninterrupted_run(
     args = [
         sys.executable,
         "-m",
-        "gaintune.cli",
+        "gaintune",
         "tune",
         str(study_file),
         "--controller",

@@ -782,7 +782,7 @@ def serve_as_shown(command: Command, workers: bool) -> list[str]:
         words[words.index("--port") + 1] = port
     else:
         words += ["--port", port]
-    return [sys.executable, "-m", "gaintune.cli", *words]
+    return [sys.executable, "-m", "gaintune", *words]
 
 
 def serve_port(argv: list[str]) -> int:

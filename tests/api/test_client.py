@@ -76,7 +76,7 @@ def test_an_unreachable_service_fails_after_the_retries() -> None:
 
 def gaintune(*args: str, timeout_s: float = 180.0) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "gaintune.cli", *args],
+        [sys.executable, "-m", "gaintune", *args],
         cwd=ROOT,
         capture_output=True,
         text=True,
@@ -195,7 +195,7 @@ def test_wait_follows_a_job_through_a_server_restart(tmp_path: Path) -> None:
     with first.client() as client:
         job_id = client.post("/jobs", json=request).json()["id"]
     waiting = subprocess.Popen(
-        [sys.executable, "-m", "gaintune.cli", "wait", job_id, "--server", first.url],
+        [sys.executable, "-m", "gaintune", "wait", job_id, "--server", first.url],
         cwd=ROOT,
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,

@@ -155,7 +155,7 @@ def test_the_ros2_control_download_is_what_gaintune_export_writes(
     job_id = finished(client, settings, PID_JOB)
     gains = tmp_path / "best.yaml"
     gains.write_text(client.get(f"/jobs/{job_id}/gains.yaml").text)
-    command = [sys.executable, "-m", "gaintune.cli", "export", str(gains)]
+    command = [sys.executable, "-m", "gaintune", "export", str(gains)]
     exported = subprocess.run(
         [*command, "--format", "ros2_control", "--node", node],
         capture_output=True,

@@ -235,7 +235,7 @@ def test_prune_deletes_old_finished_jobs_and_refuses_a_bad_age(
 
     job_id = client.post("/jobs", json=TINY_JOB).json()["id"]
     client.post(f"/jobs/{job_id}/cancel")
-    command = [sys.executable, "-m", "gaintune.cli", "prune", "--db", settings.database_url]
+    command = [sys.executable, "-m", "gaintune", "prune", "--db", settings.database_url]
     kept = subprocess.run([*command, "--older-than", "1d"], cwd=ROOT, capture_output=True)
     assert kept.returncode == 0 and b"deleted 0 finished job(s)" in kept.stdout
     gone = subprocess.run([*command, "--older-than", "0s"], cwd=ROOT, capture_output=True)

@@ -225,7 +225,7 @@ def test_scheduler_addresses_and_executor_blocks_are_checked() -> None:
 
 
 def test_the_command_line_refuses_a_bad_address_in_one_line(tmp_path: Path) -> None:
-    command = [sys.executable, "-m", "gaintune.cli", "tune", "studies/examples/quick.yaml"]
+    command = [sys.executable, "-m", "gaintune", "tune", "studies/examples/quick.yaml"]
     done = subprocess.run(
         [*command, "--controller", "pid", "--out", str(tmp_path / "g.yaml"), "--dask", "nope"],
         capture_output=True,
@@ -243,7 +243,7 @@ def test_the_command_line_on_an_unreachable_scheduler_says_so_and_keeps_the_chec
 ) -> None:
     address = f"tcp://127.0.0.1:{free_port()}"
     out = tmp_path / "g.yaml"
-    command = [sys.executable, "-m", "gaintune.cli", "tune", "studies/examples/quick.yaml"]
+    command = [sys.executable, "-m", "gaintune", "tune", "studies/examples/quick.yaml"]
     done = subprocess.run(
         [
             *command,
