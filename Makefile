@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 RESULTS := results
 
-.PHONY: demo test test-fast lint warmup docs bench clean
+.PHONY: demo test suite lint-beside test-fast lint warmup docs bench clean
 
 # uv installs the packages: it downloads and unpacks them in parallel, where pip does one
 # at a time (the dev install alone from an empty cache on the loaded 2-core machine, no
@@ -51,21 +51,28 @@ warmup: $(VENV)/.stamp-run
 
 # mkdocs --strict: a broken link, anchor or API reference in the manual fails (site/, git-ignored)
 lint: $(VENV)/.stamp-dev
-	$(BIN)/ruff check .
-	$(BIN)/ruff format --check .
+	$(BIN)/ruff check --quiet .
+	$(BIN)/ruff format --check --quiet .
 	$(BIN)/mypy
-	$(BIN)/lint-imports --no-cache
+	$(BIN)/lint-imports --no-cache --no-logo
 	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
 
 # the suite over three processes (pytest-xdist) on the 2-core machine: much of a test's
 # time is spent waiting on servers, workers and subprocesses. Measured in one warm tree:
 # 454 s with two, 363 s with three, 414 s with four (more tests waiting on each other's
-# servers)
-# lint (one core, mostly mypy) and the warmup (a process per core) side by side: about
-# 50 s and 20 s from a fresh clone, 55 s together
+# servers). Even on three the cores are idle about a quarter of the time, which lint
+# fills: after the warmup (a process per core) it runs beside the suite at the lowest
+# priority (about a minute of CPU, mostly mypy), where beside the warmup it held the
+# suite's start back by about 20 s
 test: $(VENV)/.stamp-dev
-	$(MAKE) --no-print-directory -j2 lint warmup
+	$(MAKE) --no-print-directory warmup
+	$(MAKE) --no-print-directory -j2 suite lint-beside
+
+suite: $(VENV)/.stamp-dev
 	$(BIN)/pytest -n 3 --durations=25
+
+lint-beside: $(VENV)/.stamp-dev
+	nice -n 19 $(MAKE) --no-print-directory lint
 
 test-fast: $(VENV)/.stamp-dev
 	$(BIN)/pytest -n 3 -m "not slow"

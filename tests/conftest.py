@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import fcntl
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager, contextmanager
 from pathlib import Path
+from typing import IO
 
 import pytest
 
@@ -35,39 +37,80 @@ def quiet_step() -> Scenario:
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """The `serial` tests first, in their order, the rest after them in theirs. A serial
-    test waits for the other process's running test to end and holds that process idle
-    while it runs (`_alone_if_serial`): at the start of the run that wait is for the first
-    short tests, where in collection order it was for whatever ran beside it (the fuzzer's
-    44 s, in one CI log: about a minute of a core idle per run)."""
-    items.sort(key=lambda item: item.get_closest_marker("serial") is None)
+    """The tests that time a section `alone` first, in their order, the rest after them in
+    theirs. Waiting for the section, the other processes finish the tests they run and
+    start none: at the start of the run that wait is for the first short tests, where in
+    collection order it was for whatever ran beside it (the fuzzer's 44 s, in one CI
+    log: about a minute of a core idle per run)."""
+    items.sort(key=lambda item: "alone" not in getattr(item, "fixturenames", ()))
 
 
-@pytest.fixture(autouse=True)
-def _alone_if_serial(
-    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
-) -> Iterator[None]:
-    """Under pytest-xdist (`make test`: -n 2), a test marked `serial` runs while no other
-    test does: the other process's tests wait for it, and it for theirs. Such a test
-    holds a timing that a second test's load on the 2-core machine would break, not its
-    assertion (serve's 5 s budget to stop a niced worker). Without xdist: nothing.
+class Turns:
+    """Under pytest-xdist (`make test`: -n 3) every test holds `running` shared while it
+    runs; `alone()` trades that for the exclusive lock for the length of a section that
+    a second test's load on the 2-core machine would break (a stop's time: serve gives a
+    niced worker 5 s), and gives it back after. `turnstile`, taken on the way in, keeps a
+    waiting section from being overtaken by the other processes' next tests. Only the
+    timed section runs alone: the servers it needs start before it, and what it checks
+    afterwards runs beside the other tests again. Without xdist: nothing to wait for.
 
-    Locks on files in the folder the processes share (the run's basetemp): every test
-    holds `running` shared, a serial one exclusively; `turnstile`, taken on the way in,
-    keeps a waiting serial test from being overtaken by the other process's next tests."""
-    if "PYTEST_XDIST_WORKER" not in os.environ:
-        yield
-        return
-    folder = tmp_path_factory.getbasetemp().parent
-    serial = request.node.get_closest_marker("serial") is not None
-    with (
-        (folder / "turnstile.lock").open("a") as turnstile,
-        (folder / "running.lock").open("a") as running,
-    ):
-        fcntl.flock(turnstile, fcntl.LOCK_EX)
-        fcntl.flock(running, fcntl.LOCK_EX if serial else fcntl.LOCK_SH)
-        fcntl.flock(turnstile, fcntl.LOCK_UN)
+    Locks on files in the folder the processes share (the run's basetemp)."""
+
+    def __init__(self, folder: Path | None) -> None:
+        self.folder = folder
+        self.turnstile: IO[str] | None = None
+        self.running: IO[str] | None = None
+
+    @contextmanager
+    def test(self) -> Iterator[None]:
+        """The whole of one test: `running` shared, taken through the turnstile."""
+        if self.folder is None:
+            yield
+            return
+        with (
+            (self.folder / "turnstile.lock").open("a") as self.turnstile,
+            (self.folder / "running.lock").open("a") as self.running,
+        ):
+            self._take(fcntl.LOCK_SH)
+            try:
+                yield
+            finally:
+                fcntl.flock(self.running, fcntl.LOCK_UN)
+
+    @contextmanager
+    def alone(self) -> Iterator[None]:
+        """A section of the test while no other test runs."""
+        if self.running is None:
+            yield
+            return
+        # let go of the shared lock before queueing: two sections upgrading in place
+        # would each wait for the other's shared lock
+        fcntl.flock(self.running, fcntl.LOCK_UN)
+        self._take(fcntl.LOCK_EX)
         try:
             yield
         finally:
-            fcntl.flock(running, fcntl.LOCK_UN)
+            fcntl.flock(self.running, fcntl.LOCK_SH)  # beside the others' tests again
+
+    def _take(self, mode: int) -> None:
+        assert self.turnstile is not None and self.running is not None
+        fcntl.flock(self.turnstile, fcntl.LOCK_EX)
+        fcntl.flock(self.running, mode)
+        fcntl.flock(self.turnstile, fcntl.LOCK_UN)
+
+
+@pytest.fixture(autouse=True)
+def _turns(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Turns]:
+    shared = "PYTEST_XDIST_WORKER" in os.environ
+    turns = Turns(tmp_path_factory.getbasetemp().parent if shared else None)
+    with turns.test():
+        yield turns
+
+
+Alone = Callable[[], AbstractContextManager[None]]
+
+
+@pytest.fixture
+def alone(_turns: Turns) -> Alone:
+    """`with alone(): ...` runs a timed section while no other test runs (`Turns`)."""
+    return _turns.alone

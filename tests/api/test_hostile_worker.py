@@ -26,6 +26,7 @@ from gaintune.api.db import Database
 from gaintune.api.models import Job, JobState
 from gaintune.api.store import JobStore
 from tests.api.conftest import wait_for
+from tests.conftest import Alone
 from tests.server import ServerProcess, exited, start_server, worker_pid
 from tests.server import wait_until as poll_until
 
@@ -156,22 +157,24 @@ def warm_up(server: ServerProcess) -> None:
         wait_for(client, submit(server, WARM_UP), {"succeeded"}, 600)
 
 
-@pytest.mark.serial  # a stop's time is the assert: no other test's load beside it
-def test_a_cancel_during_a_large_iteration_ends_it_within_seconds(tmp_path: Path) -> None:
+def test_a_cancel_during_a_large_iteration_ends_it_within_seconds(
+    tmp_path: Path, alone: Alone
+) -> None:
     """Cancelled while its chunks run: ended within STOP_BOUND_S of the cancel, no
     iteration finished, and the worker free for the next job."""
     with serving(tmp_path, workers=1) as (server, started):
         started += children(server.process.pid)
         warm_up(server)
         with server.client() as client:
-            job_id = submit(server, LARGE_ITERATION)
-            pid = worker_pid(wait_for(client, job_id, {"running"}))
-            wait_until(simulating(pid, cpu_seconds(pid)), "the iteration's chunks running")
-            cancelled_at = time.monotonic()
-            assert client.post(f"/jobs/{job_id}/cancel").status_code == 200
-            job, took_s = ended_within(
-                client, job_id, cancelled_at, STOP_BOUND_S, lambda: server.log_tail()
-            )
+            with alone():  # a stop's time is the assert: no other test's load beside it
+                job_id = submit(server, LARGE_ITERATION)
+                pid = worker_pid(wait_for(client, job_id, {"running"}))
+                wait_until(simulating(pid, cpu_seconds(pid)), "the iteration's chunks running")
+                cancelled_at = time.monotonic()
+                assert client.post(f"/jobs/{job_id}/cancel").status_code == 200
+                job, took_s = ended_within(
+                    client, job_id, cancelled_at, STOP_BOUND_S, lambda: server.log_tail()
+                )
             assert job["state"] == "cancelled", job
             assert took_s <= STOP_BOUND_S, took_s
             assert job["progress"]["iteration"] == 0  # type: ignore[index]
@@ -181,8 +184,9 @@ def test_a_cancel_during_a_large_iteration_ends_it_within_seconds(tmp_path: Path
             wait_for(client, submit(server, WARM_UP), {"succeeded"}, BOUND_S)
 
 
-@pytest.mark.serial  # the deadline's time is the assert
-def test_the_deadline_inside_a_large_iteration_ends_it_within_seconds(tmp_path: Path) -> None:
+def test_the_deadline_inside_a_large_iteration_ends_it_within_seconds(
+    tmp_path: Path, alone: Alone
+) -> None:
     """GAINTUNE_MAX_JOB_SECONDS passes while the first iteration's chunks run (the
     iteration alone takes tens of seconds): the job ends failed, naming the cap, within
     STOP_BOUND_S of its deadline, and no iteration finished."""
@@ -193,12 +197,13 @@ def test_the_deadline_inside_a_large_iteration_ends_it_within_seconds(tmp_path: 
     ):
         started += children(server.process.pid)
         warm_up(server)
-        with server.client() as client:
+        with server.client() as client, alone():  # the deadline's time is the assert
             submitted_at = time.monotonic()  # the attempt's clock starts later, at its claim
             job_id = submit(server, LARGE_ITERATION)
             job, took_s = ended_within(
                 client, job_id, submitted_at, deadline_s + STOP_BOUND_S, server.log_tail
             )
+        with server.client() as client:
             assert job["state"] == "failed", job
             assert deadline_s <= took_s <= deadline_s + STOP_BOUND_S, took_s
             assert "GAINTUNE_MAX_JOB_SECONDS = 5 s reached after 0 of 2 iterations" in str(

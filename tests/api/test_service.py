@@ -24,7 +24,7 @@ from gaintune.tuner.best_gains import read_best_gains
 from gaintune.tuner.results import TuneResult
 from gaintune.tuner.tuning import run_tuning
 from tests.api.conftest import Server, wait_for
-from tests.conftest import ROOT
+from tests.conftest import ROOT, Alone
 from tests.server import start_server, wait_until
 
 pytestmark = pytest.mark.slow
@@ -305,10 +305,9 @@ def shutdown_steps(log_path: Path) -> list[dict[str, str]]:
     return ours[first:]
 
 
-@pytest.mark.serial  # serve gives a niced worker 5 s to stop: no second test's load
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
 def test_a_signal_stops_serve_gracefully_and_the_next_start_resumes_exactly(
-    tmp_path: Path, sig: signal.Signals
+    tmp_path: Path, sig: signal.Signals, alone: Alone
 ) -> None:
     """SIGTERM (or Ctrl-C's SIGINT) to `serve`: it logs each step on the way down, the
     worker stops inside its iteration, keeps the checkpoint, gives the job back (queued,
@@ -326,13 +325,14 @@ def test_a_signal_stops_serve_gracefully_and_the_next_start_resumes_exactly(
         "seed": 9,
     }
     first = start_server(tmp_path, workers=1)
-    with first.client() as client:
+    # serve gives a niced worker 5 s to stop: no second test's load beside it
+    with alone(), first.client() as client:
         job_id = client.post("/jobs", json=request).json()["id"]
         job_past(client, job_id, 3, poll_s=0.02)
-    signalled = time.monotonic()
-    first.process.send_signal(sig)
-    first.process.wait(HANG_GUARD_S)
-    took_s = time.monotonic() - signalled  # to the process's exit, as a supervisor sees it
+        signalled = time.monotonic()
+        first.process.send_signal(sig)
+        first.process.wait(HANG_GUARD_S)
+        took_s = time.monotonic() - signalled  # to its exit, as a supervisor sees it
     idle = start_server(tmp_path, workers=0)
     try:
         with idle.client() as client:
@@ -364,8 +364,7 @@ def test_a_signal_stops_serve_gracefully_and_the_next_start_resumes_exactly(
     assert logged_s <= took_s + 0.05 and took_s < SHUTDOWN_S, (logged_s, took_s)
     if sig is signal.SIGINT:
         # what the next start does with the job given back does not depend on the signal
-        # that stopped its worker: SIGTERM's case checks it (a serial test: each of its
-        # seconds holds the other pytest process idle)
+        # that stopped its worker: SIGTERM's case checks it
         return
     last = start_server(tmp_path, workers=1)
     try:
