@@ -55,22 +55,100 @@ def worker_command(env: dict[str, str]) -> list[str]:
     return [sys.executable, "-P", "-m", "gaintune", "worker"]
 
 
+class ForkedWorker:
+    """A worker forked from this process, with the part of `subprocess.Popen` that the
+    supervisor uses (its watch thread and its stop may wait at once: one lock)."""
+
+    def __init__(self, pid: int) -> None:
+        self.pid = pid
+        self.returncode: int | None = None
+        self._lock = threading.Lock()
+
+    def poll(self) -> int | None:
+        with self._lock:
+            if self.returncode is None:
+                pid, status = os.waitpid(self.pid, os.WNOHANG)
+                if pid:
+                    self.returncode = os.waitstatus_to_exitcode(status)
+        return self.returncode
+
+    def wait(self, timeout: float | None = None) -> int:
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while (code := self.poll()) is None:
+            if deadline is not None and time.monotonic() >= deadline:
+                raise subprocess.TimeoutExpired(f"worker {self.pid}", timeout or 0.0)
+            time.sleep(0.02)
+        return code
+
+    def terminate(self) -> None:
+        self._signal(signal.SIGTERM)
+
+    def kill(self) -> None:
+        self._signal(signal.SIGKILL)
+
+    def _signal(self, sig: signal.Signals) -> None:
+        if self.poll() is None:
+            os.kill(self.pid, sig)
+
+
+def fork_worker(env: dict[str, str]) -> ForkedWorker:
+    """`gaintune worker` in a child of this process, which has imported all it needs: the
+    child starts at once, where a new interpreter would import the simulator and the
+    service again (about 2 s of CPU each) and hold its own copy of them in memory."""
+    for stream in (sys.stdout, sys.stderr):  # or the child writes the parent's buffer too
+        stream.flush()
+    pid = os.fork()
+    if pid:
+        return ForkedWorker(pid)
+    code = 1
+    try:  # the child: never back into the server's code
+        os.environ.clear()
+        os.environ.update(env)
+        name_this_process(b"gaintune-worker")  # its command line is serve's
+        worker()
+    except BaseException:
+        log.exception("worker %d failed", os.getpid())
+    finally:
+        exit_now(code)
+
+
+def name_this_process(name: bytes) -> None:
+    """The name `ps -o comm`, `top` and `pgrep` show (Linux; at most 15 bytes)."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        pr_set_name = 15
+        ctypes.CDLL(None, use_errno=True).prctl(pr_set_name, ctypes.c_char_p(name[:15]))
+
+
+Worker = subprocess.Popen[bytes] | ForkedWorker
+
+
 class Supervisor:
-    """Keeps N `gaintune worker` processes alive; one that dies is started again."""
+    """Keeps N `gaintune worker` processes alive; one that dies is started again.
+
+    The first ones are forked from `serve` before it serves (one thread then, no database
+    connection open), the ones that replace a worker later are new interpreters: a fork
+    from the serving process would copy locks its other threads may hold at that moment
+    (numba's compiler lock, for one, while a request simulates)."""
 
     def __init__(self, count: int, env: dict[str, str]) -> None:
         self.count, self.env = count, env
-        self.processes: list[subprocess.Popen[bytes]] = []
+        self.processes: list[Worker] = []
         self.restarts = 0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._watch, daemon=True, name="supervisor")
 
-    def _spawn(self) -> subprocess.Popen[bytes]:
+    def _spawn(self, fork: bool = False) -> Worker:
         env = {**self.env, "GAINTUNE_SUPERVISOR_PID": str(os.getpid())}
+        if fork:
+            return fork_worker(env)
         return subprocess.Popen(worker_command(env), env=env)
 
-    def start(self) -> None:
-        self.processes = [self._spawn() for _ in range(self.count)]
+    def start(self, fork: bool = False) -> None:
+        """Start the workers; forked from this process if `fork` and it runs one thread."""
+        fork = fork and threading.active_count() == 1
+        self.processes = [self._spawn(fork) for _ in range(self.count)]
         self._thread.start()
 
     def _watch(self) -> None:
@@ -151,7 +229,7 @@ def serve(
     configure_logging()
     log.info("database schema at revision %s", upgrade_schema(settings.database_url))
     supervisor = Supervisor(workers, settings_env(settings))
-    supervisor.start()
+    supervisor.start(fork=True)
     log.info(
         "gaintune on http://%s:%d (docs at /docs), %d worker(s), database %s",
         host,

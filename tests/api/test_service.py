@@ -246,7 +246,14 @@ def _uninterrupted(request: str) -> TuneResult:
     return run_tuning(spec)
 
 
+def command_line(pid: int) -> list[str]:
+    return Path(f"/proc/{pid}/cmdline").read_text().split("\0")[:-1]
+
+
 def test_a_killed_worker_is_replaced_and_its_job_resumed_exactly(tmp_path: Path) -> None:
+    """The first worker was forked from serve (serve's command line, its own name); the
+    one that replaces it is a new `gaintune worker`, and resumes the job to the result
+    of an uninterrupted run."""
     server = start_server(tmp_path, workers=1)
     request = {**QUICK_JOB, "controller": "dosmc", "iterations": 25, "particles": 96, "seed": 7}
     try:
@@ -254,12 +261,18 @@ def test_a_killed_worker_is_replaced_and_its_job_resumed_exactly(tmp_path: Path)
             job_id = client.post("/jobs", json=request).json()["id"]
             job = job_past(client, job_id, 3, poll_s=0.02)
             worker_pid = int(job["worker"].split(":")[1])
+            assert command_line(worker_pid) == command_line(server.process.pid)
+            assert Path(f"/proc/{worker_pid}/comm").read_text() == "gaintune-worker\n"
             os.kill(worker_pid, signal.SIGKILL)
             job = wait_for(client, job_id, {"succeeded", "failed"}, timeout_s=180)
             assert job["state"] == "succeeded", job
             assert job["attempts"] == 2  # claimed again after the lease expired
             result = client.get(f"/jobs/{job_id}/result").json()
             history = client.get(f"/jobs/{job_id}/history").json()["data"]
+        # started by serve's supervisor thread: a child of that thread's task
+        tasks = Path(f"/proc/{server.process.pid}/task").glob("*/children")
+        (replacement,) = [pid for task in tasks for pid in task.read_text().split()]
+        assert command_line(int(replacement))[-3:] == ["-m", "gaintune", "worker"]
     finally:
         server.stop()
     whole = uninterrupted(request)
