@@ -12,6 +12,7 @@ from typing import IO
 import pytest
 
 from gaintune.sim.scenario import Scenario, load_scenario
+from gaintune.startup import collector_paused
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ROOT / "studies" / "scenarios"
@@ -114,3 +115,12 @@ Alone = Callable[[], AbstractContextManager[None]]
 def alone(_turns: Turns) -> Alone:
     """`with alone(): ...` runs a timed section while no other test runs (`Turns`)."""
     return _turns.alone
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_collection(session: pytest.Session) -> object:
+    """Collection imports every test module and what they import (the package, FastAPI,
+    schemathesis, Playwright...) with the collector paused and frozen after, as the
+    command line does (`gaintune.startup`)."""
+    with collector_paused():
+        return (yield)
