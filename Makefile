@@ -32,10 +32,12 @@ $(VENV)/.stamp-run: pyproject.toml constraints.txt | $(BIN)/python
 # Nothing else needs it or the packages only it needs, so that pip runs beside uv
 # (--no-deps: they are listed here, their versions come from constraints.txt). Neither
 # can judge the venv while the other writes to it (pip's --no-warn-conflicts); `pip
-# check` checks the whole of it after both
+# check` checks the whole of it after both. --no-compile: the byte-code of PyTorch and
+# sympy took 15 of that pip's 21 s, and only the few test processes that try the gp
+# engine import them (about 2 s more each where Python writes no byte-code)
 GP := torch filelock sympy mpmath networkx setuptools
 $(VENV)/.stamp-dev: pyproject.toml constraints.txt | $(BIN)/python
-	$(BIN)/pip install --quiet --no-warn-conflicts -c constraints.txt --no-deps $(GP) & gp=$$!; \
+	$(BIN)/pip install --quiet --no-warn-conflicts --no-compile -c constraints.txt --no-deps $(GP) & gp=$$!; \
 	$(UV) -e ".[dev]"; dev=$$?; \
 	wait $$gp && [ $$dev = 0 ]
 	$(BIN)/pip check
