@@ -9,8 +9,8 @@ RESULTS := results
 # uv installs the packages: it downloads and unpacks them in parallel, where pip does one
 # at a time (the dev install alone from an empty cache on the loaded 2-core machine, no
 # byte-code: 26 s against pip's 130 s, the same 150 packages; the whole install in CI,
-# byte-code and PyTorch's pip included, 61 s against 59 s); pip puts in uv itself and
-# PyTorch (below).
+# byte-code and PyTorch's pip included, 61 s against 59 s, and 28 s once PyTorch came
+# without byte-code); pip puts in uv itself and PyTorch (below).
 # --compile-bytecode: pip writes the packages' .pyc at install and uv does not; where
 # Python writes none either (PYTHONDONTWRITEBYTECODE, as on the CI machine) every
 # process would compile numpy, scipy, numba... from source at each import (the suite

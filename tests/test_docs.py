@@ -553,7 +553,7 @@ def test_the_manual_is_a_material_site_of_the_issues_pages_built_strictly_by_mak
     needed += ["service", "dashboard", "ros2-control", "architecture", "performance"]
     assert {f"{name}.md" for name in [*needed, "security"]} <= pages
     assert any(page.startswith("reference/") for page in pages)
-    # what `make test` runs, as make itself expands it (lint may run beside the warmup)
+    # what `make test` runs, as make itself expands it (lint runs beside the suite)
     planned = subprocess.run(
         ["make", "-n", "--no-print-directory", "test"],
         cwd=ROOT,
