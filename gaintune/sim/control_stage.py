@@ -305,14 +305,18 @@ def _control_chunk(
             _control_lanes(params, state, buffer, work, c, u, limits, shared, False)
     else:  # one copy: the controllers without a tick never share (half the compiling)
         _control_lanes(params, state, buffer, work, c, u, limits, NOTHING_SHARED, False)
-    if holds.closing[j, k] > 0:
-        close_hold(work, rows.holds, c, j, hold, holds)
-    if recorded.shape[1] > 0:
-        for b in range(LANES):
-            row = record_row[c, b]
-            if row >= 0:
-                recorded[0, row, k] = np.float32(u.r - work[c, L.q + b])
-                recorded[1, row, k] = np.float32(work[c, L.tau + b])
+    # The hold's closing and the recording run over 0 lanes when they have nothing to do,
+    # rather than under an `if`: an array this inlined stage takes (`holds`, `recorded`)
+    # whose last use lay inside a branch was released on both sides of it, a pattern
+    # numba's reference-count pruning cannot pair with its acquisition, and those 24
+    # atomic increments and decrements a step (function calls that drain the store
+    # buffer) took more time than the whole PID step (measured with perf).
+    close_hold(work, rows.holds, c, j, hold, holds, LANES if holds.closing[j, k] > 0 else 0)
+    for b in range(LANES if recorded.shape[1] > 0 else 0):
+        row = record_row[c, b]
+        if row >= 0:
+            recorded[0, row, k] = np.float32(u.r - work[c, L.q + b])
+            recorded[1, row, k] = np.float32(work[c, L.tau + b])
     delay_ring(work, rows, c, k)
 
 

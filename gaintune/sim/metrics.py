@@ -367,12 +367,15 @@ def account_torque(acc: np.ndarray, c: int, b: int, k: int, tau: float, tau_max:
 
 
 @jit_inline
-def close_hold(acc: np.ndarray, base: int, c: int, j: int, e: int, holds: Holds) -> None:
-    """Write hold e's figures of every lane of chunk c to the 5 rows at offset
-    base + 5 e * LANES of the same block, and open the next hold."""
+def close_hold(
+    acc: np.ndarray, base: int, c: int, j: int, e: int, holds: Holds, lanes: int
+) -> None:
+    """Write hold e's figures of the first `lanes` lanes of chunk c (0: none, a step
+    that closes no hold) to the 5 rows at offset base + 5 e * LANES of the same block,
+    and open the next hold."""
     t = holds.time_s
     start, end = holds.start[j, e], holds.end[j, e]
-    for b in range(LANES):
+    for b in range(lanes):
         rise = overshoot = settling = np.nan
         if holds.with_steps[j] and acc[c, A.finite + b] > 0.0:
             i_low, i_high = int(acc[c, A.i_low + b]), int(acc[c, A.i_high + b])
