@@ -129,6 +129,16 @@ def clamp(x: float, low: float, high: float) -> float:
 
 
 @jit_inline
+def clamp_in_effect(i_max: float, i_min: float, tau_max: float) -> tuple[float, float]:
+    """(min(i_max, tau_max), max(i_min, -tau_max)), as selects in the order Python's
+    min and max compare: numba's builtin min and max kept the lane loop from
+    vectorising (ros2_pid's kernel at 0.51 of its reference loop, 0.75 with these)."""
+    upper = tau_max if tau_max < i_max else i_max
+    lower = -tau_max if -tau_max > i_min else i_min
+    return upper, lower
+
+
+@jit_inline
 def warm(
     p: np.ndarray,
     s: np.ndarray,
@@ -144,8 +154,7 @@ def warm(
     error = x.r_rad - x.y_rad
     error_dot = x.rd_rad_s - x.v_rad_s
     i_term = command_nm - p[c, P.p + b] * error - p[c, P.d + b] * error_dot
-    i_max = min(p[c, P.i_max + b], m.tau_max_nm)
-    i_min = max(p[c, P.i_min + b], -m.tau_max_nm)
+    i_max, i_min = clamp_in_effect(p[c, P.i_max + b], p[c, P.i_min + b], m.tau_max_nm)
     s[c, S.i_term + b] = clamp(i_term, i_min, i_max)
 
 
@@ -183,8 +192,7 @@ def step(
     i_term = i_term + grow
     # the integral clamp in effect lies inside the command limit (an i_term past it only
     # winds up beyond what the joint can apply): the clamp the export writes
-    i_max = min(p[c, P.i_max + b], m.tau_max_nm)
-    i_min = max(p[c, P.i_min + b], -m.tau_max_nm)
+    i_max, i_min = clamp_in_effect(p[c, P.i_max + b], p[c, P.i_min + b], m.tau_max_nm)
     s[c, S.i_term + b] = clamp(i_term, i_min, i_max)
     return cmd
 
