@@ -331,22 +331,29 @@ def delay_ring(work: np.ndarray, rows: WorkRows, c: int, k: int) -> None:
     common case) the slot that comes out is the same for all lanes and the loop reads a
     row; where the samples' delays differ, each lane reads slot (k - delay) mod depth of
     its own (a gather, in a loop of its own so that the shared case keeps its plain
-    loads)."""
+    loads). Without a delay anywhere (depth 1) the slot read is the one just written, and
+    the ring is skipped. A slot's rows, chosen per step, are read and written at unsigned
+    offsets: numba's test for a negative index, on an offset it cannot bound, kept these
+    loops scalar."""
     depth = rows.depth
-    slot_in = rows.ring + (k % depth) * LANES
+    if depth == 1:
+        for b in range(LANES):
+            work[c, L.applied + b] = work[c, L.tau + b] * work[c, L.gain + b]
+        return
+    slot_in = np.uint64(rows.ring + (k % depth) * LANES)
     if rows.lane_delays:
         now = np.int32(k % depth)
         for b in range(LANES):
-            work[c, slot_in + b] = work[c, L.tau + b]
+            work[c, slot_in + np.uint64(b)] = work[c, L.tau + b]
         for b in range(LANES):
             back = now - np.int32(work[c, L.delay + b])
             back = back + np.int32(depth) if back < 0 else back
             work[c, L.applied + b] = work[c, rows.ring + back * LANES + b] * work[c, L.gain + b]
     else:
-        slot_out = rows.ring + ((k + 1) % depth) * LANES
+        slot_out = np.uint64(rows.ring + ((k + 1) % depth) * LANES)
         for b in range(LANES):
-            work[c, slot_in + b] = work[c, L.tau + b]
-            work[c, L.applied + b] = work[c, slot_out + b] * work[c, L.gain + b]
+            work[c, slot_in + np.uint64(b)] = work[c, L.tau + b]
+            work[c, L.applied + b] = work[c, slot_out + np.uint64(b)] * work[c, L.gain + b]
 
 
 def bind(template: Callable[..., Any], name: str, **bound: Any) -> types.FunctionType:
