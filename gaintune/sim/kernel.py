@@ -109,10 +109,14 @@ def periodic_index(q: float, start: float, step: float, n: int, per_n: float) ->
 
 @jit_inline
 def periodic_value(table: np.ndarray, base: Any, n: int, i: Any, frac: float) -> float:
-    """table[base : base + n] interpolated at index i (in 0..n-1) and fraction `frac`."""
+    """table[base : base + n] interpolated at index i (in 0..n-1) and fraction `frac`.
+
+    The entries are read at unsigned indices: numba's test for a negative index, on a
+    sum it cannot bound, cost the loop of loads two more operations per entry."""
     following = i + np.int32(1)
     following = following if following < n else np.int32(0)
-    return (1.0 - frac) * table[base + i] + frac * table[base + following]
+    below, above = np.uint64(base + i), np.uint64(base + following)
+    return (1.0 - frac) * table[below] + frac * table[above]
 
 
 @jit_inline
