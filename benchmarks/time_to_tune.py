@@ -89,7 +89,10 @@ def previous_seconds(ref: str, study: Path) -> float | None:
     with previous_tree(ref) as tree:
         if tree is None:
             return None
-        args = ["--json", "--study", str(tree / study.relative_to(ROOT))]
+        # the old tree's nominal study alone: without these flags it ran its own robust,
+        # arm and previous-core cases too (minutes, and a previous tree of its own)
+        args = ["--json", "--no-robust", "--no-arm", "--no-previous"]
+        args += ["--study", str(tree / study.relative_to(ROOT))]
         run_script(tree, "benchmarks/time_to_tune.py", *args)  # warm its kernel cache
         seconds: float = json.loads(run_script(tree, "benchmarks/time_to_tune.py", *args))[
             "seconds"
