@@ -40,7 +40,8 @@ import numpy as np
 
 from gaintune.sim import vector_math
 from gaintune.sim.blocks import prepare_run
-from gaintune.sim.control_stage import LANE, bind, run_over_chunks
+from gaintune.sim.compiling import bind
+from gaintune.sim.control_stage import LANE, run_over_chunks
 from gaintune.sim.controllers import get_controller
 from gaintune.sim.controllers._laws import (
     clip,

@@ -28,13 +28,12 @@ import pinocchio as pin
 from gaintune.sim import robot
 from gaintune.sim.actuators import actuator_step
 from gaintune.sim.blocks import LaneRun, lane_run, prepare_run
+from gaintune.sim.compiling import bind, compile_kernel
 from gaintune.sim.control_stage import (
     LANE,
     Drives,
     Signals,
     WorkRows,
-    bind,
-    compile_kernel,
     control_stages,
     measured_position,
     run_over_chunks,

@@ -1,4 +1,4 @@
-"""Saying so when a kernel compiles: which kernel, about how long, and how long it took.
+"""Compiling the kernels, and saying so: which kernel, about how long, how long it took.
 
 Numba emits a "numba:compile" event around every compilation it does and none around a
 load from the cache, so a listener sees exactly the compiles that cost time. The
@@ -12,11 +12,13 @@ from __future__ import annotations
 import logging
 import threading
 import time
+import types
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
+import numba as nb
 import numba.core.event as numba_event
 
 KERNEL_LOGGER = "gaintune.kernels"
@@ -103,3 +105,21 @@ def on_compile(callback: Callback) -> Iterator[None]:
         yield
     finally:
         _callbacks.remove(callback)
+
+
+def bind(template: Callable[..., Any], name: str, **bound: Any) -> types.FunctionType:
+    """A copy of `template` named for `name` whose globals include `bound`."""
+    namespace = {**template.__globals__, **bound}
+    function = types.FunctionType(template.__code__, namespace, f"{template.__name__}_{name}")
+    function.__qualname__ = function.__name__
+    function.__doc__ = template.__doc__
+    return function
+
+
+def compile_kernel(function: types.FunctionType, name: str, kind: str, cache: bool = True) -> Any:
+    """A kernel over a range of chunks, compiled without numba's parfors
+    (`sim.parallel` says why) and releasing the GIL, so that `run_over_chunks` can
+    spread a run's chunks over threads. Cached by content (`sim.cache`); its compiles
+    are announced as the `name` kernel (`register_kernel`)."""
+    kernel = nb.njit(cache=cache, nogil=True, error_model="numpy")(function)
+    return register_kernel(kernel, name, kind)

@@ -14,14 +14,11 @@ the plant's own per-lane state.
 
 from __future__ import annotations
 
-import types
-from collections.abc import Callable
 from typing import Any, NamedTuple
 
-import numba as nb
 import numpy as np
 
-from gaintune.sim.compiling import register_kernel
+from gaintune.sim.compiling import bind
 from gaintune.sim.controllers import ControllerSpec
 from gaintune.sim.controllers._base import Nominal, Sensed, cannot_warm, no_tick
 from gaintune.sim.controllers._laws import jit_inline
@@ -356,15 +353,6 @@ def delay_ring(work: np.ndarray, rows: WorkRows, c: int, k: int) -> None:
             work[c, L.applied + b] = work[c, slot_out + np.uint64(b)] * work[c, L.gain + b]
 
 
-def bind(template: Callable[..., Any], name: str, **bound: Any) -> types.FunctionType:
-    """A copy of `template` named for `name` whose globals include `bound`."""
-    namespace = {**template.__globals__, **bound}
-    function = types.FunctionType(template.__code__, namespace, f"{template.__name__}_{name}")
-    function.__qualname__ = function.__name__
-    function.__doc__ = template.__doc__
-    return function
-
-
 def control_stages(spec: ControllerSpec) -> tuple[Any, Any]:
     """(start_chunk, control_chunk) of one controller, compiled inline into its callers."""
     warm = spec.warm if spec.warm is not None else cannot_warm
@@ -375,15 +363,6 @@ def control_stages(spec: ControllerSpec) -> tuple[Any, Any]:
         jit_inline(bind(_start_chunk, spec.name, **bound)),
         jit_inline(bind(_control_chunk, spec.name, _control_lanes=lanes, ticks=ticks, **bound)),
     )
-
-
-def compile_kernel(function: types.FunctionType, name: str, kind: str, cache: bool = True) -> Any:
-    """A kernel over a range of chunks, compiled without numba's parfors
-    (`sim.parallel` says why) and releasing the GIL, so that `run_over_chunks` can
-    spread a run's chunks over threads. Cached by content (`sim.cache`); its compiles
-    are announced as the `name` kernel (`sim.compiling`)."""
-    kernel = nb.njit(cache=cache, nogil=True, error_model="numpy")(function)
-    return register_kernel(kernel, name, kind)
 
 
 def chunk_slice(blocks: Blocks, first: int, stop: int) -> Blocks:

@@ -33,13 +33,12 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from gaintune.sim.actuators import actuator_step
+from gaintune.sim.compiling import bind, compile_kernel
 from gaintune.sim.control_stage import (
     LANE,
     Drives,
     Signals,
     WorkRows,
-    bind,
-    compile_kernel,
     control_stages,
     sense_chunk,
 )
