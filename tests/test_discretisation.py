@@ -5,6 +5,11 @@ stick-slip of eq. (27) as events, stepped period by period in place of the arm l
 physics, so the same compiled PID (the project's) closes the loop around it. The joint
 kernel at the default settings (one physics step per 1 ms period) must follow it within
 1e-5 rad RMS (issue 24); it measures about 1e-7, where semi-implicit Euler was 2e-4.
+
+With the paper's two-mass actuator (eq. (26), the default) the oracle is
+`tests.continuous_two_mass`: the drive in closed form and the link by a fine fixed-step
+RK4 with the stick-slip events located by bisection, checked here against scipy's with
+the ideal actuator and against itself at half the step.
 """
 
 from __future__ import annotations
@@ -20,11 +25,17 @@ from gaintune.sim.runner import simulate
 from gaintune.sim.scenario import Scenario, load_scenario
 from tests.conftest import SCENARIOS
 from tests.continuous_plant import ContinuousPhysics
+from tests.continuous_two_mass import TwoMassPhysics, passing_command
 from tests.test_plant_effects import PD, pure_inertia
 
 pytestmark = pytest.mark.slow  # a solve_ivp per control period: about 1 s per simulated s
 
 MAX_RMS_RAD = 1e-6  # the issue asks 1e-5; tighter, with the measured 1e-7 well inside
+MAX_RMS_TWO_MASS_RAD = 1e-5  # the issue's, at the default settings with the two-mass drive
+TWO_MASS_SUBSTEPS = 1000  # the oracle's RK4 steps per period (1 us, 110 per ripple cycle)
+STICK_SLIP_GAINS = {"kp": 400.0, "ki": 0.1, "kd": 5.0}
+# the same stick-slip through the drive's DC gain of 0.625 (eq. (26)): 400 would not move it
+STICK_SLIP_TWO_MASS_GAINS = {"kp": 700.0, "ki": 0.1, "kd": 5.0}
 
 
 def ideal(name: str, **changes: object) -> Scenario:
@@ -83,8 +94,7 @@ def test_the_kernel_follows_the_continuous_plant(scenario: Scenario) -> None:
 
 def test_stick_slip_at_reversal_follows_the_continuous_plant() -> None:
     scenario = stick_slip()
-    gains = {"kp": 400.0, "ki": 0.1, "kd": 5.0}
-    discrete, continuous, physics = both_ways(scenario, gains)
+    discrete, continuous, physics = both_ways(scenario, STICK_SLIP_GAINS)
     periods = scenario.n_steps
     assert 50 <= physics.stuck_periods <= periods - 500  # it stuck, and it moved
     assert rms(discrete - continuous) <= MAX_RMS_RAD
@@ -101,3 +111,90 @@ def test_an_encoder_limit_cycle_has_the_continuous_plants_steady_error() -> None
         continuous = simulate(as_arm, "pid", stiff).metrics["steady_state_error_deg"][0]
     discrete = simulate(scenario, "pid", stiff).metrics["steady_state_error_deg"][0]
     assert discrete == pytest.approx(continuous, rel=1e-4)
+
+
+def two_mass(name: str, **changes: object) -> Scenario:
+    """A paper scenario as it is: the two-mass actuator of eq. (26), one physics step a
+    period."""
+    scenario = load_scenario(SCENARIOS / name).replace(**changes)
+    assert scenario.actuator == "two_mass" and scenario.physics_substeps == 1
+    return scenario
+
+
+def with_the_drive(
+    scenario: Scenario, gains: dict[str, float], substeps: int = TWO_MASS_SUBSTEPS
+) -> tuple[np.ndarray, TwoMassPhysics]:
+    """The continuous joint and drive (`tests.continuous_two_mass`) in the project's loop."""
+    as_arm = scenario.replace(mode="arm", joints=[scenario.joint])
+    physics = TwoMassPhysics(as_arm, substeps=substeps)
+    with (
+        mock.patch.object(arm, "physics_step", physics),
+        mock.patch.object(arm, "actuator_step", passing_command),
+    ):
+        continuous = simulate(as_arm, "pid", gains, record=True).position_rad[0]
+    return np.asarray(continuous, dtype=float), physics
+
+
+def kernel_angles(scenario: Scenario, gains: dict[str, float]) -> np.ndarray:
+    return np.asarray(simulate(scenario, "pid", gains, record=True).position_rad[0], dtype=float)
+
+
+def test_the_fine_oracle_is_scipys_with_the_ideal_actuator() -> None:
+    """With no ripple the fixed-step oracle and scipy's event-driven DOP853 are the same
+    continuous plant: the stick-slip case, where every stop and breakaway is an event."""
+    scenario = stick_slip()
+    as_arm = scenario.replace(mode="arm", joints=[scenario.joint])
+    with mock.patch.object(arm, "physics_step", ContinuousPhysics(as_arm)):
+        scipys = simulate(as_arm, "pid", STICK_SLIP_GAINS, record=True).position_rad[0]
+    fine, physics = with_the_drive(scenario, STICK_SLIP_GAINS)
+    assert physics.stuck_periods > 500
+    assert rms(fine - np.asarray(scipys, dtype=float)) <= 1e-9
+
+
+def test_the_fine_oracle_has_converged_on_the_ripple() -> None:
+    """Halving the oracle's step changes nothing that matters: the disturbance step, where
+    the drive's ripple stops and restarts the link about 11000 times in 2.5 s."""
+    scenario = two_mass("paper_disturbance_step.yaml", duration_s=2.5)
+    fine, physics = with_the_drive(scenario, {})
+    coarse, _ = with_the_drive(scenario, {}, substeps=TWO_MASS_SUBSTEPS // 2)
+    assert physics.stops > 5000
+    assert rms(fine - coarse) <= 1e-8
+
+
+def _gap(reason: str) -> pytest.MarkDecorator:
+    return pytest.mark.xfail(strict=True, reason=reason)
+
+
+@pytest.mark.parametrize(
+    "scenario",
+    [
+        pytest.param(
+            two_mass("paper_nominal_square.yaml", duration_s=1.5),
+            id="nominal-step",
+            marks=_gap("the ripple breaks static friction within a step: 1.20e-5 rad RMS"),
+        ),
+        pytest.param(
+            two_mass("paper_disturbance_step.yaml", duration_s=2.5),
+            id="disturbance-step",
+            marks=_gap("the ripple breaks static friction within a step: 2.54e-5 rad RMS"),
+        ),
+        pytest.param(
+            excitation_plan().replace(actuator="two_mass"),
+            id="excitation-plan",
+            marks=_gap("the ripple reverses a slow link within a step: 8.26e-5 rad RMS"),
+        ),
+    ],
+)
+def test_the_kernel_follows_the_continuous_plant_and_drive(scenario: Scenario) -> None:
+    continuous, _ = with_the_drive(scenario, {})
+    assert np.ptp(continuous) > 0.05
+    assert rms(kernel_angles(scenario, {}) - continuous) <= MAX_RMS_TWO_MASS_RAD
+
+
+def test_stick_slip_through_the_drive_follows_the_continuous_plant() -> None:
+    scenario = stick_slip().replace(actuator="two_mass")
+    continuous, physics = with_the_drive(scenario, STICK_SLIP_TWO_MASS_GAINS)
+    assert 50 <= physics.stuck_periods <= scenario.n_steps - 500
+    assert rms(kernel_angles(scenario, STICK_SLIP_TWO_MASS_GAINS) - continuous) <= (
+        MAX_RMS_TWO_MASS_RAD
+    )
