@@ -171,17 +171,30 @@ def _gap(reason: str) -> pytest.MarkDecorator:
         pytest.param(
             two_mass("paper_nominal_square.yaml", duration_s=1.5),
             id="nominal-step",
-            marks=_gap("the ripple breaks static friction within a step: 1.20e-5 rad RMS"),
+            marks=_gap(
+                "1.20e-5 rad RMS: from rest, the saturated command's ripple (18.7 Nm) reverses"
+                " the link every cycle until its velocity passes the ripple's swing (3.9e-4"
+                " rad/s), so that friction averages below f_c1: the continuous link slides"
+                " on 1.8e-4 rad/s faster than the step's average torque makes it"
+            ),
         ),
         pytest.param(
             two_mass("paper_disturbance_step.yaml", duration_s=2.5),
             id="disturbance-step",
-            marks=_gap("the ripple breaks static friction within a step: 2.54e-5 rad RMS"),
+            marks=_gap(
+                "2.54e-5 rad RMS: where the step's average torque leaves the link stuck, the"
+                " ripple slips it a little every cycle (11000 stops in 2.5 s): it creeps"
+            ),
         ),
         pytest.param(
             excitation_plan().replace(actuator="two_mass"),
             id="excitation-plan",
-            marks=_gap("the ripple reverses a slow link within a step: 8.26e-5 rad RMS"),
+            marks=_gap(
+                "8.26e-5 rad RMS: the law's friction feedforward f_c1 sgn(q') flips on the"
+                " sign of a velocity of 1e-4 rad/s at a reversal, which the ripple's slips"
+                " set within the period (3.8e-6 without the feedforward); 100 physics"
+                " sub-steps still leave 2.6e-5"
+            ),
         ),
     ],
 )
