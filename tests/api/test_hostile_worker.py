@@ -197,13 +197,13 @@ def test_the_deadline_inside_a_large_iteration_ends_it_within_seconds(
     ):
         started += children(server.process.pid)
         warm_up(server)
-        with server.client() as client, alone():  # the deadline's time is the assert
-            submitted_at = time.monotonic()  # the attempt's clock starts later, at its claim
-            job_id = submit(server, LARGE_ITERATION)
-            job, took_s = ended_within(
-                client, job_id, submitted_at, deadline_s + STOP_BOUND_S, server.log_tail
-            )
         with server.client() as client:
+            with alone():  # the deadline's time is the assert
+                submitted_at = time.monotonic()  # the attempt's clock starts later, at its claim
+                job_id = submit(server, LARGE_ITERATION)
+                job, took_s = ended_within(
+                    client, job_id, submitted_at, deadline_s + STOP_BOUND_S, server.log_tail
+                )
             assert job["state"] == "failed", job
             assert deadline_s <= took_s <= deadline_s + STOP_BOUND_S, took_s
             assert "GAINTUNE_MAX_JOB_SECONDS = 5 s reached after 0 of 2 iterations" in str(
