@@ -11,7 +11,16 @@ import math
 
 import numpy as np
 
-from gaintune.sim.physics import link_coefficients
+from gaintune.sim.physics import (
+    LAST_CREEP,
+    LEAST_SWING_RAD_S,
+    LEAST_WIDTH,
+    PER_HALF_PI,
+    SETTLING_SQUARINGS,
+    cos_half_pi,
+    link_coefficients,
+    sin_half_pi,
+)
 from gaintune.sim.plant import JointPlant
 
 
@@ -98,11 +107,74 @@ def run_dosmc(plant: JointPlant, params: dict[str, np.ndarray], h: float) -> lis
         positions.append(q)
         link = a[6] * x1 + a[7] * x2 + a[8] * tau
         ripple = a[9] * x1 + a[10] * x2 + a[11] * tau - link
-        x1, x2 = a[0] * x1 + a[1] * x2 + a[4] * tau, a[2] * x1 + a[3] * x2 + a[5] * tau
+        x1_after = a[0] * x1 + a[1] * x2 + a[4] * tau
+        x2_after = a[2] * x1 + a[3] * x2 + a[5] * tau
+        drive = _drive_ripple(a, x1, x2, tau, x1_after, x2_after)
+        x1, x2 = x1_after, x2_after
         loaded = 1 if k >= inputs.payload_step else 0
         net = link - _interp(gravity[loaded], start, dq, q + 0.5 * h * v) - external[k]
-        q, v = _link_step(q, v, net, ripple, links[loaded], h, coulomb)
+        banded = _band_step(q, v, net, links[loaded], h, coulomb, drive)
+        q, v = banded if banded else _link_step(q, v, net, ripple, links[loaded], h, coulomb)
     return positions
+
+
+def _drive_ripple(
+    a: list[float], x1: float, x2: float, tau: float, x1_after: float, x2_after: float
+) -> tuple[float, float, float, float, float]:
+    """`sim.actuators.drive_ripple`."""
+    swing, velocity = a[12], a[13]
+    amplitude = math.hypot(swing * (x1 - tau), velocity * x2)
+    ripple_amplitude_nm = amplitude * swing / velocity if velocity else 0.0
+    return (
+        ripple_amplitude_nm,
+        amplitude,
+        -velocity * x2,
+        -velocity * x2_after,
+        -velocity * (x1_after - x1),
+    )
+
+
+def _band_step(
+    q: float,
+    v: float,
+    net: float,
+    link: list[float],
+    h: float,
+    coulomb: float,
+    drive: tuple[float, float, float, float, float],
+) -> tuple[float, float] | None:
+    """`sim.physics._band_phase` and what `link_step` does after it, with branches (the
+    package's polynomials and constants); None where the band does not apply: a link
+    within the drive ripple's swing creeps towards the dither law's V* or crosses the
+    band out."""
+    inverse_inertia, decay = link[0], link[1]
+    ripple_amplitude_nm = drive[0]
+    swing, ripple_v0, ripple_v1, ripple_q = (x * inverse_inertia for x in drive[1:])
+    mean_v = v - ripple_v0
+    mean_accel = net * inverse_inertia - (ripple_v1 - ripple_v0) * (1.0 / h)
+    friction = coulomb * inverse_inertia
+    loosened = abs(mean_accel) + ripple_amplitude_nm * inverse_inertia > friction
+    if not (abs(mean_v) < swing and swing > LEAST_SWING_RAD_S and coulomb > 0.0 and loosened):
+        return None
+    s = _sign(mean_accel)
+    if abs(mean_accel) < friction:  # creeping
+        held = mean_accel / friction * (1.0 - decay * swing / friction)
+        held = max(-LAST_CREEP, min(LAST_CREEP, held))
+        creep_v = swing * sin_half_pi(held)
+        width = max(cos_half_pi(held), LEAST_WIDTH)
+        x = (decay + friction / swing / width * PER_HALF_PI) * h
+        settle = (1.0 + x / 2.0**SETTLING_SQUARINGS) ** -(2**SETTLING_SQUARINGS)
+        travel = creep_v * h + (mean_v - creep_v) * (1.0 - settle) * h / x
+        return q + travel + ripple_q, creep_v + (mean_v - creep_v) * settle + ripple_v1
+    crossing = abs(mean_accel) - 0.5 * friction * (1.0 + s * mean_v / swing)
+    t_out = (swing - s * mean_v) / crossing
+    if t_out >= h:
+        travel = mean_v * h + 0.5 * s * crossing * h * h
+        return q + travel + ripple_q, mean_v + s * crossing * h + ripple_v1
+    rest1, rest2 = _integrals(decay, h - t_out)
+    edge, slide = s * swing, mean_accel - s * friction
+    travel = 0.5 * (mean_v + edge) * t_out + rest1 * edge + rest2 * slide
+    return q + travel + ripple_q, (1.0 - decay * rest1) * edge + rest1 * slide + ripple_v1
 
 
 def _link_step(

@@ -27,7 +27,7 @@ from gaintune.sim.arm import arm_plant_of, run_arm
 from gaintune.sim.blocks import lane_blocks, metric_setup, uniform_inputs
 from gaintune.sim.controllers import get_controller
 from gaintune.sim.controllers._base import Nominal, Sensed
-from gaintune.sim.physics import link_step
+from gaintune.sim.physics import STILL_DRIVE, link_step
 from gaintune.sim.robot import load_model
 from gaintune.sim.runner import arm_gains
 from gaintune.sim.runtime import configure_process
@@ -114,7 +114,7 @@ def baseline(controller: str, batch: int = 4, seconds: float = 0.1) -> float:
                 tau[j] = spec.step(p, s, w, j, 0, shared, False, k * h, h, sensed, nominal)
             accel = pin.aba(full, data, q + 0.5 * h * v, v, tau)
             net = plant.inertia_home[0] * accel
-            q, v = link_step(q, v, net, 0.0, plant.link(h)[0], h, inputs.coulomb_nm)
+            q, v = link_step(q, v, net, 0.0, plant.link(h)[0], h, inputs.coulomb_nm, STILL_DRIVE)
     return batch * sc.n_steps / (time.perf_counter() - start)
 
 

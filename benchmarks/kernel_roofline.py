@@ -54,6 +54,7 @@ from gaintune.sim.controllers._laws import (
 from gaintune.sim.controllers.dosmc import weighting
 from gaintune.sim.kernel import (
     compiled_actuator_step,
+    compiled_drive_ripple,
     compiled_first_failure,
     compiled_link_step,
     compiled_parked,
@@ -81,8 +82,11 @@ FIGURES = ("rise", "overshoot", "settling", "steady_mean", "steady_max")
 # comparison, select, sign, abs or conversion none; a loop-invariant one is not counted).
 # Every controller: sense 1, gravity lookup 14 (midpoint 2, index and fraction 8, lerp 4),
 # actuator 20, net and ripple torques 3, `link_step` 91 (its two pairs of viscous
-# integrals 50), metrics 12, bounds 1, actuator gain 1; with a model, the G0 lookup 12.
-COMMON_FLOPS = 1 + 14 + 20 + 3 + 91 + 12 + 1 + 1
+# integrals 50), the drive's ripple 12 (a sqrt), the band's phase 96 (two divisions, the
+# sine and cosine fits 16, the settling 21 with its ten squarings) and its merge into
+# `link_step`'s rest of the step 8, metrics 12, bounds 1, actuator gain 1; with a model,
+# the G0 lookup 12.
+COMMON_FLOPS = 1 + 14 + 20 + 3 + 91 + 12 + 96 + 8 + 12 + 1 + 1
 MODEL_FLOPS = 12
 # DOSMC: fhan 33 (1 sqrt, 1 division), TD 4, observer correction 9, errors and surface 4,
 # regularisation 7 (1 exp), bound 7, feedforward 3, law 12, u 3, observer prediction 24.
@@ -483,7 +487,11 @@ def _reference(
             for sub in range(substeps):
                 i = k * substeps + sub
                 loaded = 1 if i >= body.payload_step else 0
-                link, d_ext = body.link[loaded], external[i]
+                row, d_ext = body.link[loaded], external[i]
+                # as scalars: read from an array inside the lane loop below, its entries
+                # would have to be told apart from the rows the loop writes (the band's
+                # step reads them after those stores), and the loop did not vectorise
+                link = (row[0], row[1], row[2], row[3], row[4])
                 table = loaded * n
                 if sub > 0:
                     for b in range(LANES):
@@ -493,9 +501,11 @@ def _reference(
                     x[GRAVITY + b] = lookup(grav, table, n, gi[b], x[G_FRAC + b])
                 last = sub == substeps - 1
                 for b in range(LANES):
+                    x1_before, x2_before, command = x[X1 + b], x[X2 + b], x[APPLIED + b]
                     torque, weighted, a1, a2 = compiled_actuator_step(
-                        act, x[X1 + b], x[X2 + b], x[APPLIED + b]
+                        act, x1_before, x2_before, command
                     )
+                    drive = compiled_drive_ripple(act, command, (x1_before, x2_before), (a1, a2))
                     qb, vb = compiled_link_step(
                         x[Q + b],
                         x[V + b],
@@ -504,6 +514,7 @@ def _reference(
                         link,
                         h_p,
                         body.coulomb_nm,
+                        drive,
                     )
                     ok = compiled_within_bounds(
                         rk - qb, vb, body.error_limit_rad, body.velocity_limit_rad_s

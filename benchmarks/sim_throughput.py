@@ -78,8 +78,9 @@ def measure_batch(batch: int, seconds: float, min_seconds: float = 1.0) -> dict[
     }
 
 
-def measure_baseline(seconds_of_sim: float = 1.0) -> tuple[float, float]:
-    """Steps per second of the plain Python loop, and its max difference to the kernel."""
+def measure_baseline(seconds_of_sim: float = 4.0) -> tuple[float, float]:
+    """Steps per second of the plain Python loop, and its max difference to the kernel
+    over the benchmark's 4 s (the drive's creep comes after the first second)."""
     from benchmarks._python_loop import run_dosmc
 
     sc = scenario(seconds_of_sim)

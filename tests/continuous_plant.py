@@ -172,6 +172,7 @@ class ContinuousPhysics:
         link_nm: np.ndarray,
         _ripple_nm: np.ndarray,  # none: the actuator is ideal
         *,
+        drive: Any,
         i: int,
         h: float,
         accel: Any,  # pinocchio's scratch, unused

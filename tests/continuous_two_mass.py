@@ -242,6 +242,7 @@ class TwoMassPhysics:
         link_nm: np.ndarray,
         _ripple_nm: np.ndarray,
         *,
+        drive: Any,
         i: int,
         h: float,
         accel: Any,

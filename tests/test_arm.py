@@ -15,6 +15,7 @@ from gaintune.sim.arm import (
 )
 from gaintune.sim.controllers import CONTROLLERS
 from gaintune.sim.parallel import kernel_threads
+from gaintune.sim.physics import STILL_DRIVE
 from gaintune.sim.robot import load_model
 from gaintune.sim.runner import simulate
 from gaintune.sim.scenario import Scenario, load_scenario
@@ -58,7 +59,9 @@ def test_accelerations_satisfy_pinocchios_rnea() -> None:
     tau = rng.uniform(-20, 20, (5, 6))
     accel = np.zeros((6, 5), order="F")
     h = 1e-4
-    q_next, v_next = physics_step(plant, q, v, tau, np.zeros_like(tau), i=0, h=h, accel=accel)
+    q_next, v_next = physics_step(
+        plant, q, v, tau, np.zeros_like(tau), drive=STILL_DRIVE, i=0, h=h, accel=accel
+    )
     model, _ = load_model("ur5")
     data = model.createData()
     midpoint = q + 0.5 * h * v  # the rigid body is evaluated at the step's midpoint angle
@@ -94,7 +97,17 @@ def test_a_frictionless_unactuated_swing_conserves_energy() -> None:
     h = 1e-4
     energies = []
     for i in range(10_000):  # 1 s of free swing under gravity
-        q, v = physics_step(plant, q, v, np.zeros((1, 6)), np.zeros((1, 6)), i=i, h=h, accel=accel)
+        q, v = physics_step(
+            plant,
+            q,
+            v,
+            np.zeros((1, 6)),
+            np.zeros((1, 6)),
+            drive=STILL_DRIVE,
+            i=i,
+            h=h,
+            accel=accel,
+        )
         energies.append(energy(q[0], v[0]))
     swing = max(abs(float(np.max(v))), abs(float(np.min(v))))
     assert swing > 1.0  # it really fell

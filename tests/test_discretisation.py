@@ -9,7 +9,11 @@ kernel at the default settings (one physics step per 1 ms period) must follow it
 With the paper's two-mass actuator (eq. (26), the default) the oracle is
 `tests.continuous_two_mass`: the drive in closed form and the link by a fine fixed-step
 RK4 with the stick-slip events located by bisection, checked here against scipy's with
-the ideal actuator and against itself at half the step.
+the ideal actuator and against itself at half the step. There the kernel's step, with
+the drive ripple's averaged friction (`sim.physics._band_phase`: a link within the
+ripple's swing creeps at the dither law), must follow it within the issue's 1e-5 on the
+paper's steps and an identification plan (measured 6.6e-6, 1.8e-6, 3.8e-6); the same
+plan with the laws' friction feedforward is a strict expected failure, its reason below.
 """
 
 from __future__ import annotations
@@ -122,7 +126,10 @@ def two_mass(name: str, **changes: object) -> Scenario:
 
 
 def with_the_drive(
-    scenario: Scenario, gains: dict[str, float], substeps: int = TWO_MASS_SUBSTEPS
+    scenario: Scenario,
+    gains: dict[str, float],
+    substeps: int = TWO_MASS_SUBSTEPS,
+    controller: str = "pid",
 ) -> tuple[np.ndarray, TwoMassPhysics]:
     """The continuous joint and drive (`tests.continuous_two_mass`) in the project's loop."""
     as_arm = scenario.replace(mode="arm", joints=[scenario.joint])
@@ -131,12 +138,15 @@ def with_the_drive(
         mock.patch.object(arm, "physics_step", physics),
         mock.patch.object(arm, "actuator_step", passing_command),
     ):
-        continuous = simulate(as_arm, "pid", gains, record=True).position_rad[0]
+        continuous = simulate(as_arm, controller, gains, record=True).position_rad[0]
     return np.asarray(continuous, dtype=float), physics
 
 
-def kernel_angles(scenario: Scenario, gains: dict[str, float]) -> np.ndarray:
-    return np.asarray(simulate(scenario, "pid", gains, record=True).position_rad[0], dtype=float)
+def kernel_angles(
+    scenario: Scenario, gains: dict[str, float], controller: str = "pid"
+) -> np.ndarray:
+    run = simulate(scenario, controller, gains, record=True)
+    return np.asarray(run.position_rad[0], dtype=float)
 
 
 def test_the_fine_oracle_is_scipys_with_the_ideal_actuator() -> None:
@@ -161,39 +171,32 @@ def test_the_fine_oracle_has_converged_on_the_ripple() -> None:
     assert rms(fine - coarse) <= 1e-8
 
 
-def _gap(reason: str) -> pytest.MarkDecorator:
-    return pytest.mark.xfail(strict=True, reason=reason)
+def identification_plan() -> Scenario:
+    """The excitation plan as an identification log runs it: through the drive, and
+    without friction feedforward (`studies/examples/identify`: the robot's PID has none)."""
+    return excitation_plan().replace(actuator="two_mass", friction={"feedforward_fraction": 0.0})
 
 
 @pytest.mark.parametrize(
     "scenario",
     [
+        pytest.param(two_mass("paper_nominal_square.yaml", duration_s=1.5), id="nominal-step"),
         pytest.param(
-            two_mass("paper_nominal_square.yaml", duration_s=1.5),
-            id="nominal-step",
-            marks=_gap(
-                "1.20e-5 rad RMS: from rest, the saturated command's ripple (18.7 Nm) reverses"
-                " the link every cycle until its velocity passes the ripple's swing (3.9e-4"
-                " rad/s), so that friction averages below f_c1: the continuous link slides"
-                " on 1.8e-4 rad/s faster than the step's average torque makes it"
-            ),
+            two_mass("paper_disturbance_step.yaml", duration_s=2.5), id="disturbance-step"
         ),
-        pytest.param(
-            two_mass("paper_disturbance_step.yaml", duration_s=2.5),
-            id="disturbance-step",
-            marks=_gap(
-                "2.54e-5 rad RMS: where the step's average torque leaves the link stuck, the"
-                " ripple slips it a little every cycle (11000 stops in 2.5 s): it creeps"
-            ),
-        ),
+        pytest.param(identification_plan(), id="excitation-plan"),
         pytest.param(
             excitation_plan().replace(actuator="two_mass"),
-            id="excitation-plan",
-            marks=_gap(
-                "8.26e-5 rad RMS: the law's friction feedforward f_c1 sgn(q') flips on the"
-                " sign of a velocity of 1e-4 rad/s at a reversal, which the ripple's slips"
-                " set within the period (3.8e-6 without the feedforward); 100 physics"
-                " sub-steps still leave 2.6e-5"
+            id="excitation-plan-with-feedforward",
+            marks=pytest.mark.xfail(
+                strict=True,
+                reason=(
+                    "4.47e-5 rad RMS: the law's friction feedforward f_c1 sgn(q') reads the"
+                    " sign of a velocity the drive's ripple sets within its cycle where the"
+                    " link creeps at a reversal (1e-5 to 1e-4 rad/s); a period-averaged step"
+                    " cannot know it (100 physics sub-steps of the exact stick-slip step"
+                    " still left 2.6e-5)"
+                ),
             ),
         ),
     ],
@@ -211,3 +214,21 @@ def test_stick_slip_through_the_drive_follows_the_continuous_plant() -> None:
     assert rms(kernel_angles(scenario, STICK_SLIP_TWO_MASS_GAINS) - continuous) <= (
         MAX_RMS_TWO_MASS_RAD
     )
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason=(
+        "3.6e-5 rad RMS (6.6e-5 over its last 0.5 s; 9.6e-5 with the stuck-only step"
+        " before; 1.2e-7 with the ideal actuator, 4.1e-5 without friction feedforward):"
+        " the dither law over-states the creep where the ripple, decaying, is no longer"
+        " several times f_c1 (docs/architecture.md's table); scaling the creep by that"
+        " table's ratio gave 2.3e-5 in an arm-mode prototype, not landed"
+    ),
+)
+def test_dosmc_on_the_paper_s_nominal_square_follows_the_continuous_plant() -> None:
+    """The paper's controller on its nominal square for 4 s, where the ripple-averaged
+    step's relaxation is tested over many creeping periods (PID there: 4.1e-6)."""
+    scenario = two_mass("paper_nominal_square.yaml", duration_s=4.0)
+    continuous, _ = with_the_drive(scenario, {}, controller="dosmc")
+    assert rms(kernel_angles(scenario, {}, "dosmc") - continuous) <= MAX_RMS_TWO_MASS_RAD

@@ -7,13 +7,17 @@ while the same joint started at rest sags."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from gaintune.sim import robot
+from gaintune.ident.initial_state import INITIAL_COMMAND, initial_state_parameters
+from gaintune.sim import actuators, robot
 from gaintune.sim.actuators import actuator
 from gaintune.sim.errors import InputError
+from gaintune.sim.plant import initial_actuator_state
 from gaintune.sim.runner import simulate
 from gaintune.sim.scenario import Scenario, ScenarioError, scenario_from_mapping
 
@@ -84,3 +88,37 @@ def test_a_command_beyond_the_joint_s_limit_is_refused() -> None:
     scenario = _held("ideal").replace(initial_state={"command_nm": 1e308})
     with pytest.raises(InputError, match=r"initial_state\.command_nm: 1e\+308 Nm is beyond"):
         simulate(scenario, "pid", None)
+
+
+def test_a_running_start_rings_the_drive_by_its_two_components() -> None:
+    """x1 starts `ringing_nm` from its steady state and x1' = x2 at w times
+    `ringing_quadrature_nm`, w the resonance of eq. (26) itself."""
+    j_motor, j_load = actuators.J_MOTOR_KGM2, actuators.J_LOAD_KGM2
+    resonance = math.sqrt(actuators.STIFFNESS_NM * (j_motor + j_load) / (j_motor * j_load))
+    start = {"angle_rad": HOLD_RAD, "command_nm": 3.0}
+    scenario = _held("two_mass")
+    coefficients = actuator("two_mass", scenario.step_s)
+    steady = initial_actuator_state(scenario.replace(initial_state=start), coefficients)
+    ringing = {**start, "ringing_nm": 0.7, "ringing_quadrature_nm": -0.2}
+    rung = initial_actuator_state(scenario.replace(initial_state=ringing), coefficients)
+    assert rung[0] - steady[0] == pytest.approx(0.7, rel=1e-12)
+    assert rung[1] - steady[1] == pytest.approx(-0.2 * resonance, rel=1e-9)
+
+
+def test_the_drive_s_ringing_is_fitted_only_where_the_drive_rings() -> None:
+    start = {"angle_rad": 0.0, "command_nm": 0.0}
+    for name, expected in (("two_mass", True), ("ideal", False)):
+        started = _held(name).replace(initial_state=start)
+        names = {p.name for p in initial_state_parameters(started, 20.0)}
+        assert ("initial_ringing" in names) is expected
+        assert ("initial_ringing_quadrature" in names) is expected
+        assert INITIAL_COMMAND in names
+
+
+def test_a_ringing_start_needs_a_command_and_a_drive_that_rings() -> None:
+    for name, start in (
+        ("two_mass", {"angle_rad": 0.1, "ringing_nm": 0.5}),  # no command held
+        ("ideal", {"angle_rad": 0.1, "command_nm": 1.0, "ringing_quadrature_nm": 0.5}),
+    ):
+        with pytest.raises(ScenarioError, match="ringing"):
+            scenario_from_mapping({"actuator": name, "initial_state": start})

@@ -9,8 +9,11 @@ import numba as nb
 import numpy as np
 import pytest
 
+from gaintune.sim.actuators import actuator_step, drive_ripple, two_mass
 from gaintune.sim.controllers._laws import jit_inline
 from gaintune.sim.physics import (
+    STILL_DRIVE,
+    _band_phase,
     first_failure,
     link_coefficients,
     link_step,
@@ -28,6 +31,7 @@ LINK = link_coefficients(INERTIA, VISCOUS_NM_S, H_S)
 DECAY = VISCOUS_NM_S / INERTIA  # 1/s
 
 compiled_link_step = jit_inline(link_step)
+GAIN = two_mass(H_S).dc_gain  # eq. (26)'s J_L / (J_L + J_M)
 
 
 @nb.njit
@@ -36,13 +40,15 @@ def link_step_in_a_kernel(
 ) -> tuple[np.ndarray, np.ndarray]:
     q_out, v_out = np.empty_like(q), np.empty_like(v)
     for i in range(v.size):
-        q_out[i], v_out[i] = compiled_link_step(q[i], v[i], net[i], 0.0, link, h, coulomb)
+        q_out[i], v_out[i] = compiled_link_step(
+            q[i], v[i], net[i], 0.0, link, h, coulomb, STILL_DRIVE
+        )
     return q_out, v_out
 
 
 def steps(q: float, v: float, net_nm: float, n: int) -> tuple[float, float]:
     for _ in range(n):
-        q, v = link_step(q, v, net_nm, 0.0, LINK, H_S, COULOMB_NM)
+        q, v = link_step(q, v, net_nm, 0.0, LINK, H_S, COULOMB_NM, STILL_DRIVE)
     return float(q), float(v)
 
 
@@ -51,7 +57,7 @@ def test_the_compiled_and_the_array_link_step_agree_to_the_bit() -> None:
     v = np.concatenate([rng.normal(0.0, 0.05, 500), [0.0, -0.0, 1e-12, -1e-12, 0.0]])
     net = np.concatenate([rng.normal(0.0, 3.0, 500), [COULOMB_NM, -COULOMB_NM, 0.0, 2.0001, 0.0]])
     q = rng.normal(0.0, 1.0, v.size)
-    arrays = link_step(q, v, net, 0.0 * net, LINK, H_S, COULOMB_NM)
+    arrays = link_step(q, v, net, 0.0 * net, LINK, H_S, COULOMB_NM, STILL_DRIVE)
     compiled = link_step_in_a_kernel(q, v, net, LINK, H_S, COULOMB_NM)
     np.testing.assert_array_equal(compiled[0], arrays[0])
     np.testing.assert_array_equal(compiled[1], arrays[1])
@@ -85,7 +91,7 @@ def test_a_reversal_stops_at_the_analytic_instant_then_sticks_or_breaks_away() -
         rest = H_S - t_stop
         away = (tau + COULOMB_NM) / INERTIA if tau < -COULOMB_NM else 0.0
         r1 = -np.expm1(-DECAY * rest) / DECAY
-        q, v = link_step(0.0, v0, tau, 0.0, LINK, H_S, COULOMB_NM)
+        q, v = link_step(0.0, v0, tau, 0.0, LINK, H_S, COULOMB_NM, STILL_DRIVE)
         assert v == pytest.approx(r1 * away, rel=1e-9, abs=1e-15)
         assert q == pytest.approx(q_stop + (rest - r1) / DECAY * away, rel=1e-9)
         assert 0.0 < t_stop < H_S
@@ -112,3 +118,39 @@ def test_a_diverging_run_fails_at_the_same_step_in_both_modes() -> None:
     assert all(
         m.startswith("diverged at t = ") and m != "diverged at t = 0.000 s" for m in j.message
     )
+
+
+@nb.njit
+def ringing_link_step_in_a_kernel(
+    q: np.ndarray, v: np.ndarray, net: np.ndarray, drive: np.ndarray, h: float, coulomb: float
+) -> tuple[np.ndarray, np.ndarray]:
+    q_out, v_out = np.empty_like(q), np.empty_like(v)
+    for i in range(v.size):
+        lane_drive = (drive[0, i], drive[1, i], drive[2, i], drive[3, i], drive[4, i])
+        q_out[i], v_out[i] = compiled_link_step(
+            q[i], v[i], net[i], 0.0, (LINK[0], LINK[1], LINK[2], LINK[3], LINK[4]), h,
+            coulomb, lane_drive,
+        )  # fmt: skip
+    return q_out, v_out
+
+
+def test_the_compiled_and_the_array_band_agree_to_the_bit() -> None:
+    """Lanes within a ringing drive's swing (creeping, crossing out), stuck under too small
+    a ripple, and beyond the swing: the two modes' steps are the same arithmetic."""
+    rng = np.random.default_rng(1)
+    n = 4000
+    command = rng.normal(0.0, 3.0, n)
+    before = (command + rng.normal(0.0, 10.0, n), rng.normal(0.0, 3e5, n))
+    act = two_mass(H_S).packed()
+    _, _, x1, x2 = actuator_step(act, before[0], before[1], command)
+    drive = np.array(drive_ripple(act, command, before, (x1, x2)))
+    swing = drive[1] / INERTIA
+    v = drive[2] / INERTIA + swing * rng.uniform(-2.0, 2.0, n)  # a mean inside and outside
+    net = GAIN * command + rng.normal(0.0, 1.0, n)
+    q = rng.normal(0.0, 1.0, n)
+    arrays = link_step(q, v, net, 0.0 * net, LINK, H_S, COULOMB_NM, tuple(drive))
+    compiled = ringing_link_step_in_a_kernel(q, v, net, drive, H_S, COULOMB_NM)
+    np.testing.assert_array_equal(compiled[0], arrays[0])
+    np.testing.assert_array_equal(compiled[1], arrays[1])
+    in_band = _band_phase(v, net, LINK, H_S, COULOMB_NM, tuple(drive))[0]
+    assert 0.2 < in_band.mean() < 0.8  # both sides of the swing were hit

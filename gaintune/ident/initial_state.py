@@ -8,7 +8,11 @@ velocity with the command the controller was applying then: the controller's hid
 states (the PID's integral, the ESO's disturbance estimate) are those that give it, the
 delay ring holds it and the actuator delivers it. The three are nuisance parameters,
 fitted with the plant's (`initial_command`, `initial_angle`, `initial_velocity`), kept in
-the fit's record and not in the calibrated plant.
+the fit's record and not in the calibrated plant; with the two-mass drive so are the two
+components of its ringing then (`initial_ringing`, `initial_ringing_quadrature`): it
+rings for seconds after a change of command, a log cut within them starts with it, and
+a link that friction holds creeps under it (`sim.physics`), which a replay without it
+would put down to the plant (a hold cut 1.5 s after the step that set it: inertia -9 %).
 
 The angle and velocity are fitted, not read off the log: a log that starts at a kink
 (a release, the first instant of a disturbance) has no velocity that a few samples
@@ -26,6 +30,7 @@ import numpy as np
 
 from gaintune.ident.log import RobotLog
 from gaintune.ident.parameters import Parameter
+from gaintune.sim.actuators import actuator
 from gaintune.sim.scenario import InitialState, Scenario
 
 Start = Literal["rest", "running"]
@@ -92,8 +97,15 @@ def initial_state_parameters(started: Scenario, command_limit_nm: float) -> list
     start the replay far from the log."""
     initial = _initial(started)
     angle, velocity = initial.angle_rad or 0.0, initial.velocity_rad_s
+    # within the command limit: a full reversal rings by up to twice it, but bounds of
+    # twice it sent the fit of a hold (tests/test_identify_running.py) to a minimum with
+    # the inertia 8.8 % low, where these find it within 0.41 %: the ringing's two
+    # components are a rough valley to search
+    ring = command_limit_nm
     spans = (  # name, unit, the InitialState field, bounds
         (INITIAL_COMMAND, "Nm", "command_nm", -command_limit_nm, command_limit_nm),
+        ("initial_ringing", "Nm", "ringing_nm", -ring, ring),
+        ("initial_ringing_quadrature", "Nm", "ringing_quadrature_nm", -ring, ring),
         ("initial_angle", "rad", "angle_rad", angle - ANGLE_SPAN_RAD, angle + ANGLE_SPAN_RAD),
         (
             "initial_velocity",
@@ -103,6 +115,7 @@ def initial_state_parameters(started: Scenario, command_limit_nm: float) -> list
             velocity + VELOCITY_SPAN_RAD_S,
         ),
     )
+    rings = actuator(started.actuator, started.step_s / started.physics_substeps).rings
     return [
         Parameter(
             name,
@@ -115,4 +128,5 @@ def initial_state_parameters(started: Scenario, command_limit_nm: float) -> list
             random_start=False,
         )
         for name, unit, field, low, high in spans
+        if rings or not field.startswith("ringing")
     ]

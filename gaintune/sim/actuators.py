@@ -1,7 +1,7 @@
 """Actuators between the controller's torque command T_E and the link torque T_L.
 
 `two_mass` is the motor/driver model of eq. (26). Its resonance is near 9 kHz with a
-damping ratio of about 1e-5, so it is discretised exactly (zero-order hold) and the link
+damping ratio of about 1.4e-5, so it is discretised exactly (zero-order hold) and the link
 is fed two weightings of its torque over the physics step: the average, which is what
 the link's velocity integrates, and the average weighted by the time left in the step,
 2/h^2 times the integral of (h - s) T_L(s), which is what its angle integrates. The state
@@ -12,6 +12,7 @@ plain average would leave as an error (`sim.physics.link_step` takes both).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
@@ -20,6 +21,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from gaintune.sim.errors import InputError
+from gaintune.sim.physics import select
 
 # Paper, section 4: motor and load inertia (kg m^2), transmission damping and stiffness.
 J_MOTOR_KGM2 = 1.88e-3
@@ -39,10 +41,29 @@ class ActuatorCoefficients:
     D: float
     C_q: np.ndarray  # (2,)
     D_q: float
+    # The ripple: g / w and g / w^2 of eq. (26) (g its DC gain, w its resonance), which
+    # turn the states' distance from the held command's equilibrium into the ripple's
+    # amplitude and the velocity it gives the link (`drive_ripple`); 0 for the ideal one.
+    swing_s: float = 0.0
+    velocity_s2: float = 0.0
+
+    @property
+    def rings(self) -> bool:
+        """Whether the drive rings (the two-mass one does; the ideal one has no state)."""
+        return self.velocity_s2 != 0.0
+
+    @property
+    def resonance_rad_s(self) -> float:
+        """w of eq. (26), where the drive rings."""
+        return self.swing_s / self.velocity_s2
 
     def packed(self) -> np.ndarray:
-        """[A00, A01, A10, A11, B0, B1, C0, C1, D, Cq0, Cq1, Dq] for the compiled kernel."""
-        return np.concatenate([self.A.ravel(), self.B, self.C, [self.D], self.C_q, [self.D_q]])
+        """[A00, A01, A10, A11, B0, B1, C0, C1, D, Cq0, Cq1, Dq, g/w, g/w^2] for the
+        compiled kernel."""
+        ripple = [self.swing_s, self.velocity_s2]
+        return np.concatenate(
+            [self.A.ravel(), self.B, self.C, [self.D], self.C_q, [self.D_q], ripple]
+        )
 
     @property
     def dc_gain(self) -> float:
@@ -101,8 +122,17 @@ def two_mass(step_s: float) -> ActuatorCoefficients:
     Ad, Bd = E[:2, :2], E[:2, 4]
     C_avg, D_avg = E[2, :2] / step_s, float(E[2, 4]) / step_s
     weight = 2.0 / step_s**2  # a held output gives w2 = h^2 / 2
+    resonance = math.sqrt(-A[1, 0])  # sqrt(K / J_p)
+    gain = C[0]
     return ActuatorCoefficients(
-        A=Ad, B=Bd, C=C_avg, D=D_avg, C_q=weight * E[3, :2], D_q=weight * float(E[3, 4])
+        A=Ad,
+        B=Bd,
+        C=C_avg,
+        D=D_avg,
+        C_q=weight * E[3, :2],
+        D_q=weight * float(E[3, 4]),
+        swing_s=gain / resonance,
+        velocity_s2=gain / resonance**2,
     )
 
 
@@ -116,6 +146,37 @@ def actuator_step(act: Any, x1: Any, x2: Any, command: Any) -> tuple[Any, Any, A
         act[9] * x1 + act[10] * x2 + act[11] * command,
         act[0] * x1 + act[1] * x2 + act[4] * command,
         act[2] * x1 + act[3] * x2 + act[5] * command,
+    )
+
+
+def drive_ripple(
+    act: Any, command: Any, before: tuple[Any, Any], after: tuple[Any, Any]
+) -> tuple[Any, Any, Any, Any, Any]:
+    """What the drive's ringing does to the link over a physics step: (the ripple's
+    amplitude in Nm; then, as D times link quantities, divide by the link's inertia D:
+    the ripple's velocity amplitude U, the link's ripple velocity at the step's start
+    and at its end, and its integral over the step).
+
+    Under a held command the states ring about x = (command, 0) at the resonance w with
+    a damping ratio of 1.4e-5: x1 - command = E cos(w t + phi) and x2 = x1', so the link
+    torque's ripple is g E cos(w t + phi) (g (b/K) x2 is b w / K = 2.8e-5 of it). It
+    swings a free link's velocity by g E sin(w t + phi) / (D w) = -g x2 / (D w^2), of
+    amplitude g sqrt((x1 - command)^2 + (x2 / w)^2) / (D w), whose integral over the
+    step is -g (x1_after - x1) / (D w^2). The ripple velocity -g x2 / (D w^2) is exact,
+    damping included: its derivative is the link torque less g times the command, over
+    D. The ideal actuator's are 0."""
+    (x1, x2), (x1_after, x2_after) = before, after
+    swing, velocity = act[12], act[13]
+    offset = x1 - command
+    amplitude = np.sqrt((swing * offset) ** 2 + (velocity * x2) ** 2)
+    resonance = swing / select(velocity == 0.0, 1.0, velocity)
+    ripple_amplitude_nm = amplitude * resonance
+    return (
+        ripple_amplitude_nm,
+        amplitude,
+        -velocity * x2,
+        -velocity * x2_after,
+        -velocity * (x1_after - x1),
     )
 
 

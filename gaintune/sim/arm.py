@@ -26,7 +26,7 @@ import numpy as np
 import pinocchio as pin
 
 from gaintune.sim import robot
-from gaintune.sim.actuators import actuator_step
+from gaintune.sim.actuators import actuator_step, drive_ripple
 from gaintune.sim.blocks import LaneRun, lane_run, prepare_run
 from gaintune.sim.compiling import bind, compile_kernel
 from gaintune.sim.control_stage import (
@@ -271,6 +271,7 @@ def physics_step(
     link_nm: np.ndarray,
     ripple_nm: np.ndarray,
     *,
+    drive: tuple[np.ndarray, ...],
     i: int,
     h: float,
     accel: np.ndarray,
@@ -286,7 +287,8 @@ def physics_step(
     threads = dynamics_threads(q.shape[0])
     pin.abaInParallel(threads, plant.pools[loaded], midpoint.T, v.T, link_nm.T, accel)
     net = plant.inertia_home[loaded] * accel.T  # (batch, nv)
-    return link_step(q, v, net, ripple_nm, plant.link(h)[loaded], h, inputs.coulomb_nm)
+    link = plant.link(h)[loaded]
+    return link_step(q, v, net, ripple_nm, link, h, inputs.coulomb_nm, drive)
 
 
 class LaneRows:
@@ -352,9 +354,13 @@ def run_arm(
         clock = time.perf_counter()
         for j in range(substeps):
             i = k * substeps + j
-            link, weighted, x1, x2 = actuator_step(inputs.actuator, x1, x2, applied)  # eq. (26)
+            link, weighted, x1_after, x2_after = actuator_step(inputs.actuator, x1, x2, applied)
+            drive = drive_ripple(inputs.actuator, applied, (x1, x2), (x1_after, x2_after))
+            x1, x2 = x1_after, x2_after  # eq. (26)
             net = link - inputs.external_nm[:, i]
-            q, v = physics_step(plant, q, v, net, weighted - link, i=i, h=h_p, accel=accel)
+            q, v = physics_step(
+                plant, q, v, net, weighted - link, drive=drive, i=i, h=h_p, accel=accel
+            )
         dynamics_s += time.perf_counter() - clock
         r = run.signals.r[:, k]
         within = within_bounds(r - q, v, cfg.divergence_error_rad, cfg.divergence_velocity_rad_s)

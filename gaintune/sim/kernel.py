@@ -32,7 +32,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from gaintune.sim.actuators import actuator_step
+from gaintune.sim.actuators import actuator_step, drive_ripple
 from gaintune.sim.compiling import bind, compile_kernel
 from gaintune.sim.control_stage import (
     LANE,
@@ -48,6 +48,7 @@ from gaintune.sim.metrics import Holds, Limits
 from gaintune.sim.physics import first_failure, link_step, parked, within_bounds
 
 compiled_actuator_step = jit_inline(actuator_step)
+compiled_drive_ripple = jit_inline(drive_ripple)
 # the plant's update, shared with the arm loop (`sim.physics`)
 compiled_link_step = jit_inline(link_step)
 compiled_within_bounds = jit_inline(within_bounds)
@@ -223,11 +224,13 @@ def _joint_kernel(
                         gravity_table, tables[b] + table, points, index[b], fraction[b]
                     )
                 for b in range(LANES):
+                    x1_before, x2_before = work[c, L.x1 + b], work[c, L.x2 + b]
+                    command = work[c, L.applied + b]
                     torque, weighted, x1, x2 = compiled_actuator_step(  # eq. (26)
-                        actuator,
-                        work[c, L.x1 + b],
-                        work[c, L.x2 + b],
-                        work[c, L.applied + b],
+                        actuator, x1_before, x2_before, command
+                    )
+                    drive = compiled_drive_ripple(
+                        actuator, command, (x1_before, x2_before), (x1, x2)
                     )
                     coefficients = (  # the lane's `link_coefficients`
                         plants[g, link + b],
@@ -244,6 +247,7 @@ def _joint_kernel(
                         coefficients,
                         h_p,
                         plants[g, P.coulomb + b],
+                        drive,
                     )
                     work[c, L.x1 + b], work[c, L.x2 + b] = x1, x2
                     work[c, L.v + b] = v

@@ -146,12 +146,19 @@ def initial_state(
 
 def initial_actuator_state(sc: Scenario, coefficients: ActuatorCoefficients) -> np.ndarray:
     """(2,) the actuator's states x1, x2 at the start of a run: 0 at rest; for a running
-    start, at the steady state of delivering the initial command times the gain error."""
+    start, at the steady state of delivering the initial command times the gain error,
+    plus the ringing the start gives (x1 by `ringing_nm`, x1' = x2 by w times
+    `ringing_quadrature_nm`; an ideal actuator has none)."""
     initial = sc.initial_state
     if initial is None or initial.command_nm is None:
         return np.zeros(2)
     delivered = sc.actuator_gain * initial.command_nm
-    return np.asarray(np.linalg.solve(np.eye(2) - coefficients.A, coefficients.B) * delivered)
+    steady = np.linalg.solve(np.eye(2) - coefficients.A, coefficients.B) * delivered
+    if not coefficients.rings:  # the ideal actuator (the scenario refuses a ringing one)
+        return np.asarray(steady)
+    resonance = coefficients.resonance_rad_s
+    ringing = np.array([initial.ringing_nm, resonance * initial.ringing_quadrature_nm])
+    return np.asarray(steady + ringing)
 
 
 def _absolute(reference: signals.Reference, home_rad: float) -> signals.Reference:

@@ -165,11 +165,18 @@ class InitialState(_Strict):
     actuator unloaded. With `command_nm`, the controller was applying that command: its
     internal states are set so that it gives that command at the first sample (the PID's
     integrator, the ESO's disturbance estimate), the delay ring holds it and the actuator
-    delivers it at its steady state."""
+    delivers it at its steady state, ringing about it as `ringing_nm` and
+    `ringing_quadrature_nm` say (the two-mass drive of eq. (26) rings at 9 kHz for
+    seconds after a change of command, and that ringing moves a link held by friction:
+    `sim.physics`)."""
 
     angle_rad: FiniteFloat | None = None  # relative to home; None: the reference's level
     velocity_rad_s: FiniteFloat = 0.0
     command_nm: FiniteFloat | None = None  # None: the controller starts at rest
+    # the drive's state x1 less its steady state, and x1' / w (w its resonance), in Nm of
+    # command: the ringing's two components at the first sample
+    ringing_nm: FiniteFloat = 0.0
+    ringing_quadrature_nm: FiniteFloat = 0.0
 
 
 class MetricsConfig(_Strict):
@@ -279,6 +286,13 @@ class Scenario(_Strict):
             raise ValueError("initial_state: only in mode: joint (arm runs start at rest)")
         if self.mode == "arm" and self.backlash_rad > 0.0:
             raise ValueError("backlash_rad: only in mode: joint")
+        initial = self.initial_state
+        rung = initial is not None and (initial.ringing_nm or initial.ringing_quadrature_nm)
+        if rung and (initial.command_nm is None or self.actuator == "ideal"):  # type: ignore[union-attr]
+            raise ValueError(
+                "initial_state.ringing_nm, ringing_quadrature_nm: the ringing of a drive"
+                " that holds a command: need command_nm and actuator: two_mass"
+            )
         if self.mode == "arm" and self.joints is not None:
             if isinstance(self.joint, str) and self.joint not in self.joints:
                 raise ValueError(f"joint: {self.joint!r} must be one of the moving joints")

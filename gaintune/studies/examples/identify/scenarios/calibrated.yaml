@@ -14,41 +14,41 @@ reference:
   start_s: 0.1
   offset_rad: 0.0
 friction:
-  coulomb_nm: 0.9000002644167868
-  viscous_nm_s: 0.3499993884313234
+  coulomb_nm: 0.9000002696103081
+  viscous_nm_s: 0.34999937858433294
   feedforward_fraction: 0.0
 payload:
-  mass_kg: 0.599999930021703
+  mass_kg: 0.599999931421447
   t_s: 0.0
   frame: tool0
-inertia_scale: 1.3999996964551586
+inertia_scale: 1.3999998046335576
 calibration:
   log: ../log.csv
   samples: 6000
   matched: angle
-  rms_residual_rad: 3.843395656237336e-08
+  rms_residual_rad: 3.843640141184819e-08
   rms_residual_nm: null
-  r_squared: 0.9999999999723702
+  r_squared: 0.999999999972365
   fitted:
     coulomb:
-      value: 0.9000002644167868
-      ci95_low: 0.899999875247301
-      ci95_high: 0.9000006535862726
+      value: 0.9000002696103081
+      ci95_low: 0.8999998791380919
+      ci95_high: 0.9000006600825243
       unit: Nm
     viscous:
-      value: 0.3499993884313234
-      ci95_low: 0.34999831794104463
-      ci95_high: 0.3500004589216021
+      value: 0.34999937858433294
+      ci95_low: 0.34999830060215703
+      ci95_high: 0.3500004565665088
       unit: Nm s/rad
     inertia_scale:
-      value: 1.3999996964551586
-      ci95_low: 1.39999842700177
-      ci95_high: 1.4000009659096986
+      value: 1.3999998046335576
+      ci95_low: 1.3999985295836928
+      ci95_high: 1.4000010796845836
       unit: ''
     payload_mass:
-      value: 0.599999930021703
-      ci95_low: 0.5999998255692212
-      ci95_high: 0.600000034474185
+      value: 0.599999931421447
+      ci95_low: 0.5999998270939755
+      ci95_high: 0.6000000357489186
       unit: kg
     delay:
       value: 2.0
@@ -57,20 +57,20 @@ calibration:
       unit: steps
   fit_samples: 4500
   whiteness_lags: 20
-  ljung_box_q: 17.990548934744012
-  ljung_box_p: 0.5880308596501901
+  ljung_box_q: 17.981231615340953
+  ljung_box_p: 0.5886446625808903
   interval_bandwidth_samples: 1
   checks:
     r_squared:
-      figure: 0.9999999999723702
+      figure: 0.999999999972365
       threshold: 0.9
       passed: true
     whiteness:
-      figure: 0.0040197799321395385
+      figure: 0.004021883486329057
       threshold: 0.5
       passed: true
     validation:
-      figure: 0.9862547529411952
+      figure: 0.9863763864455157
       threshold: 1.5
       passed: true
   forced: []
