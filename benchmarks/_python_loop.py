@@ -122,9 +122,9 @@ def _drive_ripple(
     a: list[float], x1: float, x2: float, tau: float, x1_after: float, x2_after: float
 ) -> tuple[float, float, float, float, float]:
     """`sim.actuators.drive_ripple`."""
-    swing, velocity = a[12], a[13]
+    swing, velocity, resonance = a[12], a[13], a[14]
     amplitude = math.hypot(swing * (x1 - tau), velocity * x2)
-    ripple_amplitude_nm = amplitude * swing / velocity if velocity else 0.0
+    ripple_amplitude_nm = amplitude * resonance
     return (
         ripple_amplitude_nm,
         amplitude,

@@ -36,13 +36,17 @@ GAIN = two_mass(H_S).dc_gain  # eq. (26)'s J_L / (J_L + J_M)
 
 @nb.njit
 def link_step_in_a_kernel(
-    q: np.ndarray, v: np.ndarray, net: np.ndarray, link: np.ndarray, h: float, coulomb: float
+    q: np.ndarray, v: np.ndarray, net: np.ndarray, drive: np.ndarray, h: float, coulomb: float
 ) -> tuple[np.ndarray, np.ndarray]:
+    """`link_step` compiled, lane by lane; `drive` (5, lanes), each lane's
+    `drive_ripple`."""
     q_out, v_out = np.empty_like(q), np.empty_like(v)
     for i in range(v.size):
+        lane_drive = (drive[0, i], drive[1, i], drive[2, i], drive[3, i], drive[4, i])
         q_out[i], v_out[i] = compiled_link_step(
-            q[i], v[i], net[i], 0.0, link, h, coulomb, STILL_DRIVE
-        )
+            q[i], v[i], net[i], 0.0, (LINK[0], LINK[1], LINK[2], LINK[3], LINK[4]), h,
+            coulomb, lane_drive,
+        )  # fmt: skip
     return q_out, v_out
 
 
@@ -58,7 +62,8 @@ def test_the_compiled_and_the_array_link_step_agree_to_the_bit() -> None:
     net = np.concatenate([rng.normal(0.0, 3.0, 500), [COULOMB_NM, -COULOMB_NM, 0.0, 2.0001, 0.0]])
     q = rng.normal(0.0, 1.0, v.size)
     arrays = link_step(q, v, net, 0.0 * net, LINK, H_S, COULOMB_NM, STILL_DRIVE)
-    compiled = link_step_in_a_kernel(q, v, net, LINK, H_S, COULOMB_NM)
+    still = np.zeros((len(STILL_DRIVE), v.size))  # `STILL_DRIVE` in every lane
+    compiled = link_step_in_a_kernel(q, v, net, still, H_S, COULOMB_NM)
     np.testing.assert_array_equal(compiled[0], arrays[0])
     np.testing.assert_array_equal(compiled[1], arrays[1])
     stopped = (arrays[1] == 0.0) & (v != 0.0)
@@ -120,20 +125,6 @@ def test_a_diverging_run_fails_at_the_same_step_in_both_modes() -> None:
     )
 
 
-@nb.njit
-def ringing_link_step_in_a_kernel(
-    q: np.ndarray, v: np.ndarray, net: np.ndarray, drive: np.ndarray, h: float, coulomb: float
-) -> tuple[np.ndarray, np.ndarray]:
-    q_out, v_out = np.empty_like(q), np.empty_like(v)
-    for i in range(v.size):
-        lane_drive = (drive[0, i], drive[1, i], drive[2, i], drive[3, i], drive[4, i])
-        q_out[i], v_out[i] = compiled_link_step(
-            q[i], v[i], net[i], 0.0, (LINK[0], LINK[1], LINK[2], LINK[3], LINK[4]), h,
-            coulomb, lane_drive,
-        )  # fmt: skip
-    return q_out, v_out
-
-
 def test_the_compiled_and_the_array_band_agree_to_the_bit() -> None:
     """Lanes within a ringing drive's swing (creeping, crossing out), stuck under too small
     a ripple, and beyond the swing: the two modes' steps are the same arithmetic."""
@@ -149,7 +140,7 @@ def test_the_compiled_and_the_array_band_agree_to_the_bit() -> None:
     net = GAIN * command + rng.normal(0.0, 1.0, n)
     q = rng.normal(0.0, 1.0, n)
     arrays = link_step(q, v, net, 0.0 * net, LINK, H_S, COULOMB_NM, tuple(drive))
-    compiled = ringing_link_step_in_a_kernel(q, v, net, drive, H_S, COULOMB_NM)
+    compiled = link_step_in_a_kernel(q, v, net, drive, H_S, COULOMB_NM)
     np.testing.assert_array_equal(compiled[0], arrays[0])
     np.testing.assert_array_equal(compiled[1], arrays[1])
     in_band = _band_phase(v, net, LINK, H_S, COULOMB_NM, tuple(drive))[0]

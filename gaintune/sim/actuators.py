@@ -21,7 +21,6 @@ import numpy as np
 from scipy.linalg import expm
 
 from gaintune.sim.errors import InputError
-from gaintune.sim.physics import select
 
 # Paper, section 4: motor and load inertia (kg m^2), transmission damping and stiffness.
 J_MOTOR_KGM2 = 1.88e-3
@@ -58,9 +57,9 @@ class ActuatorCoefficients:
         return self.swing_s / self.velocity_s2
 
     def packed(self) -> np.ndarray:
-        """[A00, A01, A10, A11, B0, B1, C0, C1, D, Cq0, Cq1, Dq, g/w, g/w^2] for the
-        compiled kernel."""
-        ripple = [self.swing_s, self.velocity_s2]
+        """[A00, A01, A10, A11, B0, B1, C0, C1, D, Cq0, Cq1, Dq, g/w, g/w^2, w] for the
+        compiled kernel (w 0 for a drive that does not ring: no division per step)."""
+        ripple = [self.swing_s, self.velocity_s2, self.resonance_rad_s if self.rings else 0.0]
         return np.concatenate(
             [self.A.ravel(), self.B, self.C, [self.D], self.C_q, [self.D_q], ripple]
         )
@@ -166,10 +165,9 @@ def drive_ripple(
     damping included: its derivative is the link torque less g times the command, over
     D. The ideal actuator's are 0."""
     (x1, x2), (x1_after, x2_after) = before, after
-    swing, velocity = act[12], act[13]
+    swing, velocity, resonance = act[12], act[13], act[14]
     offset = x1 - command
     amplitude = np.sqrt((swing * offset) ** 2 + (velocity * x2) ** 2)
-    resonance = swing / select(velocity == 0.0, 1.0, velocity)
     ripple_amplitude_nm = amplitude * resonance
     return (
         ripple_amplitude_nm,

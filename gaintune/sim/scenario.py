@@ -286,9 +286,9 @@ class Scenario(_Strict):
             raise ValueError("initial_state: only in mode: joint (arm runs start at rest)")
         if self.mode == "arm" and self.backlash_rad > 0.0:
             raise ValueError("backlash_rad: only in mode: joint")
-        initial = self.initial_state
-        rung = initial is not None and (initial.ringing_nm or initial.ringing_quadrature_nm)
-        if rung and (initial.command_nm is None or self.actuator == "ideal"):  # type: ignore[union-attr]
+        initial = self.initial_state or InitialState()
+        rung = initial.ringing_nm != 0.0 or initial.ringing_quadrature_nm != 0.0
+        if rung and (initial.command_nm is None or self.actuator == "ideal"):
             raise ValueError(
                 "initial_state.ringing_nm, ringing_quadrature_nm: the ringing of a drive"
                 " that holds a command: need command_nm and actuator: two_mass"
