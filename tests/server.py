@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import socket
 import subprocess
 import sys
@@ -143,6 +145,33 @@ def exited(pid: int) -> bool:
     except FileNotFoundError:
         return True
     return stat.rsplit(")", 1)[1].split()[0] in ("Z", "X")
+
+
+def process_report(pid: int, log_path: Path, timeout_s: float = 5.0) -> str:
+    """Where a process that should have exited is: its state, parent and threads (each
+    one's state and kernel wait channel, from /proc) and, for a worker, every thread's
+    Python stack, which SIGUSR1 makes it write to its log (`api.worker.run_worker`)."""
+    try:
+        status = Path(f"/proc/{pid}/status").read_text().splitlines()
+        tasks = sorted(Path(f"/proc/{pid}/task").iterdir())
+    except FileNotFoundError:
+        return f"--- process {pid}: gone"
+    kept = [line for line in status if line.split(":")[0] in ("Name", "State", "PPid", "Threads")]
+    for task in tasks:
+        with contextlib.suppress(FileNotFoundError):
+            stat = (task / "stat").read_text()
+            name, fields = stat[stat.index("(") + 1 : stat.rindex(")")], stat.rsplit(")", 1)[1]
+            wchan = (task / "wchan").read_text()
+            kept.append(f"thread {task.name} {name}: state {fields.split()[0]}, waits in {wchan}")
+    size = log_path.stat().st_size
+    with contextlib.suppress(ProcessLookupError):
+        os.kill(pid, signal.SIGUSR1)
+        deadline = time.monotonic() + timeout_s  # until the stacks are written, or not
+        while log_path.stat().st_size == size and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(0.2)  # the rest of the threads' stacks
+    stacks = log_path.read_bytes()[size:].decode(errors="replace")
+    return f"--- process {pid}:\n" + "\n".join(kept) + "\n--- its stacks:\n" + stacks
 
 
 def migrated_app(settings: Any) -> Any:

@@ -1,7 +1,7 @@
 """`gaintune serve`'s supervisor at shutdown: a worker that ignores SIGTERM is killed at
 the deadline instead of holding the shutdown (the graceful path is tested against a real
 serve in tests/api/test_service.py); a worker orphaned by a killed serve exits even when
-it cannot stop."""
+it cannot stop; a worker asked where it is (SIGUSR1) says so in its log."""
 
 from __future__ import annotations
 
@@ -10,10 +10,13 @@ import os
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
 from gaintune.service_commands import Supervisor
+from tests.conftest import ROOT
+from tests.server import process_report, wait_until
 
 # the child's 120 s sleep is the point: a worker that ignores SIGTERM and stays busy
 STUBBORN = (
@@ -63,3 +66,28 @@ def test_an_orphaned_worker_that_cannot_stop_exits_with_its_stacks_in_the_log() 
     stacks = done.stderr.decode()
     assert "Timeout (0:00:00.500000)!" in stacks and "(most recent call first)" in stacks
     assert 'File "<string>", line 1 in <module>' in stacks  # the stuck main thread
+
+
+def test_a_worker_writes_its_stacks_to_its_log_on_sigusr1_and_runs_on(tmp_path: Path) -> None:
+    """`kill -USR1` on a real `gaintune worker` (idle, polling its queue): where each of
+    its threads is, in its log, and the worker still polls and stops on SIGTERM."""
+    log_path = tmp_path / "worker.log"
+    with log_path.open("wb") as log:
+        worker = subprocess.Popen(
+            [sys.executable, "-m", "gaintune", "worker", "--db", f"sqlite:///{tmp_path}/q.db"],
+            cwd=ROOT,
+            stdout=log,
+            stderr=log,
+        )
+    try:
+        wait_until(lambda: b"polling" in log_path.read_bytes(), "the worker polls", 60)
+        report = process_report(worker.pid, log_path)
+        assert "State:\tS" in report or "State:\tR" in report, report
+        assert "(most recent call first)" in report, report
+        assert "in run_forever" in report, report  # the main thread, where it polls
+        assert worker.poll() is None, report  # SIGUSR1 did not end it
+    finally:
+        worker.terminate()
+        worker.wait(30)
+    assert worker.returncode == 0, log_path.read_text()
+    assert b"stopped" in log_path.read_bytes()

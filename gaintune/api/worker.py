@@ -351,9 +351,10 @@ def watch_supervisor(stop: threading.Event, orphan_seconds: float) -> None:
         return os.getppid() != int(supervisor)
 
     def leave() -> None:
-        log.warning("the serving process %s is gone; stopping", supervisor)
-        stop.set()
+        # the watchdog first: the exit must not wait on anything, a log write included
         faulthandler.dump_traceback_later(orphan_seconds, exit=True)
+        stop.set()
+        log.warning("the serving process %s is gone; stopping", supervisor)
 
     def watch() -> None:
         while not stop.wait(1.0):
@@ -382,6 +383,9 @@ def run_worker(settings: Settings) -> None:
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
+    # `kill -USR1 PID`: every thread's stack to the log, from a C handler (it answers
+    # even where a thread holds the GIL), the worker running on
+    faulthandler.register(signal.SIGUSR1, all_threads=True)
     watch_supervisor(stop, settings.orphan_seconds)
     worker = Worker(settings)
     try:

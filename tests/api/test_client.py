@@ -20,7 +20,14 @@ import pytest
 from gaintune.client import Client, ServiceError
 from tests.api.conftest import wait_for
 from tests.conftest import ROOT
-from tests.server import ServerProcess, exited, start_server, wait_until, worker_pid
+from tests.server import (
+    ServerProcess,
+    exited,
+    process_report,
+    start_server,
+    wait_until,
+    worker_pid,
+)
 
 QUICK = ["--controller", "pid", "--iterations", "3", "--particles", "4", "--seed", "1"]
 
@@ -220,7 +227,8 @@ def test_wait_follows_a_job_through_a_server_restart(tmp_path: Path) -> None:
             lambda: exited(old_worker),
             "the killed server's worker exited",
             60,
-            explain=lambda: first.log_tail(80),  # its log: the orphan's stacks, if any
+            # where the orphan is, and its log (with its stacks, if its watchdog fired)
+            explain=lambda: first.log_tail(80) + "\n" + process_report(old_worker, first.log_path),
         )
         assert waiting.poll() is None, "`wait` ended while its server was down"
         assert knocked_on(port, 60), "`wait` did not poll while its server was down"
