@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from gaintune.sim.actuators import actuator_step, drive_ripple, two_mass
-from gaintune.sim.controllers._laws import jit_inline
 from gaintune.sim.physics import (
     STILL_DRIVE,
     _band_phase,
+    compiled_link_step,
     first_failure,
     link_coefficients,
     link_step,
@@ -30,7 +30,6 @@ COULOMB_NM, VISCOUS_NM_S = 2.0, 0.8
 LINK = link_coefficients(INERTIA, VISCOUS_NM_S, H_S)
 DECAY = VISCOUS_NM_S / INERTIA  # 1/s
 
-compiled_link_step = jit_inline(link_step)
 GAIN = two_mass(H_S).dc_gain  # eq. (26)'s J_L / (J_L + J_M)
 
 

@@ -45,12 +45,15 @@ from gaintune.sim.control_stage import (
 from gaintune.sim.controllers._laws import jit_inline
 from gaintune.sim.lanes import LANES, Layout
 from gaintune.sim.metrics import Holds, Limits
-from gaintune.sim.physics import first_failure, link_step, parked, within_bounds
+from gaintune.sim.physics import (  # the plant's update, shared with the arm loop
+    compiled_link_step,
+    first_failure,
+    parked,
+    within_bounds,
+)
 
 compiled_actuator_step = jit_inline(actuator_step)
 compiled_drive_ripple = jit_inline(drive_ripple)
-# the plant's update, shared with the arm loop (`sim.physics`)
-compiled_link_step = jit_inline(link_step)
 compiled_within_bounds = jit_inline(within_bounds)
 compiled_first_failure = jit_inline(first_failure)
 compiled_parked = jit_inline(parked)

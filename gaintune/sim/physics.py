@@ -5,8 +5,8 @@ under which a held link creeps) and the divergence guard that parks a run which 
 its bounds.
 
 Each function is plain Python over `select` and `sign`, which take floats inside the
-compiled joint kernel (`sim.kernel` compiles them with `jit_inline`; numba lowers both to
-selects, so the loop over a chunk's lanes still vectorises) and NumPy arrays in the arm
+compiled joint kernel (`compiled_link_step`, inlined into the kernel's IR; numba lowers
+both to selects, so the loop over a chunk's lanes still vectorises) and NumPy arrays in the arm
 loop (`sim.arm`, every joint of every sample at once). The actuator between command and
 link is `sim.actuators.actuator_step`, written the same way.
 """
@@ -19,6 +19,8 @@ from typing import Any
 import numpy as np
 from numba.extending import overload
 
+from gaintune.sim.compiling import bind
+from gaintune.sim.controllers._laws import jit_inline
 from gaintune.sim.controllers._laws import sign as scalar_sign
 
 
@@ -89,16 +91,6 @@ def cos_half_pi(x: Any) -> Any:
     return c[0] + x2 * (c[1] + x2 * (c[2] + x2 * c[3]))
 
 
-@overload(cos_half_pi, inline="always")
-def _cos_half_pi_compiled(x: Any) -> Any:
-    return cos_half_pi
-
-
-@overload(sin_half_pi, inline="always")
-def _sin_half_pi_compiled(x: Any) -> Any:
-    return sin_half_pi  # arithmetic only: the same function compiles as it is
-
-
 def link_coefficients(inertia_kgm2: float, viscous_nm_s: float, h_s: float) -> np.ndarray:
     """What `link_step` needs of a link of inertia D and viscous friction f_c2 over steps
     of h: [1/D, a = f_c2/D, exp(-a h), P1(h), P2(h)], P1 and P2 as `_viscous_integrals`
@@ -124,11 +116,6 @@ def _viscous_integrals(decay: Any, t_s: Any) -> tuple[Any, Any]:
     p1 = t_s * (1.0 + x * (c[0] + x * (c[1] + x * (c[2] + x * c[3]))))
     p2 = t_s * t_s * (0.5 - x * (c[1] + x * (c[2] + x * (c[3] + x * c[4]))))
     return p1, p2
-
-
-@overload(_viscous_integrals, inline="always")
-def _viscous_integrals_compiled(decay: Any, t_s: Any) -> Any:
-    return _viscous_integrals  # arithmetic only: the same function compiles as it is
 
 
 def link_step(
@@ -291,18 +278,6 @@ def _settling(scaled: Any, width: Any, h_s: float) -> tuple[Any, Any]:
     return settle, (1.0 - settle) * h_s * width * shifted * per_both
 
 
-@overload(_settling, inline="always")
-def _settling_compiled(scaled: Any, width: Any, h_s: float) -> Any:
-    return _settling
-
-
-@overload(_band_phase, inline="always")
-def _band_phase_compiled(
-    v_rad_s: Any, net_nm: Any, link: Any, h_s: float, coulomb_nm: Any, drive: Any
-) -> Any:
-    return _band_phase  # selects, `sign` and arithmetic: it compiles as it is
-
-
 def within_bounds(
     error_rad: Any, velocity_rad_s: Any, error_limit_rad: float, velocity_limit_rad_s: float
 ) -> Any:
@@ -321,3 +296,26 @@ def parked(ok: Any, value: Any, at_rest: Any) -> Any:
     no velocity, a relaxed actuator), so a diverged lane cannot overflow the others' sums;
     its metrics stop at its failure step."""
     return select(ok, value, at_rest)
+
+
+def _compiled(function: Any, **callees: Any) -> Any:
+    """`function` compiled for inlining into a kernel's IR (`jit_inline`), calling the
+    compiled forms of `callees` where it calls them by name. Not an inlined overload:
+    numba types one of those anew each time it resolves the call, three times for the
+    joint kernel's one call of `_band_phase` (about 1.5 s of every kernel's compile, a
+    quarter of it), an IR-inlined function once, with its caller."""
+    return jit_inline(bind(function, "compiled", **callees))
+
+
+# the plant's step as the joint kernel compiles it (arithmetic, selects and `sign`: every
+# function compiles as it is)
+compiled_link_step = _compiled(
+    link_step,
+    _viscous_integrals=_compiled(_viscous_integrals),
+    _band_phase=_compiled(
+        _band_phase,
+        _settling=_compiled(_settling),
+        sin_half_pi=_compiled(sin_half_pi),
+        cos_half_pi=_compiled(cos_half_pi),
+    ),
+)
