@@ -6,7 +6,8 @@ Robot-steps = batch x control steps (each step: six decentralised controllers an
 forward-dynamics solve per sample). The runner calls the compiled controllers once per
 step for the whole (batch, joint) array and `pin.abaInParallel` once per physics step;
 the baseline, measured in the same run, is a plain Python loop over samples calling
-the same compiled controller step per joint and `pin.aba` per sample. Also reported:
+the same compiled controller step per joint, `pin.aba` and `pin.computeMinverse` per
+sample and the runner's coupled step (`sim.arm.coupled_step`) on each. Also reported:
 the share of the runner's time spent in the controllers and in the dynamics, and the
 previous core's figures (commit --previous, from a temporary git worktree, same run).
 """
@@ -24,10 +25,11 @@ import pinocchio as pin
 
 from benchmarks._previous import PREVIOUS_REF, previous_tree, run_script
 from gaintune.sim.arm import arm_plant_of, run_arm
+from gaintune.sim.arm_friction import coupled_step
 from gaintune.sim.blocks import lane_blocks, metric_setup, uniform_inputs
 from gaintune.sim.controllers import get_controller
 from gaintune.sim.controllers._base import Nominal, Sensed
-from gaintune.sim.physics import STILL_DRIVE, link_step
+from gaintune.sim.physics import STILL_DRIVE
 from gaintune.sim.robot import load_model
 from gaintune.sim.runner import arm_gains
 from gaintune.sim.runtime import configure_process
@@ -83,6 +85,7 @@ def baseline(controller: str, batch: int = 4, seconds: float = 0.1) -> float:
     refs = [(r.position, r.velocity, r.acceleration) for r in inputs.references]
     holds, _ = metric_setup(sc, inputs)
     gains = tuned_gains(sc, controller, 1)
+    no_ripple = np.zeros((1, joints))
     start = time.perf_counter()
     for _ in range(batch):
         blocks, _, _ = lane_blocks(
@@ -112,9 +115,21 @@ def baseline(controller: str, batch: int = 4, seconds: float = 0.1) -> float:
                 )
                 shared = spec.tick(p, j, k, k * h)
                 tau[j] = spec.step(p, s, w, j, 0, shared, False, k * h, h, sensed, nominal)
-            accel = pin.aba(full, data, q + 0.5 * h * v, v, tau)
-            net = plant.inertia_home[0] * accel
-            q, v = link_step(q, v, net, 0.0, plant.link(h)[0], h, inputs.coulomb_nm, STILL_DRIVE)
+            midpoint = q + 0.5 * h * v
+            accel = pin.aba(full, data, midpoint, v, tau)
+            upper = np.triu(pin.computeMinverse(full, data, midpoint))  # the upper triangle
+            delassus = upper + np.triu(upper, 1).T
+            stepped = coupled_step(
+                q[None],
+                v[None],
+                accel[None],
+                delassus=delassus[None],
+                ripple_nm=no_ripple,
+                drive=STILL_DRIVE,
+                h_s=h,
+                inputs=inputs,
+            )
+            q, v = stepped[0][0], stepped[1][0]
     return batch * sc.n_steps / (time.perf_counter() - start)
 
 

@@ -1,10 +1,9 @@
 """The figures docs/identification.md quotes for the whole arm's reference-log fit:
 `PYTHONPATH=. python -m tests.arm_reference_figures` fits every joint's friction and the
-inertia scale to the 4 s log of `tests.arm_reference_sim` (the friction on each joint's
-own inertia, the arm mode's structure), then to the same run with the friction through
-the whole mass matrix (a real arm's, which arm mode does not represent), then to a run of
-kp 0.7 times the gains the fit is told (both forced, to show what the refused fit would
-be), and prints each value against the truth and each joint's checks."""
+inertia scale to the 4 s log of `tests.arm_reference_sim` (friction through the whole
+mass matrix), then to a run of kp 0.7 times the gains the fit is told (forced, to show
+what the refused fit would be), and prints each value against the truth and each
+joint's checks."""
 
 from __future__ import annotations
 
@@ -22,9 +21,9 @@ from tests.arm_reference_sim import (
 )
 
 
-def _fit(coupled: bool, kp_scale: float = 1.0) -> tuple[ArmReferenceFit, float]:
+def _fit(kp_scale: float = 1.0) -> tuple[ArmReferenceFit, float]:
     base = scenario_from_mapping(base_scenario())
-    run = simulate_reference_run(4.0, coupled_friction=coupled, kp_scale=kp_scale)
+    run = simulate_reference_run(4.0, kp_scale=kp_scale)
     log = checked_reference_log(
         "simulated", run.joints, run.time_s, run.position_rad, run.reference_rad, step_s=base.step_s
     )
@@ -34,7 +33,7 @@ def _fit(coupled: bool, kp_scale: float = 1.0) -> tuple[ArmReferenceFit, float]:
         log,
         ("pid", {}),
         ["coulomb", "viscous", "inertia_scale"],
-        force=coupled or kp_scale != 1.0,
+        force=kp_scale != 1.0,
     )
     return fit, time.perf_counter() - started
 
@@ -68,14 +67,9 @@ def _report(fit: ArmReferenceFit, seconds: float) -> None:
 
 
 def main() -> None:
-    runs = [
-        (False, 1.0, "friction on each joint's own D_jj"),
-        (True, 1.0, "coupled friction"),
-        (False, 0.7, "kp 0.7 times the gains given"),
-    ]
-    for coupled, kp_scale, what in runs:
+    for kp_scale, what in [(1.0, "the gains given"), (0.7, "kp 0.7 times the gains given")]:
         print(f"{what}:")
-        _report(*_fit(coupled, kp_scale))
+        _report(*_fit(kp_scale))
 
 
 if __name__ == "__main__":

@@ -2,15 +2,11 @@
 the whole-arm reference-log (output-error) tests: what a robot's log of its references
 and measured angles would be, made without `gaintune.sim`.
 
-The plant is pinocchio's `aba` under RK4 at 4 sub-steps per 1 ms control period (the
+The plant is pinocchio's `aba` under RK4 at 16 sub-steps per 1 ms control period (the
 torque held over the period), with each joint's exact Coulomb friction f_c sgn(q') and
-viscous friction, and the inertia scale as the scenario defines it: an armature of
-(scale - 1) D_jj at home on every joint. The friction decelerates each joint by f / D_jj
-(its own inertia at home), the structure of the project's arm mode (`sim.arm`: the
-rigid body's acceleration, then each joint's friction on its own D_jj), which a fit
-through arm mode can recover; with `coupled_friction` it enters the rigid body's
-dynamics, q'' = M^-1 (tau - nle - f), as on a real arm, which arm mode does not
-represent (the fit's figures for both are in docs/identification.md). The controller is `pid`'s law
+viscous friction inside the rigid body's dynamics, q'' = M^-1 (tau - nle - f), as on a
+real arm, and the inertia scale as the scenario defines it: an armature of (scale - 1)
+D_jj at home on every joint. The controller is `pid`'s law
 (`gaintune/sim/controllers/pid.py`) written again here: kp e + I + kd D with D the
 backward-Euler low-pass of q_d' - q', I the clamped integral of ki e frozen while the
 output saturates the way the error pushes, the output saturated at the URDF's effort
@@ -32,7 +28,10 @@ from gaintune.sim.urdf import model_from_urdf
 from tests.arm_sim import UR5_URDF
 
 STEP_S = 1e-3
-SUBSTEPS = 4
+# RK4 under sgn(q') friction chatters where a joint reverses, and through M^-1 every
+# joint feels it: against the same run at 64 sub-steps (noise-free, 4 s) wrist_3_joint
+# differs by 1.6e-5 rad RMS at 4 sub-steps and 3.8e-6 at 16 (the others 0.2-1.8e-6)
+SUBSTEPS = 16
 HOME_RAD = np.array([0.0, -1.2, 1.3, -1.5, -1.5, 0.0])
 COULOMB_NM = np.array([3.0, 3.5, 2.0, 1.0, 0.8, 0.5])
 VISCOUS_NM_S = np.array([4.0, 5.0, 3.0, 1.2, 1.0, 0.6])
@@ -97,27 +96,12 @@ def true_model(inertia_scale: float = INERTIA_SCALE) -> pin.Model:
     return model
 
 
-def own_inertia(inertia_scale: float) -> np.ndarray:
-    """(6,) each joint's D_jj at home with the armature: what the arm mode's friction
-    acts on."""
-    model = model_from_urdf(UR5_URDF.read_bytes(), "ur5")
-    return inertia_scale * np.diag(pin.crba(model, model.createData(), HOME_RAD)).copy()
-
-
 def _acceleration(
-    model: pin.Model,
-    data: pin.Data,
-    q: np.ndarray,
-    v: np.ndarray,
-    tau: np.ndarray,
-    inertia: np.ndarray | None,
+    model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, tau: np.ndarray
 ) -> np.ndarray:
-    """q'' under the torque and the friction: through the whole mass matrix (`inertia`
-    None), or on each joint's own D_jj at home (`inertia`), as the arm mode has it."""
+    """q'' under the torque and the friction, through the whole mass matrix."""
     friction = COULOMB_NM * np.sign(v) + VISCOUS_NM_S * v
-    if inertia is None:
-        return np.array(pin.aba(model, data, q, v, tau - friction))
-    return np.array(pin.aba(model, data, q, v, tau)) - friction / inertia
+    return np.array(pin.aba(model, data, q, v, tau - friction))
 
 
 def _pid(
@@ -142,15 +126,11 @@ def simulate_reference_run(
     duration_s: float = 4.0,
     seed: int = 5,
     inertia_scale: float = INERTIA_SCALE,
-    coupled_friction: bool = False,
     kp_scale: float = 1.0,
 ) -> ReferenceRun:
-    """The logged run of the perturbed UR5 tracking the faded multi-sine; the friction on
-    each joint's own D_jj (the arm mode's structure) or, `coupled_friction`, through the
-    whole mass matrix (a real arm's). `kp_scale`: the robot ran kp times this, not the
-    gains that `gains()` gives."""
+    """The logged run of the perturbed UR5 tracking the faded multi-sine. `kp_scale`: the
+    robot ran kp times this, not the gains that `gains()` gives."""
     model = true_model(inertia_scale)
-    inertia = None if coupled_friction else own_inertia(inertia_scale)
     data = model.createData()
     rng = np.random.default_rng(seed + 1)
     steps = round(duration_s / STEP_S)
@@ -166,13 +146,13 @@ def simulate_reference_run(
         logged[k] = measured
         tau = _pid(q_ref[k] - measured, v_ref[k] - v, state, limit_nm, kp_scale * KP)
         for _ in range(SUBSTEPS):
-            k1 = _acceleration(model, data, q, v, tau, inertia)
+            k1 = _acceleration(model, data, q, v, tau)
             v2 = v + 0.5 * h * k1
-            k2 = _acceleration(model, data, q + 0.5 * h * v, v2, tau, inertia)
+            k2 = _acceleration(model, data, q + 0.5 * h * v, v2, tau)
             v3 = v + 0.5 * h * k2
-            k3 = _acceleration(model, data, q + 0.5 * h * v2, v3, tau, inertia)
+            k3 = _acceleration(model, data, q + 0.5 * h * v2, v3, tau)
             v4 = v + h * k3
-            k4 = _acceleration(model, data, q + h * v3, v4, tau, inertia)
+            k4 = _acceleration(model, data, q + h * v3, v4, tau)
             q = q + h / 6 * (v + 2 * v2 + 2 * v3 + v4)
             v = v + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
     return ReferenceRun(tuple(model.names[1:]), t, logged, q_ref)

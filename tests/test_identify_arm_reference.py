@@ -1,8 +1,8 @@
 """Whole-arm identification from a reference log, where no torque is logged
 (`gaintune.ident.arm.output_error`, `gaintune identify --arm LOG --scenario`), against an
 independent simulation of example-robot-data's UR5 under `pid` (`tests.arm_reference_sim`:
-RK4 on pinocchio's `aba` at 4 kHz, the PID law written again, exact-sign friction,
-angle noise)."""
+RK4 on pinocchio's `aba` at 16 kHz, the PID law written again, exact-sign friction
+through the whole mass matrix, angle noise)."""
 
 from __future__ import annotations
 
@@ -39,10 +39,10 @@ from tests.arm_sim import UR5_URDF
 from tests.bags import write_arm_bag, write_arm_reference_bag
 
 FIT = ["coulomb", "viscous", "inertia_scale"]
-# recovered within this of the truth (measured on the 4 s log: 0.32 % at most)
+# recovered within this of the truth (measured on the 4 s log: 0.25 % at most)
 TOLERANCE = 0.01
 # the arm mode's own model error against RK4 (its 1 ms step with the rigid body's
-# acceleration at the midpoint, its stick-slip): a bias of up to 0.32 % measured, which
+# acceleration at the midpoint, its stick-slip): a bias of up to 0.25 % measured, which
 # intervals from the sensor's noise do not hold; each is widened by this for the truth
 MODEL_BIAS = 0.005
 

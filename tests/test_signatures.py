@@ -28,7 +28,7 @@ KERNEL_FUNCTIONS = {
     "sim/control_stage.py": {"_start_chunk", "_control_lanes", "_control_chunk"},
     "sim/kernel.py": {"_joint_kernel"},
     "sim/arm.py": {"_arm_start", "_arm_control"},
-    "sim/physics.py": {"link_step", "_band_phase", "_band_phase_compiled"},
+    "sim/physics.py": {"link_step", "_band_phase"},
 }
 # the NamedTuples the kernels take as parameters (numba passes them as tuples); their
 # fields are the kernels' layout, declared once; constructed by name outside the kernels

@@ -7,11 +7,12 @@ call per physics step on arrays (nv, batch); the batch axis stays first everywhe
 and is transposed only at that call. Joints that do not move are locked at home by
 `pin.buildReducedModel`, so with one moving joint this is the joint mode's plant.
 
-Each physics step takes the rigid body's acceleration (at the step's midpoint angle) as a
-torque on each joint's own inertia at home and advances every joint by the joint mode's
-step (`sim.physics.link_step`: friction of eq. (27) exact over the step, stick-slip at the
-instant the velocity reaches zero): the joint kernel's step for one joint, a diagonal
-approximation of the coupled stick-slip problem otherwise (stable, no creep at rest).
+Each physics step takes the rigid body's acceleration without friction (ABA at the step's
+midpoint angle) and advances every joint by the joint mode's step (`sim.physics.link_step`:
+friction of eq. (27) exact over the step, stick-slip at the instant the velocity reaches
+zero) on its effective inertia 1 / (M^-1)_jj, with what the other joints' friction does
+to it through M^-1 as a torque (`coupled_step`): friction acts through the whole mass
+matrix, as on a real arm. For one moving joint this is the joint kernel's step.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ import pinocchio as pin
 
 from gaintune.sim import robot
 from gaintune.sim.actuators import actuator_step, drive_ripple
+from gaintune.sim.arm_friction import coupled_step, inverse_mass, weightless
 from gaintune.sim.blocks import LaneRun, lane_run, prepare_run
 from gaintune.sim.compiling import bind, compile_kernel
 from gaintune.sim.control_stage import (
@@ -172,7 +174,8 @@ def _link_rows(inertia: np.ndarray, viscous: np.ndarray, h_s: float) -> np.ndarr
 class ArmPlant:
     inputs: PlantInputs
     pools: tuple[Any, Any]  # ModelPool without (also the controllers' model) and with payload
-    inertia_home: np.ndarray  # (2, J) D_jj at home without and with the payload: friction scale
+    inertial_pools: tuple[Any, Any]  # the same without gravity: M^-1 from ABA at rest
+    inertia_home: np.ndarray  # (2, J) D_jj at home without and with the payload: one moving joint's
 
     def link(self, h_s: float) -> np.ndarray:
         """(2, 5, J): each joint's `link_coefficients` on its D_jj at home, without and
@@ -201,7 +204,7 @@ class ArmPlant:
             ff_coulomb_nm=feedforward_fraction * coulomb,
             ff_viscous_nm_s=feedforward_fraction * viscous,
         )
-        return ArmPlant(inputs=inputs, pools=self.pools, inertia_home=self.inertia_home)
+        return replace(self, inputs=inputs)
 
     @property
     def joints(self) -> tuple[str, ...]:
@@ -248,6 +251,10 @@ def build_arm_plant(sc: Scenario) -> ArmPlant:
     return ArmPlant(
         inputs=plant_inputs(sc, names, [jid - 1 for jid in ids], q_home, nominal_inertia),
         pools=(pin.ModelPool(reduced, THREADS), pin.ModelPool(loaded, THREADS)),
+        inertial_pools=(
+            pin.ModelPool(weightless(reduced), THREADS),
+            pin.ModelPool(weightless(loaded), THREADS),
+        ),
         inertia_home=inertia_home,
     )
 
@@ -276,19 +283,26 @@ def physics_step(
     h: float,
     accel: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """One physics step of (B, J) states: the rigid body's acceleration (ABA, at the step's
-    midpoint angle) as a torque on each joint's own D_jj, then the joint mode's step
-    (`sim.physics.link_step`) with each joint's friction and the actuator's ripple
-    (`ripple_nm`) on its own joint; on one moving joint this is the joint kernel's step,
-    with pinocchio's gravity for its table."""
+    """One physics step of (B, J) states: the rigid body's acceleration without friction
+    (ABA, at the step's midpoint angle), then every joint's `sim.physics.link_step` with
+    its own friction and the actuator's ripple (`ripple_nm`) on its own joint: on the
+    joint's D_jj for one moving joint (the joint kernel's step, with pinocchio's gravity
+    for its table), else on 1 / (M^-1)_jj with the other joints' friction acting through
+    M^-1 (`coupled_step`)."""
     inputs = plant.inputs
     loaded = 1 if i >= inputs.payload_step else 0
     midpoint = q + 0.5 * h * v
     threads = dynamics_threads(q.shape[0])
     pin.abaInParallel(threads, plant.pools[loaded], midpoint.T, v.T, link_nm.T, accel)
-    net = plant.inertia_home[loaded] * accel.T  # (batch, nv)
-    link = plant.link(h)[loaded]
-    return link_step(q, v, net, ripple_nm, link, h, inputs.coulomb_nm, drive)
+    free = accel.T  # (batch, nv): the rigid body's acceleration without friction
+    if q.shape[1] == 1:  # M^-1 is 1 / D: the joint kernel's step
+        net = plant.inertia_home[loaded] * free
+        link = plant.link(h)[loaded]
+        return link_step(q, v, net, ripple_nm, link, h, inputs.coulomb_nm, drive)
+    delassus = inverse_mass(plant.inertial_pools[loaded], midpoint, threads=threads)
+    return coupled_step(
+        q, v, free, delassus=delassus, ripple_nm=ripple_nm, drive=drive, h_s=h, inputs=inputs
+    )
 
 
 class LaneRows:

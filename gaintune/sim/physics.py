@@ -104,6 +104,19 @@ def link_coefficients(inertia_kgm2: float, viscous_nm_s: float, h_s: float) -> n
     return np.array([1.0 / inertia_kgm2, decay, math.exp(-decay * h_s), p1, p2])
 
 
+def link_coefficient_rows(inertia_kgm2: np.ndarray, viscous_nm_s: Any, h_s: float) -> np.ndarray:
+    """`link_coefficients` of many links at once, (5, *shape): arm mode's coupled step,
+    whose effective inertias move with the arm (NumPy's exp and expm1, which may differ
+    from `math`'s in the last bit: the joint kernel's coefficients stay `math`'s)."""
+    decay = viscous_nm_s / inertia_kgm2
+    slow = decay * h_s < 1e-8
+    rate = np.where(slow, 1.0, decay)
+    series1, series2 = _viscous_integrals(decay, h_s)
+    p1 = np.where(slow, series1, -np.expm1(-decay * h_s) / rate)
+    p2 = np.where(slow, series2, (h_s - p1) / rate)
+    return np.stack([1.0 / inertia_kgm2, decay, np.exp(-decay * h_s), p1, p2])
+
+
 def _viscous_integrals(decay: Any, t_s: Any) -> tuple[Any, Any]:
     """P1(t) = integral of exp(-a s) over [0, t] and P2(t) = the integral of P1 over
     [0, t], the velocity and position a unit acceleration gives against viscous decay a
