@@ -54,7 +54,7 @@ def coupled_step(
     *,
     delassus: np.ndarray,
     ripple_nm: np.ndarray,
-    drive: tuple[np.ndarray, ...],
+    drive: tuple[Any, ...],  # `sim.actuators.drive_ripple`'s, or `STILL_DRIVE`
     h_s: float,
     inputs: PlantInputs,
 ) -> tuple[np.ndarray, np.ndarray]:
