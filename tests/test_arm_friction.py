@@ -37,7 +37,10 @@ def rigid_body(q: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return upper + np.triu(upper, 1).T, np.asarray(bias)
 
 
-def step(plant: ArmPlant, v: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def step(
+    plant: ArmPlant, v: np.ndarray, tau: np.ndarray, h_s: float = H_S
+) -> tuple[np.ndarray, np.ndarray]:
+    """One physics step of one sample from HOME."""
     accel = np.zeros((6, 1), order="F")
     q_next, v_next = physics_step(
         plant,
@@ -47,7 +50,7 @@ def step(plant: ArmPlant, v: np.ndarray, tau: np.ndarray) -> tuple[np.ndarray, n
         np.zeros((1, 6)),
         drive=STILL_DRIVE,
         i=0,
-        h=H_S,
+        h=h_s,
         accel=accel,
     )
     return q_next[0], v_next[0]
@@ -148,21 +151,10 @@ def test_sliding_joints_friction_moves_every_joint_through_the_mass_matrix() -> 
     v = np.array([0.3, -0.2, 0.4, -0.5, 0.6, -0.7])
     tau = np.array([10.0, -40.0, 15.0, 2.0, -1.0, 0.5])
     h = 1e-7
-    accel = np.zeros((6, 1), order="F")
-    _, v_next = physics_step(
-        plant,
-        HOME[None, :],
-        v[None, :],
-        tau[None, :],
-        np.zeros((1, 6)),
-        drive=STILL_DRIVE,
-        i=0,
-        h=h,
-        accel=accel,
-    )
+    _, v_next = step(plant, v, tau, h)
     mass, bias = rigid_body(HOME, v)
     expected = np.linalg.solve(mass, tau - bias - coulomb * np.sign(v) - viscous * v)
-    np.testing.assert_allclose((v_next[0] - v) / h, expected, rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose((v_next - v) / h, expected, rtol=1e-5, atol=1e-6)
     # the friction's own joint alone would miss by much more (the arm mode before)
     own = np.linalg.solve(mass, tau - bias) - (coulomb * np.sign(v) + viscous * v) / np.diag(mass)
     assert np.max(np.abs(own - expected)) > 100 * 1e-5 * np.max(np.abs(expected))
