@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 
+from gaintune.sim.actuators import drive_ripple
 from gaintune.sim.physics import (
     LAST_CREEP,
     LEAST_SWING_RAD_S,
@@ -109,29 +110,13 @@ def run_dosmc(plant: JointPlant, params: dict[str, np.ndarray], h: float) -> lis
         ripple = a[9] * x1 + a[10] * x2 + a[11] * tau - link
         x1_after = a[0] * x1 + a[1] * x2 + a[4] * tau
         x2_after = a[2] * x1 + a[3] * x2 + a[5] * tau
-        drive = _drive_ripple(a, x1, x2, tau, x1_after, x2_after)
+        drive = drive_ripple(a, tau, (x1, x2), (x1_after, x2_after))  # the package's
         x1, x2 = x1_after, x2_after
         loaded = 1 if k >= inputs.payload_step else 0
         net = link - _interp(gravity[loaded], start, dq, q + 0.5 * h * v) - external[k]
         banded = _band_step(q, v, net, links[loaded], h, coulomb, drive)
         q, v = banded if banded else _link_step(q, v, net, ripple, links[loaded], h, coulomb)
     return positions
-
-
-def _drive_ripple(
-    a: list[float], x1: float, x2: float, tau: float, x1_after: float, x2_after: float
-) -> tuple[float, float, float, float, float]:
-    """`sim.actuators.drive_ripple`."""
-    swing, velocity, resonance = a[12], a[13], a[14]
-    amplitude = math.hypot(swing * (x1 - tau), velocity * x2)
-    ripple_amplitude_nm = amplitude * resonance
-    return (
-        ripple_amplitude_nm,
-        amplitude,
-        -velocity * x2,
-        -velocity * x2_after,
-        -velocity * (x1_after - x1),
-    )
 
 
 def _band_step(

@@ -175,7 +175,9 @@ class ArmPlant:
     inputs: PlantInputs
     pools: tuple[Any, Any]  # ModelPool without (also the controllers' model) and with payload
     inertial_pools: tuple[Any, Any]  # the same without gravity: M^-1 from ABA at rest
-    inertia_home: np.ndarray  # (2, J) D_jj at home without and with the payload: one moving joint's
+    # (2, J) D_jj at home without and with the payload: the inertia of a single moving
+    # joint's step (and of the armature the inertia scale adds)
+    inertia_home: np.ndarray
 
     def link(self, h_s: float) -> np.ndarray:
         """(2, 5, J): each joint's `link_coefficients` on its D_jj at home, without and

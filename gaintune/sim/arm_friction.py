@@ -39,11 +39,12 @@ def inverse_mass(pool: Any, q_rad: np.ndarray, *, threads: int) -> np.ndarray:
     rest = np.zeros((joints, batch), order="F")
     column = np.zeros((joints, batch), order="F")
     delassus = np.empty((batch, joints, joints))
+    unit = np.zeros((joints, batch), order="F")
     for k in range(joints):
-        unit = np.zeros((joints, batch), order="F")
         unit[k] = 1.0
         pin.abaInParallel(threads, pool, q_rad.T, rest, unit, column)
         delassus[:, :, k] = column.T
+        unit[k] = 0.0
     return delassus
 
 
