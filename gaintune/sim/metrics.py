@@ -337,31 +337,36 @@ def track(
     windowed: bool,
     limits: Limits,
 ) -> None:
-    """Fold step k's error (and normalised response x, when in a hold with an edge) in."""
+    """Fold step k's error (and normalised response x, when in a hold with an edge) in.
+
+    Every row is stored a value computed from it, never stored under a condition: LLVM
+    drops a store of the value just loaded, and a lane loop's conditional stores are
+    masked moves (AVX2's slow `vmaskmovpd`). Step indices (whole numbers, exact) move
+    by 0 or the difference; maxima take `np.fmax` with a value that cannot win."""
     acc[c, A.sum_sq + b] += error * error
-    if stepping:
-        step_k = float(k)
-        i_low, i_high = acc[c, A.i_low + b], acc[c, A.i_high + b]
-        acc[c, A.i_low + b] = step_k if (i_low < 0.0 and x >= limits.rise_low) else i_low
-        acc[c, A.i_high + b] = step_k if (i_high < 0.0 and x >= limits.rise_high) else i_high
-        x_max = acc[c, A.x_max + b]
-        acc[c, A.x_max + b] = x if x > x_max else x_max
-        outside = abs(x - 1.0) >= limits.settling_band
-        acc[c, A.last_out + b] = step_k if outside else acc[c, A.last_out + b]
-        finite = acc[c, A.finite + b] > 0.0 and np.isfinite(x)
-        acc[c, A.finite + b] = 1.0 if finite else 0.0
-    if windowed:
-        magnitude = abs(error)
-        worst = acc[c, A.steady_max + b]
-        acc[c, A.steady_sum + b] += magnitude
-        acc[c, A.steady_max + b] = magnitude if magnitude > worst else worst
+    step_k = float(k)
+    i_low, i_high = acc[c, A.i_low + b], acc[c, A.i_high + b]
+    rises_low = stepping & (i_low < 0.0) & (x >= limits.rise_low)
+    rises_high = stepping & (i_high < 0.0) & (x >= limits.rise_high)
+    acc[c, A.i_low + b] = i_low + (step_k - i_low) * (1.0 if rises_low else 0.0)
+    acc[c, A.i_high + b] = i_high + (step_k - i_high) * (1.0 if rises_high else 0.0)
+    # x_max is never NaN (it starts at -inf): fmax keeps it against a NaN x, as `>` did
+    acc[c, A.x_max + b] = np.fmax(acc[c, A.x_max + b], x if stepping else -np.inf)
+    last_out = acc[c, A.last_out + b]
+    outside = stepping & (abs(x - 1.0) >= limits.settling_band)
+    acc[c, A.last_out + b] = last_out + (step_k - last_out) * (1.0 if outside else 0.0)
+    finite = (acc[c, A.finite + b] > 0.0) & (np.isfinite(x) | (not stepping))
+    acc[c, A.finite + b] = 1.0 if finite else 0.0
+    magnitude = abs(error) if windowed else 0.0
+    acc[c, A.steady_sum + b] += magnitude
+    acc[c, A.steady_max + b] = np.fmax(acc[c, A.steady_max + b], magnitude)
 
 
 @jit_inline
 def account_torque(acc: np.ndarray, c: int, b: int, k: int, tau: float, tau_max: float) -> None:
-    """Total variation of the torque command and the steps spent at its limit."""
-    if k > 0:
-        acc[c, A.variation + b] += abs(tau - acc[c, A.tau_prev + b])
+    """Total variation of the torque command and the steps spent at its limit (as
+    `track`: at k = 0 the previous torque is open_run's 0, and the product adds 0)."""
+    acc[c, A.variation + b] += abs(tau - acc[c, A.tau_prev + b]) * (1.0 if k > 0 else 0.0)
     acc[c, A.tau_prev + b] = tau
     acc[c, A.saturated + b] += 1.0 if abs(tau) >= tau_max * (1.0 - 1e-12) else 0.0
 

@@ -124,8 +124,10 @@ def init(p: np.ndarray, s: np.ndarray, w: np.ndarray, c: int, b: int, y0: float)
 
 @jit_inline
 def clamp(x: float, low: float, high: float) -> float:
-    """std::clamp: low if x < low, else high if high < x, else x."""
-    return low if x < low else (high if high < x else x)
+    """std::clamp: low if x < low, else high if high < x, else x (the inner select
+    first, so that `high` is read in every lane: not a masked load)."""
+    below_high = high if high < x else x
+    return low if x < low else below_high
 
 
 @jit_inline
@@ -181,13 +183,12 @@ def step(
     strategy = p[c, P.strategy + b]
     plain = h * i_gain * error
     back = h * (i_gain * error + p[c, P.inverse_tracking + b] * (cmd - cmd_unsat))
-    saturated_outward = abs(cmd_unsat - cmd) > 2.220446049250313e-16 and error * cmd_unsat > 0.0
-    if strategy == 2.0:
-        grow = back if abs(i_gain) > 2.220446049250313e-16 else 0.0
-    elif strategy == 1.0:
-        grow = 0.0 if saturated_outward else plain
-    else:
-        grow = plain
+    saturated_outward = (abs(cmd_unsat - cmd) > 2.220446049250313e-16) & (error * cmd_unsat > 0.0)
+    # selects on values every lane computes, not branches: a branch's loads are masked
+    # loads in the vectorised lane loop
+    tracking = back if abs(i_gain) > 2.220446049250313e-16 else 0.0
+    conditional = 0.0 if saturated_outward else plain
+    grow = tracking if strategy == 2.0 else (conditional if strategy == 1.0 else plain)
     grow = 0.0 if abs(error) <= p[c, P.deadband + b] else grow
     i_term = i_term + grow
     # the integral clamp in effect lies inside the command limit (an i_term past it only
