@@ -103,7 +103,7 @@ def main() -> None:
         return
     if not args.previous:
         parser.error("--previous: the commit to compare with is required")
-    sys.path.insert(0, str(ROOT))
+    # imported here: a child runs this file as a script, outside the package
     from benchmarks._previous import previous_tree
 
     with previous_tree(args.previous) as tree:
