@@ -61,13 +61,13 @@ def count(assembly: str) -> dict[str, int]:
 
 
 def child(name: str) -> dict[str, Any]:
-    """In the child: compile the controller's joint kernel and count its masked moves."""
+    """In the child: compile the controller's joint kernel (`gaintune warmup`'s build, in
+    the empty cache folder the parent gives) and count its masked moves."""
     from gaintune.sim.controllers import get_controller
-    from gaintune.sim.runner import kernel_for, simulate
-    from gaintune.sim.scenario import load_scenario
+    from gaintune.sim.runner import kernel_for
+    from gaintune.sim.warmup import build
 
-    scenario = load_scenario(ROOT / "studies" / "scenarios" / "paper_nominal_square.yaml")
-    simulate(scenario.replace(duration_s=0.1), name, {})  # compiles the kernel
+    build(name, "joint")
     kernel = kernel_for(get_controller(name))
     return {"controller": name, **count("\n".join(kernel.inspect_asm().values()))}
 

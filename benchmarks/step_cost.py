@@ -43,6 +43,8 @@ def child(name: str, batch: int, repeats: int) -> dict[str, Any]:
 
     scenario = load_scenario(Path.cwd() / SCENARIO).replace(duration_s=4.0, physics_substeps=1)
     spec = get_controller(name)
+    # kernel_roofline.distinct_gains's draw, written out: this runs on the other tree's
+    # package, whose benchmarks may not have it
     gains = np.tile([g.default for g in spec.gains], (batch, 1))
     tuned = [j for j, g in enumerate(spec.gains) if g.tune]
     rng = np.random.default_rng(0)
